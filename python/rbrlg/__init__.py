@@ -1,0 +1,41 @@
+"""rbrlg: the static angular rate and the noise of a rate-biased ring laser gyro record.
+
+Implements the mean and moving-average estimators of Zhan et al., "Algorithm of measuring
+rate biased laser gyro static angle rate based on moving average", Acta Optica Sinica
+29(11):3197 (2009), their exact variances, and estimators that do better. The numerical
+core is Rust (``rbrlg._rbrlg``); every function takes numpy arrays and is unit-agnostic:
+a rate comes out in (unit of dtheta) / (unit of tau).
+"""
+
+from importlib.metadata import PackageNotFoundError, version as _version
+
+from .estimators import mean_rate, moving_average_rate, weighted_rate, weights
+from .theory import (
+    EstimatorComparison,
+    EstimatorRow,
+    NoiseModel,
+    compare_estimators,
+    estimator_variance,
+    ma_variance_ratios,
+    optimal_m,
+)
+
+try:
+    __version__ = _version("rbrlg")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree
+    __version__ = "0.0.0"
+
+__all__ = [
+    "__version__",
+    "mean_rate",
+    "moving_average_rate",
+    "weighted_rate",
+    "weights",
+    "NoiseModel",
+    "estimator_variance",
+    "ma_variance_ratios",
+    "optimal_m",
+    "compare_estimators",
+    "EstimatorComparison",
+    "EstimatorRow",
+]

@@ -1,0 +1,178 @@
+"""The static-rate estimators of Zhan et al. (2009): the mean (eq 3) and the moving
+average (eq 7-8), and the general weighted form they are both instances of (SPEC 2.1)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _rbrlg
+from ._validate import as_float_array, as_int, as_pattern, as_records, as_tau, finish
+
+__all__ = ["mean_rate", "moving_average_rate", "weighted_rate", "weights"]
+
+_METHODS = ("mean", "moving_average", "triangle", "parabolic", "blue")
+
+
+def weights(n, method, *, m=None, noise=None, tau=None) -> np.ndarray:
+    """Weight vector ``w`` of an estimator ``sum(w * dtheta) / sum(w * tau)``.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples in the record, ``n >= 1``.
+    method : {"mean", "moving_average", "triangle", "parabolic", "blue"}
+        ``"mean"``: all ones (eq 3). ``"moving_average"``: ``min(i, m, P, n+1-i)`` with
+        ``P = n - m + 1``, the number of the ``m`` windows of eq 7 that hold sample ``i``.
+        ``"triangle"``: the moving average with ``m = net[(n+1)/2]``, ``min(i, n+1-i)``.
+        ``"parabolic"``: ``i (n+1-i)``, the least-squares slope of the accumulated angle.
+        ``"blue"``: the best linear unbiased estimator ``Sigma^-1 tau`` with
+        ``Sigma = sigma_r2 diag(tau) + sigma_q2 D`` (D tridiagonal 2, -1), scaled to mean 1.
+    m : int, optional
+        Number of windows, ``1 <= m <= n``; required for ``"moving_average"``.
+    noise : NoiseModel, optional
+        Required for ``"blue"``; its ``b2`` does not change the weights.
+    tau : float or array_like of shape (n,), optional
+        Interval times; required for ``"blue"``.
+
+    Returns
+    -------
+    numpy.ndarray of shape (n,)
+        Non-negative weights; any positive scaling gives the same estimator.
+
+    Raises
+    ------
+    ValueError
+        Unknown method, ``n < 1``, ``m`` out of ``1..n`` or missing, ``noise`` or ``tau``
+        missing for ``"blue"``, ``tau <= 0``.
+    TypeError
+        ``n`` or ``m`` not an integer.
+
+    Examples
+    --------
+    >>> rbrlg.weights(5, "moving_average", m=2)
+    array([1., 2., 2., 2., 1.])
+    """
+    n = as_int(n, "n", minimum=1)
+    if method not in _METHODS:
+        raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
+    if method == "blue":
+        if noise is None or tau is None:
+            raise ValueError("method='blue' needs noise (a NoiseModel) and tau")
+        from .theory import _noise_args
+
+        return _rbrlg.blue_weights(as_pattern(tau, n), *_noise_args(noise))
+    if method == "moving_average":
+        if m is None:
+            raise ValueError("m is required for method='moving_average'")
+        m = as_int(m, "m", minimum=1)
+    return _rbrlg.weights(n, method, m)
+
+
+def weighted_rate(dtheta, tau, w):
+    """Static rate ``sum(w * dtheta) / sum(w * tau)`` of one or many records.
+
+    Unbiased for any ``tau`` pattern and any ``w >= 0`` (SPEC 2.1).
+
+    Parameters
+    ----------
+    dtheta : array_like, shape (N,) or (R, N)
+        Angle increments of one record, or of ``R`` records (one per row), in any angle unit.
+    tau : float or array_like broadcastable to ``dtheta``
+        Interval times (> 0), in any time unit: a scalar, one (N,) pattern for all rows, or
+        one value per sample.
+    w : array_like, shape (N,)
+        Weights, finite and ``>= 0``, not all zero.
+
+    Returns
+    -------
+    float or numpy.ndarray of shape (R,)
+        The rate in (unit of dtheta) / (unit of tau): a float for one record.
+
+    Raises
+    ------
+    ValueError
+        NaN or inf, empty or 0-D/3-D ``dtheta``, ``tau <= 0``, ``tau`` or ``w`` of the
+        wrong shape, negative weights.
+    TypeError
+        Non-numeric input.
+
+    Examples
+    --------
+    >>> rbrlg.weighted_rate([2.0, 2.0, 2.0], 1.0, [1, 2, 1])
+    2.0
+    """
+    records, single = as_records(dtheta)
+    t = as_tau(tau, np.shape(dtheta) if not single else (records.shape[1],))
+    w = as_float_array(w, "w")
+    if w.ndim != 1:
+        raise ValueError(f"w must be 1-D, got {w.ndim}-D")
+    return finish(_rbrlg.weighted_rates(records, t, w), single)
+
+
+def mean_rate(dtheta, tau):
+    """Mean estimator of the static rate, eq 3: ``sum(dtheta) / sum(tau)``.
+
+    Parameters
+    ----------
+    dtheta : array_like, shape (N,) or (R, N)
+        Angle increments of one record or of ``R`` records (rows).
+    tau : float or array_like broadcastable to ``dtheta``
+        Interval times (> 0).
+
+    Returns
+    -------
+    float or numpy.ndarray of shape (R,)
+        Rate in (unit of dtheta) / (unit of tau).
+
+    Raises
+    ------
+    ValueError
+        NaN or inf, empty, 0-D or 3-D ``dtheta``; ``tau <= 0`` or not broadcastable.
+
+    Examples
+    --------
+    >>> rbrlg.mean_rate([1.0, 1.2, 0.8], 0.5)
+    2.0
+    """
+    records, _ = as_records(dtheta)
+    return weighted_rate(dtheta, tau, np.ones(records.shape[1]))
+
+
+def moving_average_rate(dtheta, tau, m):
+    """Moving-average estimator of the static rate, eq 7-8 (Zhan et al. 2009).
+
+    The ``N`` samples are covered by ``m`` overlapping windows of ``P = N - m + 1``
+    samples, ``F_k = mean(dtheta[k : k+P])``, and the estimate is ``sum(F_k) / (m tau)``.
+    It is computed in O(N) as ``sum(w dtheta) / sum(w tau)`` with ``w_i = min(i, m, P,
+    N+1-i)``, which equals eq 8 for constant ``tau`` and stays unbiased for any ``tau``
+    pattern. ``m`` and ``N + 1 - m`` give the same estimator; ``m = 1`` is the mean.
+
+    Parameters
+    ----------
+    dtheta : array_like, shape (N,) or (R, N)
+        Angle increments of one record or of ``R`` records (rows).
+    tau : float or array_like broadcastable to ``dtheta``
+        Interval times (> 0).
+    m : int
+        Number of windows (the paper's grouping parameter), ``1 <= m <= N``.
+
+    Returns
+    -------
+    float or numpy.ndarray of shape (R,)
+        Rate in (unit of dtheta) / (unit of tau).
+
+    Raises
+    ------
+    ValueError
+        As :func:`mean_rate`, and ``m`` outside ``1..N``.
+    TypeError
+        ``m`` not an integer.
+
+    Examples
+    --------
+    >>> rbrlg.moving_average_rate([1.0, 3.0, 2.0, 5.0, 4.0], 0.5, 2)
+    6.25
+    """
+    records, _ = as_records(dtheta)
+    m = as_int(m, "m", minimum=1)
+    return weighted_rate(dtheta, tau, _rbrlg.weights(records.shape[1], "moving_average", m))

@@ -1,0 +1,355 @@
+"""Exact variances of the estimators under the model of eq 1, eq 13-14, the choice of the
+number of windows, and the comparison of estimators (SPEC 2, 2.1)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _rbrlg
+from ._validate import as_float_array, as_int, as_pattern
+
+__all__ = [
+    "NoiseModel",
+    "estimator_variance",
+    "ma_variance_ratios",
+    "optimal_m",
+    "compare_estimators",
+    "EstimatorComparison",
+    "EstimatorRow",
+]
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """The noise of eq 5: ``sigma^2(T) = b2 + sigma_r2 / T + 2 sigma_q2 / T^2``.
+
+    Parameters
+    ----------
+    b2 : float
+        ``B^2``, the bias-instability floor, in rate^2 (e.g. (deg/h)^2).
+    sigma_r2 : float
+        ``sigma_R^2``, the angle random walk coefficient squared, in rate^2 x time
+        (e.g. (deg/h)^2 h): the variance of one ``xi_i`` is ``sigma_r2 * tau_i``.
+    sigma_q2 : float
+        ``sigma_Q^2``, the variance of one latch error ``Q_i``, in angle^2 (e.g. deg^2).
+        The paper's tables print ``2 sigma_q2`` as the coefficient of ``1/T^2``.
+    stderr : tuple of 3 floats, optional
+        Standard errors of ``(b2, sigma_r2, sigma_q2)`` when the model comes from a fit.
+    covariance : numpy.ndarray of shape (3, 3), optional
+        Their covariance (read-only), when the model comes from a fit.
+
+    Raises
+    ------
+    ValueError
+        A parameter negative, NaN or infinite.
+
+    Examples
+    --------
+    >>> noise = rbrlg.NoiseModel(2.1e-8, 1.7e-8, 9.1e-10 / 2)
+    >>> noise.paper_form()
+    '2.1e-08 + 1.7e-08/T + 9.1e-10/T²'
+    """
+
+    b2: float
+    sigma_r2: float
+    sigma_q2: float
+    stderr: tuple[float, float, float] | None = field(default=None, compare=False)
+    covariance: np.ndarray | None = field(default=None, compare=False, repr=False)
+
+    def __post_init__(self):
+        for name in ("b2", "sigma_r2", "sigma_q2"):
+            value = getattr(self, name)
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+            object.__setattr__(self, name, float(value))
+        _rbrlg.check_noise(self.b2, self.sigma_r2, self.sigma_q2)
+        if self.stderr is not None:
+            object.__setattr__(self, "stderr", tuple(float(v) for v in self.stderr))
+        if self.covariance is not None:
+            cov = np.array(self.covariance, dtype=np.float64)
+            if cov.shape != (3, 3):
+                raise ValueError(f"covariance must have shape (3, 3), got {cov.shape}")
+            cov.setflags(write=False)
+            object.__setattr__(self, "covariance", cov)
+
+    def variance(self, T):
+        """Eq 5: variance of the mean estimator over measuring time ``T`` (> 0).
+
+        Parameters
+        ----------
+        T : float or array_like
+            Measuring time(s), in the time unit of ``sigma_r2``.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            ``b2 + sigma_r2 / T + 2 sigma_q2 / T^2``, shaped like ``T``.
+
+        Raises
+        ------
+        ValueError
+            ``T <= 0``, NaN or inf.
+        """
+        t = as_float_array(T, "T")
+        out = _rbrlg.noise_variance(np.ravel(t), self.b2, self.sigma_r2, self.sigma_q2)
+        return float(out[0]) if t.ndim == 0 else out.reshape(t.shape)
+
+    def paper_form(self, digits: int = 2) -> str:
+        """The paper's table form, e.g. ``'2.1e-08 + 1.7e-08/T + 9.1e-10/T²'``.
+
+        The three coefficients are ``b2``, ``sigma_r2`` and ``2 sigma_q2`` with ``digits``
+        significant digits.
+        """
+        d = as_int(digits, "digits", minimum=1)
+        f = lambda v: f"{v:.{d}g}"  # noqa: E731
+        return f"{f(self.b2)} + {f(self.sigma_r2)}/T + {f(2 * self.sigma_q2)}/T²"
+
+    def __str__(self) -> str:
+        return self.paper_form()
+
+
+def _noise_args(noise) -> tuple[float, float, float]:
+    if not isinstance(noise, NoiseModel):
+        raise TypeError(f"noise must be a NoiseModel, got {type(noise).__name__}")
+    return noise.b2, noise.sigma_r2, noise.sigma_q2
+
+
+def estimator_variance(w, tau, noise) -> float:
+    """Exact variance of the estimator ``sum(w dtheta) / sum(w tau)`` under eq 1 (SPEC 2.1).
+
+    ``Var = [sigma_r2 sum(w_i^2 tau_i) + sigma_q2 sum_{i=0}^{N} (w_{i+1} - w_i)^2]
+    / (sum w_i tau_i)^2 + b2`` with ``w_0 = w_{N+1} = 0``: the angle random walk sees the
+    energy of the weights, the latch error the energy of their steps. The bias is taken
+    constant over the record (it adds ``b2`` to every unbiased estimator). For the mean
+    estimator this is eq 5.
+
+    Parameters
+    ----------
+    w : array_like, shape (N,)
+        Weights, finite, ``>= 0``, not all zero.
+    tau : float or array_like, shape (N,)
+        Interval times (> 0).
+    noise : NoiseModel
+
+    Returns
+    -------
+    float
+        Variance in rate^2.
+
+    Raises
+    ------
+    ValueError
+        Bad weights or ``tau``.
+
+    Examples
+    --------
+    >>> noise = rbrlg.NoiseModel(0.0, 1.0, 0.0)
+    >>> rbrlg.estimator_variance(np.ones(4), 0.5, noise)   # sigma_r2 / T
+    0.5
+    """
+    w = as_float_array(w, "w")
+    if w.ndim != 1 or w.size == 0:
+        raise ValueError(f"w must be a non-empty 1-D array, got shape {w.shape}")
+    return _rbrlg.estimator_variance(np.ascontiguousarray(w), as_pattern(tau, w.size), *_noise_args(noise))
+
+
+def ma_variance_ratios(n, m) -> tuple[float, float]:
+    """Eq 13 and 14: ``(sigma_R'/sigma_R, sigma_Q'/sigma_Q)`` of the moving average.
+
+    The moving average's variance over ``T = n tau`` (constant tau) is
+    ``sigma_R'^2 / T + 2 sigma_Q'^2 / T^2``; the ratios compare it with the mean
+    estimator term by term. Closed form, exact for ``n`` up to 10^12; symmetric under
+    ``m -> n + 1 - m``.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples, ``n >= 1``.
+    m : int
+        Number of windows, ``1 <= m <= n``.
+
+    Returns
+    -------
+    (float, float)
+        ``sigma_R'/sigma_R`` and ``sigma_Q'/sigma_Q``.
+
+    Raises
+    ------
+    ValueError
+        ``n < 1`` or ``m`` outside ``1..n``.
+    TypeError
+        Non-integer ``n`` or ``m``.
+
+    Examples
+    --------
+    >>> r, q = rbrlg.ma_variance_ratios(40, 13)
+    >>> round(q * q, 3)
+    0.157
+    """
+    n = as_int(n, "n", minimum=1)
+    m = as_int(m, "m", minimum=1)
+    return _rbrlg.ma_variance_ratios(n, m)
+
+
+def optimal_m(n, *, period=1, rule="exact", noise=None, tau=None) -> int:
+    """The number of moving-average windows ``m`` for a record of ``n`` samples.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples, ``n >= 1``.
+    period : int, default 1
+        Only ``m`` with ``(n - m + 1) % period == 0`` are allowed, so that every window
+        holds whole bias periods (the paper uses 4).
+    rule : {"exact", "paper"}, default "exact"
+        ``"paper"``: ``net[(n+1)/3]`` (at least 1), the paper's rule; ``period`` is
+        ignored. ``"exact"``: without ``noise``, the integer ``m`` that minimises eq 14
+        (``n^2 / (m P max(m, P))``) among the allowed ``m``; with ``noise`` and ``tau``,
+        the ``m`` that minimises the whole variance (:func:`estimator_variance`) among
+        them. Ties go to the smaller ``m``.
+    noise : NoiseModel, optional
+        Noise to minimise the whole variance for.
+    tau : float or array_like of shape (n,), optional
+        Interval times, required with ``noise``.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        Unknown rule, ``n < 1``, ``period < 1``, no allowed ``m`` (``n < period``),
+        ``noise`` without ``tau``.
+
+    Examples
+    --------
+    >>> rbrlg.optimal_m(40, rule="paper"), rbrlg.optimal_m(40)
+    (13, 14)
+    """
+    n = as_int(n, "n", minimum=1)
+    period = as_int(period, "period", minimum=1)
+    if rule == "paper":
+        return _rbrlg.optimal_m_paper(n)
+    if rule != "exact":
+        raise ValueError(f"rule must be 'exact' or 'paper', got {rule!r}")
+    if noise is None:
+        return _rbrlg.optimal_m_exact(n, period)
+    if tau is None:
+        raise ValueError("tau is required when noise is given")
+    return _rbrlg.optimal_m_noise(n, period, as_pattern(tau, n), *_noise_args(noise))
+
+
+@dataclass(frozen=True)
+class EstimatorRow:
+    """One estimator of a comparison: its name, ``m`` (moving averages only), its standard
+    deviation (rate) and that relative to the mean estimator."""
+
+    name: str
+    m: int | None
+    std: float
+    relative: float
+
+
+@dataclass(frozen=True)
+class EstimatorComparison:
+    """Standard deviations of the estimators for one record design (see
+    :func:`compare_estimators`). ``rows`` is a tuple of :class:`EstimatorRow`."""
+
+    n: int
+    T: float
+    noise: NoiseModel
+    include_b2: bool
+    rows: tuple[EstimatorRow, ...]
+
+    def row(self, name: str) -> EstimatorRow:
+        """The row called ``name``."""
+        for r in self.rows:
+            if r.name == name:
+                return r
+        raise KeyError(name)
+
+    def __str__(self) -> str:
+        head = f"n = {self.n}, T = {self.T:.6g}" + ("" if self.include_b2 else " (B² left out)")
+        lines = [head, f"{'estimator':<32} {'m':>5} {'std':>12} {'/ mean':>8}"]
+        for r in self.rows:
+            m = "" if r.m is None else str(r.m)
+            lines.append(f"{r.name:<32} {m:>5} {r.std:>12.4g} {r.relative:>8.3f}")
+        return "\n".join(lines)
+
+    def _repr_html_(self) -> str:
+        cells = "".join(
+            f"<tr><td>{r.name}</td><td>{'' if r.m is None else r.m}</td>"
+            f"<td>{r.std:.4g}</td><td>{r.relative:.3f}</td></tr>"
+            for r in self.rows
+        )
+        return (
+            f"<table><caption>n = {self.n}, T = {self.T:.6g}</caption>"
+            "<tr><th>estimator</th><th>m</th><th>std</th><th>/ mean</th></tr>"
+            f"{cells}</table>"
+        )
+
+
+def compare_estimators(n, tau, noise, period=1, *, include_b2=False) -> EstimatorComparison:
+    """Standard deviation of each estimator for ``n`` samples of interval ``tau``.
+
+    Rows: ``mean`` (eq 3), ``moving average, paper m`` (``net[(n+1)/3]``), ``moving
+    average, exact m`` (eq 14's integer optimum), ``moving average, noise-aware m`` (least
+    whole variance), ``parabolic`` and ``BLUE``; each with its standard deviation from
+    :func:`estimator_variance` and that divided by the mean estimator's.
+
+    Parameters
+    ----------
+    n : int
+        Number of samples.
+    tau : float or array_like of shape (n,)
+        Interval times (> 0).
+    noise : NoiseModel
+    period : int, default 1
+        The exact and noise-aware ``m`` keep windows of whole periods.
+    include_b2 : bool, default False
+        The bias floor ``b2`` is the same for every unbiased estimator, so by default it is
+        left out to show what the estimator changes (as SPEC 2.1's table does).
+
+    Returns
+    -------
+    EstimatorComparison
+        Prints as a table; ``.rows`` holds the numbers.
+
+    Examples
+    --------
+    >>> noise = rbrlg.NoiseModel(2.1e-8, 1.7e-8, 4.55e-10)
+    >>> table = rbrlg.compare_estimators(40, 2.4 / 3600, noise)
+    >>> round(table.row("BLUE").relative, 3)
+    0.685
+    """
+    n = as_int(n, "n", minimum=1)
+    t = as_pattern(tau, n)
+    b2, r2, q2 = _noise_args(noise)
+    model = noise if include_b2 else NoiseModel(0.0, r2, q2)
+
+    def std(w):
+        return float(np.sqrt(estimator_variance(w, t, model)))
+
+    from .estimators import weights
+
+    candidates = [
+        ("mean", None, weights(n, "mean")),
+    ]
+    for label, m in (
+        ("moving average, paper m", optimal_m(n, rule="paper")),
+        ("moving average, exact m", optimal_m(n, period=period)),
+        ("moving average, noise-aware m", optimal_m(n, period=period, noise=noise, tau=t)),
+    ):
+        candidates.append((label, m, weights(n, "moving_average", m=m)))
+    candidates.append(("parabolic", None, weights(n, "parabolic")))
+    candidates.append(("BLUE", None, weights(n, "blue", noise=noise, tau=t)))
+    s0 = std(candidates[0][2])
+    rows = tuple(
+        EstimatorRow(name, m, s, s / s0 if s0 > 0 else float("nan"))
+        for name, m, w in candidates
+        for s in (std(w),)
+    )
+    return EstimatorComparison(n=n, T=float(t.sum()), noise=noise, include_b2=bool(include_b2), rows=rows)

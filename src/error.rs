@@ -1,0 +1,75 @@
+//! The one error type of the numerical core. The binding layer maps it to Python
+//! exceptions in a single `From<Error> for PyErr`.
+
+/// Everything a caller can get wrong. Each message names the argument at fault.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Error {
+    /// An argument has a value outside its domain (shape, range, sign, size).
+    #[error("{arg}: {msg}")]
+    Invalid { arg: &'static str, msg: String },
+    /// An argument holds NaN or an infinity.
+    #[error("{arg}: contains NaN or inf (first at flat index {index})")]
+    NonFinite { arg: &'static str, index: usize },
+}
+
+impl Error {
+    pub fn invalid(arg: &'static str, msg: impl Into<String>) -> Self {
+        Error::Invalid {
+            arg,
+            msg: msg.into(),
+        }
+    }
+
+    /// The name of the argument the error is about.
+    pub fn arg(&self) -> &'static str {
+        match self {
+            Error::Invalid { arg, .. } | Error::NonFinite { arg, .. } => arg,
+        }
+    }
+}
+
+pub type Result<T> = std::result::Result<T, Error>;
+
+/// Fails with `NonFinite` at the first NaN or inf of `values`.
+pub fn check_finite<'a>(
+    arg: &'static str,
+    values: impl IntoIterator<Item = &'a f64>,
+) -> Result<()> {
+    match values.into_iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(Error::NonFinite { arg, index }),
+        None => Ok(()),
+    }
+}
+
+/// Fails unless every value is finite and > 0.
+pub fn check_positive<'a>(
+    arg: &'static str,
+    values: impl IntoIterator<Item = &'a f64>,
+) -> Result<()> {
+    for (index, v) in values.into_iter().enumerate() {
+        if !v.is_finite() {
+            return Err(Error::NonFinite { arg, index });
+        }
+        if *v <= 0.0 {
+            return Err(Error::invalid(
+                arg,
+                format!("must be > 0, got {v} at flat index {index}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Fails unless `value` is finite and >= 0 (a variance).
+pub fn check_variance(arg: &'static str, value: f64) -> Result<()> {
+    if !value.is_finite() {
+        return Err(Error::NonFinite { arg, index: 0 });
+    }
+    if value < 0.0 {
+        return Err(Error::invalid(
+            arg,
+            format!("is a variance and must be >= 0, got {value}"),
+        ));
+    }
+    Ok(())
+}

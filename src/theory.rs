@@ -1,0 +1,398 @@
+//! Exact variances of the estimators under the measurement model of eq 1, the optimal
+//! number of windows, and the best linear unbiased estimator (SPEC 2, 2.1).
+
+use crate::error::{check_positive, check_variance, Error, Result};
+use crate::estimate::check_m;
+
+/// The noise of eq 5: `sigma^2(T) = b2 + sigma_r2 / T + 2 sigma_q2 / T^2`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Noise {
+    /// B^2, the bias-instability floor (rate^2).
+    pub b2: f64,
+    /// sigma_R^2, the angle-random-walk coefficient squared (rate^2 x time).
+    pub sigma_r2: f64,
+    /// sigma_Q^2, the variance of one latch error (angle^2).
+    pub sigma_q2: f64,
+}
+
+impl Noise {
+    pub fn new(b2: f64, sigma_r2: f64, sigma_q2: f64) -> Result<Self> {
+        check_variance("b2", b2)?;
+        check_variance("sigma_r2", sigma_r2)?;
+        check_variance("sigma_q2", sigma_q2)?;
+        Ok(Noise {
+            b2,
+            sigma_r2,
+            sigma_q2,
+        })
+    }
+
+    /// Eq 5, the variance of the mean estimator over a measuring time `t`.
+    pub fn variance(&self, t: f64) -> Result<f64> {
+        check_positive("T", std::iter::once(&t))?;
+        Ok(self.b2 + self.sigma_r2 / t + 2.0 * self.sigma_q2 / (t * t))
+    }
+}
+
+/// `(min(m, p), max(m, p))` with `p = n - m + 1`: the MA weights depend on this pair only.
+#[inline]
+fn short_long(n: u64, m: u64) -> (u64, u64) {
+    let p = n + 1 - m;
+    (m.min(p), m.max(p))
+}
+
+/// Eq 13 and 14 as `(sigma_R'/sigma_R, sigma_Q'/sigma_Q)`: the moving average's standard
+/// deviations relative to the mean estimator over the same `T = n tau`, constant tau.
+///
+/// With `s = min(M, P)`, `l = max(M, P)` both branches of eq 13 are
+/// `n (s (3 l - s) + 1) / (3 s l^2)` and both branches of eq 14 are `n^2 / (s l^2)`;
+/// the integer part is exact in u128 and nothing cancels, so it holds for n up to 10^12.
+pub fn ma_variance_ratios(n: u64, m: u64) -> Result<(f64, f64)> {
+    check_m(n as usize, m as usize)?;
+    let (s, l) = short_long(n, m);
+    let arw_num = (s as u128) * (3 * l as u128 - s as u128) + 1;
+    let (nf, sf, lf) = (n as f64, s as f64, l as f64);
+    let arw = (nf / lf) * (arw_num as f64 / (3.0 * sf * lf));
+    let quant = (nf / lf) * (nf / lf) / sf;
+    Ok((arw.sqrt(), quant.sqrt()))
+}
+
+/// `m p max(m, p)`: eq 14 is `n^2 /` this, so the exact optimum maximises it (exactly, in u128).
+#[inline]
+fn quantization_key(n: u64, m: u64) -> u128 {
+    let (s, l) = short_long(n, m);
+    (s as u128) * (l as u128) * (l as u128)
+}
+
+/// The candidates of a period constraint: `m` in `1..=n` with `(n - m + 1) % period == 0`.
+fn feasible_m(n: u64, period: u64) -> Result<impl Iterator<Item = u64>> {
+    if n == 0 {
+        return Err(Error::invalid("n", "must be >= 1"));
+    }
+    if period == 0 {
+        return Err(Error::invalid("period", "must be >= 1"));
+    }
+    if n < period {
+        return Err(Error::invalid(
+            "period",
+            format!("no m in 1..={n} leaves windows of a whole number of periods of {period}"),
+        ));
+    }
+    // p = n - m + 1 in {period, 2 period, ...} <= n
+    Ok((1..=n / period).rev().map(move |k| n + 1 - k * period))
+}
+
+/// The paper's rule `net[(n+1)/3]` (at least 1).
+pub fn optimal_m_paper(n: u64) -> Result<u64> {
+    if n == 0 {
+        return Err(Error::invalid("n", "must be >= 1"));
+    }
+    Ok(((n + 1) / 3).max(1))
+}
+
+/// The integer minimiser of eq 14 among the feasible `m`; ties go to the smaller `m`.
+pub fn optimal_m_exact(n: u64, period: u64) -> Result<u64> {
+    let mut best: Option<(u64, u128)> = None;
+    for m in feasible_m(n, period)? {
+        let key = quantization_key(n, m);
+        if best.is_none_or(|(_, k)| key > k) {
+            best = Some((m, key));
+        }
+    }
+    best.map(|(m, _)| m)
+        .ok_or_else(|| Error::invalid("period", "no feasible m"))
+}
+
+/// Sums of the moving-average weights against tau, O(1) per `m` after O(n) set-up:
+/// `sum w tau` and `sum w^2 tau` (SPEC 2.1 regressors).
+struct MaTauSums {
+    /// `front[k][t] = sum_{i<=t} i^k tau_i` (1-based i), k = 0, 1, 2.
+    front: [Vec<f64>; 3],
+    /// The same over the reversed record: `sum_{j<=t} j^k tau_{n+1-j}`.
+    back: [Vec<f64>; 3],
+}
+
+impl MaTauSums {
+    fn new(tau: &[f64]) -> Self {
+        let build = |it: &mut dyn Iterator<Item = &f64>| {
+            let mut out = [vec![0.0], vec![0.0], vec![0.0]];
+            for (i, &t) in it.enumerate() {
+                let x = (i + 1) as f64;
+                for (k, v) in out.iter_mut().enumerate() {
+                    let last = *v.last().unwrap_or(&0.0);
+                    v.push(last + x.powi(k as i32) * t);
+                }
+            }
+            out
+        };
+        MaTauSums {
+            front: build(&mut tau.iter()),
+            back: build(&mut tau.iter().rev()),
+        }
+    }
+
+    /// `(sum w tau, sum w^2 tau)` for the MA weights with short side `s` and long side `l`.
+    /// Rising edge i = 1..s, flat s..l at height s, falling edge of length s - 1 at the end;
+    /// the edges use the index from their own end, so nothing cancels.
+    fn sums(&self, s: usize, l: usize) -> (f64, f64) {
+        let sf = s as f64;
+        let flat = self.front[0][l] - self.front[0][s];
+        let w_tau = self.front[1][s] + sf * flat + self.back[1][s - 1];
+        let w2_tau = self.front[2][s] + sf * sf * flat + self.back[2][s - 1];
+        (w_tau, w2_tau)
+    }
+}
+
+/// The `m` that minimises the whole variance `b2 + (sigma_r2 sum w^2 tau + sigma_q2 2 s) /
+/// (sum w tau)^2` among the feasible `m` (ties to the smaller `m`). O(n).
+pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Result<u64> {
+    if tau.len() as u64 != n {
+        return Err(Error::invalid(
+            "tau",
+            format!("has length {} but n is {n}", tau.len()),
+        ));
+    }
+    check_positive("tau", tau)?;
+    if noise.sigma_r2 == 0.0 && noise.sigma_q2 == 0.0 {
+        // Every MA has the same variance b2: the tie goes to the smallest feasible m.
+        return feasible_m(n, period)?
+            .min()
+            .ok_or_else(|| Error::invalid("period", "no feasible m"));
+    }
+    let sums = MaTauSums::new(tau);
+    let mut best: Option<(u64, f64)> = None;
+    for m in feasible_m(n, period)? {
+        let (s, l) = short_long(n, m);
+        let (w_tau, w2_tau) = sums.sums(s as usize, l as usize);
+        let var = (noise.sigma_r2 * w2_tau + noise.sigma_q2 * 2.0 * s as f64) / (w_tau * w_tau);
+        if best.is_none_or(|(_, v)| var < v) {
+            best = Some((m, var));
+        }
+    }
+    best.map(|(m, _)| m)
+        .ok_or_else(|| Error::invalid("period", "no feasible m"))
+}
+
+/// The exact variance of `sum w dtheta / sum w tau` under eq 1 (SPEC 2.1):
+/// `[sigma_r2 sum w^2 tau + sigma_q2 sum_{i=0}^{N} (w_{i+1} - w_i)^2] / (sum w tau)^2 + b2`,
+/// with `w_0 = w_{N+1} = 0` and the bias taken constant over the record.
+pub fn estimator_variance(w: &[f64], tau: &[f64], noise: &Noise) -> Result<f64> {
+    crate::estimate::check_weights(w, tau.len())?;
+    check_positive("tau", tau)?;
+    let (arw, steps, w_tau) = design_sums(w, tau);
+    Ok((noise.sigma_r2 * arw + noise.sigma_q2 * steps) / (w_tau * w_tau) + noise.b2)
+}
+
+/// `(sum w^2 tau, sum of squared weight steps, sum w tau)` of one weight vector.
+pub fn design_sums(w: &[f64], tau: &[f64]) -> (f64, f64, f64) {
+    let mut arw = 0.0;
+    let mut w_tau = 0.0;
+    let mut steps = 0.0;
+    let mut prev = 0.0;
+    for (&wi, &ti) in w.iter().zip(tau) {
+        arw += wi * wi * ti;
+        w_tau += wi * ti;
+        steps += (wi - prev) * (wi - prev);
+        prev = wi;
+    }
+    steps += prev * prev;
+    (arw, steps, w_tau)
+}
+
+/// The best linear unbiased estimator's weights `w = Sigma^-1 tau`, with
+/// `Sigma = sigma_r2 diag(tau) + sigma_q2 D`, D = tridiag(-1, 2, -1) (SPEC 2.1), scaled to
+/// mean 1. The tridiagonal elimination is written in the excess `e_i = u_i - q` of each
+/// pivot, so every step adds positive numbers: no cancellation, for any n and for
+/// `sigma_r2 = 0` (parabolic weights) or `sigma_q2 = 0` (mean weights).
+pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
+    let n = tau.len();
+    if n == 0 {
+        return Err(Error::invalid("n", "must be >= 1"));
+    }
+    check_positive("tau", tau)?;
+    if noise.sigma_r2 == 0.0 && noise.sigma_q2 == 0.0 {
+        return Err(Error::invalid(
+            "noise",
+            "the BLUE needs sigma_r2 > 0 or sigma_q2 > 0 (with both zero every estimator is exact)",
+        ));
+    }
+    let tau_max = tau.iter().cloned().fold(0.0, f64::max);
+    let scale = (noise.sigma_r2 * tau_max).max(noise.sigma_q2);
+    let (r, q) = (noise.sigma_r2 / scale, noise.sigma_q2 / scale);
+    let mut pivot = Vec::with_capacity(n); // u_i
+    let mut y = Vec::with_capacity(n);
+    let mut excess = r * tau[0] + q;
+    for (i, &t) in tau.iter().enumerate() {
+        if i > 0 {
+            excess = r * t + q * excess / (q + excess);
+        }
+        let u = q + excess;
+        let prev = if i > 0 { y[i - 1] } else { 0.0 };
+        y.push((t + q * prev) / u);
+        pivot.push(u);
+    }
+    let mut w = y;
+    for i in (0..n - 1).rev() {
+        w[i] += q / pivot[i] * w[i + 1];
+    }
+    let mean = w.iter().sum::<f64>() / n as f64;
+    for v in w.iter_mut() {
+        *v /= mean;
+    }
+    Ok(w)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimate::{mean_weights, moving_average_weights, parabolic_weights};
+
+    fn brute_ratios(n: usize, m: usize) -> (f64, f64) {
+        let w = moving_average_weights(n, m).unwrap();
+        let tau = vec![1.0; n];
+        let (arw, steps, wt) = design_sums(&w, &tau);
+        // relative to the mean: sigma_r2 / T and 2 sigma_q2 / T^2 with T = n
+        let nf = n as f64;
+        (
+            (arw / (wt * wt) * nf).sqrt(),
+            (steps / (wt * wt) * nf * nf / 2.0).sqrt(),
+        )
+    }
+
+    #[test]
+    fn closed_form_matches_brute_force() {
+        for n in 1..80 {
+            for m in 1..=n {
+                let (a, b) = ma_variance_ratios(n as u64, m as u64).unwrap();
+                let (c, d) = brute_ratios(n, m);
+                assert!(
+                    (a - c).abs() < 1e-12 && (b - d).abs() < 1e-12,
+                    "n={n} m={m}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn closed_form_is_stable_at_huge_n() {
+        let n = 1_000_000_000u64;
+        let (a, b) = ma_variance_ratios(n, 1).unwrap();
+        assert!((a - 1.0).abs() < 1e-15 && (b - 1.0).abs() < 1e-15);
+        let (a, b) = ma_variance_ratios(n, n).unwrap();
+        assert!((a - 1.0).abs() < 1e-15 && (b - 1.0).abs() < 1e-15);
+        // M = N+1-M symmetry
+        assert_eq!(
+            ma_variance_ratios(n, 3).unwrap(),
+            ma_variance_ratios(n, n - 2).unwrap()
+        );
+        // the Q ratio at the optimum tends to sqrt(27/4)/... : n^2/(s l^2) -> 27/4 / n
+        let m = optimal_m_exact(n, 1).unwrap();
+        let (_, q) = ma_variance_ratios(n, m).unwrap();
+        assert!((q * q * n as f64 / 6.75 - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn exact_optimum_fixes_the_paper_rule() {
+        assert_eq!(optimal_m_paper(40).unwrap(), 13);
+        assert_eq!(optimal_m_exact(40, 1).unwrap(), 14);
+        assert_eq!(optimal_m_exact(100, 1).unwrap(), 34);
+        for n in 2..300u64 {
+            let best = (1..=n)
+                .max_by_key(|&m| (quantization_key(n, m), std::cmp::Reverse(m)))
+                .unwrap();
+            assert_eq!(optimal_m_exact(n, 1).unwrap(), best, "n={n}");
+        }
+        assert!(optimal_m_exact(3, 4).is_err());
+        assert_eq!(optimal_m_exact(4, 4).unwrap(), 1);
+    }
+
+    #[test]
+    fn noise_aware_optimum_matches_the_spec_table() {
+        let noise = Noise::new(2.1e-8, 1.7e-8, 9.1e-10 / 2.0).unwrap();
+        for (n, want) in [(40u64, 9u64), (100, 10), (160, 11)] {
+            let tau = vec![2.4 / 3600.0; n as usize];
+            assert_eq!(optimal_m_noise(n, 1, &tau, &noise).unwrap(), want);
+        }
+    }
+
+    #[test]
+    fn noise_aware_sums_match_direct() {
+        let tau: Vec<f64> = (0..37).map(|i| 1.0 + (i % 4) as f64 * 0.25).collect();
+        let sums = MaTauSums::new(&tau);
+        for m in 1..=37usize {
+            let (s, l) = short_long(37, m as u64);
+            let (a, b) = sums.sums(s as usize, l as usize);
+            let w = moving_average_weights(37, m).unwrap();
+            let (arw, _, wt) = design_sums(&w, &tau);
+            assert!((a - wt).abs() < 1e-9 * wt && (b - arw).abs() < 1e-9 * arw);
+        }
+    }
+
+    #[test]
+    fn blue_limits() {
+        let tau = vec![1.0; 50];
+        let only_q = Noise::new(0.0, 0.0, 1.0).unwrap();
+        let w = blue_weights(&tau, &only_q).unwrap();
+        let p = parabolic_weights(50).unwrap();
+        let k = w[0] / p[0];
+        for (a, b) in w.iter().zip(&p) {
+            assert!((a - k * b).abs() < 1e-12 * a);
+        }
+        let only_r = Noise::new(0.0, 1.0, 0.0).unwrap();
+        assert_eq!(
+            blue_weights(&tau, &only_r).unwrap(),
+            mean_weights(50).unwrap()
+        );
+        assert!(blue_weights(&tau, &Noise::new(1.0, 0.0, 0.0).unwrap()).is_err());
+    }
+
+    #[test]
+    fn blue_is_stable_for_a_million_samples() {
+        let n = 1_000_000;
+        let tau = vec![1.0; n];
+        let w = blue_weights(&tau, &Noise::new(0.0, 0.0, 1.0).unwrap()).unwrap();
+        let p = parabolic_weights(n).unwrap();
+        let mean_p = p.iter().sum::<f64>() / n as f64;
+        let worst = w
+            .iter()
+            .zip(&p)
+            .map(|(a, b)| (a - b / mean_p).abs() / a)
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-9, "{worst}");
+    }
+
+    #[test]
+    fn blue_beats_every_ma() {
+        let noise = Noise::new(0.0, 1.7e-8, 4.55e-10).unwrap();
+        let tau: Vec<f64> = (0..60)
+            .map(|i| [2.9, 2.4, 2.9, 2.4][i % 4] / 3600.0)
+            .collect();
+        let blue = estimator_variance(&blue_weights(&tau, &noise).unwrap(), &tau, &noise).unwrap();
+        for m in 1..=60 {
+            let v =
+                estimator_variance(&moving_average_weights(60, m).unwrap(), &tau, &noise).unwrap();
+            assert!(blue <= v * (1.0 + 1e-12));
+        }
+    }
+
+    #[test]
+    fn bad_noise_is_named() {
+        assert_eq!(Noise::new(-1.0, 0.0, 0.0).unwrap_err().arg(), "b2");
+        assert_eq!(
+            Noise::new(0.0, f64::NAN, 0.0).unwrap_err().arg(),
+            "sigma_r2"
+        );
+        assert_eq!(
+            Noise::new(0.0, 0.0, f64::INFINITY).unwrap_err().arg(),
+            "sigma_q2"
+        );
+        assert_eq!(
+            Noise::new(0.0, 0.0, 0.0)
+                .unwrap()
+                .variance(0.0)
+                .unwrap_err()
+                .arg(),
+            "T"
+        );
+    }
+}
