@@ -139,12 +139,13 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
-/// `sum(w * x)` over a possibly strided row.
+/// `sum(w * x)` over a possibly strided row; a strided row is gathered first so that the
+/// summation order, and so the result, is the same as for a contiguous array.
 #[inline]
 fn dot_view(w: &[f64], x: ArrayView1<f64>) -> f64 {
     match x.as_slice() {
         Some(s) => dot(w, s),
-        None => w.iter().zip(x.iter()).map(|(a, b)| a * b).sum(),
+        None => dot(w, &x.to_vec()),
     }
 }
 

@@ -1,0 +1,144 @@
+"""Pure-numpy references, written straight from the paper's equations and SPEC.md, with
+no shared code with the package. Slow on purpose: loops where the paper has sums."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def net(x):
+    """The paper's net[x]: the largest integer <= x."""
+    return int(np.floor(x))
+
+
+# --- estimators -----------------------------------------------------------------------
+
+
+def mean_rate(dtheta, tau):
+    """Eq 3: sum(dtheta) / T, T = sum(tau)."""
+    dtheta = np.asarray(dtheta, float)
+    tau = np.broadcast_to(np.asarray(tau, float), dtheta.shape)
+    return dtheta.sum(axis=-1) / tau.sum(axis=-1)
+
+
+def moving_average_rate_eq8(dtheta, tau, m):
+    """Eq 7-8 literally (constant tau): F_k = mean of window k, result sum(F) / (M tau)."""
+    dtheta = np.asarray(dtheta, float)
+    n = dtheta.shape[-1]
+    p = n - m + 1
+    F = [dtheta[..., k : k + p].sum(axis=-1) / p for k in range(m)]
+    return np.sum(F, axis=0) / (m * tau)
+
+
+def moving_average_rate(dtheta, tau, m):
+    """The unequal-tau form: the M windows' angle over the M windows' time."""
+    dtheta = np.asarray(dtheta, float)
+    tau = np.broadcast_to(np.asarray(tau, float), dtheta.shape)
+    n = dtheta.shape[-1]
+    p = n - m + 1
+    angle = sum(dtheta[..., k : k + p].sum(axis=-1) for k in range(m))
+    time = sum(tau[..., k : k + p].sum(axis=-1) for k in range(m))
+    return angle / time
+
+
+def weighted_rate(dtheta, tau, w):
+    dtheta = np.asarray(dtheta, float)
+    tau = np.broadcast_to(np.asarray(tau, float), dtheta.shape)
+    return (dtheta * w).sum(axis=-1) / (tau * w).sum(axis=-1)
+
+
+# --- weights ------------------------------------------------------------------------
+
+
+def ma_weights(n, m):
+    """Number of the M windows [k, k+P-1] that hold sample i, counted."""
+    p = n - m + 1
+    w = np.zeros(n)
+    for k in range(m):
+        w[k : k + p] += 1
+    return w
+
+
+def parabolic_weights(n):
+    i = np.arange(1, n + 1)
+    return i * (n + 1 - i).astype(float)
+
+
+def covariance(tau, sigma_r2, sigma_q2):
+    """Cov of dtheta under eq 1 without bias: sigma_r2 tau_i on the diagonal, and the
+    differenced latch errors Q_i - Q_{i-1}: 2 sigma_q2 on, -sigma_q2 next to the diagonal."""
+    tau = np.asarray(tau, float)
+    n = tau.size
+    D = 2 * np.eye(n) - np.eye(n, k=1) - np.eye(n, k=-1)
+    return sigma_r2 * np.diag(tau) + sigma_q2 * D
+
+
+def blue_weights(tau, sigma_r2, sigma_q2):
+    tau = np.asarray(tau, float)
+    return np.linalg.solve(covariance(tau, sigma_r2, sigma_q2), tau)
+
+
+# --- variances ----------------------------------------------------------------------
+
+
+def estimator_variance(w, tau, b2, sigma_r2, sigma_q2):
+    """w' Sigma w / (w' tau)^2 + b2 with the dense covariance."""
+    w = np.asarray(w, float)
+    tau = np.broadcast_to(np.asarray(tau, float), w.shape)
+    S = covariance(tau, sigma_r2, sigma_q2)
+    return float(w @ S @ w / (w @ tau) ** 2 + b2)
+
+
+def eq13(n, m):
+    """Eq 13 as printed: sigma_R'^2 / sigma_R^2."""
+    if m <= net((n + 1) / 2):
+        return (-4 * m**2 + 3 * m + 1 + 3 * m * n) * n / (3 * m * (n - m + 1) ** 2)
+    return (-4 * m**2 + 5 * m - 2 * n + 5 * m * n - n**2) * n / (3 * m**2 * (n - m + 1))
+
+
+def eq14(n, m):
+    """Eq 14 as printed: sigma_Q'^2 / sigma_Q^2."""
+    if m <= net((n + 1) / 2):
+        return n**2 / (m * (n - m + 1) ** 2)
+    return n**2 / (m**2 * (n - m + 1))
+
+
+def eq11(n, m, tau):
+    """Eq 11: the ARW part of the MA variance over sigma_R^2."""
+    if m <= net((n + 1) / 2):
+        return (-4 * m**2 + 3 * m + 1 + 3 * m * n) / (3 * m * (n - m + 1) ** 2 * tau)
+    return (-4 * m**2 + 5 * m - 2 * n + 5 * m * n - n**2) / (3 * m**2 * (n - m + 1) * tau)
+
+
+def eq12(n, m, tau):
+    """Eq 12: the quantization part of the MA variance over sigma_Q^2."""
+    if m <= net((n + 1) / 2):
+        return 2 / (m * (n - m + 1) ** 2 * tau**2)
+    return 2 / (m**2 * (n - m + 1) * tau**2)
+
+
+def ma_ratios_brute(n, m):
+    """(sigma_R'/sigma_R, sigma_Q'/sigma_Q) from the window coefficients: the sum of squared
+    window counts and the energy of their steps, against the mean estimator."""
+    w = ma_weights(n, m)
+    steps = np.diff(np.concatenate([[0.0], w, [0.0]]))
+    total = w.sum()
+    arw = (w**2).sum() / total**2 * n
+    quant = (steps**2).sum() / total**2 * n**2 / 2
+    return np.sqrt(arw), np.sqrt(quant)
+
+
+def optimal_m(n, period=1, noise=None, tau=None):
+    """Brute force over every feasible m; smaller m on ties. Without noise: maximise
+    m P max(m, P) (eq 14 is n^2 over it) in exact integers. With noise (sigma_r2, sigma_q2):
+    the least dense-covariance variance, ties within 1e-12 relative."""
+    feasible = [m for m in range(1, n + 1) if (n - m + 1) % period == 0]
+    if noise is None:
+        keys = [m * (n - m + 1) * max(m, n - m + 1) for m in feasible]
+        return feasible[keys.index(max(keys))]
+    best, best_v = None, np.inf
+    for m in feasible:
+        v = estimator_variance(ma_weights(n, m), tau, 0.0, *noise)
+        if v < best_v * (1 - 1e-12):
+            best, best_v = m, v
+    return best

@@ -1,0 +1,198 @@
+"""Eq 13-14, the exact variance, the optimal m, the BLUE and the estimator comparison."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import rbrlg
+import reference as ref
+from conftest import TABLE1_NO1_EXP1, TAU_PAPER_H
+
+
+def test_eq13_14_closed_form_against_brute_force_and_the_printed_equations():
+    for n in range(1, 201):
+        for m in range(1, n + 1):
+            r, q = rbrlg.ma_variance_ratios(n, m)
+            br, bq = ref.ma_ratios_brute(n, m)
+            assert r == pytest.approx(br, rel=1e-12) and q == pytest.approx(bq, rel=1e-12), (n, m)
+            assert r * r == pytest.approx(ref.eq13(n, m), rel=1e-12)
+            assert q * q == pytest.approx(ref.eq14(n, m), rel=1e-12)
+
+
+def test_eq11_12_are_the_ma_variance_of_the_model():
+    tau = 2.0
+    for n, m in [(40, 13), (100, 34), (100, 80), (9, 5), (1, 1)]:
+        w = ref.ma_weights(n, m)
+        arw = rbrlg.estimator_variance(w, tau, rbrlg.NoiseModel(0, 1, 0))
+        quant = rbrlg.estimator_variance(w, tau, rbrlg.NoiseModel(0, 0, 1))
+        assert arw == pytest.approx(ref.eq11(n, m, tau), rel=1e-12)
+        assert quant == pytest.approx(ref.eq12(n, m, tau), rel=1e-12)
+
+
+def test_ratios_at_huge_n_are_exact():
+    n = 10**9
+    r, q = rbrlg.ma_variance_ratios(n, n)
+    assert (r, q) == (pytest.approx(1, rel=1e-15), pytest.approx(1, rel=1e-15))
+    m = n // 3
+    # eq 14 in exact rational arithmetic for comparison
+    from fractions import Fraction
+
+    p = n - m + 1
+    exact_q2 = Fraction(n * n, m * p * max(m, p))
+    exact_r2 = Fraction((-4 * m * m + 3 * m + 1 + 3 * m * n) * n, 3 * m * p * p)
+    r, q = rbrlg.ma_variance_ratios(n, m)
+    assert q * q == pytest.approx(float(exact_q2), rel=1e-14)
+    assert r * r == pytest.approx(float(exact_r2), rel=1e-14)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.integers(1, 10**7).flatmap(lambda n: st.tuples(st.just(n), st.integers(1, n))))
+def test_ratios_are_symmetric(nm):
+    n, m = nm
+    assert rbrlg.ma_variance_ratios(n, m) == rbrlg.ma_variance_ratios(n, n + 1 - m)
+
+
+def test_estimator_variance_against_dense_covariance(rng):
+    for _ in range(60):
+        n = int(rng.integers(1, 70))
+        tau = rng.uniform(0.3, 3, size=n)
+        w = rng.uniform(0, 1, size=n)
+        noise = (rng.uniform(0, 1), rng.uniform(0, 1), rng.uniform(0, 1))
+        got = rbrlg.estimator_variance(w, tau, rbrlg.NoiseModel(*noise))
+        assert got == pytest.approx(ref.estimator_variance(w, tau, *noise), rel=1e-11)
+
+
+def test_estimator_variance_of_the_mean_is_eq5():
+    noise = rbrlg.NoiseModel(**TABLE1_NO1_EXP1)
+    for n in (40, 100, 160):
+        T = n * TAU_PAPER_H
+        assert rbrlg.estimator_variance(np.ones(n), TAU_PAPER_H, noise) == pytest.approx(noise.variance(T), rel=1e-12)
+
+
+@pytest.mark.parametrize("period", [1, 4])
+def test_optimal_m_exact_against_brute_force(period):
+    for n in range(period, 401):
+        assert rbrlg.optimal_m(n, period=period) == ref.optimal_m(n, period), n
+
+
+def test_paper_rule_is_not_the_integer_optimum_when_n_is_1_mod_3():
+    for n, want in [(40, 14), (100, 34), (4, 2), (1000, 334)]:
+        assert rbrlg.optimal_m(n, rule="paper") == (n + 1) // 3
+        assert rbrlg.optimal_m(n) == want
+        _, q_paper = rbrlg.ma_variance_ratios(n, (n + 1) // 3)
+        _, q_best = rbrlg.ma_variance_ratios(n, want)
+        assert q_best < q_paper
+    # SPEC 2.1: 0.15677 vs 0.15699 at N = 40
+    assert rbrlg.ma_variance_ratios(40, 14)[1] ** 2 == pytest.approx(0.15677, abs=5e-6)
+    assert rbrlg.ma_variance_ratios(40, 13)[1] ** 2 == pytest.approx(0.15699, abs=5e-6)
+    for n in range(2, 400):
+        if n % 3 != 1:
+            assert rbrlg.optimal_m(n) in ((n + 1) // 3, (n + 1) // 3 + 1) or n + 1 - rbrlg.optimal_m(n) in ((n + 1) // 3, (n + 1) // 3 + 1)
+
+
+def test_paper_rule_and_period_four_case():
+    # the paper's experiment: M = 13 keeps P = N - 12 a multiple of 4 for N = 40..160
+    for n in range(40, 161, 4):
+        m = rbrlg.optimal_m(n, period=4)
+        assert (n - m + 1) % 4 == 0
+
+
+def test_optimal_m_with_noise_against_brute_force(rng):
+    sig = (1.7e-8, 4.55e-10)
+    noise = rbrlg.NoiseModel(2.1e-8, *sig)
+    for n in list(range(1, 60)) + [97, 160]:
+        for period in (1, 4):
+            if n < period:
+                continue
+            tau = np.resize(np.array([2.9, 2.4, 2.9, 2.4]) / 3600, n)
+            assert rbrlg.optimal_m(n, period=period, noise=noise, tau=tau) == ref.optimal_m(n, period, sig, tau), (n, period)
+
+
+def test_optimal_m_errors():
+    with pytest.raises(ValueError, match="period"):
+        rbrlg.optimal_m(3, period=4)
+    with pytest.raises(ValueError, match="period"):
+        rbrlg.optimal_m(3, period=0)
+    with pytest.raises(ValueError, match="rule"):
+        rbrlg.optimal_m(30, rule="best")
+    with pytest.raises(ValueError, match="tau"):
+        rbrlg.optimal_m(30, noise=rbrlg.NoiseModel(0, 1, 1))
+    with pytest.raises(ValueError, match="tau"):
+        rbrlg.optimal_m(30, noise=rbrlg.NoiseModel(0, 1, 1), tau=np.ones(29))
+    with pytest.raises(TypeError, match="noise"):
+        rbrlg.optimal_m(30, noise=(0, 1, 1), tau=1.0)
+    with pytest.raises(ValueError, match="n"):
+        rbrlg.optimal_m(0)
+
+
+def test_spec_table_is_reproduced():
+    noise = rbrlg.NoiseModel(**TABLE1_NO1_EXP1)
+    want = {40: (0.712, 9, 0.702, 0.685), 100: (0.844, 10, 0.801, 0.793), 160: (0.916, 11, 0.853, 0.848)}
+    for n, (paper, best_m, best, blue) in want.items():
+        table = rbrlg.compare_estimators(n, TAU_PAPER_H, noise)
+        assert round(table.row("moving average, paper m").relative, 3) == paper
+        assert table.row("moving average, noise-aware m").m == best_m
+        assert round(table.row("moving average, noise-aware m").relative, 3) == best
+        assert round(table.row("BLUE").relative, 3) == blue
+        assert "BLUE" in str(table) and "<table>" in table._repr_html_()
+
+
+def test_comparison_with_b2_is_larger():
+    noise = rbrlg.NoiseModel(**TABLE1_NO1_EXP1)
+    a = rbrlg.compare_estimators(40, TAU_PAPER_H, noise)
+    b = rbrlg.compare_estimators(40, TAU_PAPER_H, noise, include_b2=True)
+    assert b.row("mean").std ** 2 == pytest.approx(a.row("mean").std ** 2 + noise.b2, rel=1e-12)
+
+
+def test_blue_against_dense_solve_and_limits(rng):
+    for _ in range(30):
+        n = int(rng.integers(1, 80))
+        tau = rng.uniform(0.5, 3, size=n)
+        r2, q2 = rng.uniform(0, 1, size=2)
+        w = rbrlg.weights(n, "blue", noise=rbrlg.NoiseModel(0, r2, q2), tau=tau)
+        want = ref.blue_weights(tau, r2, q2)
+        np.testing.assert_allclose(w / w.mean(), want / want.mean(), rtol=1e-10)
+    np.testing.assert_allclose(rbrlg.weights(50, "blue", noise=rbrlg.NoiseModel(0, 0, 1), tau=1.0), ref.parabolic_weights(50) / ref.parabolic_weights(50).mean(), rtol=1e-12)
+    np.testing.assert_allclose(rbrlg.weights(50, "blue", noise=rbrlg.NoiseModel(0, 1, 0), tau=1.0), np.ones(50), rtol=1e-15)
+    with pytest.raises(ValueError, match="noise"):
+        rbrlg.weights(5, "blue", noise=rbrlg.NoiseModel(1, 0, 0), tau=1.0)
+
+
+def test_blue_at_a_million_samples_is_the_parabola():
+    n = 10**6
+    w = rbrlg.weights(n, "blue", noise=rbrlg.NoiseModel(0, 0, 1), tau=1.0)
+    p = ref.parabolic_weights(n)
+    assert np.max(np.abs(w / (p / p.mean()) - 1)) < 1e-9
+
+
+def test_blue_never_loses(rng):
+    for _ in range(10):
+        n = int(rng.integers(2, 120))
+        tau = np.resize(rng.uniform(0.5, 3, size=4), n)
+        noise = rbrlg.NoiseModel(0, float(rng.uniform(0, 1)), float(rng.uniform(0, 1)))
+        blue = rbrlg.estimator_variance(rbrlg.weights(n, "blue", noise=noise, tau=tau), tau, noise)
+        others = [rbrlg.weights(n, "moving_average", m=m) for m in range(1, n + 1)] + [rbrlg.weights(n, "parabolic")]
+        assert all(blue <= rbrlg.estimator_variance(w, tau, noise) * (1 + 1e-12) for w in others)
+
+
+def test_noise_model():
+    noise = rbrlg.NoiseModel(**TABLE1_NO1_EXP1)
+    assert noise.paper_form() == "2.1e-08 + 1.7e-08/T + 9.1e-10/T²"
+    assert str(noise) == noise.paper_form()
+    assert "sigma_r2=1.7e-08" in repr(noise)
+    T = np.array([0.1, 0.2, 1.0])
+    np.testing.assert_allclose(noise.variance(T), 2.1e-8 + 1.7e-8 / T + 9.1e-10 / T**2, rtol=1e-14)
+    assert isinstance(noise.variance(0.5), float)
+    assert noise.variance(np.ones((2, 2))).shape == (2, 2)
+    with pytest.raises(AttributeError):
+        noise.b2 = 1.0
+    assert noise == rbrlg.NoiseModel(2.1e-8, 1.7e-8, 4.55e-10)
+    for bad in [(-1, 0, 0), (0, np.nan, 0), (0, 0, np.inf)]:
+        with pytest.raises(ValueError):
+            rbrlg.NoiseModel(*bad)
+    with pytest.raises(TypeError):
+        rbrlg.NoiseModel("1", 0, 0)
+    with pytest.raises(ValueError, match="T"):
+        noise.variance([1.0, 0.0])
+    with pytest.raises(ValueError, match="T"):
+        noise.variance(np.nan)
