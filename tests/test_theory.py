@@ -196,3 +196,35 @@ def test_noise_model():
         noise.variance([1.0, 0.0])
     with pytest.raises(ValueError, match="T"):
         noise.variance(np.nan)
+
+
+def simulate_numpy(rng, reps, tau, b2, sigma_r2, sigma_q2, omega0=0.0):
+    """Eq 1 in numpy: a constant bias per record, ARW, and differenced latch errors."""
+    tau = np.asarray(tau, float)
+    n = tau.size
+    bias = rng.normal(0, np.sqrt(b2), size=(reps, 1))
+    xi = rng.normal(size=(reps, n)) * np.sqrt(sigma_r2 * tau)
+    q = rng.normal(0, np.sqrt(sigma_q2), size=(reps, n + 1))
+    return (omega0 + bias) * tau + xi + np.diff(q, axis=1)
+
+
+@pytest.mark.parametrize("n, noise", [(40, (2.1e-8, 1.7e-8, 4.55e-10)), (21, (0.0, 1.0, 30.0)), (64, (0.5, 3.0, 0.2))])
+def test_monte_carlo_variance_matches_theory(n, noise):
+    rng = np.random.default_rng(1234 + n)
+    tau = np.resize(np.array([2.9, 2.4, 2.9, 2.4]) / 3600 if noise[0] < 1e-3 else [1.0, 2.0], n)
+    model = rbrlg.NoiseModel(*noise)
+    reps = 20000
+    d = simulate_numpy(rng, reps, tau, *noise, omega0=7.1)
+    methods = {
+        "mean": rbrlg.weights(n, "mean"),
+        "ma": rbrlg.weights(n, "moving_average", m=rbrlg.optimal_m(n)),
+        "parabolic": rbrlg.weights(n, "parabolic"),
+        "blue": rbrlg.weights(n, "blue", noise=model, tau=tau),
+    }
+    # relative standard error of a sample variance of normal data: sqrt(2 / (reps - 1))
+    tol = 4.5 * np.sqrt(2 / (reps - 1))
+    for name, w in methods.items():
+        est = rbrlg.weighted_rate(d, tau, w)
+        theory = rbrlg.estimator_variance(w, tau, model)
+        assert est.var(ddof=1) == pytest.approx(theory, rel=tol), name
+        assert abs(est.mean() - 7.1) < 4.5 * np.sqrt(theory / reps), name
