@@ -5,6 +5,7 @@
 
 pub mod error;
 pub mod estimate;
+pub mod simulate;
 pub mod theory;
 
 #[cfg(feature = "python")]

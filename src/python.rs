@@ -2,12 +2,18 @@
 //! numerical work, and maps `Error` to Python exceptions. The public API with its
 //! argument coercion and docstrings is `python/rbrlg/__init__.py`.
 
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn};
+use ndarray::{Array2, Array3};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2,
+    PyReadonlyArray3, PyReadonlyArrayDyn,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use crate::error::Error;
 use crate::estimate::{self, Tau};
+use crate::simulate::{self, Model, Moments, Quantization, RateTable};
 use crate::theory::{self, Noise};
 
 impl From<Error> for PyErr {
@@ -127,6 +133,7 @@ fn optimal_m_noise(
 }
 
 #[pyfunction]
+#[pyo3(signature = (w, tau, b2, sigma_r2, sigma_q2, bias_corr_time=None))]
 fn estimator_variance(
     py: Python<'_>,
     w: PyReadonlyArray1<'_, f64>,
@@ -134,10 +141,11 @@ fn estimator_variance(
     b2: f64,
     sigma_r2: f64,
     sigma_q2: f64,
+    bias_corr_time: Option<f64>,
 ) -> PyResult<f64> {
     let noise = noise(b2, sigma_r2, sigma_q2)?;
     let (w, tau) = (w.as_array().to_vec(), tau.as_array().to_vec());
-    Ok(py.detach(|| theory::estimator_variance(&w, &tau, &noise))?)
+    Ok(py.detach(|| theory::estimator_variance(&w, &tau, &noise, bias_corr_time))?)
 }
 
 /// Eq 5 at every T.
@@ -158,6 +166,184 @@ fn noise_variance<'py>(
     Ok(v.into_pyarray(py))
 }
 
+fn shape_error(e: ndarray::ShapeError) -> PyErr {
+    Error::invalid("shape", e.to_string()).into()
+}
+
+#[allow(clippy::too_many_arguments)]
+fn model(
+    tau: PyReadonlyArray1<'_, f64>,
+    omega0: f64,
+    b2: f64,
+    sigma_r2: f64,
+    sigma_q2: f64,
+    bias_corr_time: Option<f64>,
+    quantization: &str,
+) -> PyResult<Model> {
+    let q = match quantization {
+        "gauss" => Quantization::Gauss,
+        "uniform" => Quantization::Uniform,
+        other => {
+            return Err(Error::invalid(
+                "quantization",
+                format!("must be 'gauss' or 'uniform', got {other:?}"),
+            )
+            .into())
+        }
+    };
+    Ok(Model::new(
+        tau.as_array().to_vec(),
+        omega0,
+        noise(b2, sigma_r2, sigma_q2)?,
+        bias_corr_time,
+        q,
+    )?)
+}
+
+/// `reps` records of eq 1 as a (reps, n) array.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn simulate_records<'py>(
+    py: Python<'py>,
+    tau: PyReadonlyArray1<'py, f64>,
+    omega0: f64,
+    b2: f64,
+    sigma_r2: f64,
+    sigma_q2: f64,
+    bias_corr_time: Option<f64>,
+    quantization: &str,
+    reps: usize,
+    seed: u64,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let model = model(
+        tau,
+        omega0,
+        b2,
+        sigma_r2,
+        sigma_q2,
+        bias_corr_time,
+        quantization,
+    )?;
+    let n = model.n();
+    let data = py.detach(|| simulate::simulate(&model, reps, seed))?;
+    Ok(Array2::from_shape_vec((reps, n), data)
+        .map_err(shape_error)?
+        .into_pyarray(py))
+}
+
+/// Per-block (count, mean, m2) of every method: shape (n_blocks, methods, 3).
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn monte_carlo_blocks<'py>(
+    py: Python<'py>,
+    tau: PyReadonlyArray1<'py, f64>,
+    omega0: f64,
+    b2: f64,
+    sigma_r2: f64,
+    sigma_q2: f64,
+    bias_corr_time: Option<f64>,
+    quantization: &str,
+    weights: PyReadonlyArray2<'py, f64>,
+    reps: usize,
+    seed: u64,
+    first_block: usize,
+    n_blocks: usize,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let model = model(
+        tau,
+        omega0,
+        b2,
+        sigma_r2,
+        sigma_q2,
+        bias_corr_time,
+        quantization,
+    )?;
+    let weights: Vec<Vec<f64>> = weights
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| r.to_vec())
+        .collect();
+    let k = weights.len();
+    let stats = py.detach(|| {
+        simulate::monte_carlo_blocks(&model, &weights, reps, seed, first_block, n_blocks)
+    })?;
+    let flat: Vec<f64> = stats
+        .iter()
+        .flatten()
+        .flat_map(|m| [m.count, m.mean, m.m2])
+        .collect();
+    Ok(Array3::from_shape_vec((n_blocks, k, 3), flat)
+        .map_err(shape_error)?
+        .into_pyarray(py))
+}
+
+/// Merges per-block moments (blocks, methods, 3) into (methods, 3), in block order.
+#[pyfunction]
+fn merge_moments<'py>(
+    py: Python<'py>,
+    stats: PyReadonlyArray3<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let s = stats.as_array();
+    let (blocks, k, three) = s.dim();
+    if three != 3 {
+        return Err(Error::invalid("stats", "last axis must hold (count, mean, m2)").into());
+    }
+    let mut out = Vec::with_capacity(k * 3);
+    for j in 0..k {
+        let per_block: Vec<Moments> = (0..blocks)
+            .map(|b| Moments {
+                count: s[[b, j, 0]],
+                mean: s[[b, j, 1]],
+                m2: s[[b, j, 2]],
+            })
+            .collect();
+        let m = Moments::merge(&per_block);
+        out.extend([m.count, m.mean, m.m2]);
+    }
+    Ok(Array2::from_shape_vec((k, 3), out)
+        .map_err(shape_error)?
+        .into_pyarray(py))
+}
+
+/// The rate-table instrument; returns a dict of arrays.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn simulate_rate_table<'py>(
+    py: Python<'py>,
+    n: usize,
+    omega0_dph: f64,
+    b2: f64,
+    sigma_r2: f64,
+    bias_corr_time_h: Option<f64>,
+    table_rate_dps: f64,
+    accel_dps2: f64,
+    pulse_deg: f64,
+    jitter_s: f64,
+    seed: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let table = RateTable {
+        n,
+        omega0_dph,
+        b2,
+        sigma_r2,
+        bias_corr_time_h,
+        table_rate_dps,
+        accel_dps2,
+        pulse_deg,
+        jitter_s,
+    };
+    let rec = py.detach(|| table.run(seed))?;
+    let out = PyDict::new(py);
+    out.set_item("pass_times", rec.pass_times_h.into_pyarray(py))?;
+    out.set_item("counts", rec.counts.into_pyarray(py))?;
+    out.set_item("direction", rec.direction.into_pyarray(py))?;
+    out.set_item("turns", rec.turns.into_pyarray(py))?;
+    out.set_item("tau", rec.tau_h.into_pyarray(py))?;
+    out.set_item("dtheta", rec.dtheta_deg.into_pyarray(py))?;
+    Ok(out)
+}
+
 #[pymodule(gil_used = false)]
 fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(weighted_rates, m)?)?;
@@ -170,5 +356,10 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(optimal_m_noise, m)?)?;
     m.add_function(wrap_pyfunction!(estimator_variance, m)?)?;
     m.add_function(wrap_pyfunction!(noise_variance, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_records, m)?)?;
+    m.add_function(wrap_pyfunction!(monte_carlo_blocks, m)?)?;
+    m.add_function(wrap_pyfunction!(merge_moments, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_rate_table, m)?)?;
+    m.add("BLOCK_REPS", simulate::BLOCK_REPS)?;
     Ok(())
 }

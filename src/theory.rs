@@ -174,13 +174,42 @@ pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Resul
 }
 
 /// The exact variance of `sum w dtheta / sum w tau` under eq 1 (SPEC 2.1):
-/// `[sigma_r2 sum w^2 tau + sigma_q2 sum_{i=0}^{N} (w_{i+1} - w_i)^2] / (sum w tau)^2 + b2`,
-/// with `w_0 = w_{N+1} = 0` and the bias taken constant over the record.
-pub fn estimator_variance(w: &[f64], tau: &[f64], noise: &Noise) -> Result<f64> {
+/// `[sigma_r2 sum w^2 tau + sigma_q2 sum_{i=0}^{N} (w_{i+1} - w_i)^2] / (sum w tau)^2` plus
+/// the bias term, with `w_0 = w_{N+1} = 0`. The bias term is `b2` for a bias constant over
+/// the record (`bias_corr_time = None`), else that of a first-order Gauss-Markov bias
+/// (`bias_variance`).
+pub fn estimator_variance(
+    w: &[f64],
+    tau: &[f64],
+    noise: &Noise,
+    bias_corr_time: Option<f64>,
+) -> Result<f64> {
     crate::estimate::check_weights(w, tau.len())?;
     check_positive("tau", tau)?;
     let (arw, steps, w_tau) = design_sums(w, tau);
-    Ok((noise.sigma_r2 * arw + noise.sigma_q2 * steps) / (w_tau * w_tau) + noise.b2)
+    let bias = bias_variance(w, tau, noise.b2, bias_corr_time)?;
+    Ok((noise.sigma_r2 * arw + noise.sigma_q2 * steps) / (w_tau * w_tau) + bias)
+}
+
+/// Variance that a stationary Gauss-Markov bias of variance `b2` and correlation time
+/// `corr_time` adds to `sum w b tau / sum w tau`, with `corr(b_i, b_j) = exp(-|c_i - c_j| /
+/// corr_time)` between interval midpoints `c_i` (the model `simulate` samples). O(N) by the
+/// recursion `A_i = phi_i (A_{i-1} + u_{i-1})`, `u = w tau`. `None`: constant bias, `b2`.
+pub fn bias_variance(w: &[f64], tau: &[f64], b2: f64, corr_time: Option<f64>) -> Result<f64> {
+    let Some(tc) = corr_time else { return Ok(b2) };
+    check_positive("bias_corr_time", std::iter::once(&tc))?;
+    let (mut total, mut carry, mut sum_u) = (0.0, 0.0, 0.0);
+    let mut prev: Option<(f64, f64)> = None; // (u, tau) of the previous sample
+    for (&wi, &ti) in w.iter().zip(tau) {
+        let u = wi * ti;
+        if let Some((u_prev, t_prev)) = prev {
+            carry = (-(0.5 * (t_prev + ti)) / tc).exp() * (carry + u_prev);
+        }
+        total += u * u + 2.0 * u * carry;
+        sum_u += u;
+        prev = Some((u, ti));
+    }
+    Ok(b2 * total / (sum_u * sum_u))
 }
 
 /// `(sum w^2 tau, sum of squared weight steps, sum w tau)` of one weight vector.
@@ -367,12 +396,37 @@ mod tests {
         let tau: Vec<f64> = (0..60)
             .map(|i| [2.9, 2.4, 2.9, 2.4][i % 4] / 3600.0)
             .collect();
-        let blue = estimator_variance(&blue_weights(&tau, &noise).unwrap(), &tau, &noise).unwrap();
+        let blue =
+            estimator_variance(&blue_weights(&tau, &noise).unwrap(), &tau, &noise, None).unwrap();
         for m in 1..=60 {
-            let v =
-                estimator_variance(&moving_average_weights(60, m).unwrap(), &tau, &noise).unwrap();
+            let v = estimator_variance(&moving_average_weights(60, m).unwrap(), &tau, &noise, None)
+                .unwrap();
             assert!(blue <= v * (1.0 + 1e-12));
         }
+    }
+
+    #[test]
+    fn gauss_markov_bias_limits() {
+        let tau = vec![1.0; 30];
+        let w = moving_average_weights(30, 7).unwrap();
+        // very long correlation: the constant bias, b2
+        let long = bias_variance(&w, &tau, 2.0, Some(1e12)).unwrap();
+        assert!((long - 2.0).abs() < 1e-9);
+        // very short: white, b2 sum(u^2) / (sum u)^2
+        let short = bias_variance(&w, &tau, 2.0, Some(1e-6)).unwrap();
+        let (arw, _, wt) = design_sums(&w, &tau);
+        assert!((short - 2.0 * arw / (wt * wt)).abs() < 1e-12);
+        // against the dense double sum
+        let tc = 5.0;
+        let c: Vec<f64> = (0..30).map(|i| i as f64 + 0.5).collect();
+        let mut dense = 0.0;
+        for i in 0..30 {
+            for j in 0..30 {
+                dense += w[i] * w[j] * (-(c[i] - c[j]).abs() / tc).exp();
+            }
+        }
+        let want = 2.0 * dense / (wt * wt);
+        assert!((bias_variance(&w, &tau, 2.0, Some(tc)).unwrap() - want).abs() < 1e-12 * want);
     }
 
     #[test]

@@ -20,6 +20,21 @@ from .theory import (
     optimal_m,
 )
 
+from .simulate import (
+    EARTH_RATE,
+    PAPER_LATITUDE,
+    PAPER_OMEGA0,
+    PAPER_TABLE1,
+    PAPER_TABLE2,
+    MonteCarloMethod,
+    MonteCarloResult,
+    RateTableRecord,
+    monte_carlo,
+    simulate,
+    simulate_rate_table,
+)
+from ._rbrlg import BLOCK_REPS
+
 try:
     __version__ = _version("rbrlg")
 except PackageNotFoundError:  # pragma: no cover - running from a source tree
@@ -38,4 +53,16 @@ __all__ = [
     "compare_estimators",
     "EstimatorComparison",
     "EstimatorRow",
+    "simulate",
+    "monte_carlo",
+    "MonteCarloResult",
+    "MonteCarloMethod",
+    "simulate_rate_table",
+    "RateTableRecord",
+    "BLOCK_REPS",
+    "EARTH_RATE",
+    "PAPER_LATITUDE",
+    "PAPER_OMEGA0",
+    "PAPER_TABLE1",
+    "PAPER_TABLE2",
 ]

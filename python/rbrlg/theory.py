@@ -116,14 +116,15 @@ def _noise_args(noise) -> tuple[float, float, float]:
     return noise.b2, noise.sigma_r2, noise.sigma_q2
 
 
-def estimator_variance(w, tau, noise) -> float:
+def estimator_variance(w, tau, noise, *, bias_corr_time=None) -> float:
     """Exact variance of the estimator ``sum(w dtheta) / sum(w tau)`` under eq 1 (SPEC 2.1).
 
     ``Var = [sigma_r2 sum(w_i^2 tau_i) + sigma_q2 sum_{i=0}^{N} (w_{i+1} - w_i)^2]
     / (sum w_i tau_i)^2 + b2`` with ``w_0 = w_{N+1} = 0``: the angle random walk sees the
-    energy of the weights, the latch error the energy of their steps. The bias is taken
-    constant over the record (it adds ``b2`` to every unbiased estimator). For the mean
-    estimator this is eq 5.
+    energy of the weights, the latch error the energy of their steps. By default the bias
+    is constant over the record (it adds ``b2`` to every unbiased estimator); with
+    ``bias_corr_time`` it is the stationary Gauss-Markov bias of :func:`simulate`, whose
+    term is computed exactly in O(N). For the mean estimator this is eq 5.
 
     Parameters
     ----------
@@ -132,6 +133,8 @@ def estimator_variance(w, tau, noise) -> float:
     tau : float or array_like, shape (N,)
         Interval times (> 0).
     noise : NoiseModel
+    bias_corr_time : float, optional
+        Correlation time of the bias (unit of tau); None: constant bias.
 
     Returns
     -------
@@ -152,7 +155,8 @@ def estimator_variance(w, tau, noise) -> float:
     w = as_float_array(w, "w")
     if w.ndim != 1 or w.size == 0:
         raise ValueError(f"w must be a non-empty 1-D array, got shape {w.shape}")
-    return _rbrlg.estimator_variance(np.ascontiguousarray(w), as_pattern(tau, w.size), *_noise_args(noise))
+    tc = None if bias_corr_time is None else float(bias_corr_time)
+    return _rbrlg.estimator_variance(np.ascontiguousarray(w), as_pattern(tau, w.size), *_noise_args(noise), tc)
 
 
 def ma_variance_ratios(n, m) -> tuple[float, float]:

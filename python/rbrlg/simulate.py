@@ -1,0 +1,434 @@
+"""Records whose truth is known: eq 1 sampled directly, the rate-table instrument that
+eq 1 describes, and a Monte Carlo of the estimators that never stores the records."""
+
+from __future__ import annotations
+
+import math
+import secrets
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _rbrlg
+from ._validate import as_int, as_pattern
+from .theory import NoiseModel, _noise_args, estimator_variance
+
+__all__ = [
+    "simulate",
+    "monte_carlo",
+    "MonteCarloResult",
+    "MonteCarloMethod",
+    "simulate_rate_table",
+    "RateTableRecord",
+    "EARTH_RATE",
+    "PAPER_LATITUDE",
+    "PAPER_OMEGA0",
+    "PAPER_TABLE1",
+    "PAPER_TABLE2",
+]
+
+#: Earth's rotation rate, deg/h (sidereal).
+EARTH_RATE = 15.041
+#: Latitude of the paper's laboratory (Changsha), deg N.
+PAPER_LATITUDE = 28.2
+#: Earth rate on a vertical sensitive axis there, deg/h: 15.041 sin 28.2 deg = 7.108.
+PAPER_OMEGA0 = EARTH_RATE * math.sin(math.radians(PAPER_LATITUDE))
+
+#: The paper's Table 1 (mean estimator): (RBRLG, experiment) -> NoiseModel in (deg/h)^2,
+#: T in hours. The printed 1/T^2 coefficient is 2 sigma_q2.
+PAPER_TABLE1 = {
+    (1, 1): NoiseModel(2.1e-8, 1.7e-8, 9.1e-10 / 2),
+    (1, 2): NoiseModel(2.3e-8, 1.84e-8, 6.8e-10 / 2),
+    (2, 1): NoiseModel(2.8e-8, 2.24e-8, 1.04e-9 / 2),
+    (2, 2): NoiseModel(2.6e-8, 2.01e-8, 1.2e-9 / 2),
+}
+#: The paper's Table 2 (moving average, M = 13, N = 40..160 step 4), same form.
+PAPER_TABLE2 = {
+    (1, 1): NoiseModel(2.3e-8, 1.9e-8, 3.1e-10 / 2),
+    (1, 2): NoiseModel(2.6e-8, 1.97e-8, 2.1e-10 / 2),
+    (2, 1): NoiseModel(3.1e-8, 2.29e-8, 2.6e-10 / 2),
+    (2, 2): NoiseModel(2.5e-8, 1.9e-8, 3.1e-10 / 2),
+}
+
+
+def _seed(seed) -> int:
+    """A 64-bit seed; None draws one from the operating system."""
+    if seed is None:
+        return secrets.randbits(64)
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"seed must be an integer in [0, 2**64), got {type(seed).__name__} {seed!r}")
+    if not 0 <= int(seed) < 2**64:
+        raise ValueError(f"seed must be an integer in [0, 2**64), got {seed}")
+    return int(seed)
+
+
+def _count(value, name) -> int:
+    """A count >= 1; anything else is a ValueError naming it."""
+    try:
+        return as_int(value, name, minimum=1)
+    except TypeError as e:
+        raise ValueError(str(e)) from None
+
+
+def _model_args(n, tau, omega0, noise, bias_corr_time, quantization):
+    t = as_pattern(tau, n)
+    if not (isinstance(omega0, (int, float, np.integer, np.floating)) and not isinstance(omega0, bool)):
+        raise TypeError(f"omega0 must be a real number, got {type(omega0).__name__}")
+    if quantization not in ("gauss", "uniform"):
+        raise ValueError(f"quantization must be 'gauss' or 'uniform', got {quantization!r}")
+    tc = None if bias_corr_time is None else float(bias_corr_time)
+    return (t, float(omega0), *_noise_args(noise), tc, quantization)
+
+
+def simulate(n, *, tau, omega0, noise, reps=1, seed=None, bias_corr_time=None, quantization="gauss"):
+    """RBRLG records drawn from the measurement model, eq 1.
+
+    ``dtheta_i = (omega0 + b_i) tau_i + xi_i + Q_i - Q_{i-1}``, i = 1..n, with
+
+    - ``xi_i`` normal with variance ``sigma_r2 tau_i`` (angle random walk);
+    - ``Q_0..Q_n`` independent latch errors of variance ``sigma_q2``: normal, or with
+      ``quantization="uniform"`` uniform of width ``sqrt(12) sigma_Q`` (a pulse counter);
+    - ``b_i`` the bias instability: a stationary first-order Gauss-Markov rate of
+      variance ``b2`` with correlation ``exp(-|c_i - c_j| / bias_corr_time)`` between the
+      interval midpoints ``c_i``.
+
+    The default ``bias_corr_time=None`` is the limit of an infinite correlation time: one
+    random constant bias per record. That is what eq 5's ``B^2`` term means for one
+    measurement, and it makes every unbiased estimator's variance exactly
+    :func:`estimator_variance`. To study a drifting bias inside one long record (a
+    variance-vs-T floor near ``b2`` for T much shorter than the correlation time), pass a
+    finite correlation time in the unit of ``tau``.
+
+    Parameters
+    ----------
+    n : int
+        Samples per record, ``n >= 1``.
+    tau : float or array_like of shape (n,)
+        Interval times (> 0), e.g. the period-4 pattern of the rate table.
+    omega0 : float
+        The static rate, in (angle unit) / (unit of tau).
+    noise : NoiseModel
+        ``b2`` (rate^2), ``sigma_r2`` (rate^2 x time), ``sigma_q2`` (angle^2).
+    reps : int, default 1
+        Number of independent records.
+    seed : int in [0, 2**64), optional
+        The same seed gives the same numbers on any number of threads; None draws one.
+    bias_corr_time : float, optional
+        Correlation time of the bias, in the unit of ``tau``; None: constant per record.
+    quantization : {"gauss", "uniform"}, default "gauss"
+
+    Returns
+    -------
+    numpy.ndarray
+        ``dtheta`` of shape (n,) for ``reps == 1``, else (reps, n), in the angle unit.
+
+    Raises
+    ------
+    ValueError
+        ``n < 1``, ``reps < 1``, ``tau`` of the wrong length or ``<= 0``, a non-integer or
+        out-of-range seed, ``bias_corr_time <= 0``, an unknown quantization.
+    TypeError
+        ``noise`` not a NoiseModel.
+
+    Examples
+    --------
+    >>> d = rbrlg.simulate(40, tau=2.4 / 3600, omega0=7.1, noise=rbrlg.PAPER_TABLE1[1, 1], seed=1)
+    >>> d.shape
+    (40,)
+    """
+    n = _count(n, "n")
+    reps = _count(reps, "reps")
+    args = _model_args(n, tau, omega0, noise, bias_corr_time, quantization)
+    out = _rbrlg.simulate_records(*args, reps, _seed(seed))
+    return out[0] if reps == 1 else out
+
+
+@dataclass(frozen=True)
+class MonteCarloMethod:
+    """One estimator in a Monte Carlo run: the empirical mean and variance of its estimates,
+    the theoretical variance, and the standard error of the empirical variance
+    (``theory sqrt(2 / (reps - 1))`` for normal estimates)."""
+
+    name: str
+    m: int | None
+    mean: float
+    variance: float
+    theory: float
+    variance_stderr: float
+
+    @property
+    def z(self) -> float:
+        """(empirical - theoretical variance) in standard errors."""
+        return (self.variance - self.theory) / self.variance_stderr if self.variance_stderr > 0 else 0.0
+
+
+@dataclass(frozen=True)
+class MonteCarloResult:
+    """The result of :func:`monte_carlo`; index it by method name."""
+
+    n: int
+    reps: int
+    seed: int
+    methods: tuple[MonteCarloMethod, ...]
+
+    def __getitem__(self, name: str) -> MonteCarloMethod:
+        for m in self.methods:
+            if m.name == name:
+                return m
+        raise KeyError(name)
+
+    def __str__(self) -> str:
+        lines = [f"Monte Carlo: n = {self.n}, reps = {self.reps}, seed = {self.seed}",
+                 f"{'method':<16} {'m':>4} {'mean':>12} {'variance':>12} {'theory':>12} {'z':>6}"]
+        for r in self.methods:
+            lines.append(f"{r.name:<16} {'' if r.m is None else r.m:>4} {r.mean:>12.4g} {r.variance:>12.4g} {r.theory:>12.4g} {r.z:>6.2f}")
+        return "\n".join(lines)
+
+
+_MC_METHODS = ("mean", "moving_average", "triangle", "parabolic", "blue")
+
+
+class _Progress:
+    """tqdm when it is installed (notebook-aware), else a line on a terminal's stderr."""
+
+    def __init__(self, total, enabled):
+        self.total, self.done, self.bar = total, 0, None
+        self.enabled = enabled
+        if not enabled:
+            return
+        try:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=total, unit="rep", unit_scale=True, desc="monte_carlo")
+        except ImportError:
+            self.bar = None
+
+    def update(self, k):
+        self.done += k
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.update(k)
+        elif sys.stderr.isatty():
+            sys.stderr.write(f"\rmonte_carlo: {100 * self.done / self.total:5.1f}% of {self.total} reps")
+            sys.stderr.flush()
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+        elif self.enabled and sys.stderr.isatty():
+            sys.stderr.write("\n")
+
+
+def monte_carlo(n, *, tau, noise, methods=("mean", "moving_average", "blue"), reps, seed=None, m=None,
+                bias_corr_time=None, quantization="gauss", progress=None) -> MonteCarloResult:
+    """Simulate records of eq 1 and estimate each with every method, in Rust, one record at
+    a time: memory stays O(n) whatever ``reps`` (10^7 repetitions are fine).
+
+    Every sample is drawn (no shortcut through the estimators' distribution); the records
+    are those :func:`simulate` gives for the same seed (with ``omega0 = 0``, so the mean
+    of each method's estimates should be 0: they are unbiased). Work is split into blocks
+    of ``rbrlg.BLOCK_REPS`` repetitions with their own random streams, run in parallel and
+    merged exactly, so results depend on the seed only.
+
+    Parameters
+    ----------
+    n : int
+        Samples per record.
+    tau : float or array_like of shape (n,)
+        Interval times (> 0).
+    noise : NoiseModel
+    methods : sequence of str
+        Any of "mean", "moving_average", "triangle", "parabolic", "blue".
+    reps : int
+        Number of records, ``>= 1``.
+    seed : int, optional
+        None draws one (reported in the result).
+    m : int, optional
+        Windows of "moving_average"; default ``optimal_m(n)``.
+    bias_corr_time, quantization
+        As :func:`simulate`.
+    progress : bool or callable, optional
+        True: a progress bar (tqdm if installed). None: a bar for runs of more than 2 x 10^8
+        samples. A callable is called as ``progress(done_reps, total_reps)`` after each chunk
+        (and may raise to stop). Ctrl-C stops the run between chunks.
+
+    Returns
+    -------
+    MonteCarloResult
+        For each method: empirical mean and variance of the estimates, the theoretical
+        variance (:func:`estimator_variance`, with the Gauss-Markov bias term when
+        ``bias_corr_time`` is given) and the variance's standard error.
+
+    Raises
+    ------
+    ValueError
+        Unknown method, ``reps < 1``, and as :func:`simulate`.
+
+    Examples
+    --------
+    >>> res = rbrlg.monte_carlo(40, tau=1.0, noise=rbrlg.NoiseModel(0, 1, 1), reps=10_000, seed=1)
+    >>> abs(res["mean"].z) < 5
+    True
+    """
+    from .estimators import weights as make_weights
+    from .theory import optimal_m
+
+    n = _count(n, "n")
+    reps = _count(reps, "reps")
+    seed = _seed(seed)
+    args = _model_args(n, tau, 0.0, noise, bias_corr_time, quantization)
+    t = args[0]
+    if isinstance(methods, str):
+        methods = (methods,)
+    methods = tuple(methods)
+    if not methods:
+        raise ValueError("methods must name at least one estimator")
+    rows, ms = [], []
+    for name in methods:
+        if name not in _MC_METHODS:
+            raise ValueError(f"methods: unknown method {name!r}; use {_MC_METHODS}")
+        mm = None
+        if name == "moving_average":
+            mm = optimal_m(n) if m is None else as_int(m, "m", minimum=1)
+        rows.append(make_weights(n, name, m=mm, noise=noise, tau=t))
+        ms.append(mm)
+    w = np.ascontiguousarray(np.vstack(rows))
+
+    block = _rbrlg.BLOCK_REPS
+    total_blocks = -(-reps // block)
+    chunk = max(1, int(2e7 // (block * n)))
+    show = callable(progress) or bool(progress) or (progress is None and reps * n > 2e8)
+    bar = _Progress(reps, show and not callable(progress))
+    parts = []
+    try:
+        for first in range(0, total_blocks, chunk):
+            k = min(chunk, total_blocks - first)
+            parts.append(_rbrlg.monte_carlo_blocks(*args, w, reps, seed, first, k))
+            done = min(reps, (first + k) * block)
+            bar.update(done - bar.done)
+            if callable(progress):
+                progress(done, reps)
+    finally:
+        bar.close()
+    merged = _rbrlg.merge_moments(np.concatenate(parts, axis=0))
+    out = []
+    for name, mm, wk, (count, mean, m2) in zip(methods, ms, rows, merged):
+        theory = estimator_variance(wk, t, noise, bias_corr_time=bias_corr_time)
+        var = m2 / (count - 1) if count > 1 else float("nan")
+        se = theory * math.sqrt(2.0 / (count - 1)) if count > 1 else float("inf")
+        out.append(MonteCarloMethod(name, mm, float(mean), float(var), float(theory), float(se)))
+    return MonteCarloResult(n=n, reps=reps, seed=seed, methods=tuple(out))
+
+
+@dataclass(frozen=True)
+class RateTableRecord:
+    """What the rate-table instrument records (:func:`simulate_rate_table`). Times in hours,
+    angles in degrees (the paper's units), so rates come out in deg/h.
+
+    Attributes
+    ----------
+    pass_times : (n+1,) mark pass times, h (the first at 0).
+    counts : (n+1,) int64 latched gyro counter, whole pulses.
+    direction : (n+1,) int64 table direction at each pass, +1 or -1.
+    turns : (n,) int64 whole table turns between passes, +1, 0 or -1.
+    tau : (n,) interval times, h; period 4.
+    dtheta : (n,) RBRLG output of eq 1, deg: ``pulse * diff(counts) - 360 * turns``.
+    pulse : pulse weight, deg.  jitter : latch timing jitter (standard deviation), s.
+    table_rate : deg/s.  omega0 : deg/h.
+    """
+
+    pass_times: np.ndarray
+    counts: np.ndarray
+    direction: np.ndarray
+    turns: np.ndarray
+    tau: np.ndarray
+    dtheta: np.ndarray
+    pulse: float
+    jitter: float
+    table_rate: float
+    omega0: float
+
+    @property
+    def latch_error_variance(self) -> float:
+        """Variance of one latch error, deg^2: ``pulse^2 / 12 + (table_rate jitter)^2``
+        (counter quantization plus the table's travel during the timing jitter)."""
+        return self.pulse**2 / 12 + (self.table_rate * self.jitter) ** 2
+
+
+def simulate_rate_table(n, *, omega0=PAPER_OMEGA0, noise=None, table_rate=150.0, acceleration=1000.0,
+                        pulse=None, jitter=None, bias_corr_time=None, seed=None) -> RateTableRecord:
+    """Simulate the instrument: a gyro on a reversing rate table, latched at a reference mark.
+
+    The table turns at ``table_rate`` two turns forward and two back, reversing half a turn
+    past the mark with a constant ``acceleration``, so all four mark passes of a period
+    happen at cruise speed: the intervals are one turn (``360 / rate``) and a turnaround
+    (``360 / rate + rate / acceleration``). The gyro angle is the table angle plus
+    ``integral(omega0 + bias) dt`` plus angle random walk. At each pass the gyro counter is
+    latched in whole pulses of ``pulse``, at the pass time plus a normal timing ``jitter``;
+    eq 1 is then an outcome: ``dtheta = pulse * diff(counts) - 360 * turns`` has latch
+    errors of variance ``pulse^2 / 12 + (table_rate * jitter)^2``.
+
+    Defaults match the paper's Table 1, RBRLG No. 1, experiment 1 (``noise=None``):
+    ``sigma_r2 = 1.7e-8 (deg/h)^2 h``, ``b2 = 2.1e-8 (deg/h)^2``, and
+    ``sigma_Q^2 = 9.1e-10 / 2 = 4.55e-10 deg^2`` (``sigma_Q = 0.0768 arcsec``) split a
+    quarter to the counter and three quarters to the jitter: ``pulse = sqrt(3) sigma_Q =
+    0.133 arcsec`` and ``jitter = sqrt(3/4) sigma_Q / table_rate = 0.0665 arcsec / (540000
+    arcsec/s) = 123 ns``. The jitter is then half a pulse rms, which dithers the counter so
+    that its quantization error is uniform and independent from latch to latch. Given
+    another ``noise``, its ``sigma_q2`` sets the default pulse and jitter the same way.
+    ``omega0`` defaults to the Earth rate on a vertical axis at 28.2 deg N,
+    ``15.041 sin 28.2 deg = 7.108 deg/h``.
+
+    Parameters
+    ----------
+    n : int
+        Intervals to record (``n + 1`` mark passes).
+    omega0 : float
+        Static rate, deg/h.
+    noise : NoiseModel, optional
+        ``b2`` ((deg/h)^2), ``sigma_r2`` ((deg/h)^2 h) and the ``sigma_q2`` (deg^2) that the
+        default pulse and jitter reproduce.
+    table_rate : float
+        deg/s.
+    acceleration : float
+        deg/s^2; must stop the table within the half turn past the mark.
+    pulse : float, optional
+        Pulse weight, arcsec.
+    jitter : float, optional
+        Latch timing jitter (standard deviation), s.
+    bias_corr_time : float, optional
+        Bias correlation time, h; None: a constant bias.
+    seed : int, optional
+
+    Returns
+    -------
+    RateTableRecord
+
+    Raises
+    ------
+    ValueError
+        ``n < 1``, non-positive rate, acceleration or pulse, negative jitter, a bad seed.
+
+    Examples
+    --------
+    >>> rec = rbrlg.simulate_rate_table(400, seed=1)
+    >>> round(rbrlg.mean_rate(rec.dtheta, rec.tau), 1)
+    7.1
+    """
+    n = _count(n, "n")
+    noise = PAPER_TABLE1[1, 1] if noise is None else noise
+    b2, sigma_r2, sigma_q2 = _noise_args(noise)
+    rate = float(table_rate)
+    sigma_q_arcsec = math.sqrt(sigma_q2) * 3600
+    pulse_arcsec = math.sqrt(3) * sigma_q_arcsec if pulse is None else float(pulse)
+    jitter_s = math.sqrt(0.75) * sigma_q_arcsec / (rate * 3600) if jitter is None else float(jitter)
+    if rate <= 0 or not math.isfinite(rate):
+        raise ValueError(f"table_rate must be > 0, got {table_rate}")
+    tc = None if bias_corr_time is None else float(bias_corr_time)
+    out = _rbrlg.simulate_rate_table(n, float(omega0), b2, sigma_r2, tc, rate, float(acceleration),
+                                     pulse_arcsec / 3600, jitter_s, _seed(seed))
+    for v in out.values():
+        v.setflags(write=False)
+    return RateTableRecord(**out, pulse=pulse_arcsec / 3600, jitter=jitter_s, table_rate=rate, omega0=float(omega0))
