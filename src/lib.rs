@@ -3,8 +3,12 @@
 //! The numerical core, free of Python: estimators (`estimate`), their exact variances and
 //! the optimal estimators (`theory`). `python` (feature "python") is the only binding layer.
 
+pub mod allan;
+pub mod curve;
+pub mod dd;
 pub mod error;
 pub mod estimate;
+pub mod fit;
 pub mod simulate;
 pub mod theory;
 

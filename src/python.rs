@@ -11,6 +11,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use crate::curve::{self, CurveMethod};
 use crate::error::Error;
 use crate::estimate::{self, Tau};
 use crate::simulate::{self, Model, Moments, Quantization, RateTable};
@@ -115,6 +116,16 @@ fn optimal_m_paper(n: u64) -> PyResult<u64> {
 #[pyfunction]
 fn optimal_m_exact(py: Python<'_>, n: u64, period: u64) -> PyResult<u64> {
     Ok(py.detach(|| theory::optimal_m_exact(n, period))?)
+}
+
+/// `optimal_m_exact` for many `n` at once.
+#[pyfunction]
+fn optimal_m_exact_many(py: Python<'_>, ns: Vec<u64>, period: u64) -> PyResult<Vec<u64>> {
+    Ok(py.detach(|| {
+        ns.iter()
+            .map(|&n| theory::optimal_m_exact(n, period))
+            .collect::<Result<Vec<_>, _>>()
+    })?)
 }
 
 #[pyfunction]
@@ -344,6 +355,148 @@ fn simulate_rate_table<'py>(
     Ok(out)
 }
 
+/// A fit as Python sees it: (coefficients, covariance, chi2, dof).
+type FitOut<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    f64,
+    usize,
+);
+/// Allan deviations and the number of terms behind each.
+type DevOut<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<i64>>);
+
+fn vec1(a: &PyReadonlyArray1<'_, f64>) -> Vec<f64> {
+    a.as_array().to_vec()
+}
+
+/// The variance curve (SPEC 3): a dict of equal-length arrays.
+#[pyfunction]
+#[pyo3(signature = (dtheta, tau, n_values, method, m=None, noise=None))]
+fn variance_curve<'py>(
+    py: Python<'py>,
+    dtheta: PyReadonlyArray1<'py, f64>,
+    tau: PyReadonlyArray1<'py, f64>,
+    n_values: Vec<usize>,
+    method: &str,
+    m: Option<Vec<usize>>,
+    noise: Option<(f64, f64, f64)>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let method = match (method, m, noise) {
+        ("mean", _, _) => CurveMethod::Mean,
+        ("moving_average", Some(m), _) => CurveMethod::MovingAverage(m),
+        ("parabolic", _, _) => CurveMethod::Parabolic,
+        ("blue", _, Some((b2, r2, q2))) => CurveMethod::Blue(Noise::new(b2, r2, q2)?),
+        (other, _, _) => {
+            return Err(
+                Error::invalid("method", format!("cannot make a curve with {other:?}")).into(),
+            )
+        }
+    };
+    let (d, t) = (vec1(&dtheta), vec1(&tau));
+    let points = py.detach(|| curve::variance_curve(&d, &t, &n_values, &method))?;
+    let out = PyDict::new(py);
+    let col = |f: fn(&curve::CurvePoint) -> f64| points.iter().map(f).collect::<Vec<f64>>();
+    out.set_item(
+        "n",
+        points
+            .iter()
+            .map(|p| p.n as i64)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    out.set_item("T", col(|p| p.t).into_pyarray(py))?;
+    out.set_item("variance", col(|p| p.variance).into_pyarray(py))?;
+    out.set_item(
+        "segments",
+        points
+            .iter()
+            .map(|p| p.segments as i64)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    out.set_item("design_a", col(|p| p.design_a).into_pyarray(py))?;
+    out.set_item("design_b", col(|p| p.design_b).into_pyarray(py))?;
+    Ok(out)
+}
+
+/// Non-negative, iteratively reweighted fit of sample variances: (coef, cov, chi2, dof).
+#[pyfunction]
+#[pyo3(signature = (design, variance, segments=None))]
+fn fit_variances<'py>(
+    py: Python<'py>,
+    design: PyReadonlyArray2<'py, f64>,
+    variance: PyReadonlyArray1<'py, f64>,
+    segments: Option<PyReadonlyArray1<'py, f64>>,
+) -> PyResult<FitOut<'py>> {
+    let x: Vec<Vec<f64>> = design
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| r.to_vec())
+        .collect();
+    let p = design.as_array().ncols();
+    let v = vec1(&variance);
+    let k = segments.as_ref().map(vec1);
+    let fit = py.detach(|| crate::fit::fit_variances(&x, &v, k.as_deref()))?;
+    let cov = Array2::from_shape_vec((p, p), fit.cov).map_err(shape_error)?;
+    Ok((
+        fit.coef.into_pyarray(py),
+        cov.into_pyarray(py),
+        fit.chi2,
+        fit.dof,
+    ))
+}
+
+/// Non-negative weighted least squares, relative or absolute sigma: (coef, cov, chi2, dof).
+#[pyfunction]
+fn nnls<'py>(
+    py: Python<'py>,
+    design: PyReadonlyArray2<'py, f64>,
+    y: PyReadonlyArray1<'py, f64>,
+    sigma: PyReadonlyArray1<'py, f64>,
+    absolute_sigma: bool,
+) -> PyResult<FitOut<'py>> {
+    let x: Vec<Vec<f64>> = design
+        .as_array()
+        .rows()
+        .into_iter()
+        .map(|r| r.to_vec())
+        .collect();
+    let p = design.as_array().ncols();
+    let (y, s) = (vec1(&y), vec1(&sigma));
+    let fit = py.detach(|| crate::fit::nnls(&x, &y, &s, absolute_sigma))?;
+    let cov = Array2::from_shape_vec((p, p), fit.cov).map_err(shape_error)?;
+    Ok((
+        fit.coef.into_pyarray(py),
+        cov.into_pyarray(py),
+        fit.chi2,
+        fit.dof,
+    ))
+}
+
+/// Overlapping Allan deviation at the averaging factors `ms`: (adev, counts).
+#[pyfunction]
+fn oadev<'py>(
+    py: Python<'py>,
+    rate: PyReadonlyArray1<'py, f64>,
+    tau0: f64,
+    ms: Vec<usize>,
+) -> PyResult<DevOut<'py>> {
+    let view = rate.as_array();
+    let owned;
+    let y: &[f64] = match view.as_slice() {
+        Some(s) => s,
+        None => {
+            owned = view.to_vec();
+            &owned
+        }
+    };
+    let out = py.detach(|| crate::allan::oadev(y, tau0, &ms))?;
+    let dev: Vec<f64> = out.iter().map(|o| o.0).collect();
+    let counts: Vec<i64> = out.iter().map(|o| o.1 as i64).collect();
+    Ok((dev.into_pyarray(py), counts.into_pyarray(py)))
+}
+
 #[pymodule(gil_used = false)]
 fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(weighted_rates, m)?)?;
@@ -354,12 +507,17 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(optimal_m_paper, m)?)?;
     m.add_function(wrap_pyfunction!(optimal_m_exact, m)?)?;
     m.add_function(wrap_pyfunction!(optimal_m_noise, m)?)?;
+    m.add_function(wrap_pyfunction!(optimal_m_exact_many, m)?)?;
     m.add_function(wrap_pyfunction!(estimator_variance, m)?)?;
     m.add_function(wrap_pyfunction!(noise_variance, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_records, m)?)?;
     m.add_function(wrap_pyfunction!(monte_carlo_blocks, m)?)?;
     m.add_function(wrap_pyfunction!(merge_moments, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_rate_table, m)?)?;
+    m.add_function(wrap_pyfunction!(variance_curve, m)?)?;
+    m.add_function(wrap_pyfunction!(fit_variances, m)?)?;
+    m.add_function(wrap_pyfunction!(nnls, m)?)?;
+    m.add_function(wrap_pyfunction!(oadev, m)?)?;
     m.add("BLOCK_REPS", simulate::BLOCK_REPS)?;
     Ok(())
 }

@@ -64,8 +64,8 @@ fn quantization_key(n: u64, m: u64) -> u128 {
     (s as u128) * (l as u128) * (l as u128)
 }
 
-/// The candidates of a period constraint: `m` in `1..=n` with `(n - m + 1) % period == 0`.
-fn feasible_m(n: u64, period: u64) -> Result<impl Iterator<Item = u64>> {
+/// Checks that some `m` in `1..=n` has `(n - m + 1) % period == 0`.
+fn check_period(n: u64, period: u64) -> Result<()> {
     if n == 0 {
         return Err(Error::invalid("n", "must be >= 1"));
     }
@@ -78,6 +78,12 @@ fn feasible_m(n: u64, period: u64) -> Result<impl Iterator<Item = u64>> {
             format!("no m in 1..={n} leaves windows of a whole number of periods of {period}"),
         ));
     }
+    Ok(())
+}
+
+/// The candidates of a period constraint: `m` in `1..=n` with `(n - m + 1) % period == 0`.
+fn feasible_m(n: u64, period: u64) -> Result<impl Iterator<Item = u64>> {
+    check_period(n, period)?;
     // p = n - m + 1 in {period, 2 period, ...} <= n
     Ok((1..=n / period).rev().map(move |k| n + 1 - k * period))
 }
@@ -91,11 +97,34 @@ pub fn optimal_m_paper(n: u64) -> Result<u64> {
 }
 
 /// The integer minimiser of eq 14 among the feasible `m`; ties go to the smaller `m`.
+///
+/// O(1): `m P max(m, P)` is `s (n+1-s)^2` with `s = min(m, P)`, unimodal in `s` with its
+/// peak at `(n+1)/3`. On the side `m <= P` the feasible `m` are `n + 1 - k period`, on the
+/// side `m > P` the feasible `P` are `k period`; on each side only the feasible points next
+/// to the peak can win, so a handful of candidates are compared exactly.
 pub fn optimal_m_exact(n: u64, period: u64) -> Result<u64> {
+    check_period(n, period)?;
+    let peak = (n + 1) as f64 / 3.0;
+    let mut candidates: Vec<u64> = Vec::with_capacity(16);
+    // side m <= P: m = n + 1 - k period, k near (n + 1 - peak) / period
+    let k_mid = ((n + 1) as f64 - peak) / period as f64;
+    // side m > P: P = k period, m = n + 1 - k period, k near peak / period
+    let j_mid = peak / period as f64;
+    for centre in [k_mid, j_mid] {
+        let c = centre.floor() as i64;
+        for k in (c - 2)..=(c + 3) {
+            if k >= 1 && (k as u64) * period <= n {
+                candidates.push(n + 1 - (k as u64) * period);
+            }
+        }
+    }
+    // the extremes of the feasible set, for tiny n
+    candidates.push(n + 1 - (n / period) * period);
+    candidates.push(n + 1 - period);
     let mut best: Option<(u64, u128)> = None;
-    for m in feasible_m(n, period)? {
+    for m in candidates {
         let key = quantization_key(n, m);
-        if best.is_none_or(|(_, k)| key > k) {
+        if best.is_none_or(|(bm, k)| key > k || (key == k && m < bm)) {
             best = Some((m, key));
         }
     }

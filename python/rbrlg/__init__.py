@@ -33,6 +33,16 @@ from .simulate import (
     simulate,
     simulate_rate_table,
 )
+from .noise import (
+    AllanNoise,
+    VarianceCurve,
+    allan_deviation,
+    allan_noise,
+    fit_noise,
+    fit_variance_model,
+    rate_series,
+    variance_curve,
+)
 from ._rbrlg import BLOCK_REPS
 
 try:
@@ -60,6 +70,14 @@ __all__ = [
     "simulate_rate_table",
     "RateTableRecord",
     "BLOCK_REPS",
+    "VarianceCurve",
+    "variance_curve",
+    "fit_variance_model",
+    "fit_noise",
+    "allan_deviation",
+    "allan_noise",
+    "AllanNoise",
+    "rate_series",
     "EARTH_RATE",
     "PAPER_LATITUDE",
     "PAPER_OMEGA0",

@@ -1,0 +1,492 @@
+"""Noise characterisation of one long record: the variance of the static-rate estimate
+against measuring time (SPEC 3), the eq 5 fit of the paper's Tables 1-2, the fit on the
+estimator's exact design (SPEC 3.1), and the Allan deviation (SPEC 3.2)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _rbrlg
+from ._validate import as_float_array, as_int, as_pattern
+from .theory import NoiseModel, _noise_args
+
+__all__ = [
+    "VarianceCurve",
+    "variance_curve",
+    "fit_variance_model",
+    "fit_noise",
+    "allan_deviation",
+    "allan_noise",
+    "AllanNoise",
+    "rate_series",
+]
+
+_CURVE_METHODS = ("mean", "moving_average", "parabolic", "blue")
+
+
+def _readonly(a):
+    a = np.asarray(a)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class VarianceCurve:
+    """Sample variance of the static-rate estimate against measuring time, from one record.
+
+    Attributes
+    ----------
+    n : (K,) int array
+        Samples per segment.
+    T : (K,) float array
+        Mean measuring time of the segments (``sum(tau)`` per segment).
+    variance : (K,) float array
+        Unbiased sample variance (ddof = 1) of the segment estimates, rate^2.
+    segments : (K,) int array
+        Number of segments behind each point.
+    method : str
+        The estimator that made the curve.
+    m : (K,) int array or None
+        Windows of the moving average at each ``n``.
+    design_a, design_b : (K,) float arrays
+        The estimator's exact regressors (SPEC 3.1), averaged over the segments:
+        ``sum(w^2 tau) / (sum w tau)^2`` and ``sum (w_{i+1} - w_i)^2 / (sum w tau)^2``, so
+        that ``variance ~ b2 + sigma_r2 design_a + sigma_q2 design_b``.
+    noise : NoiseModel or None
+        The noise the BLUE weights were built for (method "blue").
+    record_length : int
+        Samples in the record.
+    """
+
+    n: np.ndarray
+    T: np.ndarray
+    variance: np.ndarray
+    segments: np.ndarray
+    method: str
+    m: np.ndarray | None
+    design_a: np.ndarray
+    design_b: np.ndarray
+    noise: NoiseModel | None = None
+    record_length: int = 0
+
+    @property
+    def std(self) -> np.ndarray:
+        """Standard deviation of the estimate at each point."""
+        return np.sqrt(self.variance)
+
+    def __len__(self) -> int:
+        return len(self.n)
+
+    def __repr__(self) -> str:
+        return (f"VarianceCurve(method={self.method!r}, points={len(self)}, n={self.n.min()}..{self.n.max()}, "
+                f"record_length={self.record_length})")
+
+
+def _n_values(n_values) -> np.ndarray:
+    arr = np.asarray(n_values)
+    if arr.ndim == 0:
+        arr = arr.reshape(1)
+    if arr.ndim != 1 or arr.size == 0:
+        raise ValueError(f"n_values must be a non-empty 1-D sequence of integers, got shape {arr.shape}")
+    if arr.dtype.kind not in "iu":
+        raise ValueError(f"n_values must be positive integers, got dtype {arr.dtype}")
+    if np.any(arr < 1):
+        raise ValueError(f"n_values must be positive integers, got {arr[arr < 1][0]}")
+    return arr.astype(np.int64)
+
+
+def variance_curve(dtheta, tau, n_values, *, method="mean", m=None, noise=None) -> VarianceCurve:
+    """Variance of the static-rate estimate against measuring time, from one long record.
+
+    For each ``n`` of ``n_values`` the record is cut into consecutive, non-overlapping
+    segments of ``n`` samples from the first sample (the remainder is left out), each
+    segment is estimated with ``method``, and the unbiased sample variance (ddof = 1) of
+    the estimates is taken; ``T`` is the mean of the segments' ``sum(tau)`` (SPEC 3, the
+    paper's Tables 1-2 and Fig. 4). The mean, moving-average and parabolic estimators cost
+    O(1) per segment after one pass of double-double prefix sums over the record; the BLUE
+    costs O(n) per segment.
+
+    Parameters
+    ----------
+    dtheta : array_like, shape (L,)
+        One long record of angle increments.
+    tau : float or array_like, shape (L,)
+        Interval times (> 0).
+    n_values : sequence of int
+        Segment lengths; each must leave at least 2 segments.
+    method : {"mean", "moving_average", "parabolic", "blue"}
+    m : int, sequence of int, or "auto"
+        Windows for "moving_average": one ``m`` for every ``n``, one per ``n``, or
+        ``"auto"`` = ``optimal_m(n, period=4)``.
+    noise : NoiseModel, optional
+        For "blue": the noise its weights are built for. Default: the eq 5 fit of the mean
+        curve at the same ``n_values``.
+
+    Returns
+    -------
+    VarianceCurve
+
+    Raises
+    ------
+    ValueError
+        NaN or inf, ``tau <= 0`` or of the wrong length, ``n_values`` not positive integers
+        or leaving fewer than 2 segments, ``m`` missing or out of range, unknown method.
+
+    Examples
+    --------
+    >>> noise = rbrlg.PAPER_TABLE1[1, 1]
+    >>> d = rbrlg.simulate(12000, tau=2.4 / 3600, omega0=7.1, noise=noise, seed=1)
+    >>> curve = rbrlg.variance_curve(d, 2.4 / 3600, range(40, 161, 4), method="moving_average", m=13)
+    >>> curve.segments[0]
+    300
+    """
+    d = as_float_array(dtheta, "dtheta")
+    if d.ndim != 1 or d.size == 0:
+        raise ValueError(f"dtheta must be one non-empty 1-D record, got shape {d.shape}")
+    t = as_pattern(tau, d.size)
+    ns = _n_values(n_values)
+    if method not in _CURVE_METHODS:
+        raise ValueError(f"method must be one of {_CURVE_METHODS}, got {method!r}")
+    ms = None
+    noise_args = None
+    if method == "moving_average":
+        if m is None:
+            raise ValueError("m is required for method='moving_average' (an int, one per n, or 'auto')")
+        if isinstance(m, str):
+            if m != "auto":
+                raise ValueError(f"m must be an int, a sequence or 'auto', got {m!r}")
+            ms = np.array(_rbrlg.optimal_m_exact_many(ns.tolist(), 4), dtype=np.int64)
+        elif np.ndim(m) == 0:
+            ms = np.full(ns.size, as_int(m, "m", minimum=1), dtype=np.int64)
+        else:
+            ms = np.array([as_int(v, "m", minimum=1) for v in m], dtype=np.int64)
+            if ms.shape != ns.shape:
+                raise ValueError(f"m must have one value per n ({ns.size}), got {ms.size}")
+    if method == "blue":
+        if noise is None:
+            noise = fit_variance_model_from_curve(variance_curve(d, t, ns))
+        noise_args = _noise_args(noise)
+    out = _rbrlg.variance_curve(d, t, ns.tolist(), method, None if ms is None else ms.tolist(), noise_args)
+    return VarianceCurve(
+        n=_readonly(out["n"]), T=_readonly(out["T"]), variance=_readonly(out["variance"]),
+        segments=_readonly(out["segments"]), method=method, m=None if ms is None else _readonly(ms),
+        design_a=_readonly(out["design_a"]), design_b=_readonly(out["design_b"]),
+        noise=noise if method == "blue" else None, record_length=int(d.size),
+    )
+
+
+def _noise_from_fit(coef, cov, chi2, dof) -> NoiseModel:
+    cov = np.asarray(cov)
+    stderr = tuple(float(np.sqrt(max(c, 0.0))) for c in np.diag(cov))
+    b2, r2, q2 = (float(max(c, 0.0)) for c in coef)
+    return NoiseModel(b2, r2, q2, stderr=stderr, covariance=cov)
+
+
+def _check_points(T, variance, segments):
+    T = as_float_array(T, "T")
+    v = as_float_array(variance, "variance")
+    if T.ndim != 1 or v.shape != T.shape:
+        raise ValueError(f"T and variance must be 1-D of one length, got shapes {T.shape} and {v.shape}")
+    if T.size < 3:
+        raise ValueError(f"variance: {T.size} point(s) cannot determine 3 coefficients")
+    if not np.all(np.isfinite(T)) or np.any(T <= 0):
+        raise ValueError("T must be finite and > 0")
+    if not np.all(np.isfinite(v)) or np.any(v <= 0):
+        raise ValueError("variance must be finite and > 0")
+    k = None
+    if segments is not None:
+        k = as_float_array(segments, "segments")
+        if k.shape != T.shape:
+            raise ValueError(f"segments must have shape {T.shape}, got {k.shape}")
+    return np.ascontiguousarray(T), np.ascontiguousarray(v), None if k is None else np.ascontiguousarray(k)
+
+
+def fit_variance_model(T, variance, *, segments=None) -> NoiseModel:
+    """Fit eq 5, ``sigma^2(T) = b2 + sigma_r2 / T + 2 sigma_q2 / T^2``, to variance points.
+
+    An exact non-negative least-squares solve (all three coefficients are variances, so
+    all are >= 0: the optimum over the non-negative orthant, not a clipped fit), weighted
+    by each point's relative standard error ``sqrt(2 / (segments - 1))`` when ``segments``
+    is given (else equal relative weights), with the weights taken from the fitted values
+    (iterated). This is the paper's Tables 1-2 fit. Exact for the mean estimator; for
+    other estimators the coefficients are only "equivalent" ones (see :func:`fit_noise`).
+
+    Parameters
+    ----------
+    T : array_like, shape (K,)
+        Measuring times (> 0).
+    variance : array_like, shape (K,)
+        Variances of the estimate (> 0), rate^2.
+    segments : array_like, shape (K,), optional
+        Segments behind each variance (>= 2).
+
+    Returns
+    -------
+    NoiseModel
+        With ``stderr`` and ``covariance`` of ``(b2, sigma_r2, sigma_q2)``: from the known
+        sampling error of the variances when ``segments`` is given, else scaled by the
+        reduced chi-square. They treat the points as independent; points of one
+        :class:`VarianceCurve` share data, for which :func:`fit_noise` with
+        ``bootstrap`` gives honest errors.
+
+    Raises
+    ------
+    ValueError
+        Fewer than 3 points, ``T <= 0``, variance <= 0, NaN, ``segments < 2``.
+
+    Examples
+    --------
+    >>> T = np.linspace(0.02, 0.1, 20)
+    >>> rbrlg.fit_variance_model(T, rbrlg.PAPER_TABLE1[1, 1].variance(T)).paper_form()
+    '2.1e-08 + 1.7e-08/T + 9.1e-10/T²'
+    """
+    T, v, k = _check_points(T, variance, segments)
+    design = np.column_stack([np.ones_like(T), 1.0 / T, 2.0 / T**2])
+    return _noise_from_fit(*_rbrlg.fit_variances(design, v, k))
+
+
+def fit_variance_model_from_curve(curve: VarianceCurve) -> NoiseModel:
+    """:func:`fit_variance_model` on a curve's points, weighted by its segments."""
+    return fit_variance_model(curve.T, curve.variance, segments=curve.segments)
+
+
+def fit_noise(curve: VarianceCurve) -> NoiseModel:
+    """Fit the physical noise on the exact design of the estimator that made ``curve``.
+
+    ``variance = b2 + sigma_r2 a(n) + sigma_q2 b(n)`` with the curve's exact regressors
+    ``a = sum(w^2 tau)/(sum w tau)^2`` and ``b = sum(dw^2)/(sum w tau)^2`` (SPEC 3.1), so
+    mean, moving-average, parabolic and BLUE curves of one record all estimate the same
+    physical ``sigma_r2`` and ``sigma_q2``, whereas eq 5 fitted to a moving-average curve
+    gives "equivalent" coefficients that depend on the range of ``n``. Weighted and
+    non-negative as :func:`fit_variance_model`.
+
+    Parameters
+    ----------
+    curve : VarianceCurve
+
+    Returns
+    -------
+    NoiseModel
+        With ``stderr`` and ``covariance`` (treating the points as independent).
+
+    Raises
+    ------
+    ValueError
+        A curve with fewer than 3 points.
+    TypeError
+        Not a VarianceCurve.
+
+    Examples
+    --------
+    >>> d = rbrlg.simulate(12000, tau=2.4 / 3600, omega0=7.1, noise=rbrlg.NoiseModel(0, 1.7e-8, 4.55e-10), seed=2)
+    >>> ma = rbrlg.variance_curve(d, 2.4 / 3600, range(40, 161, 4), method="moving_average", m=13)
+    >>> fit = rbrlg.fit_noise(ma)
+    """
+    if not isinstance(curve, VarianceCurve):
+        raise TypeError(f"curve must be a VarianceCurve, got {type(curve).__name__}")
+    if len(curve) < 3:
+        raise ValueError(f"variance: {len(curve)} point(s) cannot determine 3 coefficients")
+    design = np.column_stack([np.ones(len(curve)), curve.design_a, curve.design_b])
+    seg = np.asarray(curve.segments, dtype=np.float64)
+    return _noise_from_fit(*_rbrlg.fit_variances(design, np.ascontiguousarray(curve.variance, dtype=float), seg))
+
+
+def _allan_m(taus, rate: float, length: int) -> np.ndarray:
+    """allantools' tau_generator for a phase series of ``length`` points (so that the
+    averaging factors are exactly those of ``allantools.oadev``), then its n > 1 rule."""
+    if isinstance(taus, str):
+        if taus == "all":
+            t = (1.0 / rate) * np.linspace(1.0, length, length)
+        elif taus == "octave":
+            maxn = np.floor(np.log2(length))
+            t = (1.0 / rate) * np.logspace(0, int(maxn), int(maxn + 1), base=2.0)
+        elif taus == "decade":
+            maxn = np.floor(np.log10(length))
+            t = np.array([c * (1.0 / rate) * pow(10.0, k) for k in range(int(maxn + 1)) for c in (1.0, 2.0, 4.0)])
+        else:
+            raise ValueError(f"taus must be 'octave', 'decade', 'all' or an array, got {taus!r}")
+    else:
+        t = as_float_array(taus, "taus").ravel()
+        if t.size == 0 or not np.all(np.isfinite(t)):
+            raise ValueError("taus must be a non-empty array of finite averaging times")
+    m = np.round(t * rate)
+    m = m[(m < length) & (m > 0)]
+    m = np.unique(m[m != 0])
+    m = m[length - 2 * m > 1]  # allantools drops points with a single term
+    if m.size == 0:
+        raise ValueError(f"taus: no averaging time fits a series of {length - 1} samples")
+    return m.astype(np.int64)
+
+
+def allan_deviation(rate, tau0, taus="octave"):
+    """Overlapping Allan deviation of a uniformly sampled rate series.
+
+    The same numbers as ``allantools.oadev(rate, rate=1/tau0, data_type="freq",
+    taus=taus)`` (its averaging factors, its n > 1 rule), computed in Rust in O(N) per
+    averaging time from one cumulative sum, in parallel over the averaging times.
+
+    Parameters
+    ----------
+    rate : array_like, shape (N,)
+        Rate samples (e.g. :func:`rate_series` of a record), any rate unit.
+    tau0 : float
+        Sample interval (> 0), any time unit.
+    taus : {"octave", "decade", "all"} or array_like
+        Averaging times, in the unit of ``tau0`` (rounded to whole multiples of it).
+
+    Returns
+    -------
+    (taus, adev) : tuple of numpy.ndarray
+        Averaging times and overlapping Allan deviations (rate unit).
+
+    Raises
+    ------
+    ValueError
+        Fewer than 3 samples, NaN or inf, ``tau0 <= 0``, no usable averaging time.
+
+    Examples
+    --------
+    >>> y = np.random.default_rng(0).normal(size=4096)
+    >>> taus, adev = rbrlg.allan_deviation(y, 1.0)
+    >>> taus[:3]
+    array([1., 2., 4.])
+    """
+    y = as_float_array(rate, "rate")
+    if y.ndim != 1:
+        raise ValueError(f"rate must be 1-D, got {y.ndim}-D")
+    if y.size < 3:
+        raise ValueError(f"rate needs at least 3 samples, got {y.size}")
+    tau0 = float(tau0)
+    if not (math.isfinite(tau0) and tau0 > 0):
+        raise ValueError(f"tau0 must be finite and > 0, got {tau0}")
+    r = 1.0 / tau0
+    m = _allan_m(taus, r, y.size + 1)
+    dev, _ = _rbrlg.oadev(y, tau0, m.tolist())
+    return m / r, dev
+
+
+#: Allan variance of the five IEEE 952/647 terms per unit coefficient squared.
+_ALLAN_TERMS = (
+    ("Q", lambda t: 3.0 / t**2),  # quantization: 3 Q^2 / tau^2
+    ("N", lambda t: 1.0 / t),  # angle random walk: N^2 / tau
+    ("B", lambda t: np.full_like(t, 2 * math.log(2) / math.pi)),  # bias instability: 0.4413 B^2
+    ("K", lambda t: t / 3.0),  # rate random walk: K^2 tau / 3
+    ("R", lambda t: t**2 / 2.0),  # rate ramp: R^2 tau^2 / 2
+)
+
+
+@dataclass(frozen=True)
+class AllanNoise:
+    """IEEE Std 952/647 noise coefficients read off an Allan deviation (:func:`allan_noise`).
+
+    ``Q`` quantization (angle), ``N`` angle random walk (rate x sqrt(time)), ``B`` bias
+    instability (rate; the plateau is 0.664 B), ``K`` rate random walk (rate / sqrt(time)),
+    ``R`` rate ramp (rate / time); ``stderr`` holds their standard errors in the same order.
+    For an RBRLG record, ``Q`` estimates sigma_Q and ``N`` estimates sigma_R (SPEC 3.2).
+    """
+
+    Q: float
+    N: float
+    B: float
+    K: float
+    R: float
+    stderr: tuple[float, float, float, float, float] = field(default=(0.0,) * 5, compare=False)
+
+    def adev(self, taus) -> np.ndarray:
+        """The model's Allan deviation at ``taus``."""
+        t = as_float_array(taus, "taus")
+        return np.sqrt(sum(getattr(self, name) ** 2 * f(t) for name, f in _ALLAN_TERMS))
+
+    def lines(self, taus) -> dict[str, np.ndarray]:
+        """Each term's Allan deviation at ``taus`` (for plotting the fitted lines)."""
+        t = as_float_array(taus, "taus")
+        return {name: getattr(self, name) * np.sqrt(f(t)) for name, f in _ALLAN_TERMS}
+
+
+def allan_noise(taus, adev) -> AllanNoise:
+    """Fit the five-term Allan variance model of IEEE Std 952/647 to an Allan deviation.
+
+    ``sigma^2(tau) = 3 Q^2 / tau^2 + N^2 / tau + (2 ln 2 / pi) B^2 + K^2 tau / 3 +
+    R^2 tau^2 / 2``, a non-negative least-squares fit of ``(Q^2, N^2, B^2, K^2, R^2)``
+    with equal relative weights on ``sigma^2``.
+
+    Parameters
+    ----------
+    taus, adev : array_like, shape (K,)
+        Averaging times (> 0) and Allan deviations (> 0), e.g. from :func:`allan_deviation`.
+
+    Returns
+    -------
+    AllanNoise
+
+    Raises
+    ------
+    ValueError
+        Fewer than 5 points, non-positive or non-finite values, shapes that differ.
+    """
+    t = as_float_array(taus, "taus")
+    a = as_float_array(adev, "adev")
+    if t.ndim != 1 or a.shape != t.shape:
+        raise ValueError(f"taus and adev must be 1-D of one length, got {t.shape} and {a.shape}")
+    if t.size < len(_ALLAN_TERMS):
+        raise ValueError(f"adev: {t.size} point(s) cannot determine {len(_ALLAN_TERMS)} coefficients")
+    if not (np.all(np.isfinite(t)) and np.all(t > 0)):
+        raise ValueError("taus must be finite and > 0")
+    if not (np.all(np.isfinite(a)) and np.all(a > 0)):
+        raise ValueError("adev must be finite and > 0")
+    design = np.column_stack([f(t) for _, f in _ALLAN_TERMS])
+    v = a**2
+    coef, cov, _, _ = _rbrlg.nnls(np.ascontiguousarray(design), v, v, False)
+    values = np.sqrt(np.maximum(coef, 0.0))
+    # d sqrt(c) = dc / (2 sqrt(c)); a coefficient at 0 gets sqrt of its variance's square root
+    var = np.maximum(np.diag(cov), 0.0)
+    se = np.where(values > 0, np.sqrt(var) / (2 * np.where(values > 0, values, 1)), np.sqrt(np.sqrt(var)))
+    return AllanNoise(*(float(x) for x in values), stderr=tuple(float(x) for x in se))
+
+
+def rate_series(dtheta, tau, period=4):
+    """The uniformly sampled rate series of an RBRLG record, one sample per bias period.
+
+    The record's intervals repeat with ``period`` (eq 2), so the rate over each whole
+    period, ``sum(dtheta) / sum(tau)``, is sampled every ``tau0 = mean period time``: the
+    series the Allan analysis needs. Latch errors still enter as differences, so the
+    quantization coefficient ``Q`` of its Allan deviation is sigma_Q.
+
+    Parameters
+    ----------
+    dtheta : array_like, shape (L,)
+    tau : float or array_like, shape (L,)
+    period : int, default 4
+        Samples per bias period; the remainder of the record is left out.
+
+    Returns
+    -------
+    (rate, tau0) : (numpy.ndarray, float)
+
+    Raises
+    ------
+    ValueError
+        Fewer than 3 periods, period times that differ by more than 1 %, bad input.
+    """
+    d = as_float_array(dtheta, "dtheta")
+    if d.ndim != 1:
+        raise ValueError(f"dtheta must be 1-D, got {d.ndim}-D")
+    t = as_pattern(tau, d.size)
+    p = as_int(period, "period", minimum=1)
+    k = d.size // p
+    if k < 3:
+        raise ValueError(f"dtheta: {d.size} samples hold {k} period(s) of {p}; at least 3 are needed")
+    if not np.all(np.isfinite(d)):
+        raise ValueError("dtheta contains NaN or inf")
+    if not (np.all(np.isfinite(t)) and np.all(t > 0)):
+        raise ValueError("tau must be finite and > 0")
+    angle = d[: k * p].reshape(k, p).sum(axis=1)
+    time = t[: k * p].reshape(k, p).sum(axis=1)
+    tau0 = float(time.mean())
+    if np.ptp(time) > 0.01 * tau0:
+        raise ValueError(f"tau: the periods of {p} samples differ in time by {np.ptp(time) / tau0:.1%}; "
+                         "the series would not be uniformly sampled")
+    return angle / time, tau0

@@ -1,0 +1,522 @@
+//! Variance-vs-measuring-time curves (SPEC 3): cut one record into consecutive segments of
+//! `n` samples, estimate each, take the sample variance. Every estimator whose weights
+//! are piecewise polynomial in the sample index (mean, moving average, parabolic) is
+//! evaluated in O(1) per segment from double-double prefix moments `sum h^k y_h`; the
+//! BLUE, whose weights are not, costs O(n) per segment.
+
+use rayon::prelude::*;
+
+use crate::dd::{int_pow, Dd};
+use crate::error::{check_finite, check_positive, Error, Result};
+use crate::estimate::check_m;
+use crate::theory::{blue_weights, design_sums, Noise};
+
+/// Which estimator makes the curve.
+#[derive(Debug, Clone)]
+pub enum CurveMethod {
+    Mean,
+    /// One `m` per entry of `n_values`.
+    MovingAverage(Vec<usize>),
+    Parabolic,
+    Blue(Noise),
+}
+
+/// One point of the curve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurvePoint {
+    pub n: usize,
+    /// Mean measuring time of the segments, `sum tau` per segment.
+    pub t: f64,
+    /// Unbiased sample variance (ddof = 1) of the segment estimates.
+    pub variance: f64,
+    pub segments: usize,
+    /// Exact regressors (SPEC 3.1), averaged over the segments:
+    /// `sum w^2 tau / (sum w tau)^2` and `sum (w_{i+1} - w_i)^2 / (sum w tau)^2`.
+    pub design_a: f64,
+    pub design_b: f64,
+}
+
+/// A piece of a weight function: local indices `j` in `(start, end]`, weight `sum c_i j^i`.
+#[derive(Debug, Clone)]
+struct Piece {
+    start: usize,
+    end: usize,
+    coef: Vec<f64>,
+}
+
+fn square(c: &[f64]) -> Vec<f64> {
+    let mut out = vec![0.0; 2 * c.len() - 1];
+    for (i, a) in c.iter().enumerate() {
+        for (j, b) in c.iter().enumerate() {
+            out[i + j] += a * b;
+        }
+    }
+    out
+}
+
+/// Weight pieces and the step energy `sum (w_{i+1} - w_i)^2` of a polynomial method.
+fn pieces(method: &CurveMethod, n: usize, m: usize) -> (Vec<Piece>, f64) {
+    let nf = n as f64;
+    match method {
+        CurveMethod::Mean => (
+            vec![Piece {
+                start: 0,
+                end: n,
+                coef: vec![1.0],
+            }],
+            2.0,
+        ),
+        CurveMethod::MovingAverage(_) => {
+            let p = n + 1 - m;
+            let (s, l) = (m.min(p), m.max(p));
+            let sf = s as f64;
+            let all = vec![
+                Piece {
+                    start: 0,
+                    end: s,
+                    coef: vec![0.0, 1.0],
+                },
+                Piece {
+                    start: s,
+                    end: l,
+                    coef: vec![sf],
+                },
+                Piece {
+                    start: l,
+                    end: n,
+                    coef: vec![nf + 1.0, -1.0],
+                },
+            ];
+            (
+                all.into_iter().filter(|p| p.end > p.start).collect(),
+                2.0 * sf,
+            )
+        }
+        CurveMethod::Parabolic => (
+            vec![Piece {
+                start: 0,
+                end: n,
+                coef: vec![0.0, nf + 1.0, -1.0],
+            }],
+            nf * (nf + 1.0) * (nf + 2.0) / 3.0,
+        ),
+        CurveMethod::Blue(_) => unreachable!("the BLUE has no polynomial pieces"),
+    }
+}
+
+/// Prefix moments `M_k[g] = sum_{h<=g} h^k y_h`, h 1-based, k = 0..=order, in double-double.
+struct Moments {
+    m: Vec<Vec<Dd>>,
+}
+
+impl Moments {
+    fn new(y: &[f64], order: usize) -> Self {
+        let mut m = vec![Vec::with_capacity(y.len() + 1); order + 1];
+        let mut acc = vec![Dd::default(); order + 1];
+        for v in m.iter_mut() {
+            v.push(Dd::default());
+        }
+        for (i, &v) in y.iter().enumerate() {
+            let g = (i + 1) as f64;
+            let mut power = Dd::from(v);
+            for k in 0..=order {
+                acc[k] = acc[k] + power;
+                m[k].push(acc[k]);
+                power = power * g;
+            }
+        }
+        Moments { m }
+    }
+
+    /// `sum_{g in (offset+start, offset+end]} p(g - offset) y_g` for one piece.
+    fn piece_sum(&self, offset: usize, piece: &Piece) -> Dd {
+        let (lo, hi) = (offset + piece.start, offset + piece.end);
+        if let Some(q) = shifted_exact(&piece.coef, offset as f64) {
+            return q[..piece.coef.len()]
+                .iter()
+                .enumerate()
+                .fold(Dd::default(), |acc, (k, &qk)| {
+                    acc + (self.m[k][hi] - self.m[k][lo]) * qk
+                });
+        }
+        let shift = -(offset as f64);
+        let d = piece.coef.len();
+        let mut total = Dd::default();
+        // p(g + shift) = sum_k q_k g^k, q_k = sum_{i>=k} c_i C(i, k) shift^(i-k)
+        for k in 0..d {
+            let mut q = Dd::default();
+            let mut binom = 1.0;
+            for i in k..d {
+                if i > k {
+                    binom = binom * i as f64 / (i - k) as f64;
+                }
+                if piece.coef[i] != 0.0 {
+                    q = q + int_pow(shift, i - k) * (piece.coef[i] * binom);
+                }
+            }
+            let diff = self.m[k][hi] - self.m[k][lo];
+            total = total + q * diff;
+        }
+        total
+    }
+
+    fn weighted(&self, offset: usize, pieces: &[Piece]) -> f64 {
+        pieces
+            .iter()
+            .fold(Dd::default(), |acc, p| acc + self.piece_sum(offset, p))
+            .to_f64()
+    }
+}
+
+/// Repeated cumulative sums of the record in double-double, for the estimates' numerators
+/// without index products: `s1[g] = sum_{h<=g} y_h`, `t[g] = sum_{h<g} s1[h]`,
+/// `u[g] = sum_{h<g} t[h]` (only as many levels as the method needs).
+struct Cumsums {
+    s1: Vec<Dd>,
+    t: Vec<Dd>,
+    u: Vec<Dd>,
+}
+
+impl Cumsums {
+    fn new(y: &[f64], levels: usize) -> Self {
+        let running = |v: &[Dd]| {
+            let mut out = Vec::with_capacity(v.len() + 1);
+            let mut acc = Dd::default();
+            out.push(acc);
+            for &x in v {
+                acc = acc + x;
+                out.push(acc);
+            }
+            out
+        };
+        let mut s1 = Vec::with_capacity(y.len() + 1);
+        let mut acc = Dd::default();
+        s1.push(acc);
+        for &v in y {
+            acc = acc + Dd::from(v);
+            s1.push(acc);
+        }
+        let t = if levels >= 2 {
+            running(&s1)
+        } else {
+            Vec::new()
+        };
+        let u = if levels >= 3 { running(&t) } else { Vec::new() };
+        Cumsums { s1, t, u }
+    }
+
+    /// `sum w y` over the segment after `o` samples, O(1).
+    #[inline]
+    fn weighted(&self, method: &CurveMethod, o: usize, n: usize, m: usize) -> f64 {
+        match method {
+            CurveMethod::Mean => (self.s1[o + n] - self.s1[o]).to_f64(),
+            CurveMethod::MovingAverage(_) => {
+                // sum of the m window sums s1[o+k+P-1] - s1[o+k-1], k = 1..m
+                let p = n + 1 - m;
+                ((self.t[o + n + 1] - self.t[o + p]) - (self.t[o + m] - self.t[o])).to_f64()
+            }
+            CurveMethod::Parabolic => {
+                // sum_{k=0}^{n} (2k - n) s1[o+k]
+                let nf = n as f64;
+                ((self.t[o + n + 1] + self.t[o]) * nf - (self.u[o + n + 1] - self.u[o + 1]) * 2.0)
+                    .to_f64()
+            }
+            CurveMethod::Blue(_) => f64::NAN,
+        }
+    }
+}
+
+/// The coefficients in `g` of `p(g - offset)` when they are exact in f64 (degree <= 2 and
+/// every term below 2^53, true for records of up to ~10^7.8 samples): the fast path.
+#[inline]
+fn shifted_exact(c: &[f64], offset: f64) -> Option<[f64; 3]> {
+    const EXACT: f64 = 9.0e15;
+    let o = -offset;
+    match *c {
+        [c0] => Some([c0, 0.0, 0.0]),
+        [c0, c1] => {
+            let t = c1 * o;
+            (t.abs() < EXACT).then_some([c0 + t, c1, 0.0])
+        }
+        [c0, c1, c2] => {
+            let (t1, t2, t3) = (c1 * o, c2 * o * o, 2.0 * c2 * o);
+            (t1.abs().max(t2.abs()).max(t3.abs()) < EXACT).then_some([c0 + t1 + t2, c1 + t3, c2])
+        }
+        _ => None,
+    }
+}
+
+/// The shortest period `p <= 64` with `tau[i] == tau[i + p]` for all i, if any.
+fn exact_period(tau: &[f64]) -> Option<usize> {
+    (1..=64.min(tau.len())).find(|&p| tau.iter().zip(&tau[p..]).all(|(a, b)| a == b))
+}
+
+fn sample_variance(e: &[f64]) -> f64 {
+    let k = e.len() as f64;
+    let mean = e.iter().sum::<f64>() / k;
+    e.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (k - 1.0)
+}
+
+fn check_inputs(dtheta: &[f64], tau: &[f64], n_values: &[usize]) -> Result<()> {
+    if dtheta.is_empty() {
+        return Err(Error::invalid("dtheta", "is empty"));
+    }
+    if tau.len() != dtheta.len() {
+        return Err(Error::invalid(
+            "tau",
+            format!("has length {} but dtheta has {}", tau.len(), dtheta.len()),
+        ));
+    }
+    check_finite("dtheta", dtheta)?;
+    check_positive("tau", tau)?;
+    if n_values.is_empty() {
+        return Err(Error::invalid("n_values", "is empty"));
+    }
+    let len = dtheta.len();
+    for &n in n_values {
+        if n == 0 {
+            return Err(Error::invalid("n_values", "must be >= 1"));
+        }
+        if len / n < 2 {
+            return Err(Error::invalid(
+                "n_values",
+                format!(
+                    "n = {n} leaves {} segment(s) of a {len}-sample record; at least 2 are needed",
+                    len / n
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The variance curve of `dtheta` for each `n` of `n_values` (SPEC 3): consecutive
+/// segments from the first sample, the remainder left out, ddof = 1, T = mean segment time.
+pub fn variance_curve(
+    dtheta: &[f64],
+    tau: &[f64],
+    n_values: &[usize],
+    method: &CurveMethod,
+) -> Result<Vec<CurvePoint>> {
+    check_inputs(dtheta, tau, n_values)?;
+    if let CurveMethod::MovingAverage(ms) = method {
+        if ms.len() != n_values.len() {
+            return Err(Error::invalid("m", "needs one value per entry of n_values"));
+        }
+        for (&n, &m) in n_values.iter().zip(ms) {
+            check_m(n, m)?;
+        }
+    }
+    if let CurveMethod::Blue(noise) = method {
+        return n_values
+            .par_iter()
+            .map(|&n| blue_point(dtheta, tau, n, noise))
+            .collect();
+    }
+    let degree = match method {
+        CurveMethod::Mean => 0,
+        CurveMethod::MovingAverage(_) => 1,
+        _ => 2,
+    };
+    let x = Cumsums::new(dtheta, degree + 1);
+    // tau: cumulative sums for sum(w tau) and the segment time, moments for sum(w^2 tau)
+    let tau_cs = Cumsums::new(tau, degree + 1);
+    let tau_moments = (degree > 0).then(|| Moments::new(tau, 2 * degree));
+    let period = exact_period(tau);
+    let points = n_values
+        .par_iter()
+        .enumerate()
+        .map(|(idx, &n)| {
+            let m = match method {
+                CurveMethod::MovingAverage(ms) => ms[idx],
+                _ => 1,
+            };
+            let (w, steps) = pieces(method, n, m);
+            let w2: Vec<Piece> = w
+                .iter()
+                .map(|p| Piece {
+                    start: p.start,
+                    end: p.end,
+                    coef: square(&p.coef),
+                })
+                .collect();
+            let k = dtheta.len() / n;
+            // (sum w tau, sum w^2 tau, sum tau) of the segment at `offset`
+            let tau_sums = |offset: usize| {
+                let time = tau_cs.weighted(&CurveMethod::Mean, offset, n, 1);
+                let w_tau = tau_cs.weighted(method, offset, n, m);
+                let w2_tau = tau_moments
+                    .as_ref()
+                    .map_or(time, |t| t.weighted(offset, &w2));
+                (w_tau, w2_tau, time)
+            };
+            let cache: Option<Vec<(f64, f64, f64)>> =
+                period.map(|p| (0..p).map(&tau_sums).collect());
+            let (mut time, mut a, mut b) = (0.0, 0.0, 0.0);
+            let estimates: Vec<f64> = (0..k)
+                .map(|seg| {
+                    let offset = seg * n;
+                    let (w_tau, w2_tau, seg_time) = match (&cache, period) {
+                        (Some(c), Some(p)) => c[offset % p],
+                        _ => tau_sums(offset),
+                    };
+                    time += seg_time;
+                    a += w2_tau / (w_tau * w_tau);
+                    b += steps / (w_tau * w_tau);
+                    x.weighted(method, offset, n, m) / w_tau
+                })
+                .collect();
+            let kf = k as f64;
+            CurvePoint {
+                n,
+                t: time / kf,
+                variance: sample_variance(&estimates),
+                segments: k,
+                design_a: a / kf,
+                design_b: b / kf,
+            }
+        })
+        .collect();
+    Ok(points)
+}
+
+/// BLUE weights of one segment and their design sums.
+struct Solved {
+    w: Vec<f64>,
+    arw: f64,
+    steps: f64,
+    w_tau: f64,
+}
+
+fn solve(seg_tau: &[f64], noise: &Noise) -> Result<Solved> {
+    let w = blue_weights(seg_tau, noise)?;
+    let (arw, steps, w_tau) = design_sums(&w, seg_tau);
+    Ok(Solved {
+        w,
+        arw,
+        steps,
+        w_tau,
+    })
+}
+
+/// The BLUE point: weights solved per segment (once per phase when tau is periodic).
+fn blue_point(dtheta: &[f64], tau: &[f64], n: usize, noise: &Noise) -> Result<CurvePoint> {
+    let k = dtheta.len() / n;
+    let period = exact_period(tau);
+    let mut cache: Vec<Option<Solved>> = (0..period.unwrap_or(0)).map(|_| None).collect();
+    let (mut time, mut a, mut b) = (0.0, 0.0, 0.0);
+    let mut estimates = Vec::with_capacity(k);
+    for seg in 0..k {
+        let range = seg * n..(seg + 1) * n;
+        let seg_tau = &tau[range.clone()];
+        let fresh;
+        let s: &Solved = match period {
+            Some(p) => {
+                let slot = &mut cache[range.start % p];
+                if slot.is_none() {
+                    *slot = Some(solve(seg_tau, noise)?);
+                }
+                slot.as_ref()
+                    .ok_or_else(|| Error::invalid("tau", "BLUE cache miss"))?
+            }
+            None => {
+                fresh = solve(seg_tau, noise)?;
+                &fresh
+            }
+        };
+        time += seg_tau.iter().sum::<f64>();
+        a += s.arw / (s.w_tau * s.w_tau);
+        b += s.steps / (s.w_tau * s.w_tau);
+        estimates.push(crate::estimate::dot(&s.w, &dtheta[range]) / s.w_tau);
+    }
+    let kf = k as f64;
+    Ok(CurvePoint {
+        n,
+        t: time / kf,
+        variance: sample_variance(&estimates),
+        segments: k,
+        design_a: a / kf,
+        design_b: b / kf,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimate::{mean_weights, moving_average_weights, parabolic_weights};
+
+    fn direct(d: &[f64], tau: &[f64], n: usize, w: &[f64]) -> (f64, f64, f64) {
+        let k = d.len() / n;
+        let e: Vec<f64> = (0..k)
+            .map(|s| {
+                crate::estimate::dot(w, &d[s * n..(s + 1) * n])
+                    / crate::estimate::dot(w, &tau[s * n..(s + 1) * n])
+            })
+            .collect();
+        let a: f64 = (0..k)
+            .map(|s| {
+                let (arw, _, wt) = design_sums(w, &tau[s * n..(s + 1) * n]);
+                arw / (wt * wt)
+            })
+            .sum::<f64>()
+            / k as f64;
+        (sample_variance(&e), a, k as f64)
+    }
+
+    #[test]
+    fn matches_direct_computation() {
+        let len = 1003;
+        let d: Vec<f64> = (0..len)
+            .map(|i| 7.0 + ((i * 7919) % 101) as f64 * 0.01)
+            .collect();
+        for tau in [
+            (0..len)
+                .map(|i| [2.9, 2.4, 2.9, 2.4][i % 4])
+                .collect::<Vec<f64>>(),
+            (0..len)
+                .map(|i| 1.0 + ((i * 31) % 17) as f64 * 0.05)
+                .collect(),
+        ] {
+            for n in [1usize, 2, 7, 40, 41, 500] {
+                let cases: Vec<(CurveMethod, Vec<f64>)> = vec![
+                    (CurveMethod::Mean, mean_weights(n).unwrap()),
+                    (
+                        CurveMethod::MovingAverage(vec![n.div_ceil(3)]),
+                        moving_average_weights(n, n.div_ceil(3)).unwrap(),
+                    ),
+                    (CurveMethod::Parabolic, parabolic_weights(n).unwrap()),
+                ];
+                for (method, w) in cases {
+                    let p = variance_curve(&d, &tau, &[n], &method).unwrap()[0];
+                    let (v, a, k) = direct(&d, &tau, n, &w);
+                    assert_eq!(p.segments as f64, k);
+                    assert!(
+                        (p.variance - v).abs() <= 1e-9 * v,
+                        "{method:?} n={n}: {} vs {v}",
+                        p.variance
+                    );
+                    assert!((p.design_a - a).abs() <= 1e-9 * a);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn too_few_segments_is_an_error() {
+        let d = vec![1.0; 10];
+        let t = vec![1.0; 10];
+        assert_eq!(
+            variance_curve(&d, &t, &[6], &CurveMethod::Mean)
+                .unwrap_err()
+                .arg(),
+            "n_values"
+        );
+        assert_eq!(
+            variance_curve(&d, &t, &[0], &CurveMethod::Mean)
+                .unwrap_err()
+                .arg(),
+            "n_values"
+        );
+        assert!(variance_curve(&d, &t, &[5], &CurveMethod::Mean).is_ok());
+    }
+}

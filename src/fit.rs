@@ -1,0 +1,244 @@
+//! Non-negative weighted least squares for the noise fits (SPEC 3, 3.1, 3.2).
+//!
+//! With at most a handful of coefficients the exact NNLS solution is found by trying every
+//! set of free coefficients: the optimum is the unconstrained least-squares solution on
+//! its own support (KKT), so the feasible subset solution of least residual is it. Each
+//! subset is solved by an SVD (nalgebra) of the column-scaled, row-weighted design.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::error::{check_finite, check_positive, Error, Result};
+
+/// A fitted coefficient vector with its covariance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fit {
+    pub coef: Vec<f64>,
+    /// Row-major `p x p` covariance of the coefficients.
+    pub cov: Vec<f64>,
+    /// Weighted residual sum of squares and its degrees of freedom (rows - free coefficients).
+    pub chi2: f64,
+    pub dof: usize,
+}
+
+/// Largest number of coefficients (2^p subsets are tried).
+const MAX_COEF: usize = 8;
+
+/// `min || (X c - y) / sigma ||^2` subject to `c >= 0`, exactly. `design` holds one row per
+/// point. The covariance is that of the weighted least squares on the full design at the
+/// solution, `(X' W X)^-1` (pseudo-inverse if singular), scaled by `chi2 / dof` unless
+/// `absolute_sigma` (then `sigma` are true standard deviations).
+pub fn nnls(design: &[Vec<f64>], y: &[f64], sigma: &[f64], absolute_sigma: bool) -> Result<Fit> {
+    let rows = design.len();
+    let p = design.first().map_or(0, Vec::len);
+    if p == 0 || p > MAX_COEF {
+        return Err(Error::invalid(
+            "design",
+            format!("needs 1..={MAX_COEF} coefficients, got {p}"),
+        ));
+    }
+    if rows < p {
+        return Err(Error::invalid(
+            "variance",
+            format!("{rows} point(s) cannot determine {p} coefficients"),
+        ));
+    }
+    if y.len() != rows || sigma.len() != rows || design.iter().any(|r| r.len() != p) {
+        return Err(Error::invalid(
+            "variance",
+            "design, values and weights differ in length",
+        ));
+    }
+    check_finite("variance", y)?;
+    check_positive("sigma", sigma)?;
+    for row in design {
+        check_finite("T", row)?;
+    }
+    let a = DMatrix::from_fn(rows, p, |i, j| design[i][j] / sigma[i]);
+    let b = DVector::from_fn(rows, |i, _| y[i] / sigma[i]);
+    let norms: Vec<f64> = (0..p).map(|j| a.column(j).norm()).collect();
+    let mut best: Option<(Vec<f64>, f64)> = None;
+    for mask in 0u32..(1 << p) {
+        let free: Vec<usize> = (0..p)
+            .filter(|&j| mask & (1 << j) != 0 && norms[j] > 0.0)
+            .collect();
+        if free.len() != mask.count_ones() as usize {
+            continue;
+        }
+        let mut c = vec![0.0; p];
+        if !free.is_empty() {
+            let sub = DMatrix::from_fn(rows, free.len(), |i, k| a[(i, free[k])] / norms[free[k]]);
+            let Ok(x) = sub.svd(true, true).solve(&b, 1e-13) else {
+                continue;
+            };
+            if x.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+                continue;
+            }
+            for (k, &j) in free.iter().enumerate() {
+                c[j] = x[k] / norms[j];
+            }
+        }
+        let r = &a * DVector::from_column_slice(&c) - &b;
+        let rss = r.norm_squared();
+        // fewer free coefficients win near-ties (the support is then the smaller one)
+        if best
+            .as_ref()
+            .is_none_or(|(_, v)| rss < v * (1.0 - 1e-12) - 1e-300)
+        {
+            best = Some((c, rss));
+        }
+    }
+    let (coef, chi2) =
+        best.ok_or_else(|| Error::invalid("variance", "no non-negative solution"))?;
+    let free = coef.iter().filter(|&&c| c > 0.0).count();
+    let dof = rows - free;
+    // covariance of the full design, in scaled columns then back
+    let scaled = DMatrix::from_fn(rows, p, |i, j| {
+        if norms[j] > 0.0 {
+            a[(i, j)] / norms[j]
+        } else {
+            0.0
+        }
+    });
+    let info = scaled.transpose() * &scaled;
+    let inv = info
+        .clone()
+        .try_inverse()
+        .or_else(|| info.pseudo_inverse(1e-13).ok())
+        .ok_or_else(|| Error::invalid("design", "singular design"))?;
+    let scale = if absolute_sigma || dof == 0 {
+        1.0
+    } else {
+        chi2 / dof as f64
+    };
+    let mut cov = vec![0.0; p * p];
+    for i in 0..p {
+        for j in 0..p {
+            if norms[i] > 0.0 && norms[j] > 0.0 {
+                cov[i * p + j] = inv[(i, j)] / (norms[i] * norms[j]) * scale;
+            }
+        }
+    }
+    Ok(Fit {
+        coef,
+        cov,
+        chi2,
+        dof,
+    })
+}
+
+/// Fits `variance_i = sum_j c_j design_ij`, `c >= 0`, to sample variances, weighted by
+/// their relative standard error: `sigma_i = v_i sqrt(2 / (K_i - 1))` with `K_i` segments
+/// (absolute), or `sigma_i = v_i` without (relative, covariance scaled by chi2/dof). The
+/// weights use the fitted `v_i` (iteratively reweighted, from the observed values), so
+/// that low scatter points do not pull the fit down.
+pub fn fit_variances(
+    design: &[Vec<f64>],
+    variance: &[f64],
+    segments: Option<&[f64]>,
+) -> Result<Fit> {
+    check_positive("variance", variance)?;
+    if let Some(k) = segments {
+        if k.len() != variance.len() {
+            return Err(Error::invalid("segments", "needs one count per variance"));
+        }
+        check_finite("segments", k)?;
+        if let Some(bad) = k.iter().find(|&&k| k < 2.0) {
+            return Err(Error::invalid(
+                "segments",
+                format!("must be >= 2, got {bad}"),
+            ));
+        }
+    }
+    let rel = |i: usize| segments.map_or(1.0, |k| (2.0 / (k[i] - 1.0)).sqrt());
+    let mut model: Vec<f64> = variance.to_vec();
+    let mut fit = None;
+    for _ in 0..50 {
+        let sigma: Vec<f64> = (0..variance.len())
+            .map(|i| model[i].max(1e-3 * variance[i]) * rel(i))
+            .collect();
+        let next = nnls(design, variance, &sigma, segments.is_some())?;
+        let new_model: Vec<f64> = design
+            .iter()
+            .map(|row| row.iter().zip(&next.coef).map(|(x, c)| x * c).sum())
+            .collect();
+        let converged = fit.as_ref().is_some_and(|f: &Fit| {
+            f.coef
+                .iter()
+                .zip(&next.coef)
+                .all(|(a, b)| (a - b).abs() <= 1e-12 * a.abs().max(b.abs()) + 1e-300)
+        });
+        model = new_model;
+        fit = Some(next);
+        if converged {
+            break;
+        }
+    }
+    fit.ok_or_else(|| Error::invalid("variance", "fit failed"))
+}
+
+/// Eq 5's design: columns `(1, 1/T, 2/T^2)` for `(b2, sigma_r2, sigma_q2)`.
+pub fn eq5_design(t: &[f64]) -> Result<Vec<Vec<f64>>> {
+    check_positive("T", t)?;
+    Ok(t.iter()
+        .map(|&t| vec![1.0, 1.0 / t, 2.0 / (t * t)])
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recovers_an_exact_curve() {
+        let t: Vec<f64> = (1..30).map(|i| 0.02 * i as f64).collect();
+        let truth = [2.1e-8, 1.7e-8, 4.55e-10];
+        let design = eq5_design(&t).unwrap();
+        let v: Vec<f64> = design
+            .iter()
+            .map(|r| r.iter().zip(&truth).map(|(a, b)| a * b).sum())
+            .collect();
+        for seg in [None, Some(vec![50.0; v.len()])] {
+            let f = fit_variances(&design, &v, seg.as_deref()).unwrap();
+            for (c, want) in f.coef.iter().zip(&truth) {
+                assert!((c - want).abs() < 1e-9 * want, "{c} vs {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn stays_non_negative() {
+        // data that an unconstrained fit would explain with a negative b2
+        let t: Vec<f64> = (1..20).map(|i| 0.05 * i as f64).collect();
+        let v: Vec<f64> = t
+            .iter()
+            .map(|t| 1e-8 / t + 1e-10 / (t * t) - 3e-9)
+            .map(|v: f64| v.max(1e-12))
+            .collect();
+        let f = fit_variances(&eq5_design(&t).unwrap(), &v, None).unwrap();
+        assert!(f.coef.iter().all(|&c| c >= 0.0));
+        assert_eq!(f.coef[0], 0.0);
+    }
+
+    #[test]
+    fn bad_input() {
+        let design = eq5_design(&[1.0, 2.0]).unwrap();
+        assert_eq!(
+            fit_variances(&design, &[1.0, 2.0], None).unwrap_err().arg(),
+            "variance"
+        );
+        let design = eq5_design(&[1.0, 2.0, 3.0]).unwrap();
+        assert_eq!(
+            fit_variances(&design, &[1.0, -2.0, 1.0], None)
+                .unwrap_err()
+                .arg(),
+            "variance"
+        );
+        assert_eq!(
+            fit_variances(&design, &[1.0, 2.0, 1.0], Some(&[1.0, 5.0, 5.0]))
+                .unwrap_err()
+                .arg(),
+            "segments"
+        );
+        assert_eq!(eq5_design(&[1.0, 0.0]).unwrap_err().arg(), "T");
+    }
+}
