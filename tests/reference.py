@@ -142,3 +142,25 @@ def optimal_m(n, period=1, noise=None, tau=None):
         if v < best_v * (1 - 1e-12):
             best, best_v = m, v
     return best
+
+
+# --- variance curves, SPEC 3 ----------------------------------------------------------
+
+
+def variance_curve(dtheta, tau, n, weights_of_segment):
+    """Literal SPEC 3: consecutive segments from the first sample, remainder dropped, each
+    estimated with the weights ``weights_of_segment(segment_tau)``, ddof = 1, T = mean
+    segment time; plus the exact regressors a, b averaged over the segments."""
+    dtheta = np.asarray(dtheta, float)
+    tau = np.broadcast_to(np.asarray(tau, float), dtheta.shape)
+    k = dtheta.size // n
+    est, times, a, b = [], [], [], []
+    for s in range(k):
+        d, t = dtheta[s * n : (s + 1) * n], tau[s * n : (s + 1) * n]
+        w = weights_of_segment(t)
+        est.append(np.sum(w * d) / np.sum(w * t))
+        times.append(t.sum())
+        steps = np.diff(np.concatenate([[0.0], w, [0.0]]))
+        a.append(np.sum(w * w * t) / np.sum(w * t) ** 2)
+        b.append(np.sum(steps**2) / np.sum(w * t) ** 2)
+    return np.mean(times), np.var(est, ddof=1), k, np.mean(a), np.mean(b)

@@ -1,0 +1,252 @@
+"""Variance curves, the eq 5 and exact-design fits, and the Allan deviation."""
+
+import allantools
+import numpy as np
+import pytest
+
+import rbrlg
+import reference as ref
+from conftest import TABLE1_NO1_EXP1
+
+PATTERN_H = np.array([2.4, 2.55, 2.4, 2.55]) / 3600
+
+
+def tau_cases(rng, length):
+    return {
+        "scalar": 2.4 / 3600,
+        "periodic": np.resize(PATTERN_H, length),
+        "random": rng.uniform(2.0, 3.0, size=length) / 3600,
+    }
+
+
+@pytest.mark.parametrize("method", ["mean", "moving_average", "parabolic", "blue"])
+def test_variance_curve_against_the_literal_definition(rng, method):
+    length = 2003
+    noise = rbrlg.NoiseModel(**TABLE1_NO1_EXP1)
+    for name, tau in tau_cases(rng, length).items():
+        d = rbrlg.simulate(length, tau=tau, omega0=7.1, noise=noise, seed=int(rng.integers(1 << 30)))
+        ns = [1, 2, 5, 40, 41, 160, 1001]
+        if method == "moving_average":
+            ms = [1, 2, 3, 13, 14, 53, 500]
+            curve = rbrlg.variance_curve(d, tau, ns, method=method, m=ms)
+            fns = [lambda t, n=n, m=m: ref.ma_weights(n, m) for n, m in zip(ns, ms)]
+        elif method == "mean":
+            curve = rbrlg.variance_curve(d, tau, ns)
+            fns = [lambda t: np.ones(t.size)] * len(ns)
+        elif method == "parabolic":
+            curve = rbrlg.variance_curve(d, tau, ns, method=method)
+            fns = [lambda t: ref.parabolic_weights(t.size)] * len(ns)
+        else:
+            curve = rbrlg.variance_curve(d, tau, ns, method=method, noise=noise)
+            fns = [lambda t: ref.blue_weights(t, noise.sigma_r2, noise.sigma_q2)] * len(ns)
+        for i, (n, fn) in enumerate(zip(ns, fns)):
+            T, var, k, a, b = ref.variance_curve(d, tau, n, fn)
+            assert curve.n[i] == n and curve.segments[i] == k
+            assert curve.T[i] == pytest.approx(T, rel=1e-12), (name, n)
+            assert curve.variance[i] == pytest.approx(var, rel=1e-8), (name, n)
+            assert curve.design_a[i] == pytest.approx(a, rel=1e-9), (name, n)
+            assert curve.design_b[i] == pytest.approx(b, rel=1e-9), (name, n)
+
+
+def test_auto_m_and_curve_fields(rng):
+    d = rng.normal(size=5000)
+    ns = np.arange(8, 400, 7)
+    curve = rbrlg.variance_curve(d, 1.0, ns, method="moving_average", m="auto")
+    assert [int(m) for m in curve.m] == [rbrlg.optimal_m(int(n), period=4) for n in ns]
+    assert len(curve) == ns.size and curve.method == "moving_average" and curve.record_length == 5000
+    np.testing.assert_allclose(curve.std, np.sqrt(curve.variance))
+    with pytest.raises(ValueError):
+        curve.variance[0] = 1.0
+    assert "VarianceCurve" in repr(curve)
+
+
+def test_blue_curve_default_noise_is_the_mean_fit(rng):
+    noise = rbrlg.NoiseModel(**TABLE1_NO1_EXP1)
+    tau = np.resize(PATTERN_H, 12000)
+    d = rbrlg.simulate(12000, tau=tau, omega0=7.1, noise=noise, seed=3)
+    ns = range(40, 161, 4)
+    fitted = rbrlg.fit_variance_model(*[getattr(rbrlg.variance_curve(d, tau, ns), k) for k in ("T", "variance")],
+                                      segments=rbrlg.variance_curve(d, tau, ns).segments)
+    a = rbrlg.variance_curve(d, tau, ns, method="blue")
+    b = rbrlg.variance_curve(d, tau, ns, method="blue", noise=fitted)
+    assert a.noise == fitted
+    np.testing.assert_array_equal(a.variance, b.variance)
+
+
+def test_curve_on_a_million_samples_is_exact_enough():
+    n = 10**6
+    tau = np.resize(PATTERN_H, n)
+    d = rbrlg.simulate(n, tau=tau, omega0=7.1, noise=rbrlg.NoiseModel(**TABLE1_NO1_EXP1), seed=5)
+    for method, kw, fn in [
+        ("mean", {}, lambda t: np.ones(t.size)),
+        ("moving_average", {"m": 5}, lambda t: ref.ma_weights(16, 5)),
+        ("parabolic", {}, lambda t: ref.parabolic_weights(t.size)),
+    ]:
+        curve = rbrlg.variance_curve(d, tau, [16, 9999], method=method, **kw)
+        _, var, _, _, _ = ref.variance_curve(d, tau, 16, fn)
+        assert curve.variance[0] == pytest.approx(var, rel=1e-7), method
+
+
+def exact_points(noise, T):
+    return noise.b2 + noise.sigma_r2 / T + 2 * noise.sigma_q2 / T**2
+
+
+def test_fits_recover_an_exact_curve():
+    truth = rbrlg.NoiseModel(**TABLE1_NO1_EXP1)
+    T = np.arange(40, 161, 4) * 2.4 / 3600
+    for seg in (None, np.full(T.size, 100)):
+        fit = rbrlg.fit_variance_model(T, exact_points(truth, T), segments=seg)
+        for name in ("b2", "sigma_r2", "sigma_q2"):
+            assert getattr(fit, name) == pytest.approx(getattr(truth, name), rel=1e-6)
+        assert fit.covariance.shape == (3, 3) and len(fit.stderr) == 3
+    # the exact design of a moving-average curve
+    d = np.random.default_rng(0).normal(size=20000)
+    ma = rbrlg.variance_curve(d, 2.4 / 3600, range(40, 161, 4), method="moving_average", m=13)
+    exact = truth.b2 + truth.sigma_r2 * ma.design_a + truth.sigma_q2 * ma.design_b
+    import dataclasses
+
+    fake = dataclasses.replace(ma, variance=exact)
+    fit = rbrlg.fit_noise(fake)
+    for name in ("b2", "sigma_r2", "sigma_q2"):
+        assert getattr(fit, name) == pytest.approx(getattr(truth, name), rel=1e-6)
+
+
+def test_fits_are_non_negative_with_a_zero_term(rng):
+    T = np.linspace(0.02, 0.2, 25)
+    for truth in (rbrlg.NoiseModel(0.0, 1.7e-8, 4.55e-10), rbrlg.NoiseModel(2e-8, 0.0, 4.55e-10), rbrlg.NoiseModel(2e-8, 1.7e-8, 0.0)):
+        exact = rbrlg.fit_variance_model(T, exact_points(truth, T))
+        zero = [k for k in ("b2", "sigma_r2", "sigma_q2") if getattr(truth, k) == 0][0]
+        assert getattr(exact, zero) < 1e-6 * max(truth.b2, truth.sigma_r2, truth.sigma_q2)
+        for _ in range(20):
+            noisy = exact_points(truth, T) * rng.chisquare(30, size=T.size) / 30
+            fit = rbrlg.fit_variance_model(T, noisy, segments=np.full(T.size, 31))
+            assert min(fit.b2, fit.sigma_r2, fit.sigma_q2) >= 0.0
+    # an unconstrained fit would go negative here; the constrained one sits on the bound
+    noisy = 1e-8 / T - 2e-9 + 1e-10 / T**2
+    fit = rbrlg.fit_variance_model(T, noisy)
+    assert fit.b2 == 0.0 and fit.sigma_r2 > 0
+
+
+def test_standard_errors_agree_with_the_scatter_of_fits():
+    # a design where no coefficient sits near its bound at 0, so the fit is a plain
+    # weighted least squares and its covariance should describe the scatter
+    truth = rbrlg.NoiseModel(**TABLE1_NO1_EXP1)
+    T = np.geomspace(0.005, 5.0, 30)
+    K = np.full(T.size, 400)
+    rng = np.random.default_rng(99)
+    fits, ses = [], []
+    for _ in range(400):
+        v = exact_points(truth, T) * rng.chisquare(K - 1) / (K - 1)  # independent sample variances
+        f = rbrlg.fit_variance_model(T, v, segments=K)
+        fits.append((f.b2, f.sigma_r2, f.sigma_q2))
+        ses.append(f.stderr)
+    scatter = np.std(fits, axis=0)
+    se = np.median(ses, axis=0)
+    assert np.all(np.array(fits).min(axis=0) > 0)
+    # 400 fits: the scatter's standard deviation is known to ~ +-3.5 %
+    np.testing.assert_allclose(se, scatter, rtol=0.15)
+
+
+@pytest.fixture(scope="module")
+def paper_record():
+    """A long record like the paper's: 12000 samples, Table 1 No. 1 exp. 1 noise, with a bias
+    drifting on a 1 h correlation time, at the rate table's period-4 intervals."""
+    tau = np.resize(PATTERN_H, 12000)
+    d = rbrlg.simulate(12000, tau=tau, omega0=rbrlg.PAPER_OMEGA0, noise=rbrlg.NoiseModel(**TABLE1_NO1_EXP1),
+                       seed=2009, bias_corr_time=1.0)
+    return d, tau
+
+
+def test_fits_recover_the_paper_noise(paper_record):
+    d, tau = paper_record
+    truth = rbrlg.NoiseModel(**TABLE1_NO1_EXP1)
+    ns = range(40, 161, 4)
+    mean = rbrlg.variance_curve(d, tau, ns)
+    ma = rbrlg.variance_curve(d, tau, ns, method="moving_average", m=13)
+    for fit in (rbrlg.fit_variance_model(mean.T, mean.variance, segments=mean.segments), rbrlg.fit_noise(mean), rbrlg.fit_noise(ma)):
+        assert abs(fit.sigma_r2 - truth.sigma_r2) < 2 * fit.stderr[1], fit
+        assert abs(fit.sigma_q2 - truth.sigma_q2) < 2 * fit.stderr[2], fit
+        assert fit.stderr[1] < 0.7 * truth.sigma_r2  # the errors are small enough to mean something
+
+
+def test_eq5_fit_of_the_moving_average_shows_the_papers_reduction(paper_record):
+    d, tau = paper_record
+    ns = np.arange(40, 161, 4)
+    mean = rbrlg.variance_curve(d, tau, ns)
+    ma = rbrlg.variance_curve(d, tau, ns, method="moving_average", m=13)
+    fm = rbrlg.fit_variance_model(mean.T, mean.variance, segments=mean.segments)
+    fa = rbrlg.fit_variance_model(ma.T, ma.variance, segments=ma.segments)
+    ratio = fa.sigma_q2 / fm.sigma_q2
+    # the paper saw ~0.3 (Table 2 / Table 1); theory at one N = 40 is 0.157
+    assert 0.1 < ratio < 0.6
+    # what eq 5 fitted to the noise-free MA curve gives: the "equivalent" ratio over 40..160
+    truth = rbrlg.NoiseModel(**TABLE1_NO1_EXP1)
+    noise_free = truth.b2 + truth.sigma_r2 * ma.design_a + truth.sigma_q2 * ma.design_b
+    eq = rbrlg.fit_variance_model(ma.T, noise_free)
+    assert 0.25 < eq.sigma_q2 / truth.sigma_q2 < 0.45
+    assert rbrlg.ma_variance_ratios(40, 13)[1] ** 2 == pytest.approx(0.157, abs=1e-3)
+
+
+@pytest.mark.parametrize("taus", ["octave", "decade", "all", np.array([0.5, 1.2, 3.0, 3.1, 40.0, 1e9])])
+def test_allan_deviation_equals_allantools(rng, taus):
+    series = [
+        rng.normal(size=3000),
+        np.cumsum(rng.normal(size=2001)) * 1e-3 + 7.1,
+        rbrlg.rate_series(*(lambda r: (r.dtheta, r.tau))(rbrlg.simulate_rate_table(4003, seed=1)))[0],
+    ]
+    for y in series:
+        for tau0 in (1.0, 0.37):
+            got_t, got = rbrlg.allan_deviation(y, tau0, taus if isinstance(taus, str) else taus * tau0)
+            want_t, want, _, _ = allantools.oadev(y, rate=1 / tau0, data_type="freq", taus=taus if isinstance(taus, str) else taus * tau0)
+            np.testing.assert_allclose(got_t, want_t, rtol=1e-15)
+            np.testing.assert_allclose(got, want, rtol=1e-10)
+
+
+def test_allan_noise_recovers_q_and_n():
+    # sigma_Q and sigma_R of a record at the table's rate, in arcsec and arcsec/sqrt(s)
+    noise = rbrlg.NoiseModel(0.0, 4e-4, 0.09)
+    tau = np.resize([2.4, 2.55, 2.4, 2.55], 400_000)
+    d = rbrlg.simulate(tau.size, tau=tau, omega0=0.0, noise=noise, seed=12)
+    y, tau0 = rbrlg.rate_series(d, tau)
+    assert tau0 == pytest.approx(9.9)
+    taus, adev = rbrlg.allan_deviation(y, tau0, "octave")
+    fit = rbrlg.allan_noise(taus, adev)
+    assert fit.Q == pytest.approx(np.sqrt(noise.sigma_q2), rel=0.1)
+    assert fit.N == pytest.approx(np.sqrt(noise.sigma_r2), rel=0.1)
+    assert fit.B < 0.3 * np.sqrt(noise.sigma_r2 / tau0)
+    np.testing.assert_allclose(fit.adev(taus), adev, rtol=0.3)
+    assert set(fit.lines(taus)) == {"Q", "N", "B", "K", "R"}
+
+
+@pytest.mark.parametrize(
+    "call, word",
+    [
+        (lambda: rbrlg.variance_curve([1.0] * 10, 1.0, [6]), "n_values"),
+        (lambda: rbrlg.variance_curve([1.0] * 10, 1.0, [0]), "n_values"),
+        (lambda: rbrlg.variance_curve([1.0] * 10, 1.0, [2.5]), "n_values"),
+        (lambda: rbrlg.variance_curve([1.0] * 10, 1.0, []), "n_values"),
+        (lambda: rbrlg.variance_curve([1.0] * 9 + [np.nan], 1.0, [2]), "dtheta"),
+        (lambda: rbrlg.variance_curve([1.0] * 10, 0.0, [2]), "tau"),
+        (lambda: rbrlg.variance_curve([1.0] * 10, [1.0] * 9, [2]), "tau"),
+        (lambda: rbrlg.variance_curve([1.0] * 10, 1.0, [2], method="median"), "method"),
+        (lambda: rbrlg.variance_curve([1.0] * 10, 1.0, [4], method="moving_average"), "m"),
+        (lambda: rbrlg.variance_curve([1.0] * 10, 1.0, [4], method="moving_average", m=5), "m"),
+        (lambda: rbrlg.fit_variance_model([1.0, 2.0], [1.0, 1.0]), "variance"),
+        (lambda: rbrlg.fit_variance_model([1.0, 2.0, 0.0], [1.0, 1.0, 1.0]), "T"),
+        (lambda: rbrlg.fit_variance_model([1.0, 2.0, 3.0], [1.0, np.nan, 1.0]), "variance"),
+        (lambda: rbrlg.fit_variance_model([1.0, 2.0, 3.0], [1.0, 1.0, 1.0], segments=[1, 5, 5]), "segments"),
+        (lambda: rbrlg.allan_deviation([1.0, 2.0], 1.0), "rate"),
+        (lambda: rbrlg.allan_deviation([1.0, np.inf, 2.0, 3.0], 1.0), "rate"),
+        (lambda: rbrlg.allan_deviation(np.ones(10), 0.0), "tau0"),
+        (lambda: rbrlg.allan_deviation(np.ones(10), 1.0, taus="weekly"), "taus"),
+        (lambda: rbrlg.allan_deviation(np.ones(10), 1.0, taus=[100.0]), "taus"),
+        (lambda: rbrlg.allan_noise([1.0, 2.0], [1.0, 1.0]), "adev"),
+        (lambda: rbrlg.rate_series(np.ones(8), 1.0), "dtheta"),
+        (lambda: rbrlg.rate_series(np.ones(40), np.arange(1.0, 41.0)), "tau"),
+    ],
+)
+def test_noise_bad_input(call, word):
+    with pytest.raises(ValueError, match=word):
+        call()
+    with pytest.raises(TypeError):
+        rbrlg.fit_noise((1, 2, 3))
