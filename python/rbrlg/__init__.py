@@ -43,6 +43,8 @@ from .noise import (
     rate_series,
     variance_curve,
 )
+from .io import Record, load_record, save_record
+from .analysis import Analysis, analyze
 from ._rbrlg import BLOCK_REPS
 
 try:
@@ -78,6 +80,11 @@ __all__ = [
     "allan_noise",
     "AllanNoise",
     "rate_series",
+    "Record",
+    "load_record",
+    "save_record",
+    "Analysis",
+    "analyze",
     "EARTH_RATE",
     "PAPER_LATITUDE",
     "PAPER_OMEGA0",

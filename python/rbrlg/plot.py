@@ -1,0 +1,144 @@
+"""Figures for a test report (matplotlib, the ``plot`` extra). Every function returns the
+``matplotlib.figure.Figure`` it drew on (pass ``ax`` to draw into your own axes)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .theory import ma_variance_ratios
+
+__all__ = ["fig2_ratios_vs_m", "fig3_ratios_vs_n", "fig4_std_vs_time", "estimator_comparison", "allan", "save_analysis_figures"]
+
+
+def _axes(ax, figsize=(6.4, 4.4)):
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=figsize, layout="constrained")
+        return fig, ax
+    return ax.figure, ax
+
+
+def fig2_ratios_vs_m(n=100, *, ax=None):
+    """The paper's Fig. 2: ``sigma_Q'/sigma_Q`` (curve A) and ``sigma_R'/sigma_R`` (curve B)
+    of the moving average against the number of windows M, for N = ``n`` (eq 13-14)."""
+    fig, ax = _axes(ax)
+    ms = np.arange(1, n + 1)
+    r, q = np.array([ma_variance_ratios(n, int(m)) for m in ms]).T
+    ax.plot(ms, q, "-", color="C0", label=r"A: $\sigma_Q'/\sigma_Q$ (eq 14)")
+    ax.plot(ms, r, "--", color="C3", label=r"B: $\sigma_R'/\sigma_R$ (eq 13)")
+    best = int(ms[np.argmin(q)])
+    ax.axvline(best, color="0.6", lw=0.8, ls=":")
+    ax.annotate(f"min at M = {best}", (best, q.min()), xytext=(8, 12), textcoords="offset points", fontsize=9)
+    ax.set(xlabel="number of windows M", ylabel="ratio to the mean estimator (same T)",
+           title=f"Fig. 2: moving average, N = {n}", xlim=(1, n), ylim=(0, None))
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return fig
+
+
+def fig3_ratios_vs_n(m=10, n_values=range(20, 101), *, ax=None):
+    """The paper's Fig. 3: the two ratios against N for a fixed M = ``m``."""
+    fig, ax = _axes(ax)
+    ns = np.array([n for n in n_values if n >= m])
+    r, q = np.array([ma_variance_ratios(int(n), m) for n in ns]).T
+    ax.plot(ns, q, "-", color="C0", label=r"A: $\sigma_Q'/\sigma_Q$ (eq 14)")
+    ax.plot(ns, r, "--", color="C3", label=r"B: $\sigma_R'/\sigma_R$ (eq 13)")
+    ax.set(xlabel="number of samples N", ylabel="ratio to the mean estimator (same T)",
+           title=f"Fig. 3: moving average, M = {m}", ylim=(0, None))
+    ax.grid(alpha=0.3)
+    ax.legend()
+    return fig
+
+
+def fig4_std_vs_time(mean_curve, ma_curve, *, mean_fit=None, ma_fit=None, exact_fit=None,
+                     rate_unit="°/h", time_unit="h", time_scale=1.0, ax=None):
+    """The paper's Fig. 4: standard deviation of the static-rate result against measuring
+    time, mean vs moving average, measured points with the fitted model curves.
+
+    ``mean_fit`` and ``ma_fit`` (NoiseModel, eq 5 form) draw ``sqrt(variance(T))``;
+    ``exact_fit`` draws the exact-design model of each curve. ``time_scale`` converts the
+    curve's time unit for the axis (3600 shows hours as seconds)."""
+    fig, ax = _axes(ax)
+    ma_label = "moving average" if ma_curve.m is None else f"moving average (M = {int(ma_curve.m[0])})"
+    for curve, fit, color, lab in ((mean_curve, mean_fit, "C0", "mean"), (ma_curve, ma_fit, "C1", ma_label)):
+        x = curve.T * time_scale
+        ax.plot(x, curve.std, "o", ms=4, color=color, label=f"{lab}: measured")
+        grid = np.geomspace(curve.T.min(), curve.T.max(), 200)
+        if fit is not None:
+            ax.plot(grid * time_scale, np.sqrt(fit.variance(grid)), "-", color=color, lw=1.5,
+                    label=f"{lab}: eq 5 fit {fit.paper_form()}")
+        if exact_fit is not None:
+            model = exact_fit.b2 + exact_fit.sigma_r2 * curve.design_a + exact_fit.sigma_q2 * curve.design_b
+            ax.plot(x, np.sqrt(model), ":", color=color, lw=1.5, label=f"{lab}: exact design, one noise model")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set(xlabel=f"measuring time T ({time_unit})", ylabel=f"standard deviation of the rate ({rate_unit})",
+           title="Fig. 4: mean vs moving average")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    return fig
+
+
+def estimator_comparison(comparison, *, ax=None):
+    """Bars of each estimator's standard deviation relative to the mean estimator, from an
+    :class:`~rbrlg.EstimatorComparison`."""
+    fig, ax = _axes(ax, figsize=(6.4, 3.8))
+    names = [r.name + (f" (m={r.m})" if r.m is not None else "") for r in comparison.rows]
+    rel = [r.relative for r in comparison.rows]
+    bars = ax.barh(names[::-1], rel[::-1], color=["C2" if n.startswith("BLUE") else "C0" for n in names[::-1]])
+    for b, v in zip(bars, rel[::-1]):
+        ax.text(v + 0.01, b.get_y() + b.get_height() / 2, f"{v:.3f}", va="center", fontsize=8)
+    ax.set(xlim=(0, 1.15), xlabel="standard deviation / mean estimator's",
+           title=f"Estimators at N = {comparison.n}, T = {comparison.T:.4g} (time unit of tau)")
+    ax.grid(alpha=0.3, axis="x")
+    return fig
+
+
+def allan(taus, adev, fit=None, *, rate_unit="°/h", time_unit="h", time_scale=1.0, ax=None):
+    """Allan deviation (log-log) with the fitted IEEE noise lines of an
+    :class:`~rbrlg.AllanNoise`. ``time_scale`` converts ``taus`` for the axis."""
+    fig, ax = _axes(ax)
+    taus = np.asarray(taus, float)
+    ax.loglog(taus * time_scale, adev, "o", ms=4, color="k", label="overlapping Allan deviation")
+    if fit is not None:
+        grid = np.geomspace(taus.min(), taus.max(), 200)
+        labels = {"Q": "quantization Q", "N": "angle random walk N", "B": "bias instability B",
+                  "K": "rate random walk K", "R": "rate ramp R"}
+        for k, (name, line) in enumerate(fit.lines(grid).items()):
+            if getattr(fit, name) > 0:
+                ax.loglog(grid * time_scale, line, "--", color=f"C{k}", lw=1,
+                          label=f"{labels[name]} = {getattr(fit, name):.3g}")
+        ax.loglog(grid * time_scale, fit.adev(grid), "-", color="0.3", lw=1.2, label="fitted model")
+    ax.set(xlabel=f"averaging time τ ({time_unit})", ylabel=f"Allan deviation ({rate_unit})", title="Allan deviation")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    return fig
+
+
+def save_analysis_figures(analysis, outdir, *, comparison=None, dpi=120) -> dict:
+    """Draw the report's figures for an :class:`~rbrlg.analysis.Analysis` and save them as
+    PNG in ``outdir``; returns ``{name: path}``."""
+    import os
+
+    import matplotlib.pyplot as plt
+
+    os.makedirs(outdir, exist_ok=True)
+    figs = {
+        "fig2_ratios_vs_m": fig2_ratios_vs_m(100),
+        "fig3_ratios_vs_n": fig3_ratios_vs_n(10),
+        "fig4_std_vs_time": fig4_std_vs_time(analysis.mean_curve, analysis.ma_curve, mean_fit=analysis.table1,
+                                             ma_fit=analysis.table2, exact_fit=analysis.exact_ma,
+                                             time_unit="s", time_scale=3600.0),
+    }
+    if comparison is not None:
+        figs["estimators"] = estimator_comparison(comparison)
+    if analysis.allan is not None:
+        figs["allan"] = allan(analysis.allan_taus, analysis.allan_adev, analysis.allan, time_unit="s", time_scale=3600.0)
+    paths = {}
+    for name, fig in figs.items():
+        path = os.path.join(outdir, f"{name}.png")
+        fig.savefig(path, dpi=dpi)
+        plt.close(fig)
+        paths[name] = path
+    return paths
