@@ -119,15 +119,16 @@ def test_same_seed_same_numbers_on_one_and_two_threads():
 def test_monte_carlo_memory_stays_small_at_ten_million_reps():
     code = textwrap.dedent(
         """
-        import resource, rbrlg
+        import rbrlg
         res = rbrlg.monte_carlo(16, tau=1.0, noise=rbrlg.NoiseModel(0, 1, 1), reps=10**7, seed=1, methods=["mean"])
         assert res.reps == 10**7 and abs(res["mean"].z) < 5, res
-        print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+        # VmHWM: this process's peak resident memory (ru_maxrss would carry the parent's over exec)
+        print([l.split()[1] for l in open("/proc/self/status") if l.startswith("VmHWM")][0])
         """
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     peak_mb = int(out.stdout.strip()) / 1024
-    assert peak_mb < 400, peak_mb  # the records alone would be 1280 MB
+    assert peak_mb < 200, peak_mb  # the records alone would be 1280 MB
 
 
 def test_monte_carlo_progress_callback_and_interruption():

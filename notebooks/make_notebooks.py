@@ -1,0 +1,168 @@
+"""Writes the three notebooks (run from the repository root: python notebooks/make_notebooks.py).
+The committed .ipynb files are its output; CI executes them (tests/test_notebooks.py)."""
+
+import nbformat as nbf
+
+
+def notebook(cells):
+    nb = nbf.v4.new_notebook()
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nb.cells = [nbf.v4.new_markdown_cell(c[3:]) if c.startswith("md:") else nbf.v4.new_code_cell(c.strip()) for c in cells]
+    return nb
+
+
+REPRODUCE = [
+    """md:# Reproducing Zhan et al. (2009) with rbrlg
+
+The paper (Acta Optica Sinica 29(11):3197) measures the static rate of a rate-biased ring laser
+gyro with a moving average of M windows and shows that it reduces the quantization term. We do not
+have its 12000-sample record, so we simulate the instrument (a gyro on a reversing rate table,
+latched at a reference mark) with the noise of its Table 1 (RBRLG No. 1, experiment 1), and redo
+Figs. 2-4 and Tables 1-2 next to the paper's numbers.""",
+    """
+import numpy as np
+import matplotlib.pyplot as plt
+import rbrlg
+from rbrlg import plot
+paper1, paper2 = rbrlg.PAPER_TABLE1[1, 1], rbrlg.PAPER_TABLE2[1, 1]
+print("paper Table 1:", paper1.paper_form(), "  Table 2:", paper2.paper_form())
+""",
+    """md:## Figs. 2 and 3: the variance ratios of eq 13 and 14""",
+    """
+fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), layout="constrained")
+plot.fig2_ratios_vs_m(100, ax=axes[0])
+plot.fig3_ratios_vs_n(10, ax=axes[1]);
+print("paper's rule net[(N+1)/3] at N = 100:", rbrlg.optimal_m(100, rule="paper"),
+      "  exact integer optimum:", rbrlg.optimal_m(100))
+""",
+    """md:## A record like the paper's: 12000 mark passes of the rate-table instrument""",
+    """
+rec = rbrlg.simulate_rate_table(12000, bias_corr_time=1.0, seed=2009)
+truth = rbrlg.NoiseModel(paper1.b2, paper1.sigma_r2, rec.latch_error_variance)
+print("interval pattern (s):", np.round(rec.tau[:4] * 3600, 3), " record length (h):", round(rec.tau.sum(), 3))
+print("latch error sigma_Q = %.4f arcsec (pulse %.3f arcsec, jitter %.0f ns)" % (
+    np.sqrt(rec.latch_error_variance) * 3600, rec.pulse * 3600, rec.jitter * 1e9))
+""",
+    """md:## Tables 1 and 2: eq 5 fitted to the mean and to the moving average (M = 13, N = 40..160 step 4)""",
+    """
+ns = np.arange(40, 161, 4)
+mean = rbrlg.variance_curve(rec.dtheta, rec.tau, ns)
+ma = rbrlg.variance_curve(rec.dtheta, rec.tau, ns, method="moving_average", m=13)
+t1 = rbrlg.fit_variance_model(mean.T, mean.variance, segments=mean.segments)
+t2 = rbrlg.fit_variance_model(ma.T, ma.variance, segments=ma.segments)
+print(f"{'':10} {'paper':34} {'simulated record':34}")
+print(f"{'Table 1':10} {paper1.paper_form():34} {t1.paper_form():34}")
+print(f"{'Table 2':10} {paper2.paper_form():34} {t2.paper_form():34}")
+print(f"{'truth':10} {'':34} {truth.paper_form():34}")
+print("1/T^2 term, Table 2 / Table 1: paper %.3f, simulated %.3f, eq 14 at N = 40: %.3f" % (
+    paper2.sigma_q2 / paper1.sigma_q2, t2.sigma_q2 / t1.sigma_q2, rbrlg.ma_variance_ratios(40, 13)[1] ** 2))
+""",
+    """md:## Fig. 4: standard deviation against measuring time""",
+    """
+exact = rbrlg.fit_noise(ma)
+plot.fig4_std_vs_time(mean, ma, mean_fit=t1, ma_fit=t2, exact_fit=exact, time_unit="s", time_scale=3600);
+""",
+    """md:## Why 0.3 and not 0.16? The exact design
+
+The paper expected the 1/T² coefficient to fall to about 0.16 of the mean's and saw about 0.3; it
+blamed fitting error, not-quite-white quantization and chance. The moving average's variance is
+not of eq 5's form: with the exact regressors `a(N) = Σw²τ/(Σwτ)²`, `b(N) = Σ(Δw)²/(Σwτ)²` its
+quantization part falls faster than 1/T² over N = 40..160 (0.157 at N = 40, 0.090 at N = 160), so
+fitting eq 5 to it gives an *equivalent* coefficient. Fit eq 5 to the noise-free MA curve of the
+true noise and the "equivalent" ratio comes out near the paper's observation, with no noise at all:""",
+    """
+noise_free = truth.b2 + truth.sigma_r2 * ma.design_a + truth.sigma_q2 * ma.design_b
+eq = rbrlg.fit_variance_model(ma.T, noise_free)
+print("eq 5 fitted to the noise-free MA curve:", eq.paper_form(), " -> 1/T^2 ratio %.3f" % (eq.sigma_q2 / truth.sigma_q2))
+print("eq 14 over the range: %.3f .. %.3f" % (rbrlg.ma_variance_ratios(160, 13)[1] ** 2, rbrlg.ma_variance_ratios(40, 13)[1] ** 2))
+print()
+print("the exact-design fits return the physical noise from either curve:")
+for name, c in (("mean", mean), ("moving average", ma)):
+    f = rbrlg.fit_noise(c)
+    print(f"  {name:15} sigma_r2 = {f.sigma_r2:.3g} ± {f.stderr[1]:.2g}   sigma_q2 = {f.sigma_q2:.3g} ± {f.stderr[2]:.2g}")
+print(f"  {'truth':15} sigma_r2 = {truth.sigma_r2:.3g}             sigma_q2 = {truth.sigma_q2:.3g}")
+""",
+]
+
+CHOOSING = [
+    """md:# Choosing m and the estimator
+
+Every estimator here is `Σ w·Δθ / Σ w·τ`; its exact variance under the paper's model is
+`rbrlg.estimator_variance`. We compare the paper's rule for m, the exact optimum of eq 14, the m of
+least total variance, the parabolic weights and the best linear unbiased estimator (BLUE), and
+check the theory by Monte Carlo.""",
+    """
+import numpy as np
+import matplotlib.pyplot as plt
+import rbrlg
+from rbrlg import plot
+noise = rbrlg.PAPER_TABLE1[1, 1]
+tau = 2.4 / 3600  # h
+for n in (40, 100, 160):
+    print(rbrlg.compare_estimators(n, tau, noise), end="\\n\\n")
+""",
+    """md:The paper's rule `net[(N+1)/3]` is not always the integer optimum of eq 14 (N ≡ 1 mod 3):""",
+    """
+print([(n, rbrlg.optimal_m(n, rule="paper"), rbrlg.optimal_m(n)) for n in range(30, 60) if n % 3 == 1])
+""",
+    """md:The total variance against m: the quantization term wants m near N/3, the random walk wants m small.""",
+    """
+n = 100
+ms = np.arange(1, n + 1)
+std = [np.sqrt(rbrlg.estimator_variance(rbrlg.weights(n, "moving_average", m=int(m)), tau, noise)) for m in ms]
+blue = np.sqrt(rbrlg.estimator_variance(rbrlg.weights(n, "blue", noise=noise, tau=tau), tau, noise))
+fig, ax = plt.subplots(figsize=(6.4, 4), layout="constrained")
+ax.plot(ms, std, label="moving average")
+ax.axhline(blue, color="C2", ls="--", label="BLUE")
+ax.set(xlabel="m", ylabel="standard deviation (°/h)", title=f"N = {n}, τ = 2.4 s, Table 1 noise")
+ax.legend();
+plot.estimator_comparison(rbrlg.compare_estimators(n, tau, noise));
+""",
+    """md:## Monte Carlo check: ten thousand simulated records per estimator, every sample drawn""",
+    """
+res = rbrlg.monte_carlo(100, tau=tau, noise=noise, methods=["mean", "moving_average", "parabolic", "blue"],
+                        m=rbrlg.optimal_m(100, noise=noise, tau=tau), reps=200_000, seed=1)
+print(res)
+assert all(abs(m.z) < 5 for m in res.methods)
+""",
+]
+
+ANALYSE = [
+    """md:# Analyse your record
+
+Point `PATH` at your file: a CSV with a header naming the columns `tau,dtheta` (interval times and
+RBRLG angle increments) or `t,theta` (mark pass times and cumulative angle), or a `.npy` (two
+columns) / `.npz` (arrays `tau`, `dtheta`). Here we write a simulated record in arcseconds and
+seconds first, so that the notebook runs anywhere.""",
+    """
+import os, tempfile
+import numpy as np
+import rbrlg
+from rbrlg import plot
+from rbrlg.report import format_analysis
+
+PATH = os.path.join(tempfile.mkdtemp(), "my_record.csv")
+sim = rbrlg.simulate_rate_table(12000, bias_corr_time=1.0, seed=7)
+rbrlg.save_record(PATH, sim.tau, sim.dtheta, angle_unit="arcsec", time_unit="s")
+print(open(PATH).read()[:200])
+""",
+    """
+rec = rbrlg.load_record(PATH, angle_unit="arcsec", time_unit="s")   # -> degrees and hours
+result = rbrlg.analyze(rec.dtheta, rec.tau)
+print(format_analysis(result))
+""",
+    """
+plot.fig4_std_vs_time(result.mean_curve, result.ma_curve, mean_fit=result.table1, ma_fit=result.table2,
+                      exact_fit=result.noise, time_unit="s", time_scale=3600);
+plot.allan(result.allan_taus, result.allan_adev, result.allan, time_unit="s", time_scale=3600);
+""",
+    """
+best = result.estimate("BLUE")
+print(f"static rate: {best.rate:.6f} ± {best.std:.1g} °/h  (simulated truth {rbrlg.PAPER_OMEGA0:.6f})")
+""",
+]
+
+if __name__ == "__main__":
+    for name, cells in (("01_reproduce_the_paper", REPRODUCE), ("02_choosing_m_and_the_estimator", CHOOSING),
+                        ("03_analyse_your_record", ANALYSE)):
+        nbf.write(notebook(cells), f"notebooks/{name}.ipynb")
