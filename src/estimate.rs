@@ -119,16 +119,26 @@ pub fn check_weights(w: &[f64], n: usize) -> Result<()> {
     Ok(())
 }
 
-/// `sum(a * b)` with eight independent accumulators, so the compiler vectorises it.
+/// Lanes of the dot-product kernels: each row's sum is accumulated in this many
+/// interleaved partial sums, combined as `((l0 + l2) + (l1 + l3)) + tail`, the same way in
+/// every kernel, so a row's result does not depend on which kernel or grouping computed it.
+const LANES: usize = 4;
+
+#[inline]
+fn combine(acc: [f64; LANES], tail: f64) -> f64 {
+    ((acc[0] + acc[2]) + (acc[1] + acc[3])) + tail
+}
+
+/// `sum(a * b)`.
 #[inline]
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f64; 8];
-    let mut ca = a.chunks_exact(8);
-    let mut cb = b.chunks_exact(8);
+    let mut acc = [0.0f64; LANES];
+    let mut ca = a.chunks_exact(LANES);
+    let mut cb = b.chunks_exact(LANES);
     for (x, y) in (&mut ca).zip(&mut cb) {
-        for k in 0..8 {
+        for k in 0..LANES {
             acc[k] += x[k] * y[k];
         }
     }
@@ -136,7 +146,57 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
         tail += x * y;
     }
-    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+    combine(acc, tail)
+}
+
+/// Rows per group of the batched kernel.
+const GROUP: usize = 8;
+
+/// `dot(w, row)` for `GROUP` rows at once: `w` is read once for the group (the trick of
+/// BLAS gemv), and each row's result is bit-identical to `dot(w, row)`.
+#[inline(always)]
+fn dot_rows_generic(w: &[f64], rows: &[&[f64]; GROUP]) -> [f64; GROUP] {
+    let n = w.len();
+    let rows: [&[f64]; GROUP] = rows.map(|r| &r[..n]);
+    let mut acc = [[0.0f64; LANES]; GROUP];
+    let chunks = n / LANES;
+    for c in 0..chunks {
+        let base = c * LANES;
+        let wc = &w[base..base + LANES];
+        for (r, row) in rows.iter().enumerate() {
+            let xc = &row[base..base + LANES];
+            for k in 0..LANES {
+                acc[r][k] += wc[k] * xc[k];
+            }
+        }
+    }
+    let mut out = [0.0; GROUP];
+    for (r, row) in rows.iter().enumerate() {
+        let mut tail = 0.0;
+        for i in chunks * LANES..n {
+            tail += w[i] * row[i];
+        }
+        out[r] = combine(acc[r], tail);
+    }
+    out
+}
+
+/// The same compiled for AVX2 (wider loads; separate multiply and add as in the generic
+/// code, so the results are identical).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn dot_rows_avx2(w: &[f64], rows: &[&[f64]; GROUP]) -> [f64; GROUP] {
+    dot_rows_generic(w, rows)
+}
+
+#[inline]
+fn dot_rows(w: &[f64], rows: &[&[f64]; GROUP]) -> [f64; GROUP] {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { dot_rows_avx2(w, rows) };
+    }
+    dot_rows_generic(w, rows)
 }
 
 /// `sum(w * x)` over a possibly strided row; a strided row is gathered first so that the
@@ -147,6 +207,39 @@ fn dot_view(w: &[f64], x: ArrayView1<f64>) -> f64 {
         Some(s) => dot(w, s),
         None => dot(w, &x.to_vec()),
     }
+}
+
+/// `sum(w * row)` of every row, `GROUP` rows at a time when rows are contiguous, in
+/// parallel above a size threshold.
+fn row_dots(w: &[f64], x: ArrayView2<f64>) -> Vec<f64> {
+    let (rows, n) = x.dim();
+    let slices: Option<Vec<&[f64]>> = (0..rows).map(|r| x.row(r).to_slice()).collect();
+    let Some(slices) = slices else {
+        let each = |r: usize| dot_view(w, x.row(r));
+        return if rows * n >= PARALLEL_MIN_SAMPLES {
+            (0..rows).into_par_iter().map(each).collect()
+        } else {
+            (0..rows).map(each).collect()
+        };
+    };
+    let group = |g: &[&[f64]]| -> Vec<f64> {
+        let mut out = Vec::with_capacity(g.len());
+        let mut groups = g.chunks_exact(GROUP);
+        for q in &mut groups {
+            let q: &[&[f64]; GROUP] = q
+                .try_into()
+                .unwrap_or_else(|_| unreachable!("chunks_exact"));
+            out.extend(dot_rows(w, q));
+        }
+        out.extend(groups.remainder().iter().map(|r| dot(w, r)));
+        out
+    };
+    if rows * n < PARALLEL_MIN_SAMPLES {
+        return group(&slices);
+    }
+    // tasks of whole groups holding at least PARALLEL_MIN_SAMPLES / 4 samples
+    let per_task = (PARALLEL_MIN_SAMPLES / 4 / n.max(1)).max(1).div_ceil(GROUP) * GROUP;
+    slices.par_chunks(per_task).flat_map_iter(group).collect()
 }
 
 /// Estimates the static rate of every row of `dtheta` with weights `w`:
@@ -167,23 +260,15 @@ pub fn weighted_rates(dtheta: ArrayView2<f64>, tau: Tau, w: &[f64]) -> Result<Ve
         Tau::Pattern(t) => Some(dot_view(w, t)),
         Tau::Full(_) => None,
     };
-    let row_rate = |r: usize| -> f64 {
-        let num = dot_view(w, dtheta.row(r));
-        let den = match (shared_denominator, tau) {
-            (Some(d), _) => d,
-            (None, Tau::Full(t)) => dot_view(w, t.row(r)),
-            (None, _) => unreachable!("tau without a shared denominator is Full"),
-        };
-        num / den
-    };
-    let rates: Vec<f64> = if rows > 1 && rows * n >= PARALLEL_MIN_SAMPLES {
-        (0..rows)
-            .into_par_iter()
-            .with_min_len(1)
-            .map(row_rate)
-            .collect()
-    } else {
-        (0..rows).map(row_rate).collect()
+    let numerators = row_dots(w, dtheta);
+    let rates: Vec<f64> = match (shared_denominator, tau) {
+        (Some(den), _) => numerators.iter().map(|num| num / den).collect(),
+        (None, Tau::Full(t)) => numerators
+            .iter()
+            .zip(row_dots(w, t))
+            .map(|(num, den)| num / den)
+            .collect(),
+        (None, _) => unreachable!("tau without a shared denominator is Full"),
     };
     // A NaN or inf anywhere in a row makes its weighted sum non-finite (weights are finite
     // and NaN/inf propagate through products and sums), so checking the results suffices;

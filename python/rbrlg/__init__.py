@@ -30,6 +30,7 @@ from .simulate import (
     MonteCarloResult,
     RateTableRecord,
     monte_carlo,
+    monte_carlo_dask,
     simulate,
     simulate_rate_table,
 )
@@ -67,6 +68,7 @@ __all__ = [
     "EstimatorRow",
     "simulate",
     "monte_carlo",
+    "monte_carlo_dask",
     "MonteCarloResult",
     "MonteCarloMethod",
     "simulate_rate_table",

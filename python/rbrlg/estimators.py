@@ -68,6 +68,38 @@ def weights(n, method, *, m=None, noise=None, tau=None) -> np.ndarray:
     return _rbrlg.weights(n, method, m)
 
 
+def _is_dask(x) -> bool:
+    return type(x).__module__.startswith("dask.array")
+
+
+def _dask_rates(dtheta, tau, w):
+    """``weighted_rate`` over a dask array of records: one task per row chunk (rows stay
+    whole), so it scales past one machine's memory; each task is the Rust kernel."""
+    import dask.array as da
+
+    if dtheta.ndim != 2:
+        raise ValueError(f"a dask dtheta must be 2-D (one record per row), got {dtheta.ndim}-D")
+    n = dtheta.shape[1]
+    w = as_float_array(w, "w")
+    if w.shape != (n,):
+        raise ValueError(f"w must have shape ({n},), got {w.shape}")
+    records = dtheta.rechunk({1: -1})
+    t = tau
+    if _is_dask(t) or np.ndim(t) == 2:
+        t = da.broadcast_to(da.asarray(t), records.shape).rechunk(records.chunks)
+        return da.map_blocks(lambda d, tt: weighted_rate(d, tt, w), records, t, drop_axis=1, dtype=np.float64)
+    t = as_tau(t, (records.shape[1],))
+    return da.map_blocks(lambda d: weighted_rate(d, t, w), records, drop_axis=1, dtype=np.float64)
+
+
+def _n_samples(dtheta) -> int:
+    """Samples per record of a numpy-like or dask ``dtheta`` (without computing it)."""
+    if _is_dask(dtheta):
+        return int(dtheta.shape[-1])
+    records, _ = as_records(dtheta)
+    return records.shape[1]
+
+
 def weighted_rate(dtheta, tau, w):
     """Static rate ``sum(w * dtheta) / sum(w * tau)`` of one or many records.
 
@@ -86,7 +118,10 @@ def weighted_rate(dtheta, tau, w):
     Returns
     -------
     float or numpy.ndarray of shape (R,)
-        The rate in (unit of dtheta) / (unit of tau): a float for one record.
+        The rate in (unit of dtheta) / (unit of tau): a float for one record. A 2-D dask
+        array gives a lazy dask array of shape (R,), one task per row chunk (also for
+        :func:`mean_rate` and :func:`moving_average_rate`). ``np.memmap`` input is read in
+        place, without a copy.
 
     Raises
     ------
@@ -101,6 +136,8 @@ def weighted_rate(dtheta, tau, w):
     >>> rbrlg.weighted_rate([2.0, 2.0, 2.0], 1.0, [1, 2, 1])
     2.0
     """
+    if _is_dask(dtheta):
+        return _dask_rates(dtheta, tau, w)
     records, single = as_records(dtheta)
     t = as_tau(tau, np.shape(dtheta) if not single else (records.shape[1],))
     w = as_float_array(w, "w")
@@ -134,8 +171,7 @@ def mean_rate(dtheta, tau):
     >>> rbrlg.mean_rate([1.0, 1.2, 0.8], 0.5)
     2.0
     """
-    records, _ = as_records(dtheta)
-    return weighted_rate(dtheta, tau, np.ones(records.shape[1]))
+    return weighted_rate(dtheta, tau, np.ones(_n_samples(dtheta)))
 
 
 def moving_average_rate(dtheta, tau, m):
@@ -173,6 +209,6 @@ def moving_average_rate(dtheta, tau, m):
     >>> rbrlg.moving_average_rate([1.0, 3.0, 2.0, 5.0, 4.0], 0.5, 2)
     6.25
     """
-    records, _ = as_records(dtheta)
+    n = _n_samples(dtheta)
     m = as_int(m, "m", minimum=1)
-    return weighted_rate(dtheta, tau, _rbrlg.weights(records.shape[1], "moving_average", m))
+    return weighted_rate(dtheta, tau, _rbrlg.weights(n, "moving_average", m))

@@ -17,6 +17,7 @@ from .theory import NoiseModel, _noise_args, estimator_variance
 __all__ = [
     "simulate",
     "monte_carlo",
+    "monte_carlo_dask",
     "MonteCarloResult",
     "MonteCarloMethod",
     "simulate_rate_table",
@@ -272,11 +273,36 @@ def monte_carlo(n, *, tau, noise, methods=("mean", "moving_average", "blue"), re
     >>> abs(res["mean"].z) < 5
     True
     """
+    plan = _mc_plan(n, tau, noise, methods, reps, seed, m, bias_corr_time, quantization)
+    n, reps, seed, args, methods, ms, rows, w = plan
+    block = _rbrlg.BLOCK_REPS
+    total_blocks = -(-reps // block)
+    chunk = max(1, int(2e7 // (block * n)))
+    show = callable(progress) or bool(progress) or (progress is None and reps * n > 2e8)
+    bar = _Progress(reps, show and not callable(progress))
+    parts = []
+    try:
+        for first in range(0, total_blocks, chunk):
+            k = min(chunk, total_blocks - first)
+            parts.append(_rbrlg.monte_carlo_blocks(*args, w, reps, seed, first, k))
+            done = min(reps, (first + k) * block)
+            bar.update(done - bar.done)
+            if callable(progress):
+                progress(done, reps)
+    finally:
+        bar.close()
+    return _mc_result(plan, noise, bias_corr_time, parts)
+
+
+def _mc_plan(n, tau, noise, methods, reps, seed, m, bias_corr_time, quantization):
+    """Validated arguments and the weight matrix of a Monte Carlo run."""
     from .estimators import weights as make_weights
     from .theory import optimal_m
 
     n = _count(n, "n")
     reps = _count(reps, "reps")
+    if reps < 2:
+        raise ValueError(f"reps must be >= 2 to estimate a variance, got {reps}")
     seed = _seed(seed)
     args = _model_args(n, tau, 0.0, noise, bias_corr_time, quantization)
     t = args[0]
@@ -295,31 +321,42 @@ def monte_carlo(n, *, tau, noise, methods=("mean", "moving_average", "blue"), re
         rows.append(make_weights(n, name, m=mm, noise=noise, tau=t))
         ms.append(mm)
     w = np.ascontiguousarray(np.vstack(rows))
+    return n, reps, seed, args, methods, ms, rows, w
 
-    block = _rbrlg.BLOCK_REPS
-    total_blocks = -(-reps // block)
-    chunk = max(1, int(2e7 // (block * n)))
-    show = callable(progress) or bool(progress) or (progress is None and reps * n > 2e8)
-    bar = _Progress(reps, show and not callable(progress))
-    parts = []
-    try:
-        for first in range(0, total_blocks, chunk):
-            k = min(chunk, total_blocks - first)
-            parts.append(_rbrlg.monte_carlo_blocks(*args, w, reps, seed, first, k))
-            done = min(reps, (first + k) * block)
-            bar.update(done - bar.done)
-            if callable(progress):
-                progress(done, reps)
-    finally:
-        bar.close()
+
+def _mc_result(plan, noise, bias_corr_time, parts) -> "MonteCarloResult":
+    """Merges per-block moments (in block order: exact, whatever the chunking) into the result."""
+    n, reps, seed, args, methods, ms, rows, w = plan
+    t = args[0]
     merged = _rbrlg.merge_moments(np.concatenate(parts, axis=0))
     out = []
     for name, mm, wk, (count, mean, m2) in zip(methods, ms, rows, merged):
         theory = estimator_variance(wk, t, noise, bias_corr_time=bias_corr_time)
-        var = m2 / (count - 1) if count > 1 else float("nan")
-        se = theory * math.sqrt(2.0 / (count - 1)) if count > 1 else float("inf")
+        var = m2 / (count - 1)
+        se = theory * math.sqrt(2.0 / (count - 1))
         out.append(MonteCarloMethod(name, mm, float(mean), float(var), float(theory), float(se)))
     return MonteCarloResult(n=n, reps=reps, seed=seed, methods=tuple(out))
+
+
+def monte_carlo_dask(n, *, tau, noise, methods=("mean", "moving_average", "blue"), reps, seed=None, m=None,
+                     bias_corr_time=None, quantization="gauss", blocks_per_task=64) -> MonteCarloResult:
+    """:func:`monte_carlo` on Dask: one ``dask.delayed`` task per ``blocks_per_task``
+    seeded blocks of ``rbrlg.BLOCK_REPS`` repetitions, computed by the current Dask
+    scheduler (local threads, processes or a distributed cluster). Every block draws from
+    its own stream and the block moments are merged in block order, so the result is the
+    same number for number as :func:`monte_carlo` with the same seed, whatever
+    ``blocks_per_task`` and wherever the tasks ran. Needs ``dask`` (``pip install dask``).
+    """
+    import dask
+
+    plan = _mc_plan(n, tau, noise, methods, reps, seed, m, bias_corr_time, quantization)
+    n, reps, seed, args, methods, ms, rows, w = plan
+    per = as_int(blocks_per_task, "blocks_per_task", minimum=1)
+    total_blocks = -(-reps // _rbrlg.BLOCK_REPS)
+    tasks = [dask.delayed(_rbrlg.monte_carlo_blocks)(*args, w, reps, seed, first, min(per, total_blocks - first))
+             for first in range(0, total_blocks, per)]
+    parts = dask.compute(*tasks)
+    return _mc_result(plan, noise, bias_corr_time, list(parts))
 
 
 @dataclass(frozen=True)

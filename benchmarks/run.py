@@ -1,0 +1,234 @@
+"""Speed of rbrlg against what a user would use instead, in one process on the same data.
+
+    python benchmarks/run.py            # full sizes (minutes)
+    python benchmarks/run.py --quick    # small sizes, for CI: checks, no timing claims
+
+Every case first checks that both sides give the same numbers (or, for random draws,
+statistically the same ones), then prints the median wall time of each side, the ratio
+(peer time / rbrlg time, > 1 means rbrlg is faster) and the peak memory each added.
+For a fair numpy, run it without OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE if they are set:
+    env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/run.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import os
+import statistics
+import sys
+import time
+
+import numpy as np
+
+import rbrlg
+
+
+def _status(key):
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(key):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float("nan")
+
+
+def measure(fn, repeat):
+    """(median seconds, peak MB above the resident size before), the result of the last run."""
+    gc.collect()
+    out = fn()  # warm-up (and the result to check)
+    times = []
+    peak = 0.0
+    for _ in range(repeat):
+        gc.collect()
+        try:
+            with open("/proc/self/clear_refs", "w") as f:
+                f.write("5")  # reset VmHWM to the current resident size
+        except OSError:
+            pass
+        base = _status("VmRSS")
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+        peak = max(peak, _status("VmHWM") - base)
+    return statistics.median(times), peak, out
+
+
+ROWS = []
+
+
+def case(name, ours, peers, repeat, check):
+    t_ours, m_ours, r_ours = measure(ours, repeat)
+    for peer_name, peer, scale in peers:
+        t_peer, m_peer, r_peer = measure(peer, repeat)
+        check(r_ours, r_peer)
+        t_peer *= scale
+        label = peer_name + (f" (x{scale:.4g}, extrapolated)" if scale != 1 else "")
+        ROWS.append((name, label, t_ours, t_peer, t_peer / t_ours, m_ours, m_peer))
+        print(f"{name:<44} {label:<40} {t_ours * 1e3:>10.2f} {t_peer * 1e3:>11.2f} {t_peer / t_ours:>7.2f}x "
+              f"{m_ours:>8.1f} {m_peer:>8.1f}", flush=True)
+
+
+def same(rtol=1e-10):
+    def check(a, b):
+        a, b = np.asarray(a), np.asarray(b)
+        if not np.allclose(a, b, rtol=rtol, atol=0):
+            raise AssertionError(f"results differ: max rel {np.max(np.abs(a / b - 1))}")
+    return check
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="small sizes, one repetition")
+    args = p.parse_args()
+    q = args.quick
+    rep = 1 if q else 5
+    rng = np.random.default_rng(1)
+    noise = rbrlg.PAPER_TABLE1[1, 1]
+    pattern = np.array([2.4, 2.55, 2.4, 2.55]) / 3600
+    print(f"rbrlg {rbrlg.__version__}, numpy {np.__version__}, {os.cpu_count()} cores"
+          + ("  [quick mode: sizes cut, times not meaningful]" if q else ""))
+    try:
+        from threadpoolctl import threadpool_info
+
+        blas = [(i.get("internal_api"), i.get("architecture"), i.get("num_threads")) for i in threadpool_info()]
+        print(f"numpy BLAS: {blas}")
+    except ImportError:
+        pass
+    print(f"{'case':<44} {'peer':<40} {'rbrlg ms':>10} {'peer ms':>11} {'ratio':>8} {'MB rbrlg':>8} {'MB peer':>8}")
+
+    # 1. batch estimators
+    for R, N in ((200, 1600), (20, 10000)) if q else ((20000, 160), (200, 100000)):
+        D = rng.normal(7.1, 1.0, size=(R, N)) * 2.4 / 3600
+        tau = np.resize(pattern, N)
+        ws = {"mean": np.ones(N), "moving average": rbrlg.weights(N, "moving_average", m=rbrlg.optimal_m(N, period=4)),
+              "BLUE": rbrlg.weights(N, "blue", noise=noise, tau=tau)}
+        for label, w in ws.items():
+            den = tau @ w
+            case(f"{label} ({R} x {N})", lambda w=w: rbrlg.weighted_rate(D, tau, w),
+                 [("numpy D @ w", lambda w=w, den=den: D @ w / den, 1),
+                  ("numpy D.sum(axis=1) (floor)", lambda: D.sum(axis=1) / tau.sum(), 1)],
+                 rep, same() if label == "mean" else (lambda a, b: None))
+            # D.sum is only the same number for the mean; check the weighted ones against D @ w
+            if label != "mean":
+                same()(rbrlg.weighted_rate(D, tau, w), D @ w / den)
+
+    # 2. variance curves, all N
+    L = 20000 if q else 10**6
+    t = np.resize(pattern, L)
+    d = rbrlg.simulate(L, tau=t, omega0=7.1, noise=noise, seed=2)
+    ns = np.arange(8, L // 4 + 1)
+    sub = ns[:: max(1, ns.size // (50 if q else 400))]
+
+    def numpy_curve(nvals, weights_of):
+        out = []
+        for n in nvals:
+            k = L // n
+            w = weights_of(int(n))
+            X = d[: k * n].reshape(k, n)
+            T = t[: k * n].reshape(k, n)
+            out.append(np.var(X @ w / (T @ w), ddof=1))
+        return np.array(out)
+
+    def ma_w(n):
+        m = rbrlg.optimal_m(n, period=4)
+        i = np.arange(1, n + 1)
+        return np.minimum(np.minimum(i, m), np.minimum(n - m + 1, n + 1 - i)).astype(float)
+
+    for label, method, kw, weights_of in (("mean", "mean", {}, lambda n: np.ones(n)),
+                                          ("moving average, m auto", "moving_average", {"m": "auto"}, ma_w)):
+        full = rbrlg.variance_curve(d, t, ns, method=method, **kw)
+        idx = np.searchsorted(ns, sub)
+        # numpy sums in plain f64, whose rounding (~1e-13 of a 7 deg/h rate) is visible at the
+        # long-N variances (~1e-7 relative); rbrlg uses double-double sums
+        same(1e-6)(full.variance[idx], numpy_curve(sub, weights_of))
+        case(f"variance_curve {label}, N = 8..{L // 4}, L = {L}",
+             lambda method=method, kw=kw: rbrlg.variance_curve(d, t, ns, method=method, **kw).variance[idx],
+             [(f"numpy reshape per N, {sub.size} of {ns.size} N", lambda w=weights_of: numpy_curve(sub, w), ns.size / sub.size)],
+             1, same(1e-6))
+
+    # 3. simulate
+    reps, n = (2000, 160) if q else (10**5, 160)
+    tau160 = np.resize(pattern, n)
+
+    def numpy_simulate():
+        g = np.random.default_rng(3)
+        bias = g.normal(0, np.sqrt(noise.b2), size=(reps, 1))
+        xi = g.normal(size=(reps, n)) * np.sqrt(noise.sigma_r2 * tau160)
+        qq = g.normal(0, np.sqrt(noise.sigma_q2), size=(reps, n + 1))
+        return (7.1 + bias) * tau160 + xi + np.diff(qq, axis=1)
+
+    def same_distribution(a, b):
+        va = np.var(a.sum(axis=1)), np.var(b.sum(axis=1))
+        if abs(va[0] / va[1] - 1) > 6 * np.sqrt(2 / reps):
+            raise AssertionError(f"simulated variances differ: {va}")
+
+    case(f"simulate {reps} x {n}", lambda: rbrlg.simulate(n, tau=tau160, omega0=7.1, noise=noise, reps=reps, seed=3),
+         [("numpy default_rng, eq 1", numpy_simulate, 1)], rep, same_distribution)
+
+    # 4. monte carlo
+    reps_mc = 20000 if q else 10**6
+    W = np.vstack([rbrlg.weights(n, "mean"), rbrlg.weights(n, "moving_average", m=rbrlg.optimal_m(n)),
+                   rbrlg.weights(n, "blue", noise=noise, tau=tau160)])
+    dens = W @ tau160
+
+    def numpy_mc():
+        g = np.random.default_rng(4)
+        s1 = np.zeros(3)
+        s2 = np.zeros(3)
+        chunk = 10000
+        for start in range(0, reps_mc, chunk):
+            r = min(chunk, reps_mc - start)
+            bias = g.normal(0, np.sqrt(noise.b2), size=(r, 1))
+            x = bias * tau160 + g.normal(size=(r, n)) * np.sqrt(noise.sigma_r2 * tau160)
+            x += np.diff(g.normal(0, np.sqrt(noise.sigma_q2), size=(r, n + 1)), axis=1)
+            e = x @ W.T / dens
+            s1 += e.sum(axis=0)
+            s2 += (e * e).sum(axis=0)
+        mean = s1 / reps_mc
+        return (s2 - reps_mc * mean**2) / (reps_mc - 1)
+
+    def same_variances(a, b):
+        va = np.array([m.variance for m in a.methods])
+        if np.any(np.abs(va / b - 1) > 6 * np.sqrt(2 / reps_mc)):
+            raise AssertionError(f"Monte Carlo variances differ: {va} vs {b}")
+
+    case(f"monte_carlo {reps_mc} x {n}, 3 methods",
+         lambda: rbrlg.monte_carlo(n, tau=tau160, noise=noise, methods=["mean", "moving_average", "blue"],
+                                   reps=reps_mc, seed=4, progress=False),
+         [("numpy in chunks of 10^4", numpy_mc, 1)], 1 if not q else 1, same_variances)
+
+    # 5. Allan deviation
+    import allantools
+
+    Ly = 10**5 if q else 10**7
+    y = rng.normal(size=Ly)
+
+    def numpy_oadev(ms):
+        x = np.concatenate([[0.0], np.cumsum(y - y.mean())])
+        out = []
+        for m in ms:
+            v = x[2 * m:] - 2 * x[m:-m] + x[: -2 * m]
+            out.append(np.sqrt(np.sum(v * v) / (2 * v.size)) / m)
+        return np.array(out)
+
+    taus_oct, _ = rbrlg.allan_deviation(y, 1.0, "octave")
+    case(f"allan_deviation octave, {Ly} samples", lambda: rbrlg.allan_deviation(y, 1.0, "octave")[1],
+         [("allantools.oadev", lambda: allantools.oadev(y, rate=1.0, data_type="freq", taus="octave")[1], 1),
+          ("numpy loop", lambda: numpy_oadev(taus_oct.astype(int)), 1)], rep, same(1e-9))
+    top = 100 if q else 10**4
+    all_taus = np.arange(1.0, top + 1)
+    some = all_taus[:: max(1, top // 100)]
+    idx = (some - 1).astype(int)
+    case(f"allan_deviation all taus 1..{top}, {Ly} samples",
+         lambda: rbrlg.allan_deviation(y, 1.0, all_taus)[1][idx],
+         [(f"allantools.oadev, {some.size} of {top} taus",
+           lambda: allantools.oadev(y, rate=1.0, data_type="freq", taus=some)[1], top / some.size)],
+         1, same(1e-9))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,16 @@
+"""The benchmark runs in its quick mode: every case checks that rbrlg and its peer agree."""
+
+import pathlib
+import subprocess
+import sys
+
+SCRIPT = pathlib.Path(__file__).parent.parent / "benchmarks" / "run.py"
+
+
+def test_benchmark_quick_mode_runs_and_checks():
+    out = subprocess.run([sys.executable, str(SCRIPT), "--quick"], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    lines = [line for line in out.stdout.splitlines() if line.endswith(tuple("0123456789")) and "x " in line]
+    for case in ("mean (", "moving average (", "BLUE (", "variance_curve mean", "variance_curve moving average",
+                 "simulate", "monte_carlo", "allan_deviation octave", "allan_deviation all taus"):
+        assert any(line.startswith(case) for line in lines), case
