@@ -151,6 +151,20 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// Rows per group of the batched kernel.
 const GROUP: usize = 8;
+/// How far ahead (in f64) the batched kernel prefetches each row.
+const PREFETCH_AHEAD: usize = 128;
+
+/// A cache hint; never dereferences, so any address is fine.
+#[inline(always)]
+fn prefetch(p: *const f64) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: prefetch is a hint that does not access memory and cannot fault.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p as *const i8);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
+}
 
 /// `dot(w, row)` for `GROUP` rows at once: `w` is read once for the group (the trick of
 /// BLAS gemv), and each row's result is bit-identical to `dot(w, row)`.
@@ -162,6 +176,13 @@ fn dot_rows_generic(w: &[f64], rows: &[&[f64]; GROUP]) -> [f64; GROUP] {
     let chunks = n / LANES;
     for c in 0..chunks {
         let base = c * LANES;
+        if c % 2 == 0 {
+            // software prefetch, as BLAS does: the hardware prefetchers lose track of
+            // GROUP + 1 streams once the data is out of cache
+            for row in rows.iter() {
+                prefetch(row.as_ptr().wrapping_add(base + PREFETCH_AHEAD));
+            }
+        }
         let wc = &w[base..base + LANES];
         for (r, row) in rows.iter().enumerate() {
             let xc = &row[base..base + LANES];
