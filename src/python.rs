@@ -419,6 +419,25 @@ fn variance_curve<'py>(
     Ok(out)
 }
 
+/// The rows of a design matrix and its number of columns.
+fn design_rows(design: &PyReadonlyArray2<'_, f64>) -> (Vec<Vec<f64>>, usize) {
+    let a = design.as_array();
+    (
+        a.rows().into_iter().map(|r| r.to_vec()).collect(),
+        a.ncols(),
+    )
+}
+
+fn fit_out(py: Python<'_>, fit: crate::fit::Fit, p: usize) -> PyResult<FitOut<'_>> {
+    let cov = Array2::from_shape_vec((p, p), fit.cov).map_err(shape_error)?;
+    Ok((
+        fit.coef.into_pyarray(py),
+        cov.into_pyarray(py),
+        fit.chi2,
+        fit.dof,
+    ))
+}
+
 /// Non-negative, iteratively reweighted fit of sample variances: (coef, cov, chi2, dof).
 #[pyfunction]
 #[pyo3(signature = (design, variance, segments=None))]
@@ -428,23 +447,11 @@ fn fit_variances<'py>(
     variance: PyReadonlyArray1<'py, f64>,
     segments: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<FitOut<'py>> {
-    let x: Vec<Vec<f64>> = design
-        .as_array()
-        .rows()
-        .into_iter()
-        .map(|r| r.to_vec())
-        .collect();
-    let p = design.as_array().ncols();
+    let (x, p) = design_rows(&design);
     let v = vec1(&variance);
     let k = segments.as_ref().map(vec1);
     let fit = py.detach(|| crate::fit::fit_variances(&x, &v, k.as_deref()))?;
-    let cov = Array2::from_shape_vec((p, p), fit.cov).map_err(shape_error)?;
-    Ok((
-        fit.coef.into_pyarray(py),
-        cov.into_pyarray(py),
-        fit.chi2,
-        fit.dof,
-    ))
+    fit_out(py, fit, p)
 }
 
 /// Non-negative weighted least squares, relative or absolute sigma: (coef, cov, chi2, dof).
@@ -456,22 +463,10 @@ fn nnls<'py>(
     sigma: PyReadonlyArray1<'py, f64>,
     absolute_sigma: bool,
 ) -> PyResult<FitOut<'py>> {
-    let x: Vec<Vec<f64>> = design
-        .as_array()
-        .rows()
-        .into_iter()
-        .map(|r| r.to_vec())
-        .collect();
-    let p = design.as_array().ncols();
+    let (x, p) = design_rows(&design);
     let (y, s) = (vec1(&y), vec1(&sigma));
     let fit = py.detach(|| crate::fit::nnls(&x, &y, &s, absolute_sigma))?;
-    let cov = Array2::from_shape_vec((p, p), fit.cov).map_err(shape_error)?;
-    Ok((
-        fit.coef.into_pyarray(py),
-        cov.into_pyarray(py),
-        fit.chi2,
-        fit.dof,
-    ))
+    fit_out(py, fit, p)
 }
 
 /// Overlapping Allan deviation at the averaging factors `ms`: (adev, counts).

@@ -48,13 +48,17 @@ def _unit(table, value, name):
     return table[value]
 
 
-def _finish(path, tau, dtheta, angle, time, where=lambda i: f"row {i + 1}"):
-    if tau.size < 2:
-        raise RecordError(f"{path}: needs at least 2 rows of data, found {tau.size}")
-    for name, arr in (("tau", tau), ("dtheta", dtheta)):
+def _check_finite(path, where, **arrays):
+    for name, arr in arrays.items():
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
             raise RecordError(f"{path}: {where(bad[0])}: {name} is {arr[bad[0]]} (NaN or inf)")
+
+
+def _finish(path, tau, dtheta, angle, time, where=lambda i: f"row {i + 1}"):
+    if tau.size < 2:
+        raise RecordError(f"{path}: needs at least 2 rows of data, found {tau.size}")
+    _check_finite(path, where, tau=tau, dtheta=dtheta)
     bad = np.flatnonzero(tau <= 0)
     if bad.size:
         raise RecordError(f"{path}: {where(bad[0])}: tau must be > 0, got {tau[bad[0]]}")
@@ -98,10 +102,7 @@ def _load_csv(path, angle, time):
     if kind == "cumulative":
         if a.size < 3:
             raise RecordError(f"{path}: needs at least 3 rows of pass times t and angles theta, found {a.size}")
-        for name, arr in (("t", a), ("theta", b)):
-            bad = np.flatnonzero(~np.isfinite(arr))
-            if bad.size:
-                raise RecordError(f"{path}: {where(bad[0])}: {name} is {arr[bad[0]]} (NaN or inf)")
+        _check_finite(path, where, t=a, theta=b)
         tau, dtheta = np.diff(a), np.diff(b)
         bad = np.flatnonzero(tau <= 0)
         if bad.size:
