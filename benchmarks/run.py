@@ -82,6 +82,8 @@ def same(rtol=1e-10):
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="small sizes, one repetition")
+    groups = ("batch", "curve", "simulate", "monte_carlo", "allan")
+    p.add_argument("--only", nargs="+", choices=groups, default=groups, help="run only these groups")
     args = p.parse_args()
     q = args.quick
     rep = 1 if q else 5
@@ -100,7 +102,7 @@ def main():
     print(f"{'case':<44} {'peer':<40} {'rbrlg ms':>10} {'peer ms':>11} {'ratio':>8} {'MB rbrlg':>8} {'MB peer':>8}")
 
     # 1. batch estimators
-    for R, N in ((200, 1600), (20, 10000)) if q else ((20000, 160), (200, 100000)):
+    for R, N in () if "batch" not in args.only else ((200, 1600), (20, 10000)) if q else ((20000, 160), (200, 100000)):
         D = rng.normal(7.1, 1.0, size=(R, N)) * 2.4 / 3600
         tau = np.resize(pattern, N)
         ws = {"mean": np.ones(N), "moving average": rbrlg.weights(N, "moving_average", m=rbrlg.optimal_m(N, period=4)),
@@ -116,6 +118,18 @@ def main():
                 same()(rbrlg.weighted_rate(D, tau, w), D @ w / den)
 
     # 2. variance curves, all N
+    if "curve" in args.only:
+        curves(q)
+    if "simulate" in args.only or "monte_carlo" in args.only:
+        simulations(q, rep, noise, pattern, args.only)
+    if "allan" in args.only:
+        allan(q, rep, rng)
+    return 0
+
+
+def curves(q):
+    pattern = np.array([2.4, 2.55, 2.4, 2.55]) / 3600
+    noise = rbrlg.PAPER_TABLE1[1, 1]
     L = 20000 if q else 10**6
     t = np.resize(pattern, L)
     d = rbrlg.simulate(L, tau=t, omega0=7.1, noise=noise, seed=2)
@@ -149,7 +163,9 @@ def main():
              [(f"numpy reshape per N, {sub.size} of {ns.size} N", lambda w=weights_of: numpy_curve(sub, w), ns.size / sub.size)],
              1, same(1e-6))
 
-    # 3. simulate
+
+
+def simulations(q, rep, noise, pattern, only):
     reps, n = (2000, 160) if q else (10**5, 160)
     tau160 = np.resize(pattern, n)
 
@@ -165,8 +181,11 @@ def main():
         if abs(va[0] / va[1] - 1) > 6 * np.sqrt(2 / reps):
             raise AssertionError(f"simulated variances differ: {va}")
 
-    case(f"simulate {reps} x {n}", lambda: rbrlg.simulate(n, tau=tau160, omega0=7.1, noise=noise, reps=reps, seed=3),
-         [("numpy default_rng, eq 1", numpy_simulate, 1)], rep, same_distribution)
+    if "simulate" in only:
+        case(f"simulate {reps} x {n}", lambda: rbrlg.simulate(n, tau=tau160, omega0=7.1, noise=noise, reps=reps, seed=3),
+             [("numpy default_rng, eq 1", numpy_simulate, 1)], rep, same_distribution)
+    if "monte_carlo" not in only:
+        return
 
     # 4. monte carlo
     reps_mc = 20000 if q else 10**6
@@ -200,7 +219,9 @@ def main():
                                    reps=reps_mc, seed=4, progress=False),
          [("numpy in chunks of 10^4", numpy_mc, 1)], 1 if not q else 1, same_variances)
 
-    # 5. Allan deviation
+
+
+def allan(q, rep, rng):
     import allantools
 
     Ly = 10**5 if q else 10**7
@@ -227,7 +248,6 @@ def main():
          [(f"allantools.oadev, {some.size} of {top} taus",
            lambda: allantools.oadev(y, rate=1.0, data_type="freq", taus=some)[1], top / some.size)],
          1, same(1e-9))
-    return 0
 
 
 if __name__ == "__main__":

@@ -2,6 +2,8 @@
 //! numerical work, and maps `Error` to Python exceptions. The public API with its
 //! argument coercion and docstrings is `python/rbrlg/__init__.py`.
 
+use std::borrow::Cow;
+
 use ndarray::{Array2, Array3};
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2,
@@ -37,7 +39,10 @@ fn weighted_rates<'py>(
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let d = dtheta.as_array();
     let t = tau.as_array();
-    let w = w.as_array().to_vec();
+    let w = w.as_array();
+    let w = w
+        .as_slice()
+        .map_or_else(|| Cow::Owned(w.to_vec()), Cow::Borrowed);
     let tau = match t.ndim() {
         0 => Tau::Scalar(t.iter().next().copied().unwrap_or(f64::NAN)),
         1 => Tau::Pattern(

@@ -1,0 +1,68 @@
+//! Parallel work shared by the calling thread and rayon's pool.
+//!
+//! A rayon parallel iterator called from a thread outside the pool (Python's) parks that
+//! thread and waits until a pool thread wakes; on a small VM the wake-up costs tens to
+//! hundreds of microseconds, as much as a whole estimate of a few MB. Here the caller starts
+//! on the tasks at once and the pool's threads join when they wake, so parallel is never
+//! much slower than serial.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Runs `work(task, out_chunk)` for every `chunk_len`-long chunk of `out` (task = chunk
+/// index), on the calling thread and on up to `rayon::current_num_threads() - 1` pool
+/// threads, each taking the next task from a shared counter.
+pub fn for_each_chunk<T, F>(out: &mut [T], chunk_len: usize, work: F)
+where
+    T: Send,
+    F: Fn(usize, &mut [T]) + Sync,
+{
+    let chunk_len = chunk_len.max(1);
+    let chunks: Vec<std::sync::Mutex<&mut [T]>> = out
+        .chunks_mut(chunk_len)
+        .map(std::sync::Mutex::new)
+        .collect();
+    let next = AtomicUsize::new(0);
+    let drain = || loop {
+        let task = next.fetch_add(1, Ordering::Relaxed);
+        let Some(chunk) = chunks.get(task) else { break };
+        // each task index is taken once, so the lock is never contended
+        let mut guard = chunk
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        work(task, &mut guard);
+    };
+    let helpers = rayon::current_num_threads()
+        .saturating_sub(1)
+        .min(chunks.len().saturating_sub(1));
+    rayon::in_place_scope(|scope| {
+        for _ in 0..helpers {
+            scope.spawn(|_| drain());
+        }
+        drain();
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_chunk_once() {
+        for (len, chunk) in [
+            (0usize, 3usize),
+            (1, 1),
+            (10, 3),
+            (1000, 7),
+            (64, 64),
+            (5, 100),
+        ] {
+            let mut out = vec![0usize; len];
+            for_each_chunk(&mut out, chunk, |task, c| {
+                for (k, v) in c.iter_mut().enumerate() {
+                    *v += task * chunk + k + 1;
+                }
+            });
+            assert_eq!(out, (1..=len).collect::<Vec<_>>());
+        }
+    }
+}
