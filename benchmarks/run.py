@@ -6,6 +6,9 @@
 Every case first checks that both sides give the same numbers (or, for random draws,
 statistically the same ones), then prints the median wall time of each side, the ratio
 (peer time / rbrlg time, > 1 means rbrlg is faster) and the peak memory each added.
+Each timed call starts from rest: a pause of REST seconds first lets every thread pool idle
+(OpenBLAS's threads spin ~0.1 s after a call and would otherwise take the cores of whichever
+side runs next), as a call from a notebook does. Use --only to run some groups.
 For a fair numpy, run it without OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE if they are set:
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/run.py
 """
@@ -22,6 +25,8 @@ import time
 import numpy as np
 
 import rbrlg
+
+REST = 0.15  # s; longer than OpenBLAS's spin after a call (measured ~0.1 s here)
 
 
 def _status(key):
@@ -43,6 +48,7 @@ def measure(fn, repeat):
     peak = 0.0
     for _ in range(repeat):
         gc.collect()
+        time.sleep(REST)
         try:
             with open("/proc/self/clear_refs", "w") as f:
                 f.write("5")  # reset VmHWM to the current resident size

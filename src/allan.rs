@@ -5,7 +5,7 @@
 
 use rayon::prelude::*;
 
-use crate::error::{check_finite, check_positive, Error, Result};
+use crate::error::{all_finite_from, check_finite, check_positive, Error, Result};
 
 /// `(adev, number of terms)` for every averaging factor of `ms`.
 pub fn oadev(rate: &[f64], tau0: f64, ms: &[usize]) -> Result<Vec<(f64, usize)>> {
@@ -15,7 +15,9 @@ pub fn oadev(rate: &[f64], tau0: f64, ms: &[usize]) -> Result<Vec<(f64, usize)>>
             format!("needs at least 3 samples, got {}", rate.len()),
         ));
     }
-    check_finite("rate", rate)?;
+    if !all_finite_from(rate, f64::NEG_INFINITY, false) {
+        check_finite("rate", rate)?;
+    }
     check_positive("tau0", std::iter::once(&tau0))?;
     let len = rate.len() + 1;
     for &m in ms {
@@ -30,37 +32,141 @@ pub fn oadev(rate: &[f64], tau0: f64, ms: &[usize]) -> Result<Vec<(f64, usize)>>
             ));
         }
     }
-    let mean = rate.iter().sum::<f64>() / rate.len() as f64;
-    let mut phase = Vec::with_capacity(len);
-    phase.push(0.0);
-    let mut acc = 0.0;
-    for &y in rate {
-        acc += y - mean;
-        phase.push(acc * tau0);
-    }
+    let mean = crate::estimate::lane_sum(rate) / rate.len() as f64;
+    let phase = phase_of(rate, mean, tau0);
+    let sums = second_difference_sums(&phase, ms);
     let inv_tau0 = 1.0 / tau0;
     Ok(ms
-        .par_iter()
-        .map(|&m| {
+        .iter()
+        .zip(sums)
+        .map(|(&m, s)| {
             let n = len - 2 * m;
-            let (x0, x1, x2) = (&phase[..n], &phase[m..m + n], &phase[2 * m..2 * m + n]);
-            let mut lanes = [0.0f64; 4];
-            let chunks = n / 4;
-            for c in 0..chunks {
-                for (l, lane) in lanes.iter_mut().enumerate() {
-                    let i = 4 * c + l;
-                    let v = x2[i] - 2.0 * x1[i] + x0[i];
-                    *lane += v * v;
-                }
-            }
-            let mut s = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
-            for i in 4 * chunks..n {
-                let v = x2[i] - 2.0 * x1[i] + x0[i];
-                s += v * v;
-            }
             ((s / (2.0 * n as f64)).sqrt() / m as f64 * inv_tau0, n)
         })
         .collect())
+}
+
+/// Rate samples per block of the parallel prefix sum.
+const SCAN_BLOCK: usize = 1 << 16;
+
+/// The phase `x = [0, cumsum((rate - mean) * tau0)]`, as a blocked parallel scan: the
+/// block totals first, then each block's running sum from its offset (a fixed split, so the
+/// result does not depend on the thread count).
+fn phase_of(rate: &[f64], mean: f64, tau0: f64) -> Vec<f64> {
+    let totals: Vec<f64> = rate
+        .par_chunks(SCAN_BLOCK)
+        .map(|block| {
+            let mut lanes = [0.0f64; 4];
+            let mut chunks = block.chunks_exact(4);
+            for c in &mut chunks {
+                for (lane, y) in lanes.iter_mut().zip(c) {
+                    *lane += y - mean;
+                }
+            }
+            let tail: f64 = chunks.remainder().iter().map(|y| y - mean).sum();
+            (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + tail
+        })
+        .collect();
+    let mut offsets = Vec::with_capacity(totals.len());
+    let mut running = 0.0;
+    for t in totals {
+        offsets.push(running);
+        running += t;
+    }
+    let mut phase = vec![0.0; rate.len() + 1];
+    phase[1..]
+        .par_chunks_mut(SCAN_BLOCK)
+        .zip(rate.par_chunks(SCAN_BLOCK))
+        .zip(offsets)
+        .for_each(|((out, block), offset)| {
+            let mut acc = offset;
+            for (x, y) in out.iter_mut().zip(block) {
+                acc += y - mean;
+                *x = acc * tau0;
+            }
+        });
+    phase
+}
+
+/// Samples of `i` per cache block: every averaging factor is summed over one block before
+/// the next, so the shifted streams `x[i + m]`, `x[i + 2m]` of all factors are read while
+/// the block is in cache (octave factors share them: `2m` of one is `m` of the next; factors
+/// up to ~10^4 fit the whole window in L2), instead of three full passes per factor.
+const BLOCK: usize = 4096;
+/// Blocks per parallel task; a fixed split, so the sums do not depend on the thread count.
+const BLOCKS_PER_TASK: usize = 32;
+
+/// `sum_i (x[i+2m] - 2 x[i+m] + x[i])^2` over `i < len(x) - 2m`, for every `m` of `ms`
+/// (each `2m < len(x)`), summed per block in 4 lanes, blocks and tasks added in order.
+fn second_difference_sums(x: &[f64], ms: &[usize]) -> Vec<f64> {
+    let len = x.len();
+    let longest = ms.iter().map(|&m| len - 2 * m).max().unwrap_or(0);
+    let tasks = longest.div_ceil(BLOCK * BLOCKS_PER_TASK);
+    let partials: Vec<Vec<f64>> = (0..tasks)
+        .into_par_iter()
+        .map(|task| {
+            let mut sums = vec![0.0; ms.len()];
+            let first = task * BLOCKS_PER_TASK * BLOCK;
+            let last = (first + BLOCKS_PER_TASK * BLOCK).min(longest);
+            for start in (first..last).step_by(BLOCK) {
+                for (sum, &m) in sums.iter_mut().zip(ms) {
+                    let end = (start + BLOCK).min(len - 2 * m);
+                    if start < end {
+                        *sum += block_sum_dispatch(
+                            &x[start..end],
+                            &x[start + m..end + m],
+                            &x[start + 2 * m..end + 2 * m],
+                        );
+                    }
+                }
+            }
+            sums
+        })
+        .collect();
+    let mut sums = vec![0.0; ms.len()];
+    for p in partials {
+        sums.iter_mut().zip(p).for_each(|(s, v)| *s += v);
+    }
+    sums
+}
+
+/// `block_sum` on the widest vectors the CPU has (the same arithmetic, so the same bits).
+#[inline]
+fn block_sum_dispatch(x0: &[f64], x1: &[f64], x2: &[f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { block_sum_avx2(x0, x1, x2) };
+    }
+    block_sum(x0, x1, x2)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn block_sum_avx2(x0: &[f64], x1: &[f64], x2: &[f64]) -> f64 {
+    block_sum(x0, x1, x2)
+}
+
+/// `sum (x2 - 2 x1 + x0)^2` in 4 lanes (equal lengths).
+#[inline(always)]
+fn block_sum(x0: &[f64], x1: &[f64], x2: &[f64]) -> f64 {
+    let n = x0.len().min(x1.len()).min(x2.len());
+    let (x0, x1, x2) = (&x0[..n], &x1[..n], &x2[..n]);
+    let mut lanes = [0.0f64; 4];
+    let chunks = n / 4;
+    for c in 0..chunks {
+        for (l, lane) in lanes.iter_mut().enumerate() {
+            let i = 4 * c + l;
+            let v = x2[i] - 2.0 * x1[i] + x0[i];
+            *lane += v * v;
+        }
+    }
+    let mut s = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+    for i in 4 * chunks..n {
+        let v = x2[i] - 2.0 * x1[i] + x0[i];
+        s += v * v;
+    }
+    s
 }
 
 #[cfg(test)]
@@ -88,5 +194,61 @@ mod tests {
             assert!((d * m.sqrt() - 1.0).abs() < 0.1, "m={m} dev={d}");
         }
         assert_eq!(oadev(&y[..10], 1.0, &[5]).unwrap_err().arg(), "taus");
+    }
+
+    #[test]
+    fn blocked_phase_is_the_running_sum_on_any_thread_count() {
+        let rate: Vec<f64> = (0..3 * SCAN_BLOCK + 11)
+            .map(|i| ((i * 31) % 17) as f64 - 8.0)
+            .collect();
+        let mean = rate.iter().sum::<f64>() / rate.len() as f64;
+        let phase = phase_of(&rate, mean, 0.5);
+        let mut acc = 0.0;
+        assert_eq!(phase[0], 0.0);
+        for (i, y) in rate.iter().enumerate() {
+            acc += y - mean;
+            assert!((phase[i + 1] - 0.5 * acc).abs() < 1e-9, "i = {i}");
+        }
+        let one_thread = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(|| phase_of(&rate, mean, 0.5));
+        assert_eq!(one_thread, phase);
+    }
+
+    #[test]
+    fn blocked_sums_match_one_pass_per_factor_on_any_thread_count() {
+        let len = 3 * BLOCK * BLOCKS_PER_TASK + 777;
+        let x: Vec<f64> = (0..len)
+            .map(|i| ((i * 7919) % 1009) as f64 * 0.01 + (i as f64).sqrt())
+            .collect();
+        let ms = [
+            1usize,
+            2,
+            3,
+            64,
+            BLOCK - 1,
+            BLOCK,
+            BLOCK + 5,
+            40_000,
+            (len - 1) / 2,
+        ];
+        let blocked = second_difference_sums(&x, &ms);
+        for (&m, b) in ms.iter().zip(&blocked) {
+            let direct: f64 = (0..len - 2 * m)
+                .map(|i| (x[i + 2 * m] - 2.0 * x[i + m] + x[i]).powi(2))
+                .sum();
+            assert!(
+                (b - direct).abs() <= 1e-12 * direct.max(1e-300),
+                "m = {m}: {b} vs {direct}"
+            );
+        }
+        let one_thread = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(|| second_difference_sums(&x, &ms));
+        assert_eq!(one_thread, blocked);
     }
 }
