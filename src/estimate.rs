@@ -6,10 +6,12 @@ use ndarray::{ArrayView1, ArrayView2};
 use crate::error::{all_finite_from, check_finite, check_positive, Error, Result};
 
 /// Rows are estimated in parallel when the record batch holds more samples than this
-/// (1 MB, ~40 us on one core: below it, handing out tasks costs more than it saves).
-const PARALLEL_MIN_SAMPLES: usize = 1 << 17;
-/// Smallest parallel task, in samples (small enough to balance two to a few cores).
-const TASK_MIN_SAMPLES: usize = 1 << 15;
+/// (2 MB, ~80 us on one core: below it, handing out tasks costs more than it saves).
+const PARALLEL_MIN_SAMPLES: usize = 2 * TASK_MIN_SAMPLES;
+/// Smallest parallel task, in samples: 1 MB keeps each thread on one long stream for the
+/// prefetchers (measured on (20000, 160) from rest: 1.45 ms at 1 MB, 1.8 ms at 256 kB, and
+/// 1.5 ms at 2 MB, where too few tasks are left to balance).
+const TASK_MIN_SAMPLES: usize = 1 << 17;
 
 /// The interval times of a batch of records.
 #[derive(Debug, Clone, Copy)]

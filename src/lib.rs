@@ -9,6 +9,7 @@ pub mod dd;
 pub mod error;
 pub mod estimate;
 pub mod fit;
+pub mod normal;
 pub mod par;
 pub mod simulate;
 pub mod theory;

@@ -3,14 +3,17 @@
 //! A rayon parallel iterator called from a thread outside the pool (Python's) parks that
 //! thread and waits until a pool thread wakes; on a small VM the wake-up costs tens to
 //! hundreds of microseconds, as much as a whole estimate of a few MB. Here the caller starts
-//! on the tasks at once and the pool's threads join when they wake, so parallel is never
-//! much slower than serial.
+//! on the tasks at once and every pool thread joins when it wakes, so parallel is never
+//! much slower than serial. Every pool thread is asked, not `threads - 1`: a single woken
+//! helper is often placed on the caller's core and the two share it for milliseconds
+//! (measured on this 2-core VM: 160 MB summed in 11 ms or, one call in two, 18 ms); with
+//! one thread more than cores, both cores stay busy wherever the threads land (11-12 ms).
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Runs `work(task, out_chunk)` for every `chunk_len`-long chunk of `out` (task = chunk
-/// index), on the calling thread and on up to `rayon::current_num_threads() - 1` pool
-/// threads, each taking the next task from a shared counter.
+/// index), on the calling thread and on up to `rayon::current_num_threads()` pool threads,
+/// each taking the next task from a shared counter.
 pub fn for_each_chunk<T, F>(out: &mut [T], chunk_len: usize, work: F)
 where
     T: Send,
@@ -31,9 +34,7 @@ where
             .unwrap_or_else(|poisoned| poisoned.into_inner());
         work(task, &mut guard);
     };
-    let helpers = rayon::current_num_threads()
-        .saturating_sub(1)
-        .min(chunks.len().saturating_sub(1));
+    let helpers = rayon::current_num_threads().min(chunks.len().saturating_sub(1));
     rayon::in_place_scope(|scope| {
         for _ in 0..helpers {
             scope.spawn(|_| drain());

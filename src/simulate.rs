@@ -7,10 +7,9 @@
 //! so a seed gives the same numbers on any number of threads, and `simulate` and
 //! `monte_carlo_blocks` with the same seed draw the same records.
 
+use crate::normal::standard_normal;
 use rand::{RngExt, SeedableRng};
-use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
-use rayon::prelude::*;
 
 use crate::error::{check_positive, Error, Result};
 use crate::estimate::{check_weights, dot};
@@ -131,7 +130,7 @@ impl<'a> Sampler<'a> {
     #[inline]
     fn latch(&self, rng: &mut Xoshiro256PlusPlus) -> f64 {
         match self.model.quantization {
-            Quantization::Gauss => self.q_scale * rng.sample::<f64, _>(StandardNormal),
+            Quantization::Gauss => self.q_scale * standard_normal(rng),
             Quantization::Uniform => self.q_scale * (2.0 * rng.random::<f64>() - 1.0),
         }
     }
@@ -142,7 +141,7 @@ impl<'a> Sampler<'a> {
         let has_q = self.q_scale > 0.0;
         let has_arw = m.noise.sigma_r2 > 0.0;
         let mut bias = if self.bias_sd > 0.0 {
-            self.bias_sd * rng.sample::<f64, _>(StandardNormal)
+            self.bias_sd * standard_normal(rng)
         } else {
             0.0
         };
@@ -150,11 +149,11 @@ impl<'a> Sampler<'a> {
         let mut q_prev = if has_q { self.latch(rng) } else { 0.0 };
         for (i, slot) in out.iter_mut().enumerate() {
             if drifting && i > 0 {
-                bias = self.phi[i] * bias + self.innov[i] * rng.sample::<f64, _>(StandardNormal);
+                bias = self.phi[i] * bias + self.innov[i] * standard_normal(rng);
             }
             let mut d = (m.omega0 + bias) * m.tau[i];
             if has_arw {
-                d += self.arw_sd[i] * rng.sample::<f64, _>(StandardNormal);
+                d += self.arw_sd[i] * standard_normal(rng);
             }
             if has_q {
                 let q = self.latch(rng);
@@ -191,14 +190,12 @@ pub fn simulate(model: &Model, reps: usize, seed: u64) -> Result<Vec<f64>> {
         .ok_or_else(|| Error::invalid("reps", "reps x n overflows"))?;
     let sampler = Sampler::new(model);
     let mut out = vec![0.0; len];
-    out.par_chunks_mut(BLOCK_REPS * n)
-        .enumerate()
-        .for_each(|(b, chunk)| {
-            let mut rng = block_rng(seed, b as u64);
-            for rec in chunk.chunks_exact_mut(n) {
-                sampler.record(&mut rng, rec);
-            }
-        });
+    crate::par::for_each_chunk(&mut out, BLOCK_REPS * n, |b, chunk| {
+        let mut rng = block_rng(seed, b as u64);
+        for rec in chunk.chunks_exact_mut(n) {
+            sampler.record(&mut rng, rec);
+        }
+    });
     Ok(out)
 }
 
@@ -267,9 +264,10 @@ pub fn monte_carlo_blocks(
     }
     let sampler = Sampler::new(model);
     let denominators: Vec<f64> = weights.iter().map(|w| dot(w, &model.tau)).collect();
-    let stats = (first_block..first_block + n_blocks)
-        .into_par_iter()
-        .map(|b| {
+    let mut stats = vec![Vec::new(); n_blocks];
+    crate::par::for_each_chunk(&mut stats, 1, |k, slot| {
+        let b = first_block + k;
+        slot[0] = {
             let mut rng = block_rng(seed, b as u64);
             let in_block = BLOCK_REPS.min(reps - b * BLOCK_REPS);
             let mut record = vec![0.0; n];
@@ -281,8 +279,8 @@ pub fn monte_carlo_blocks(
                 }
             }
             estimates.iter().map(|e| Moments::of(e)).collect()
-        })
-        .collect();
+        };
+    });
     Ok(stats)
 }
 
@@ -373,7 +371,7 @@ impl RateTable {
         let mark_deg = [0.0, 360.0, 360.0, 0.0];
         let mut rng = block_rng(seed, u64::MAX);
         let bias_sd = self.b2.sqrt();
-        let mut bias = bias_sd * rng.sample::<f64, _>(StandardNormal);
+        let mut bias = bias_sd * standard_normal(&mut rng);
         let mut rec = RateTableRecord {
             pass_times_h: Vec::with_capacity(n + 1),
             counts: Vec::with_capacity(n + 1),
@@ -392,17 +390,17 @@ impl RateTable {
                 // Gauss-Markov step between interval midpoints, as in `Sampler`.
                 if let (Some(tc), true) = (self.bias_corr_time_h, k > 1) {
                     let phi = (-(0.5 * (prev_tau_h + tau_h)) / tc).exp();
-                    let z: f64 = rng.sample(StandardNormal);
+                    let z = standard_normal(&mut rng);
                     bias = phi * bias + bias_sd * (1.0 - phi * phi).sqrt() * z;
                 }
-                let arw: f64 = rng.sample(StandardNormal);
+                let arw = standard_normal(&mut rng);
                 inertial_deg +=
                     (self.omega0_dph + bias) * tau_h + (self.sigma_r2 * tau_h).sqrt() * arw;
                 prev_tau_h = tau_h;
             }
             // The counter latches at the pass plus jitter: the table has moved dir * rate * dt
             // past the mark and the gyro has turned (omega0 + bias) dt more.
-            let dt_s = self.jitter_s * rng.sample::<f64, _>(StandardNormal);
+            let dt_s = self.jitter_s * standard_normal(&mut rng);
             let gyro_deg = mark_deg[phase]
                 + pass_dir[phase] as f64 * rate_dps * dt_s
                 + inertial_deg
