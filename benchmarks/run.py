@@ -118,7 +118,7 @@ def main():
             case(f"{label} ({R} x {N})", lambda w=w: rbrlg.weighted_rate(D, tau, w),
                  [("numpy D @ w", lambda w=w, den=den: D @ w / den, 1),
                   ("numpy D.sum(axis=1) (floor)", lambda: D.sum(axis=1) / tau.sum(), 1)],
-                 rep, same() if label == "mean" else (lambda a, b: None))
+                 3 * rep, same() if label == "mean" else (lambda a, b: None))
             # D.sum is only the same number for the mean; check the weighted ones against D @ w
             if label != "mean":
                 same()(rbrlg.weighted_rate(D, tau, w), D @ w / den)
