@@ -27,6 +27,8 @@ import numpy as np
 import rbrlg
 
 REST = 0.15  # s; longer than OpenBLAS's spin after a call (measured ~0.1 s here)
+NOISE = rbrlg.PAPER_TABLE1[1, 1]
+PATTERN = np.array([2.4, 2.55, 2.4, 2.55]) / 3600  # interval times, h
 
 
 def _status(key):
@@ -94,8 +96,6 @@ def main():
     q = args.quick
     rep = 1 if q else 5
     rng = np.random.default_rng(1)
-    noise = rbrlg.PAPER_TABLE1[1, 1]
-    pattern = np.array([2.4, 2.55, 2.4, 2.55]) / 3600
     print(f"rbrlg {rbrlg.__version__}, numpy {np.__version__}, {os.cpu_count()} cores"
           + ("  [quick mode: sizes cut, times not meaningful]" if q else ""))
     try:
@@ -107,8 +107,20 @@ def main():
         pass
     print(f"{'case':<44} {'peer':<40} {'rbrlg ms':>10} {'peer ms':>11} {'ratio':>8} {'MB rbrlg':>8} {'MB peer':>8}")
 
-    # 1. batch estimators
-    for R, N in () if "batch" not in args.only else ((200, 1600), (20, 10000)) if q else ((20000, 160), (200, 100000)):
+    if "batch" in args.only:
+        batch(q, rep, rng)
+    if "curve" in args.only:
+        curves(q)
+    if "simulate" in args.only or "monte_carlo" in args.only:
+        simulations(q, rep, args.only)
+    if "allan" in args.only:
+        allan(q, rep, rng)
+    return 0
+
+
+def batch(q, rep, rng):
+    noise, pattern = NOISE, PATTERN
+    for R, N in ((200, 1600), (20, 10000)) if q else ((20000, 160), (200, 100000)):
         D = rng.normal(7.1, 1.0, size=(R, N)) * 2.4 / 3600
         tau = np.resize(pattern, N)
         ws = {"mean": np.ones(N), "moving average": rbrlg.weights(N, "moving_average", m=rbrlg.optimal_m(N, period=4)),
@@ -123,19 +135,9 @@ def main():
             if label != "mean":
                 same()(rbrlg.weighted_rate(D, tau, w), D @ w / den)
 
-    # 2. variance curves, all N
-    if "curve" in args.only:
-        curves(q)
-    if "simulate" in args.only or "monte_carlo" in args.only:
-        simulations(q, rep, noise, pattern, args.only)
-    if "allan" in args.only:
-        allan(q, rep, rng)
-    return 0
-
 
 def curves(q):
-    pattern = np.array([2.4, 2.55, 2.4, 2.55]) / 3600
-    noise = rbrlg.PAPER_TABLE1[1, 1]
+    noise, pattern = NOISE, PATTERN
     L = 20000 if q else 10**6
     t = np.resize(pattern, L)
     d = rbrlg.simulate(L, tau=t, omega0=7.1, noise=noise, seed=2)
@@ -170,8 +172,8 @@ def curves(q):
              1, same(1e-6))
 
 
-
-def simulations(q, rep, noise, pattern, only):
+def simulations(q, rep, only):
+    noise, pattern = NOISE, PATTERN
     reps, n = (2000, 160) if q else (10**5, 160)
     tau160 = np.resize(pattern, n)
 
@@ -192,8 +194,6 @@ def simulations(q, rep, noise, pattern, only):
              [("numpy default_rng, eq 1", numpy_simulate, 1)], rep, same_distribution)
     if "monte_carlo" not in only:
         return
-
-    # 4. monte carlo
     reps_mc = 20000 if q else 10**6
     W = np.vstack([rbrlg.weights(n, "mean"), rbrlg.weights(n, "moving_average", m=rbrlg.optimal_m(n)),
                    rbrlg.weights(n, "blue", noise=noise, tau=tau160)])
@@ -223,8 +223,7 @@ def simulations(q, rep, noise, pattern, only):
     case(f"monte_carlo {reps_mc} x {n}, 3 methods",
          lambda: rbrlg.monte_carlo(n, tau=tau160, noise=noise, methods=["mean", "moving_average", "blue"],
                                    reps=reps_mc, seed=4, progress=False),
-         [("numpy in chunks of 10^4", numpy_mc, 1)], 1 if not q else 1, same_variances)
-
+         [("numpy in chunks of 10^4", numpy_mc, 1)], 1, same_variances)
 
 
 def allan(q, rep, rng):

@@ -130,21 +130,9 @@ fn second_difference_sums(x: &[f64], ms: &[usize]) -> Vec<f64> {
     sums
 }
 
-/// `block_sum` on the widest vectors the CPU has (the same arithmetic, so the same bits).
-#[inline]
-fn block_sum_dispatch(x0: &[f64], x1: &[f64], x2: &[f64]) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { block_sum_avx2(x0, x1, x2) };
-    }
-    block_sum(x0, x1, x2)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn block_sum_avx2(x0: &[f64], x1: &[f64], x2: &[f64]) -> f64 {
-    block_sum(x0, x1, x2)
+avx2_dispatch! {
+    /// `block_sum` on the widest vectors the CPU has.
+    fn block_sum_dispatch(x0: &[f64], x1: &[f64], x2: &[f64]) -> f64 = block_sum
 }
 
 /// `sum (x2 - 2 x1 + x0)^2` in 4 lanes (equal lengths).

@@ -41,22 +41,11 @@ pub fn check_finite<'a>(
     }
 }
 
-/// Whether every value is finite and `>= min` (`> min` when `strict`); branch-free within
-/// blocks so that it vectorises (the early-exit `position` scans run at a sample a cycle
-/// and cost as much as the estimate itself). The error paths then locate the bad value.
-pub fn all_finite_from(values: &[f64], min: f64, strict: bool) -> bool {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { all_finite_from_avx2(values, min, strict) };
-    }
-    all_finite_from_generic(values, min, strict)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn all_finite_from_avx2(values: &[f64], min: f64, strict: bool) -> bool {
-    all_finite_from_generic(values, min, strict)
+avx2_dispatch! {
+    /// Whether every value is finite and `>= min` (`> min` when `strict`); branch-free within
+    /// blocks so that it vectorises (the early-exit `position` scans run at a sample a cycle
+    /// and cost as much as the estimate itself). The error paths then locate the bad value.
+    pub fn all_finite_from(values: &[f64], min: f64, strict: bool) -> bool = all_finite_from_generic
 }
 
 #[inline(always)]

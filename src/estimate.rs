@@ -284,8 +284,8 @@ fn dot_view(w: &[f64], x: ArrayView1<f64>) -> f64 {
     }
 }
 
-/// `sum(w * row)` of rows `first..first + out.len()` of `x` (rows contiguous) into `out`,
-/// `GROUP` rows at a time.
+/// `sum(w * row)` of rows `first..first + out.len()` of `x` into `out`, `GROUP` rows at a
+/// time through the batched kernel where the rows are contiguous, one by one where not.
 fn group_dots(w: &[f64], x: ArrayView2<f64>, first: usize, out: &mut [f64]) {
     let (_, n) = x.dim();
     let row_stride = x.strides()[0];

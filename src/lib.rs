@@ -3,6 +3,28 @@
 //! The numerical core, free of Python: estimators (`estimate`), their exact variances and
 //! the optimal estimators (`theory`). `python` (feature "python") is the only binding layer.
 
+/// `fn $name(args) -> ret` that runs `$generic(args)` compiled for AVX2 when the CPU has it:
+/// the same code on wider vectors, so the same results.
+macro_rules! avx2_dispatch {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) -> $ret:ty = $generic:ident) => {
+        $(#[$meta])*
+        $vis fn $name($($arg: $ty),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                unsafe fn avx2($($arg: $ty),*) -> $ret {
+                    $generic($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU supports AVX2, checked just above.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $generic($($arg),*)
+        }
+    };
+}
+
 pub mod allan;
 pub mod curve;
 pub mod dd;

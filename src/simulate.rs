@@ -7,12 +7,12 @@
 //! so a seed gives the same numbers on any number of threads, and `simulate` and
 //! `monte_carlo_blocks` with the same seed draw the same records.
 
-use crate::normal::standard_normal;
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
 use crate::error::{check_positive, Error, Result};
 use crate::estimate::{check_weights, dot};
+use crate::normal::standard_normal;
 use crate::theory::Noise;
 
 /// Repetitions per random stream.
