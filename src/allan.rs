@@ -5,19 +5,23 @@
 
 use rayon::prelude::*;
 
-use crate::error::{all_finite_from, check_finite, check_positive, Error, Result};
+use crate::error::{check_finite, check_positive, Cancel, Error, Result};
 
 /// `(adev, number of terms)` for every averaging factor of `ms`.
-pub fn oadev(rate: &[f64], tau0: f64, ms: &[usize]) -> Result<Vec<(f64, usize)>> {
+pub fn oadev(rate: &[f64], tau0: f64, ms: &[usize], cancel: &Cancel) -> Result<Vec<(f64, usize)>> {
     if rate.len() < 3 {
         return Err(Error::invalid(
             "rate",
             format!("needs at least 3 samples, got {}", rate.len()),
         ));
     }
-    if !all_finite_from(rate, f64::NEG_INFINITY, false) {
+    let Some(max_abs) = crate::scale::finite_max_abs(rate) else {
         check_finite("rate", rate)?;
-    }
+        return Err(Error::NonFinite {
+            arg: "rate",
+            index: 0,
+        });
+    };
     check_positive("tau0", std::iter::once(&tau0))?;
     let len = rate.len() + 1;
     for &m in ms {
@@ -32,16 +36,27 @@ pub fn oadev(rate: &[f64], tau0: f64, ms: &[usize]) -> Result<Vec<(f64, usize)>>
             ));
         }
     }
-    let mean = crate::estimate::lane_sum(rate) / rate.len() as f64;
-    let phase = phase_of(rate, mean, tau0);
-    let sums = second_difference_sums(&phase, ms);
+    // Far from order one, the rate is brought to it by a power of two and tau0 (which
+    // cancels in the deviation) taken as 1, then the scale is put back (docs/theory.md, "Scale").
+    let shift = crate::scale::shift_for(max_abs);
+    let tau0_exp = crate::scale::shift_for(tau0);
+    let (rate, tau0) = if shift == 0 && tau0_exp == 0 {
+        (std::borrow::Cow::Borrowed(rate), tau0)
+    } else {
+        (crate::scale::scaled(rate, shift), 1.0)
+    };
+    let mean = crate::estimate::lane_sum(&rate) / rate.len() as f64;
+    let phase = phase_of(&rate, mean, tau0);
+    let sums = second_difference_sums(&phase, ms, cancel);
+    cancel.check()?;
     let inv_tau0 = 1.0 / tau0;
     Ok(ms
         .iter()
         .zip(sums)
         .map(|(&m, s)| {
             let n = len - 2 * m;
-            ((s / (2.0 * n as f64)).sqrt() / m as f64 * inv_tau0, n)
+            let dev = (s / (2.0 * n as f64)).sqrt() / m as f64 * inv_tau0;
+            (crate::scale::ldexp(dev, shift), n)
         })
         .collect())
 }
@@ -98,7 +113,7 @@ const BLOCKS_PER_TASK: usize = 32;
 
 /// `sum_i (x[i+2m] - 2 x[i+m] + x[i])^2` over `i < len(x) - 2m`, for every `m` of `ms`
 /// (each `2m < len(x)`), summed per block in 4 lanes, blocks and tasks added in order.
-fn second_difference_sums(x: &[f64], ms: &[usize]) -> Vec<f64> {
+fn second_difference_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
     let len = x.len();
     let longest = ms.iter().map(|&m| len - 2 * m).max().unwrap_or(0);
     let tasks = longest.div_ceil(BLOCK * BLOCKS_PER_TASK);
@@ -106,6 +121,9 @@ fn second_difference_sums(x: &[f64], ms: &[usize]) -> Vec<f64> {
         .into_par_iter()
         .map(|task| {
             let mut sums = vec![0.0; ms.len()];
+            if cancel.is_set() {
+                return sums;
+            }
             let first = task * BLOCKS_PER_TASK * BLOCK;
             let last = (first + BLOCKS_PER_TASK * BLOCK).min(longest);
             for start in (first..last).step_by(BLOCK) {
@@ -177,11 +195,16 @@ mod tests {
                 }
             })
             .collect();
-        let dev = oadev(&y, 1.0, &[1, 16, 256]).unwrap();
+        let dev = oadev(&y, 1.0, &[1, 16, 256], &Cancel::new()).unwrap();
         for (m, (d, _)) in [1.0f64, 16.0, 256.0].iter().zip(&dev) {
             assert!((d * m.sqrt() - 1.0).abs() < 0.1, "m={m} dev={d}");
         }
-        assert_eq!(oadev(&y[..10], 1.0, &[5]).unwrap_err().arg(), "taus");
+        assert_eq!(
+            oadev(&y[..10], 1.0, &[5], &Cancel::new())
+                .unwrap_err()
+                .arg(),
+            "taus"
+        );
     }
 
     #[test]
@@ -222,7 +245,7 @@ mod tests {
             40_000,
             (len - 1) / 2,
         ];
-        let blocked = second_difference_sums(&x, &ms);
+        let blocked = second_difference_sums(&x, &ms, &Cancel::new());
         for (&m, b) in ms.iter().zip(&blocked) {
             let direct: f64 = (0..len - 2 * m)
                 .map(|i| (x[i + 2 * m] - 2.0 * x[i + m] + x[i]).powi(2))
@@ -236,7 +259,7 @@ mod tests {
             .num_threads(1)
             .build()
             .unwrap()
-            .install(|| second_difference_sums(&x, &ms));
+            .install(|| second_difference_sums(&x, &ms, &Cancel::new()));
         assert_eq!(one_thread, blocked);
     }
 }

@@ -7,8 +7,9 @@
 use rayon::prelude::*;
 
 use crate::dd::{int_pow, Dd};
-use crate::error::{check_finite, check_positive, Error, Result};
+use crate::error::{check_finite, check_positive, Cancel, Error, Result};
 use crate::estimate::check_m;
+use crate::scale::{ldexp, scaled, shift_for};
 use crate::theory::{blue_weights, design_sums, Noise};
 
 /// Which estimator makes the curve.
@@ -292,13 +293,63 @@ fn check_inputs(dtheta: &[f64], tau: &[f64], n_values: &[usize]) -> Result<()> {
 
 /// The variance curve of `dtheta` for each `n` of `n_values` (SPEC 3): consecutive
 /// segments from the first sample, the remainder left out, ddof = 1, T = mean segment time.
+///
+/// Data far from order one are brought to it by powers of two first (angle by `2^a`, time
+/// by `2^b`, the BLUE's noise with them) and the scale put back on T, the variance and the
+/// design sums, so the curve is the same in any unit (docs/theory.md, "Scale").
 pub fn variance_curve(
     dtheta: &[f64],
     tau: &[f64],
     n_values: &[usize],
     method: &CurveMethod,
+    cancel: &Cancel,
 ) -> Result<Vec<CurvePoint>> {
     check_inputs(dtheta, tau, n_values)?;
+    let max_abs = |v: &[f64]| v.iter().fold(0.0, |m: f64, &x| m.max(x.abs()));
+    let (a, b) = (shift_for(max_abs(dtheta)), shift_for(max_abs(tau)));
+    if a == 0 && b == 0 {
+        return unit_variance_curve(dtheta, tau, n_values, method, cancel);
+    }
+    let method = match method {
+        CurveMethod::Blue(noise) => CurveMethod::Blue(Noise::new(
+            0.0,
+            ldexp(noise.sigma_r2, b - 2 * a),
+            ldexp(noise.sigma_q2, -2 * a),
+        )?),
+        other => other.clone(),
+    };
+    let mut points = unit_variance_curve(
+        &scaled(dtheta, a),
+        &scaled(tau, b),
+        n_values,
+        &method,
+        cancel,
+    )?;
+    for p in points.iter_mut() {
+        p.t = ldexp(p.t, b);
+        p.variance = ldexp(p.variance, 2 * (a - b));
+        p.design_a = ldexp(p.design_a, -b);
+        p.design_b = ldexp(p.design_b, -2 * b);
+        if !(p.variance.is_finite() && p.design_a.is_finite() && p.design_b.is_finite()) {
+            return Err(Error::invalid(
+                "dtheta",
+                format!(
+                    "n = {}: the variance of the estimates overflows the float range",
+                    p.n
+                ),
+            ));
+        }
+    }
+    Ok(points)
+}
+
+fn unit_variance_curve(
+    dtheta: &[f64],
+    tau: &[f64],
+    n_values: &[usize],
+    method: &CurveMethod,
+    cancel: &Cancel,
+) -> Result<Vec<CurvePoint>> {
     if let CurveMethod::MovingAverage(ms) = method {
         if ms.len() != n_values.len() {
             return Err(Error::invalid("m", "needs one value per entry of n_values"));
@@ -310,7 +361,10 @@ pub fn variance_curve(
     if let CurveMethod::Blue(noise) = method {
         return n_values
             .par_iter()
-            .map(|&n| blue_point(dtheta, tau, n, noise))
+            .map(|&n| {
+                cancel.check()?;
+                blue_point(dtheta, tau, n, noise)
+            })
             .collect();
     }
     let degree = match method {
@@ -327,6 +381,7 @@ pub fn variance_curve(
         .par_iter()
         .enumerate()
         .map(|(idx, &n)| {
+            cancel.check()?;
             let m = match method {
                 CurveMethod::MovingAverage(ms) => ms[idx],
                 _ => 1,
@@ -367,16 +422,16 @@ pub fn variance_curve(
                 })
                 .collect();
             let kf = k as f64;
-            CurvePoint {
+            Ok(CurvePoint {
                 n,
                 t: time / kf,
                 variance: sample_variance(&estimates),
                 segments: k,
                 design_a: a / kf,
                 design_b: b / kf,
-            }
+            })
         })
-        .collect();
+        .collect::<Result<Vec<_>>>()?;
     Ok(points)
 }
 
@@ -487,7 +542,7 @@ mod tests {
                     (CurveMethod::Parabolic, parabolic_weights(n).unwrap()),
                 ];
                 for (method, w) in cases {
-                    let p = variance_curve(&d, &tau, &[n], &method).unwrap()[0];
+                    let p = variance_curve(&d, &tau, &[n], &method, &Cancel::new()).unwrap()[0];
                     let (v, a, k) = direct(&d, &tau, n, &w);
                     assert_eq!(p.segments as f64, k);
                     assert!(
@@ -506,17 +561,17 @@ mod tests {
         let d = vec![1.0; 10];
         let t = vec![1.0; 10];
         assert_eq!(
-            variance_curve(&d, &t, &[6], &CurveMethod::Mean)
+            variance_curve(&d, &t, &[6], &CurveMethod::Mean, &Cancel::new())
                 .unwrap_err()
                 .arg(),
             "n_values"
         );
         assert_eq!(
-            variance_curve(&d, &t, &[0], &CurveMethod::Mean)
+            variance_curve(&d, &t, &[0], &CurveMethod::Mean, &Cancel::new())
                 .unwrap_err()
                 .arg(),
             "n_values"
         );
-        assert!(variance_curve(&d, &t, &[5], &CurveMethod::Mean).is_ok());
+        assert!(variance_curve(&d, &t, &[5], &CurveMethod::Mean, &Cancel::new()).is_ok());
     }
 }

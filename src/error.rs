@@ -10,6 +10,16 @@ pub enum Error {
     /// An argument holds NaN or an infinity.
     #[error("{arg}: contains NaN or inf (first at flat index {index})")]
     NonFinite { arg: &'static str, index: usize },
+    /// A request larger than this machine's memory (refused before allocating).
+    #[error("{arg}: needs {words} values ({bytes} bytes), more than this machine's memory")]
+    Memory {
+        arg: &'static str,
+        words: u128,
+        bytes: u128,
+    },
+    /// The user interrupted the computation (Ctrl-C).
+    #[error("interrupted")]
+    Interrupted,
 }
 
 impl Error {
@@ -23,7 +33,10 @@ impl Error {
     /// The name of the argument the error is about.
     pub fn arg(&self) -> &'static str {
         match self {
-            Error::Invalid { arg, .. } | Error::NonFinite { arg, .. } => arg,
+            Error::Invalid { arg, .. }
+            | Error::NonFinite { arg, .. }
+            | Error::Memory { arg, .. } => arg,
+            Error::Interrupted => "",
         }
     }
 }
@@ -99,4 +112,76 @@ pub fn check_variance(arg: &'static str, value: f64) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+/// Bytes that one request may allocate: the machine's physical memory (read once from
+/// /proc/meminfo; where that cannot be read, the largest allocation Rust allows).
+fn memory_limit_bytes() -> u128 {
+    static LIMIT: std::sync::OnceLock<u128> = std::sync::OnceLock::new();
+    *LIMIT.get_or_init(|| {
+        std::fs::read_to_string("/proc/meminfo")
+            .ok()
+            .and_then(|text| {
+                text.lines()
+                    .find(|l| l.starts_with("MemTotal:"))
+                    .and_then(|l| l.split_whitespace().nth(1))
+                    .and_then(|kb| kb.parse::<u128>().ok())
+            })
+            .map_or(isize::MAX as u128, |kb| kb * 1024)
+    })
+}
+
+/// Fails with `Memory` unless `count` values of `bytes_each` bytes fit in this machine's
+/// memory; checked before allocating, so an impossible request is an error, not an abort.
+pub fn check_alloc(arg: &'static str, count: u128, bytes_each: u128) -> Result<()> {
+    let bytes = count.saturating_mul(bytes_each);
+    if bytes > memory_limit_bytes().min(isize::MAX as u128) {
+        return Err(Error::Memory {
+            arg,
+            words: count,
+            bytes,
+        });
+    }
+    Ok(())
+}
+
+/// `vec![value; len]` after `check_alloc`, with a fallible reservation.
+pub fn filled<T: Clone>(arg: &'static str, len: usize, value: T) -> Result<Vec<T>> {
+    check_alloc(arg, len as u128, std::mem::size_of::<T>().max(1) as u128)?;
+    let mut v = Vec::new();
+    v.try_reserve_exact(len).map_err(|_| Error::Memory {
+        arg,
+        words: len as u128,
+        bytes: (len as u128).saturating_mul(std::mem::size_of::<T>() as u128),
+    })?;
+    v.resize(len, value);
+    Ok(v)
+}
+
+/// Set by the binding layer when the user interrupts (Ctrl-C); long loops poll it between
+/// blocks and return `Error::Interrupted`, so an interrupt reaches Python within a second.
+#[derive(Debug, Default)]
+pub struct Cancel(std::sync::atomic::AtomicBool);
+
+impl Cancel {
+    pub fn new() -> Self {
+        Cancel::default()
+    }
+
+    pub fn set(&self) {
+        self.0.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    pub fn is_set(&self) -> bool {
+        self.0.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// `Err(Interrupted)` once the work has been cancelled.
+    pub fn check(&self) -> Result<()> {
+        if self.is_set() {
+            Err(Error::Interrupted)
+        } else {
+            Ok(())
+        }
+    }
 }

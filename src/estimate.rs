@@ -3,7 +3,10 @@
 
 use ndarray::{ArrayView1, ArrayView2};
 
-use crate::error::{all_finite_from, check_finite, check_positive, Error, Result};
+use crate::error::{
+    all_finite_from, check_alloc, check_finite, check_positive, filled, Error, Result,
+};
+use crate::scale::{exponent, finite_max_abs, ldexp};
 
 /// Rows are estimated in parallel when the record batch holds more samples than this
 /// (2 MB, ~80 us on one core: below it, handing out tasks costs more than it saves).
@@ -89,12 +92,13 @@ pub fn mean_weights(n: usize) -> Result<Vec<f64>> {
     if n == 0 {
         return Err(Error::invalid("n", "must be >= 1"));
     }
-    Ok(vec![1.0; n])
+    filled("n", n, 1.0)
 }
 
 /// Weights of the moving average of eq 7-8 with `m` windows of `P = n - m + 1` samples.
 pub fn moving_average_weights(n: usize, m: usize) -> Result<Vec<f64>> {
     check_m(n, m)?;
+    check_alloc("n", n as u128, 8)?;
     Ok((1..=n).map(|i| ma_weight(i, n, m)).collect())
 }
 
@@ -108,6 +112,7 @@ pub fn parabolic_weights(n: usize) -> Result<Vec<f64>> {
     if n == 0 {
         return Err(Error::invalid("n", "must be >= 1"));
     }
+    check_alloc("n", n as u128, 8)?;
     Ok((1..=n).map(|i| (i as f64) * ((n + 1 - i) as f64)).collect())
 }
 
@@ -341,6 +346,15 @@ pub fn weighted_rates(dtheta: ArrayView2<f64>, tau: Tau, w: &[f64]) -> Result<Ve
     }
     check_weights(w, n)?;
     tau.validate(rows, n)?;
+    // Weights far from order one are brought to it first (they cancel in the ratio).
+    let w_scaled;
+    let w = match crate::scale::shift_for(w.iter().fold(0.0, |m: f64, &v| m.max(v))) {
+        0 => w,
+        shift => {
+            w_scaled = crate::scale::scaled(w, shift).into_owned();
+            &w_scaled[..]
+        }
+    };
     // sum(w * tau) is shared by all rows unless tau has one row per record.
     let shared_denominator = match tau {
         Tau::Scalar(t) => Some(t * lane_sum(w)),
@@ -348,31 +362,81 @@ pub fn weighted_rates(dtheta: ArrayView2<f64>, tau: Tau, w: &[f64]) -> Result<Ve
         Tau::Full(_) => None,
     };
     let mut rates = row_dots(w, dtheta);
-    match (shared_denominator, tau) {
-        (Some(den), _) => rates.iter_mut().for_each(|num| *num /= den),
-        (None, Tau::Full(t)) => rates
-            .iter_mut()
-            .zip(row_dots(w, t))
-            .for_each(|(num, den)| *num /= den),
-        (None, _) => unreachable!("tau without a shared denominator is Full"),
-    }
-    // A NaN or inf anywhere in a row makes its weighted sum non-finite (weights are finite
-    // and NaN/inf propagate through products and sums), so checking the results suffices;
-    // only then is the record scanned to name the first bad value.
-    if let Some(r) = rates.iter().position(|v| !v.is_finite()) {
-        let row = dtheta.row(r);
-        if let Some(c) = row.iter().position(|v| !v.is_finite()) {
-            return Err(Error::NonFinite {
-                arg: "dtheta",
-                index: r * n + c,
-            });
-        }
-        return Err(Error::invalid(
-            "dtheta",
-            format!("row {r}: the weighted sum overflows; rescale the data"),
-        ));
+    let row_denominators = match tau {
+        Tau::Full(t) => Some(row_dots(w, t)),
+        _ => None,
+    };
+    for (r, rate) in rates.iter_mut().enumerate() {
+        let num = *rate;
+        let den = match (&row_denominators, shared_denominator) {
+            (Some(dens), _) => dens[r],
+            (None, Some(den)) => den,
+            (None, None) => unreachable!("tau without a shared denominator is Full"),
+        };
+        *rate = if sums_are_safe(num, den) {
+            num / den
+        } else {
+            // A NaN or inf in a row makes its sum non-finite (weights are finite), so only
+            // such rows, and those whose sums overflowed or fell towards the subnormals,
+            // are looked at again: named if bad, else estimated at unit scale.
+            rescaled_rate(dtheta, tau, w, r)?
+        };
     }
     Ok(rates)
+}
+
+/// Below this magnitude (about 2^-300) a sum may have lost digits to subnormal products.
+const SUM_TINY: f64 = 1e-90;
+
+#[inline]
+fn sums_are_safe(num: f64, den: f64) -> bool {
+    (SUM_TINY..f64::INFINITY).contains(&num.abs()) && (SUM_TINY..f64::INFINITY).contains(&den)
+}
+
+/// The rate of row `r` with its record and interval times each brought to order one by a
+/// power of two, so that nothing overflows or underflows in the sums (docs/theory.md, "Scale").
+fn rescaled_rate(dtheta: ArrayView2<f64>, tau: Tau, w: &[f64], r: usize) -> Result<f64> {
+    let n = w.len();
+    let row = dtheta.row(r).to_vec();
+    let Some(max_d) = finite_max_abs(&row) else {
+        let c = row.iter().position(|v| !v.is_finite()).unwrap_or(0);
+        return Err(Error::NonFinite {
+            arg: "dtheta",
+            index: r * n + c,
+        });
+    };
+    if max_d == 0.0 {
+        return Ok(0.0);
+    }
+    let (ed, et) = (exponent(max_d), tau_exponent(tau, r));
+    let d: Vec<f64> = row.iter().map(|&v| ldexp(v, -ed)).collect();
+    let num = dot(w, &d);
+    let den = match tau {
+        Tau::Scalar(t) => ldexp(t, -et) * lane_sum(w),
+        Tau::Pattern(t) => dot(w, &t.iter().map(|&v| ldexp(v, -et)).collect::<Vec<_>>()),
+        Tau::Full(t) => dot(
+            w,
+            &t.row(r).iter().map(|&v| ldexp(v, -et)).collect::<Vec<_>>(),
+        ),
+    };
+    let rate = ldexp(num / den, ed - et);
+    if !rate.is_finite() {
+        return Err(Error::invalid(
+            "dtheta",
+            format!("row {r}: the rate overflows the float range (|rate| > 1.8e308)"),
+        ));
+    }
+    Ok(rate)
+}
+
+/// The binary exponent of the largest interval time of row `r`.
+fn tau_exponent(tau: Tau, r: usize) -> i32 {
+    let max = match tau {
+        Tau::Scalar(t) => t,
+        Tau::Pattern(t) => t.iter().fold(0.0, |m: f64, &v| m.max(v)),
+        Tau::Full(t) => t.row(r).iter().fold(0.0, |m: f64, &v| m.max(v)),
+    };
+    exponent(max)
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{check_finite, check_positive, Error, Result};
+use crate::scale::{exponent, ldexp};
 
 /// A fitted coefficient vector with its covariance.
 #[derive(Debug, Clone, PartialEq)]
@@ -28,6 +29,70 @@ const MAX_COEF: usize = 8;
 /// solution, `(X' W X)^-1` (pseudo-inverse if singular), scaled by `chi2 / dof` unless
 /// `absolute_sigma` (then `sigma` are true standard deviations).
 pub fn nnls(design: &[Vec<f64>], y: &[f64], sigma: &[f64], absolute_sigma: bool) -> Result<Fit> {
+    check_shapes(design, y, sigma)?;
+    check_positive("sigma", sigma)?;
+    let unit = UnitScale::of(design, y);
+    let sigma: Vec<f64> = sigma.iter().map(|&s| ldexp(s, -unit.y_exp)).collect();
+    let fit = nnls_unit(&unit.design, &unit.y, &sigma, absolute_sigma)?;
+    unit.restore(fit)
+}
+
+/// A fit problem at unit scale: every design column and the values divided by the power of
+/// two of their largest magnitude (exact), so the solution is the same for any unit of the
+/// data (docs/theory.md, "Scale"); `restore` puts the scale back on the coefficients.
+struct UnitScale {
+    design: Vec<Vec<f64>>,
+    y: Vec<f64>,
+    col_exp: Vec<i32>,
+    y_exp: i32,
+}
+
+impl UnitScale {
+    fn of(design: &[Vec<f64>], y: &[f64]) -> Self {
+        let p = design.first().map_or(0, Vec::len);
+        let col_exp: Vec<i32> = (0..p)
+            .map(|j| exponent(design.iter().fold(0.0, |m: f64, r| m.max(r[j].abs()))))
+            .collect();
+        let y_exp = exponent(y.iter().fold(0.0, |m: f64, v| m.max(v.abs())));
+        UnitScale {
+            design: design
+                .iter()
+                .map(|r| {
+                    r.iter()
+                        .zip(&col_exp)
+                        .map(|(&x, &e)| ldexp(x, -e))
+                        .collect()
+                })
+                .collect(),
+            y: y.iter().map(|&v| ldexp(v, -y_exp)).collect(),
+            col_exp,
+            y_exp,
+        }
+    }
+
+    fn restore(&self, mut fit: Fit) -> Result<Fit> {
+        let p = self.col_exp.len();
+        for (j, c) in fit.coef.iter_mut().enumerate() {
+            *c = ldexp(*c, self.y_exp - self.col_exp[j]);
+        }
+        for i in 0..p {
+            for j in 0..p {
+                let e = 2 * self.y_exp - self.col_exp[i] - self.col_exp[j];
+                fit.cov[i * p + j] = ldexp(fit.cov[i * p + j], e);
+            }
+        }
+        if fit.coef.iter().chain(&fit.cov).any(|v| !v.is_finite()) {
+            return Err(Error::invalid(
+                "variance",
+                "a fitted coefficient overflows the float range",
+            ));
+        }
+        Ok(fit)
+    }
+}
+
+/// Rows, coefficients and lengths of a fit problem, and finite values.
+fn check_shapes(design: &[Vec<f64>], y: &[f64], sigma: &[f64]) -> Result<()> {
     let rows = design.len();
     let p = design.first().map_or(0, Vec::len);
     if p == 0 || p > MAX_COEF {
@@ -49,12 +114,23 @@ pub fn nnls(design: &[Vec<f64>], y: &[f64], sigma: &[f64], absolute_sigma: bool)
         ));
     }
     check_finite("variance", y)?;
-    check_positive("sigma", sigma)?;
     for row in design {
         check_finite("T", row)?;
     }
+    Ok(())
+}
+
+/// `nnls` on a problem already at unit scale.
+fn nnls_unit(design: &[Vec<f64>], y: &[f64], sigma: &[f64], absolute_sigma: bool) -> Result<Fit> {
+    let (rows, p) = (design.len(), design.first().map_or(0, Vec::len));
     let a = DMatrix::from_fn(rows, p, |i, j| design[i][j] / sigma[i]);
     let b = DVector::from_fn(rows, |i, _| y[i] / sigma[i]);
+    if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
+        return Err(Error::invalid(
+            "sigma",
+            "the weights span more than the float range (a standard error is too small for its value)",
+        ));
+    }
     let norms: Vec<f64> = (0..p).map(|j| a.column(j).norm()).collect();
     let mut best: Option<(Vec<f64>, f64)> = None;
     for mask in 0u32..(1 << p) {
@@ -137,6 +213,7 @@ pub fn fit_variances(
     segments: Option<&[f64]>,
 ) -> Result<Fit> {
     check_positive("variance", variance)?;
+    check_shapes(design, variance, variance)?;
     if let Some(k) = segments {
         if k.len() != variance.len() {
             return Err(Error::invalid("segments", "needs one count per variance"));
@@ -149,6 +226,17 @@ pub fn fit_variances(
             ));
         }
     }
+    let unit = UnitScale::of(design, variance);
+    let fit = fit_variances_unit(&unit.design, &unit.y, segments)?;
+    unit.restore(fit)
+}
+
+/// `fit_variances` on a problem already at unit scale.
+fn fit_variances_unit(
+    design: &[Vec<f64>],
+    variance: &[f64],
+    segments: Option<&[f64]>,
+) -> Result<Fit> {
     let rel = |i: usize| segments.map_or(1.0, |k| (2.0 / (k[i] - 1.0)).sqrt());
     let mut model: Vec<f64> = variance.to_vec();
     let mut fit = None;
@@ -156,7 +244,7 @@ pub fn fit_variances(
         let sigma: Vec<f64> = (0..variance.len())
             .map(|i| model[i].max(1e-3 * variance[i]) * rel(i))
             .collect();
-        let next = nnls(design, variance, &sigma, segments.is_some())?;
+        let next = nnls_unit(design, variance, &sigma, segments.is_some())?;
         let new_model: Vec<f64> = design
             .iter()
             .map(|row| row.iter().zip(&next.coef).map(|(x, c)| x * c).sum())

@@ -33,6 +33,7 @@ pub mod estimate;
 pub mod fit;
 pub mod normal;
 pub mod par;
+pub mod scale;
 pub mod simulate;
 pub mod theory;
 

@@ -9,20 +9,100 @@ use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2,
     PyReadonlyArray3, PyReadonlyArrayDyn,
 };
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyKeyboardInterrupt, PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::curve::{self, CurveMethod};
-use crate::error::Error;
+use crate::error::{Cancel, Error};
 use crate::estimate::{self, Tau};
 use crate::simulate::{self, Model, Moments, Quantization, RateTable};
 use crate::theory::{self, Noise};
 
 impl From<Error> for PyErr {
     fn from(e: Error) -> PyErr {
-        PyValueError::new_err(e.to_string())
+        match e {
+            Error::Memory { .. } => PyMemoryError::new_err(e.to_string()),
+            Error::Interrupted => PyKeyboardInterrupt::new_err(e.to_string()),
+            _ => PyValueError::new_err(e.to_string()),
+        }
     }
+}
+
+/// Inputs at least this large (samples) run interruptibly; smaller ones finish in
+/// milliseconds and are not worth a thread.
+const INTERRUPTIBLE_MIN: usize = 1 << 20;
+
+/// Runs `work` without the GIL. Large work runs on a scoped thread while this one wakes
+/// every 50 ms to let Python handle signals: on Ctrl-C the work is cancelled (its loops poll
+/// `cancel`) and the KeyboardInterrupt is raised within a fraction of a second.
+fn interruptible<T, F>(py: Python<'_>, size: usize, work: F) -> PyResult<T>
+where
+    T: Send,
+    F: FnOnce(&Cancel) -> Result<T, Error> + Send,
+{
+    let cancel = Cancel::new();
+    if size < INTERRUPTIBLE_MIN {
+        return Ok(py.detach(|| work(&cancel))?);
+    }
+    std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::channel();
+        // a Mutex makes the receiver shareable with the GIL-free closures below
+        let rx = std::sync::Mutex::new(rx);
+        let recv = |timeout: Option<std::time::Duration>| {
+            let rx = rx.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+            match timeout {
+                Some(t) => rx.recv_timeout(t),
+                None => rx
+                    .recv()
+                    .map_err(|_| std::sync::mpsc::RecvTimeoutError::Disconnected),
+            }
+        };
+        let cancel = &cancel;
+        scope.spawn(move || {
+            // the receiver outlives this thread (the scope joins it), so send cannot fail
+            let _ = tx.send(work(cancel));
+        });
+        loop {
+            let waited = py.detach(|| recv(Some(std::time::Duration::from_millis(50))));
+            match waited {
+                Ok(result) => return Ok(result?),
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                    if let Err(interrupt) = py.check_signals() {
+                        cancel.set();
+                        // wait for the work to see the flag (at most one block)
+                        let _ = py.detach(|| recv(None));
+                        return Err(interrupt);
+                    }
+                }
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                    return Err(PyValueError::new_err(
+                        "the computation ended without a result",
+                    ))
+                }
+            }
+        }
+    })
+}
+
+/// Refuses arrays whose byte strides are not whole multiples of the element size or whose
+/// data are not aligned (e.g. structured-array field views): they cannot be read as typed
+/// views. The Python layer passes contiguous copies of such arrays; this is the last guard.
+fn check_layout<D: ndarray::Dimension>(
+    arr: &numpy::PyReadonlyArray<'_, f64, D>,
+    arg: &'static str,
+) -> PyResult<()> {
+    use numpy::PyUntypedArrayMethods;
+    let elem = std::mem::size_of::<f64>() as isize;
+    let aligned = (arr.as_array().as_ptr() as usize).is_multiple_of(std::mem::align_of::<f64>());
+    if !aligned || arr.strides().iter().any(|s| s % elem != 0) {
+        return Err(Error::invalid(
+            arg,
+            "has strides that are not multiples of 8 bytes or unaligned data; pass np.ascontiguousarray(x, dtype=float)",
+        )
+        .into());
+    }
+    Ok(())
 }
 
 fn noise(b2: f64, sigma_r2: f64, sigma_q2: f64) -> Result<Noise, Error> {
@@ -37,6 +117,9 @@ fn weighted_rates<'py>(
     tau: PyReadonlyArrayDyn<'py, f64>,
     w: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    check_layout(&dtheta, "dtheta")?;
+    check_layout(&tau, "tau")?;
+    check_layout(&w, "w")?;
     let d = dtheta.as_array();
     let t = tau.as_array();
     let w = w.as_array();
@@ -92,6 +175,7 @@ fn blue_weights<'py>(
     sigma_q2: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let noise = noise(b2, sigma_r2, sigma_q2)?;
+    check_layout(&tau, "tau")?;
     let tau = tau.as_array();
     let tau = tau
         .as_slice()
@@ -144,7 +228,7 @@ fn optimal_m_noise(
     sigma_q2: f64,
 ) -> PyResult<u64> {
     let noise = noise(b2, sigma_r2, sigma_q2)?;
-    let tau = tau.as_array().to_vec();
+    let tau = vec1(&tau, "tau")?;
     Ok(py.detach(|| theory::optimal_m_noise(n, period, &tau, &noise))?)
 }
 
@@ -160,7 +244,7 @@ fn estimator_variance(
     bias_corr_time: Option<f64>,
 ) -> PyResult<f64> {
     let noise = noise(b2, sigma_r2, sigma_q2)?;
-    let (w, tau) = (w.as_array().to_vec(), tau.as_array().to_vec());
+    let (w, tau) = (vec1(&w, "w")?, vec1(&tau, "tau")?);
     Ok(py.detach(|| theory::estimator_variance(&w, &tau, &noise, bias_corr_time))?)
 }
 
@@ -174,8 +258,7 @@ fn noise_variance<'py>(
     sigma_q2: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let noise = noise(b2, sigma_r2, sigma_q2)?;
-    let v = t
-        .as_array()
+    let v = vec1(&t, "T")?
         .iter()
         .map(|&t| noise.variance(t))
         .collect::<Result<Vec<f64>, Error>>()?;
@@ -208,7 +291,7 @@ fn model(
         }
     };
     Ok(Model::new(
-        tau.as_array().to_vec(),
+        vec1(&tau, "tau")?,
         omega0,
         noise(b2, sigma_r2, sigma_q2)?,
         bias_corr_time,
@@ -241,7 +324,9 @@ fn simulate_records<'py>(
         quantization,
     )?;
     let n = model.n();
-    let data = py.detach(|| simulate::simulate(&model, reps, seed))?;
+    let data = interruptible(py, reps.saturating_mul(n), |cancel| {
+        simulate::simulate(&model, reps, seed, cancel)
+    })?;
     Ok(Array2::from_shape_vec((reps, n), data)
         .map_err(shape_error)?
         .into_pyarray(py))
@@ -274,12 +359,7 @@ fn monte_carlo_blocks<'py>(
         bias_corr_time,
         quantization,
     )?;
-    let weights: Vec<Vec<f64>> = weights
-        .as_array()
-        .rows()
-        .into_iter()
-        .map(|r| r.to_vec())
-        .collect();
+    let (weights, _) = design_rows(&weights, "weights")?;
     let k = weights.len();
     let stats = py.detach(|| {
         simulate::monte_carlo_blocks(&model, &weights, reps, seed, first_block, n_blocks)
@@ -300,6 +380,7 @@ fn merge_moments<'py>(
     py: Python<'py>,
     stats: PyReadonlyArray3<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    check_layout(&stats, "stats")?;
     let s = stats.as_array();
     let (blocks, k, three) = s.dim();
     if three != 3 {
@@ -349,7 +430,7 @@ fn simulate_rate_table<'py>(
         pulse_deg,
         jitter_s,
     };
-    let rec = py.detach(|| table.run(seed))?;
+    let rec = interruptible(py, n, |cancel| table.run(seed, cancel))?;
     let out = PyDict::new(py);
     out.set_item("pass_times", rec.pass_times_h.into_pyarray(py))?;
     out.set_item("counts", rec.counts.into_pyarray(py))?;
@@ -370,8 +451,9 @@ type FitOut<'py> = (
 /// Allan deviations and the number of terms behind each.
 type DevOut<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<i64>>);
 
-fn vec1(a: &PyReadonlyArray1<'_, f64>) -> Vec<f64> {
-    a.as_array().to_vec()
+fn vec1(a: &PyReadonlyArray1<'_, f64>, arg: &'static str) -> PyResult<Vec<f64>> {
+    check_layout(a, arg)?;
+    Ok(a.as_array().to_vec())
 }
 
 /// The variance curve (SPEC 3): a dict of equal-length arrays.
@@ -397,8 +479,10 @@ fn variance_curve<'py>(
             )
         }
     };
-    let (d, t) = (vec1(&dtheta), vec1(&tau));
-    let points = py.detach(|| curve::variance_curve(&d, &t, &n_values, &method))?;
+    let (d, t) = (vec1(&dtheta, "dtheta")?, vec1(&tau, "tau")?);
+    let points = interruptible(py, d.len(), |cancel| {
+        curve::variance_curve(&d, &t, &n_values, &method, cancel)
+    })?;
     let out = PyDict::new(py);
     let col = |f: fn(&curve::CurvePoint) -> f64| points.iter().map(f).collect::<Vec<f64>>();
     out.set_item(
@@ -425,12 +509,16 @@ fn variance_curve<'py>(
 }
 
 /// The rows of a design matrix and its number of columns.
-fn design_rows(design: &PyReadonlyArray2<'_, f64>) -> (Vec<Vec<f64>>, usize) {
+fn design_rows(
+    design: &PyReadonlyArray2<'_, f64>,
+    arg: &'static str,
+) -> PyResult<(Vec<Vec<f64>>, usize)> {
+    check_layout(design, arg)?;
     let a = design.as_array();
-    (
+    Ok((
         a.rows().into_iter().map(|r| r.to_vec()).collect(),
         a.ncols(),
-    )
+    ))
 }
 
 fn fit_out(py: Python<'_>, fit: crate::fit::Fit, p: usize) -> PyResult<FitOut<'_>> {
@@ -452,9 +540,12 @@ fn fit_variances<'py>(
     variance: PyReadonlyArray1<'py, f64>,
     segments: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<FitOut<'py>> {
-    let (x, p) = design_rows(&design);
-    let v = vec1(&variance);
-    let k = segments.as_ref().map(vec1);
+    let (x, p) = design_rows(&design, "design")?;
+    let v = vec1(&variance, "variance")?;
+    let k = match &segments {
+        Some(k) => Some(vec1(k, "segments")?),
+        None => None,
+    };
     let fit = py.detach(|| crate::fit::fit_variances(&x, &v, k.as_deref()))?;
     fit_out(py, fit, p)
 }
@@ -468,8 +559,8 @@ fn nnls<'py>(
     sigma: PyReadonlyArray1<'py, f64>,
     absolute_sigma: bool,
 ) -> PyResult<FitOut<'py>> {
-    let (x, p) = design_rows(&design);
-    let (y, s) = (vec1(&y), vec1(&sigma));
+    let (x, p) = design_rows(&design, "design")?;
+    let (y, s) = (vec1(&y, "adev")?, vec1(&sigma, "sigma")?);
     let fit = py.detach(|| crate::fit::nnls(&x, &y, &s, absolute_sigma))?;
     fit_out(py, fit, p)
 }
@@ -482,6 +573,7 @@ fn oadev<'py>(
     tau0: f64,
     ms: Vec<usize>,
 ) -> PyResult<DevOut<'py>> {
+    check_layout(&rate, "rate")?;
     let view = rate.as_array();
     let owned;
     let y: &[f64] = match view.as_slice() {
@@ -491,7 +583,9 @@ fn oadev<'py>(
             &owned
         }
     };
-    let out = py.detach(|| crate::allan::oadev(y, tau0, &ms))?;
+    let out = interruptible(py, y.len().saturating_mul(ms.len().max(1)), |cancel| {
+        crate::allan::oadev(y, tau0, &ms, cancel)
+    })?;
     let dev: Vec<f64> = out.iter().map(|o| o.0).collect();
     let counts: Vec<i64> = out.iter().map(|o| o.1 as i64).collect();
     Ok((dev.into_pyarray(py), counts.into_pyarray(py)))

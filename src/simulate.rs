@@ -10,7 +10,7 @@
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use crate::error::{check_positive, Error, Result};
+use crate::error::{check_alloc, check_positive, filled, Cancel, Error, Result};
 use crate::estimate::{check_weights, dot};
 use crate::normal::standard_normal;
 use crate::theory::Noise;
@@ -182,20 +182,24 @@ fn check_reps(reps: usize) -> Result<()> {
 }
 
 /// `reps` records of eq 1, row-major `(reps, n)`; blocks run in parallel.
-pub fn simulate(model: &Model, reps: usize, seed: u64) -> Result<Vec<f64>> {
+pub fn simulate(model: &Model, reps: usize, seed: u64, cancel: &Cancel) -> Result<Vec<f64>> {
     check_reps(reps)?;
     let n = model.n();
     let len = reps
         .checked_mul(n)
         .ok_or_else(|| Error::invalid("reps", "reps x n overflows"))?;
     let sampler = Sampler::new(model);
-    let mut out = vec![0.0; len];
+    let mut out = filled("reps", len, 0.0)?;
     crate::par::for_each_chunk(&mut out, BLOCK_REPS * n, |b, chunk| {
+        if cancel.is_set() {
+            return;
+        }
         let mut rng = block_rng(seed, b as u64);
         for rec in chunk.chunks_exact_mut(n) {
             sampler.record(&mut rng, rec);
         }
     });
+    cancel.check()?;
     Ok(out)
 }
 
@@ -340,10 +344,12 @@ impl RateTable {
         Ok((360.0 / w, 360.0 / w + w / a))
     }
 
-    pub fn run(&self, seed: u64) -> Result<RateTableRecord> {
+    pub fn run(&self, seed: u64, cancel: &Cancel) -> Result<RateTableRecord> {
         if self.n == 0 {
             return Err(Error::invalid("n", "must be >= 1"));
         }
+        // six arrays of n + 1 values
+        check_alloc("n", (self.n as u128 + 1) * 6, 8)?;
         if !self.omega0_dph.is_finite() {
             return Err(Error::NonFinite {
                 arg: "omega0",
@@ -384,6 +390,9 @@ impl RateTable {
         let mut prev_tau_h = 0.0;
         let rate_dps = self.table_rate_dps;
         for k in 0..=n {
+            if k % (1 << 16) == 0 {
+                cancel.check()?;
+            }
             let phase = k % 4;
             if k > 0 {
                 let tau_h = pattern_s[(k - 1) % 4] / 3600.0;
@@ -446,22 +455,25 @@ mod tests {
     #[test]
     fn same_seed_same_numbers_across_thread_counts() {
         let m = model(40, Noise::new(0.3, 1.0, 0.5).unwrap(), Some(50.0));
-        let a = simulate(&m, 1000, 42).unwrap();
+        let a = simulate(&m, 1000, 42, &Cancel::new()).unwrap();
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(1)
             .build()
             .unwrap();
-        let b = pool.install(|| simulate(&m, 1000, 42).unwrap());
+        let b = pool.install(|| simulate(&m, 1000, 42, &Cancel::new()).unwrap());
         assert_eq!(a, b);
-        assert_ne!(a, simulate(&m, 1000, 43).unwrap());
+        assert_ne!(a, simulate(&m, 1000, 43, &Cancel::new()).unwrap());
         // the first records do not depend on how many are drawn
-        assert_eq!(&a[..40 * 300], &simulate(&m, 300, 42).unwrap()[..]);
+        assert_eq!(
+            &a[..40 * 300],
+            &simulate(&m, 300, 42, &Cancel::new()).unwrap()[..]
+        );
     }
 
     #[test]
     fn noise_free_is_omega0_tau() {
         let m = model(12, Noise::new(0.0, 0.0, 0.0).unwrap(), None);
-        let d = simulate(&m, 3, 1).unwrap();
+        let d = simulate(&m, 3, 1, &Cancel::new()).unwrap();
         for (i, v) in d.iter().enumerate() {
             assert!((v - 7.1 * m.tau[i % 12]).abs() < 1e-12);
         }
@@ -473,7 +485,7 @@ mod tests {
         let w = vec![vec![1.0; 16]];
         let reps = 600; // three blocks, the last partial
         let stats = monte_carlo_blocks(&m, &w, reps, 9, 0, 3).unwrap();
-        let d = simulate(&m, reps, 9).unwrap();
+        let d = simulate(&m, reps, 9, &Cancel::new()).unwrap();
         let t: f64 = m.tau.iter().sum();
         let est: Vec<f64> = d
             .chunks_exact(16)
@@ -500,7 +512,7 @@ mod tests {
             pulse_deg: 1e-5,
             jitter_s: 0.0,
         };
-        let r = table.run(3).unwrap();
+        let r = table.run(3, &Cancel::new()).unwrap();
         assert_eq!(r.tau_h.len(), 41);
         assert_eq!(r.counts.len(), 42);
         for i in 4..41 {
@@ -516,6 +528,9 @@ mod tests {
             accel_dps2: 50.0,
             ..table
         };
-        assert_eq!(slow.run(1).unwrap_err().arg(), "acceleration");
+        assert_eq!(
+            slow.run(1, &Cancel::new()).unwrap_err().arg(),
+            "acceleration"
+        );
     }
 }

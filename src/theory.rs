@@ -3,6 +3,45 @@
 
 use crate::error::{check_positive, check_variance, Error, Result};
 use crate::estimate::check_m;
+use crate::scale::{exponent, frexp, ldexp, scaled, shift_for};
+
+/// Largest record length the closed forms accept: `s l^2 <= n^3` stays exact in u128.
+pub const MAX_N: u64 = 1 << 42;
+
+/// Fails unless `1 <= n <= MAX_N`.
+pub fn check_n(n: u64) -> Result<()> {
+    if n == 0 {
+        return Err(Error::invalid("n", "must be >= 1"));
+    }
+    if n > MAX_N {
+        return Err(Error::invalid(
+            "n",
+            format!("must be <= 2**42 ({MAX_N}) for exact integer arithmetic, got {n}"),
+        ));
+    }
+    Ok(())
+}
+
+/// The two noise variances as the weights `(r, q)` of `r tau'_i` against `q`, where
+/// `tau' = tau / 2^tau_exp`: both divided by one power of two so that the larger is of order
+/// one (exactly, whatever the unit of either). Only their ratio matters to the BLUE and to
+/// the noise-aware `m`.
+fn relative_noise(noise: &Noise, tau_exp: i32) -> (f64, f64) {
+    let (fr, er) = frexp(noise.sigma_r2);
+    let (fq, eq) = frexp(noise.sigma_q2);
+    let er = er + tau_exp;
+    let top = match (noise.sigma_r2 > 0.0, noise.sigma_q2 > 0.0) {
+        (true, true) => er.max(eq),
+        (true, false) => er,
+        _ => eq,
+    };
+    (ldexp(fr, er - top), ldexp(fq, eq - top))
+}
+
+/// The largest value of a slice of non-negative numbers.
+fn max_of(values: &[f64]) -> f64 {
+    values.iter().fold(0.0, |m: f64, &v| m.max(v))
+}
 
 /// The noise of eq 5: `sigma^2(T) = b2 + sigma_r2 / T + 2 sigma_q2 / T^2`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,6 +87,7 @@ fn short_long(n: u64, m: u64) -> (u64, u64) {
 /// `n (s (3 l - s) + 1) / (3 s l^2)` and both branches of eq 14 are `n^2 / (s l^2)`;
 /// the integer part is exact in u128 and nothing cancels, so it holds for n up to 10^12.
 pub fn ma_variance_ratios(n: u64, m: u64) -> Result<(f64, f64)> {
+    check_n(n)?;
     check_m(n as usize, m as usize)?;
     let (s, l) = short_long(n, m);
     let arw_num = (s as u128) * (3 * l as u128 - s as u128) + 1;
@@ -66,9 +106,7 @@ fn quantization_key(n: u64, m: u64) -> u128 {
 
 /// Checks that some `m` in `1..=n` has `(n - m + 1) % period == 0`.
 fn check_period(n: u64, period: u64) -> Result<()> {
-    if n == 0 {
-        return Err(Error::invalid("n", "must be >= 1"));
-    }
+    check_n(n)?;
     if period == 0 {
         return Err(Error::invalid("period", "must be >= 1"));
     }
@@ -90,9 +128,7 @@ fn feasible_m(n: u64, period: u64) -> Result<impl Iterator<Item = u64>> {
 
 /// The paper's rule `net[(n+1)/3]` (at least 1).
 pub fn optimal_m_paper(n: u64) -> Result<u64> {
-    if n == 0 {
-        return Err(Error::invalid("n", "must be >= 1"));
-    }
+    check_n(n)?;
     Ok(((n + 1) / 3).max(1))
 }
 
@@ -104,17 +140,15 @@ pub fn optimal_m_paper(n: u64) -> Result<u64> {
 /// to the peak can win, so a handful of candidates are compared exactly.
 pub fn optimal_m_exact(n: u64, period: u64) -> Result<u64> {
     check_period(n, period)?;
-    let peak = (n + 1) as f64 / 3.0;
+    // integers throughout (n <= 2^42): the candidates are exact for every n accepted
+    let peak = (n + 1) / 3;
     let mut candidates: Vec<u64> = Vec::with_capacity(16);
-    // side m <= P: m = n + 1 - k period, k near (n + 1 - peak) / period
-    let k_mid = ((n + 1) as f64 - peak) / period as f64;
+    // side m <= P: m = n + 1 - k period, k near (n + 1 - peak) / period;
     // side m > P: P = k period, m = n + 1 - k period, k near peak / period
-    let j_mid = peak / period as f64;
-    for centre in [k_mid, j_mid] {
-        let c = centre.floor() as i64;
-        for k in (c - 2)..=(c + 3) {
-            if k >= 1 && (k as u64) * period <= n {
-                candidates.push(n + 1 - (k as u64) * period);
+    for centre in [(n + 1 - peak) / period, peak / period] {
+        for k in centre.saturating_sub(2)..=centre + 3 {
+            if k >= 1 && k * period <= n {
+                candidates.push(n + 1 - k * period);
             }
         }
     }
@@ -188,12 +222,15 @@ pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Resul
             .min()
             .ok_or_else(|| Error::invalid("period", "no feasible m"));
     }
-    let sums = MaTauSums::new(tau);
+    // at unit scale: tau' = tau / 2^e and the variances as relative weights (r, q)
+    let tau_exp = exponent(max_of(tau));
+    let (r, q) = relative_noise(noise, tau_exp);
+    let sums = MaTauSums::new(&scaled(tau, tau_exp));
     let mut best: Option<(u64, f64)> = None;
     for m in feasible_m(n, period)? {
         let (s, l) = short_long(n, m);
         let (w_tau, w2_tau) = sums.sums(s as usize, l as usize);
-        let var = (noise.sigma_r2 * w2_tau + noise.sigma_q2 * 2.0 * s as f64) / (w_tau * w_tau);
+        let var = (r * w2_tau + q * 2.0 * s as f64) / (w_tau * w_tau);
         if best.is_none_or(|(_, v)| var < v) {
             best = Some((m, var));
         }
@@ -215,9 +252,28 @@ pub fn estimator_variance(
 ) -> Result<f64> {
     crate::estimate::check_weights(w, tau.len())?;
     check_positive("tau", tau)?;
-    let (arw, steps, w_tau) = design_sums(w, tau);
-    let bias = bias_variance(w, tau, noise.b2, bias_corr_time)?;
-    Ok((noise.sigma_r2 * arw + noise.sigma_q2 * steps) / (w_tau * w_tau) + bias)
+    // weights and times at unit scale (powers of two): the ratios below do not change,
+    // and nothing overflows or underflows for any unit (docs/theory.md, "Scale")
+    let w = scaled(w, shift_for(max_of(w)));
+    let tau_exp = shift_for(max_of(tau));
+    let tau = scaled(tau, tau_exp);
+    let (arw, steps, w_tau) = design_sums(&w, &tau);
+    let bias = bias_variance(
+        &w,
+        &tau,
+        noise.b2,
+        bias_corr_time.map(|tc| ldexp(tc, -tau_exp)),
+    )?;
+    let arw_part = ldexp(noise.sigma_r2 * (arw / (w_tau * w_tau)), -tau_exp);
+    let steps_part = ldexp(noise.sigma_q2 * (steps / (w_tau * w_tau)), -2 * tau_exp);
+    let total = arw_part + steps_part + bias;
+    if !total.is_finite() {
+        return Err(Error::invalid(
+            "noise",
+            "the estimator's variance overflows the float range",
+        ));
+    }
+    Ok(total)
 }
 
 /// Variance that a stationary Gauss-Markov bias of variance `b2` and correlation time
@@ -274,9 +330,10 @@ pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
             "the BLUE needs sigma_r2 > 0 or sigma_q2 > 0 (with both zero every estimator is exact)",
         ));
     }
-    let tau_max = tau.iter().cloned().fold(0.0, f64::max);
-    let scale = (noise.sigma_r2 * tau_max).max(noise.sigma_q2);
-    let (r, q) = (noise.sigma_r2 / scale, noise.sigma_q2 / scale);
+    // tau at unit scale and the variances as relative weights: exact for any unit
+    let tau_exp = exponent(max_of(tau));
+    let (r, q) = relative_noise(noise, tau_exp);
+    let tau = &scaled(tau, tau_exp)[..];
     let mut pivot = Vec::with_capacity(n); // u_i
     let mut y = Vec::with_capacity(n);
     let mut excess = r * tau[0] + q;

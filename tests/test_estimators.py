@@ -185,6 +185,7 @@ def test_bad_input_names_the_argument(call, exc, word):
         call()
 
 
-def test_overflow_is_an_error_not_inf():
-    with pytest.raises(ValueError, match="dtheta"):
-        rbrlg.mean_rate([1e308, 1e308], 1.0)
+def test_sums_that_overflow_are_rescaled_and_only_a_true_overflow_is_an_error():
+    assert rbrlg.mean_rate([1e308, 1e308], 1.0) == 1e308
+    with pytest.raises(ValueError, match="dtheta.*overflows"):
+        rbrlg.mean_rate([1e308, 1e308], 1e-10)

@@ -1,15 +1,45 @@
-"""Argument coercion shared by the public functions: numpy users pass lists, ints,
-non-contiguous and 2-D arrays; the extension wants float64 arrays of known rank."""
+"""Argument coercion shared by the public functions, the one path every array and size
+argument takes: numpy users pass lists, ints, pandas objects, non-contiguous, reversed,
+Fortran-ordered, big-endian, unaligned and structured-field views; the extension gets
+native float64 arrays whose strides are whole elements, so every layout gives the result
+of its C-contiguous float64 copy. Sizes are checked against the machine before anything
+is allocated."""
 
 from __future__ import annotations
 
 import operator
+import os
 
 import numpy as np
 
+#: Largest record length (and other counts) the exact integer arithmetic accepts: 2**42.
+MAX_COUNT = 1 << 42
 
-def as_int(value, name: str, *, minimum: int | None = None) -> int:
-    """An integer argument: ints and numpy integers pass; bools, floats and the rest are a TypeError."""
+
+def _physical_memory() -> int:
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return 1 << 62
+
+
+PHYSICAL_MEMORY = _physical_memory()
+
+
+def check_alloc(name: str, count: int, bytes_each: int = 8) -> None:
+    """MemoryError naming ``name`` when ``count`` values of ``bytes_each`` bytes cannot fit
+    in this machine's memory: refused before anything is allocated."""
+    need = int(count) * int(bytes_each)
+    if need > PHYSICAL_MEMORY:
+        raise MemoryError(
+            f"{name}: needs {count} values ({need / 2**30:.4g} GiB), more than this machine's "
+            f"memory ({PHYSICAL_MEMORY / 2**30:.4g} GiB); ask for less or split the work"
+        )
+
+
+def as_int(value, name: str, *, minimum: int | None = None, maximum: int | None = None) -> int:
+    """An integer argument: ints and numpy integers pass; bools, floats and the rest are a
+    TypeError; outside ``minimum..maximum`` a ValueError naming it."""
     try:
         if isinstance(value, (bool, np.bool_)):
             raise TypeError
@@ -18,15 +48,51 @@ def as_int(value, name: str, *, minimum: int | None = None) -> int:
         raise TypeError(f"{name} must be an integer, got {type(value).__name__} {value!r}") from None
     if minimum is not None and value < minimum:
         raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{name} must be <= {maximum}, got {value}")
     return value
 
 
+def as_count(value, name: str, *, minimum: int = 1) -> int:
+    """A count of samples or repetitions: an integer in ``minimum..2**42``."""
+    return as_int(value, name, minimum=minimum, maximum=MAX_COUNT)
+
+
+def as_float(value, name: str) -> float:
+    """A real scalar as a float; a TypeError for other types, a ValueError naming it when
+    it does not fit a float (e.g. ``10**400``)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
+    try:
+        out = float(value)
+    except OverflowError:
+        raise ValueError(
+            f"{name} is beyond the float range (|x| <= 1.8e308): got an integer of {len(str(abs(value)))} digits"
+        ) from None
+    return out
+
+
 def as_float_array(value, name: str) -> np.ndarray:
-    """A real float64 array (no copy when it already is one)."""
-    arr = np.asarray(value)
+    """A native float64 array whose strides are whole elements and whose data are aligned:
+    no copy when the input already is one (memmaps are read in place), else a C-contiguous
+    copy. Masked arrays are refused (their mask would be ignored)."""
+    if isinstance(value, np.ma.MaskedArray):
+        raise TypeError(
+            f"{name} is a masked array, whose mask rbrlg would ignore: pass "
+            f"{name}.compressed() to drop the masked samples, or {name}.filled(value) to fill them"
+        )
+    try:
+        arr = np.asarray(value)
+    except (ValueError, TypeError) as e:
+        raise TypeError(f"{name} must be a real numeric array: {e}") from None
     if arr.dtype.kind not in "biuf":
         raise TypeError(f"{name} must be a real numeric array, got dtype {arr.dtype}")
-    return arr.astype(np.float64, copy=False)
+    if arr.dtype == np.float64 and arr.dtype.isnative and arr.flags.aligned and all(
+        s % 8 == 0 for s in arr.strides
+    ):
+        return arr
+    with np.errstate(over="ignore"):
+        return np.array(arr, dtype=np.float64, order="C")
 
 
 def as_records(dtheta) -> tuple[np.ndarray, bool]:
@@ -62,6 +128,7 @@ def as_pattern(tau, n: int, name: str = "tau") -> np.ndarray:
     """``tau`` as an (n,) float64 pattern: a scalar is repeated, an (n,) array is kept."""
     t = as_float_array(tau, name)
     if t.ndim == 0:
+        check_alloc("n", n)
         return np.full(n, float(t))
     if t.shape != (n,):
         raise ValueError(f"{name} must be a scalar or have shape ({n},), got shape {t.shape}")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _rbrlg
-from ._validate import as_float_array, as_int, as_pattern, as_records, as_tau, finish
+from ._validate import as_count, as_float_array, as_int, as_pattern, as_records, as_tau, check_alloc, finish
 
 __all__ = ["mean_rate", "moving_average_rate", "weighted_rate", "weights"]
 
@@ -52,7 +52,8 @@ def weights(n, method, *, m=None, noise=None, tau=None) -> np.ndarray:
     >>> rbrlg.weights(5, "moving_average", m=2)
     array([1., 2., 2., 2., 1.])
     """
-    n = as_int(n, "n", minimum=1)
+    n = as_count(n, "n")
+    check_alloc("n", n)
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
     if method == "blue":
@@ -64,7 +65,7 @@ def weights(n, method, *, m=None, noise=None, tau=None) -> np.ndarray:
     if method == "moving_average":
         if m is None:
             raise ValueError("m is required for method='moving_average'")
-        m = as_int(m, "m", minimum=1)
+        m = as_int(m, "m", minimum=1, maximum=n)
     return _rbrlg.weights(n, method, m)
 
 
@@ -210,5 +211,5 @@ def moving_average_rate(dtheta, tau, m):
     6.25
     """
     n = _n_samples(dtheta)
-    m = as_int(m, "m", minimum=1)
+    m = as_int(m, "m", minimum=1, maximum=n)
     return weighted_rate(dtheta, tau, _rbrlg.weights(n, "moving_average", m))

@@ -85,17 +85,25 @@ class VarianceCurve:
                 f"record_length={self.record_length})")
 
 
-def _n_values(n_values) -> np.ndarray:
+def _n_values(n_values, length: int) -> np.ndarray:
+    """Segment lengths as int64, each leaving at least 2 segments of a ``length``-sample record."""
+    if isinstance(n_values, (str, bytes)):
+        raise TypeError(f"n_values must be a sequence of integers, got {type(n_values).__name__}")
     arr = np.asarray(n_values)
     if arr.ndim == 0:
         arr = arr.reshape(1)
     if arr.ndim != 1 or arr.size == 0:
         raise ValueError(f"n_values must be a non-empty 1-D sequence of integers, got shape {arr.shape}")
-    if arr.dtype.kind not in "iu":
+    if arr.dtype.kind not in "iuO":
         raise ValueError(f"n_values must be positive integers, got dtype {arr.dtype}")
-    if np.any(arr < 1):
-        raise ValueError(f"n_values must be positive integers, got {arr[arr < 1][0]}")
-    return arr.astype(np.int64)
+    values = [as_int(v, "n_values", minimum=1) for v in arr.tolist()]
+    for n in values:
+        if n > length // 2:
+            raise ValueError(
+                f"n_values: n = {n} leaves {length // n} segment(s) of a {length}-sample record; "
+                "at least 2 are needed"
+            )
+    return np.array(values, dtype=np.int64)
 
 
 def variance_curve(dtheta, tau, n_values, *, method="mean", m=None, noise=None) -> VarianceCurve:
@@ -147,7 +155,7 @@ def variance_curve(dtheta, tau, n_values, *, method="mean", m=None, noise=None) 
     if d.ndim != 1 or d.size == 0:
         raise ValueError(f"dtheta must be one non-empty 1-D record, got shape {d.shape}")
     t = as_pattern(tau, d.size)
-    ns = _n_values(n_values)
+    ns = _n_values(n_values, d.size)
     if method not in _CURVE_METHODS:
         raise ValueError(f"method must be one of {_CURVE_METHODS}, got {method!r}")
     ms = None
@@ -178,11 +186,31 @@ def variance_curve(dtheta, tau, n_values, *, method="mean", m=None, noise=None) 
     )
 
 
-def _noise_from_fit(coef, cov, chi2, dof) -> NoiseModel:
-    cov = np.asarray(cov)
-    stderr = tuple(float(np.sqrt(max(c, 0.0))) for c in np.diag(cov))
-    b2, r2, q2 = (float(max(c, 0.0)) for c in coef)
-    return NoiseModel(b2, r2, q2, stderr=stderr, covariance=cov)
+def _unit_fit(design, v, segments=None, extra_powers=(0, 0, 0)):
+    """The weighted non-negative fit of ``v`` on ``design`` at unit scale: every column and
+    the values divided by the power of two of their largest magnitude (exact), so the
+    result is the same in any unit (docs/theory.md, "Scale"). ``extra_powers`` are binary
+    exponents already taken out of the columns by the caller. Returns (coef, stderr, cov),
+    cov None where it overflows the float range (the standard errors still do not)."""
+    design = np.asarray(design, dtype=np.float64)
+    col_exp = np.frexp(np.abs(design).max(axis=0))[1]
+    v_exp = int(np.frexp(np.max(v))[1])
+    coef, cov, _, _ = _rbrlg.fit_variances(
+        np.ascontiguousarray(np.ldexp(design, -col_exp)), np.ldexp(v, -v_exp), segments
+    )
+    powers = v_exp - col_exp + np.asarray(extra_powers)
+    with np.errstate(over="ignore"):
+        stderr = np.ldexp(np.sqrt(np.maximum(np.diag(cov), 0.0)), powers)
+        coef = np.ldexp(np.maximum(coef, 0.0), powers)
+        cov = np.ldexp(cov, powers[:, None] + powers[None, :])
+    if not (np.all(np.isfinite(coef)) and np.all(np.isfinite(stderr))):
+        raise ValueError("variance: a fitted coefficient overflows the float range")
+    return coef, stderr, (cov if np.all(np.isfinite(cov)) else None)
+
+
+def _noise_from_fit(coef, stderr, cov) -> NoiseModel:
+    b2, r2, q2 = (float(c) for c in coef)
+    return NoiseModel(b2, r2, q2, stderr=tuple(float(e) for e in stderr), covariance=cov)
 
 
 def _check_points(T, variance, segments):
@@ -246,8 +274,11 @@ def fit_variance_model(T, variance, *, segments=None) -> NoiseModel:
     '2.1e-08 + 1.7e-08/T + 9.1e-10/T²'
     """
     T, v, k = _check_points(T, variance, segments)
-    design = np.column_stack([np.ones_like(T), 1.0 / T, 2.0 / T**2])
-    return _noise_from_fit(*_rbrlg.fit_variances(design, v, k))
+    # T at unit scale (a power of two, exact) so that 1/T^2 cannot overflow
+    e = int(np.frexp(T.max())[1])
+    Ts = np.ldexp(T, -e)
+    design = np.column_stack([np.ones_like(Ts), 1.0 / Ts, 2.0 / Ts**2])
+    return _noise_from_fit(*_unit_fit(design, v, k, extra_powers=(0, e, 2 * e)))
 
 
 def fit_variance_model_from_curve(curve: VarianceCurve) -> NoiseModel:
@@ -293,7 +324,7 @@ def fit_noise(curve: VarianceCurve) -> NoiseModel:
         raise ValueError(f"variance: {len(curve)} point(s) cannot determine 3 coefficients")
     design = np.column_stack([np.ones(len(curve)), curve.design_a, curve.design_b])
     seg = np.asarray(curve.segments, dtype=np.float64)
-    return _noise_from_fit(*_rbrlg.fit_variances(design, np.ascontiguousarray(curve.variance, dtype=float), seg))
+    return _noise_from_fit(*_unit_fit(design, np.ascontiguousarray(curve.variance, dtype=float), seg))
 
 
 def _allan_m(taus, rate: float, length: int) -> np.ndarray:
@@ -439,13 +470,21 @@ def allan_noise(taus, adev) -> AllanNoise:
         raise ValueError("taus must be finite and > 0")
     if not (np.all(np.isfinite(a)) and np.all(a > 0)):
         raise ValueError("adev must be finite and > 0")
-    design = np.column_stack([f(t) for _, f in _ALLAN_TERMS])
-    v = a**2
+    # taus and deviations at unit scale by powers of two (even for taus, whose square root
+    # enters N and K), so nothing under- or overflows when squared; undone exactly below
+    et = 2 * (int(np.frexp(t.max())[1]) // 2)
+    ea = int(np.frexp(a.max())[1])
+    ts, as_ = np.ldexp(t, -et), np.ldexp(a, -ea)
+    design = np.column_stack([f(ts) for _, f in _ALLAN_TERMS])
+    v = as_**2
     coef, cov, _, _ = _rbrlg.nnls(np.ascontiguousarray(design), v, v, False)
     values = np.sqrt(np.maximum(coef, 0.0))
     # d sqrt(c) = dc / (2 sqrt(c)); a coefficient at 0 gets sqrt of its variance's square root
     var = np.maximum(np.diag(cov), 0.0)
     se = np.where(values > 0, np.sqrt(var) / (2 * np.where(values > 0, values, 1)), np.sqrt(np.sqrt(var)))
+    # back to the caller's units: Q ~ tau, N ~ sqrt(tau), B ~ 1, K ~ 1/sqrt(tau), R ~ 1/tau
+    powers = ea + np.array([et, et // 2, 0, -et // 2, -et])
+    values, se = np.ldexp(values, powers), np.ldexp(se, powers)
     return AllanNoise(*(float(x) for x in values), stderr=tuple(float(x) for x in se))
 
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _rbrlg
-from ._validate import as_int, as_pattern
+from ._validate import as_count, as_float, as_int, as_pattern, check_alloc
 from .theory import NoiseModel, _noise_args, estimator_variance
 
 __all__ = [
@@ -67,19 +67,18 @@ def _seed(seed) -> int:
 def _count(value, name) -> int:
     """A count >= 1; anything else is a ValueError naming it."""
     try:
-        return as_int(value, name, minimum=1)
+        return as_count(value, name)
     except TypeError as e:
         raise ValueError(str(e)) from None
 
 
 def _model_args(n, tau, omega0, noise, bias_corr_time, quantization):
     t = as_pattern(tau, n)
-    if not (isinstance(omega0, (int, float, np.integer, np.floating)) and not isinstance(omega0, bool)):
-        raise TypeError(f"omega0 must be a real number, got {type(omega0).__name__}")
+    omega0 = as_float(omega0, "omega0")
     if quantization not in ("gauss", "uniform"):
         raise ValueError(f"quantization must be 'gauss' or 'uniform', got {quantization!r}")
-    tc = None if bias_corr_time is None else float(bias_corr_time)
-    return (t, float(omega0), *_noise_args(noise), tc, quantization)
+    tc = None if bias_corr_time is None else as_float(bias_corr_time, "bias_corr_time")
+    return (t, omega0, *_noise_args(noise), tc, quantization)
 
 
 def simulate(n, *, tau, omega0, noise, reps=1, seed=None, bias_corr_time=None, quantization="gauss"):
@@ -188,6 +187,11 @@ class MonteCarloResult:
 
 
 _MC_METHODS = ("mean", "moving_average", "triangle", "parabolic", "blue")
+#: Largest Monte Carlo run (records x samples) :func:`monte_carlo` accepts: about an hour
+#: here (3 ns a sample on 2 cores); larger requests are refused up front.
+MAX_MC_SAMPLES = 10**12
+#: Largest number of tasks :func:`monte_carlo_dask` builds.
+MAX_DASK_TASKS = 100_000
 
 
 class _Progress:
@@ -294,7 +298,7 @@ def monte_carlo(n, *, tau, noise, methods=("mean", "moving_average", "blue"), re
     return _mc_result(plan, noise, bias_corr_time, parts)
 
 
-def _mc_plan(n, tau, noise, methods, reps, seed, m, bias_corr_time, quantization):
+def _mc_plan(n, tau, noise, methods, reps, seed, m, bias_corr_time, quantization, limit=MAX_MC_SAMPLES):
     """Validated arguments and the weight matrix of a Monte Carlo run."""
     from .estimators import weights as make_weights
     from .theory import optimal_m
@@ -303,6 +307,12 @@ def _mc_plan(n, tau, noise, methods, reps, seed, m, bias_corr_time, quantization
     reps = _count(reps, "reps")
     if reps < 2:
         raise ValueError(f"reps must be >= 2 to estimate a variance, got {reps}")
+    if limit is not None and reps * n > limit:
+        raise ValueError(
+            f"reps: {reps} records of {n} samples are {reps * n:.3g} samples to draw, more than "
+            f"{limit:.0e} (hours of work on one machine); run fewer reps (the standard "
+            "error falls only as 1/sqrt(reps)) or use monte_carlo_dask on a cluster"
+        )
     seed = _seed(seed)
     args = _model_args(n, tau, 0.0, noise, bias_corr_time, quantization)
     t = args[0]
@@ -311,13 +321,15 @@ def _mc_plan(n, tau, noise, methods, reps, seed, m, bias_corr_time, quantization
     methods = tuple(methods)
     if not methods:
         raise ValueError("methods must name at least one estimator")
+    # the per-block moments kept until the exact merge
+    check_alloc("reps", -(-reps // _rbrlg.BLOCK_REPS) * len(methods) * 3)
     rows, ms = [], []
     for name in methods:
         if name not in _MC_METHODS:
             raise ValueError(f"methods: unknown method {name!r}; use {_MC_METHODS}")
         mm = None
         if name == "moving_average":
-            mm = optimal_m(n) if m is None else as_int(m, "m", minimum=1)
+            mm = optimal_m(n) if m is None else as_int(m, "m", minimum=1, maximum=n)
         rows.append(make_weights(n, name, m=mm, noise=noise, tau=t))
         ms.append(mm)
     w = np.ascontiguousarray(np.vstack(rows))
@@ -349,10 +361,17 @@ def monte_carlo_dask(n, *, tau, noise, methods=("mean", "moving_average", "blue"
     """
     import dask
 
-    plan = _mc_plan(n, tau, noise, methods, reps, seed, m, bias_corr_time, quantization)
-    n, reps, seed, args, methods, ms, rows, w = plan
     per = as_int(blocks_per_task, "blocks_per_task", minimum=1)
-    total_blocks = -(-reps // _rbrlg.BLOCK_REPS)
+    reps_checked = _count(reps, "reps")
+    total_blocks = -(-reps_checked // _rbrlg.BLOCK_REPS)
+    if -(-total_blocks // per) > MAX_DASK_TASKS:
+        raise ValueError(
+            f"blocks_per_task: reps = {reps_checked} in tasks of {per} blocks of {_rbrlg.BLOCK_REPS} "
+            f"repetitions would make {-(-total_blocks // per)} tasks, more than {MAX_DASK_TASKS}; "
+            f"pass blocks_per_task >= {-(-total_blocks // MAX_DASK_TASKS)}"
+        )
+    plan = _mc_plan(n, tau, noise, methods, reps, seed, m, bias_corr_time, quantization, limit=None)
+    n, reps, seed, args, methods, ms, rows, w = plan
     tasks = [dask.delayed(_rbrlg.monte_carlo_blocks)(*args, w, reps, seed, first, min(per, total_blocks - first))
              for first in range(0, total_blocks, per)]
     parts = dask.compute(*tasks)
@@ -455,16 +474,28 @@ def simulate_rate_table(n, *, omega0=PAPER_OMEGA0, noise=None, table_rate=150.0,
     7.1
     """
     n = _count(n, "n")
+    check_alloc("n", 6 * (n + 1))
     noise = PAPER_TABLE1[1, 1] if noise is None else noise
     b2, sigma_r2, sigma_q2 = _noise_args(noise)
-    rate = float(table_rate)
+    omega0 = as_float(omega0, "omega0")
+    rate = as_float(table_rate, "table_rate")
+    if not (math.isfinite(rate) and rate > 0):
+        raise ValueError(f"table_rate must be finite and > 0 (deg/s), got {table_rate}")
     sigma_q_arcsec = math.sqrt(sigma_q2) * 3600
-    pulse_arcsec = math.sqrt(3) * sigma_q_arcsec if pulse is None else float(pulse)
-    jitter_s = math.sqrt(0.75) * sigma_q_arcsec / (rate * 3600) if jitter is None else float(jitter)
-    if rate <= 0 or not math.isfinite(rate):
-        raise ValueError(f"table_rate must be > 0, got {table_rate}")
-    tc = None if bias_corr_time is None else float(bias_corr_time)
-    out = _rbrlg.simulate_rate_table(n, float(omega0), b2, sigma_r2, tc, rate, float(acceleration),
+    if sigma_q2 == 0 and pulse is None:
+        raise ValueError(
+            "noise: sigma_q2 = 0, but the default pulse weight and jitter are derived from it; "
+            "pass pulse= (arcsec, > 0) and jitter= (s) to simulate without latch error"
+        )
+    pulse_arcsec = math.sqrt(3) * sigma_q_arcsec if pulse is None else as_float(pulse, "pulse")
+    if not (math.isfinite(pulse_arcsec) and pulse_arcsec > 0):
+        raise ValueError(f"pulse must be finite and > 0 (arcsec), got {pulse}")
+    if jitter is None:
+        jitter_s = math.sqrt(0.75) * sigma_q_arcsec / (rate * 3600)
+    else:
+        jitter_s = as_float(jitter, "jitter")
+    tc = None if bias_corr_time is None else as_float(bias_corr_time, "bias_corr_time")
+    out = _rbrlg.simulate_rate_table(n, omega0, b2, sigma_r2, tc, rate, as_float(acceleration, "acceleration"),
                                      pulse_arcsec / 3600, jitter_s, _seed(seed))
     for v in out.values():
         v.setflags(write=False)

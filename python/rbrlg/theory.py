@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _rbrlg
-from ._validate import as_float_array, as_int, as_pattern
+from ._validate import as_count, as_float, as_float_array, as_int, as_pattern
 
 __all__ = [
     "NoiseModel",
@@ -38,7 +38,8 @@ class NoiseModel:
     stderr : tuple of 3 floats, optional
         Standard errors of ``(b2, sigma_r2, sigma_q2)`` when the model comes from a fit.
     covariance : numpy.ndarray of shape (3, 3), optional
-        Their covariance (read-only), when the model comes from a fit.
+        Their covariance (read-only), when the model comes from a fit (None where it
+        overflows the float range; ``stderr`` is still given).
 
     Raises
     ------
@@ -60,13 +61,13 @@ class NoiseModel:
 
     def __post_init__(self):
         for name in ("b2", "sigma_r2", "sigma_q2"):
-            value = getattr(self, name)
-            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.floating, np.integer)):
-                raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-            object.__setattr__(self, name, float(value))
+            object.__setattr__(self, name, as_float(getattr(self, name), name))
         _rbrlg.check_noise(self.b2, self.sigma_r2, self.sigma_q2)
         if self.stderr is not None:
-            object.__setattr__(self, "stderr", tuple(float(v) for v in self.stderr))
+            stderr = tuple(as_float(v, "stderr") for v in self.stderr)
+            if len(stderr) != 3:
+                raise ValueError(f"stderr must hold 3 values (b2, sigma_r2, sigma_q2), got {len(stderr)}")
+            object.__setattr__(self, "stderr", stderr)
         if self.covariance is not None:
             cov = np.array(self.covariance, dtype=np.float64)
             if cov.shape != (3, 3):
@@ -192,8 +193,8 @@ def ma_variance_ratios(n, m) -> tuple[float, float]:
     >>> round(q * q, 3)
     0.157
     """
-    n = as_int(n, "n", minimum=1)
-    m = as_int(m, "m", minimum=1)
+    n = as_count(n, "n")
+    m = as_int(m, "m", minimum=1, maximum=n)
     return _rbrlg.ma_variance_ratios(n, m)
 
 
@@ -233,8 +234,8 @@ def optimal_m(n, *, period=1, rule="exact", noise=None, tau=None) -> int:
     >>> rbrlg.optimal_m(40, rule="paper"), rbrlg.optimal_m(40)
     (13, 14)
     """
-    n = as_int(n, "n", minimum=1)
-    period = as_int(period, "period", minimum=1)
+    n = as_count(n, "n")
+    period = as_int(period, "period", minimum=1, maximum=n)
     if rule == "paper":
         return _rbrlg.optimal_m_paper(n)
     if rule != "exact":
@@ -329,7 +330,8 @@ def compare_estimators(n, tau, noise, period=1, *, include_b2=False) -> Estimato
     >>> round(table.row("BLUE").relative, 3)
     0.685
     """
-    n = as_int(n, "n", minimum=1)
+    n = as_count(n, "n")
+    period = as_int(period, "period", minimum=1, maximum=n)
     t = as_pattern(tau, n)
     b2, r2, q2 = _noise_args(noise)
     model = noise if include_b2 else NoiseModel(0.0, r2, q2)
@@ -349,10 +351,13 @@ def compare_estimators(n, tau, noise, period=1, *, include_b2=False) -> Estimato
     ):
         candidates.append((label, m, weights(n, "moving_average", m=m)))
     candidates.append(("parabolic", None, weights(n, "parabolic")))
-    candidates.append(("BLUE", None, weights(n, "blue", noise=noise, tau=t)))
+    # with only a bias every unbiased estimator has the same variance b2: the mean is a BLUE
+    blue = weights(n, "blue", noise=noise, tau=t) if (r2 > 0 or q2 > 0) else weights(n, "mean")
+    candidates.append(("BLUE", None, blue))
     s0 = std(candidates[0][2])
+    # s0 == 0 only when every estimator is exact (b2 alone, left out): all equal, ratio 1
     rows = tuple(
-        EstimatorRow(name, m, s, s / s0 if s0 > 0 else float("nan"))
+        EstimatorRow(name, m, s, s / s0 if s0 > 0 else 1.0)
         for name, m, w in candidates
         for s in (std(w),)
     )
