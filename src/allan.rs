@@ -36,26 +36,22 @@ pub fn oadev(rate: &[f64], tau0: f64, ms: &[usize], cancel: &Cancel) -> Result<V
             ));
         }
     }
-    // Far from order one, the rate is brought to it by a power of two and tau0 (which
-    // cancels in the deviation) taken as 1, then the scale is put back (docs/theory.md, "Scale").
+    // tau0 cancels in the deviation, so the phase is summed in units of tau0; a rate far
+    // from order one is brought to it by a power of two, put back at the end
+    // (docs/theory.md, "Scale").
     let shift = crate::scale::shift_for(max_abs);
-    let tau0_exp = crate::scale::shift_for(tau0);
-    let (rate, tau0) = if shift == 0 && tau0_exp == 0 {
-        (std::borrow::Cow::Borrowed(rate), tau0)
-    } else {
-        (crate::scale::scaled(rate, shift), 1.0)
-    };
+    let rate = crate::scale::scaled(rate, shift);
     let mean = crate::estimate::lane_sum(&rate) / rate.len() as f64;
-    let phase = phase_of(&rate, mean, tau0);
+    let phase = phase_of(&rate, mean, cancel);
+    cancel.check()?;
     let sums = second_difference_sums(&phase, ms, cancel);
     cancel.check()?;
-    let inv_tau0 = 1.0 / tau0;
     Ok(ms
         .iter()
         .zip(sums)
         .map(|(&m, s)| {
             let n = len - 2 * m;
-            let dev = (s / (2.0 * n as f64)).sqrt() / m as f64 * inv_tau0;
+            let dev = (s / (2.0 * n as f64)).sqrt() / m as f64;
             (crate::scale::ldexp(dev, shift), n)
         })
         .collect())
@@ -64,10 +60,10 @@ pub fn oadev(rate: &[f64], tau0: f64, ms: &[usize], cancel: &Cancel) -> Result<V
 /// Rate samples per block of the parallel prefix sum.
 const SCAN_BLOCK: usize = 1 << 16;
 
-/// The phase `x = [0, cumsum((rate - mean) * tau0)]`, as a blocked parallel scan: the
+/// The phase in units of tau0, `x = [0, cumsum(rate - mean)]`, as a blocked parallel scan: the
 /// block totals first, then each block's running sum from its offset (a fixed split, so the
 /// result does not depend on the thread count).
-fn phase_of(rate: &[f64], mean: f64, tau0: f64) -> Vec<f64> {
+fn phase_of(rate: &[f64], mean: f64, cancel: &Cancel) -> Vec<f64> {
     let totals: Vec<f64> = rate
         .par_chunks(SCAN_BLOCK)
         .map(|block| {
@@ -94,10 +90,13 @@ fn phase_of(rate: &[f64], mean: f64, tau0: f64) -> Vec<f64> {
         .zip(rate.par_chunks(SCAN_BLOCK))
         .zip(offsets)
         .for_each(|((out, block), offset)| {
+            if cancel.is_set() {
+                return;
+            }
             let mut acc = offset;
             for (x, y) in out.iter_mut().zip(block) {
                 acc += y - mean;
-                *x = acc * tau0;
+                *x = acc;
             }
         });
     phase
@@ -213,18 +212,18 @@ mod tests {
             .map(|i| ((i * 31) % 17) as f64 - 8.0)
             .collect();
         let mean = rate.iter().sum::<f64>() / rate.len() as f64;
-        let phase = phase_of(&rate, mean, 0.5);
+        let phase = phase_of(&rate, mean, &Cancel::new());
         let mut acc = 0.0;
         assert_eq!(phase[0], 0.0);
         for (i, y) in rate.iter().enumerate() {
             acc += y - mean;
-            assert!((phase[i + 1] - 0.5 * acc).abs() < 1e-9, "i = {i}");
+            assert!((phase[i + 1] - acc).abs() < 1e-9, "i = {i}");
         }
         let one_thread = rayon::ThreadPoolBuilder::new()
             .num_threads(1)
             .build()
             .unwrap()
-            .install(|| phase_of(&rate, mean, 0.5));
+            .install(|| phase_of(&rate, mean, &Cancel::new()));
         assert_eq!(one_thread, phase);
     }
 

@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use crate::dd::{int_pow, Dd};
 use crate::error::{check_finite, check_positive, Cancel, Error, Result};
 use crate::estimate::check_m;
-use crate::scale::{ldexp, scaled, shift_for};
+use crate::scale::{exponent, ldexp, scaled};
 use crate::theory::{blue_weights, design_sums, Noise};
 
 /// Which estimator makes the curve.
@@ -105,19 +105,25 @@ fn pieces(method: &CurveMethod, n: usize, m: usize) -> (Vec<Piece>, f64) {
     }
 }
 
+/// Samples between two polls of the cancel flag in the O(L) passes.
+const CANCEL_EVERY: usize = 1 << 16;
+
 /// Prefix moments `M_k[g] = sum_{h<=g} h^k y_h`, h 1-based, k = 0..=order, in double-double.
 struct Moments {
     m: Vec<Vec<Dd>>,
 }
 
 impl Moments {
-    fn new(y: &[f64], order: usize) -> Self {
+    fn new(y: &[f64], order: usize, cancel: &Cancel) -> Result<Self> {
         let mut m = vec![Vec::with_capacity(y.len() + 1); order + 1];
         let mut acc = vec![Dd::default(); order + 1];
         for v in m.iter_mut() {
             v.push(Dd::default());
         }
         for (i, &v) in y.iter().enumerate() {
+            if i % CANCEL_EVERY == 0 {
+                cancel.check()?;
+            }
             let g = (i + 1) as f64;
             let mut power = Dd::from(v);
             for k in 0..=order {
@@ -126,7 +132,7 @@ impl Moments {
                 power = power * g;
             }
         }
-        Moments { m }
+        Ok(Moments { m })
     }
 
     /// `sum_{g in (offset+start, offset+end]} p(g - offset) y_g` for one piece.
@@ -179,31 +185,41 @@ struct Cumsums {
 }
 
 impl Cumsums {
-    fn new(y: &[f64], levels: usize) -> Self {
-        let running = |v: &[Dd]| {
+    fn new(y: &[f64], levels: usize, cancel: &Cancel) -> Result<Self> {
+        let running = |v: &[Dd]| -> Result<Vec<Dd>> {
             let mut out = Vec::with_capacity(v.len() + 1);
             let mut acc = Dd::default();
             out.push(acc);
-            for &x in v {
+            for (i, &x) in v.iter().enumerate() {
+                if i % CANCEL_EVERY == 0 {
+                    cancel.check()?;
+                }
                 acc = acc + x;
                 out.push(acc);
             }
-            out
+            Ok(out)
         };
         let mut s1 = Vec::with_capacity(y.len() + 1);
         let mut acc = Dd::default();
         s1.push(acc);
-        for &v in y {
+        for (i, &v) in y.iter().enumerate() {
+            if i % CANCEL_EVERY == 0 {
+                cancel.check()?;
+            }
             acc = acc + Dd::from(v);
             s1.push(acc);
         }
         let t = if levels >= 2 {
-            running(&s1)
+            running(&s1)?
         } else {
             Vec::new()
         };
-        let u = if levels >= 3 { running(&t) } else { Vec::new() };
-        Cumsums { s1, t, u }
+        let u = if levels >= 3 {
+            running(&t)?
+        } else {
+            Vec::new()
+        };
+        Ok(Cumsums { s1, t, u })
     }
 
     /// `sum w y` over the segment after `o` samples, O(1).
@@ -305,10 +321,11 @@ pub fn variance_curve(
     cancel: &Cancel,
 ) -> Result<Vec<CurvePoint>> {
     check_inputs(dtheta, tau, n_values)?;
+    // always to unit scale: the squares of rates (angle / time) must fit too
     let max_abs = |v: &[f64]| v.iter().fold(0.0, |m: f64, &x| m.max(x.abs()));
-    let (a, b) = (shift_for(max_abs(dtheta)), shift_for(max_abs(tau)));
+    let (a, b) = (exponent(max_abs(dtheta)), exponent(max_abs(tau)));
     if a == 0 && b == 0 {
-        return unit_variance_curve(dtheta, tau, n_values, method, cancel);
+        return check_points(unit_variance_curve(dtheta, tau, n_values, method, cancel)?);
     }
     let method = match method {
         CurveMethod::Blue(noise) => CurveMethod::Blue(Noise::new(
@@ -327,14 +344,42 @@ pub fn variance_curve(
     )?;
     for p in points.iter_mut() {
         p.t = ldexp(p.t, b);
+        let unit_variance = p.variance;
         p.variance = ldexp(p.variance, 2 * (a - b));
+        if unit_variance > 0.0 && p.variance < f64::MIN_POSITIVE {
+            return Err(Error::invalid(
+                "dtheta",
+                format!(
+                    "n = {}: the variance of the estimates (rate^2) is below the float range \
+                     (2.2e-308); express dtheta in a smaller angle unit",
+                    p.n
+                ),
+            ));
+        }
         p.design_a = ldexp(p.design_a, -b);
         p.design_b = ldexp(p.design_b, -2 * b);
-        if !(p.variance.is_finite() && p.design_a.is_finite() && p.design_b.is_finite()) {
+    }
+    check_points(points)
+}
+
+/// Every number of every point finite, or an error that says which overflowed.
+fn check_points(points: Vec<CurvePoint>) -> Result<Vec<CurvePoint>> {
+    for p in &points {
+        if !p.variance.is_finite() {
             return Err(Error::invalid(
                 "dtheta",
                 format!(
                     "n = {}: the variance of the estimates overflows the float range",
+                    p.n
+                ),
+            ));
+        }
+        if !(p.t.is_finite() && p.design_a.is_finite() && p.design_b.is_finite()) {
+            return Err(Error::invalid(
+                "tau",
+                format!(
+                    "n = {}: the design sums (1/T, 1/T^2) overflow the float range; the interval \
+                     times span too many decades",
                     p.n
                 ),
             ));
@@ -372,10 +417,13 @@ fn unit_variance_curve(
         CurveMethod::MovingAverage(_) => 1,
         _ => 2,
     };
-    let x = Cumsums::new(dtheta, degree + 1);
+    let x = Cumsums::new(dtheta, degree + 1, cancel)?;
     // tau: cumulative sums for sum(w tau) and the segment time, moments for sum(w^2 tau)
-    let tau_cs = Cumsums::new(tau, degree + 1);
-    let tau_moments = (degree > 0).then(|| Moments::new(tau, 2 * degree));
+    let tau_cs = Cumsums::new(tau, degree + 1, cancel)?;
+    let tau_moments = match degree {
+        0 => None,
+        _ => Some(Moments::new(tau, 2 * degree, cancel)?),
+    };
     let period = exact_period(tau);
     let points = n_values
         .par_iter()
@@ -406,7 +454,18 @@ fn unit_variance_curve(
                 (w_tau, w2_tau, time)
             };
             let cache: Option<Vec<(f64, f64, f64)>> =
-                period.map(|p| (0..p).map(&tau_sums).collect());
+                // only phases that start a whole segment are ever read (offset % p <= offset)
+                period.map(|p| {
+                    (0..p)
+                        .map(|o| {
+                            if o + n <= dtheta.len() {
+                                tau_sums(o)
+                            } else {
+                                (f64::NAN, f64::NAN, f64::NAN)
+                            }
+                        })
+                        .collect()
+                });
             let (mut time, mut a, mut b) = (0.0, 0.0, 0.0);
             let estimates: Vec<f64> = (0..k)
                 .map(|seg| {

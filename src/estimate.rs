@@ -373,7 +373,7 @@ pub fn weighted_rates(dtheta: ArrayView2<f64>, tau: Tau, w: &[f64]) -> Result<Ve
             (None, Some(den)) => den,
             (None, None) => unreachable!("tau without a shared denominator is Full"),
         };
-        *rate = if sums_are_safe(num, den) {
+        *rate = if sums_are_safe(num, den) && (num / den).is_finite() {
             num / den
         } else {
             // A NaN or inf in a row makes its sum non-finite (weights are finite), so only

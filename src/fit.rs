@@ -127,8 +127,8 @@ fn nnls_unit(design: &[Vec<f64>], y: &[f64], sigma: &[f64], absolute_sigma: bool
     let b = DVector::from_fn(rows, |i, _| y[i] / sigma[i]);
     if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
         return Err(Error::invalid(
-            "sigma",
-            "the weights span more than the float range (a standard error is too small for its value)",
+            "variance",
+            "the values span too many decades to be weighted by their relative errors in floats",
         ));
     }
     let norms: Vec<f64> = (0..p).map(|j| a.column(j).norm()).collect();

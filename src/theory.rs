@@ -3,7 +3,7 @@
 
 use crate::error::{check_positive, check_variance, Error, Result};
 use crate::estimate::check_m;
-use crate::scale::{exponent, frexp, ldexp, scaled, shift_for};
+use crate::scale::{exponent, frexp, ldexp, scaled};
 
 /// Largest record length the closed forms accept: `s l^2 <= n^3` stays exact in u128.
 pub const MAX_N: u64 = 1 << 42;
@@ -231,6 +231,9 @@ pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Resul
         let (s, l) = short_long(n, m);
         let (w_tau, w2_tau) = sums.sums(s as usize, l as usize);
         let var = (r * w2_tau + q * 2.0 * s as f64) / (w_tau * w_tau);
+        if !var.is_finite() {
+            return Err(too_wide_tau());
+        }
         if best.is_none_or(|(_, v)| var < v) {
             best = Some((m, var));
         }
@@ -254,8 +257,8 @@ pub fn estimator_variance(
     check_positive("tau", tau)?;
     // weights and times at unit scale (powers of two): the ratios below do not change,
     // and nothing overflows or underflows for any unit (docs/theory.md, "Scale")
-    let w = scaled(w, shift_for(max_of(w)));
-    let tau_exp = shift_for(max_of(tau));
+    let w = scaled(w, exponent(max_of(w)));
+    let tau_exp = exponent(max_of(tau));
     let tau = scaled(tau, tau_exp);
     let (arw, steps, w_tau) = design_sums(&w, &tau);
     let bias = bias_variance(
@@ -354,7 +357,19 @@ pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
     for v in w.iter_mut() {
         *v /= mean;
     }
+    if !w.iter().all(|v| v.is_finite()) {
+        return Err(too_wide_tau());
+    }
     Ok(w)
+}
+
+/// Interval times whose spread (with the noise's ratio) exceeds what floats can resolve.
+fn too_wide_tau() -> Error {
+    Error::invalid(
+        "tau",
+        "the interval times (weighed by the noise ratio sigma_r2 tau / sigma_q2) span too many \
+         decades for the float range",
+    )
 }
 
 #[cfg(test)]

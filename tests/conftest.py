@@ -3,6 +3,14 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
+
+# Hypothesis profiles: "ci" (the default: quick) and "long" (by hand:
+# pytest -m fuzz --hypothesis-profile long). Tests that set max_examples keep theirs.
+_quiet = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]
+settings.register_profile("ci", max_examples=60, deadline=None, suppress_health_check=_quiet)
+settings.register_profile("long", max_examples=3000, deadline=None, suppress_health_check=_quiet)
+settings.load_profile("ci")
 
 sys.path.insert(0, os.path.dirname(__file__))
 

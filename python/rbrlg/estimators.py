@@ -85,12 +85,28 @@ def _dask_rates(dtheta, tau, w):
     if w.shape != (n,):
         raise ValueError(f"w must have shape ({n},), got {w.shape}")
     records = dtheta.rechunk({1: -1})
+
+    def rates(d, tt, block_info=None):
+        try:
+            return weighted_rate(d, tt, w)
+        except ValueError:
+            # name the bad value by its place in the whole array, not in this chunk
+            first_row = block_info[0]["array-location"][0][0] if block_info else 0
+            for name, x in (("dtheta", d), ("tau", np.broadcast_to(tt, d.shape))):
+                bad = np.argwhere(~np.isfinite(np.asarray(x, dtype=float)))
+                if bad.size:
+                    r, c = int(bad[0][0]) + first_row, int(bad[0][1])
+                    raise ValueError(f"{name}: contains NaN or inf (first at row {r}, column {c}; "
+                                     f"flat index {r * n + c})") from None
+            raise
+
     t = tau
     if _is_dask(t) or np.ndim(t) == 2:
         t = da.broadcast_to(da.asarray(t), records.shape).rechunk(records.chunks)
-        return da.map_blocks(lambda d, tt: weighted_rate(d, tt, w), records, t, drop_axis=1, dtype=np.float64)
+        return da.map_blocks(rates, records, t, drop_axis=1, dtype=np.float64)
     t = as_tau(t, (records.shape[1],))
-    return da.map_blocks(lambda d: weighted_rate(d, t, w), records, drop_axis=1, dtype=np.float64)
+    return da.map_blocks(lambda d, block_info=None: rates(d, t, block_info), records, drop_axis=1,
+                         dtype=np.float64)
 
 
 def _n_samples(dtheta) -> int:

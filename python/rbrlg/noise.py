@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _rbrlg
-from ._validate import as_float_array, as_int, as_pattern
+from ._validate import as_float, as_float_array, as_int, as_pattern
 from .theory import NoiseModel, _noise_args
 
 __all__ = [
@@ -277,7 +277,10 @@ def fit_variance_model(T, variance, *, segments=None) -> NoiseModel:
     # T at unit scale (a power of two, exact) so that 1/T^2 cannot overflow
     e = int(np.frexp(T.max())[1])
     Ts = np.ldexp(T, -e)
-    design = np.column_stack([np.ones_like(Ts), 1.0 / Ts, 2.0 / Ts**2])
+    with np.errstate(over="ignore", divide="ignore"):
+        design = np.column_stack([np.ones_like(Ts), 1.0 / Ts, 2.0 / Ts**2])
+    if not np.all(np.isfinite(design)):
+        raise ValueError(f"T spans {T.min():.3g} to {T.max():.3g}, too wide a range for 1/T^2 in floats")
     return _noise_from_fit(*_unit_fit(design, v, k, extra_powers=(0, e, 2 * e)))
 
 
@@ -392,7 +395,7 @@ def allan_deviation(rate, tau0, taus="octave"):
         raise ValueError(f"rate must be 1-D, got {y.ndim}-D")
     if y.size < 3:
         raise ValueError(f"rate needs at least 3 samples, got {y.size}")
-    tau0 = float(tau0)
+    tau0 = as_float(tau0, "tau0")
     if not (math.isfinite(tau0) and tau0 > 0):
         raise ValueError(f"tau0 must be finite and > 0, got {tau0}")
     r = 1.0 / tau0
@@ -475,8 +478,12 @@ def allan_noise(taus, adev) -> AllanNoise:
     et = 2 * (int(np.frexp(t.max())[1]) // 2)
     ea = int(np.frexp(a.max())[1])
     ts, as_ = np.ldexp(t, -et), np.ldexp(a, -ea)
-    design = np.column_stack([f(ts) for _, f in _ALLAN_TERMS])
-    v = as_**2
+    with np.errstate(over="ignore", under="ignore", divide="ignore"):
+        design = np.column_stack([f(ts) for _, f in _ALLAN_TERMS])
+        v = as_**2
+    if not (np.all(v > 0) and np.all(np.isfinite(design))):
+        raise ValueError(f"adev and taus span too many decades (adev {a.min():.3g}..{a.max():.3g}, taus "
+                         f"{t.min():.3g}..{t.max():.3g}) for their squares to fit the float range")
     coef, cov, _, _ = _rbrlg.nnls(np.ascontiguousarray(design), v, v, False)
     values = np.sqrt(np.maximum(coef, 0.0))
     # d sqrt(c) = dc / (2 sqrt(c)); a coefficient at 0 gets sqrt of its variance's square root
@@ -484,7 +491,11 @@ def allan_noise(taus, adev) -> AllanNoise:
     se = np.where(values > 0, np.sqrt(var) / (2 * np.where(values > 0, values, 1)), np.sqrt(np.sqrt(var)))
     # back to the caller's units: Q ~ tau, N ~ sqrt(tau), B ~ 1, K ~ 1/sqrt(tau), R ~ 1/tau
     powers = ea + np.array([et, et // 2, 0, -et // 2, -et])
-    values, se = np.ldexp(values, powers), np.ldexp(se, powers)
+    with np.errstate(over="ignore"):
+        values, se = np.ldexp(values, powers), np.ldexp(se, powers)
+    if not (np.all(np.isfinite(values)) and np.all(np.isfinite(se))):
+        raise ValueError("taus: a fitted coefficient (or its error) overflows the float range in these units; "
+                         "express taus in a larger time unit")
     return AllanNoise(*(float(x) for x in values), stderr=tuple(float(x) for x in se))
 
 

@@ -116,14 +116,22 @@ def allan(taus, adev, fit=None, *, rate_unit="°/h", time_unit="h", time_scale=1
     return fig
 
 
-def save_analysis_figures(analysis, outdir, *, comparison=None, dpi=120) -> dict:
+#: The figures :func:`save_analysis_figures` may write (``<name>.png``).
+FIGURE_NAMES = ("fig2_ratios_vs_m", "fig3_ratios_vs_n", "fig4_std_vs_time", "estimators", "allan")
+
+
+def save_analysis_figures(analysis, outdir, *, comparison=None, dpi=120, force=False) -> dict:
     """Draw the report's figures for an :class:`~rbrlg.analysis.Analysis` and save them as
-    PNG in ``outdir``; returns ``{name: path}``."""
-    import os
+    PNG in ``outdir``; returns ``{name: path}``. Each file is written atomically; a file
+    rbrlg did not write there is not replaced unless ``force`` (FileExistsError)."""
+    import io
 
     import matplotlib.pyplot as plt
 
-    os.makedirs(outdir, exist_ok=True)
+    from ._files import OutputDir
+
+    out = OutputDir(outdir, force=force)
+    out.check([f"{name}.png" for name in FIGURE_NAMES])
     figs = {
         "fig2_ratios_vs_m": fig2_ratios_vs_m(100),
         "fig3_ratios_vs_n": fig3_ratios_vs_n(10),
@@ -137,8 +145,8 @@ def save_analysis_figures(analysis, outdir, *, comparison=None, dpi=120) -> dict
         figs["allan"] = allan(analysis.allan_taus, analysis.allan_adev, analysis.allan, time_unit="s", time_scale=3600.0)
     paths = {}
     for name, fig in figs.items():
-        path = os.path.join(outdir, f"{name}.png")
-        fig.savefig(path, dpi=dpi)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi)
         plt.close(fig)
-        paths[name] = path
+        paths[name] = out.write(f"{name}.png", buf.getvalue())
     return paths

@@ -68,18 +68,25 @@ def _img(path):
     return f'<img alt="{html.escape(os.path.basename(path))}" src="data:image/png;base64,{data}">'
 
 
-def write_report(analysis, outdir, *, figures=None, title="rbrlg report", omega0=None, extra=None) -> dict:
+#: The report files :func:`write_report` writes.
+REPORT_NAMES = ("report.json", "report.html")
+
+
+def write_report(analysis, outdir, *, figures=None, title="rbrlg report", omega0=None, extra=None,
+                 force=False) -> dict:
     """Write ``report.json`` and a self-contained ``report.html`` (figures embedded) to
-    ``outdir``; returns the paths."""
-    os.makedirs(outdir, exist_ok=True)
+    ``outdir``; returns the paths. Each file is written atomically; a file rbrlg did not
+    write there is not replaced unless ``force`` (FileExistsError)."""
+    from ._files import OutputDir
+
+    out = OutputDir(outdir, force=force)
+    out.check(REPORT_NAMES)
     summary = analysis.to_dict()
     if omega0 is not None:
         summary["omega0_true"] = omega0
     if extra:
         summary.update(extra)
-    json_path = os.path.join(outdir, "report.json")
-    with open(json_path, "w") as f:
-        json.dump(summary, f, indent=2)
+    json_text = json.dumps(summary, indent=2)
     text = html.escape(format_analysis(analysis, omega0=omega0))
     figs = "".join(f"<figure>{_img(p)}<figcaption>{html.escape(name)}</figcaption></figure>"
                    for name, p in (figures or {}).items())
@@ -92,10 +99,9 @@ overflow-x:auto;}} figure{{display:inline-block;margin:0.5em;}} img{{max-width:5
 29(11):3197, 2009, and beyond). Rates in °/h, times in hours unless a figure says otherwise.</p>
 <pre>{text}</pre>
 <h2>Figures</h2>{figs}
-<h2>Numbers</h2><pre>{html.escape(json.dumps(summary, indent=2))}</pre>
+<h2>Numbers</h2><pre>{html.escape(json_text)}</pre>
 </body></html>
 """
-    html_path = os.path.join(outdir, "report.html")
-    with open(html_path, "w", encoding="utf-8") as f:
-        f.write(page)
+    json_path = out.write("report.json", json_text.encode("utf-8"))
+    html_path = out.write("report.html", page.encode("utf-8"))
     return {"json": json_path, "html": html_path}

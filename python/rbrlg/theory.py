@@ -156,7 +156,7 @@ def estimator_variance(w, tau, noise, *, bias_corr_time=None) -> float:
     w = as_float_array(w, "w")
     if w.ndim != 1 or w.size == 0:
         raise ValueError(f"w must be a non-empty 1-D array, got shape {w.shape}")
-    tc = None if bias_corr_time is None else float(bias_corr_time)
+    tc = None if bias_corr_time is None else as_float(bias_corr_time, "bias_corr_time")
     return _rbrlg.estimator_variance(np.ascontiguousarray(w), as_pattern(tau, w.size), *_noise_args(noise), tc)
 
 

@@ -1,0 +1,358 @@
+"""Regression tests for every reported way to get a wrong number, a crash, a hang or a lost
+file (one test per reproducer). Anything that could abort or hang the interpreter runs in
+a subprocess with a timeout, so a regression fails the test instead of killing the run."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import zipfile
+
+import numpy as np
+import pytest
+
+import rbrlg
+
+PY = [sys.executable, "-c"]
+RBRLG = [sys.executable, "-m", "rbrlg"]
+
+
+def run_code(code: str, timeout: float = 60):
+    return subprocess.run([*PY, "import numpy as np, rbrlg\n" + textwrap.dedent(code)],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def cli(*args, cwd=None, timeout=120):
+    return subprocess.run([*RBRLG, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=timeout)
+
+
+# 1. strided views ---------------------------------------------------------------------
+
+def test_structured_field_views_are_read_by_their_strides():
+    s = np.zeros(100, [("tau", "f8"), ("n", "i4"), ("dtheta", "f8")])
+    s["tau"] = 2.4
+    s["dtheta"] = np.linspace(1, 2, 100)
+    d, t = np.linspace(1, 2, 100), np.full(100, 2.4)
+    assert rbrlg.mean_rate(s["dtheta"], s["tau"]) == rbrlg.mean_rate(d, t)
+    assert rbrlg.moving_average_rate(s["dtheta"], s["tau"], 13) == rbrlg.moving_average_rate(d, t, 13)
+    w = rbrlg.weights(100, "parabolic")
+    sw = np.zeros(100, [("w", "f8"), ("x", "i4")])
+    sw["w"] = w
+    assert rbrlg.weighted_rate(s["dtheta"], s["tau"], sw["w"]) == rbrlg.weighted_rate(d, t, w)
+    s2 = np.zeros((3, 100), [("tau", "f8"), ("n", "i4")])
+    s2["tau"] = 2.4
+    assert np.array_equal(rbrlg.weighted_rate(np.tile(d, (3, 1)), s2["tau"], w),
+                          rbrlg.weighted_rate(np.tile(d, (3, 1)), np.full((3, 100), 2.4), w))
+    assert np.array_equal(rbrlg.variance_curve(s["dtheta"], s["tau"], [10, 20]).variance,
+                          rbrlg.variance_curve(d, t, [10, 20]).variance)
+    assert np.array_equal(rbrlg.allan_deviation(s["dtheta"], 1.0)[1], rbrlg.allan_deviation(d, 1.0)[1])
+
+
+# 2. impossible allocations: errors, never an abort ------------------------------------
+
+@pytest.mark.parametrize("code, error", [
+    ("rbrlg.weights(10**12, 'mean')", "MemoryError: n"),
+    ("rbrlg.simulate(40, tau=1., omega0=0., noise=rbrlg.NoiseModel(0, 1, 1), reps=10**11)", "MemoryError: reps"),
+    ("rbrlg.simulate(40, tau=1., omega0=0., noise=rbrlg.NoiseModel(0, 1, 1), reps=10**15)", "ValueError: reps"),
+    ("rbrlg.simulate_rate_table(10**12)", "MemoryError: n"),
+    ("rbrlg.simulate_rate_table(10**15)", "ValueError: n"),
+    ("rbrlg.weights(2**62, 'mean')", "ValueError: n"),
+    ("rbrlg.weights(2**42, 'parabolic')", "MemoryError: n"),
+])
+def test_impossible_allocations_are_errors_not_aborts(code, error):
+    p = run_code(f"""
+        try:
+            {code}
+        except Exception as e:
+            print(type(e).__name__ + ": " + str(e))
+        """)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith(error), p.stdout
+
+
+@pytest.mark.parametrize("args, words", [
+    (["simulate", "--out", "x.csv", "--n", "1000000000000000"], "--n"),
+    (["simulate", "--model", "eq1", "--out", "x.csv", "--n", "1000000000000"], "--n"),
+    (["demo", "--n", "1000000000000000"], "--n"),
+])
+def test_cli_refuses_absurd_sizes(tmp_path, args, words):
+    p = cli(*args, cwd=tmp_path)
+    assert p.returncode == 1
+    assert p.stderr.startswith("rbrlg: error:") and words in p.stderr and "Traceback" not in p.stderr
+    assert p.stdout == ""
+
+
+# 3. hangs: refused up front, or interruptible --------------------------------------------
+
+def test_absurd_monte_carlo_is_refused_up_front():
+    noise = rbrlg.NoiseModel(0, 1, 1)
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match="reps"):
+        rbrlg.monte_carlo(40, tau=1.0, noise=noise, reps=10**12)
+    with pytest.raises(ValueError, match="blocks_per_task"):
+        rbrlg.monte_carlo_dask(40, tau=1.0, noise=noise, reps=10**12)
+    with pytest.raises(ValueError, match="reps"):
+        rbrlg.monte_carlo(40, tau=1.0, noise=noise, reps=10**15)
+    assert time.perf_counter() - t0 < 2
+
+
+def _interrupt_after(code, delay=1.0):
+    """Runs ``code``, sends SIGINT after ``delay`` s; returns the seconds until the child
+    caught the KeyboardInterrupt (CLOCK_MONOTONIC is shared by the two processes)."""
+    body = textwrap.indent(textwrap.dedent(code), "    ")
+    script = ("import numpy as np, rbrlg, time\nprint('ready', flush=True)\ntry:\n" + body +
+              "\nexcept KeyboardInterrupt:\n    print('caught', time.monotonic(), flush=True)\n")
+    p = subprocess.Popen([*PY, script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "ready"
+    time.sleep(delay)
+    sent = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    try:
+        out, err = p.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        pytest.fail("the interrupt did not stop the computation within 30 s")
+    assert out.startswith("caught"), (out, err)
+    return float(out.split()[1]) - sent
+
+
+@pytest.mark.parametrize("code", [
+    # seconds of Rust work each, interrupted after 1 s
+    "y = np.random.default_rng(1).normal(size=10**7)\nrbrlg.allan_deviation(y, 1.0, taus=np.arange(1, 6000) * 1.0)",
+    "rbrlg.monte_carlo(160, tau=1.0, noise=rbrlg.NoiseModel(0, 1, 1), reps=3 * 10**7, progress=False)",
+    # the O(L) prefix sums of a long record, then the points
+    "d = np.random.default_rng(1).normal(size=10**7)\n"
+    "rbrlg.variance_curve(d, 1.0, np.arange(8, 10**6, 5), method='moving_average', m='auto')",
+])
+def test_ctrl_c_reaches_python_from_inside_the_rust_loops(code):
+    seconds = _interrupt_after(code)
+    assert seconds < 1.0, f"took {seconds:.2f} s to stop"
+
+
+def test_analyze_of_an_endless_file_is_refused(tmp_path):
+    p = cli("analyze", "/dev/zero", timeout=20)
+    assert p.returncode == 1 and "not a regular file" in p.stderr
+    long_line = tmp_path / "long.csv"
+    long_line.write_bytes(b"tau,dtheta\n" + b"1" * 200_000 + b"\n")
+    with pytest.raises(ValueError, match="long.csv: line 2 is longer"):
+        rbrlg.load_record(long_line)
+
+
+# 4. no panics ------------------------------------------------------------------------
+
+def test_tiny_variances_fit_without_a_panic():
+    fit = rbrlg.fit_variance_model(np.linspace(1, 10, 10), np.full(10, 5e-324))
+    assert fit.b2 == pytest.approx(5e-324, rel=0, abs=1e-323)
+    assert fit.sigma_r2 == 0 and fit.sigma_q2 == 0
+
+
+def test_analyze_of_tiny_numbers_is_the_scaled_analysis():
+    d = rbrlg.simulate(2000, tau=1.0, omega0=1.0, noise=rbrlg.NoiseModel(0, 1e-2, 1e-3), seed=3)
+    a = rbrlg.analyze(d, np.ones(2000))
+    b = rbrlg.analyze(d * 2.0**-500, np.ones(2000))
+    assert b.estimates[0].rate == pytest.approx(a.estimates[0].rate * 2.0**-500, rel=1e-12)
+
+
+# 5. scale ----------------------------------------------------------------------------
+
+def test_reported_scale_cases():
+    T = np.linspace(1, 10, 10)
+    fit = rbrlg.fit_variance_model(T, np.full(10, 1e300))
+    assert fit.b2 == pytest.approx(1e300, rel=1e-12)
+    assert rbrlg.estimator_variance(np.full(3, 1e200), 1.0, rbrlg.NoiseModel(0, 1, 1)) == pytest.approx(5 / 9)
+    w = rbrlg.weights(3, "blue", noise=rbrlg.NoiseModel(0, 1e-300, 0), tau=1e-300)
+    np.testing.assert_allclose(w, 1.0)
+    table = rbrlg.compare_estimators(7, 1e-300, rbrlg.NoiseModel(0, 1e-300, 1e-300))
+    assert all(np.isfinite(r.std) and np.isfinite(r.relative) for r in table.rows)
+    ref = rbrlg.compare_estimators(7, 1.0, rbrlg.NoiseModel(0, 1e-300, 1.0))  # the same noise ratio
+    assert [r.m for r in table.rows] == [r.m for r in ref.rows]
+    assert rbrlg.mean_rate([1.0, 2, 3], 1e308) == pytest.approx(2e-308, rel=1e-15)
+    assert rbrlg.weighted_rate([1.0, 2, 3], 0.5, [5e-324] * 3) == 4.0
+    assert rbrlg.variance_curve(np.full(100, 1e308), 1.0, [10]).variance[0] == 0.0
+    assert np.all(rbrlg.allan_deviation(np.full(100, 1e308), 1.0)[1] == 0.0)
+    a = rbrlg.allan_noise([1.0, 2, 4, 8, 16], np.full(5, 1e-170))
+    assert a.B == pytest.approx(1e-170 / np.sqrt(2 * np.log(2) / np.pi), rel=1e-6)
+
+
+# 6. masked arrays ----------------------------------------------------------------------
+
+def test_masked_arrays_are_refused_with_how_to_fix():
+    x = np.ma.array([1.0, 2, 1e6], mask=[0, 0, 1])
+    for call in (lambda: rbrlg.mean_rate(x, 1.0), lambda: rbrlg.mean_rate([1.0, 2, 3], x),
+                 lambda: rbrlg.allan_deviation(x, 1.0), lambda: rbrlg.variance_curve(x, 1.0, [1])):
+        with pytest.raises(TypeError, match=r"masked.*compressed\(\)"):
+            call()
+
+
+# 7. integers -----------------------------------------------------------------------------
+
+def test_integer_edges_are_exact_or_refused():
+    n = 2**42
+    m = rbrlg.optimal_m(n)
+    key = lambda mm: min(mm, n + 1 - mm) * max(mm, n + 1 - mm) ** 2  # noqa: E731
+    assert all(key(m) >= key(k) for k in range(m - 3, m + 4))
+    assert rbrlg.optimal_m(n, rule="paper") == (n + 1) // 3
+    for big in (3 * 2**62, 2**64 - 1, 2**64, 2**42 + 1):
+        for call in (lambda: rbrlg.optimal_m(big), lambda: rbrlg.optimal_m(big, rule="paper"),
+                     lambda: rbrlg.ma_variance_ratios(big, 1), lambda: rbrlg.weights(big, "mean")):
+            with pytest.raises(ValueError, match=r"^n must be <= 4398046511104"):
+                call()
+    with pytest.raises(ValueError, match="n_values"):
+        rbrlg.variance_curve(np.ones(100), 1.0, [2**63])
+    assert rbrlg.ma_variance_ratios(2**42, 1) == (1.0, 1.0)
+
+
+# 8. files ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["rec.NPY", "rec.NPZ", "rec.Npy", "rec.csv"])
+def test_save_record_writes_exactly_the_path_given(tmp_path, name):
+    tau, d = np.full(10, 2.4 / 3600), np.linspace(0, 1, 10)
+    rbrlg.save_record(tmp_path / name, tau, d)
+    assert sorted(os.listdir(tmp_path)) == [name]
+    rec = rbrlg.load_record(tmp_path / name)
+    np.testing.assert_allclose(rec.dtheta, d)
+
+
+def test_cli_simulate_writes_the_path_given_and_refuses_to_replace(tmp_path):
+    p = cli("simulate", "--out", "rec.NPY", "--n", "40", "--seed", "1", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert os.listdir(tmp_path) == ["rec.NPY"]
+    p = cli("simulate", "--out", "rec.NPY", "--n", "40", cwd=tmp_path)
+    assert p.returncode == 1 and "already exists" in p.stderr and "--force" in p.stderr
+    assert cli("simulate", "--out", "rec.NPY", "--n", "40", "--force", cwd=tmp_path).returncode == 0
+    p = cli("simulate", "--out", "rec.xlsx", "--n", "40", cwd=tmp_path)
+    assert p.returncode == 1 and ".csv, .npy or .npz" in p.stderr
+
+
+def test_save_record_replaces_a_symlink_not_its_target(tmp_path):
+    target = tmp_path / "precious.txt"
+    target.write_text("keep me")
+    (tmp_path / "rec.csv").symlink_to(target)
+    rbrlg.save_record(tmp_path / "rec.csv", np.ones(3), np.ones(3))
+    assert target.read_text() == "keep me"
+    assert not os.path.islink(tmp_path / "rec.csv")
+
+
+def test_report_never_writes_through_a_symlink_nor_over_foreign_files(tmp_path):
+    rec = tmp_path / "rec.csv"
+    assert cli("simulate", "--out", rec, "--n", "3000", "--seed", "2").returncode == 0
+    out = tmp_path / "out"
+    out.mkdir()
+    target = tmp_path / "precious.txt"
+    target.write_text("keep me")
+    (out / "report.json").symlink_to(target)
+    p = cli("analyze", rec, "--out", out)
+    assert p.returncode == 1 and "report.json" in p.stderr and "--force" in p.stderr
+    assert p.stdout == ""  # refused before any work or output
+    assert target.read_text() == "keep me"
+    p = cli("analyze", rec, "--out", out, "--force")
+    assert p.returncode == 0, p.stderr
+    assert target.read_text() == "keep me" and not os.path.islink(out / "report.json")
+    # rbrlg's own unchanged report is replaced without --force, a changed one is not
+    assert cli("analyze", rec, "--out", out).returncode == 0
+    (out / "report.html").write_text("edited by hand")
+    p = cli("analyze", rec, "--out", out)
+    assert p.returncode == 1 and "report.html" in p.stderr
+    assert not [f for f in os.listdir(out) if f.endswith(".tmp")]
+
+
+# 9. memory and lying files ------------------------------------------------------------------
+
+def test_npy_whose_header_lies_is_refused_before_allocating(tmp_path):
+    import io
+
+    from numpy.lib import format as npformat
+
+    path = tmp_path / "lie.npy"
+    buf = io.BytesIO()  # a valid header declaring 14.6 TiB, followed by 160 bytes of data
+    npformat.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (999999999999, 2)})
+    path.write_bytes(buf.getvalue() + np.ones((10, 2)).tobytes())
+    with pytest.raises(ValueError, match=r"lie.npy: the header declares shape \(999999999999, 2\)"):
+        rbrlg.load_record(path)
+
+
+def test_npz_bomb_is_checked_against_its_declared_size(tmp_path):
+    path = tmp_path / "bomb.npz"
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        with z.open("tau.npy", "w", force_zip64=True) as f:
+            from numpy.lib import format as npformat
+            npformat.write_array_header_1_0(f, {"descr": "<f8", "fortran_order": False, "shape": (2**40,)})
+        z.writestr("dtheta.npy", b"")
+    with pytest.raises((ValueError, MemoryError), match="bomb.npz"):
+        rbrlg.load_record(path)
+
+
+def test_not_a_zip_and_not_utf8_name_the_file(tmp_path):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"hello")
+    with pytest.raises(ValueError, match="bad.npz: not a .npz archive"):
+        rbrlg.load_record(bad)
+    latin = tmp_path / "latin.csv"
+    latin.write_bytes(b"tau,dtheta\n1,2\n\xe9,3\n")
+    with pytest.raises(ValueError, match="latin.csv: line 3: not UTF-8"):
+        rbrlg.load_record(latin)
+
+
+def test_csv_load_peak_memory_is_a_few_times_the_array(tmp_path):
+    path = tmp_path / "big.csv"
+    n = 500_000
+    rbrlg.save_record(path, np.full(n, 2.4 / 3600), np.linspace(0, 1, n))
+    p = run_code(f"""
+        import resource
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        rec = rbrlg.load_record({str(path)!r})
+        after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        print((after - before) * 1024 / (2 * 8 * rec.n))
+        """)
+    ratio = float(p.stdout)
+    assert ratio < 3.5, f"peak {ratio:.1f}x the two arrays"
+
+
+# 10. errors that name the user's argument ---------------------------------------------------
+
+@pytest.mark.parametrize("call, exc, pattern", [
+    (lambda: rbrlg.NoiseModel(10**400, 0, 0), ValueError, "b2 is beyond the float range"),
+    (lambda: rbrlg.simulate_rate_table(10, table_rate=0), ValueError, "table_rate"),
+    (lambda: rbrlg.simulate_rate_table(10, noise=rbrlg.NoiseModel(0, 0, 0)), ValueError, "noise: sigma_q2 = 0"),
+    (lambda: rbrlg.allan_deviation([0.0, 0.0, 0.0], None), TypeError, "tau0"),
+    (lambda: rbrlg.fit_variance_model([1e-170, 2e-170, 3e-170], [1.0, 2.0, 3.0]), None, None),
+])
+def test_errors_name_the_users_argument(call, exc, pattern):
+    if exc is None:
+        call()  # accepted and answered: nothing to refuse
+        return
+    with pytest.raises(exc, match=pattern):
+        call()
+
+
+def test_b2_only_noise_shows_the_b2_only_table():
+    table = rbrlg.compare_estimators(40, 1.0, rbrlg.NoiseModel(1, 0, 0))
+    assert all(r.std == 0 and r.relative == 1.0 for r in table.rows)
+    p = cli("choose-m", "40", "--noise", "1,0,0")
+    assert p.returncode == 0 and "BLUE" in p.stdout, p.stderr
+
+
+def test_cli_never_prints_a_traceback_and_documents_exit_codes(tmp_path):
+    p = cli("--help")
+    assert "exit status" in p.stdout and "130" in p.stdout
+    p = cli("analyze", tmp_path / "missing.csv")
+    assert p.returncode == 1 and p.stderr.startswith("rbrlg: error:") and "Traceback" not in p.stderr
+    p = cli("analyze", tmp_path / "missing.csv", "--debug")
+    assert "Traceback" in p.stderr
+    p = cli("choose-m", "40", "--tau", "-1")
+    assert p.returncode == 1 and "-1" in p.stderr and " s" in p.stderr and p.stdout == ""
+    p = cli("--version")
+    assert p.returncode == 0 and p.stdout.startswith("rbrlg ")
+
+
+def test_dask_errors_give_indices_in_the_whole_array():
+    da = pytest.importorskip("dask.array")
+    d = np.ones((100, 10))
+    d[57, 3] = np.nan
+    x = da.from_array(d, chunks=(20, 10))
+    with pytest.raises(ValueError, match=r"flat index 573\b"):
+        rbrlg.mean_rate(x, 1.0).compute()
