@@ -8,7 +8,9 @@ statistically the same ones), then prints the median wall time of each side, the
 (peer time / rbrlg time, > 1 means rbrlg is faster) and the peak memory each added.
 Each timed call starts from rest: a pause of REST seconds first lets every thread pool idle
 (OpenBLAS's threads spin ~0.1 s after a call and would otherwise take the cores of whichever
-side runs next), as a call from a notebook does. Use --only to run some groups.
+side runs next), as a call from a notebook does; --back-to-back times the calls in a loop
+without the pause instead (pools warm, as inside a user's own loop). Use --only to run some
+groups.
 For a fair numpy, run it without OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE if they are set:
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/run.py
 """
@@ -50,7 +52,7 @@ def measure(fn, repeat):
     peak = 0.0
     for _ in range(repeat):
         gc.collect()
-        time.sleep(REST)
+        time.sleep(REST)  # 0 with --back-to-back
         try:
             with open("/proc/self/clear_refs", "w") as f:
                 f.write("5")  # reset VmHWM to the current resident size
@@ -92,11 +94,17 @@ def main():
     p.add_argument("--quick", action="store_true", help="small sizes, one repetition")
     groups = ("batch", "curve", "simulate", "monte_carlo", "allan")
     p.add_argument("--only", nargs="+", choices=groups, default=groups, help="run only these groups")
+    p.add_argument("--back-to-back", action="store_true",
+                   help="no pause between timed calls (the loop regime) instead of each call from rest")
     args = p.parse_args()
+    global REST
+    if args.back_to_back:
+        REST = 0.0
     q = args.quick
     rep = 1 if q else 5
     rng = np.random.default_rng(1)
-    print(f"rbrlg {rbrlg.__version__}, numpy {np.__version__}, {os.cpu_count()} cores"
+    print(f"rbrlg {rbrlg.__version__}, numpy {np.__version__}, {os.cpu_count()} cores, "
+          + ("calls back to back" if args.back_to_back else f"each call from rest ({REST} s pause)")
           + ("  [quick mode: sizes cut, times not meaningful]" if q else ""))
     try:
         from threadpoolctl import threadpool_info

@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use crate::dd::{int_pow, Dd};
 use crate::error::{check_finite, check_positive, Cancel, Error, Result};
 use crate::estimate::check_m;
-use crate::scale::{exponent, ldexp, scaled};
+use crate::scale::{ldexp, scaled, shift_for};
 use crate::theory::{blue_weights, design_sums, Noise};
 
 /// Which estimator makes the curve.
@@ -23,7 +23,7 @@ pub enum CurveMethod {
 }
 
 /// One point of the curve.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CurvePoint {
     pub n: usize,
     /// Mean measuring time of the segments, `sum tau` per segment.
@@ -120,16 +120,16 @@ impl Moments {
         for v in m.iter_mut() {
             v.push(Dd::default());
         }
-        for (i, &v) in y.iter().enumerate() {
-            if i % CANCEL_EVERY == 0 {
-                cancel.check()?;
-            }
-            let g = (i + 1) as f64;
-            let mut power = Dd::from(v);
-            for k in 0..=order {
-                acc[k] = acc[k] + power;
-                m[k].push(acc[k]);
-                power = power * g;
+        for (c, chunk) in y.chunks(CANCEL_EVERY).enumerate() {
+            cancel.check()?;
+            for (j, &v) in chunk.iter().enumerate() {
+                let g = (c * CANCEL_EVERY + j + 1) as f64;
+                let mut power = Dd::from(v);
+                for k in 0..=order {
+                    acc[k] = acc[k] + power;
+                    m[k].push(acc[k]);
+                    power = power * g;
+                }
             }
         }
         Ok(Moments { m })
@@ -190,24 +190,24 @@ impl Cumsums {
             let mut out = Vec::with_capacity(v.len() + 1);
             let mut acc = Dd::default();
             out.push(acc);
-            for (i, &x) in v.iter().enumerate() {
-                if i % CANCEL_EVERY == 0 {
-                    cancel.check()?;
+            for chunk in v.chunks(CANCEL_EVERY) {
+                cancel.check()?;
+                for &x in chunk {
+                    acc = acc + x;
+                    out.push(acc);
                 }
-                acc = acc + x;
-                out.push(acc);
             }
             Ok(out)
         };
         let mut s1 = Vec::with_capacity(y.len() + 1);
         let mut acc = Dd::default();
         s1.push(acc);
-        for (i, &v) in y.iter().enumerate() {
-            if i % CANCEL_EVERY == 0 {
-                cancel.check()?;
+        for chunk in y.chunks(CANCEL_EVERY) {
+            cancel.check()?;
+            for &v in chunk {
+                acc = acc + Dd::from(v);
+                s1.push(acc);
             }
-            acc = acc + Dd::from(v);
-            s1.push(acc);
         }
         let t = if levels >= 2 {
             running(&s1)?
@@ -321,9 +321,9 @@ pub fn variance_curve(
     cancel: &Cancel,
 ) -> Result<Vec<CurvePoint>> {
     check_inputs(dtheta, tau, n_values)?;
-    // always to unit scale: the squares of rates (angle / time) must fit too
-    let max_abs = |v: &[f64]| v.iter().fold(0.0, |m: f64, &x| m.max(x.abs()));
-    let (a, b) = (exponent(max_abs(dtheta)), exponent(max_abs(tau)));
+    // within 2^-400..2^400 rates (angle / time) and the design sums (1/T^2) fit as they are
+    let max_abs = |v: &[f64]| crate::scale::finite_max_abs(v).unwrap_or(f64::INFINITY);
+    let (a, b) = (shift_for(max_abs(dtheta)), shift_for(max_abs(tau)));
     if a == 0 && b == 0 {
         return check_points(unit_variance_curve(dtheta, tau, n_values, method, cancel)?);
     }
@@ -429,7 +429,10 @@ fn unit_variance_curve(
         .par_iter()
         .enumerate()
         .map(|(idx, &n)| {
-            cancel.check()?;
+            if cancel.is_set() {
+                // a placeholder: the whole result is discarded below
+                return CurvePoint::default();
+            }
             let m = match method {
                 CurveMethod::MovingAverage(ms) => ms[idx],
                 _ => 1,
@@ -481,16 +484,17 @@ fn unit_variance_curve(
                 })
                 .collect();
             let kf = k as f64;
-            Ok(CurvePoint {
+            CurvePoint {
                 n,
                 t: time / kf,
                 variance: sample_variance(&estimates),
                 segments: k,
                 design_a: a / kf,
                 design_b: b / kf,
-            })
+            }
         })
-        .collect::<Result<Vec<_>>>()?;
+        .collect();
+    cancel.check()?;
     Ok(points)
 }
 

@@ -145,17 +145,11 @@ pub fn check_alloc(arg: &'static str, count: u128, bytes_each: u128) -> Result<(
     Ok(())
 }
 
-/// `vec![value; len]` after `check_alloc`, with a fallible reservation.
+/// `vec![value; len]` after `check_alloc` (so an impossible size is an error, not an abort;
+/// `vec!` of zeros keeps its lazily zeroed pages).
 pub fn filled<T: Clone>(arg: &'static str, len: usize, value: T) -> Result<Vec<T>> {
     check_alloc(arg, len as u128, std::mem::size_of::<T>().max(1) as u128)?;
-    let mut v = Vec::new();
-    v.try_reserve_exact(len).map_err(|_| Error::Memory {
-        arg,
-        words: len as u128,
-        bytes: (len as u128).saturating_mul(std::mem::size_of::<T>() as u128),
-    })?;
-    v.resize(len, value);
-    Ok(v)
+    Ok(vec![value; len])
 }
 
 /// Set by the binding layer when the user interrupts (Ctrl-C); long loops poll it between

@@ -366,6 +366,26 @@ pub fn weighted_rates(dtheta: ArrayView2<f64>, tau: Tau, w: &[f64]) -> Result<Ve
         Tau::Full(t) => Some(row_dots(w, t)),
         _ => None,
     };
+    // The common case in one vectorised pass: every sum safe, every quotient finite.
+    let count_safe = |v: &[f64]| v.iter().map(|&x| is_safe_sum(x) as usize).sum::<usize>();
+    let sums_safe = match (&row_denominators, shared_denominator) {
+        (Some(dens), _) => count_safe(&rates) + count_safe(dens) == 2 * rows,
+        (None, Some(den)) => is_safe_sum(den) && count_safe(&rates) == rows,
+        (None, None) => unreachable!("tau without a shared denominator is Full"),
+    };
+    if sums_safe {
+        match (&row_denominators, shared_denominator) {
+            (Some(dens), _) => rates.iter_mut().zip(dens).for_each(|(r, d)| *r /= d),
+            (_, Some(den)) => rates.iter_mut().for_each(|r| *r /= den),
+            (None, None) => unreachable!("tau without a shared denominator is Full"),
+        }
+        if rates.iter().map(|r| r.is_finite() as usize).sum::<usize>() == rows {
+            return Ok(rates);
+        }
+        // a quotient overflowed: recompute the sums of those rows below
+        let mut again = row_dots(w, dtheta);
+        std::mem::swap(&mut rates, &mut again);
+    }
     for (r, rate) in rates.iter_mut().enumerate() {
         let num = *rate;
         let den = match (&row_denominators, shared_denominator) {
@@ -373,7 +393,7 @@ pub fn weighted_rates(dtheta: ArrayView2<f64>, tau: Tau, w: &[f64]) -> Result<Ve
             (None, Some(den)) => den,
             (None, None) => unreachable!("tau without a shared denominator is Full"),
         };
-        *rate = if sums_are_safe(num, den) && (num / den).is_finite() {
+        *rate = if is_safe_sum(num) && is_safe_sum(den) && (num / den).is_finite() {
             num / den
         } else {
             // A NaN or inf in a row makes its sum non-finite (weights are finite), so only
@@ -388,9 +408,13 @@ pub fn weighted_rates(dtheta: ArrayView2<f64>, tau: Tau, w: &[f64]) -> Result<Ve
 /// Below this magnitude (about 2^-300) a sum may have lost digits to subnormal products.
 const SUM_TINY: f64 = 1e-90;
 
-#[inline]
-fn sums_are_safe(num: f64, den: f64) -> bool {
-    (SUM_TINY..f64::INFINITY).contains(&num.abs()) && (SUM_TINY..f64::INFINITY).contains(&den)
+/// A sum that neither overflowed nor fell to where subnormal products lose digits.
+/// Branch-free (`&`, not `contains`'s `&&`) so that the counting passes vectorise.
+#[inline(always)]
+#[allow(clippy::manual_range_contains)]
+fn is_safe_sum(x: f64) -> bool {
+    let a = x.abs();
+    (a >= SUM_TINY) & (a < f64::INFINITY)
 }
 
 /// The rate of row `r` with its record and interval times each brought to order one by a

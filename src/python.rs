@@ -33,9 +33,10 @@ impl From<Error> for PyErr {
 /// milliseconds and are not worth a thread.
 const INTERRUPTIBLE_MIN: usize = 1 << 20;
 
-/// Runs `work` without the GIL. Large work runs on a scoped thread while this one wakes
-/// every 50 ms to let Python handle signals: on Ctrl-C the work is cancelled (its loops poll
-/// `cancel`) and the KeyboardInterrupt is raised within a fraction of a second.
+/// Runs `work` without the GIL. Large work runs on a rayon pool thread (warm, and already
+/// inside the pool for the work's own parallel loops) while this thread wakes every 50 ms
+/// to let Python handle signals: on Ctrl-C the work is cancelled (its loops poll `cancel`)
+/// and the KeyboardInterrupt is raised within a fraction of a second.
 fn interruptible<T, F>(py: Python<'_>, size: usize, work: F) -> PyResult<T>
 where
     T: Send,
@@ -45,34 +46,31 @@ where
     if size < INTERRUPTIBLE_MIN {
         return Ok(py.detach(|| work(&cancel))?);
     }
-    std::thread::scope(|scope| {
-        let (tx, rx) = std::sync::mpsc::channel();
-        // a Mutex makes the receiver shareable with the GIL-free closures below
-        let rx = std::sync::Mutex::new(rx);
-        let recv = |timeout: Option<std::time::Duration>| {
-            let rx = rx.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-            match timeout {
-                Some(t) => rx.recv_timeout(t),
-                None => rx
-                    .recv()
-                    .map_err(|_| std::sync::mpsc::RecvTimeoutError::Disconnected),
-            }
-        };
-        let cancel = &cancel;
-        scope.spawn(move || {
-            // the receiver outlives this thread (the scope joins it), so send cannot fail
+    let (tx, rx) = std::sync::mpsc::channel();
+    // a Mutex makes the receiver shareable with the GIL-free closures below
+    let rx = std::sync::Mutex::new(rx);
+    let recv = |timeout: std::time::Duration| {
+        rx.lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+            .recv_timeout(timeout)
+    };
+    let cancel = &cancel;
+    rayon::in_place_scope(|scope| {
+        scope.spawn(move |_| {
+            // the receiver outlives the scope, so send cannot fail
             let _ = tx.send(work(cancel));
         });
+        let mut interrupt = None;
         loop {
-            let waited = py.detach(|| recv(Some(std::time::Duration::from_millis(50))));
-            match waited {
-                Ok(result) => return Ok(result?),
+            match py.detach(|| recv(std::time::Duration::from_millis(50))) {
+                Ok(result) => return interrupt.map_or_else(|| Ok(result?), Err),
                 Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
-                    if let Err(interrupt) = py.check_signals() {
-                        cancel.set();
-                        // wait for the work to see the flag (at most one block)
-                        let _ = py.detach(|| recv(None));
-                        return Err(interrupt);
+                    if interrupt.is_none() {
+                        if let Err(e) = py.check_signals() {
+                            // the work stops at its next poll and sends Err(Interrupted)
+                            cancel.set();
+                            interrupt = Some(e);
+                        }
                     }
                 }
                 Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {

@@ -49,24 +49,22 @@ pub fn frexp(x: f64) -> (f64, i32) {
     (ldexp(x, -e), e)
 }
 
-/// The largest `|v|` of finite values, or `None` if any value is NaN or infinite; written
-/// as block-wise compares and counts, which LLVM vectorises.
-pub fn finite_max_abs(values: &[f64]) -> Option<f64> {
-    let mut max = 0.0f64;
-    for block in values.chunks(512) {
-        let mut finite = 0usize;
-        let mut m = 0.0f64;
-        for &v in block {
-            let a = v.abs();
-            finite += (a < f64::INFINITY) as usize;
-            m = if a > m { a } else { m };
-        }
-        if finite != block.len() {
-            return None;
-        }
-        max = max.max(m);
-    }
-    Some(max)
+avx2_dispatch! {
+    /// The largest `|v|` of finite values, or `None` if any value is NaN or infinite; written
+    /// as block-wise compares and counts, which LLVM vectorises (AVX2 where the CPU has it).
+    pub fn finite_max_abs(values: &[f64]) -> Option<f64> = finite_max_abs_generic
+}
+
+#[inline(always)]
+fn finite_max_abs_generic(values: &[f64]) -> Option<f64> {
+    // |v| as bits is monotonic in |v| and NaN/inf are the largest patterns, so one integer
+    // max reduction (which LLVM vectorises, unlike a float max) finds both
+    const MAGNITUDE: u64 = !(1u64 << 63);
+    const INF_BITS: u64 = 0x7ff0_0000_0000_0000;
+    let top = values
+        .iter()
+        .fold(0u64, |m, v| m.max(v.to_bits() & MAGNITUDE));
+    (top < INF_BITS).then(|| f64::from_bits(top))
 }
 
 /// Values whose magnitude is inside `2^-SAFE_EXP .. 2^SAFE_EXP` need no scaling: sums of up

@@ -101,6 +101,14 @@ def layouts(x: np.ndarray, tmp_path_factory=None):
             out["float16"] = x.astype(np.float16)
         if np.all(np.round(x) == x) and np.all(np.abs(x) < 2**53):
             out["int64"] = x.astype(np.int64)
+        try:
+            import pandas as pd
+        except ImportError:  # pragma: no cover - pandas is a test dependency
+            pd = None
+        if pd is not None and x.ndim == 1:
+            out["pandas-series"] = pd.Series(x)
+        elif pd is not None and x.ndim == 2:
+            out["pandas-frame"] = pd.DataFrame(x)
     return out
 
 
@@ -140,6 +148,18 @@ def test_every_layout_gives_the_contiguous_result(d, pattern, m):
         for name, arr in layouts(x).items():
             got = call(fn, arr)
             assert same(got, want), f"{name}: {got!r} != {want!r}"
+
+
+def test_dask_records_give_the_numpy_result():
+    da = pytest.importorskip("dask.array")
+    rng = np.random.default_rng(3)
+    d = rng.normal(size=(50, 40))
+    tau = np.resize([2.4, 2.55], 40)
+    for chunks in ((7, 40), (50, 13), (1, 40)):
+        x = da.from_array(d, chunks=chunks)
+        assert np.array_equal(rbrlg.moving_average_rate(x, tau, 13).compute(), rbrlg.moving_average_rate(d, tau, 13))
+        assert np.array_equal(rbrlg.mean_rate(x, da.from_array(np.tile(tau, (50, 1)), chunks=chunks)).compute(),
+                              rbrlg.mean_rate(d, np.tile(tau, (50, 1))))
 
 
 def test_layouts_include_the_reported_structured_view():

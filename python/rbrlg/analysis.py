@@ -11,6 +11,7 @@ import numpy as np
 
 from ._validate import as_float_array, as_int, as_pattern
 from .estimators import weighted_rate, weights
+from .health import Health, check_record, split_at_glitches
 from .noise import (
     AllanNoise,
     VarianceCurve,
@@ -21,44 +22,81 @@ from .noise import (
     rate_series,
     variance_curve,
 )
-from .theory import NoiseModel, estimator_variance, optimal_m
+from .theory import NoiseModel, expanded_uncertainty, optimal_m, rate_uncertainty
 
-__all__ = ["Analysis", "RateEstimate", "analyze", "default_n_values"]
+__all__ = ["Analysis", "GlitchError", "RateEstimate", "Repair", "analyze", "default_n_values"]
 
 
 @dataclass(frozen=True)
 class RateEstimate:
-    """A static-rate estimate (rate unit of the record) and its standard deviation under the
-    fitted noise (:func:`estimator_variance`, B² included)."""
+    """A static-rate estimate (rate unit of the record) with, when a noise model is known,
+    its standard uncertainty ``u`` (= ``std``, :func:`estimator_variance` with B²) and the
+    expanded uncertainty ``U`` at ``coverage`` (:func:`rate_uncertainty`). For a moving
+    average ``m`` is the smaller of the equivalent pair ``m``, ``n + 1 - m`` and ``window``
+    the samples per window, ``n + 1 - m``."""
 
     name: str
     m: int | None
     rate: float
-    std: float
+    std: float | None
+    U: float | None = None
+    window: int | None = None
+    coverage: float = 0.95
+
+    @property
+    def u(self) -> float | None:
+        return self.std
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "m": self.m, "window": self.window, "rate": self.rate, "u": self.std,
+                "U": self.U, "coverage": self.coverage}
+
+
+@dataclass(frozen=True)
+class Repair:
+    """What ``analyze(..., repair=True)`` cut: the glitch rows left out (1-based) and the
+    clean segments ``(first_row, last_row)`` (1-based, inclusive) that were estimated and
+    combined."""
+
+    cut_rows: tuple[int, ...]
+    segments: tuple[tuple[int, int], ...]
+    samples_used: int
+
+    def __str__(self) -> str:
+        segs = ", ".join(f"{a}-{b}" for a, b in self.segments[:12]) + (" ..." if len(self.segments) > 12 else "")
+        return (f"repaired: left out row(s) {', '.join(map(str, self.cut_rows[:20]))}"
+                f"{' ...' if len(self.cut_rows) > 20 else ''}; estimated {len(self.segments)} clean segment(s) "
+                f"({segs}, {self.samples_used} samples) and combined them with inverse-variance weights")
 
 
 @dataclass(frozen=True, eq=False)
 class Analysis:
     """Everything :func:`analyze` found. Rates in (angle unit)/(time unit) of the record:
-    deg/h for records in the paper's units."""
+    deg/h for records in the paper's units. Sections the record could not support are
+    None, each with a line in ``warnings`` that says why."""
 
     n: int
     T: float
     period: int
     estimates: tuple[RateEstimate, ...]
-    mean_curve: VarianceCurve
-    ma_curve: VarianceCurve
-    table1: NoiseModel  # eq 5 on the mean curve (the paper's Table 1)
-    table2: NoiseModel  # eq 5 on the moving-average curve (Table 2)
-    exact_mean: NoiseModel  # exact design, mean curve (SPEC 3.1)
-    exact_ma: NoiseModel  # exact design, moving-average curve
+    mean_curve: VarianceCurve | None
+    ma_curve: VarianceCurve | None
+    table1: NoiseModel | None  # eq 5 on the mean curve (the paper's Table 1)
+    table2: NoiseModel | None  # eq 5 on the moving-average curve (Table 2)
+    exact_mean: NoiseModel | None  # exact design, mean curve (docs/theory.md)
+    exact_ma: NoiseModel | None  # exact design, moving-average curve
     allan_taus: np.ndarray
     allan_adev: np.ndarray
     allan: AllanNoise | None
     allan_tau0: float
-    m_curve: int
+    m_curve: int | None
     truth: NoiseModel | None = None
     extra: dict = field(default_factory=dict)
+    noise_used: NoiseModel | None = None
+    noise_source: str | None = None  # "fit" (this record's) or "given"
+    health: Health | None = None
+    repair: Repair | None = None
+    warnings: tuple[str, ...] = ()
 
     def estimate(self, name: str) -> RateEstimate:
         for e in self.estimates:
@@ -67,43 +105,64 @@ class Analysis:
         raise KeyError(name)
 
     @property
-    def noise(self) -> NoiseModel:
-        """The record's noise: the exact-design fit of the moving-average curve, which pins
-        sigma_R best; its B² and sigma_Q agree with Table 1 within their errors."""
-        return self.exact_ma
+    def noise(self) -> NoiseModel | None:
+        """The noise behind the uncertainties: the one given to :func:`analyze`, else this
+        record's exact-design fit of the moving-average curve (which pins sigma_R best; its
+        B² and sigma_Q agree with Table 1 within their errors); None when neither exists."""
+        return self.noise_used
 
     def to_dict(self) -> dict:
         """A JSON-ready summary (rates in the record's rate unit, T in its time unit)."""
 
-        def model(n: NoiseModel):
+        def model(n: NoiseModel | None):
+            if n is None:
+                return None
             d = {"b2": n.b2, "sigma_r2": n.sigma_r2, "sigma_q2": n.sigma_q2, "paper_form": n.paper_form()}
             if n.stderr is not None:
                 d["stderr"] = dict(zip(("b2", "sigma_r2", "sigma_q2"), n.stderr))
             return d
 
+        def curve(c: VarianceCurve | None):
+            if c is None:
+                return None
+            return {"n": c.n.tolist(), "T": c.T.tolist(), "variance": c.variance.tolist(),
+                    "segments": c.segments.tolist(), "m": None if c.m is None else c.m.tolist()}
+
+        mean = self.estimate("mean")
         ma = self.estimate("moving average")
+        noise = self.noise
         out = {
             "n": self.n,
             "T": self.T,
             "period": self.period,
-            "mean_rate": self.estimate("mean").rate,
-            "mean_rate_std": self.estimate("mean").std,
+            "mean_rate": mean.rate,
+            "mean_rate_std": mean.std,
             "ma_rate": ma.rate,
             "ma_rate_std": ma.std,
             "m": ma.m,
-            "estimates": [{"name": e.name, "m": e.m, "rate": e.rate, "std": e.std} for e in self.estimates],
-            "noise": model(self.noise),
-            "noise_stderr": dict(zip(("b2", "sigma_r2", "sigma_q2"), self.noise.stderr)),
+            "estimates": [e.to_dict() for e in self.estimates],
+            "noise": None if noise is None else {**model(noise), "source": self.noise_source},
+            "noise_stderr": None if noise is None or noise.stderr is None
+            else dict(zip(("b2", "sigma_r2", "sigma_q2"), noise.stderr)),
             "table1": model(self.table1),
             "table2": model(self.table2),
-            "table2_over_table1_q": self.table2.sigma_q2 / self.table1.sigma_q2 if self.table1.sigma_q2 > 0 else None,
+            "table2_over_table1_q": (self.table2.sigma_q2 / self.table1.sigma_q2
+                                     if self.table1 is not None and self.table2 is not None
+                                     and self.table1.sigma_q2 > 0 else None),
             "exact_fit_mean": model(self.exact_mean),
             "exact_fit_ma": model(self.exact_ma),
-            "curve_n": [int(v) for v in self.mean_curve.n],
+            "curves": {"mean": curve(self.mean_curve), "moving_average": curve(self.ma_curve)},
+            "curve_n": None if self.mean_curve is None else [int(v) for v in self.mean_curve.n],
             "curve_m": self.m_curve,
             "allan": None if self.allan is None else {
-                "tau0": self.allan_tau0, "Q": self.allan.Q, "N": self.allan.N, "B": self.allan.B,
-                "K": self.allan.K, "R": self.allan.R},
+                "tau0": self.allan_tau0, "taus": np.asarray(self.allan_taus).tolist(),
+                "dev": np.asarray(self.allan_adev).tolist(), "lo": None, "hi": None,
+                "Q": self.allan.Q, "N": self.allan.N, "B": self.allan.B, "K": self.allan.K, "R": self.allan.R},
+            "health": None if self.health is None else self.health.to_dict(),
+            "repair": None if self.repair is None else {
+                "cut_rows": list(self.repair.cut_rows), "segments": [list(s) for s in self.repair.segments],
+                "samples_used": self.repair.samples_used},
+            "warnings": list(self.warnings),
         }
         if self.truth is not None:
             out["truth"] = model(self.truth)
@@ -111,16 +170,22 @@ class Analysis:
         return out
 
 
-def default_n_values(length: int, period: int = 4) -> np.ndarray:
+#: Fewest variance-curve points a noise fit is made from (3 coefficients and their errors).
+MIN_CURVE_POINTS = 5
+#: Fewest segments behind each point of a variance curve.
+MIN_SEGMENTS = 4
+
+
+def default_n_values(length: int, period: int = 4) -> np.ndarray | None:
     """The paper's N = 40, 44, ..., 160 (10 to 40 bias periods), cut so that every N
-    leaves at least 4 segments; shorter records use 1 period up to a quarter of the record."""
-    top = min(40 * period, length // 4)
+    leaves at least 4 segments; shorter records use 1 period up to a quarter of the record.
+    None when the record cannot give MIN_CURVE_POINTS points (shorter than 20 periods)."""
+    top = min(40 * period, length // MIN_SEGMENTS)
     ns = np.arange(10 * period, top + 1, period)
-    if ns.size < 5:
-        ns = np.arange(period, length // 4 + 1, period)
-    if ns.size < 3:
-        raise ValueError(f"dtheta: a {length}-sample record is too short for a variance curve "
-                         f"(needs at least {12 * period} samples)")
+    if ns.size < MIN_CURVE_POINTS:
+        ns = np.arange(period, length // MIN_SEGMENTS + 1, period)
+    if ns.size < MIN_CURVE_POINTS:
+        return None
     return ns
 
 
@@ -129,83 +194,236 @@ def _step(progress, text):
         print(f"  {text}", file=sys.stderr, flush=True)
 
 
-def analyze(dtheta, tau, *, period=4, n_values=None, m_curve=13, truth=None, progress=False) -> Analysis:
-    """Analyse one long RBRLG record the way the paper does, and beyond.
+def _ma_m(n: int, period: int) -> int:
+    """The exact optimum of eq 14 with windows of whole periods (any m if n < period)."""
+    try:
+        return optimal_m(n, period=period)
+    except ValueError:
+        return optimal_m(n)
 
+
+def _candidates(n: int, t: np.ndarray, period: int, noise: NoiseModel | None):
+    """(name, m, weights) of every estimator that applies to ``n`` samples."""
+    m_exact = _ma_m(n, period)
+    out = [("mean", None, weights(n, "mean")),
+           ("moving average", m_exact, weights(n, "moving_average", m=m_exact))]
+    resolved = noise is not None and (noise.sigma_r2 > 0 or noise.sigma_q2 > 0)
+    if resolved:
+        try:
+            m_noise = optimal_m(n, period=period, noise=noise, tau=t)
+        except ValueError:
+            m_noise = optimal_m(n, noise=noise, tau=t)
+        out.append(("moving average, noise-aware m", m_noise, weights(n, "moving_average", m=m_noise)))
+    out.append(("parabolic", None, weights(n, "parabolic")))
+    if resolved:
+        out.append(("BLUE", None, weights(n, "blue", noise=noise, tau=t)))
+    return out
+
+
+def _estimate(name, m, w, d, t, noise, coverage):
+    n = d.size
+    small = None if m is None else min(m, n + 1 - m)
+    window = None if m is None else n + 1 - small
+    rate = float(weighted_rate(d, t, w))
+    if noise is None:
+        return RateEstimate(name, small, rate, None, None, window, coverage)
+    u, U = rate_uncertainty(w, t, noise, coverage=coverage)
+    return RateEstimate(name, small, rate, u, U, window, coverage)
+
+
+def _combined(d, t, segments, period, noise, coverage):
+    """Each estimator on every clean segment, combined with inverse-variance weights: the
+    segments share the bias (B²) and nothing else (a glitch row between two segments means
+    they share no latch), so ``Var = b2 + 1 / sum(1 / v_k)`` with ``v_k`` the segment's
+    variance without B². Without a noise model: the mean over all clean rows."""
+    from .theory import estimator_variance
+
+    if noise is None:
+        # no variances to weigh by: the segments' measuring times (for the mean this is the
+        # mean over all clean rows); no uncertainty
+        out = []
+        for name in ("mean", "moving average", "parabolic"):
+            num = den = 0.0
+            for a, b in segments:
+                w = {c[0]: c[2] for c in _candidates(b - a, t[a:b], period, None)}[name]
+                T_k = float(t[a:b].sum())
+                num, den = num + T_k * float(weighted_rate(d[a:b], t[a:b], w)), den + T_k
+            out.append(RateEstimate(name, None, num / den, None, None, None, coverage))
+        return tuple(out)
+    no_bias = NoiseModel(0.0, noise.sigma_r2, noise.sigma_q2)
+    names = [c[0] for c in _candidates(max(b - a for a, b in segments), t[:2], period, noise)]
+    out = []
+    for name in names:
+        parts = []  # (rate, v, a, b) per segment: v = sigma_r2 a + sigma_q2 b
+        for a, b in segments:
+            ds, ts = d[a:b], t[a:b]
+            cands = {c[0]: c for c in _candidates(b - a, ts, period, noise)}
+            if name not in cands:
+                break
+            w = cands[name][2]
+            arw = estimator_variance(w, ts, NoiseModel(0.0, 1.0, 0.0))
+            steps = estimator_variance(w, ts, NoiseModel(0.0, 0.0, 1.0))
+            parts.append((float(weighted_rate(ds, ts, w)), estimator_variance(w, ts, no_bias), arw, steps))
+        if len(parts) != len(segments) or any(v <= 0 for _, v, _, _ in parts):
+            continue
+        inv = np.array([1.0 / v for _, v, _, _ in parts])
+        share = inv / inv.sum()
+        rate = float(sum(s * r for s, (r, _, _, _) in zip(share, parts)))
+        var = noise.b2 + 1.0 / inv.sum()
+        # d var / d(sigma_r2, sigma_q2) = sum share_k^2 (a_k, b_k)
+        gradient = (1.0, float(sum(s * s * a for s, (_, _, a, _) in zip(share, parts))),
+                    float(sum(s * s * b for s, (_, _, _, b) in zip(share, parts))))
+        u, U = expanded_uncertainty(var, gradient, noise, coverage)
+        out.append(RateEstimate(name, None, rate, u, U, None, coverage))
+    return tuple(out)
+
+
+class GlitchError(ValueError):
+    """The health check found glitches; ``health`` lists them. ``analyze(..., repair=True)``
+    analyses the clean segments instead."""
+
+    def __init__(self, health: Health):
+        super().__init__(f"dtheta: the record has glitches (analysis stopped; repair=True / --repair "
+                         f"estimates the clean segments):\n{health}")
+        self.health = health
+
+
+def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, truth=None, repair=False,
+            coverage=0.95, progress=False) -> Analysis:
+    """Analyse one RBRLG record of any length (n >= 2) the way the paper does, and beyond.
+
+    0. The health check (:func:`rbrlg.health.check_record`): the bias period from ``tau``
+       and every glitch with its row. A glitch stops the analysis (:class:`GlitchError`)
+       unless ``repair``, which estimates the clean segments between the glitches and
+       combines them with inverse-variance weights and the exact combined variance.
     1. Variance curves of the mean and of the moving average with ``m_curve`` windows
-       (default the paper's 13) over ``n_values`` (default the paper's 40..160 step 4).
-    2. The eq 5 fits of both (the paper's Tables 1 and 2) and the exact-design fits.
-    3. The static rate over the whole record by the mean, the moving average with the
-       exact optimal ``m`` (windows of whole periods), the noise-aware ``m``, the parabolic
-       and the BLUE estimators, each with its standard deviation under the fitted noise.
-    4. The Allan deviation of the period-averaged rate and its IEEE noise coefficients.
+       (default the paper's 13; the exact optimal ``m`` per ``n`` where 13 does not fit)
+       over ``n_values`` (default the paper's 40..160 step 4, shorter for short records),
+       their eq 5 fits (the paper's Tables 1 and 2) and the exact-design fits: only when the
+       record gives at least 5 points of at least 4 segments (20 bias periods).
+    2. The static rate by the mean, the moving average with the exact optimal ``m``
+       (windows of whole periods) and the parabolic estimator, always; with a noise model
+       (``noise``, or this record's fit) also the noise-aware ``m`` and the BLUE, and each
+       estimate's uncertainty ``u`` and ``U`` (:func:`rate_uncertainty`).
+    3. The Allan deviation of the period-averaged rate and its IEEE noise terms, when the
+       record holds enough periods (at least 5 octave averaging times).
 
     Parameters
     ----------
     dtheta, tau : array_like
         The record (any units; the paper's are deg and h).
-    period : int, default 4
-        Samples per bias period.
+    period : int, optional
+        Samples per bias period; default the period found in ``tau`` (4 on the paper's rate
+        table). One that contradicts ``tau`` is a ValueError.
     n_values : sequence of int, optional
     m_curve : int, default 13
+    noise : NoiseModel, optional
+        A noise model to use instead of this record's fit (e.g. fitted on a long record):
+        a short record then gets the BLUE, the noise-aware ``m`` and uncertainties.
     truth : NoiseModel, optional
         Known noise of a simulated record, carried into the report.
+    repair : bool, default False
+        Analyse the clean segments between glitches instead of stopping.
+    coverage : float, default 0.95
+        Coverage of the expanded uncertainties ``U``.
     progress : bool
         Print each step to stderr.
 
     Returns
     -------
     Analysis
+        Sections the record could not support are None, with a line each in ``warnings``.
+
+    Raises
+    ------
+    GlitchError (a ValueError)
+        The record has glitches and ``repair`` is False.
+    ValueError
+        Bad input (as the functions it calls), a ``period`` that contradicts ``tau``.
     """
     d = as_float_array(dtheta, "dtheta")
-    if d.ndim != 1:
-        raise ValueError(f"dtheta must be one 1-D record, got shape {d.shape}")
+    if d.ndim != 1 or d.size < 2:
+        raise ValueError(f"dtheta must be one 1-D record of at least 2 samples, got shape {d.shape}")
     t = as_pattern(tau, d.size)
-    period = as_int(period, "period", minimum=1)
-    ns = default_n_values(d.size, period) if n_values is None else np.asarray(n_values)
-    m_curve = as_int(m_curve, "m_curve", minimum=1)
-    if m_curve > int(np.min(ns)):
-        raise ValueError(f"m_curve = {m_curve} exceeds the smallest n ({int(np.min(ns))})")
-    _step(progress, f"variance curves: mean and moving average (m = {m_curve}), n = {ns[0]}..{ns[-1]}")
-    mean_curve = variance_curve(d, t, ns)
-    ma_curve = variance_curve(d, t, ns, method="moving_average", m=m_curve)
-    _step(progress, "fits: eq 5 (Tables 1-2) and the exact design")
-    table1 = fit_variance_model(mean_curve.T, mean_curve.variance, segments=mean_curve.segments)
-    table2 = fit_variance_model(ma_curve.T, ma_curve.variance, segments=ma_curve.segments)
-    exact_mean = fit_noise(mean_curve)
-    exact_ma = fit_noise(ma_curve)
-    noise = exact_ma
-    _step(progress, "static rate: mean, moving average, parabolic, BLUE")
-    n = d.size
-    try:
-        m_exact = optimal_m(n, period=period)
-    except ValueError:
-        m_exact = optimal_m(n)
-    candidates = [("mean", None, weights(n, "mean")), ("moving average", m_exact, weights(n, "moving_average", m=m_exact))]
-    if noise.sigma_r2 > 0 or noise.sigma_q2 > 0:
-        try:
-            m_noise = optimal_m(n, period=period, noise=noise, tau=t)
-        except ValueError:
-            m_noise = optimal_m(n, noise=noise, tau=t)
-        candidates.append(("moving average, noise-aware m", m_noise, weights(n, "moving_average", m=m_noise)))
-    candidates.append(("parabolic", None, weights(n, "parabolic")))
-    if noise.sigma_r2 > 0 or noise.sigma_q2 > 0:
-        candidates.append(("BLUE", None, weights(n, "blue", noise=noise, tau=t)))
-    estimates = tuple(
-        RateEstimate(name, m, float(weighted_rate(d, t, w)), float(np.sqrt(estimator_variance(w, t, noise))))
-        for name, m, w in candidates
-    )
+    if noise is not None and not isinstance(noise, NoiseModel):
+        raise TypeError(f"noise must be a NoiseModel, got {type(noise).__name__}")
+    health = check_record(d, t, period=period)
+    period = as_int(period, "period", minimum=1) if period is not None else (health.period or 1)
+    warnings: list[str] = []
+    repaired = None
+    segments = [(0, d.size)]
+    if not health.ok:
+        if not repair:
+            raise GlitchError(health)
+        segments = split_at_glitches(d.size, health)
+        if not segments:
+            raise ValueError(f"dtheta: no clean segment of at least 2 samples is left between the glitches:\n{health}")
+        repaired = Repair(tuple(health.rows()), tuple((a + 1, b) for a, b in segments),
+                          int(sum(b - a for a, b in segments)))
+        warnings.append(str(repaired))
+    # the noise characterisation uses the longest clean stretch
+    a0, b0 = max(segments, key=lambda s: s[1] - s[0])
+    dl, tl = d[a0:b0], t[a0:b0]
+    ns = default_n_values(dl.size, period) if n_values is None else np.asarray(n_values)
+    mean_curve = ma_curve = table1 = table2 = exact_mean = exact_ma = None
+    m_used = None
+    if ns is None:
+        warnings.append(f"noise fit skipped: a {dl.size}-sample record gives fewer than {MIN_CURVE_POINTS} variance "
+                        f"points of {MIN_SEGMENTS} segments (needs {MIN_CURVE_POINTS * MIN_SEGMENTS * period} samples); "
+                        "pass noise= (--noise REPORT.json or B2,SR2,SQ2) from a long record")
+    else:
+        m_curve = as_int(m_curve, "m_curve", minimum=1)
+        if m_curve <= int(np.min(ns)):
+            m_arg, m_used = m_curve, m_curve
+        else:
+            m_arg = "auto"
+            warnings.append(f"moving-average curve: m = {m_curve} does not fit n = {int(np.min(ns))}; "
+                            "used the exact optimal m of each n instead")
+        _step(progress, f"variance curves: mean and moving average (m = {m_arg}), n = {ns[0]}..{ns[-1]}")
+        mean_curve = variance_curve(dl, tl, ns)
+        ma_curve = variance_curve(dl, tl, ns, method="moving_average", m=m_arg)
+        _step(progress, "fits: eq 5 (Tables 1-2) and the exact design")
+        table1 = fit_variance_model(mean_curve.T, mean_curve.variance, segments=mean_curve.segments)
+        table2 = fit_variance_model(ma_curve.T, ma_curve.variance, segments=ma_curve.segments)
+        exact_mean = fit_noise(mean_curve)
+        exact_ma = fit_noise(ma_curve)
+    if noise is not None:
+        noise_used, source = noise, "given"
+    elif exact_ma is not None:
+        noise_used, source = exact_ma, "fit"
+    else:
+        noise_used, source = None, None
+        warnings.append("uncertainties, the noise-aware m and the BLUE skipped: no noise model (the record is too "
+                        "short to fit one); pass noise= (--noise) from a long record")
+    if noise_used is not None and not (noise_used.sigma_r2 > 0 or noise_used.sigma_q2 > 0):
+        warnings.append("the noise model has no random-walk or latch noise: the BLUE and the noise-aware m "
+                        "are not defined (every estimator has the same variance)")
+    _step(progress, "static rate: every estimator that applies")
+    if repaired is None:
+        estimates = tuple(_estimate(name, m, w, d, t, noise_used, coverage)
+                          for name, m, w in _candidates(d.size, t, period, noise_used))
+    else:
+        estimates = _combined(d, t, segments, period, noise_used, coverage)
     _step(progress, "Allan deviation of the period-averaged rate")
     allan_fit = None
+    taus, adev, tau0 = np.array([]), np.array([]), float("nan")
     try:
-        y, tau0 = rate_series(d, t, period)
-        taus, adev = allan_deviation(y, tau0, "octave")
+        y, tau0 = rate_series(dl, tl, period)
+        taus, adev = allan_deviation(y, tau0, "octave")[:2]
+    except ValueError as e:
+        warnings.append(f"Allan deviation skipped: {e}")
+    else:
         if taus.size >= 5:
-            allan_fit = allan_noise(taus, adev)
-    except ValueError:
-        taus, adev, tau0 = np.array([]), np.array([]), float("nan")
+            try:
+                allan_fit = allan_noise(taus, adev)
+            except ValueError as e:
+                warnings.append(f"Allan noise fit skipped: {e}")
+        else:
+            warnings.append(f"Allan noise fit skipped: {taus.size} octave averaging time(s), at least 5 are needed "
+                            f"({32 * period} samples)")
     return Analysis(
-        n=n, T=float(t.sum()), period=period, estimates=estimates, mean_curve=mean_curve, ma_curve=ma_curve,
-        table1=table1, table2=table2, exact_mean=exact_mean, exact_ma=exact_ma, allan_taus=taus,
-        allan_adev=adev, allan=allan_fit, allan_tau0=float(tau0), m_curve=m_curve, truth=truth,
+        n=int(d.size), T=float(t.sum()), period=period, estimates=estimates, mean_curve=mean_curve,
+        ma_curve=ma_curve, table1=table1, table2=table2, exact_mean=exact_mean, exact_ma=exact_ma,
+        allan_taus=taus, allan_adev=adev, allan=allan_fit, allan_tau0=float(tau0), m_curve=m_used, truth=truth,
+        noise_used=noise_used, noise_source=source, health=health, repair=repaired, warnings=tuple(warnings),
     )

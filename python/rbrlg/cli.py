@@ -34,6 +34,10 @@ exit status:
   130  interrupted (Ctrl-C)"""
 
 
+ANGLE_CHOICES = ["deg", "arcsec", "rad", "mrad", "urad", "pulse"]
+TIME_CHOICES = ["s", "ms", "min", "h"]
+
+
 def _parser():
     p = argparse.ArgumentParser(
         prog="rbrlg",
@@ -65,8 +69,12 @@ def _parser():
     a.add_argument("--out", metavar="DIR", help="also write figures and a report to DIR")
     a.add_argument("--force", action="store_true", help="replace files in DIR that rbrlg did not write")
     a.add_argument("--json", action="store_true", help="print one JSON object instead of text")
-    a.add_argument("--angle-unit", choices=["deg", "arcsec", "rad"], default="deg", help="unit of dtheta (default deg)")
-    a.add_argument("--time-unit", choices=["s", "h"], default="s", help="unit of tau (default s)")
+    a.add_argument("--angle-unit", choices=ANGLE_CHOICES, default=None,
+                   help="unit of dtheta (default: the file's, else deg); one that contradicts the file is an error")
+    a.add_argument("--time-unit", choices=TIME_CHOICES, default=None,
+                   help="unit of tau (default: the file's, else s)")
+    a.add_argument("--scale-factor", type=float, default=None, metavar="ARCSEC",
+                   help="arcsec per pulse, for --angle-unit pulse")
     a.add_argument("--period", type=int, default=4, help="samples per bias period (default 4)")
     a.add_argument("--m", type=int, default=13, help="windows of the moving average of Table 2 (default 13)")
 
@@ -82,8 +90,9 @@ def _parser():
     s.add_argument("--bias-corr-time", type=float, default=1.0, metavar="HOURS",
                    help="correlation time of the bias drift, h (default 1)")
     s.add_argument("--model", choices=["rate-table", "eq1"], default="rate-table", help="what to simulate")
-    s.add_argument("--angle-unit", choices=["deg", "arcsec", "rad"], default="deg")
-    s.add_argument("--time-unit", choices=["s", "h"], default="s")
+    s.add_argument("--angle-unit", choices=[u for u in ANGLE_CHOICES if u != "pulse"], default="deg",
+                   help="unit of dtheta in FILE (default deg; written into the file)")
+    s.add_argument("--time-unit", choices=TIME_CHOICES, default="s", help="unit of tau in FILE (default s)")
 
     c = sub.add_parser("choose-m", parents=[common], help="the number of moving-average windows for N samples",
                        description="The paper's rule, the exact optimum of eq 14 and, with --noise, the m of least "
@@ -147,10 +156,15 @@ def _check_out_dir(out, force):
 
 
 def _comparison(analysis, tau):
+    """The estimator comparison at the analysis's noise for one measurement of up to 160
+    samples; None without a resolved noise model."""
     from .theory import compare_estimators
 
+    noise = analysis.noise
+    if noise is None or not (noise.sigma_r2 > 0 or noise.sigma_q2 > 0):
+        return None
     n = int(min(analysis.n, 160))
-    return compare_estimators(n, tau[:n], analysis.noise, period=analysis.period)
+    return compare_estimators(n, tau[:n], noise, period=analysis.period)
 
 
 def cmd_demo(args):
@@ -177,10 +191,11 @@ def cmd_demo(args):
                                                      "Table 1 No. 1 exp. 1 noise, bias correlation time 1 h"},
                          force=args.force)
     # everything is computed and written: only now is anything printed
-    _print(format_analysis(result, omega0=PAPER_OMEGA0), "",
-           "Estimators for one measurement of 160 samples at the fitted noise (B² left out):",
-           str(comparison), "", f"report: {paths['html']}", f"numbers: {paths['json']}",
-           "figures: " + ", ".join(figs.values()))
+    table = [] if comparison is None else [
+        "", f"Estimators for one measurement of {comparison.n} samples at the fitted noise (B² left out):",
+        str(comparison)]
+    _print(format_analysis(result, omega0=PAPER_OMEGA0), *table, "", f"report: {paths['html']}",
+           f"numbers: {paths['json']}", "figures: " + ", ".join(figs.values()))
     return 0
 
 
@@ -192,7 +207,8 @@ def cmd_analyze(args):
     if args.out:
         _check_out_dir(args.out, args.force)
     step = _Steps(quiet=args.json)
-    rec = load_record(args.file, angle_unit=args.angle_unit, time_unit=args.time_unit)
+    rec = load_record(args.file, angle_unit=args.angle_unit, time_unit=args.time_unit,
+                      scale_factor=args.scale_factor)
     step(f"loaded {rec.n} samples from {args.file}")
     result = analyze(rec.dtheta, rec.tau, period=args.period, m_curve=args.m, progress=step.on)
     text = json.dumps(result.to_dict()) if args.json else format_analysis(result)

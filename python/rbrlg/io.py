@@ -1,6 +1,8 @@
 """Reading and writing RBRLG records: CSV with a header, .npy and .npz. Files are data,
 never code (``allow_pickle=False``); every problem is reported with the file, the line
-and what is wrong, and nothing is silently dropped."""
+and what is wrong, and nothing is silently dropped. Records written by rbrlg carry their
+units (a ``# units: dtheta=arcsec tau=s`` line in a CSV, entries in a .npz) and are read
+back in them; a unit argument that contradicts the file is an error that names both."""
 
 from __future__ import annotations
 
@@ -8,20 +10,20 @@ import csv
 import io
 import math
 import os
+import re
 import stat
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import units as _units
 from ._files import write_atomic
 from ._validate import as_float_array, check_alloc
 
-__all__ = ["Record", "load_record", "save_record", "ANGLE_UNITS", "TIME_UNITS"]
+__all__ = ["Record", "RecordError", "load_record", "save_record", "ANGLE_UNITS", "TIME_UNITS"]
 
-#: Degrees per unit of angle.
-ANGLE_UNITS = {"deg": 1.0, "arcsec": 1.0 / 3600.0, "rad": 180.0 / math.pi}
-#: Hours per unit of time.
-TIME_UNITS = {"s": 1.0 / 3600.0, "h": 1.0}
+ANGLE_UNITS = _units.ANGLE_UNITS
+TIME_UNITS = _units.TIME_UNITS
 
 
 class RecordError(ValueError):
@@ -31,11 +33,17 @@ class RecordError(ValueError):
 @dataclass(frozen=True, eq=False)
 class Record:
     """One RBRLG record in the paper's units: ``tau`` in hours, ``dtheta`` in degrees, so
-    rates come out in deg/h. ``source`` is the file it came from."""
+    rates come out in deg/h. ``source`` is the file it came from; ``angle_unit`` and
+    ``time_unit`` the units of the file, ``units_from`` where they came from ("file",
+    "argument" or "default"); ``warnings`` what looked wrong (units, plausibility)."""
 
     tau: np.ndarray
     dtheta: np.ndarray
     source: str = ""
+    angle_unit: str = "deg"
+    time_unit: str = "h"
+    units_from: str = "argument"
+    warnings: tuple = field(default=())
 
     @property
     def n(self) -> int:
@@ -47,12 +55,6 @@ class Record:
         return float(self.tau.sum())
 
 
-def _unit(table, value, name):
-    if value not in table:
-        raise ValueError(f"{name} must be one of {sorted(table)}, got {value!r}")
-    return table[value]
-
-
 def _check_finite(path, where, **arrays):
     for name, arr in arrays.items():
         bad = np.flatnonzero(~np.isfinite(arr))
@@ -60,18 +62,13 @@ def _check_finite(path, where, **arrays):
             raise RecordError(f"{path}: {where(bad[0])}: {name} is {arr[bad[0]]} (NaN or inf)")
 
 
-def _finish(path, tau, dtheta, angle, time, where=lambda i: f"row {i + 1}"):
+def _check_rows(path, tau, dtheta, where):
     if tau.size < 2:
         raise RecordError(f"{path}: needs at least 2 rows of data, found {tau.size}")
     _check_finite(path, where, tau=tau, dtheta=dtheta)
     bad = np.flatnonzero(tau <= 0)
     if bad.size:
         raise RecordError(f"{path}: {where(bad[0])}: tau must be > 0, got {tau[bad[0]]}")
-    t = np.ascontiguousarray(tau * time, dtype=np.float64)
-    d = np.ascontiguousarray(dtheta * angle, dtype=np.float64)
-    t.setflags(write=False)
-    d.setflags(write=False)
-    return Record(tau=t, dtheta=d, source=str(path))
 
 
 #: Longest line a CSV record may have (characters): a record line is a few numbers.
@@ -98,26 +95,63 @@ def _lines(path, f):
                               "line); a record must be a text CSV, .npy or .npz") from None
 
 
-def _load_csv(path, angle, time):
+_UNITS_LINE = re.compile(r"#\s*units?\s*:\s*(.*)", re.IGNORECASE)
+_OLD_UNITS_LINE = re.compile(r"#\s*RBRLG record:\s*tau in\s*(\S+),\s*dtheta in\s*(\S+)", re.IGNORECASE)
+
+
+def _units_comment(text):
+    """Units declared by a comment line: ``# units: dtheta=arcsec tau=s`` (or the older
+    ``# RBRLG record: tau in s, dtheta in deg``), as ``{"dtheta": ..., "tau": ...}``."""
+    m = _UNITS_LINE.match(text.strip())
+    if m:
+        return {k.strip().lower(): v.strip() for k, v in re.findall(r"(\w+)\s*=\s*([^\s,;]+)", m.group(1))}
+    m = _OLD_UNITS_LINE.match(text.strip())
+    if m:
+        return {"tau": m.group(1), "dtheta": m.group(2)}
+    return {}
+
+
+def _splitter(header_text):
+    """The delimiter of a CSV, sniffed from its header line: comma, semicolon, tab or runs
+    of white space."""
+    for delim in (",", ";", "\t"):
+        if delim in header_text:
+            return lambda text, d=delim: [c.strip() for c in next(csv.reader([text], delimiter=d))]
+    return lambda text: text.split()
+
+
+def _load_csv(path):
     """Streams the file: two float64 columns and one line-number column are all that is
-    kept (24 bytes a row), whatever else the rows hold."""
+    kept (24 bytes a row), whatever else the rows hold. Returns (tau, dtheta, units, where)."""
     from array import array
 
     a, b, line_of = array("d"), array("d"), array("q")
-    cols = header = kind = None
+    cols = header = kind = split = None
+    declared = {}
     with open(path, "rb") as f:
         for ln, text in _lines(path, f):
-            if not text.strip() or text.lstrip().startswith("#"):
+            if not text.strip():
                 continue
+            if text.lstrip().startswith("#"):
+                if header is None:
+                    declared.update(_units_comment(text))
+                continue
+            if split is None:
+                split = _splitter(text)
             try:
-                row = [c.strip() for c in next(csv.reader([text]))]
+                row = split(text)
             except (csv.Error, StopIteration) as e:
                 raise RecordError(f"{path}: line {ln}: not a CSV row ({e})") from None
             if not any(row):
                 continue
             if header is None:
                 header, head_line = row, ln
-                names = [h.lower() for h in header]
+                names, col_units = zip(*(_units.split_header(h) for h in header))
+                names = list(names)
+                if all(not _not_number(c) for c in row):
+                    raise RecordError(f"{path}: line {ln}: the file has no header; its first line must name "
+                                      "the columns, e.g. tau,dtheta (or t,theta), optionally with units: "
+                                      "tau [s],dtheta [arcsec]")
                 if "tau" in names and "dtheta" in names:
                     cols, kind = (names.index("tau"), names.index("dtheta")), "increments"
                 elif "t" in names and "theta" in names:
@@ -125,6 +159,9 @@ def _load_csv(path, angle, time):
                 else:
                     raise RecordError(f"{path}: line {head_line}: the header must name columns tau,dtheta "
                                       f"(or t,theta); found {','.join(header)[:200]}")
+                for key, col in zip(("tau", "dtheta"), cols):
+                    if col_units[col] is not None:
+                        declared[key] = col_units[col]
                 continue
             if len(row) <= max(cols):
                 raise RecordError(f"{path}: line {ln}: missing column ({len(row)} field(s), header has {len(header)})")
@@ -139,17 +176,23 @@ def _load_csv(path, angle, time):
     if header is None:
         raise RecordError(f"{path}: the file is empty")
     a, b = np.frombuffer(a, dtype=np.float64), np.frombuffer(b, dtype=np.float64)
+    units = {"angle": declared.get("dtheta", declared.get("theta")), "time": declared.get("tau", declared.get("t"))}
     where = lambda i: f"line {line_of[i]}"  # noqa: E731
     if kind == "cumulative":
-        if a.size < 3:
-            raise RecordError(f"{path}: needs at least 3 rows of pass times t and angles theta, found {a.size}")
-        _check_finite(path, where, t=a, theta=b)
-        tau, dtheta = np.diff(a), np.diff(b)
-        bad = np.flatnonzero(tau <= 0)
-        if bad.size:
-            raise RecordError(f"{path}: {where(bad[0] + 1)}: t must increase, got {a[bad[0] + 1]} after {a[bad[0]]}")
-        return _finish(path, tau, dtheta, angle, time, where=lambda i: where(i + 1))
-    return _finish(path, a, b, angle, time, where=where)
+        return (*_difference(path, a, b, where), units, lambda i: where(i + 1))
+    return a, b, units, where
+
+
+def _difference(path, t, theta, where):
+    """Pass times and cumulative angle -> (tau, dtheta)."""
+    if t.size < 3:
+        raise RecordError(f"{path}: needs at least 3 rows of pass times t and angles theta, found {t.size}")
+    _check_finite(path, where, t=t, theta=theta)
+    tau, dtheta = np.diff(t), np.diff(theta)
+    bad = np.flatnonzero(tau <= 0)
+    if bad.size:
+        raise RecordError(f"{path}: {where(bad[0] + 1)}: t must increase, got {t[bad[0] + 1]} after {t[bad[0]]}")
+    return tau, dtheta
 
 
 def _not_number(text):
@@ -160,7 +203,7 @@ def _not_number(text):
         return True
 
 
-def _npy_header(path, f, available):
+def _npy_header(path, f, available, text=False):
     """(shape, dtype, header bytes) of the .npy stream ``f``, checked before any data is read:
     the declared size must be what the file holds and must fit in memory (three copies)."""
     from numpy.lib import format as npformat
@@ -174,7 +217,7 @@ def _npy_header(path, f, available):
             shape, fortran, dtype = npformat.read_array_header_2_0(f)
     except (ValueError, OSError, SyntaxError) as e:
         raise RecordError(f"{path}: not a plain numeric .npy array ({e})") from None
-    if dtype.hasobject or dtype.kind not in "biuf":
+    if dtype.hasobject or dtype.kind not in ("biufU" if text else "biuf"):
         raise RecordError(f"{path}: a record array must be numeric, got dtype {dtype}")
     count = int(np.prod(shape, dtype=object)) if shape else 1
     declared = count * dtype.itemsize
@@ -189,7 +232,7 @@ def _npy_header(path, f, available):
     return shape, dtype, header
 
 
-def _load_npy(path, angle, time):
+def _load_npy(path):
     with open(path, "rb") as f:
         _npy_header(path, f, os.fstat(f.fileno()).st_size)
     try:
@@ -199,14 +242,15 @@ def _load_npy(path, angle, time):
     if arr.ndim != 2 or 2 not in arr.shape:
         raise RecordError(f"{path}: a .npy record must have two columns (tau, dtheta), got shape {arr.shape}")
     arr = arr if arr.shape[1] == 2 else arr.T
-    return _finish(path, np.array(arr[:, 0], dtype=float), np.array(arr[:, 1], dtype=float), angle, time)
+    return (np.array(arr[:, 0], dtype=float), np.array(arr[:, 1], dtype=float), {"angle": None, "time": None},
+            lambda i: f"row {i + 1}")
 
 
-def _npz_member(path, z, name):
+def _npz_member(path, z, name, text=False):
     """One array of the archive, its header checked against its stored size first."""
     info = z.getinfo(f"{name}.npy")
     with z.open(info) as f:
-        _npy_header(path, f, info.file_size)
+        _npy_header(path, f, info.file_size, text=text)
     with z.open(info) as f:
         try:
             arr = np.lib.format.read_array(f, allow_pickle=False)
@@ -215,18 +259,28 @@ def _npz_member(path, z, name):
     return arr
 
 
-def _load_npz(path, angle, time):
+def _npz_unit(path, z, key):
+    if f"{key}.npy" not in z.namelist():
+        return None
+    value = _npz_member(path, z, key, text=True)
+    if value.ndim != 0 or value.dtype.kind != "U":
+        raise RecordError(f"{path}: {key} must be a unit name (a 0-d string array), got {value.dtype} {value.shape}")
+    return str(value)
+
+
+def _load_npz(path):
     import zipfile
 
     try:
         with zipfile.ZipFile(path) as z:
             keys = {n[:-4] for n in z.namelist() if n.endswith(".npy")}
+            units = {"angle": _npz_unit(path, z, "angle_unit"), "time": _npz_unit(path, z, "time_unit")}
             if {"tau", "dtheta"} <= keys:
                 tau, dtheta = _npz_member(path, z, "tau"), _npz_member(path, z, "dtheta")
+                kind = "increments"
             elif {"t", "theta"} <= keys:
-                t = np.asarray(_npz_member(path, z, "t"), float)
-                theta = np.asarray(_npz_member(path, z, "theta"), float)
-                tau, dtheta = np.diff(t), np.diff(theta)
+                tau, dtheta = _npz_member(path, z, "t"), _npz_member(path, z, "theta")
+                kind = "cumulative"
             else:
                 raise RecordError(f"{path}: a .npz record must hold arrays named tau and dtheta; found {sorted(keys)}")
     except zipfile.BadZipFile as e:
@@ -238,10 +292,53 @@ def _load_npz(path, angle, time):
     tau, dtheta = np.asarray(tau), np.asarray(dtheta)
     if tau.ndim != 1 or tau.shape != dtheta.shape:
         raise RecordError(f"{path}: tau and dtheta must be 1-D of one length, got {tau.shape} and {dtheta.shape}")
-    return _finish(path, tau.astype(float), dtheta.astype(float), angle, time)
+    where = lambda i: f"element {i}"  # noqa: E731
+    tau, dtheta = tau.astype(float), dtheta.astype(float)
+    if kind == "cumulative":
+        return (*_difference(path, tau, dtheta, where), units, lambda i: where(i + 1))
+    return tau, dtheta, units, where
 
 
-def load_record(path, *, angle_unit="deg", time_unit="s") -> Record:
+def _resolve(path, name, declared, given, canon, default):
+    """The unit of one column: the file's, the argument's (which must agree with the
+    file's), or the default; and where it came from."""
+    file_unit = None if declared is None else canon(declared, f"{path}: {name} unit")
+    arg_unit = None if given is None else canon(given, f"{name}_unit")
+    if file_unit is not None and arg_unit is not None and file_unit != arg_unit:
+        raise ValueError(f"{path}: the file says {'dtheta' if name == 'angle' else 'tau'} is in {file_unit}, but "
+                         f"{name}_unit={arg_unit!r} was given; drop the argument or fix the file")
+    if file_unit is not None:
+        return file_unit, "file"
+    if arg_unit is not None:
+        return arg_unit, "argument"
+    return default, "default"
+
+
+def _plausibility(rate_dph, tau_h, angle, time):
+    """Warnings when the rate or the interval times look like a unit mix-up."""
+    out = []
+    limit = 2 * _units.EARTH_RATE_DPH
+    if abs(rate_dph) > limit:
+        here = _units.ANGLE_UNITS[angle] or 1.0
+        for alt in ("arcsec", "urad", "mrad", "deg", "rad"):
+            if alt != angle and abs(rate_dph) * _units.ANGLE_UNITS[alt] / here <= limit:
+                hint = f"dtheta looks like {alt}: pass --angle-unit {alt} (angle_unit={alt!r})"
+                break
+        else:
+            hint = "check the angle and time units"
+        out.append(f"the static rate {rate_dph:.6g} deg/h is more than twice the Earth rate "
+                   f"({_units.EARTH_RATE_DPH} deg/h) with dtheta in {angle} and tau in {time}; {hint}")
+    typical = float(np.median(tau_h)) * 3600.0  # s
+    if not (1e-3 <= typical <= 3600.0):
+        hint = next((f"tau looks like {alt}: pass --time-unit {alt} (time_unit={alt!r})"
+                     for alt in ("ms", "s", "min", "h")
+                     if alt != time and 1e-3 <= typical / _units.TIME_UNITS[time] * _units.TIME_UNITS[alt] * 3600
+                     <= 3600), "check the time unit")
+        out.append(f"the interval times are {typical:.3g} s (with tau in {time}), outside 1 ms..1 h; {hint}")
+    return out
+
+
+def load_record(path, *, angle_unit=None, time_unit=None, scale_factor=None) -> Record:
     """Load an RBRLG record and convert it to degrees and hours (the paper's units).
 
     Parameters
@@ -249,58 +346,89 @@ def load_record(path, *, angle_unit="deg", time_unit="s") -> Record:
     path : str or os.PathLike
         ``.csv``: a header row naming columns ``tau,dtheta`` (interval times and angle
         increments), or ``t,theta`` (mark pass times and the cumulative RBRLG angle, which
-        are differenced); other columns are ignored, ``#`` lines are comments.
-        ``.npy``: a two-column numeric array (tau, dtheta). ``.npz``: arrays named ``tau``
-        and ``dtheta`` (or ``t`` and ``theta``). Loaded with ``allow_pickle=False``.
-    angle_unit : {"deg", "arcsec", "rad"}, default "deg"
-        Unit of dtheta (or theta) in the file.
-    time_unit : {"s", "h"}, default "s"
-        Unit of tau (or t) in the file.
+        are differenced); columns may carry their unit (``tau [s]``, ``dtheta (arcsec)``);
+        other columns are ignored; ``#`` lines are comments, ``# units: dtheta=arcsec
+        tau=s`` declares the units; the delimiter (comma, semicolon, tab or white space) is
+        read from the header. ``.npy``: a two-column numeric array (tau, dtheta), which
+        carries no units. ``.npz``: arrays named ``tau`` and ``dtheta`` (or ``t`` and
+        ``theta``) and optionally ``angle_unit``, ``time_unit`` (0-d strings). Loaded with
+        ``allow_pickle=False``.
+    angle_unit : {"deg", "arcsec", "rad", "mrad", "urad", "pulse"}, optional
+        Unit of dtheta (or theta) in the file; by default the file's, else deg. Given and
+        different from the file's: an error.
+    time_unit : {"s", "ms", "min", "h"}, optional
+        Unit of tau (or t) in the file; by default the file's, else s.
+    scale_factor : float, optional
+        Arcsec per pulse, for ``angle_unit="pulse"``.
 
     Returns
     -------
     Record
-        ``tau`` in hours and ``dtheta`` in degrees (read-only arrays).
+        ``tau`` in hours and ``dtheta`` in degrees (read-only arrays), the units used, where
+        they came from, and warnings: no units in the file, or a rate above twice the Earth
+        rate or intervals outside 1 ms..1 h (with the likely mix-up named).
 
     Raises
     ------
     ValueError
         A malformed file (the message names the file, the line and the problem: a
-        non-number, a missing column, fewer than 2 rows, NaN, tau <= 0), or an unknown unit.
+        non-number, a missing column or header, fewer than 2 rows, NaN, tau <= 0), an
+        unknown unit, or a unit argument that contradicts the file.
+    MemoryError
+        A file that declares more data than fits in memory.
     FileNotFoundError
         No such file.
 
     Examples
     --------
-    >>> rec = rbrlg.load_record("record.csv", angle_unit="arcsec", time_unit="s")  # doctest: +SKIP
-    >>> rbrlg.mean_rate(rec.dtheta, rec.tau)  # deg/h                             # doctest: +SKIP
+    >>> rec = rbrlg.load_record("record.csv")            # units from the file  # doctest: +SKIP
+    >>> rbrlg.mean_rate(rec.dtheta, rec.tau)  # deg/h                           # doctest: +SKIP
     """
-    angle = _unit(ANGLE_UNITS, angle_unit, "angle_unit")
-    time = _unit(TIME_UNITS, time_unit, "time_unit")
+    if angle_unit is not None:
+        _units.angle_unit(angle_unit)
+    if time_unit is not None:
+        _units.time_unit(time_unit)
     path = os.fspath(path)
     if not os.path.exists(path):
         raise FileNotFoundError(f"{path}: no such file")
     if not stat.S_ISREG(os.stat(path).st_mode):
         raise RecordError(f"{path}: not a regular file (a folder, device or pipe cannot hold a record)")
     ext = os.path.splitext(path)[1].lower()
-    if ext == ".npy":
-        return _load_npy(path, angle, time)
-    if ext == ".npz":
-        return _load_npz(path, angle, time)
-    return _load_csv(path, angle, time)
+    loader = {".npy": _load_npy, ".npz": _load_npz}.get(ext, _load_csv)
+    tau, dtheta, declared, where = loader(path)
+    angle, angle_from = _resolve(path, "angle", declared["angle"], angle_unit, _units.angle_unit, "deg")
+    time, time_from = _resolve(path, "time", declared["time"], time_unit, _units.time_unit, "s")
+    _check_rows(path, tau, dtheta, where)
+    warnings = []
+    if "default" in (angle_from, time_from):
+        carries = "a .npy file carries no units" if ext == ".npy" else "the file declares no units"
+        warnings.append(f"{carries}: assumed dtheta in {angle} and tau in {time}; pass --angle-unit/--time-unit "
+                        "(angle_unit=, time_unit=) to say which")
+    t = np.ascontiguousarray(tau * _units.time_factor(time), dtype=np.float64)
+    d = np.ascontiguousarray(dtheta * _units.angle_factor(angle, scale_factor), dtype=np.float64)
+    warnings += _plausibility(float(d.sum() / t.sum()), t, angle, time)
+    t.setflags(write=False)
+    d.setflags(write=False)
+    units_from = "file" if angle_from == time_from == "file" else ("default" if "default" in (angle_from, time_from)
+                                                                  else "argument")
+    return Record(tau=t, dtheta=d, source=str(path), angle_unit=angle, time_unit=time, units_from=units_from,
+                  warnings=tuple(warnings))
 
 
-def save_record(path, tau, dtheta, *, angle_unit="deg", time_unit="s") -> None:
-    """Write a record that :func:`load_record` reads back: ``tau`` (hours) and ``dtheta``
-    (degrees) are converted to the given units. ``.npy``, ``.npz`` (any case), else CSV.
+def save_record(path, tau, dtheta, *, angle_unit="deg", time_unit="s", scale_factor=None) -> None:
+    """Write a record that :func:`load_record` reads back in the same units without flags:
+    ``tau`` (hours) and ``dtheta`` (degrees) are converted to ``time_unit`` and
+    ``angle_unit``, which are written into the file (a ``# units:`` line in a CSV, entries
+    ``angle_unit``/``time_unit`` in a .npz; a .npy cannot hold them). ``.npy``, ``.npz``
+    (any case), else CSV.
 
     The file is written whole to a temporary file in the same folder and renamed to
     exactly ``path``: an existing file (or symbolic link, never its target) is replaced
     only when the new one is complete."""
-    angle = _unit(ANGLE_UNITS, angle_unit, "angle_unit")
-    time = _unit(TIME_UNITS, time_unit, "time_unit")
-    t = as_float_array(tau, "tau") / time
-    d = as_float_array(dtheta, "dtheta") / angle
+    angle = _units.angle_unit(angle_unit)
+    time = _units.time_unit(time_unit)
+    t = as_float_array(tau, "tau") / _units.time_factor(time)
+    d = as_float_array(dtheta, "dtheta") / _units.angle_factor(angle, scale_factor)
     if t.shape != d.shape or t.ndim != 1:
         raise ValueError(f"tau and dtheta must be 1-D of one length, got {t.shape} and {d.shape}")
     path = os.fspath(path)
@@ -311,10 +439,10 @@ def save_record(path, tau, dtheta, *, angle_unit="deg", time_unit="s") -> None:
     if ext == ".npy":
         np.save(buf, np.column_stack([t, d]))
     elif ext == ".npz":
-        np.savez(buf, tau=t, dtheta=d)
+        np.savez(buf, tau=t, dtheta=d, angle_unit=np.array(angle), time_unit=np.array(time))
     else:
         text = io.StringIO(newline="")
-        text.write(f"# RBRLG record: tau in {time_unit}, dtheta in {angle_unit}\n")
+        text.write(f"# units: dtheta={angle} tau={time}\n")
         w = csv.writer(text, lineterminator="\n")
         w.writerow(["tau", "dtheta"])
         w.writerows([repr(float(a)), repr(float(b))] for a, b in zip(t, d))

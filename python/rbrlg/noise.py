@@ -96,14 +96,17 @@ def _n_values(n_values, length: int) -> np.ndarray:
         raise ValueError(f"n_values must be a non-empty 1-D sequence of integers, got shape {arr.shape}")
     if arr.dtype.kind not in "iuO":
         raise ValueError(f"n_values must be positive integers, got dtype {arr.dtype}")
-    values = [as_int(v, "n_values", minimum=1) for v in arr.tolist()]
-    for n in values:
-        if n > length // 2:
-            raise ValueError(
-                f"n_values: n = {n} leaves {length // n} segment(s) of a {length}-sample record; "
-                "at least 2 are needed"
-            )
-    return np.array(values, dtype=np.int64)
+    if arr.dtype.kind == "O":  # Python ints of any size: each checked exactly
+        arr = np.array([as_int(v, "n_values", minimum=1, maximum=2**62) for v in arr.tolist()], dtype=np.int64)
+    low, high = arr.min(), arr.max()
+    if low < 1:
+        raise ValueError(f"n_values must be positive integers, got {low}")
+    if high > length // 2:
+        raise ValueError(
+            f"n_values: n = {high} leaves {length // int(high)} segment(s) of a {length}-sample record; "
+            "at least 2 are needed"
+        )
+    return arr.astype(np.int64)
 
 
 def variance_curve(dtheta, tau, n_values, *, method="mean", m=None, noise=None) -> VarianceCurve:

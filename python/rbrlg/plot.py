@@ -135,10 +135,11 @@ def save_analysis_figures(analysis, outdir, *, comparison=None, dpi=120, force=F
     figs = {
         "fig2_ratios_vs_m": fig2_ratios_vs_m(100),
         "fig3_ratios_vs_n": fig3_ratios_vs_n(10),
-        "fig4_std_vs_time": fig4_std_vs_time(analysis.mean_curve, analysis.ma_curve, mean_fit=analysis.table1,
-                                             ma_fit=analysis.table2, exact_fit=analysis.exact_ma,
-                                             time_unit="s", time_scale=3600.0),
     }
+    if analysis.mean_curve is not None:
+        figs["fig4_std_vs_time"] = fig4_std_vs_time(analysis.mean_curve, analysis.ma_curve, mean_fit=analysis.table1,
+                                                    ma_fit=analysis.table2, exact_fit=analysis.exact_ma,
+                                                    time_unit="s", time_scale=3600.0)
     if comparison is not None:
         figs["estimators"] = estimator_comparison(comparison)
     if analysis.allan is not None:

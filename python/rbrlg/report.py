@@ -10,55 +10,92 @@ import os
 
 from .simulate import PAPER_TABLE1, PAPER_TABLE2
 
-__all__ = ["format_analysis", "write_report"]
+__all__ = ["format_analysis", "format_estimates", "write_report"]
 
 
 def _pm(value, err):
     return f"{value:.6g} ± {err:.2g}" if err is not None and math.isfinite(err) else f"{value:.6g}"
 
 
-def _rows(analysis, rate_unit):
-    """(label, paper, fitted, stderr) rows of the noise tables."""
+def _rows(analysis):
+    """(label, paper, fitted) rows of the noise tables, for the fits that were made."""
+    a = analysis
+    m = f"M = {a.m_curve}" if a.m_curve is not None else "exact optimal M per N"
     rows = [
-        ("Table 1: eq 5 fit, mean", PAPER_TABLE1[1, 1].paper_form(), analysis.table1),
-        (f"Table 2: eq 5 fit, moving average M = {analysis.m_curve}", PAPER_TABLE2[1, 1].paper_form(), analysis.table2),
-        ("exact-design fit, mean curve", "", analysis.exact_mean),
-        (f"exact-design fit, moving-average curve", "", analysis.exact_ma),
+        ("Table 1: eq 5 fit, mean", PAPER_TABLE1[1, 1].paper_form(), a.table1),
+        (f"Table 2: eq 5 fit, moving average {m}", PAPER_TABLE2[1, 1].paper_form(), a.table2),
+        ("exact-design fit, mean curve", "", a.exact_mean),
+        ("exact-design fit, moving-average curve", "", a.exact_ma),
     ]
-    return rows
+    return [r for r in rows if r[2] is not None]
+
+
+def _estimate_label(e):
+    if e.m is None:
+        return e.name
+    return f"{e.name} (m = {e.m}, windows of {e.window})"
+
+
+def format_estimates(analysis, *, rate_unit="°/h") -> list[str]:
+    """The static-rate table: each estimator's rate ± U (k from the coverage), or the rate
+    alone when no noise model is known."""
+    a = analysis
+    first = a.estimates[0]
+    if first.U is not None:
+        head = f"Static rate ({rate_unit}), ± U at {first.coverage:.0%} coverage (u = standard uncertainty):"
+    else:
+        head = f"Static rate ({rate_unit}) (no noise model: no uncertainty; see the warnings):"
+    lines = [head]
+    for e in a.estimates:
+        if e.U is not None:
+            k = e.U / e.std if e.std else float("nan")
+            lines.append(f"  {_estimate_label(e):<52} {e.rate:.7f} ± {e.U:.2g}  (u = {e.std:.2g}, k = {k:.2f})")
+        else:
+            lines.append(f"  {_estimate_label(e):<52} {e.rate:.7f}")
+    return lines
 
 
 def format_analysis(analysis, *, rate_unit="°/h", time_unit="h", omega0=None) -> str:
-    """The analysis as the text a terminal prints: the paper's tables next to this record's
-    fits (and the truth, for a simulated record), then the static rate by each estimator."""
+    """The analysis as the text a terminal prints: the record and its health, the paper's
+    tables next to this record's fits (and the truth, for a simulated record), the static
+    rate by each estimator with its uncertainty, the Allan terms, and what was skipped."""
     a = analysis
-    lines = [f"record: n = {a.n} samples, T = {a.T:.6g} {time_unit}, bias period {a.period} samples",
-             f"variance curves: n = {a.mean_curve.n[0]}..{a.mean_curve.n[-1]} ({len(a.mean_curve)} points)", "",
-             f"Noise, B² + σR²/T + 2σQ²/T² in ({rate_unit})², T in {time_unit}:"]
-    width = 48
-    lines.append(f"  {'':<{width}} {'paper (RBRLG No. 1, exp. 1)':<34} this record")
-    for label, paper, fit in _rows(a, rate_unit):
-        lines.append(f"  {label:<{width}} {paper:<34} {fit.paper_form()}")
+    lines = [f"record: n = {a.n} samples, T = {a.T:.6g} {time_unit}, bias period {a.period} samples"]
+    if a.health is not None:
+        lines.append(str(a.health))
+    if a.repair is not None:
+        lines.append(str(a.repair))
+    rows = _rows(a)
+    if rows:
+        lines += [f"variance curves: n = {a.mean_curve.n[0]}..{a.mean_curve.n[-1]} ({len(a.mean_curve)} points)", "",
+                  f"Noise, B² + σR²/T + 2σQ²/T² in ({rate_unit})², T in {time_unit}:"]
+        width = 48
+        lines.append(f"  {'':<{width}} {'paper (RBRLG No. 1, exp. 1)':<34} this record")
+        for label, paper, fit in rows:
+            lines.append(f"  {label:<{width}} {paper:<34} {fit.paper_form()}")
     if a.truth is not None:
-        lines.append(f"  {'true noise of the simulation':<{width}} {'':<34} {a.truth.paper_form(3)}")
-    if a.table1.sigma_q2 > 0:
+        lines.append(f"  {'true noise of the simulation':<48} {'':<34} {a.truth.paper_form(3)}")
+    if a.table1 is not None and a.table2 is not None and a.table1.sigma_q2 > 0:
         lines.append(f"  1/T² term, Table 2 / Table 1: {a.table2.sigma_q2 / a.table1.sigma_q2:.3f} "
                      f"(paper: {PAPER_TABLE2[1, 1].sigma_q2 / PAPER_TABLE1[1, 1].sigma_q2:.3f}; "
-                     f"eq 14 at N = 40, M = 13: 0.157)")
+                     f"eq 14 at N = 40, M = 13, as a variance ratio: 0.157)")
     n = a.noise
-    lines += ["", f"  noise used below (exact design, MA curve): B² = {_pm(n.b2, n.stderr[0])}, "
-              f"σR² = {_pm(n.sigma_r2, n.stderr[1])}, σQ² = {_pm(n.sigma_q2, n.stderr[2])}", "",
-              f"Static rate over the whole record ({rate_unit}), ± one standard deviation:"]
-    for e in a.estimates:
-        m = "" if e.m is None else f" (m = {e.m})"
-        lines.append(f"  {e.name + m:<40} {e.rate:.7f} ± {e.std:.2g}")
+    lines.append("")
+    if n is not None:
+        source = "given" if a.noise_source == "given" else "this record's exact-design fit of the MA curve"
+        se = n.stderr or (None, None, None)
+        lines += [f"  noise used below ({source}): B² = {_pm(n.b2, se[0])}, σR² = {_pm(n.sigma_r2, se[1])}, "
+                  f"σQ² = {_pm(n.sigma_q2, se[2])}", ""]
+    lines += format_estimates(a, rate_unit=rate_unit)
     if omega0 is not None:
-        lines.append(f"  {'true rate of the simulation':<40} {omega0:.7f}")
+        lines.append(f"  {'true rate of the simulation':<52} {omega0:.7f}")
     if a.allan is not None:
         q = a.allan
         lines += ["", f"Allan deviation of the rate averaged over each bias period (τ0 = {a.allan_tau0 * 3600:.4g} s):",
                   f"  Q = {q.Q:.3g} deg (σQ), N = {q.N:.3g} {rate_unit}·√{time_unit} (σR), B = {q.B:.3g} {rate_unit}, "
                   f"K = {q.K:.3g}, R = {q.R:.3g}"]
+    if a.warnings:
+        lines += [""] + [f"note: {w}" for w in a.warnings]
     return "\n".join(lines)
 
 

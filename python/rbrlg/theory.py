@@ -18,6 +18,7 @@ __all__ = [
     "compare_estimators",
     "EstimatorComparison",
     "EstimatorRow",
+    "rate_uncertainty",
 ]
 
 
@@ -362,3 +363,88 @@ def compare_estimators(n, tau, noise, period=1, *, include_b2=False) -> Estimato
         for s in (std(w),)
     )
     return EstimatorComparison(n=n, T=float(t.sum()), noise=noise, include_b2=bool(include_b2), rows=rows)
+
+
+def _t_quantile(p: float, nu: float) -> float:
+    """Student's t quantile: exact for 1 and 2 degrees of freedom, else the Cornish-Fisher
+    expansion of Abramowitz & Stegun 26.7.5 (better than 0.5 % for nu >= 3)."""
+    import math
+    from statistics import NormalDist
+
+    if nu <= 1:
+        return math.tan(math.pi * (p - 0.5))
+    if nu <= 2:
+        return (2 * p - 1) / math.sqrt(2 * p * (1 - p))
+    z = NormalDist().inv_cdf(p)
+    return (z + (z**3 + z) / (4 * nu) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * nu**2)
+            + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * nu**3)
+            + (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / (92160 * nu**4))
+
+
+def rate_uncertainty(w, tau, noise, *, coverage=0.95) -> tuple[float, float]:
+    """Standard and expanded uncertainty ``(u, U)`` of ``sum(w dtheta) / sum(w tau)``.
+
+    ``u^2`` is the estimator's exact variance under ``noise`` (:func:`estimator_variance`,
+    ``b2`` included). When ``noise`` comes from a fit (it carries ``covariance`` or
+    ``stderr``), the uncertainty of ``u^2`` itself is propagated: ``u^2 = b2 + sigma_r2 a +
+    sigma_q2 b`` is linear in the fitted coefficients, so its variance is ``g' C g`` with
+    ``g = (1, a, b)``, and its effective degrees of freedom ``nu = 2 u^4 / (g' C g)``
+    (Welch-Satterthwaite); ``U = t_nu u`` with Student's ``t`` at ``coverage``. A noise
+    model known exactly gives the normal coverage factor (1.96 at 95 %).
+
+    Parameters
+    ----------
+    w : array_like, shape (N,)
+        Weights (finite, >= 0, not all zero).
+    tau : float or array_like, shape (N,)
+        Interval times (> 0).
+    noise : NoiseModel
+    coverage : float, default 0.95
+        Probability that the interval ``rate +- U`` holds the true rate, in (0, 1).
+
+    Returns
+    -------
+    (float, float)
+        ``u`` and ``U`` in the rate unit.
+
+    Raises
+    ------
+    ValueError
+        Bad weights, ``tau`` or ``coverage``.
+
+    Examples
+    --------
+    >>> u, U = rbrlg.rate_uncertainty(np.ones(40), 1.0, rbrlg.NoiseModel(0.0, 1.0, 0.0))
+    >>> round(u * u * 40, 12), round(U / u, 2)
+    (1.0, 1.96)
+    """
+    var = estimator_variance(w, tau, noise)
+    a = estimator_variance(w, tau, NoiseModel(0.0, 1.0, 0.0))
+    b = estimator_variance(w, tau, NoiseModel(0.0, 0.0, 1.0))
+    return expanded_uncertainty(var, (1.0, a, b), noise, coverage)
+
+
+def expanded_uncertainty(var, gradient, noise, coverage=0.95) -> tuple[float, float]:
+    """``(u, U)`` of an estimate whose variance ``var`` was computed from ``noise``, with
+    ``gradient`` = d var / d (b2, sigma_r2, sigma_q2): Welch-Satterthwaite degrees of freedom
+    from the noise's covariance (or stderr), Student's t at ``coverage`` (normal when the
+    noise is exact). See :func:`rate_uncertainty`."""
+    import math
+    from statistics import NormalDist
+
+    p = as_float(coverage, "coverage")
+    if not 0 < p < 1:
+        raise ValueError(f"coverage must be in (0, 1), got {coverage}")
+    u = math.sqrt(var)
+    cov = noise.covariance
+    if cov is None and noise.stderr is not None:
+        cov = np.diag(np.square(noise.stderr))
+    nu = math.inf
+    if cov is not None and var > 0:
+        g = np.asarray(gradient, dtype=float)
+        var_of_var = float(g @ np.asarray(cov) @ g)
+        if var_of_var > 0:
+            nu = max(1.0, 2.0 * var * var / var_of_var)
+    q = 0.5 + p / 2
+    k = NormalDist().inv_cdf(q) if math.isinf(nu) else _t_quantile(q, nu)
+    return u, k * u
