@@ -251,7 +251,8 @@ def _combined(d, t, segments, period, noise, coverage):
             out.append(RateEstimate(name, None, num / den, None, None, None, coverage))
         return tuple(out)
     no_bias = NoiseModel(0.0, noise.sigma_r2, noise.sigma_q2)
-    names = [c[0] for c in _candidates(max(b - a for a, b in segments), t[:2], period, noise)]
+    a0, b0 = max(segments, key=lambda s: s[1] - s[0])
+    names = [c[0] for c in _candidates(b0 - a0, t[a0:b0], period, noise)]
     out = []
     for name in names:
         parts = []  # (rate, v, a, b) per segment: v = sigma_r2 a + sigma_q2 b
@@ -313,8 +314,9 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
     dtheta, tau : array_like
         The record (any units; the paper's are deg and h).
     period : int, optional
-        Samples per bias period; default the period found in ``tau`` (4 on the paper's rate
-        table). One that contradicts ``tau`` is a ValueError.
+        Samples per bias period. Default 4 (the paper's rate table) when the interval times
+        allow it (they repeat every 1, 2 or 4 samples), else the period found in ``tau``.
+        One that contradicts ``tau`` is a ValueError.
     n_values : sequence of int, optional
     m_curve : int, default 13
     noise : NoiseModel, optional
@@ -348,7 +350,12 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
     if noise is not None and not isinstance(noise, NoiseModel):
         raise TypeError(f"noise must be a NoiseModel, got {type(noise).__name__}")
     health = check_record(d, t, period=period)
-    period = as_int(period, "period", minimum=1) if period is not None else (health.period or 1)
+    if period is not None:
+        period = as_int(period, "period", minimum=1)
+    elif health.period is not None and 4 % health.period == 0:
+        period = 4  # the paper's rate table: tau may repeat every 2, the motion every 4
+    else:
+        period = health.period or 1
     warnings: list[str] = []
     repaired = None
     segments = [(0, d.size)]
@@ -376,17 +383,21 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
         if m_curve <= int(np.min(ns)):
             m_arg, m_used = m_curve, m_curve
         else:
-            m_arg = "auto"
+            m_arg = [_ma_m(int(n), period) for n in ns]
             warnings.append(f"moving-average curve: m = {m_curve} does not fit n = {int(np.min(ns))}; "
                             "used the exact optimal m of each n instead")
-        _step(progress, f"variance curves: mean and moving average (m = {m_arg}), n = {ns[0]}..{ns[-1]}")
+        _step(progress, f"variance curves: mean and moving average (m = {m_used or 'per n'}), n = {ns[0]}..{ns[-1]}")
         mean_curve = variance_curve(dl, tl, ns)
         ma_curve = variance_curve(dl, tl, ns, method="moving_average", m=m_arg)
         _step(progress, "fits: eq 5 (Tables 1-2) and the exact design")
-        table1 = fit_variance_model(mean_curve.T, mean_curve.variance, segments=mean_curve.segments)
-        table2 = fit_variance_model(ma_curve.T, ma_curve.variance, segments=ma_curve.segments)
-        exact_mean = fit_noise(mean_curve)
-        exact_ma = fit_noise(ma_curve)
+        try:
+            table1 = fit_variance_model(mean_curve.T, mean_curve.variance, segments=mean_curve.segments)
+            table2 = fit_variance_model(ma_curve.T, ma_curve.variance, segments=ma_curve.segments)
+            exact_mean = fit_noise(mean_curve)
+            exact_ma = fit_noise(ma_curve)
+        except ValueError as e:  # e.g. a noise-free record: variances of 0
+            table1 = table2 = exact_mean = exact_ma = None
+            warnings.append(f"noise fit skipped: {e}")
     if noise is not None:
         noise_used, source = noise, "given"
     elif exact_ma is not None:

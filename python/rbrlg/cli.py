@@ -13,8 +13,11 @@ import numpy as np
 EPILOG = """\
 examples:
   rbrlg demo --out rbrlg-demo            simulate the paper's record, analyse it, write a report
-  rbrlg analyze record.csv --angle-unit arcsec --time-unit s
+  rbrlg analyze record.csv                units from the file (# units: line); else --angle-unit ...
   rbrlg analyze record.npz --json > result.json
+  rbrlg analyze long.csv --out long        fit the noise of a long record, then for short ones:
+  rbrlg analyze short*.csv --noise long/report.json --out reports    one row per record, summary.csv
+  rbrlg analyze glitchy.csv --repair       estimate the clean segments between glitches
   rbrlg simulate --out record.csv --n 12000 --seed 1
   rbrlg choose-m 160 --period 4 --noise 2.1e-8,1.7e-8,4.55e-10 --tau 2.4
 
@@ -28,8 +31,9 @@ symbolic link); a file that rbrlg did not write is not replaced unless --force.
 
 exit status:
   0    success
-  1    the command could not be carried out (bad data or values, a file problem, too
-       large a request); one line on stderr says why, nothing else is printed
+  1    the command could not be carried out (bad data or values, glitches in a record, a
+       file problem, too large a request); stderr says why, nothing else is printed;
+       with several records: at least one failed (its row says why, the rest are done)
   2    usage error (unknown option, missing or malformed argument)
   130  interrupted (Ctrl-C)"""
 
@@ -65,8 +69,11 @@ def _parser():
     a = sub.add_parser("analyze", parents=[common], help="analyse a record file",
                        description="Estimate the static rate of a record with every estimator, fit its noise "
                        "(the paper's Tables 1-2 and the exact design) and its Allan deviation.")
-    a.add_argument("file", metavar="FILE", help="record: .csv (tau,dtheta or t,theta), .npy or .npz")
-    a.add_argument("--out", metavar="DIR", help="also write figures and a report to DIR")
+    a.add_argument("files", nargs="+", metavar="FILE",
+                   help="record(s): .csv (tau,dtheta or t,theta), .npy or .npz; several files or a folder "
+                   "analyse each and print one row per record")
+    a.add_argument("--out", metavar="DIR", help="also write figures and a report to DIR (one folder per record "
+                   "and summary.json/summary.csv for several)")
     a.add_argument("--force", action="store_true", help="replace files in DIR that rbrlg did not write")
     a.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     a.add_argument("--angle-unit", choices=ANGLE_CHOICES, default=None,
@@ -75,8 +82,14 @@ def _parser():
                    help="unit of tau (default: the file's, else s)")
     a.add_argument("--scale-factor", type=float, default=None, metavar="ARCSEC",
                    help="arcsec per pulse, for --angle-unit pulse")
-    a.add_argument("--period", type=int, default=4, help="samples per bias period (default 4)")
+    a.add_argument("--period", type=int, default=None,
+                   help="samples per bias period (default: found from tau; one that contradicts it is refused)")
     a.add_argument("--m", type=int, default=13, help="windows of the moving average of Table 2 (default 13)")
+    a.add_argument("--noise", default=None, metavar="REPORT.json|B2,SR2,SQ2",
+                   help="use this noise instead of the record's own fit: a report.json of a long record, or "
+                   "B², σR², σQ² in the record's rate units ((deg/h)², (deg/h)²·h, deg²)")
+    a.add_argument("--repair", action="store_true",
+                   help="estimate the clean segments between glitches and combine them, instead of stopping")
 
     s = sub.add_parser("simulate", parents=[common], help="write a simulated record that analyze reads",
                        description="Simulate the rate-table instrument (default) or eq 1 directly and write the "
@@ -199,28 +212,171 @@ def cmd_demo(args):
     return 0
 
 
-def cmd_analyze(args):
+def _noise_option(text):
+    """--noise: a report.json (its "noise") or three numbers B2,SR2,SQ2."""
+    from .theory import NoiseModel
+
+    if text is None:
+        return None
+    if os.path.exists(text) or text.lower().endswith(".json"):
+        try:
+            with open(text, encoding="utf-8") as f:
+                report = json.load(f)
+            n = report["noise"]
+            stderr = n.get("stderr")
+            return NoiseModel(n["b2"], n["sigma_r2"], n["sigma_q2"],
+                              stderr=None if stderr is None else (stderr["b2"], stderr["sigma_r2"], stderr["sigma_q2"]))
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            detail = f"no noise model in it ({e})" if not isinstance(e, OSError) else (e.strerror or str(e))
+            raise ValueError(f"--noise {text}: {detail}") from None
+    return _noise(text)
+
+
+def _record_files(paths):
+    """The record files of the arguments: files as given, folders expanded to their
+    .csv/.npy/.npz files (sorted)."""
+    out = []
+    for p in paths:
+        if os.path.isdir(p):
+            out += sorted(os.path.join(p, f) for f in os.listdir(p)
+                          if os.path.splitext(f)[1].lower() in (".csv", ".npy", ".npz")
+                          and os.path.isfile(os.path.join(p, f)))
+        else:
+            out.append(p)
+    return out
+
+
+def _report_extra(path, rec):
+    """What report.json says about the input: version, file and its sha256, units, date."""
+    import datetime
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return {"version": _version(), "input": {"path": os.path.abspath(path), "sha256": h.hexdigest()},
+            "units": {"angle": "deg", "time": "h", "rate": "deg/h", "file_angle": rec.angle_unit,
+                      "file_time": rec.time_unit, "file_units_from": rec.units_from},
+            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+
+
+def _analyze_one(path, args, noise, step):
+    import dataclasses
+
     from .analysis import analyze
     from .io import load_record
-    from .report import format_analysis, write_report
 
+    rec = load_record(path, angle_unit=args.angle_unit, time_unit=args.time_unit, scale_factor=args.scale_factor)
+    step(f"loaded {rec.n} samples from {path}")
+    result = analyze(rec.dtheta, rec.tau, period=args.period, m_curve=args.m, noise=noise, repair=args.repair,
+                     progress=step.on)
+    result = dataclasses.replace(result, warnings=tuple(rec.warnings) + tuple(result.warnings),
+                                 extra=_report_extra(path, rec))
+    return rec, result
+
+
+def _write_outputs(result, rec, out, title, force):
+    from .report import write_report
+
+    comparison = _comparison(result, np.asarray(rec.tau))
+    figs = _figures(result, out, comparison, force)
+    return write_report(result, out, figures=figs, title=title, force=force)
+
+
+def cmd_analyze(args):
+    from .report import format_analysis
+
+    noise = _noise_option(args.noise)
+    files = _record_files(args.files)
+    if not files:
+        raise ValueError(f"no record files (.csv, .npy, .npz) in {', '.join(args.files)}")
+    if len(files) > 1 or os.path.isdir(args.files[0]):
+        return _analyze_batch(files, args, noise)
     if args.out:
         _check_out_dir(args.out, args.force)
     step = _Steps(quiet=args.json)
-    rec = load_record(args.file, angle_unit=args.angle_unit, time_unit=args.time_unit,
-                      scale_factor=args.scale_factor)
-    step(f"loaded {rec.n} samples from {args.file}")
-    result = analyze(rec.dtheta, rec.tau, period=args.period, m_curve=args.m, progress=step.on)
+    rec, result = _analyze_one(files[0], args, noise, step)
     text = json.dumps(result.to_dict()) if args.json else format_analysis(result)
     lines = [text]
     if args.out:
-        comparison = _comparison(result, np.asarray(rec.tau))
-        figs = _figures(result, args.out, comparison, args.force)
-        paths = write_report(result, args.out, figures=figs, title=f"rbrlg report: {args.file}", force=args.force)
+        paths = _write_outputs(result, rec, args.out, f"rbrlg report: {files[0]}", args.force)
         if not args.json:
             lines += ["", f"report: {paths['html']}"]
     _print(*lines)
+    for w in rec.warnings:
+        print(f"rbrlg: warning: {w}", file=sys.stderr)
     return 0
+
+
+SUMMARY_COLUMNS = ("file", "status", "n", "T_h", "mean_rate", "ma_rate", "ma_m", "best", "best_rate", "best_U",
+                   "warnings")
+
+
+def _summary_row(path, result=None, error=None):
+    if error is not None:
+        return {"file": path, "status": f"error: {error}", **{k: None for k in SUMMARY_COLUMNS[2:]}}
+    names = [e.name for e in result.estimates]
+    best = next((n for n in ("BLUE", "moving average, noise-aware m", "moving average") if n in names), names[0])
+    b = result.estimate(best)
+    ma = result.estimate("moving average")
+    return {"file": path, "status": "ok" if result.repair is None else "ok (repaired)", "n": result.n,
+            "T_h": result.T, "mean_rate": result.estimate("mean").rate, "ma_rate": ma.rate, "ma_m": ma.m,
+            "best": best, "best_rate": b.rate, "best_U": b.U, "warnings": len(result.warnings)}
+
+
+def _analyze_batch(files, args, noise):
+    """One row per record; a file that fails is reported and the rest go on. Exit 1 if any
+    failed."""
+    import csv
+    import io
+
+    from ._files import OutputDir
+
+    out = OutputDir(args.out, force=args.force) if args.out else None
+    if out is not None:
+        out.check(["summary.json", "summary.csv"])
+    step = _Steps(quiet=True)
+    rows = []
+    for path in files:
+        try:
+            rec, result = _analyze_one(path, args, noise, step)
+            if out is not None:
+                stem = os.path.splitext(os.path.basename(path))[0]
+                sub = os.path.join(out.path, stem)
+                _check_out_dir(sub, args.force)
+                _write_outputs(result, rec, sub, f"rbrlg report: {path}", args.force)
+            rows.append(_summary_row(path, result))
+        except KeyboardInterrupt:
+            raise
+        except Exception as e:  # reported in its row; the other files go on
+            if args.debug:
+                raise
+            rows.append(_summary_row(path, error=_message(e).splitlines()[0]))
+    if out is not None:
+        out.write("summary.json", json.dumps(rows, indent=2).encode("utf-8"))
+        text = io.StringIO(newline="")
+        w = csv.DictWriter(text, fieldnames=SUMMARY_COLUMNS, lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+        out.write("summary.csv", text.getvalue().encode("utf-8"))
+    if args.json:
+        _print(json.dumps(rows))
+    else:
+        width = max(len(os.path.basename(r["file"])) for r in rows)
+        lines = [f"{'file':<{width}}  {'n':>7}  {'T (h)':>8}  {'mean (°/h)':>12}  {'MA (°/h)':>12}  {'m':>4}  "
+                 f"{'best estimate ± U (°/h)':<34}  status"]
+        for r in rows:
+            name = os.path.basename(r["file"])
+            if r["n"] is None:
+                lines.append(f"{name:<{width}}  {'':>7}  {'':>8}  {'':>12}  {'':>12}  {'':>4}  {'':<34}  {r['status']}")
+                continue
+            best = f"{r['best_rate']:.6f}" + ("" if r["best_U"] is None else f" ± {r['best_U']:.2g}") + f" ({r['best']})"
+            lines.append(f"{name:<{width}}  {r['n']:>7}  {r['T_h']:>8.4g}  {r['mean_rate']:>12.6f}  "
+                         f"{r['ma_rate']:>12.6f}  {r['ma_m']:>4}  {best:<34}  {r['status']}"
+                         + (f", {r['warnings']} note(s)" if r["warnings"] else ""))
+        _print(*lines)
+    return 1 if any(r["n"] is None for r in rows) else 0
 
 
 def cmd_simulate(args):

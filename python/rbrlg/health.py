@@ -129,22 +129,19 @@ def _interval_glitches(t, period):
                           f"tau = {t[i]:.6g} is {t[i] / typical:.2f} times the typical interval: a mark pass "
                           "was probably missed (two intervals merged)"))
     if period is not None and period > 1:
+        # an interval that differs from the one a period before: a missed or extra mark pass
+        # shifts the pattern from there on, so only the first row of each run is a glitch
         flagged = {g.row - 1 for g in out}
-        ref = _pattern(t, period)
-        phase_ok = np.abs(t - ref[np.arange(t.size) % period]) <= TAU_TOL * ref[np.arange(t.size) % period]
-        for i in np.flatnonzero(~phase_ok):
-            if int(i) not in flagged:
-                out.append(Glitch("broken pattern", int(i) + 1,
-                                  f"tau = {t[i]:.6g} where the period-{period} pattern has "
-                                  f"{ref[i % period]:.6g} (a missed or extra mark pass shifts the pattern)"))
-                break  # the first break is the place; every later row is shifted with it
+        p = period
+        off = np.abs(t[p:] - t[:-p]) > TAU_TOL * np.maximum(t[p:], t[:-p])
+        last = -10 * p
+        for i in (np.flatnonzero(off) + p).tolist():
+            if i - last > p and not any(abs(i - f) <= p for f in flagged):
+                out.append(Glitch("broken pattern", i + 1,
+                                  f"tau = {t[i]:.6g} where the period-{p} pattern had {t[i - p]:.6g} a period "
+                                  "before (a missed or extra mark pass shifts the pattern)"))
+            last = i
     return out
-
-
-def _pattern(t, period):
-    """The interval of each phase of the period: the median over the record."""
-    k = t.size // period
-    return np.median(t[: k * period].reshape(k, period), axis=0)
 
 
 def _duplicates(d, t):
@@ -156,7 +153,10 @@ def _duplicates(d, t):
 def _spikes(d, t, period):
     """Rates dtheta/tau more than SPIKE_MADS robust sigmas from the local median, compared
     within each phase of the period (phases have different intervals, so different noise).
-    Vectorised over sliding windows, in chunks so memory stays small."""
+    The local median (a window of 2 SPIKE_HALF_PERIODS + 1 periods) follows drifts; the
+    robust sigma is one per phase, 1.4826 MAD of the deviations from it over the whole
+    record, so that it is not itself noisy (a local MAD of a few dozen values would flag
+    ordinary samples). Vectorised over sliding windows, in chunks so memory stays small."""
     from numpy.lib.stride_tricks import sliding_window_view
 
     out = []
@@ -165,23 +165,24 @@ def _spikes(d, t, period):
     for phase in range(period):
         idx = np.arange(phase, rate.size, period)
         r = rate[idx]
+        if r.size < 5:
+            continue
         if r.size < 2 * half + 1:
-            if r.size < 5:
-                continue
-            windows = np.broadcast_to(r, (r.size, r.size))
+            med = np.full(r.size, np.median(r))
         else:
             padded = np.concatenate([r[half:0:-1], r, r[-2:-half - 2:-1]])
             windows = sliding_window_view(padded, 2 * half + 1)
-        for start in range(0, r.size, 1 << 15):
-            w = windows[start:start + (1 << 15)]
-            med = np.median(w, axis=1)
-            mad = 1.4826 * np.median(np.abs(w - med[:, None]), axis=1)
-            x = r[start:start + w.shape[0]]
-            hit = (mad > 0) & (np.abs(x - med) > SPIKE_MADS * mad)
-            for j in np.flatnonzero(hit):
-                i = int(idx[start + j])
-                out.append(Glitch("spike", i + 1, f"rate dtheta/tau = {x[j]:.6g} is {abs(x[j] - med[j]) / mad[j]:.1f} "
-                                                  f"robust sigmas from the local median {med[j]:.6g}"))
+            med = np.concatenate([np.median(windows[i:i + (1 << 15)], axis=1) for i in range(0, r.size, 1 << 15)])
+        dev = np.abs(r - med)
+        sigma = 1.4826 * np.median(dev)
+        if sigma == 0:  # more than half the samples on their local median (quantised data)
+            sigma = 1.2533 * dev.mean()
+        if sigma == 0:
+            continue
+        for j in np.flatnonzero(dev > SPIKE_MADS * sigma):
+            i = int(idx[j])
+            out.append(Glitch("spike", i + 1, f"rate dtheta/tau = {r[j]:.6g} is {dev[j] / sigma:.1f} robust "
+                                              f"sigmas from the local median {med[j]:.6g}"))
     return out
 
 

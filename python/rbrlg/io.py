@@ -117,7 +117,8 @@ def _splitter(header_text):
     for delim in (",", ";", "\t"):
         if delim in header_text:
             return lambda text, d=delim: [c.strip() for c in next(csv.reader([text], delimiter=d))]
-    return lambda text: text.split()
+    # white space; a unit in brackets stays with its column name ("tau [s]")
+    return lambda text: re.findall(r"[^\s\[\(]+(?:\s*[\[\(][^\]\)]*[\]\)])?", text)
 
 
 def _load_csv(path):

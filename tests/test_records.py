@@ -1,0 +1,276 @@
+"""Real records end to end: every length, units in files, glitches found and repaired,
+batches of records, and the reports a test engineer files. Files are written by the tests."""
+
+from __future__ import annotations
+
+import html.parser
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import rbrlg
+from rbrlg.analysis import GlitchError
+from rbrlg.health import check_record
+
+RBRLG = [sys.executable, "-m", "rbrlg"]
+PATTERN_S = np.array([2.4, 2.55, 2.4, 2.55])
+NOISE = rbrlg.NoiseModel(0.0, 1.7e-8, 4.55e-10)  # (deg/h)^2, T in h
+
+
+def cli(*args, cwd=None):
+    return subprocess.run([*RBRLG, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    """A long record (for the noise) and short ones of 2, 40, 160 and 239 samples."""
+    d = tmp_path_factory.mktemp("records")
+    assert cli("simulate", "--out", d / "long.csv", "--n", 12000, "--seed", 5, "--angle-unit", "arcsec").returncode == 0
+    for n in (2, 40, 160, 239):
+        assert cli("simulate", "--out", d / f"short{n}.csv", "--n", n, "--seed", n, "--angle-unit", "arcsec").returncode == 0
+    p = cli("analyze", d / "long.csv", "--out", d / "long")
+    assert p.returncode == 0, p.stderr
+    return d
+
+
+# 1. every record length ------------------------------------------------------------------
+
+@pytest.mark.parametrize("n", [2, 40, 160, 239])
+def test_short_records_are_analysed_and_say_what_was_skipped(folder, n):
+    p = cli("analyze", folder / f"short{n}.csv", "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["n"] == n
+    names = [e["name"] for e in out["estimates"]]
+    assert {"mean", "moving average", "parabolic"} <= set(names)
+    assert abs(out["mean_rate"] - rbrlg.PAPER_OMEGA0) < 0.5
+    if n < 80:  # too short for a noise fit: said, in one line
+        assert any(w.startswith("noise fit skipped") for w in out["warnings"])
+        assert out["noise"] is None and out["estimates"][0]["U"] is None
+    text = cli("analyze", folder / f"short{n}.csv").stdout
+    assert "Static rate" in text
+
+
+def test_demo_works_at_the_papers_measuring_length(tmp_path):
+    p = cli("demo", "--n", 160, "--out", tmp_path / "demo")
+    assert p.returncode == 0, p.stderr
+    assert "Static rate" in p.stdout and (tmp_path / "demo" / "report.html").exists()
+
+
+@pytest.mark.parametrize("noise_arg", ["report", "numbers"])
+def test_a_short_record_borrows_the_noise_of_a_long_one(folder, noise_arg):
+    report = folder / "long" / "report.json"
+    arg = report if noise_arg == "report" else "2.1e-8,1.7e-8,4.55e-10"
+    p = cli("analyze", folder / "short40.csv", "--noise", arg, "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    est = {e["name"]: e for e in out["estimates"]}
+    assert "BLUE" in est and "moving average, noise-aware m" in est
+    assert all(e["U"] is not None and e["U"] > e["u"] > 0 for e in est.values())
+    assert out["noise"]["source"] == "given"
+    assert est["BLUE"]["u"] <= est["mean"]["u"]
+
+
+def test_analyze_accepts_a_noise_model_in_python():
+    tau = np.resize(PATTERN_S / 3600, 40)
+    d = rbrlg.simulate(40, tau=tau, omega0=7.1, noise=NOISE, seed=3)
+    a = rbrlg.analyze(d, tau, noise=NOISE)
+    assert a.noise is NOISE and a.noise_source == "given"
+    blue = a.estimate("BLUE")
+    assert blue.U == pytest.approx(1.959964 * blue.u, rel=1e-6)  # an exact noise: the normal factor
+
+
+def test_batch_of_records_with_one_bad_goes_on(folder, tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("tau,dtheta\n1,2\nx,3\n")
+    out = tmp_path / "reports"
+    p = cli("analyze", folder / "short40.csv", bad, folder / "short160.csv", "--out", out,
+            "--noise", folder / "long" / "report.json")
+    assert p.returncode == 1  # one failed; the others are done
+    lines = p.stdout.splitlines()
+    assert len(lines) == 4 and "bad.csv" in lines[2] and "error:" in lines[2] and "not a number" in lines[2]
+    assert "ok" in lines[1] and "ok" in lines[3] and "BLUE" in lines[1]
+    summary = json.loads((out / "summary.json").read_text())
+    assert [os.path.basename(r["file"]) for r in summary] == ["short40.csv", "bad.csv", "short160.csv"]
+    assert summary[1]["status"].startswith("error")
+    assert (out / "summary.csv").read_text().startswith("file,status,n")
+    assert (out / "short40" / "report.json").exists() and not (out / "bad").exists()
+
+
+def test_a_folder_is_a_batch(folder):
+    p = cli("analyze", folder, "--json")
+    rows = json.loads(p.stdout)
+    assert {os.path.basename(r["file"]) for r in rows} == {"long.csv", "short2.csv", "short40.csv", "short160.csv",
+                                                           "short239.csv"}
+    assert all(r["status"] == "ok" for r in rows), rows
+
+
+# 2. units that cannot go wrong silently ---------------------------------------------------
+
+def test_records_carry_their_units(tmp_path):
+    tau_h = np.resize(PATTERN_S / 3600, 100)
+    d_deg = 7.1 * tau_h
+    for name in ("r.csv", "r.npz"):
+        rbrlg.save_record(tmp_path / name, tau_h, d_deg, angle_unit="arcsec", time_unit="ms")
+        rec = rbrlg.load_record(tmp_path / name)
+        assert rec.angle_unit == "arcsec" and rec.time_unit == "ms" and rec.units_from == "file"
+        np.testing.assert_allclose(rec.dtheta, d_deg, rtol=1e-14)
+        assert rec.warnings == ()
+        with pytest.raises(ValueError, match=r"file says dtheta is in arcsec.*angle_unit='deg'"):
+            rbrlg.load_record(tmp_path / name, angle_unit="deg")
+        assert rbrlg.load_record(tmp_path / name, angle_unit="arcsec").n == 100  # agreeing is fine
+    p = cli("analyze", tmp_path / "r.csv", "--time-unit", "s")
+    assert p.returncode == 1 and "ms" in p.stderr and "'s'" in p.stderr
+
+
+@pytest.mark.parametrize("header, sep", [("tau [s],dtheta [arcsec]", ","), ("tau (s);dtheta (arcsec)", ";"),
+                                         ("tau [s]\tdtheta [arcsec]", "\t"), ("tau_x  tau [s]  dtheta [arcsec]", " ")])
+def test_units_in_column_headers_and_any_delimiter(tmp_path, header, sep):
+    tau = np.resize(PATTERN_S, 50).tolist()
+    rows = "".join(((f"0{sep}" if header.startswith("tau_x") else "") + f"{t!r}{sep}{7.1 * t!r}\n") for t in tau)
+    path = tmp_path / "h.csv"
+    path.write_text(header + "\n" + rows)
+    rec = rbrlg.load_record(path)
+    assert rec.units_from == "file" and rec.angle_unit == "arcsec"
+    assert rbrlg.mean_rate(rec.dtheta, rec.tau) == pytest.approx(7.1, rel=1e-12)
+
+
+def test_a_file_without_header_says_so(tmp_path):
+    path = tmp_path / "nohead.csv"
+    path.write_text("2.4,17.0\n2.55,18.1\n")
+    with pytest.raises(ValueError, match="no header"):
+        rbrlg.load_record(path)
+
+
+def test_forgotten_arcsec_is_a_warning_naming_the_mix_up(tmp_path):
+    path = tmp_path / "plain.csv"
+    tau = np.resize(PATTERN_S, 200).tolist()
+    path.write_text("tau,dtheta\n" + "".join(f"{t!r},{7.1 * t!r}\n" for t in tau))  # arcsec, no units
+    rec = rbrlg.load_record(path)
+    assert any("declares no units" in w for w in rec.warnings)
+    assert any("dtheta looks like arcsec" in w for w in rec.warnings)
+    p = cli("analyze", path)
+    assert p.returncode == 0 and "dtheta looks like arcsec: pass --angle-unit arcsec" in p.stderr
+    npy = tmp_path / "plain.npy"
+    np.save(npy, np.column_stack([tau, 7.1 * np.array(tau) / 3600]))
+    assert any("a .npy file carries no units" in w for w in rbrlg.load_record(npy).warnings)
+
+
+def test_more_unit_spellings_and_pulses(tmp_path):
+    tau = np.resize(PATTERN_S, 40).tolist()
+    path = tmp_path / "p.csv"
+    counter = np.round(np.cumsum(7.1 * np.array(tau)) / 0.1)  # a counter of 0.1 arcsec pulses
+    pulses = np.diff(counter, prepend=0.0).tolist()
+    path.write_text("tau,dtheta\n" + "".join(f"{t!r},{p!r}\n" for t, p in zip(tau, pulses)))
+    with pytest.raises(ValueError, match="scale_factor"):
+        rbrlg.load_record(path, angle_unit="pulse")
+    rec = rbrlg.load_record(path, angle_unit="pulse", time_unit="s", scale_factor=0.1)
+    assert rbrlg.mean_rate(rec.dtheta, rec.tau) == pytest.approx(7.1, abs=0.06 / sum(tau))  # half a pulse
+    for unit, factor in (("mrad", 0.18 / np.pi), ("urad", 1.8e-4 / np.pi), ("min", 1 / 60)):
+        assert (rbrlg.units.angle_factor(unit) if "rad" in unit else rbrlg.units.time_factor(unit)) == factor
+
+
+# 3. glitches found, named and repaired ----------------------------------------------------
+
+def _glitchy(seed, n=2000):
+    tau = np.resize(PATTERN_S / 3600, n)
+    d = rbrlg.simulate(n, tau=tau, omega0=7.1, noise=NOISE, seed=seed)
+    # a missed mark pass at row 501 (two intervals merged) and a spike at row 1201
+    dd = np.concatenate([d[:500], [d[500] + d[501]], d[502:]])
+    tt = np.concatenate([tau[:500], [tau[500] + tau[501]], tau[502:]])
+    dd[1200] += 50 * np.std(np.diff(d))
+    return dd, tt
+
+
+def test_clean_simulated_records_raise_no_false_glitches():
+    for seed in range(6):
+        r = rbrlg.simulate_rate_table(12000, seed=seed, bias_corr_time=1.0)
+        assert check_record(r.dtheta, r.tau).ok
+        tau = np.resize(PATTERN_S / 3600, 3000)
+        assert check_record(rbrlg.simulate(3000, tau=tau, omega0=7.1, noise=NOISE, seed=seed), tau).ok
+
+
+def test_glitches_are_named_with_their_rows_and_stop_the_analysis(tmp_path):
+    d, t = _glitchy(1)
+    health = check_record(d, t)
+    assert [(g.kind, g.row) for g in health.glitches] == [("missing crossing", 501), ("spike", 1201)]
+    with pytest.raises(GlitchError, match="row 501: missing crossing") as e:
+        rbrlg.analyze(d, t)
+    assert e.value.health.rows() == [501, 1201]
+    path = tmp_path / "g.csv"
+    rbrlg.save_record(path, t, d, angle_unit="arcsec")
+    p = cli("analyze", path)
+    assert p.returncode == 1 and "row 501" in p.stderr and "row 1201" in p.stderr and p.stdout == ""
+    dup = tmp_path / "dup.csv"
+    tt, dd = np.insert(t, 100, t[99]), np.insert(d, 100, d[99])
+    rbrlg.save_record(dup, tt, dd)
+    assert "row 101: duplicate" in cli("analyze", dup).stderr
+
+
+def test_a_period_that_contradicts_the_data_is_refused():
+    tau = np.resize(PATTERN_S / 3600, 400)
+    d = rbrlg.simulate(400, tau=tau, omega0=7.1, noise=NOISE, seed=2)
+    with pytest.raises(ValueError, match="period = 3 contradicts"):
+        rbrlg.analyze(d, tau, period=3)
+    assert rbrlg.analyze(d, tau, period=4).period == 4
+
+
+def test_repair_recovers_the_truth_within_its_stated_uncertainty():
+    # 60 records with two glitches each: the truth (7.1 deg/h; b2 = 0) must lie within U
+    # (95 %) in at least 51 of them (binomial, p = 0.95: P(fewer than 51) = 0.002)
+    inside = 0
+    for seed in range(60):
+        d, t = _glitchy(100 + seed)
+        a = rbrlg.analyze(d, t, noise=NOISE, repair=True)
+        assert a.repair.cut_rows == (501, 1201)
+        assert a.repair.segments == ((1, 500), (502, 1200), (1202, 1999))
+        blue = a.estimate("BLUE")
+        inside += abs(blue.rate - 7.1) <= blue.U
+    assert inside >= 51, inside
+
+
+def test_repair_from_the_command_line_states_what_was_cut(tmp_path):
+    d, t = _glitchy(7)
+    path = tmp_path / "g.csv"
+    rbrlg.save_record(path, t, d, angle_unit="arcsec")
+    p = cli("analyze", path, "--repair", "--noise", "0,1.7e-8,4.55e-10")
+    assert p.returncode == 0, p.stderr
+    assert "left out row(s) 501, 1201" in p.stdout and "3 clean segment(s)" in p.stdout
+    assert "BLUE" in p.stdout and "±" in p.stdout
+
+
+# 5. reports you can file ------------------------------------------------------------------
+
+class _Tags(html.parser.HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.tags, self.text = [], []
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.append((tag, dict(attrs)))
+
+    def handle_data(self, data):
+        self.text.append(data)
+
+
+def test_report_json_and_html_hold_everything(folder):
+    report = json.loads((folder / "long" / "report.json").read_text())
+    for key in ("version", "input", "units", "estimates", "curves", "allan", "noise", "warnings", "date", "health"):
+        assert key in report, key
+    assert len(report["input"]["sha256"]) == 64 and report["units"]["rate"] == "deg/h"
+    assert report["units"]["file_angle"] == "arcsec" and report["units"]["file_units_from"] == "file"
+    assert all({"name", "m", "rate", "u", "U"} <= set(e) for e in report["estimates"])
+    for c in ("mean", "moving_average"):
+        assert set(report["curves"][c]) >= {"n", "T", "variance", "segments"}
+    ma = next(e for e in report["estimates"] if e["name"] == "moving average")
+    assert ma["m"] <= (report["n"] + 1) // 2 and ma["window"] == report["n"] + 1 - ma["m"]
+    page = _Tags()
+    page.feed((folder / "long" / "report.html").read_text())
+    images = [a for tag, a in page.tags if tag == "img"]
+    assert len(images) >= 4 and all(a["src"].startswith("data:image/png;base64,") for a in images)
+    text = "".join(page.text)
+    assert "Static rate" in text and "record health" in text and "Table 1" in text
