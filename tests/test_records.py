@@ -274,3 +274,20 @@ def test_report_json_and_html_hold_everything(folder):
     assert len(images) >= 4 and all(a["src"].startswith("data:image/png;base64,") for a in images)
     text = "".join(page.text)
     assert "Static rate" in text and "record health" in text and "Table 1" in text
+
+
+def test_plot_redraws_the_figures_from_report_json_alone(folder, tmp_path):
+    p = cli("plot", folder / "long" / "report.json", "--out", tmp_path / "figs")
+    assert p.returncode == 0, p.stderr
+    for name in ("fig4_std_vs_time.png", "allan.png"):
+        assert (tmp_path / "figs" / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    p = cli("plot", tmp_path / "missing.json")
+    assert p.returncode == 1 and "missing.json" in p.stderr
+
+
+def test_out_pointing_at_an_existing_file_is_refused_before_any_work(folder, tmp_path):
+    target = tmp_path / "file.txt"
+    target.write_text("x")
+    p = cli("analyze", folder / "short40.csv", "--out", target)
+    assert p.returncode == 1 and "not a folder" in p.stderr and p.stdout == ""
+    assert target.read_text() == "x"

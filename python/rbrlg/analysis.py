@@ -126,7 +126,9 @@ class Analysis:
             if c is None:
                 return None
             return {"n": c.n.tolist(), "T": c.T.tolist(), "variance": c.variance.tolist(),
-                    "segments": c.segments.tolist(), "m": None if c.m is None else c.m.tolist()}
+                    "segments": c.segments.tolist(), "m": None if c.m is None else c.m.tolist(),
+                    "design_a": c.design_a.tolist(), "design_b": c.design_b.tolist(), "method": c.method,
+                    "record_length": c.record_length}
 
         mean = self.estimate("mean")
         ma = self.estimate("moving average")

@@ -18,6 +18,7 @@ examples:
   rbrlg analyze long.csv --out long        fit the noise of a long record, then for short ones:
   rbrlg analyze short*.csv --noise long/report.json --out reports    one row per record, summary.csv
   rbrlg analyze glitchy.csv --repair       estimate the clean segments between glitches
+  rbrlg plot long/report.json              redraw Fig. 4 and the Allan figure from the report alone
   rbrlg simulate --out record.csv --n 12000 --seed 1
   rbrlg choose-m 160 --period 4 --noise 2.1e-8,1.7e-8,4.55e-10 --tau 2.4
 
@@ -106,6 +107,13 @@ def _parser():
     s.add_argument("--angle-unit", choices=[u for u in ANGLE_CHOICES if u != "pulse"], default="deg",
                    help="unit of dtheta in FILE (default deg; written into the file)")
     s.add_argument("--time-unit", choices=TIME_CHOICES, default="s", help="unit of tau in FILE (default s)")
+
+    pl = sub.add_parser("plot", parents=[common], help="redraw the figures of a report.json",
+                        description="Redraw Fig. 4 and the Allan deviation from a report.json written by analyze "
+                        "or demo (it holds the curves, fits and deviations; the record is not needed).")
+    pl.add_argument("report", metavar="REPORT.json")
+    pl.add_argument("--out", metavar="DIR", default=None, help="output folder (default: the report's folder)")
+    pl.add_argument("--force", action="store_true", help="replace files in DIR that rbrlg did not write")
 
     c = sub.add_parser("choose-m", parents=[common], help="the number of moving-average windows for N samples",
                        description="The paper's rule, the exact optimum of eq 14 and, with --noise, the m of least "
@@ -202,7 +210,7 @@ def cmd_demo(args):
     paths = write_report(result, args.out, figures=figs, title="rbrlg demo: a simulated record like the paper's",
                          omega0=PAPER_OMEGA0, extra={"seed": args.seed, "simulation": "rate-table instrument, "
                                                      "Table 1 No. 1 exp. 1 noise, bias correlation time 1 h"},
-                         force=args.force)
+                         force=args.force, comparison=comparison)
     # everything is computed and written: only now is anything printed
     table = [] if comparison is None else [
         "", f"Estimators for one measurement of {comparison.n} samples at the fitted noise (B² left out):",
@@ -281,7 +289,7 @@ def _write_outputs(result, rec, out, title, force):
 
     comparison = _comparison(result, np.asarray(rec.tau))
     figs = _figures(result, out, comparison, force)
-    return write_report(result, out, figures=figs, title=title, force=force)
+    return write_report(result, out, figures=figs, title=title, force=force, comparison=comparison)
 
 
 def cmd_analyze(args):
@@ -405,6 +413,74 @@ def cmd_simulate(args):
     return 0
 
 
+def _curve_from(d):
+    from .noise import VarianceCurve
+
+    arr = lambda k, t=float: np.asarray(d[k], dtype=t)  # noqa: E731
+    return VarianceCurve(n=arr("n", np.int64), T=arr("T"), variance=arr("variance"), segments=arr("segments", np.int64),
+                         method=d.get("method", "mean"), m=None if d.get("m") is None else arr("m", np.int64),
+                         design_a=arr("design_a"), design_b=arr("design_b"), record_length=int(d.get("record_length", 0)))
+
+
+def _model_from(d):
+    from .theory import NoiseModel
+
+    if d is None:
+        return None
+    se = d.get("stderr")
+    return NoiseModel(d["b2"], d["sigma_r2"], d["sigma_q2"],
+                      stderr=None if se is None else (se["b2"], se["sigma_r2"], se["sigma_q2"]))
+
+
+def cmd_plot(args):
+    """Redraw the record's figures from report.json alone."""
+    from ._files import OutputDir
+    from .noise import AllanNoise
+
+    try:
+        with open(args.report, encoding="utf-8") as f:
+            report = json.load(f)
+        curves = report.get("curves") or {}
+        allan_part = report.get("allan")
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{args.report}: not a report.json ({_message(e)})") from None
+    out = OutputDir(args.out or os.path.dirname(os.path.abspath(args.report)), force=args.force)
+    out.check(["fig4_std_vs_time.png", "allan.png"])
+    try:
+        import io
+
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise RuntimeError("figures need matplotlib: pip install 'rbrlg[plot]'") from None
+    from . import plot
+
+    figs = {}
+    try:
+        if curves.get("mean") and curves.get("moving_average"):
+            figs["fig4_std_vs_time"] = plot.fig4_std_vs_time(
+                _curve_from(curves["mean"]), _curve_from(curves["moving_average"]),
+                mean_fit=_model_from(report.get("table1")), ma_fit=_model_from(report.get("table2")),
+                exact_fit=_model_from(report.get("exact_fit_ma")), time_unit="s", time_scale=3600.0)
+        if allan_part and allan_part.get("taus"):
+            fit = AllanNoise(*(allan_part[k] for k in ("Q", "N", "B", "K", "R")))
+            figs["allan"] = plot.allan(allan_part["taus"], allan_part["dev"], fit, time_unit="s", time_scale=3600.0)
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"{args.report}: incomplete report ({_message(e)})") from None
+    if not figs:
+        raise ValueError(f"{args.report}: holds no curves or Allan deviation to draw (the record was too short)")
+    paths = []
+    for name, fig in figs.items():
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=120)
+        plt.close(fig)
+        paths.append(out.write(f"{name}.png", buf.getvalue()))
+    _print(*(f"wrote {p}" for p in paths))
+    return 0
+
+
 def cmd_choose_m(args):
     from ._validate import as_count
     from .theory import compare_estimators, ma_variance_ratios, optimal_m
@@ -422,7 +498,8 @@ def cmd_choose_m(args):
     if noise is not None:
         tau = args.tau / 3600
         best = optimal_m(n, period=args.period, noise=noise, tau=tau)
-        lines += [f"  least total variance (noise):    m = {best}", "",
+        small = min(best, n + 1 - best)  # m and N+1-m are the same estimator
+        lines += [f"  least total variance (noise):    m = {small} (windows of {n + 1 - small})", "",
                   str(compare_estimators(n, tau, noise, period=args.period))]
     _print(*lines)
     return 0
@@ -449,7 +526,8 @@ def main(argv=None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    handler = {"demo": cmd_demo, "analyze": cmd_analyze, "simulate": cmd_simulate, "choose-m": cmd_choose_m}[args.command]
+    handler = {"demo": cmd_demo, "analyze": cmd_analyze, "simulate": cmd_simulate, "choose-m": cmd_choose_m,
+               "plot": cmd_plot}[args.command]
     try:
         return handler(args)
     except KeyboardInterrupt:

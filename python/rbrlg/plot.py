@@ -10,6 +10,20 @@ from .theory import ma_variance_ratios
 __all__ = ["fig2_ratios_vs_m", "fig3_ratios_vs_n", "fig4_std_vs_time", "estimator_comparison", "allan", "save_analysis_figures"]
 
 
+def _log_ticks(ax, axis="both"):
+    """Readable ticks on log axes that span less than a decade or two: labelled 1-2-5
+    minor ticks in plain numbers (matplotlib labels only the decades otherwise)."""
+    from matplotlib import ticker
+
+    for name in ("x", "y") if axis == "both" else (axis,):
+        a = getattr(ax, f"{name}axis")
+        lo, hi = getattr(ax, f"get_{name}lim")()
+        if lo > 0 and hi / lo < 100:
+            a.set_minor_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+            a.set_minor_formatter(ticker.FormatStrFormatter("%.3g"))
+            a.set_major_formatter(ticker.FormatStrFormatter("%.3g"))
+
+
 def _axes(ax, figsize=(6.4, 4.4)):
     import matplotlib.pyplot as plt
 
@@ -30,7 +44,9 @@ def fig2_ratios_vs_m(n=100, *, ax=None):
     best = int(ms[np.argmin(q)])
     ax.axvline(best, color="0.6", lw=0.8, ls=":")
     ax.annotate(f"min at M = {best}", (best, q.min()), xytext=(8, 12), textcoords="offset points", fontsize=9)
-    ax.set(xlabel="number of windows M", ylabel="ratio to the mean estimator (same T)",
+    ax.annotate(f"σQ'/σQ = {q.min():.3f} (variance ratio {q.min() ** 2:.3f})", (best, q.min()),
+                xytext=(8, -4), textcoords="offset points", fontsize=8, color="C0")
+    ax.set(xlabel="number of windows M", ylabel="standard-deviation ratio to the mean estimator (same T)",
            title=f"Fig. 2: moving average, N = {n}", xlim=(1, n), ylim=(0, None))
     ax.grid(alpha=0.3)
     ax.legend()
@@ -44,7 +60,7 @@ def fig3_ratios_vs_n(m=10, n_values=range(20, 101), *, ax=None):
     r, q = np.array([ma_variance_ratios(int(n), m) for n in ns]).T
     ax.plot(ns, q, "-", color="C0", label=r"A: $\sigma_Q'/\sigma_Q$ (eq 14)")
     ax.plot(ns, r, "--", color="C3", label=r"B: $\sigma_R'/\sigma_R$ (eq 13)")
-    ax.set(xlabel="number of samples N", ylabel="ratio to the mean estimator (same T)",
+    ax.set(xlabel="number of samples N", ylabel="standard-deviation ratio to the mean estimator (same T)",
            title=f"Fig. 3: moving average, M = {m}", ylim=(0, None))
     ax.grid(alpha=0.3)
     ax.legend()
@@ -60,29 +76,35 @@ def fig4_std_vs_time(mean_curve, ma_curve, *, mean_fit=None, ma_fit=None, exact_
     ``exact_fit`` draws the exact-design model of each curve. ``time_scale`` converts the
     curve's time unit for the axis (3600 shows hours as seconds)."""
     fig, ax = _axes(ax)
-    ma_label = "moving average" if ma_curve.m is None else f"moving average (M = {int(ma_curve.m[0])})"
-    for curve, fit, color, lab in ((mean_curve, mean_fit, "C0", "mean"), (ma_curve, ma_fit, "C1", ma_label)):
+    ms = ma_curve.m
+    ma_label = ("moving average" if ms is None else f"moving average (M = {int(ms[0])})"
+                if np.all(ms == ms[0]) else "moving average (optimal M per N)")
+    for curve, fit, color, marker, lab in ((mean_curve, mean_fit, "C0", "o", "mean"),
+                                           (ma_curve, ma_fit, "C1", "s", ma_label)):
         x = curve.T * time_scale
-        ax.plot(x, curve.std, "o", ms=4, color=color, label=f"{lab}: measured")
+        ax.plot(x, curve.std, marker, ms=4, mfc="none", color=color, label=f"{lab}: measured")
         grid = np.geomspace(curve.T.min(), curve.T.max(), 200)
         if fit is not None:
-            ax.plot(grid * time_scale, np.sqrt(fit.variance(grid)), "-", color=color, lw=1.5,
+            ax.plot(grid * time_scale, np.sqrt(fit.variance(grid)), "-", color=color, lw=1.5, alpha=0.8,
                     label=f"{lab}: eq 5 fit {fit.paper_form()}")
         if exact_fit is not None:
             model = exact_fit.b2 + exact_fit.sigma_r2 * curve.design_a + exact_fit.sigma_q2 * curve.design_b
-            ax.plot(x, np.sqrt(model), ":", color=color, lw=1.5, label=f"{lab}: exact design, one noise model")
+            ax.plot(x, np.sqrt(model), "--", color="0.25" if color == "C0" else "0.55", lw=1.2,
+                    dashes=(4, 2) if color == "C0" else (1, 2), label=f"{lab}: exact design, one noise model")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set(xlabel=f"measuring time T ({time_unit})", ylabel=f"standard deviation of the rate ({rate_unit})",
            title="Fig. 4: mean vs moving average")
+    _log_ticks(ax)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
     return fig
 
 
-def estimator_comparison(comparison, *, ax=None):
+def estimator_comparison(comparison, *, time_unit="h", time_scale=1.0, ax=None):
     """Bars of each estimator's standard deviation relative to the mean estimator, from an
-    :class:`~rbrlg.EstimatorComparison`."""
+    :class:`~rbrlg.EstimatorComparison` (``T`` shown in ``time_unit``: its own time unit
+    times ``time_scale``)."""
     fig, ax = _axes(ax, figsize=(6.4, 3.8))
     names = [r.name + (f" (m={r.m})" if r.m is not None else "") for r in comparison.rows]
     rel = [r.relative for r in comparison.rows]
@@ -90,7 +112,7 @@ def estimator_comparison(comparison, *, ax=None):
     for b, v in zip(bars, rel[::-1]):
         ax.text(v + 0.01, b.get_y() + b.get_height() / 2, f"{v:.3f}", va="center", fontsize=8)
     ax.set(xlim=(0, 1.15), xlabel="standard deviation / mean estimator's",
-           title=f"Estimators at N = {comparison.n}, T = {comparison.T:.4g} (time unit of tau)")
+           title=f"Estimators at N = {comparison.n}, T = {comparison.T * time_scale:.4g} {time_unit}")
     ax.grid(alpha=0.3, axis="x")
     return fig
 
@@ -111,13 +133,27 @@ def allan(taus, adev, fit=None, *, rate_unit="°/h", time_unit="h", time_scale=1
                           label=f"{labels[name]} = {getattr(fit, name):.3g}")
         ax.loglog(grid * time_scale, fit.adev(grid), "-", color="0.3", lw=1.2, label="fitted model")
     ax.set(xlabel=f"averaging time τ ({time_unit})", ylabel=f"Allan deviation ({rate_unit})", title="Allan deviation")
+    _log_ticks(ax)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
     return fig
 
 
-#: The figures :func:`save_analysis_figures` may write (``<name>.png``).
-FIGURE_NAMES = ("fig2_ratios_vs_m", "fig3_ratios_vs_n", "fig4_std_vs_time", "estimators", "allan")
+#: The figures :func:`save_analysis_figures` may write (``<name>.png``) and what each shows.
+FIGURE_CAPTIONS = {
+    "fig2_ratios_vs_m": "Paper Fig. 2 (eq 13-14): the moving average's standard deviations relative to the mean "
+                        "estimator, quantization (A) and angle random walk (B), against the number of windows M at "
+                        "N = 100. The quantization ratio is least near M = (N+1)/3 (as a variance ratio, 0.157).",
+    "fig3_ratios_vs_n": "Paper Fig. 3: the same two standard-deviation ratios against N at M = 10.",
+    "fig4_std_vs_time": "Paper Fig. 4 for this record: standard deviation of the static rate against measuring time "
+                        "T, from non-overlapping segments, mean (circles) and moving average (squares), with the eq 5 "
+                        "fits (solid) and the exact-design model of one noise model for both (dashed).",
+    "estimators": "Standard deviation of each estimator relative to the mean estimator for one measurement at the "
+                  "record's noise (B² left out, as it is the same for all): the BLUE is the least.",
+    "allan": "Overlapping Allan deviation of the rate averaged over each bias period, with the IEEE Std 952 noise "
+             "terms fitted to it (quantization, angle random walk, bias instability, rate random walk, ramp).",
+}
+FIGURE_NAMES = tuple(FIGURE_CAPTIONS)
 
 
 def save_analysis_figures(analysis, outdir, *, comparison=None, dpi=120, force=False) -> dict:
@@ -141,7 +177,7 @@ def save_analysis_figures(analysis, outdir, *, comparison=None, dpi=120, force=F
                                                     ma_fit=analysis.table2, exact_fit=analysis.exact_ma,
                                                     time_unit="s", time_scale=3600.0)
     if comparison is not None:
-        figs["estimators"] = estimator_comparison(comparison)
+        figs["estimators"] = estimator_comparison(comparison, time_unit="s", time_scale=3600.0)
     if analysis.allan is not None:
         figs["allan"] = allan(analysis.allan_taus, analysis.allan_adev, analysis.allan, time_unit="s", time_scale=3600.0)
     paths = {}

@@ -110,7 +110,7 @@ REPORT_NAMES = ("report.json", "report.html")
 
 
 def write_report(analysis, outdir, *, figures=None, title="rbrlg report", omega0=None, extra=None,
-                 force=False) -> dict:
+                 force=False, comparison=None) -> dict:
     """Write ``report.json`` and a self-contained ``report.html`` (figures embedded) to
     ``outdir``; returns the paths. Each file is written atomically; a file rbrlg did not
     write there is not replaced unless ``force`` (FileExistsError)."""
@@ -125,8 +125,13 @@ def write_report(analysis, outdir, *, figures=None, title="rbrlg report", omega0
         summary.update(extra)
     json_text = json.dumps(summary, indent=2)
     text = html.escape(format_analysis(analysis, omega0=omega0))
-    figs = "".join(f"<figure>{_img(p)}<figcaption>{html.escape(name)}</figcaption></figure>"
+    from .plot import FIGURE_CAPTIONS
+
+    figs = "".join(f"<figure>{_img(p)}<figcaption><b>{html.escape(name)}</b>: "
+                   f"{html.escape(FIGURE_CAPTIONS.get(name, ''))}</figcaption></figure>"
                    for name, p in (figures or {}).items())
+    table = "" if comparison is None else (
+        f"<h2>Estimators for one measurement of {comparison.n} samples</h2><pre>{html.escape(str(comparison))}</pre>")
     page = f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>{html.escape(title)}</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;}} pre{{background:#f6f6f6;padding:1em;
@@ -135,6 +140,7 @@ overflow-x:auto;}} figure{{display:inline-block;margin:0.5em;}} img{{max-width:5
 <p>Static rate and noise of a rate-biased ring laser gyro record (Zhan et al., Acta Optica Sinica
 29(11):3197, 2009, and beyond). Rates in °/h, times in hours unless a figure says otherwise.</p>
 <pre>{text}</pre>
+{table}
 <h2>Figures</h2>{figs}
 <h2>Numbers</h2><pre>{html.escape(json_text)}</pre>
 </body></html>

@@ -162,7 +162,9 @@ def estimator_variance(w, tau, noise, *, bias_corr_time=None) -> float:
 
 
 def ma_variance_ratios(n, m) -> tuple[float, float]:
-    """Eq 13 and 14: ``(sigma_R'/sigma_R, sigma_Q'/sigma_Q)`` of the moving average.
+    """Eq 13 and 14: ``(sigma_R'/sigma_R, sigma_Q'/sigma_Q)`` of the moving average, as
+    **standard-deviation** ratios (square them for the variance ratios: at N = 40, M = 13 the
+    quantization ratio is 0.396, i.e. 0.157 in variance, the paper's "about 0.16").
 
     The moving average's variance over ``T = n tau`` (constant tau) is
     ``sigma_R'^2 / T + 2 sigma_Q'^2 / T^2``; the ratios compare it with the mean
@@ -350,7 +352,8 @@ def compare_estimators(n, tau, noise, period=1, *, include_b2=False) -> Estimato
         ("moving average, exact m", optimal_m(n, period=period)),
         ("moving average, noise-aware m", optimal_m(n, period=period, noise=noise, tau=t)),
     ):
-        candidates.append((label, m, weights(n, "moving_average", m=m)))
+        # m and n + 1 - m give the same weights: report the smaller of the pair
+        candidates.append((label, min(m, n + 1 - m), weights(n, "moving_average", m=m)))
     candidates.append(("parabolic", None, weights(n, "parabolic")))
     # with only a bias every unbiased estimator has the same variance b2: the mean is a BLUE
     blue = weights(n, "blue", noise=noise, tau=t) if (r2 > 0 or q2 > 0) else weights(n, "mean")
