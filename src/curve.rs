@@ -1,4 +1,4 @@
-//! Variance-vs-measuring-time curves (SPEC 3): cut one record into consecutive segments of
+//! Variance-vs-measuring-time curves (docs/theory.md, "Variance curves and fits"): cut one record into consecutive segments of
 //! `n` samples, estimate each, take the sample variance. Every estimator whose weights
 //! are piecewise polynomial in the sample index (mean, moving average, parabolic) is
 //! evaluated in O(1) per segment from double-double prefix moments `sum h^k y_h`; the
@@ -31,7 +31,7 @@ pub struct CurvePoint {
     /// Unbiased sample variance (ddof = 1) of the segment estimates.
     pub variance: f64,
     pub segments: usize,
-    /// Exact regressors (SPEC 3.1), averaged over the segments:
+    /// Exact regressors (docs/theory.md, "Variance curves and fits"), averaged over the segments:
     /// `sum w^2 tau / (sum w tau)^2` and `sum (w_{i+1} - w_i)^2 / (sum w tau)^2`.
     pub design_a: f64,
     pub design_b: f64,
@@ -307,7 +307,7 @@ fn check_inputs(dtheta: &[f64], tau: &[f64], n_values: &[usize]) -> Result<()> {
     Ok(())
 }
 
-/// The variance curve of `dtheta` for each `n` of `n_values` (SPEC 3): consecutive
+/// The variance curve of `dtheta` for each `n` of `n_values` (docs/theory.md, "Variance curves and fits"): consecutive
 /// segments from the first sample, the remainder left out, ddof = 1, T = mean segment time.
 ///
 /// Data far from order one are brought to it by powers of two first (angle by `2^a`, time

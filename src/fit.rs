@@ -1,4 +1,4 @@
-//! Non-negative weighted least squares for the noise fits (SPEC 3, 3.1, 3.2).
+//! Non-negative weighted least squares for the noise fits (docs/theory.md, "Variance curves and fits", "Allan variance").
 //!
 //! With at most a handful of coefficients the exact NNLS solution is found by trying every
 //! set of free coefficients: the optimum is the unconstrained least-squares solution on

@@ -454,7 +454,7 @@ fn vec1(a: &PyReadonlyArray1<'_, f64>, arg: &'static str) -> PyResult<Vec<f64>> 
     Ok(a.as_array().to_vec())
 }
 
-/// The variance curve (SPEC 3): a dict of equal-length arrays.
+/// The variance curve (docs/theory.md, "Variance curves and fits"): a dict of equal-length arrays.
 #[pyfunction]
 #[pyo3(signature = (dtheta, tau, n_values, method, m=None, noise=None))]
 fn variance_curve<'py>(

@@ -1,5 +1,5 @@
 //! Exact variances of the estimators under the measurement model of eq 1, the optimal
-//! number of windows, and the best linear unbiased estimator (SPEC 2, 2.1).
+//! number of windows, and the best linear unbiased estimator (docs/theory.md, "Estimators").
 
 use crate::error::{check_positive, check_variance, Error, Result};
 use crate::estimate::check_m;
@@ -167,7 +167,7 @@ pub fn optimal_m_exact(n: u64, period: u64) -> Result<u64> {
 }
 
 /// Sums of the moving-average weights against tau, O(1) per `m` after O(n) set-up:
-/// `sum w tau` and `sum w^2 tau` (SPEC 2.1 regressors).
+/// `sum w tau` and `sum w^2 tau` (docs/theory.md, "Estimators").
 struct MaTauSums {
     /// `front[k][t] = sum_{i<=t} i^k tau_i` (1-based i), k = 0, 1, 2.
     front: [Vec<f64>; 3],
@@ -242,7 +242,7 @@ pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Resul
         .ok_or_else(|| Error::invalid("period", "no feasible m"))
 }
 
-/// The exact variance of `sum w dtheta / sum w tau` under eq 1 (SPEC 2.1):
+/// The exact variance of `sum w dtheta / sum w tau` under eq 1 (docs/theory.md, "Estimators"):
 /// `[sigma_r2 sum w^2 tau + sigma_q2 sum_{i=0}^{N} (w_{i+1} - w_i)^2] / (sum w tau)^2` plus
 /// the bias term, with `w_0 = w_{N+1} = 0`. The bias term is `b2` for a bias constant over
 /// the record (`bias_corr_time = None`), else that of a first-order Gauss-Markov bias
@@ -317,7 +317,7 @@ pub fn design_sums(w: &[f64], tau: &[f64]) -> (f64, f64, f64) {
 }
 
 /// The best linear unbiased estimator's weights `w = Sigma^-1 tau`, with
-/// `Sigma = sigma_r2 diag(tau) + sigma_q2 D`, D = tridiag(-1, 2, -1) (SPEC 2.1), scaled to
+/// `Sigma = sigma_r2 diag(tau) + sigma_q2 D`, D = tridiag(-1, 2, -1) (docs/theory.md, "Estimators"), scaled to
 /// mean 1. The tridiagonal elimination is written in the excess `e_i = u_i - q` of each
 /// pivot, so every step adds positive numbers: no cancellation, for any n and for
 /// `sigma_r2 = 0` (parabolic weights) or `sigma_q2 = 0` (mean weights).

@@ -1,5 +1,5 @@
 """The static-rate estimators of Zhan et al. (2009): the mean (eq 3) and the moving
-average (eq 7-8), and the general weighted form they are both instances of (SPEC 2.1)."""
+average (eq 7-8), and the general weighted form they are both instances of (docs/theory.md, "Estimators")."""
 
 from __future__ import annotations
 
@@ -120,7 +120,7 @@ def _n_samples(dtheta) -> int:
 def weighted_rate(dtheta, tau, w):
     """Static rate ``sum(w * dtheta) / sum(w * tau)`` of one or many records.
 
-    Unbiased for any ``tau`` pattern and any ``w >= 0`` (SPEC 2.1).
+    Unbiased for any ``tau`` pattern and any ``w >= 0`` (docs/theory.md, "Estimators").
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """Noise characterisation of one long record: the variance of the static-rate estimate
-against measuring time (SPEC 3), the eq 5 fit of the paper's Tables 1-2, the fit on the
-estimator's exact design (SPEC 3.1), and the Allan deviation (SPEC 3.2)."""
+against measuring time (docs/theory.md, "Variance curves and fits"), the eq 5 fit of the paper's Tables 1-2, the fit on the
+estimator's exact design (docs/theory.md, "Variance curves and fits"), and the Allan deviation (docs/theory.md, "Allan variance")."""
 
 from __future__ import annotations
 
@@ -52,7 +52,7 @@ class VarianceCurve:
     m : (K,) int array or None
         Windows of the moving average at each ``n``.
     design_a, design_b : (K,) float arrays
-        The estimator's exact regressors (SPEC 3.1), averaged over the segments:
+        The estimator's exact regressors (docs/theory.md, "Variance curves and fits"), averaged over the segments:
         ``sum(w^2 tau) / (sum w tau)^2`` and ``sum (w_{i+1} - w_i)^2 / (sum w tau)^2``, so
         that ``variance ~ b2 + sigma_r2 design_a + sigma_q2 design_b``.
     noise : NoiseModel or None
@@ -115,7 +115,7 @@ def variance_curve(dtheta, tau, n_values, *, method="mean", m=None, noise=None) 
     For each ``n`` of ``n_values`` the record is cut into consecutive, non-overlapping
     segments of ``n`` samples from the first sample (the remainder is left out), each
     segment is estimated with ``method``, and the unbiased sample variance (ddof = 1) of
-    the estimates is taken; ``T`` is the mean of the segments' ``sum(tau)`` (SPEC 3, the
+    the estimates is taken; ``T`` is the mean of the segments' ``sum(tau)`` (docs/theory.md, "Variance curves and fits"; the
     paper's Tables 1-2 and Fig. 4). The mean, moving-average and parabolic estimators cost
     O(1) per segment after one pass of double-double prefix sums over the record; the BLUE
     costs O(n) per segment.
@@ -296,7 +296,7 @@ def fit_noise(curve: VarianceCurve) -> NoiseModel:
     """Fit the physical noise on the exact design of the estimator that made ``curve``.
 
     ``variance = b2 + sigma_r2 a(n) + sigma_q2 b(n)`` with the curve's exact regressors
-    ``a = sum(w^2 tau)/(sum w tau)^2`` and ``b = sum(dw^2)/(sum w tau)^2`` (SPEC 3.1), so
+    ``a = sum(w^2 tau)/(sum w tau)^2`` and ``b = sum(dw^2)/(sum w tau)^2`` (docs/theory.md, "Variance curves and fits"), so
     mean, moving-average, parabolic and BLUE curves of one record all estimate the same
     physical ``sigma_r2`` and ``sigma_q2``, whereas eq 5 fitted to a moving-average curve
     gives "equivalent" coefficients that depend on the range of ``n``. Weighted and
@@ -424,7 +424,7 @@ class AllanNoise:
     ``Q`` quantization (angle), ``N`` angle random walk (rate x sqrt(time)), ``B`` bias
     instability (rate; the plateau is 0.664 B), ``K`` rate random walk (rate / sqrt(time)),
     ``R`` rate ramp (rate / time); ``stderr`` holds their standard errors in the same order.
-    For an RBRLG record, ``Q`` estimates sigma_Q and ``N`` estimates sigma_R (SPEC 3.2).
+    For an RBRLG record, ``Q`` estimates sigma_Q and ``N`` estimates sigma_R (docs/theory.md, "Allan variance").
     """
 
     Q: float

@@ -1,5 +1,5 @@
 """Exact variances of the estimators under the model of eq 1, eq 13-14, the choice of the
-number of windows, and the comparison of estimators (SPEC 2, 2.1)."""
+number of windows, and the comparison of estimators (docs/theory.md, "Estimators")."""
 
 from __future__ import annotations
 
@@ -119,7 +119,7 @@ def _noise_args(noise) -> tuple[float, float, float]:
 
 
 def estimator_variance(w, tau, noise, *, bias_corr_time=None) -> float:
-    """Exact variance of the estimator ``sum(w dtheta) / sum(w tau)`` under eq 1 (SPEC 2.1).
+    """Exact variance of the estimator ``sum(w dtheta) / sum(w tau)`` under eq 1 (docs/theory.md, "Estimators").
 
     ``Var = [sigma_r2 sum(w_i^2 tau_i) + sigma_q2 sum_{i=0}^{N} (w_{i+1} - w_i)^2]
     / (sum w_i tau_i)^2 + b2`` with ``w_0 = w_{N+1} = 0``: the angle random walk sees the
@@ -319,7 +319,7 @@ def compare_estimators(n, tau, noise, period=1, *, include_b2=False) -> Estimato
         The exact and noise-aware ``m`` keep windows of whole periods.
     include_b2 : bool, default False
         The bias floor ``b2`` is the same for every unbiased estimator, so by default it is
-        left out to show what the estimator changes (as SPEC 2.1's table does).
+        left out to show what the estimator changes (as the README's table does).
 
     Returns
     -------
