@@ -25,6 +25,7 @@ from hypothesis import given, strategies as st
 from hypothesis.extra import numpy as hnp
 
 import rbrlg
+from rbrlg.health import check_record
 
 pytestmark = pytest.mark.fuzz
 
@@ -34,7 +35,7 @@ ALLOWED = (ValueError, TypeError, MemoryError)
 ARGUMENTS = re.compile(
     r"\b(dtheta|tau|tau0|w|n|m|method|noise|b2|sigma_r2|sigma_q2|T|variance|segments|n_values|rate|y|"
     r"taus|adev|period|rule|seed|reps|omega0|digits|curve|stderr|covariance|bias_corr_time|"
-    r"quantization|methods|blocks_per_task)\b"
+    r"quantization|methods|blocks_per_task|coverage|noise)\b"
 )
 
 
@@ -293,6 +294,9 @@ def test_junk_is_refused_with_a_named_argument(a, b, c, noise):
         (rbrlg.rate_series, (a, b)),
         (rbrlg.NoiseModel, (c, 0.0, 0.0)),
         (rbrlg.compare_estimators, (c, b, noise)),
+        (rbrlg.rate_uncertainty, (a, b, noise)),
+        (rbrlg.analyze, (a, b)),
+        (check_record, (a, b)),
     ]:
         call(fn, *args)
     call(rbrlg.weights, c if isinstance(c, int) and 0 < c < 50 else 5, "blue", noise=noise, tau=b)
@@ -341,3 +345,38 @@ def test_optimal_m_is_exact_for_every_n_accepted(n, period):
         if 1 <= other <= n:
             assert key(other) <= key(m)
     assert rbrlg.optimal_m(n, rule="paper") == max(1, (n + 1) // 3)
+
+
+junk_bytes = st.one_of(
+    st.binary(max_size=300),
+    st.text(max_size=300).map(str.encode),
+    st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True)), max_size=30).map(
+        lambda rows: ("tau,dtheta\n" + "".join(f"{a},{b}\n" for a, b in rows)).encode()),
+    st.sampled_from([b"", b"\xff\xfe", b"tau;dtheta\n1;2\n", b"# units: dtheta=furlong tau=s\ntau,dtheta\n1,2\n",
+                     b"tau [fortnight],dtheta\n1,2\n1,2\n", b"PK\x03\x04garbage"]),
+)
+
+
+@given(junk_bytes, st.sampled_from([".csv", ".npy", ".npz", ".txt"]),
+       st.lists(st.sampled_from(["--json", "--repair", "--angle-unit", "arcsec", "--period", "3", "--noise", "1,2",
+                                 "--time-unit", "h", "--m", "0", "--scale-factor", "-1"]), max_size=4))
+def test_cli_on_junk_files_answers_or_refuses_in_one_line(tmp_path_factory, data, ext, flags):
+    import contextlib
+    import io
+
+    from rbrlg import cli
+
+    path = tmp_path_factory.mktemp("junk") / f"rec{ext}"
+    path.write_bytes(data)
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = cli.main(["analyze", str(path), *flags])
+        except SystemExit as e:  # argparse usage errors
+            code = e.code
+    assert code in (0, 1, 2), code
+    assert "Traceback" not in err.getvalue()
+    if code == 1:  # one record: one error line and nothing else; several: a row says why
+        one = err.getvalue().startswith("rbrlg: error: ") and out.getvalue() == ""
+        batch = "error: " in out.getvalue()
+        assert one or batch, (out.getvalue(), err.getvalue())

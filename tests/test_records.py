@@ -291,3 +291,31 @@ def test_out_pointing_at_an_existing_file_is_refused_before_any_work(folder, tmp
     p = cli("analyze", folder / "short40.csv", "--out", target)
     assert p.returncode == 1 and "not a folder" in p.stderr and p.stdout == ""
     assert target.read_text() == "x"
+
+
+def test_rate_uncertainty_covers_at_its_stated_level():
+    # 2000 simulated 160-sample records with a known noise (b2 > 0: a random constant bias per
+    # record): the truth must lie within +-U (95 %) in 95 % +- 1.5 % of them (binomial sd 0.49 %,
+    # so +-3 sd), for the mean, the moving average and the BLUE; with the normal factor here,
+    # since the noise is exact.
+    noise = rbrlg.NoiseModel(2.1e-8, 1.7e-8, 4.55e-10)
+    tau = np.resize(PATTERN_S / 3600, 160)
+    d = rbrlg.simulate(160, tau=tau, omega0=7.1, noise=noise, reps=2000, seed=11)
+    for method, m in (("mean", None), ("moving_average", 13), ("blue", None)):
+        w = rbrlg.weights(160, method, m=m, noise=noise, tau=tau)
+        u, U = rbrlg.rate_uncertainty(w, tau, noise)
+        inside = np.mean(np.abs(rbrlg.weighted_rate(d, tau, w) - 7.1) <= U)
+        assert abs(inside - 0.95) <= 0.015, (method, inside)
+        assert U / u == pytest.approx(1.959964, rel=1e-6)
+
+
+def test_rate_uncertainty_widens_for_an_uncertain_noise():
+    tau = np.resize(PATTERN_S / 3600, 160)
+    w = rbrlg.weights(160, "mean")
+    exact = rbrlg.NoiseModel(0.0, 1.7e-8, 4.55e-10)
+    fitted = rbrlg.NoiseModel(0.0, 1.7e-8, 4.55e-10, stderr=(0.0, 0.5e-8, 1e-10))
+    u0, U0 = rbrlg.rate_uncertainty(w, tau, exact)
+    u1, U1 = rbrlg.rate_uncertainty(w, tau, fitted)
+    assert u0 == u1 and U1 > U0
+    with pytest.raises(ValueError, match="coverage"):
+        rbrlg.rate_uncertainty(w, tau, exact, coverage=1.5)

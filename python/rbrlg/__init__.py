@@ -18,6 +18,7 @@ from .theory import (
     estimator_variance,
     ma_variance_ratios,
     optimal_m,
+    rate_uncertainty,
 )
 
 from .simulate import (
@@ -44,8 +45,10 @@ from .noise import (
     rate_series,
     variance_curve,
 )
-from .io import Record, load_record, save_record
-from .analysis import Analysis, analyze
+from .io import Record, RecordError, load_record, save_record
+from .analysis import Analysis, GlitchError, RateEstimate, Repair, analyze
+from .health import Glitch, Health, check_record
+from . import units
 from ._rbrlg import BLOCK_REPS
 
 try:
@@ -61,6 +64,7 @@ __all__ = [
     "weights",
     "NoiseModel",
     "estimator_variance",
+    "rate_uncertainty",
     "ma_variance_ratios",
     "optimal_m",
     "compare_estimators",
@@ -87,6 +91,14 @@ __all__ = [
     "save_record",
     "Analysis",
     "analyze",
+    "GlitchError",
+    "RateEstimate",
+    "Repair",
+    "RecordError",
+    "Health",
+    "Glitch",
+    "check_record",
+    "units",
     "EARTH_RATE",
     "PAPER_LATITUDE",
     "PAPER_OMEGA0",
