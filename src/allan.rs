@@ -1,5 +1,5 @@
-//! Overlapping Allan deviation of a uniformly sampled rate (docs/theory.md, "Allan variance"), the computation of
-//! `allantools.oadev(rate, rate=1/tau0, data_type="freq")`: the phase is the cumulative sum
+//! Overlapping Allan deviation of a uniformly sampled rate (docs/theory.md, "Allan
+//! variance"), the computation of `allantools.oadev(rate, rate=1/tau0, data_type="freq")`: the phase is the cumulative sum
 //! of the mean-removed rate times tau0 (with a leading 0), and for each averaging factor m
 //! `sigma^2 = sum (x_{i+2m} - 2 x_{i+m} + x_i)^2 / (2 (m tau0)^2 (N - 2m))`, N = len(x).
 

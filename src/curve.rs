@@ -1,5 +1,5 @@
-//! Variance-vs-measuring-time curves (docs/theory.md, "Variance curves and fits"): cut one record into consecutive segments of
-//! `n` samples, estimate each, take the sample variance. Every estimator whose weights
+//! Variance-vs-measuring-time curves (docs/theory.md, "Variance curves and fits"): cut one
+//! record into consecutive segments of `n` samples, estimate each, take the sample variance. Every estimator whose weights
 //! are piecewise polynomial in the sample index (mean, moving average, parabolic) is
 //! evaluated in O(1) per segment from double-double prefix moments `sum h^k y_h`; the
 //! BLUE, whose weights are not, costs O(n) per segment.
@@ -307,8 +307,9 @@ fn check_inputs(dtheta: &[f64], tau: &[f64], n_values: &[usize]) -> Result<()> {
     Ok(())
 }
 
-/// The variance curve of `dtheta` for each `n` of `n_values` (docs/theory.md, "Variance curves and fits"): consecutive
-/// segments from the first sample, the remainder left out, ddof = 1, T = mean segment time.
+/// The variance curve of `dtheta` for each `n` of `n_values` (docs/theory.md, "Variance
+/// curves and fits"): consecutive segments from the first sample, the remainder left out,
+/// ddof = 1, T = mean segment time.
 ///
 /// Data far from order one are brought to it by powers of two first (angle by `2^a`, time
 /// by `2^b`, the BLUE's noise with them) and the scale put back on T, the variance and the

@@ -1,5 +1,6 @@
 //! The static-rate estimators: every one is `sum(w * dtheta) / sum(w * tau)` for a
-//! weight vector `w >= 0` (docs/theory.md, "Estimators"), so one batched kernel serves them all.
+//! weight vector `w >= 0` (docs/theory.md, "Estimators"), so one batched kernel serves
+//! them all.
 
 use ndarray::{ArrayView1, ArrayView2};
 
@@ -335,7 +336,8 @@ fn row_dots(w: &[f64], x: ArrayView2<f64>) -> Vec<f64> {
 }
 
 /// Estimates the static rate of every row of `dtheta` with weights `w`:
-/// `sum(w * dtheta) / sum(w * tau)` (docs/theory.md, "Estimators"). Rows run in parallel above a size threshold.
+/// `sum(w * dtheta) / sum(w * tau)` (docs/theory.md, "Estimators"). Rows run in parallel
+/// above a size threshold.
 pub fn weighted_rates(dtheta: ArrayView2<f64>, tau: Tau, w: &[f64]) -> Result<Vec<f64>> {
     let (rows, n) = dtheta.dim();
     if rows == 0 || n == 0 {

@@ -1,4 +1,5 @@
-//! Non-negative weighted least squares for the noise fits (docs/theory.md, "Variance curves and fits", "Allan variance").
+//! Non-negative weighted least squares for the noise fits (docs/theory.md, "Variance curves
+//! and fits", "Allan variance").
 //!
 //! With at most a handful of coefficients the exact NNLS solution is found by trying every
 //! set of free coefficients: the optimum is the unconstrained least-squares solution on

@@ -1,7 +1,11 @@
 //! rbrlg: static angular rate and noise of rate-biased ring laser gyros.
 //!
-//! The numerical core, free of Python: estimators (`estimate`), their exact variances and
-//! the optimal estimators (`theory`). `python` (feature "python") is the only binding layer.
+//! The numerical core, free of Python: the estimators (`estimate`), their exact variances,
+//! the optimal `m` and the BLUE (`theory`), records with known truth (`simulate`, drawing
+//! from `normal`), variance curves (`curve`, on the double-double sums of `dd`), the noise
+//! fits (`fit`), the Allan deviation (`allan`), power-of-two scale normalisation (`scale`),
+//! caller-participating parallel loops (`par`), and the one error type with the size checks
+//! and the cancel flag (`error`). `python` (feature "python") is the only binding layer.
 
 /// `fn $name(args) -> ret` that runs `$generic(args)` compiled for AVX2 when the CPU has it:
 /// the same code on wider vectors, so the same results.

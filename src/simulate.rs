@@ -288,7 +288,8 @@ pub fn monte_carlo_blocks(
     Ok(stats)
 }
 
-/// The rate-table instrument (docs/theory.md, "The instrument"): settings, in the units of each field's name.
+/// The rate-table instrument (docs/theory.md, "The instrument"): settings, in the units of
+/// each field's name.
 #[derive(Debug, Clone)]
 pub struct RateTable {
     /// Intervals (mark passes minus one) to record.

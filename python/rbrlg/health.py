@@ -100,6 +100,10 @@ def check_record(dtheta, tau, *, period=None) -> Health:
     raw_tau = as_float_array(tau, "tau")
     t = np.full(d.size, float(raw_tau)) if raw_tau.ndim == 0 else as_pattern(raw_tau, d.size)
     n = d.size
+    for name, x in (("dtheta", d), ("tau", t)):
+        bad = np.flatnonzero(~np.isfinite(x))
+        if bad.size:
+            raise ValueError(f"{name}: row {bad[0] + 1} is {x[bad[0]]} (NaN or inf)")
     glitches: list[Glitch] = []
     for i in np.flatnonzero(~(t > 0)):
         glitches.append(Glitch("non-positive tau", int(i) + 1, f"tau = {t[i]}"))
@@ -160,7 +164,10 @@ def _spikes(d, t, period):
     from numpy.lib.stride_tricks import sliding_window_view
 
     out = []
-    rate = d / t
+    with np.errstate(over="ignore", invalid="ignore"):
+        rate = d / t
+    if not np.all(np.isfinite(rate)):
+        return out  # rates beyond the float range: no robust statistics to compare with
     half = SPIKE_HALF_PERIODS
     for phase in range(period):
         idx = np.arange(phase, rate.size, period)

@@ -405,9 +405,13 @@ def load_record(path, *, angle_unit=None, time_unit=None, scale_factor=None) -> 
         carries = "a .npy file carries no units" if ext == ".npy" else "the file declares no units"
         warnings.append(f"{carries}: assumed dtheta in {angle} and tau in {time}; pass --angle-unit/--time-unit "
                         "(angle_unit=, time_unit=) to say which")
-    t = np.ascontiguousarray(tau * _units.time_factor(time), dtype=np.float64)
-    d = np.ascontiguousarray(dtheta * _units.angle_factor(angle, scale_factor), dtype=np.float64)
-    warnings += _plausibility(float(d.sum() / t.sum()), t, angle, time)
+    with np.errstate(over="ignore"):
+        t = np.ascontiguousarray(tau * _units.time_factor(time), dtype=np.float64)
+        d = np.ascontiguousarray(dtheta * _units.angle_factor(angle, scale_factor), dtype=np.float64)
+    _check_finite(path, lambda i: f"{where(i)} (in deg and h)", tau=t, dtheta=d)
+    with np.errstate(over="ignore", invalid="ignore"):
+        rate = float(d.sum() / t.sum())
+    warnings += _plausibility(rate, t, angle, time)
     t.setflags(write=False)
     d.setflags(write=False)
     units_from = "file" if angle_from == time_from == "file" else ("default" if "default" in (angle_from, time_from)
