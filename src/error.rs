@@ -11,7 +11,7 @@ pub enum Error {
     #[error("{arg}: contains NaN or inf (first at flat index {index})")]
     NonFinite { arg: &'static str, index: usize },
     /// A request larger than this machine's memory (refused before allocating).
-    #[error("{arg}: needs {words} values ({bytes} bytes), more than this machine's memory")]
+    #[error("{arg}: needs {words} values ({bytes} bytes), more than the memory available")]
     Memory {
         arg: &'static str,
         words: u128,
@@ -114,28 +114,30 @@ pub fn check_variance(arg: &'static str, value: f64) -> Result<()> {
     Ok(())
 }
 
-/// Bytes that one request may allocate: the machine's physical memory (read once from
-/// /proc/meminfo; where that cannot be read, the largest allocation Rust allows).
-fn memory_limit_bytes() -> u128 {
-    static LIMIT: std::sync::OnceLock<u128> = std::sync::OnceLock::new();
-    *LIMIT.get_or_init(|| {
-        std::fs::read_to_string("/proc/meminfo")
-            .ok()
-            .and_then(|text| {
-                text.lines()
-                    .find(|l| l.starts_with("MemTotal:"))
-                    .and_then(|l| l.split_whitespace().nth(1))
-                    .and_then(|kb| kb.parse::<u128>().ok())
-            })
-            .map_or(isize::MAX as u128, |kb| kb * 1024)
-    })
+/// Bytes a request may take now: the kernel's MemAvailable (free memory plus what can be
+/// reclaimed), read from /proc/meminfo; where that cannot be read, the largest allocation
+/// Rust allows (the allocation itself then fails cleanly or succeeds).
+fn available_bytes() -> u128 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|text| {
+            text.lines()
+                .find(|l| l.starts_with("MemAvailable:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<u128>().ok())
+        })
+        .map_or(isize::MAX as u128, |kb| kb * 1024)
 }
 
-/// Fails with `Memory` unless `count` values of `bytes_each` bytes fit in this machine's
-/// memory; checked before allocating, so an impossible request is an error, not an abort.
+/// Requests below this size are not checked against the available memory.
+const CHECK_ABOVE: u128 = 64 << 20;
+
+/// Fails with `Memory` unless `count` values of `bytes_each` bytes fit in the memory
+/// available now; checked before allocating, so an impossible request is an error, not an
+/// abort (or a kill by the kernel when it cannot back what it granted).
 pub fn check_alloc(arg: &'static str, count: u128, bytes_each: u128) -> Result<()> {
     let bytes = count.saturating_mul(bytes_each);
-    if bytes > memory_limit_bytes().min(isize::MAX as u128) {
+    if bytes > isize::MAX as u128 || (bytes > CHECK_ABOVE && bytes > available_bytes()) {
         return Err(Error::Memory {
             arg,
             words: count,
@@ -145,11 +147,44 @@ pub fn check_alloc(arg: &'static str, count: u128, bytes_each: u128) -> Result<(
     Ok(())
 }
 
-/// `vec![value; len]` after `check_alloc` (so an impossible size is an error, not an abort;
-/// `vec!` of zeros keeps its lazily zeroed pages).
+/// `vec![value; len]` after `check_alloc`, with a fallible reservation (an allocation the
+/// allocator refuses, e.g. under `ulimit -v`, is an error rather than an abort).
 pub fn filled<T: Clone>(arg: &'static str, len: usize, value: T) -> Result<Vec<T>> {
-    check_alloc(arg, len as u128, std::mem::size_of::<T>().max(1) as u128)?;
-    Ok(vec![value; len])
+    let bytes_each = std::mem::size_of::<T>().max(1) as u128;
+    check_alloc(arg, len as u128, bytes_each)?;
+    let mut v = Vec::new();
+    v.try_reserve_exact(len).map_err(|_| Error::Memory {
+        arg,
+        words: len as u128,
+        bytes: len as u128 * bytes_each,
+    })?;
+    v.resize(len, value);
+    Ok(v)
+}
+
+/// `len` zeros after `check_alloc`, from the allocator's zeroed pages (untouched pages cost
+/// nothing until written, as with `vec![0.0; len]`); a refused allocation is an error.
+pub fn zeros(arg: &'static str, len: usize) -> Result<Vec<f64>> {
+    check_alloc(arg, len as u128, 8)?;
+    let refused = || Error::Memory {
+        arg,
+        words: len as u128,
+        bytes: len as u128 * 8,
+    };
+    if len == 0 {
+        return Ok(Vec::new());
+    }
+    let layout = std::alloc::Layout::array::<f64>(len).map_err(|_| refused())?;
+    // SAFETY: the layout has a non-zero size; a non-null result is `len` zeroed f64 (0.0 is
+    // all zero bits) allocated by the global allocator with the layout `Vec<f64>` uses for
+    // capacity `len`, so `from_raw_parts` takes ownership of it correctly.
+    unsafe {
+        let ptr = std::alloc::alloc_zeroed(layout) as *mut f64;
+        if ptr.is_null() {
+            return Err(refused());
+        }
+        Ok(Vec::from_raw_parts(ptr, len, len))
+    }
 }
 
 /// Set by the binding layer when the user interrupts (Ctrl-C); long loops poll it between

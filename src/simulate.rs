@@ -10,7 +10,7 @@
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use crate::error::{check_alloc, check_positive, filled, Cancel, Error, Result};
+use crate::error::{check_alloc, check_positive, zeros, Cancel, Error, Result};
 use crate::estimate::{check_weights, dot};
 use crate::normal::standard_normal;
 use crate::theory::Noise;
@@ -189,7 +189,7 @@ pub fn simulate(model: &Model, reps: usize, seed: u64, cancel: &Cancel) -> Resul
         .checked_mul(n)
         .ok_or_else(|| Error::invalid("reps", "reps x n overflows"))?;
     let sampler = Sampler::new(model);
-    let mut out = filled("reps", len, 0.0)?;
+    let mut out = zeros("reps", len)?;
     crate::par::for_each_chunk(&mut out, BLOCK_REPS * n, |b, chunk| {
         if cancel.is_set() {
             return;

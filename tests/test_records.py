@@ -155,6 +155,11 @@ def test_forgotten_arcsec_is_a_warning_naming_the_mix_up(tmp_path):
     assert any("dtheta looks like arcsec" in w for w in rec.warnings)
     p = cli("analyze", path)
     assert p.returncode == 0 and "dtheta looks like arcsec: pass --angle-unit arcsec" in p.stderr
+    hours = tmp_path / "hours.csv"  # intervals in hours, declared as seconds
+    hours.write_text("# units: dtheta=deg tau=s\ntau,dtheta\n" + "".join(
+        f"{t / 3600!r},{7.1 * t / 3600!r}\n" for t in tau))
+    w = rbrlg.load_record(hours).warnings
+    assert any("outside 1 ms..1 h" in x and "tau looks like h" in x for x in w), w
     npy = tmp_path / "plain.npy"
     np.save(npy, np.column_stack([tau, 7.1 * np.array(tau) / 3600]))
     assert any("a .npy file carries no units" in w for w in rbrlg.load_record(npy).warnings)

@@ -356,3 +356,26 @@ def test_dask_errors_give_indices_in_the_whole_array():
     x = da.from_array(d, chunks=(20, 10))
     with pytest.raises(ValueError, match=r"flat index 573\b"):
         rbrlg.mean_rate(x, 1.0).compute()
+
+
+def test_a_memory_limit_gives_a_memory_error_not_an_abort():
+    # under `ulimit -v 4 GiB` requests that fit the machine but not the limit are refused
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (4 << 30, 4 << 30))
+
+    code = textwrap.dedent("""
+        import numpy as np, rbrlg
+        for call in (lambda: rbrlg.weights(4 * 10**8, "mean"),
+                     lambda: rbrlg.simulate(160, tau=1.0, omega0=0.0, noise=rbrlg.NoiseModel(0, 1, 1), reps=4 * 10**6),
+                     lambda: rbrlg.simulate_rate_table(2 * 10**8)):
+            try:
+                call()
+                print("answered")
+            except MemoryError as e:
+                print("MemoryError:", str(e).split(":")[0])
+        """)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, preexec_fn=limit)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split("\n")[:3] == ["MemoryError: n", "MemoryError: reps", "MemoryError: n"], p.stdout

@@ -24,16 +24,57 @@ def _physical_memory() -> int:
 
 
 PHYSICAL_MEMORY = _physical_memory()
+#: Requests below this size are not checked (they cannot exhaust a machine that runs Python).
+CHECK_ABOVE = 64 << 20
+
+
+def _status_kb(field: str) -> int:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1])
+    except (OSError, ValueError, IndexError):  # pragma: no cover - not Linux
+        pass
+    return 0
+
+
+def available_memory() -> int:
+    """Bytes a request may take now: the kernel's MemAvailable (free memory plus what can be
+    reclaimed; else the physical memory), less what this process's address-space and data
+    limits (ulimit -v / -d) leave."""
+    avail = PHYSICAL_MEMORY
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError, IndexError):  # pragma: no cover - not Linux
+        pass
+    try:
+        import resource
+    except ImportError:  # pragma: no cover - not POSIX
+        return avail
+    for limit, field in ((resource.RLIMIT_AS, "VmSize"), (resource.RLIMIT_DATA, "VmData")):
+        soft = resource.getrlimit(limit)[0]
+        if soft != resource.RLIM_INFINITY:
+            avail = min(avail, max(0, soft - _status_kb(field) * 1024))
+    return avail
 
 
 def check_alloc(name: str, count: int, bytes_each: int = 8) -> None:
-    """MemoryError naming ``name`` when ``count`` values of ``bytes_each`` bytes cannot fit
-    in this machine's memory: refused before anything is allocated."""
+    """MemoryError naming ``name`` when ``count`` values of ``bytes_each`` bytes do not fit in
+    the memory available now: refused before anything is allocated (an allocation the
+    kernel grants but cannot back would get the process killed instead)."""
     need = int(count) * int(bytes_each)
-    if need > PHYSICAL_MEMORY:
+    if need <= CHECK_ABOVE:
+        return
+    avail = available_memory()
+    if need > avail:
         raise MemoryError(
-            f"{name}: needs {count} values ({need / 2**30:.4g} GiB), more than this machine's "
-            f"memory ({PHYSICAL_MEMORY / 2**30:.4g} GiB); ask for less or split the work"
+            f"{name}: needs {count} values ({need / 2**30:.4g} GiB), more than the memory available "
+            f"({avail / 2**30:.4g} GiB of {PHYSICAL_MEMORY / 2**30:.4g}); ask for less or split the work"
         )
 
 

@@ -53,7 +53,7 @@ def weights(n, method, *, m=None, noise=None, tau=None) -> np.ndarray:
     array([1., 2., 2., 2., 1.])
     """
     n = as_count(n, "n")
-    check_alloc("n", n)
+    check_alloc("n", 4 * n)  # the weights, and the BLUE's elimination
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
     if method == "blue":

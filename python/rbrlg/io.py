@@ -316,25 +316,35 @@ def _resolve(path, name, declared, given, canon, default):
 
 
 def _plausibility(rate_dph, tau_h, angle, time):
-    """Warnings when the rate or the interval times look like a unit mix-up."""
+    """Warnings when the rate or the interval times look like a unit mix-up; the hint names
+    the unit that would bring them closest to an RBRLG's (rates up to the Earth rate,
+    intervals of a few seconds)."""
+    import math
+
     out = []
     limit = 2 * _units.EARTH_RATE_DPH
     if abs(rate_dph) > limit:
         here = _units.ANGLE_UNITS[angle] or 1.0
-        for alt in ("arcsec", "urad", "mrad", "deg", "rad"):
-            if alt != angle and abs(rate_dph) * _units.ANGLE_UNITS[alt] / here <= limit:
-                hint = f"dtheta looks like {alt}: pass --angle-unit {alt} (angle_unit={alt!r})"
-                break
+        options = {alt: abs(rate_dph) * _units.ANGLE_UNITS[alt] / here
+                   for alt in ("arcsec", "urad", "mrad", "deg", "rad") if alt != angle}
+        fits = {alt: r for alt, r in options.items() if 0 < r <= limit}
+        if fits:
+            alt = min(fits, key=lambda u: abs(math.log(fits[u] / (limit / 4))))
+            hint = f"dtheta looks like {alt}: pass --angle-unit {alt} (angle_unit={alt!r})"
         else:
             hint = "check the angle and time units"
         out.append(f"the static rate {rate_dph:.6g} deg/h is more than twice the Earth rate "
                    f"({_units.EARTH_RATE_DPH} deg/h) with dtheta in {angle} and tau in {time}; {hint}")
     typical = float(np.median(tau_h)) * 3600.0  # s
     if not (1e-3 <= typical <= 3600.0):
-        hint = next((f"tau looks like {alt}: pass --time-unit {alt} (time_unit={alt!r})"
-                     for alt in ("ms", "s", "min", "h")
-                     if alt != time and 1e-3 <= typical / _units.TIME_UNITS[time] * _units.TIME_UNITS[alt] * 3600
-                     <= 3600), "check the time unit")
+        in_file = typical / (_units.TIME_UNITS[time] * 3600.0)
+        fits = {alt: in_file * _units.TIME_UNITS[alt] * 3600.0 for alt in ("ms", "s", "min", "h") if alt != time}
+        fits = {alt: v for alt, v in fits.items() if 1e-3 <= v <= 3600.0}
+        if fits:
+            alt = min(fits, key=lambda u: abs(math.log(fits[u] / 3.0)))
+            hint = f"tau looks like {alt}: pass --time-unit {alt} (time_unit={alt!r})"
+        else:
+            hint = "check the time unit"
         out.append(f"the interval times are {typical:.3g} s (with tau in {time}), outside 1 ms..1 h; {hint}")
     return out
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _rbrlg
-from ._validate import as_float, as_float_array, as_int, as_pattern
+from ._validate import as_float, as_float_array, as_int, as_pattern, check_alloc
 from .theory import NoiseModel, _noise_args
 
 __all__ = [
@@ -158,6 +158,7 @@ def variance_curve(dtheta, tau, n_values, *, method="mean", m=None, noise=None) 
     if d.ndim != 1 or d.size == 0:
         raise ValueError(f"dtheta must be one non-empty 1-D record, got shape {d.shape}")
     t = as_pattern(tau, d.size)
+    check_alloc("dtheta", 14 * d.size)  # double-double prefix sums of the record and of tau
     ns = _n_values(n_values, d.size)
     if method not in _CURVE_METHODS:
         raise ValueError(f"method must be one of {_CURVE_METHODS}, got {method!r}")
@@ -398,6 +399,7 @@ def allan_deviation(rate, tau0, taus="octave"):
         raise ValueError(f"rate must be 1-D, got {y.ndim}-D")
     if y.size < 3:
         raise ValueError(f"rate needs at least 3 samples, got {y.size}")
+    check_alloc("rate", 3 * y.size)  # the phase and a copy at unit scale
     tau0 = as_float(tau0, "tau0")
     if not (math.isfinite(tau0) and tau0 > 0):
         raise ValueError(f"tau0 must be finite and > 0, got {tau0}")

@@ -139,6 +139,7 @@ def simulate(n, *, tau, omega0, noise, reps=1, seed=None, bias_corr_time=None, q
     """
     n = _count(n, "n")
     reps = _count(reps, "reps")
+    check_alloc("reps", reps * n)
     args = _model_args(n, tau, omega0, noise, bias_corr_time, quantization)
     out = _rbrlg.simulate_records(*args, reps, _seed(seed))
     return out[0] if reps == 1 else out

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _rbrlg
-from ._validate import as_count, as_float, as_float_array, as_int, as_pattern
+from ._validate import as_count, as_float, as_float_array, as_int, as_pattern, check_alloc
 
 __all__ = [
     "NoiseModel",
@@ -157,6 +157,7 @@ def estimator_variance(w, tau, noise, *, bias_corr_time=None) -> float:
     w = as_float_array(w, "w")
     if w.ndim != 1 or w.size == 0:
         raise ValueError(f"w must be a non-empty 1-D array, got shape {w.shape}")
+    check_alloc("w", 4 * w.size)  # the copies at unit scale
     tc = None if bias_corr_time is None else as_float(bias_corr_time, "bias_corr_time")
     return _rbrlg.estimator_variance(np.ascontiguousarray(w), as_pattern(tau, w.size), *_noise_args(noise), tc)
 
@@ -247,6 +248,7 @@ def optimal_m(n, *, period=1, rule="exact", noise=None, tau=None) -> int:
         return _rbrlg.optimal_m_exact(n, period)
     if tau is None:
         raise ValueError("tau is required when noise is given")
+    check_alloc("n", 8 * n)  # the prefix sums of tau
     return _rbrlg.optimal_m_noise(n, period, as_pattern(tau, n), *_noise_args(noise))
 
 
@@ -335,6 +337,7 @@ def compare_estimators(n, tau, noise, period=1, *, include_b2=False) -> Estimato
     """
     n = as_count(n, "n")
     period = as_int(period, "period", minimum=1, maximum=n)
+    check_alloc("n", 16 * n)  # tau, six weight vectors and their copies
     t = as_pattern(tau, n)
     b2, r2, q2 = _noise_args(noise)
     model = noise if include_b2 else NoiseModel(0.0, r2, q2)
