@@ -186,9 +186,11 @@ def _spikes(d, t, period):
             sigma = 1.2533 * dev.mean()
         if sigma == 0:
             continue
+        with np.errstate(over="ignore"):
+            ratio = dev / sigma
         for j in np.flatnonzero(dev > SPIKE_MADS * sigma):
             i = int(idx[j])
-            out.append(Glitch("spike", i + 1, f"rate dtheta/tau = {r[j]:.6g} is {dev[j] / sigma:.1f} robust "
+            out.append(Glitch("spike", i + 1, f"rate dtheta/tau = {r[j]:.6g} is {ratio[j]:.3g} robust "
                                               f"sigmas from the local median {med[j]:.6g}"))
     return out
 
