@@ -324,3 +324,13 @@ def test_rate_uncertainty_widens_for_an_uncertain_noise():
     assert u0 == u1 and U1 > U0
     with pytest.raises(ValueError, match="coverage"):
         rbrlg.rate_uncertainty(w, tau, exact, coverage=1.5)
+
+
+def test_batch_reports_of_records_with_the_same_stem_do_not_overwrite_each_other(folder, tmp_path):
+    rec = rbrlg.load_record(folder / "short160.csv")
+    rbrlg.save_record(tmp_path / "a.csv", rec.tau, rec.dtheta, angle_unit="arcsec")
+    rbrlg.save_record(tmp_path / "a.npz", rec.tau, rec.dtheta, angle_unit="arcsec")
+    p = cli("analyze", tmp_path / "a.csv", tmp_path / "a.npz", "--out", tmp_path / "out")
+    assert p.returncode == 0, p.stderr
+    reports = sorted(d for d in os.listdir(tmp_path / "out") if os.path.isdir(tmp_path / "out" / d))
+    assert reports == ["a", "a_npz"]

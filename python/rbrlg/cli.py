@@ -346,11 +346,15 @@ def _analyze_batch(files, args, noise):
         out.check(["summary.json", "summary.csv"])
     step = _Steps(quiet=True)
     rows = []
+    used = set()
     for path in files:
         try:
             rec, result = _analyze_one(path, args, noise, step)
             if out is not None:
-                stem = os.path.splitext(os.path.basename(path))[0]
+                stem, ext = os.path.splitext(os.path.basename(path))
+                while stem in used:  # a.csv and a.npz, or the same name in two folders
+                    stem += "_" + (ext[1:] or "x")
+                used.add(stem)
                 sub = os.path.join(out.path, stem)
                 _check_out_dir(sub, args.force)
                 _write_outputs(result, rec, sub, f"rbrlg report: {path}", args.force)
