@@ -334,3 +334,10 @@ def test_batch_reports_of_records_with_the_same_stem_do_not_overwrite_each_other
     assert p.returncode == 0, p.stderr
     reports = sorted(d for d in os.listdir(tmp_path / "out") if os.path.isdir(tmp_path / "out" / d))
     assert reports == ["a", "a_npz"]
+
+
+def test_repair_with_a_bias_only_noise_still_reports_every_estimate():
+    d, t = _glitchy(3)
+    a = rbrlg.analyze(d, t, noise=rbrlg.NoiseModel(1e-6, 0.0, 0.0), repair=True)
+    assert [e.name for e in a.estimates] == ["mean", "moving average", "parabolic"]
+    assert a.estimate("mean").u == pytest.approx(1e-3) and a.to_dict()["ma_rate"] is not None

@@ -240,9 +240,13 @@ def _combined(d, t, segments, period, noise, coverage):
     variance without B². Without a noise model: the mean over all clean rows."""
     from .theory import estimator_variance
 
-    if noise is None:
+    if noise is None or not (noise.sigma_r2 > 0 or noise.sigma_q2 > 0):
         # no variances to weigh by: the segments' measuring times (for the mean this is the
-        # mean over all clean rows); no uncertainty
+        # mean over all clean rows); uncertainty only from a bias-only noise (b2, the same
+        # for every unbiased estimate)
+        u = U = None
+        if noise is not None:
+            u, U = expanded_uncertainty(noise.b2, (1.0, 0.0, 0.0), noise, coverage)
         out = []
         for name in ("mean", "moving average", "parabolic"):
             num = den = 0.0
@@ -250,7 +254,7 @@ def _combined(d, t, segments, period, noise, coverage):
                 w = {c[0]: c[2] for c in _candidates(b - a, t[a:b], period, None)}[name]
                 T_k = float(t[a:b].sum())
                 num, den = num + T_k * float(weighted_rate(d[a:b], t[a:b], w)), den + T_k
-            out.append(RateEstimate(name, None, num / den, None, None, None, coverage))
+            out.append(RateEstimate(name, None, num / den, u, U, None, coverage))
         return tuple(out)
     no_bias = NoiseModel(0.0, noise.sigma_r2, noise.sigma_q2)
     a0, b0 = max(segments, key=lambda s: s[1] - s[0])
