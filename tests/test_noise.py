@@ -250,3 +250,35 @@ def test_noise_bad_input(call, word):
         call()
     with pytest.raises(TypeError):
         rbrlg.fit_noise((1, 2, 3))
+
+
+def test_chi2_and_t_quantiles_match_scipy():
+    stats = pytest.importorskip("scipy.stats")
+    from rbrlg._stats import chi2_ppf, t_ppf
+
+    for df in (1, 2, 3, 4.5, 10, 29, 100, 1000, 10**5):
+        for p in (1e-6, 0.0015, 0.025, 0.1585, 0.5, 0.8415, 0.975, 0.9985, 1 - 1e-6):
+            assert chi2_ppf(p, df) == pytest.approx(stats.chi2.ppf(p, df), rel=1e-9), (p, df)
+    for nu in (1, 2):
+        for p in (0.025, 0.5, 0.975):
+            assert t_ppf(p, nu) == pytest.approx(stats.t.ppf(p, nu), rel=1e-9, abs=1e-12)
+    for nu in (3, 5, 10, 30, 300):
+        assert t_ppf(0.975, nu) == pytest.approx(stats.t.ppf(0.975, nu), rel=5e-3)
+    with pytest.raises(ValueError):
+        chi2_ppf(1.0, 3)
+
+
+def test_curve_std_intervals_cover_at_their_level():
+    # 1000 records of pure angle random walk (independent segments): the true std of the
+    # mean estimate at n = 40 (sqrt(sigma_r2 / T)) must lie in the 68.3 % interval of 1000
+    # curves at 68.3 % +- 4.4 % (3 binomial sd = 3 x 1.47 %)
+    noise = rbrlg.NoiseModel(0.0, 1.0, 0.0)
+    tau, n = 1.0, 40
+    d = rbrlg.simulate(10 * n, tau=tau, omega0=0.0, noise=noise, reps=1000, seed=5)
+    truth = np.sqrt(noise.variance(n * tau))
+    inside = 0
+    for row in d:
+        curve = rbrlg.variance_curve(row, tau, [n])
+        lo, hi = curve.std_interval(0.683)
+        inside += lo[0] <= truth <= hi[0]
+    assert abs(inside / 1000 - 0.683) <= 0.044, inside

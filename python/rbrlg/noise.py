@@ -77,6 +77,22 @@ class VarianceCurve:
         """Standard deviation of the estimate at each point."""
         return np.sqrt(self.variance)
 
+    def std_interval(self, confidence: float = 0.683) -> tuple[np.ndarray, np.ndarray]:
+        """Confidence interval ``(lo, hi)`` of the standard deviation at each point, from the
+        chi-square distribution of a sample variance of ``segments`` independent estimates
+        (``segments - 1`` degrees of freedom): ``std sqrt((K-1) / chi2_{(1+c)/2})`` to
+        ``std sqrt((K-1) / chi2_{(1-c)/2})``. Exact for normal segment estimates that do not
+        share noise (adjacent segments share one latch error, a small correlation)."""
+        from ._stats import chi2_ppf
+
+        c = as_float(confidence, "confidence")
+        if not 0 < c < 1:
+            raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+        dof = self.segments.astype(float) - 1
+        lo = self.std * np.sqrt(dof / np.array([chi2_ppf(0.5 + c / 2, k) for k in dof]))
+        hi = self.std * np.sqrt(dof / np.array([chi2_ppf(0.5 - c / 2, k) for k in dof]))
+        return lo, hi
+
     def __len__(self) -> int:
         return len(self.n)
 

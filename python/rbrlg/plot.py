@@ -82,7 +82,9 @@ def fig4_std_vs_time(mean_curve, ma_curve, *, mean_fit=None, ma_fit=None, exact_
     for curve, fit, color, marker, lab in ((mean_curve, mean_fit, "C0", "o", "mean"),
                                            (ma_curve, ma_fit, "C1", "s", ma_label)):
         x = curve.T * time_scale
-        ax.plot(x, curve.std, marker, ms=4, mfc="none", color=color, label=f"{lab}: measured")
+        lo, hi = curve.std_interval(0.683)
+        ax.errorbar(x, curve.std, yerr=[curve.std - lo, hi - curve.std], fmt=marker, ms=4, mfc="none",
+                    color=color, elinewidth=0.7, capsize=0, label=f"{lab}: measured (68 % interval)")
         grid = np.geomspace(curve.T.min(), curve.T.max(), 200)
         if fit is not None:
             ax.plot(grid * time_scale, np.sqrt(fit.variance(grid)), "-", color=color, lw=1.5, alpha=0.8,
@@ -146,7 +148,8 @@ FIGURE_CAPTIONS = {
                         "N = 100. The quantization ratio is least near M = (N+1)/3 (as a variance ratio, 0.157).",
     "fig3_ratios_vs_n": "Paper Fig. 3: the same two standard-deviation ratios against N at M = 10.",
     "fig4_std_vs_time": "Paper Fig. 4 for this record: standard deviation of the static rate against measuring time "
-                        "T, from non-overlapping segments, mean (circles) and moving average (squares), with the eq 5 "
+                        "T, from non-overlapping segments, mean (circles) and moving average (squares) with their 68 % "
+                        "chi-square intervals, with the eq 5 "
                         "fits (solid) and the exact-design model of one noise model for both (dashed).",
     "estimators": "Standard deviation of each estimator relative to the mean estimator for one measurement at the "
                   "record's noise (B² left out, as it is the same for all): the BLUE is the least.",

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _rbrlg
+from ._stats import t_ppf
 from ._validate import as_count, as_float, as_float_array, as_int, as_pattern, check_alloc
 
 __all__ = [
@@ -371,22 +372,6 @@ def compare_estimators(n, tau, noise, period=1, *, include_b2=False) -> Estimato
     return EstimatorComparison(n=n, T=float(t.sum()), noise=noise, include_b2=bool(include_b2), rows=rows)
 
 
-def _t_quantile(p: float, nu: float) -> float:
-    """Student's t quantile: exact for 1 and 2 degrees of freedom, else the Cornish-Fisher
-    expansion of Abramowitz & Stegun 26.7.5 (better than 0.5 % for nu >= 3)."""
-    import math
-    from statistics import NormalDist
-
-    if nu <= 1:
-        return math.tan(math.pi * (p - 0.5))
-    if nu <= 2:
-        return (2 * p - 1) / math.sqrt(2 * p * (1 - p))
-    z = NormalDist().inv_cdf(p)
-    return (z + (z**3 + z) / (4 * nu) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * nu**2)
-            + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * nu**3)
-            + (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / (92160 * nu**4))
-
-
 def rate_uncertainty(w, tau, noise, *, coverage=0.95) -> tuple[float, float]:
     """Standard and expanded uncertainty ``(u, U)`` of ``sum(w dtheta) / sum(w tau)``.
 
@@ -452,5 +437,5 @@ def expanded_uncertainty(var, gradient, noise, coverage=0.95) -> tuple[float, fl
         if var_of_var > 0:
             nu = max(1.0, 2.0 * var * var / var_of_var)
     q = 0.5 + p / 2
-    k = NormalDist().inv_cdf(q) if math.isinf(nu) else _t_quantile(q, nu)
+    k = NormalDist().inv_cdf(q) if math.isinf(nu) else t_ppf(q, nu)
     return u, k * u
