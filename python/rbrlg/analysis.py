@@ -247,30 +247,31 @@ def _combined(d, t, segments, period, noise, coverage):
         u = U = None
         if noise is not None:
             u, U = expanded_uncertainty(noise.b2, (1.0, 0.0, 0.0), noise, coverage)
+        weights_of = [{c[0]: c[2] for c in _candidates(b - a, t[a:b], period, None)} for a, b in segments]
         out = []
         for name in ("mean", "moving average", "parabolic"):
             num = den = 0.0
-            for a, b in segments:
-                w = {c[0]: c[2] for c in _candidates(b - a, t[a:b], period, None)}[name]
+            for (a, b), ws in zip(segments, weights_of):
+                w = ws[name]
                 T_k = float(t[a:b].sum())
                 num, den = num + T_k * float(weighted_rate(d[a:b], t[a:b], w)), den + T_k
             out.append(RateEstimate(name, None, num / den, u, U, None, coverage))
         return tuple(out)
-    no_bias = NoiseModel(0.0, noise.sigma_r2, noise.sigma_q2)
     a0, b0 = max(segments, key=lambda s: s[1] - s[0])
     names = [c[0] for c in _candidates(b0 - a0, t[a0:b0], period, noise)]
+    weights_of = [{c[0]: c[2] for c in _candidates(b - a, t[a:b], period, noise)} for a, b in segments]
     out = []
     for name in names:
         parts = []  # (rate, v, a, b) per segment: v = sigma_r2 a + sigma_q2 b
-        for a, b in segments:
+        for (a, b), ws in zip(segments, weights_of):
             ds, ts = d[a:b], t[a:b]
-            cands = {c[0]: c for c in _candidates(b - a, ts, period, noise)}
-            if name not in cands:
+            if name not in ws:
                 break
-            w = cands[name][2]
+            w = ws[name]
             arw = estimator_variance(w, ts, NoiseModel(0.0, 1.0, 0.0))
             steps = estimator_variance(w, ts, NoiseModel(0.0, 0.0, 1.0))
-            parts.append((float(weighted_rate(ds, ts, w)), estimator_variance(w, ts, no_bias), arw, steps))
+            v = noise.sigma_r2 * arw + noise.sigma_q2 * steps
+            parts.append((float(weighted_rate(ds, ts, w)), v, arw, steps))
         if len(parts) != len(segments) or any(v <= 0 for _, v, _, _ in parts):
             continue
         inv = np.array([1.0 / v for _, v, _, _ in parts])

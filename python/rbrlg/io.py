@@ -319,8 +319,6 @@ def _plausibility(rate_dph, tau_h, angle, time):
     """Warnings when the rate or the interval times look like a unit mix-up; the hint names
     the unit that would bring them closest to an RBRLG's (rates up to the Earth rate,
     intervals of a few seconds)."""
-    import math
-
     out = []
     limit = 2 * _units.EARTH_RATE_DPH
     if abs(rate_dph) > limit:
