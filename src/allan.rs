@@ -11,16 +11,13 @@ use crate::error::{check_finite, check_positive, Cancel, Error, Result};
 pub fn oadev(rate: &[f64], tau0: f64, ms: &[usize], cancel: &Cancel) -> Result<Vec<(f64, usize)>> {
     if rate.len() < 3 {
         return Err(Error::invalid(
-            "rate",
+            "y",
             format!("needs at least 3 samples, got {}", rate.len()),
         ));
     }
     let Some(max_abs) = crate::scale::finite_max_abs(rate) else {
-        check_finite("rate", rate)?;
-        return Err(Error::NonFinite {
-            arg: "rate",
-            index: 0,
-        });
+        check_finite("y", rate)?;
+        return Err(Error::NonFinite { arg: "y", index: 0 });
     };
     check_positive("tau0", std::iter::once(&tau0))?;
     let len = rate.len() + 1;

@@ -12,6 +12,7 @@ use numpy::{
 use pyo3::exceptions::{PyKeyboardInterrupt, PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use rayon::prelude::*;
 
 use crate::curve::{self, CurveMethod};
 use crate::error::{Cancel, Error};
@@ -571,7 +572,7 @@ fn oadev<'py>(
     tau0: f64,
     ms: Vec<usize>,
 ) -> PyResult<DevOut<'py>> {
-    check_layout(&rate, "rate")?;
+    check_layout(&rate, "y")?;
     let view = rate.as_array();
     let owned;
     let y: &[f64] = match view.as_slice() {
@@ -587,6 +588,144 @@ fn oadev<'py>(
     let dev: Vec<f64> = out.iter().map(|o| o.0).collect();
     let counts: Vec<i64> = out.iter().map(|o| o.1 as i64).collect();
     Ok((dev.into_pyarray(py), counts.into_pyarray(py)))
+}
+
+/// Greenhall's equivalent degrees of freedom at each `(alpha, m)` pair.
+#[pyfunction]
+fn edf_greenhall(
+    py: Python<'_>,
+    alphas: Vec<i32>,
+    d: i32,
+    ms: Vec<usize>,
+    n_phase: usize,
+    overlapping: bool,
+    modified: bool,
+) -> PyResult<Vec<f64>> {
+    if alphas.len() != ms.len() {
+        return Err(Error::invalid("alpha", "needs one value per averaging factor").into());
+    }
+    Ok(py.detach(|| {
+        alphas
+            .iter()
+            .zip(&ms)
+            .map(|(&a, &m)| {
+                crate::stability::edf_greenhall(a, d, m, n_phase, overlapping, modified)
+            })
+            .collect::<Result<Vec<f64>, Error>>()
+    })?)
+}
+
+/// `(alpha rounded, alpha, differences taken, rho)` of the lag-1 noise identification.
+type NoiseId = (i32, f64, usize, f64);
+
+/// Lag-1 noise identification at each averaging factor: `(alpha_int, alpha, d, rho)` or
+/// None where too few points remain.
+#[pyfunction]
+fn noise_ids(
+    py: Python<'_>,
+    x: PyReadonlyArray1<'_, f64>,
+    afs: Vec<usize>,
+    phase: bool,
+    dmin: usize,
+    dmax: usize,
+) -> PyResult<Vec<Option<NoiseId>>> {
+    check_layout(&x, "x")?;
+    let view = x.as_array();
+    let values: Cow<[f64]> = match view.as_slice() {
+        Some(s) => Cow::Borrowed(s),
+        None => Cow::Owned(view.to_vec()),
+    };
+    Ok(py.detach(|| {
+        afs.par_iter()
+            .map(|&af| crate::stability::noise_id(&values, af, phase, dmin, dmax))
+            .collect()
+    }))
+}
+
+/// Confidence of a deviation at the averaging factors `ms`: (alpha, identified, edf, lo
+/// factor, hi factor) arrays.
+#[pyfunction]
+#[pyo3(signature = (x, phase, n_phase, ms, d, overlapping, modified, alpha, level, greenhall_only))]
+#[allow(clippy::too_many_arguments)]
+fn deviation_confidence<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray1<'py, f64>,
+    phase: bool,
+    n_phase: usize,
+    ms: Vec<usize>,
+    d: i32,
+    overlapping: bool,
+    modified: bool,
+    alpha: Option<Vec<i32>>,
+    level: f64,
+    greenhall_only: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    check_layout(&x, "x")?;
+    let view = x.as_array();
+    let values: Cow<[f64]> = match view.as_slice() {
+        Some(s) => Cow::Borrowed(s),
+        None => Cow::Owned(view.to_vec()),
+    };
+    let estimator = crate::stability::Estimator {
+        d,
+        overlapping,
+        modified,
+        greenhall_only,
+    };
+    let out = py.detach(|| {
+        crate::stability::confidence(
+            &values,
+            phase,
+            n_phase,
+            &ms,
+            estimator,
+            alpha.as_deref(),
+            level,
+        )
+    })?;
+    let dict = PyDict::new(py);
+    dict.set_item(
+        "alpha",
+        out.iter()
+            .map(|c| i64::from(c.alpha))
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    dict.set_item(
+        "identified",
+        out.iter()
+            .map(|c| c.identified)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    dict.set_item(
+        "edf",
+        out.iter()
+            .map(|c| c.edf)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    dict.set_item(
+        "lo",
+        out.iter()
+            .map(|c| c.lo)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    dict.set_item(
+        "hi",
+        out.iter()
+            .map(|c| c.hi)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    Ok(dict)
+}
+
+/// The chi-square quantile.
+#[pyfunction]
+fn chi2_ppf(p: f64, df: f64) -> PyResult<f64> {
+    Ok(crate::quantile::chi2_ppf(p, df)?)
 }
 
 #[pymodule(gil_used = false)]
@@ -610,6 +749,10 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fit_variances, m)?)?;
     m.add_function(wrap_pyfunction!(nnls, m)?)?;
     m.add_function(wrap_pyfunction!(oadev, m)?)?;
+    m.add_function(wrap_pyfunction!(edf_greenhall, m)?)?;
+    m.add_function(wrap_pyfunction!(noise_ids, m)?)?;
+    m.add_function(wrap_pyfunction!(deviation_confidence, m)?)?;
+    m.add_function(wrap_pyfunction!(chi2_ppf, m)?)?;
     m.add("BLOCK_REPS", simulate::BLOCK_REPS)?;
     Ok(())
 }

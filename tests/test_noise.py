@@ -209,13 +209,20 @@ def test_allan_noise_recovers_q_and_n():
     d = rbrlg.simulate(tau.size, tau=tau, omega0=0.0, noise=noise, seed=12)
     y, tau0 = rbrlg.rate_series(d, tau)
     assert tau0 == pytest.approx(9.9)
-    taus, adev = rbrlg.allan_deviation(y, tau0, "octave")
-    fit = rbrlg.allan_noise(taus, adev)
+    dev = rbrlg.allan_deviation(y, tau0, "octave")
+    taus, adev = dev
+    fit = rbrlg.allan_noise(dev)
     assert fit.Q == pytest.approx(np.sqrt(noise.sigma_q2), rel=0.1)
     assert fit.N == pytest.approx(np.sqrt(noise.sigma_r2), rel=0.1)
-    assert fit.B < 0.3 * np.sqrt(noise.sigma_r2 / tau0)
+    # white noise only: every other term unresolved, with an upper limit instead of a value
+    assert fit.resolved == ("Q", "N") and fit.B is None and fit.K is None and fit.R is None
+    assert all(u > 0 for u in fit.upper[2:]) and fit.stderr[2:] == (None, None, None)
+    assert fit.upper[2] < 0.3 * np.sqrt(noise.sigma_r2 / tau0)
     np.testing.assert_allclose(fit.adev(taus), adev, rtol=0.3)
-    assert set(fit.lines(taus)) == {"Q", "N", "B", "K", "R"}
+    assert set(fit.lines(taus)) == {"Q", "N"}
+    # the old call without EDFs still works (relative weights, errors from the scatter)
+    old = rbrlg.allan_noise(taus, adev)
+    assert old.N == pytest.approx(np.sqrt(noise.sigma_r2), rel=0.1)
 
 
 @pytest.mark.parametrize(
@@ -235,8 +242,8 @@ def test_allan_noise_recovers_q_and_n():
         (lambda: rbrlg.fit_variance_model([1.0, 2.0, 0.0], [1.0, 1.0, 1.0]), "T"),
         (lambda: rbrlg.fit_variance_model([1.0, 2.0, 3.0], [1.0, np.nan, 1.0]), "variance"),
         (lambda: rbrlg.fit_variance_model([1.0, 2.0, 3.0], [1.0, 1.0, 1.0], segments=[1, 5, 5]), "segments"),
-        (lambda: rbrlg.allan_deviation([1.0, 2.0], 1.0), "rate"),
-        (lambda: rbrlg.allan_deviation([1.0, np.inf, 2.0, 3.0], 1.0), "rate"),
+        (lambda: rbrlg.allan_deviation([1.0, 2.0], 1.0), "y"),
+        (lambda: rbrlg.allan_deviation([1.0, np.inf, 2.0, 3.0], 1.0), "y"),
         (lambda: rbrlg.allan_deviation(np.ones(10), 0.0), "tau0"),
         (lambda: rbrlg.allan_deviation(np.ones(10), 1.0, taus="weekly"), "taus"),
         (lambda: rbrlg.allan_deviation(np.ones(10), 1.0, taus=[100.0]), "taus"),

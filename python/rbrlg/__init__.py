@@ -35,11 +35,9 @@ from .simulate import (
     simulate,
     simulate_rate_table,
 )
+from .stability import AllanNoise, Deviation, allan_deviation, allan_noise
 from .noise import (
-    AllanNoise,
     VarianceCurve,
-    allan_deviation,
-    allan_noise,
     fit_noise,
     fit_variance_model,
     rate_series,
@@ -83,6 +81,7 @@ __all__ = [
     "fit_variance_model",
     "fit_noise",
     "allan_deviation",
+    "Deviation",
     "allan_noise",
     "AllanNoise",
     "rate_series",

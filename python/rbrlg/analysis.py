@@ -12,11 +12,9 @@ import numpy as np
 from ._validate import as_float_array, as_int, as_pattern
 from .estimators import weighted_rate, weights
 from .health import Health, check_record, split_at_glitches
+from .stability import AllanNoise, Deviation, allan_deviation, allan_noise
 from .noise import (
-    AllanNoise,
     VarianceCurve,
-    allan_deviation,
-    allan_noise,
     fit_noise,
     fit_variance_model,
     rate_series,
@@ -92,6 +90,7 @@ class Analysis:
     m_curve: int | None
     truth: NoiseModel | None = None
     extra: dict = field(default_factory=dict)
+    allan_deviation: Deviation | None = None
     noise_used: NoiseModel | None = None
     noise_source: str | None = None  # "fit" (this record's) or "given"
     health: Health | None = None
@@ -156,10 +155,16 @@ class Analysis:
             "curves": {"mean": curve(self.mean_curve), "moving_average": curve(self.ma_curve)},
             "curve_n": None if self.mean_curve is None else [int(v) for v in self.mean_curve.n],
             "curve_m": self.m_curve,
-            "allan": None if self.allan is None else {
-                "tau0": self.allan_tau0, "taus": np.asarray(self.allan_taus).tolist(),
-                "dev": np.asarray(self.allan_adev).tolist(), "lo": None, "hi": None,
-                "Q": self.allan.Q, "N": self.allan.N, "B": self.allan.B, "K": self.allan.K, "R": self.allan.R},
+            "allan": None if self.allan_deviation is None else {
+                "tau0": self.allan_tau0, "taus": self.allan_deviation.taus.tolist(),
+                "dev": self.allan_deviation.dev.tolist(), "lo": self.allan_deviation.lo.tolist(),
+                "hi": self.allan_deviation.hi.tolist(), "edf": self.allan_deviation.edf.tolist(),
+                "alpha": self.allan_deviation.alpha.tolist(), "confidence": self.allan_deviation.confidence,
+                **({} if self.allan is None else {
+                    "Q": self.allan.Q, "N": self.allan.N, "B": self.allan.B, "K": self.allan.K, "R": self.allan.R,
+                    "stderr": list(self.allan.stderr), "upper": list(self.allan.upper),
+                    "resolved": list(self.allan.resolved),
+                    "covariance": None if self.allan.covariance is None else self.allan.covariance.tolist()})},
             "health": None if self.health is None else self.health.to_dict(),
             "repair": None if self.repair is None else {
                 "cut_rows": list(self.repair.cut_rows), "segments": [list(s) for s in self.repair.segments],
@@ -423,17 +428,18 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
     else:
         estimates = _combined(d, t, segments, period, noise_used, coverage)
     _step(progress, "Allan deviation of the period-averaged rate")
-    allan_fit = None
+    allan_fit = allan_dev = None
     taus, adev, tau0 = np.array([]), np.array([]), float("nan")
     try:
         y, tau0 = rate_series(dl, tl, period)
-        taus, adev = allan_deviation(y, tau0, "octave")[:2]
+        allan_dev = allan_deviation(y, tau0, "octave")
+        taus, adev = allan_dev
     except ValueError as e:
         warnings.append(f"Allan deviation skipped: {e}")
     else:
         if taus.size >= 5:
             try:
-                allan_fit = allan_noise(taus, adev)
+                allan_fit = allan_noise(allan_dev)
             except ValueError as e:
                 warnings.append(f"Allan noise fit skipped: {e}")
         else:
@@ -442,6 +448,6 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
     return Analysis(
         n=int(d.size), T=float(t.sum()), period=period, estimates=estimates, mean_curve=mean_curve,
         ma_curve=ma_curve, table1=table1, table2=table2, exact_mean=exact_mean, exact_ma=exact_ma,
-        allan_taus=taus, allan_adev=adev, allan=allan_fit, allan_tau0=float(tau0), m_curve=m_used, truth=truth,
+        allan_taus=taus, allan_adev=adev, allan=allan_fit, allan_tau0=float(tau0), allan_deviation=allan_dev, m_curve=m_used, truth=truth,
         noise_used=noise_used, noise_source=source, health=health, repair=repaired, warnings=tuple(warnings),
     )

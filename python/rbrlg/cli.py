@@ -439,7 +439,7 @@ def _model_from(d):
 def cmd_plot(args):
     """Redraw the record's figures from report.json alone."""
     from ._files import OutputDir
-    from .noise import AllanNoise
+    from .stability import AllanNoise
 
     try:
         with open(args.report, encoding="utf-8") as f:
@@ -469,8 +469,15 @@ def cmd_plot(args):
                 mean_fit=_model_from(report.get("table1")), ma_fit=_model_from(report.get("table2")),
                 exact_fit=_model_from(report.get("exact_fit_ma")), time_unit="s", time_scale=3600.0)
         if allan_part and allan_part.get("taus"):
-            fit = AllanNoise(*(allan_part[k] for k in ("Q", "N", "B", "K", "R")))
-            figs["allan"] = plot.allan(allan_part["taus"], allan_part["dev"], fit, time_unit="s", time_scale=3600.0)
+            fit = None
+            if "resolved" in allan_part:
+                cov = allan_part.get("covariance")
+                fit = AllanNoise(*(allan_part[k] for k in ("Q", "N", "B", "K", "R")),
+                                 stderr=tuple(allan_part["stderr"]), upper=tuple(allan_part["upper"]),
+                                 resolved=tuple(allan_part["resolved"]),
+                                 covariance=None if cov is None else np.array(cov, dtype=float))
+            figs["allan"] = plot.allan(allan_part["taus"], allan_part["dev"], fit, lo=allan_part.get("lo"),
+                                       hi=allan_part.get("hi"), time_unit="s", time_scale=3600.0)
     except (KeyError, TypeError, ValueError) as e:
         raise ValueError(f"{args.report}: incomplete report ({_message(e)})") from None
     if not figs:

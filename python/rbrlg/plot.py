@@ -119,20 +119,35 @@ def estimator_comparison(comparison, *, time_unit="h", time_scale=1.0, ax=None):
     return fig
 
 
-def allan(taus, adev, fit=None, *, rate_unit="°/h", time_unit="h", time_scale=1.0, ax=None):
-    """Allan deviation (log-log) with the fitted IEEE noise lines of an
-    :class:`~rbrlg.AllanNoise`. ``time_scale`` converts ``taus`` for the axis."""
+def allan(taus, adev=None, fit=None, *, lo=None, hi=None, rate_unit="°/h", time_unit="h", time_scale=1.0, ax=None):
+    """Allan deviation (log-log) with its confidence intervals, the fitted IEEE noise lines
+    of an :class:`~rbrlg.AllanNoise` and the model's one-sigma band. ``taus`` may be a
+    :class:`~rbrlg.Deviation` (its ``lo``/``hi`` drawn as error bars); ``time_scale``
+    converts ``taus`` for the axis."""
+    from .stability import Deviation
+
     fig, ax = _axes(ax)
+    if isinstance(taus, Deviation):
+        taus, adev, lo, hi = taus.taus, taus.dev, taus.lo, taus.hi
     taus = np.asarray(taus, float)
-    ax.loglog(taus * time_scale, adev, "o", ms=4, color="k", label="overlapping Allan deviation")
+    adev = np.asarray(adev, float)
+    if lo is not None and hi is not None:
+        err = np.vstack([adev - np.asarray(lo, float), np.asarray(hi, float) - adev])
+        ax.errorbar(taus * time_scale, adev, yerr=err, fmt="o", ms=4, color="k", capsize=2, lw=0.8,
+                    label="overlapping Allan deviation, 68 % interval")
+    else:
+        ax.loglog(taus * time_scale, adev, "o", ms=4, color="k", label="overlapping Allan deviation")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
     if fit is not None:
         grid = np.geomspace(taus.min(), taus.max(), 200)
         labels = {"Q": "quantization Q", "N": "angle random walk N", "B": "bias instability B",
-                  "K": "rate random walk K", "R": "rate ramp R"}
+                  "K": "rate random walk K", "R": "rate ramp R", "Markov": "correlated (Markov)"}
         for k, (name, line) in enumerate(fit.lines(grid).items()):
-            if getattr(fit, name) > 0:
-                ax.loglog(grid * time_scale, line, "--", color=f"C{k}", lw=1,
-                          label=f"{labels[name]} = {getattr(fit, name):.3g}")
+            value = fit.markov[0] if name == "Markov" else getattr(fit, name)
+            ax.loglog(grid * time_scale, line, "--", color=f"C{k}", lw=1, label=f"{labels[name]} = {value:.3g}")
+        band_lo, band_hi = fit.band(grid)
+        ax.fill_between(grid * time_scale, band_lo, band_hi, color="0.3", alpha=0.2, lw=0, label="model, 68 % band")
         ax.loglog(grid * time_scale, fit.adev(grid), "-", color="0.3", lw=1.2, label="fitted model")
     ax.set(xlabel=f"averaging time τ ({time_unit})", ylabel=f"Allan deviation ({rate_unit})", title="Allan deviation")
     _log_ticks(ax)
@@ -153,8 +168,9 @@ FIGURE_CAPTIONS = {
                         "fits (solid) and the exact-design model of one noise model for both (dashed).",
     "estimators": "Standard deviation of each estimator relative to the mean estimator for one measurement at the "
                   "record's noise (B² left out, as it is the same for all): the BLUE is the least.",
-    "allan": "Overlapping Allan deviation of the rate averaged over each bias period, with the IEEE Std 952 noise "
-             "terms fitted to it (quantization, angle random walk, bias instability, rate random walk, ramp).",
+    "allan": "Overlapping Allan deviation of the rate averaged over each bias period, each point with its 68 % "
+             "chi-square interval (Greenhall EDF for the identified noise type), and the IEEE Std 952 noise terms "
+             "the data resolve, fitted to it with EDF weights; the shaded band is the fitted model's 68 % band.",
 }
 FIGURE_NAMES = tuple(FIGURE_CAPTIONS)
 
@@ -182,7 +198,7 @@ def save_analysis_figures(analysis, outdir, *, comparison=None, dpi=120, force=F
     if comparison is not None:
         figs["estimators"] = estimator_comparison(comparison, time_unit="s", time_scale=3600.0)
     if analysis.allan is not None:
-        figs["allan"] = allan(analysis.allan_taus, analysis.allan_adev, analysis.allan, time_unit="s", time_scale=3600.0)
+        figs["allan"] = allan(analysis.allan_deviation, fit=analysis.allan, time_unit="s", time_scale=3600.0)
     paths = {}
     for name, fig in figs.items():
         buf = io.BytesIO()

@@ -91,9 +91,10 @@ def format_analysis(analysis, *, rate_unit="°/h", time_unit="h", omega0=None) -
         lines.append(f"  {'true rate of the simulation':<52} {omega0:.7f}")
     if a.allan is not None:
         q = a.allan
-        lines += ["", f"Allan deviation of the rate averaged over each bias period (τ0 = {a.allan_tau0 * 3600:.4g} s):",
-                  f"  Q = {q.Q:.3g} deg (σQ), N = {q.N:.3g} {rate_unit}·√{time_unit} (σR), B = {q.B:.3g} {rate_unit}, "
-                  f"K = {q.K:.3g}, R = {q.R:.3g}"]
+        lines += ["", f"Allan deviation of the rate averaged over each bias period (τ0 = {a.allan_tau0 * 3600:.4g} s; "
+                      f"Q in deg, N in {rate_unit}·√{time_unit}, B in {rate_unit}, K in {rate_unit}/√{time_unit}, "
+                      f"R in {rate_unit}/{time_unit}; ± one standard error, < a one-sided 95 % upper limit "
+                      "for a term the data do not resolve):", f"  {q}"]
     if a.warnings:
         lines += [""] + [f"note: {w}" for w in a.warnings]
     return "\n".join(lines)

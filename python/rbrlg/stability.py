@@ -1,0 +1,542 @@
+"""The Allan deviation with its confidence, and the IEEE Std 952/647 noise terms read off it
+(docs/theory.md, "Allan variance" and "Confidence of a deviation")."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _rbrlg
+from ._validate import as_float, as_float_array, as_int, check_alloc
+
+__all__ = ["Deviation", "allan_deviation", "allan_noise", "AllanNoise"]
+
+#: The one-sigma confidence of a chi-square interval, erf(1/sqrt(2)), printed 0.683 by Stable32.
+ONE_SIGMA = math.erf(1 / math.sqrt(2))
+
+
+def _readonly(a, dtype=None):
+    a = np.array(a, dtype=dtype)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class Deviation:
+    """A deviation of the Allan family at a set of averaging times, with its confidence.
+
+    Unpacks as ``taus, dev = result`` (and ``result[0]``, ``result[1]``), as the plain
+    tuple of earlier versions did.
+
+    Attributes
+    ----------
+    taus : (K,) float array
+        Averaging times, in the unit of ``tau0``.
+    dev : (K,) float array
+        The deviation, in the unit of the rate.
+    n : (K,) int array
+        Terms averaged at each ``tau``.
+    edf : (K,) float array
+        Equivalent degrees of freedom (Greenhall & Riley), for the noise type ``alpha``.
+    lo, hi : (K,) float arrays
+        The chi-square confidence interval of ``dev`` at ``confidence``.
+    alpha : (K,) int array
+        The power-law noise exponent (``S_y ~ f^alpha``: 2 white PM, 1 flicker PM, 0 white FM,
+        -1 flicker FM, -2 random-walk FM) the EDF was computed for.
+    alpha_identified : (K,) bool array
+        True where the data identified ``alpha`` (lag-1 autocorrelation of at least 30
+        averaged points); False where it was carried from the longest identified ``tau``
+        (or white FM when none was) or fixed by the caller.
+    kind : str
+        ``"oadev"``.
+    confidence : float
+        Two-sided probability of ``[lo, hi]``.
+    m : (K,) int array
+        Averaging factors, ``taus / tau0``.
+    tau0 : float
+        Sample interval.
+    """
+
+    taus: np.ndarray
+    dev: np.ndarray
+    n: np.ndarray
+    edf: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    alpha: np.ndarray
+    kind: str
+    confidence: float
+    m: np.ndarray = field(repr=False, default=None)
+    tau0: float = 1.0
+    alpha_identified: np.ndarray = field(repr=False, default=None)
+
+    def __iter__(self):
+        return iter((self.taus, self.dev))
+
+    def __getitem__(self, index):
+        return (self.taus, self.dev)[index]
+
+    def __repr__(self) -> str:
+        return (f"Deviation(kind={self.kind!r}, points={self.taus.size}, taus={self.taus[0]:.4g}.."
+                f"{self.taus[-1]:.4g}, confidence={self.confidence:.3f})")
+
+
+def _allan_m(taus, rate: float, length: int) -> np.ndarray:
+    """allantools' tau_generator for a phase series of ``length`` points (so that the
+    averaging factors are exactly those of ``allantools.oadev``), then its n > 1 rule."""
+    if isinstance(taus, str):
+        if taus == "all":
+            t = (1.0 / rate) * np.linspace(1.0, length, length)
+        elif taus == "octave":
+            maxn = np.floor(np.log2(length))
+            t = (1.0 / rate) * np.logspace(0, int(maxn), int(maxn + 1), base=2.0)
+        elif taus == "decade":
+            maxn = np.floor(np.log10(length))
+            t = np.array([c * (1.0 / rate) * pow(10.0, k) for k in range(int(maxn + 1)) for c in (1.0, 2.0, 4.0)])
+        else:
+            raise ValueError(f"taus must be 'octave', 'decade', 'all' or an array, got {taus!r}")
+    else:
+        t = as_float_array(taus, "taus").ravel()
+        if t.size == 0 or not np.all(np.isfinite(t)):
+            raise ValueError("taus must be a non-empty array of finite averaging times")
+    m = np.round(t * rate)
+    m = m[(m < length) & (m > 0)]
+    m = np.unique(m[m != 0])
+    m = m[length - 2 * m > 1]  # allantools drops points with a single term
+    if m.size == 0:
+        raise ValueError(f"taus: no averaging time fits a series of {length - 1} samples")
+    return m.astype(np.int64)
+
+
+def _alpha_arg(alpha, size: int, lowest: int):
+    if alpha is None:
+        return None
+    a = np.asarray(alpha)
+    if a.dtype.kind == "f" and np.all(np.isfinite(a)) and np.all(a == np.round(a)):
+        a = a.astype(np.int64)
+    if a.dtype.kind not in "iu" or a.ndim > 1:
+        raise ValueError(f"alpha must be an integer noise exponent (or one per tau), got {alpha!r}")
+    a = np.broadcast_to(a, (size,)) if a.ndim == 0 else a
+    if a.size != size:
+        raise ValueError(f"alpha must hold one exponent per tau ({size}), got {a.size}")
+    if np.any(a < lowest) or np.any(a > 2):
+        raise ValueError(f"alpha must be in {lowest}..2 for this deviation, got {alpha!r}")
+    return [int(v) for v in a]
+
+
+def _edf_arg(edf) -> bool:
+    if edf not in ("exact", "greenhall"):
+        raise ValueError(f"edf must be 'exact' or 'greenhall', got {edf!r}")
+    return edf == "greenhall"
+
+
+def allan_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_SIGMA, alpha=None,
+                    edf="exact") -> Deviation:
+    """Overlapping Allan deviation of a uniformly sampled rate (or phase) series, with its
+    confidence interval.
+
+    The deviation is ``allantools.oadev(y, rate=1/tau0, data_type=data_type, taus=taus)``
+    (its averaging factors, its n > 1 rule), computed in Rust in O(N) per averaging time.
+    At each ``tau`` the noise type is identified by the lag-1 autocorrelation (Riley &
+    Greenhall, as Stable32 does) unless ``alpha`` fixes it, the equivalent degrees of
+    freedom follow from Greenhall's algorithm, and ``[lo, hi]`` from the chi-square
+    distribution (docs/theory.md, "Confidence of a deviation"). For white FM the default
+    EDF is the exact one of independent rate samples (angle increments over their
+    intervals), for which Greenhall's kernel, built for phase averaged over each sample,
+    is up to 17 % off at m < 64; ``edf="greenhall"`` uses Greenhall's algorithm throughout
+    (that of Stable32 and ``allantools.edf_greenhall``).
+
+    Parameters
+    ----------
+    y : array_like, shape (N,)
+        Rate samples (e.g. :func:`rate_series` of a record), any rate unit; or, with
+        ``data_type="phase"``, angle samples (the deviation is then of their rate).
+    tau0 : float
+        Sample interval (> 0), any time unit.
+    taus : {"octave", "decade", "all"} or array_like
+        Averaging times, in the unit of ``tau0`` (rounded to whole multiples of it).
+    data_type : {"freq", "phase"}
+    confidence : float, default erf(1/sqrt(2)) = 0.6827
+        Two-sided probability of the interval, in (0, 1).
+    alpha : int or array_like of int, optional
+        The power-law noise exponent for the EDF (2 white PM ... -2 random-walk FM), one for
+        all ``taus`` or one per tau; default: identified from the data.
+    edf : {"exact", "greenhall"}, default "exact"
+        The EDF for white FM: exact for independent samples, or Greenhall's.
+
+    Returns
+    -------
+    Deviation
+        Unpacks as ``taus, dev``.
+
+    Raises
+    ------
+    ValueError
+        Fewer than 3 samples, NaN or inf, ``tau0 <= 0``, no usable averaging time, an
+        unknown ``data_type``, ``confidence`` outside (0, 1), ``alpha`` outside -2..2.
+
+    Examples
+    --------
+    >>> y = np.random.default_rng(0).normal(size=4096)
+    >>> dev = rbrlg.allan_deviation(y, 1.0)
+    >>> dev.taus[:3]
+    array([1., 2., 4.])
+    >>> bool(np.all((dev.lo < dev.dev) & (dev.dev < dev.hi)))
+    True
+    """
+    if data_type not in ("freq", "phase"):
+        raise ValueError(f"data_type must be 'freq' or 'phase', got {data_type!r}")
+    name = "y"
+    x = as_float_array(y, name)
+    if x.ndim != 1:
+        raise ValueError(f"{name} must be 1-D, got {x.ndim}-D")
+    need = 4 if data_type == "phase" else 3
+    if x.size < need:
+        raise ValueError(f"{name} needs at least {need} samples, got {x.size}")
+    check_alloc(name, 4 * x.size)  # the phase, a copy at unit scale, the noise-ID series
+    tau0 = as_float(tau0, "tau0")
+    if not (math.isfinite(tau0) and tau0 > 0):
+        raise ValueError(f"tau0 must be finite and > 0, got {tau0}")
+    level = as_float(confidence, "confidence")
+    if not 0 < level < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    if data_type == "phase":
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"{name} contains NaN or inf")
+        with np.errstate(over="ignore"):
+            rate = np.diff(x)
+        if not np.all(np.isfinite(rate)):
+            raise ValueError(f"{name}: phase differences overflow the float range")
+        rate = np.ascontiguousarray(rate)
+    else:
+        rate = x
+    r = 1.0 / tau0
+    m = _allan_m(taus, r, rate.size + 1)
+    dev, counts = _rbrlg.oadev(rate, 1.0, m.tolist())
+    dev = dev / tau0 if data_type == "phase" else dev
+    conf = _rbrlg.deviation_confidence(x, data_type == "phase", rate.size + 1, m.tolist(), 2, True, False,
+                                       _alpha_arg(alpha, m.size, -2), level, _edf_arg(edf))
+    return Deviation(
+        taus=_readonly(m / r), dev=_readonly(dev), n=_readonly(counts), edf=_readonly(conf["edf"]),
+        lo=_readonly(dev * conf["lo"]), hi=_readonly(dev * conf["hi"]), alpha=_readonly(conf["alpha"]),
+        kind="oadev", confidence=level, m=_readonly(m), tau0=tau0,
+        alpha_identified=_readonly(conf["identified"] if alpha is None else np.zeros(m.size, bool)),
+    )
+
+
+#: Allan variance of the five IEEE 952/647 terms per unit coefficient squared.
+_ALLAN_TERMS = (
+    ("Q", lambda t: 3.0 / t**2),  # quantization: 3 Q^2 / tau^2
+    ("N", lambda t: 1.0 / t),  # angle random walk: N^2 / tau
+    ("B", lambda t: np.full_like(t, 2 * math.log(2) / math.pi)),  # bias instability: 0.4413 B^2
+    ("K", lambda t: t / 3.0),  # rate random walk: K^2 tau / 3
+    ("R", lambda t: t**2 / 2.0),  # rate ramp: R^2 tau^2 / 2
+)
+_NAMES = tuple(name for name, _ in _ALLAN_TERMS)
+#: Each coefficient's power of time (Q ~ rate tau, N ~ rate sqrt(tau), ...), doubled.
+_TIME_POWER2 = {"Q": 2, "N": 1, "B": 0, "K": -1, "R": -2}
+#: One-sided 95 % normal quantile, for upper limits.
+_Z95 = 1.6448536269514722
+
+
+def _markov_column(t, tc):
+    """Allan variance of an exponentially correlated (first-order Markov) rate of unit
+    ``q_c`` and correlation time ``tc`` (IEEE Std 952, annex C):
+    ``(q_c tc)^2 / tau [1 - tc / (2 tau) (3 - 4 exp(-tau/tc) + exp(-2 tau/tc))]``."""
+    u = t / tc
+    with np.errstate(over="ignore", under="ignore"):
+        exact = 1 - (-4 * np.expm1(-u) + np.expm1(-2 * u)) / (2 * u)
+    series = u * u / 3 - u**3 / 4 + 7 * u**4 / 60  # the bracket for small u, without cancellation
+    bracket = np.where(u < 1e-2, series, exact)
+    return tc * tc / t * bracket
+
+
+@dataclass(frozen=True)
+class AllanNoise:
+    """IEEE Std 952/647 noise coefficients read off an Allan deviation (:func:`allan_noise`).
+
+    ``Q`` quantization (angle), ``N`` angle random walk (rate x sqrt(time)), ``B`` bias
+    instability (rate; the plateau is 0.664 B), ``K`` rate random walk (rate / sqrt(time)),
+    ``R`` rate ramp (rate / time). A term the data do not resolve, or that was not fitted,
+    is None: never a printed 0. For an RBRLG record, ``Q`` estimates sigma_Q and ``N``
+    estimates sigma_R (docs/theory.md, "Allan variance").
+
+    Attributes
+    ----------
+    stderr : tuple of 5 (float or None)
+        Standard errors of ``(Q, N, B, K, R)``, None where unresolved.
+    upper : tuple of 5 (float or None)
+        One-sided 95 % upper limits of the unresolved fitted terms, None elsewhere.
+    resolved : tuple of str
+        The names of the resolved terms.
+    fitted : tuple of str
+        The terms the model held.
+    markov : (float, float) or None
+        ``(q_c, T_c)`` of the exponentially correlated term, when fitted and resolved:
+        its amplitude (rate / sqrt(time)) and correlation time (unit of ``taus``).
+    markov_stderr : float or None
+        Standard error of ``q_c`` (at the fitted ``T_c``).
+    markov_upper : float or None
+        One-sided 95 % upper limit of ``q_c`` when the term was fitted but not resolved.
+    covariance : (P, P) array or None
+        Covariance of the resolved squared coefficients (``Q^2, N^2, ...``, then
+        ``q_c^2``), in the order of ``resolved``.
+    points : int
+        Deviation points used (EDF at or above ``min_edf``).
+    """
+
+    Q: float | None
+    N: float | None
+    B: float | None
+    K: float | None
+    R: float | None
+    stderr: tuple = field(default=(None,) * 5, compare=False)
+    upper: tuple = field(default=(None,) * 5, compare=False)
+    resolved: tuple = field(default=(), compare=False)
+    fitted: tuple = field(default=_NAMES, compare=False)
+    markov: tuple | None = field(default=None, compare=False)
+    markov_stderr: float | None = field(default=None, compare=False)
+    markov_upper: float | None = field(default=None, compare=False)
+    covariance: np.ndarray | None = field(default=None, compare=False, repr=False)
+    points: int = field(default=0, compare=False)
+
+    def value(self, name: str) -> float:
+        """The term ``name``, 0.0 when unresolved (for drawing the model)."""
+        v = getattr(self, name)
+        return 0.0 if v is None else float(v)
+
+    def avar(self, taus) -> np.ndarray:
+        """The model's Allan variance at ``taus`` (resolved terms only)."""
+        t = as_float_array(taus, "taus")
+        total = sum(self.value(name) ** 2 * f(t) for name, f in _ALLAN_TERMS)
+        if self.markov is not None:
+            q, tc = self.markov
+            total = total + q * q * _markov_column(t, tc)
+        return np.asarray(total, dtype=float)
+
+    def adev(self, taus) -> np.ndarray:
+        """The model's Allan deviation at ``taus``."""
+        return np.sqrt(self.avar(taus))
+
+    def lines(self, taus) -> dict[str, np.ndarray]:
+        """Each resolved term's Allan deviation at ``taus`` (for plotting the fitted lines)."""
+        t = as_float_array(taus, "taus")
+        out = {name: getattr(self, name) * np.sqrt(f(t)) for name, f in _ALLAN_TERMS if getattr(self, name)}
+        if self.markov is not None:
+            out["Markov"] = self.markov[0] * np.sqrt(_markov_column(t, self.markov[1]))
+        return out
+
+    def band(self, taus, confidence: float = ONE_SIGMA) -> tuple[np.ndarray, np.ndarray]:
+        """A two-sided ``confidence`` band ``(lo, hi)`` of the model deviation at ``taus``,
+        from the covariance of the resolved coefficients (normal on the Allan variance,
+        the delta method)."""
+        from statistics import NormalDist
+
+        c = as_float(confidence, "confidence")
+        if not 0 < c < 1:
+            raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+        t = as_float_array(taus, "taus")
+        avar = self.avar(t)
+        if self.covariance is None:
+            return np.sqrt(avar), np.sqrt(avar)
+        terms = dict(_ALLAN_TERMS)
+        cols = [terms[name](t) for name in self.resolved]
+        if self.markov is not None:
+            cols.append(_markov_column(t, self.markov[1]))
+        g = np.column_stack(cols)
+        cov = self.covariance
+        sd = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", g, cov, g), 0.0))
+        z = NormalDist().inv_cdf(0.5 + c / 2)
+        return np.sqrt(np.maximum(avar - z * sd, 0.0)), np.sqrt(avar + z * sd)
+
+    def __str__(self) -> str:
+        parts = []
+        for name, se, up in zip(_NAMES, self.stderr, self.upper):
+            v = getattr(self, name)
+            if v is not None:
+                parts.append(f"{name} = {v:.3g} ± {se:.2g}")
+            elif up is not None:
+                parts.append(f"{name} < {up:.3g} (95 %)")
+        if self.markov is not None:
+            parts.append(f"Markov q_c = {self.markov[0]:.3g} ± {self.markov_stderr:.2g}, T_c = {self.markov[1]:.3g}")
+        elif self.markov_upper is not None:
+            parts.append(f"Markov q_c < {self.markov_upper:.3g} (95 %)")
+        return ", ".join(parts) if parts else "no term resolved"
+
+
+def _ldexp(x: float, e: int) -> float:
+    """``x 2^e``, inf past the float range (checked by the caller) rather than an exception."""
+    with np.errstate(over="ignore", under="ignore"):
+        return float(np.ldexp(x, e))
+
+
+def _fit_squares(design, v, edf):
+    """The EDF- and model-weighted non-negative fit of Allan variances ``v``: each point's
+    standard error is ``model sqrt(2 / edf)``, the model iterated from the data (the Rust
+    fit_variances with ``edf + 1`` in place of a segment count). Returns (coef, cov, chi2)."""
+    coef, cov, chi2, _ = _rbrlg.fit_variances(np.ascontiguousarray(design), np.ascontiguousarray(v),
+                                               None if edf is None else np.ascontiguousarray(edf + 1.0))
+    return np.maximum(coef, 0.0), cov, chi2
+
+
+def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, min_edf=2.0) -> AllanNoise:
+    """Fit the IEEE Std 952/647 Allan variance model to an Allan deviation.
+
+    ``sigma^2(tau) = 3 Q^2 / tau^2 + N^2 / tau + (2 ln 2 / pi) B^2 + K^2 tau / 3 +
+    R^2 tau^2 / 2`` (+ an exponentially correlated term with ``markov=True``), a
+    non-negative least-squares fit of the squared coefficients in which each point's
+    standard error is ``model sqrt(2 / edf)`` (the chi-square law of an Allan variance with
+    ``edf`` degrees of freedom), the model iterated from the data, so neither a low nor a
+    high scatter point pulls the fit, and a point with few degrees of freedom counts little.
+    A term at its bound, or less than twice its standard error, is unresolved (an absent
+    term is then taken for present in about 2 % of records, not 16 %): it is None with a
+    one-sided 95 % upper limit, and the resolved terms are refitted without it
+    (docs/theory.md, "Allan variance").
+
+    Parameters
+    ----------
+    deviation : Deviation, or array_like of taus
+        An :func:`allan_deviation` result (its ``edf`` is used); or the averaging times,
+        with the deviations in ``adev``.
+    adev : array_like, optional
+        Allan deviations (> 0), when ``deviation`` is the taus.
+    edf : array_like, optional
+        Degrees of freedom of each point when taus and deviations are given; without them
+        every point has the same relative weight and the errors are scaled by the fit's own
+        scatter (reduced chi-square): give a Deviation for honest errors.
+    terms : sequence of {"Q", "N", "B", "K", "R"}, default all five
+        The terms of the model.
+    markov : bool, default False
+        Add IEEE 952's exponentially correlated rate: ``q_c`` and ``T_c``, the correlation
+        time found on a grid over the taus (``q_c``'s error is at the found ``T_c``).
+    min_edf : float, default 2
+        Points with fewer degrees of freedom are left out.
+
+    Returns
+    -------
+    AllanNoise
+
+    Raises
+    ------
+    ValueError
+        Fewer usable points than terms, non-positive or non-finite values, shapes that
+        differ, an unknown term.
+    TypeError
+        ``deviation`` neither a Deviation nor an array.
+
+    Examples
+    --------
+    >>> y = np.random.default_rng(1).normal(size=2**16)
+    >>> fit = rbrlg.allan_noise(rbrlg.allan_deviation(y, 1.0))
+    >>> fit.resolved, round(fit.N, 1)
+    (('N',), 1.0)
+    """
+    if isinstance(deviation, Deviation):
+        if adev is not None or edf is not None:
+            raise TypeError("allan_noise: give a Deviation alone, or taus, adev (and edf)")
+        t, a, k = deviation.taus, deviation.dev, np.asarray(deviation.edf, dtype=float)
+    else:
+        if adev is None:
+            raise TypeError(f"allan_noise needs a Deviation, or taus and adev; got {type(deviation).__name__} alone")
+        t = as_float_array(deviation, "taus")
+        a = as_float_array(adev, "adev")
+        k = None if edf is None else as_float_array(edf, "edf")
+    relative = k is None  # no EDF: equal relative weights, errors scaled by the fit's own scatter
+    k = np.full(t.shape, np.inf) if relative else k
+    if t.ndim != 1 or a.shape != t.shape or k.shape != t.shape:
+        raise ValueError(f"taus, adev and edf must be 1-D of one length, got {t.shape}, {a.shape} and {k.shape}")
+    if isinstance(terms, str) or not set(terms) <= set(_NAMES) or not terms:
+        raise ValueError(f"terms must be a non-empty subset of {_NAMES}, got {terms!r}")
+    fitted = tuple(n for n in _NAMES if n in terms)
+    if not (np.all(np.isfinite(t)) and np.all(t > 0)):
+        raise ValueError("taus must be finite and > 0")
+    if not (np.all(np.isfinite(a)) and np.all(a > 0)):
+        raise ValueError("adev must be finite and > 0")
+    if not relative and not (np.all(np.isfinite(k)) and np.all(k > 0)):
+        raise ValueError("edf must be finite and > 0")
+    min_edf = as_float(min_edf, "min_edf")
+    use = k >= min_edf
+    t, a, k = t[use], a[use], k[use]
+    need = len(fitted) + (1 if markov else 0)
+    if t.size < need:
+        raise ValueError(f"adev: {t.size} point(s) with edf >= {min_edf:g} cannot determine {need} coefficients")
+    # taus and deviations at unit scale by powers of two (even for taus, whose square root
+    # enters N and K), so nothing under- or overflows when squared; undone exactly below
+    et = 2 * (int(np.frexp(t.max())[1]) // 2)
+    ea = int(np.frexp(a.max())[1])
+    ts, as_ = np.ldexp(t, -et), np.ldexp(a, -ea)
+    columns = {name: f for name, f in _ALLAN_TERMS if name in fitted}
+    with np.errstate(over="ignore", under="ignore", divide="ignore"):
+        full = np.column_stack([f(ts) for f in columns.values()])
+        v = as_**2
+    if not (np.all(v > 0) and np.all(np.isfinite(full))):
+        raise ValueError(f"adev and taus span too many decades (adev {a.min():.3g}..{a.max():.3g}, taus "
+                         f"{t.min():.3g}..{t.max():.3g}) for their squares to fit the float range")
+
+    def solve(names, tc):
+        cols = [columns[n](ts) for n in names] + ([] if tc is None else [_markov_column(ts, tc)])
+        return _fit_squares(np.column_stack(cols), v, None if relative else k)
+
+    tc = None
+    if markov:
+        grid = np.geomspace(ts.min() / 2, ts.max() * 2, 61)
+        tc = min(grid, key=lambda g: solve(fitted, g)[2])
+    # the resolved set: drop the unresolved terms and refit until none is left to drop
+    names = list(fitted)
+    coef, cov, _ = solve(names, tc)
+    first = dict(zip(names, zip(coef, np.sqrt(np.maximum(np.diag(cov), 0.0)))))
+    markov_first = (coef[-1], math.sqrt(max(cov[-1, -1], 0.0))) if markov else None
+    markov_on = markov
+    while True:
+        se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        # resolved: the term above twice its error, se(sqrt c) = se(c) / (2 sqrt c) < sqrt(c) / 2
+        bad = [i for i in range(len(coef)) if not (coef[i] > 0 and se[i] < coef[i])]
+        if not bad:
+            break
+        # drop the worst (largest relative error) one at a time
+        worst = max(bad, key=lambda i: se[i] / coef[i] if coef[i] > 0 else math.inf)
+        if markov_on and worst == len(coef) - 1:
+            markov_on = False
+        else:
+            del names[worst]
+        if not names and not markov_on:
+            coef, cov = np.zeros(0), np.zeros((0, 0))
+            break
+        coef, cov, _ = solve(names, tc if markov_on else None)
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    scale = {n: ea + et * _TIME_POWER2[n] // 2 for n in _NAMES}
+    values, errors, uppers = {}, {}, {}
+    for i, n in enumerate(names):
+        c = math.sqrt(coef[i])
+        values[n] = _ldexp(c, scale[n])
+        errors[n] = _ldexp(se[i] / (2 * c), scale[n])
+    for n in fitted:
+        if n not in values:
+            c0, s0 = first[n]
+            uppers[n] = _ldexp(math.sqrt(c0 + _Z95 * s0), scale[n])
+    markov_out = markov_se = markov_up = None
+    kq = ea - et // 2  # q_c scales as K
+    if markov_on:
+        q = math.sqrt(coef[-1])
+        markov_out = (_ldexp(q, kq), _ldexp(float(tc), et))
+        markov_se = _ldexp(se[-1] / (2 * q), kq)
+    elif markov:
+        markov_up = _ldexp(math.sqrt(markov_first[0] + _Z95 * markov_first[1]), kq)
+    out = [values.get(n) for n in _NAMES] + [errors.get(n) for n in _NAMES] + [uppers.get(n) for n in _NAMES]
+    if not all(x is None or math.isfinite(x) for x in out):
+        raise ValueError("taus: a fitted coefficient (or its error) overflows the float range in these units; "
+                         "express taus in a larger time unit")
+    # the covariance of the squared coefficients in the caller's units
+    p = [2 * scale[n] for n in names] + ([2 * kq] if markov_on else [])
+    with np.errstate(over="ignore"):
+        cov_out = np.ldexp(cov, np.add.outer(p, p).astype(int)) if len(p) else None
+    if cov_out is not None:
+        cov_out = _readonly(cov_out) if np.all(np.isfinite(cov_out)) else None
+    return AllanNoise(
+        *(values.get(n) for n in _NAMES),
+        stderr=tuple(errors.get(n) for n in _NAMES), upper=tuple(uppers.get(n) for n in _NAMES),
+        resolved=tuple(names), fitted=fitted, markov=markov_out, markov_stderr=markov_se, markov_upper=markov_up,
+        covariance=cov_out, points=int(t.size),
+    )

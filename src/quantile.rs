@@ -1,0 +1,201 @@
+//! Quantiles of the chi-square distribution for the confidence intervals (docs/theory.md,
+//! "Confidence of a deviation"): the regularised incomplete gamma function (series and
+//! continued fraction, Numerical Recipes 6.2) inverted by a safeguarded Newton iteration.
+
+use crate::error::{Error, Result};
+
+/// `ln Gamma(x)` for `x > 0` (Lanczos, g = 7, 9 terms; relative error near 1e-15).
+pub fn ln_gamma(x: f64) -> f64 {
+    const G: f64 = 7.0;
+    const C: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        // reflection
+        let pi = std::f64::consts::PI;
+        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = C[0];
+    let t = x + G + 0.5;
+    for (i, c) in C.iter().enumerate().skip(1) {
+        a += c / (x + i as f64);
+    }
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
+/// Regularised lower incomplete gamma `P(a, x)`.
+pub fn gamma_p(a: f64, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    let log_front = -x + a * x.ln() - ln_gamma(a);
+    if x < a + 1.0 {
+        let (mut term, mut total, mut ap) = (1.0 / a, 1.0 / a, a);
+        for _ in 0..100_000 {
+            ap += 1.0;
+            term *= x / ap;
+            total += term;
+            if term.abs() < total.abs() * 1e-16 {
+                break;
+            }
+        }
+        return total * log_front.exp();
+    }
+    let tiny = 1e-300;
+    let mut b = x + 1.0 - a;
+    let (mut c, mut d) = (1.0 / tiny, 1.0 / b);
+    let mut h = d;
+    for i in 1..100_000 {
+        let an = -(i as f64) * (i as f64 - a);
+        b += 2.0;
+        d = an * d + b;
+        if d.abs() < tiny {
+            d = tiny;
+        }
+        c = b + an / c;
+        if c.abs() < tiny {
+            c = tiny;
+        }
+        d = 1.0 / d;
+        let delta = d * c;
+        h *= delta;
+        if (delta - 1.0).abs() < 1e-16 {
+            break;
+        }
+    }
+    1.0 - log_front.exp() * h
+}
+
+/// The standard normal quantile (Acklam's rational approximation, relative 1e-9): only the
+/// starting point of the chi-square iteration.
+fn normal_ppf(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969_683_028_665_376e1,
+        2.209_460_984_245_205e2,
+        -2.759_285_104_469_687e2,
+        1.383_577_518_672_69e2,
+        -3.066_479_806_614_716e1,
+        2.506_628_277_459_239,
+    ];
+    const B: [f64; 5] = [
+        -5.447_609_879_822_406e1,
+        1.615_858_368_580_409e2,
+        -1.556_989_798_598_866e2,
+        6.680_131_188_771_972e1,
+        -1.328_068_155_288_572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    let tail = |q: f64| {
+        let q = (-2.0 * q.ln()).sqrt();
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    if p < 0.02425 {
+        tail(p)
+    } else if p > 1.0 - 0.02425 {
+        -tail(1.0 - p)
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    }
+}
+
+/// The `p` quantile of the chi-square distribution with `df` degrees of freedom, to
+/// relative 1e-12: Wilson-Hilferty (or the lower-tail power law) to start, then Newton on
+/// `P(df/2, x/2) = p` kept inside a shrinking bracket (bisection in log space otherwise).
+pub fn chi2_ppf(p: f64, df: f64) -> Result<f64> {
+    if !(p > 0.0 && p < 1.0) {
+        return Err(Error::invalid("p", format!("must be in (0, 1), got {p}")));
+    }
+    if !(df > 0.0 && df.is_finite()) {
+        return Err(Error::invalid(
+            "df",
+            format!("must be finite and > 0, got {df}"),
+        ));
+    }
+    let a = df / 2.0;
+    let z = normal_ppf(p);
+    let h = 2.0 / (9.0 * df);
+    let wilson_hilferty = df * (1.0 - h + z * h.sqrt()).powi(3);
+    // far in the lower tail P(a, x/2) ~ (x/2)^a / Gamma(a + 1)
+    let small = 2.0 * ((p.ln() + ln_gamma(a + 1.0)) / a).exp();
+    let mut x = if wilson_hilferty > small {
+        wilson_hilferty
+    } else {
+        small
+    };
+    let (mut lo, mut hi) = (0.0f64, f64::INFINITY);
+    for _ in 0..300 {
+        let f = gamma_p(a, x / 2.0) - p;
+        if f > 0.0 {
+            hi = hi.min(x);
+        } else {
+            lo = lo.max(x);
+        }
+        let density = ((a - 1.0) * (x / 2.0).ln() - x / 2.0 - ln_gamma(a)).exp() / 2.0;
+        let mut next = if density > 0.0 {
+            x - f / density
+        } else {
+            f64::NAN
+        };
+        if !(next > lo && next < hi && next.is_finite()) {
+            next = if lo > 0.0 && hi.is_finite() {
+                (lo * hi).sqrt()
+            } else if hi.is_finite() {
+                hi / 2.0
+            } else {
+                2.0 * x
+            };
+        }
+        if (next - x).abs() <= 1e-12 * x {
+            return Ok(next);
+        }
+        x = next;
+    }
+    Ok(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chi2_quantiles_at_known_values() {
+        // textbook values: chi2_{0.95}(1) = 3.841458820694124, chi2_{0.05}(10) = 3.9402991361190605
+        assert!((chi2_ppf(0.95, 1.0).unwrap() / 3.841_458_820_694_124 - 1.0).abs() < 1e-11);
+        assert!((chi2_ppf(0.05, 10.0).unwrap() / 3.940_299_136_119_060_5 - 1.0).abs() < 1e-10);
+        // df = 2 is exponential: x = -2 ln(1 - p)
+        for p in [1e-10f64, 0.1, 0.5, 0.9, 0.999] {
+            let want = -2.0 * (-p).ln_1p();
+            assert!(
+                (chi2_ppf(p, 2.0).unwrap() / want - 1.0).abs() < 1e-10,
+                "{p}"
+            );
+        }
+        assert!(chi2_ppf(0.0, 1.0).is_err() && chi2_ppf(0.5, 0.0).is_err());
+    }
+}

@@ -1,0 +1,568 @@
+//! Confidence of the deviation family (docs/theory.md, "Confidence of a deviation"): the
+//! equivalent degrees of freedom of a variance built on `d`-th differences of the phase
+//! (Greenhall & Riley, "Uncertainty of stability variances based on finite differences",
+//! PTTI 2003), and the power-law noise type at each averaging factor from the lag-1
+//! autocorrelation (Riley & Greenhall, "Power law noise identification using the lag 1
+//! autocorrelation", EFTF 2004), the two steps Stable32 takes before its chi-square
+//! interval.
+
+use crate::error::{Error, Result};
+
+/// Terms summed exactly before Greenhall's large-J approximations take over.
+const J_MAX: f64 = 100.0;
+
+/// The generalised autocovariance kernel of phase noise `S_x ~ f^alpha - 2`, eq 7.
+fn sw(t: f64, alpha: i32) -> f64 {
+    let a = t.abs();
+    let log_term = |p: i32| if a == 0.0 { 0.0 } else { a.powi(p) * a.ln() };
+    match alpha {
+        2 => -a,
+        1 => log_term(2),
+        0 => a.powi(3),
+        -1 => log_term(4),
+        -2 => a.powi(5),
+        -3 => log_term(6),
+        _ => a.powi(7), // -4, the only value left after `check_alpha`
+    }
+}
+
+/// Eq 8: the kernel after the averaging filter of factor `f` (`f = inf`: no averaging).
+fn sx(t: f64, f: f64, alpha: i32) -> f64 {
+    if f.is_infinite() {
+        return sw(t, alpha + 2);
+    }
+    f * f * (2.0 * sw(t, alpha) - sw(t - 1.0 / f, alpha) - sw(t + 1.0 / f, alpha))
+}
+
+/// Eq 9: after the `d`-th difference, `sum_k (-1)^k C(2d, d+k) sx(t + k)`.
+fn sz(t: f64, f: f64, alpha: i32, d: i32) -> f64 {
+    const ROWS: [[f64; 4]; 3] = [
+        [2.0, -1.0, 0.0, 0.0],
+        [6.0, -4.0, 1.0, 0.0],
+        [20.0, -15.0, 6.0, -1.0],
+    ];
+    let row = &ROWS[(d - 1) as usize];
+    let mut s = row[0] * sx(t, f, alpha);
+    for (k, c) in row.iter().enumerate().skip(1) {
+        if *c != 0.0 {
+            let k = k as f64;
+            s += c * (sx(t - k, f, alpha) + sx(t + k, f, alpha));
+        }
+    }
+    s
+}
+
+/// Eq 10: `sz(0)^2 + (1 - J/M) sz(J/S)^2 + 2 sum_{j<J} (1 - j/M) sz(j/S)^2`.
+fn basic_sum(j: f64, m_terms: f64, s: f64, f: f64, alpha: i32, d: i32) -> f64 {
+    let sq = |t: f64| {
+        let z = sz(t, f, alpha, d);
+        z * z
+    };
+    let mut total = sq(0.0) + (1.0 - j / m_terms) * sq(j / s);
+    let mut i = 1.0;
+    while i < j {
+        total += 2.0 * (1.0 - i / m_terms) * sq(i / s);
+        i += 1.0;
+    }
+    total
+}
+
+/// Eq 13's reciprocal, `basic_sum / (sz(0)^2 M)`.
+fn inverse_edf_sum(j: f64, m_terms: f64, s: f64, f: f64, alpha: i32, d: i32) -> f64 {
+    let z0 = sz(0.0, f, alpha, d);
+    basic_sum(j, m_terms, s, f, alpha, d) / (z0 * z0 * m_terms)
+}
+
+/// Table 1 (modified variances): `(a0, a1)` of `1/edf ~ (a0 - a1/r)/r`.
+fn table1(alpha: i32, d: i32) -> Option<(f64, f64)> {
+    const T: [[(f64, f64); 3]; 7] = [
+        [
+            (2.0 / 3.0, 1.0 / 3.0),
+            (7.0 / 9.0, 1.0 / 2.0),
+            (22.0 / 25.0, 2.0 / 3.0),
+        ],
+        [(0.840, 0.345), (0.997, 0.616), (1.141, 0.843)],
+        [(1.079, 0.368), (1.033, 0.607), (1.184, 0.848)],
+        [(f64::NAN, 0.0), (1.048, 0.534), (1.180, 0.816)],
+        [(f64::NAN, 0.0), (1.302, 0.535), (1.175, 0.777)],
+        [(f64::NAN, 0.0), (f64::NAN, 0.0), (1.194, 0.703)],
+        [(f64::NAN, 0.0), (f64::NAN, 0.0), (1.489, 0.702)],
+    ];
+    let v = T[(2 - alpha) as usize][(d - 1) as usize];
+    (!v.0.is_nan()).then_some(v)
+}
+
+/// Table 2 (unmodified variances, alpha <= 0; the alpha = 1 row with Table 3).
+fn table2(alpha: i32, d: i32) -> Option<(f64, f64)> {
+    const T: [[(f64, f64); 3]; 7] = [
+        [
+            (3.0 / 2.0, 1.0 / 2.0),
+            (35.0 / 18.0, 1.0),
+            (231.0 / 100.0, 3.0 / 2.0),
+        ],
+        [(78.6, 25.2), (790.0, 410.0), (9950.0, 6520.0)],
+        [
+            (2.0 / 3.0, 1.0 / 6.0),
+            (2.0 / 3.0, 1.0 / 3.0),
+            (7.0 / 9.0, 1.0 / 2.0),
+        ],
+        [(f64::NAN, 0.0), (0.852, 0.375), (0.997, 0.617)],
+        [(f64::NAN, 0.0), (1.079, 0.368), (1.033, 0.607)],
+        [(f64::NAN, 0.0), (f64::NAN, 0.0), (1.053, 0.553)],
+        [(f64::NAN, 0.0), (f64::NAN, 0.0), (1.302, 0.535)],
+    ];
+    let row = (2 - alpha) as usize;
+    let v = *T.get(row)?.get((d - 1) as usize)?;
+    (!v.0.is_nan()).then_some(v)
+}
+
+/// Table 3 (alpha = 1, unmodified): `(b0, b1)` of the normaliser `b0 + b1 ln m`.
+fn table3(d: i32) -> (f64, f64) {
+    [(6.0, 4.0), (15.23, 12.0), (47.8, 40.0)][(d - 1) as usize]
+}
+
+fn check_alpha(alpha: i32, d: i32) -> Result<()> {
+    if !(1..=3).contains(&d) {
+        return Err(Error::invalid("d", format!("must be 1, 2 or 3, got {d}")));
+    }
+    if !(-4..=2).contains(&alpha) || alpha + 2 * d <= 1 {
+        return Err(Error::invalid(
+            "alpha",
+            format!("must be an integer in -4..=2 with alpha + 2 d > 1 (d = {d}), got {alpha}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Equivalent degrees of freedom of a `d`-th difference variance of `n_phase` phase
+/// points at averaging factor `m` under power-law noise `alpha` (Greenhall & Riley 2003,
+/// sections 4-5): `modified` for MVAR/TVAR (filter factor 1, else `m`), `overlapping` for
+/// stride 1 (else `m`). Exact sums up to 100 terms, their tables beyond.
+pub fn edf_greenhall(
+    alpha: i32,
+    d: i32,
+    m: usize,
+    n_phase: usize,
+    overlapping: bool,
+    modified: bool,
+) -> Result<f64> {
+    check_alpha(alpha, d)?;
+    if m == 0 {
+        return Err(Error::invalid("m", "must be >= 1"));
+    }
+    let mf = m as f64;
+    let df = d as f64;
+    let f = if modified { 1.0 } else { mf };
+    let s = if overlapping { mf } else { 1.0 };
+    let filter_len = mf / f + mf * df;
+    let n = n_phase as f64;
+    if n < filter_len {
+        return Err(Error::invalid(
+            "m",
+            format!(
+                "averaging factor {m} needs more than {filter_len} phase points, got {n_phase}"
+            ),
+        ));
+    }
+    let m_terms = 1.0 + (s * (n - filter_len) / mf).floor();
+    let j = m_terms.min((df + 1.0) * s);
+    let r = m_terms / s;
+    let inv = if modified {
+        // case 1, every alpha
+        if j <= J_MAX {
+            inverse_edf_sum(j, m_terms, s, 1.0, alpha, d)
+        } else if r > df + 1.0 {
+            let (a0, a1) = table1(alpha, d).ok_or_else(|| table_gap(alpha, d))?;
+            (a0 - a1 / r) / r
+        } else {
+            inverse_edf_sum(J_MAX, J_MAX, J_MAX / r, 1.0, alpha, d)
+        }
+    } else if alpha <= 0 {
+        // case 2: the filter factor m may be replaced by infinity when m (d+1) > J_MAX
+        let f2 = if mf * (df + 1.0) <= J_MAX {
+            mf
+        } else {
+            f64::INFINITY
+        };
+        if j <= J_MAX {
+            inverse_edf_sum(j, m_terms, s, f2, alpha, d)
+        } else if r > df + 1.0 {
+            let (a0, a1) = table2(alpha, d).ok_or_else(|| table_gap(alpha, d))?;
+            (a0 - a1 / r) / r
+        } else {
+            inverse_edf_sum(J_MAX, J_MAX, J_MAX / r, f64::INFINITY, alpha, d)
+        }
+    } else if alpha == 1 {
+        // case 3: flicker PM, normalised by b0 + b1 ln m
+        let (b0, b1) = table3(d);
+        let norm = b0 + b1 * mf.ln();
+        if j <= J_MAX {
+            inverse_edf_sum(j, m_terms, s, mf, 1, d)
+        } else if r > df + 1.0 {
+            let (a0, a1) = table2(1, d).ok_or_else(|| table_gap(alpha, d))?;
+            (a0 - a1 / r) / (norm * norm * r)
+        } else {
+            let mp = J_MAX / r;
+            basic_sum(J_MAX, J_MAX, mp, mp, 1, d) / (norm * norm * J_MAX)
+        }
+    } else {
+        // case 4: white PM; for r > d the closed form, else the exact sum (its terms
+        // vanish beyond one filter length, so it is cheap)
+        if r.ceil() > df {
+            let a0 = binomial(4 * d, 2 * d) / binomial(2 * d, d).powi(2);
+            (a0 - df / 2.0 / r) / m_terms
+        } else {
+            inverse_edf_sum(m_terms, m_terms, s, mf, 2, d)
+        }
+    };
+    if !(inv.is_finite() && inv > 0.0) {
+        return Err(Error::invalid(
+            "m",
+            format!(
+                "no positive degrees of freedom for alpha {alpha}, d {d}, m {m}, {n_phase} points"
+            ),
+        ));
+    }
+    Ok(1.0 / inv)
+}
+
+fn table_gap(alpha: i32, d: i32) -> Error {
+    Error::invalid(
+        "alpha",
+        format!("no Greenhall table entry for alpha {alpha}, d {d}"),
+    )
+}
+
+fn binomial(n: i32, k: i32) -> f64 {
+    (0..k).fold(1.0, |acc, i| acc * f64::from(n - i) / f64::from(i + 1))
+}
+
+/// Lag-1 autocorrelation `sum (x_i - mean)(x_{i+1} - mean) / sum (x_i - mean)^2`.
+fn lag1(x: &[f64]) -> f64 {
+    let mean = x.iter().sum::<f64>() / x.len() as f64;
+    let den: f64 = x.iter().map(|v| (v - mean) * (v - mean)).sum();
+    let num: f64 = x.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum();
+    if den > 0.0 {
+        num / den
+    } else {
+        0.0
+    }
+}
+
+/// `x` less its least-squares polynomial of degree `deg` (1 or 2) in the index.
+fn detrend(x: &mut [f64], deg: usize) {
+    let n = x.len();
+    let c = (n as f64 - 1.0) / 2.0;
+    let ts: Vec<f64> = (0..n).map(|i| (i as f64 - c) / (c.max(1.0))).collect();
+    // orthogonal polynomials in the centred index: 1, t, t^2 - mean(t^2)
+    let t2_mean = ts.iter().map(|t| t * t).sum::<f64>() / n as f64;
+    let basis = |k: usize, t: f64| match k {
+        0 => 1.0,
+        1 => t,
+        _ => t * t - t2_mean,
+    };
+    for k in 0..=deg {
+        let norm: f64 = ts.iter().map(|&t| basis(k, t).powi(2)).sum();
+        if norm == 0.0 {
+            continue;
+        }
+        let proj = x
+            .iter()
+            .zip(&ts)
+            .map(|(v, &t)| v * basis(k, t))
+            .sum::<f64>()
+            / norm;
+        for (v, &t) in x.iter_mut().zip(&ts) {
+            *v -= proj * basis(k, t);
+        }
+    }
+}
+
+/// Fewest points the lag-1 method identifies from (Riley & Greenhall).
+pub const NOISE_ID_MIN_POINTS: usize = 30;
+
+/// The power-law exponent at averaging factor `af` by the lag-1 autocorrelation: frequency
+/// data averaged in blocks of `af` and detrended (degree 1), or phase data decimated by `af`
+/// and detrended (degree 2); then differenced until `rho = r1 / (1 + r1) < 0.25` (at least
+/// `dmin`, at most `dmax` times), `alpha = -round(2 rho) - 2 d` (+ 2 for phase). `None`
+/// when fewer than 30 points remain. Returns `(alpha rounded, alpha, d, rho)`.
+pub fn noise_id(
+    x: &[f64],
+    af: usize,
+    phase: bool,
+    dmin: usize,
+    dmax: usize,
+) -> Option<(i32, f64, usize, f64)> {
+    if af == 0 {
+        return None;
+    }
+    let mut v: Vec<f64> = if phase {
+        x.iter().step_by(af).copied().collect()
+    } else {
+        x.chunks_exact(af)
+            .map(|c| c.iter().sum::<f64>() / af as f64)
+            .collect()
+    };
+    if v.len() < NOISE_ID_MIN_POINTS {
+        return None;
+    }
+    detrend(&mut v, if phase { 2 } else { 1 });
+    let mut d = 0usize;
+    loop {
+        let r1 = lag1(&v);
+        let rho = r1 / (1.0 + r1);
+        if d >= dmin && (rho < 0.25 || d >= dmax || v.len() < 3) {
+            let shift = if phase { 2.0 } else { 0.0 };
+            let alpha = -2.0 * (rho + d as f64) + shift;
+            let alpha_int = (-(2.0 * rho).round_ties_even() - 2.0 * d as f64 + shift) as i32;
+            return Some((alpha_int, alpha, d, rho));
+        }
+        v = v.windows(2).map(|w| w[1] - w[0]).collect();
+        d += 1;
+    }
+}
+
+/// The exact equivalent degrees of freedom of the overlapping Allan variance at factor `m`
+/// of `n_phase` point-sampled phases under discrete white FM (independent rate samples,
+/// such as angle increments over their intervals): the second differences `s_i` have
+/// autocovariance `2m - 3k` for `k <= m` and `k - 2m` for `m <= k <= 2m`, so
+/// `edf = 2 (sum E s^2)^2 / var(sum s^2) = M^2 r_0^2 / sum_{|k|<M} (M - |k|) r_k^2`.
+/// Greenhall's kernel assumes phase averaged over each sample interval and differs from
+/// this by up to 17 % at m < 64 (docs/theory.md, "Confidence of a deviation").
+pub fn edf_white_fm_overlapping(m: usize, n_phase: usize) -> Result<f64> {
+    if m == 0 || n_phase < 2 * m + 1 {
+        return Err(Error::invalid(
+            "m",
+            format!(
+                "averaging factor {m} needs at least {} phase points, got {n_phase}",
+                2 * m + 1
+            ),
+        ));
+    }
+    let terms = (n_phase - 2 * m) as f64;
+    let mf = m as f64;
+    let r0 = 2.0 * mf;
+    let mut den = terms * r0 * r0;
+    for k in 1..=(2 * m).min(n_phase - 2 * m - 1) {
+        let kf = k as f64;
+        let r = if k <= m {
+            2.0 * mf - 3.0 * kf
+        } else {
+            kf - 2.0 * mf
+        };
+        den += 2.0 * (terms - kf) * r * r;
+    }
+    Ok(terms * terms * r0 * r0 / den)
+}
+
+/// The noise exponent at each averaging factor from the lag-1 estimates `(alpha, points)`
+/// (None: too few points): the first identified one rounded; after it, a change only when
+/// the estimate lies beyond the class boundary by its standard error (about
+/// `2 / sqrt(points)`), else the previous exponent is kept: one noisy estimate from 30-100
+/// points would otherwise flip the exponent and with it the EDF (white FM taken for white
+/// PM has 5 times the EDF). Where no estimate exists the last exponent is carried, but a
+/// phase-noise one (> 0) becomes white FM, the conservative choice (fewer degrees of
+/// freedom) and the likely one, as phase noise fades faster. White FM (0) until something
+/// is identified. Returns `(alpha, identified)`.
+fn settle_alphas(ids: &[Option<(f64, usize)>], lowest: i32) -> Vec<(i32, bool)> {
+    let mut current: Option<i32> = None;
+    ids.iter()
+        .map(|id| match (*id, current) {
+            (Some((a, _)), None) => {
+                let v = (a.round_ties_even() as i32).clamp(lowest, 2);
+                current = Some(v);
+                (v, true)
+            }
+            (Some((a, points)), Some(prev)) => {
+                let se = 2.0 / (points as f64).sqrt();
+                if (a - f64::from(prev)).abs() > 0.5 + se {
+                    current = Some((a.round_ties_even() as i32).clamp(lowest, 2));
+                }
+                (current.unwrap_or(prev), true)
+            }
+            // phase noise fades as 1/tau^2 against 1/tau for white FM, so it is not carried
+            (None, c) => (c.unwrap_or(0).min(0), false),
+        })
+        .collect()
+}
+
+/// What a deviation's confidence needs to know of its estimator.
+#[derive(Debug, Clone, Copy)]
+pub struct Estimator {
+    /// Order of the phase difference: 2 for the Allan family, 3 for Hadamard.
+    pub d: i32,
+    pub overlapping: bool,
+    pub modified: bool,
+    /// Greenhall's EDF for every noise type; else the exact discrete value for white FM
+    /// of the overlapping Allan variance.
+    pub greenhall_only: bool,
+}
+
+/// The confidence of one deviation point: the noise exponent used (and whether the data
+/// identified it), the equivalent degrees of freedom, and the factors that multiply the
+/// deviation to give the chi-square interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Confidence {
+    pub alpha: i32,
+    pub identified: bool,
+    pub edf: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// `(lo, hi)` factors of a deviation with `edf` degrees of freedom at two-sided `level`:
+/// `sqrt(edf / chi2_{(1+level)/2})` and `sqrt(edf / chi2_{(1-level)/2})` (NIST SP 1065
+/// eq 45).
+pub fn interval_factors(edf: f64, level: f64) -> Result<(f64, f64)> {
+    if !(level > 0.0 && level < 1.0) {
+        return Err(Error::invalid(
+            "confidence",
+            format!("must be in (0, 1), got {level}"),
+        ));
+    }
+    let upper = crate::quantile::chi2_ppf(0.5 + level / 2.0, edf)?;
+    let lower = crate::quantile::chi2_ppf(0.5 - level / 2.0, edf)?;
+    Ok(((edf / upper).sqrt(), (edf / lower).sqrt()))
+}
+
+/// The confidence at every averaging factor of `ms` (ascending) of a deviation of `x`
+/// (phase or frequency samples; `n_phase` phase points): the noise exponent from `alpha`
+/// when given, else identified by the lag-1 autocorrelation where at least 30 averaged
+/// points remain (kept steady by `settle_alphas`) and carried beyond, clamped to the range the estimator's EDF covers; then Greenhall's EDF and
+/// the chi-square factors.
+pub fn confidence(
+    x: &[f64],
+    phase: bool,
+    n_phase: usize,
+    ms: &[usize],
+    estimator: Estimator,
+    alpha: Option<&[i32]>,
+    level: f64,
+) -> Result<Vec<Confidence>> {
+    use rayon::prelude::*;
+    let lowest = 2 - 2 * estimator.d;
+    let alphas: Vec<(i32, bool)> = match alpha {
+        Some(a) => {
+            if a.len() != ms.len() {
+                return Err(Error::invalid(
+                    "alpha",
+                    "needs one value per averaging time",
+                ));
+            }
+            for &v in a {
+                check_alpha(v, estimator.d)?;
+            }
+            a.iter().map(|&v| (v, false)).collect()
+        }
+        None => {
+            let ids: Vec<Option<(f64, usize)>> = ms
+                .par_iter()
+                .map(|&m| {
+                    let points = if phase {
+                        x.len().div_ceil(m)
+                    } else {
+                        x.len() / m
+                    };
+                    noise_id(x, m, phase, 0, estimator.d as usize).map(|(_, a, ..)| (a, points))
+                })
+                .collect();
+            settle_alphas(&ids, lowest)
+        }
+    };
+    ms.par_iter()
+        .zip(alphas)
+        .map(|(&m, (alpha, identified))| {
+            let exact = !estimator.greenhall_only
+                && alpha == 0
+                && estimator.d == 2
+                && estimator.overlapping
+                && !estimator.modified;
+            let edf = if exact {
+                edf_white_fm_overlapping(m, n_phase)?
+            } else {
+                edf_greenhall(
+                    alpha,
+                    estimator.d,
+                    m,
+                    n_phase,
+                    estimator.overlapping,
+                    estimator.modified,
+                )?
+            };
+            let (lo, hi) = interval_factors(edf, level)?;
+            Ok(Confidence {
+                alpha,
+                identified,
+                edf,
+                lo,
+                hi,
+            })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn edf_properties() {
+        // at m = 1 the overlapped and the plain estimator are one estimator
+        for alpha in -2..=2 {
+            let a = edf_greenhall(alpha, 2, 1, 1001, true, false).unwrap();
+            let b = edf_greenhall(alpha, 2, 1, 1001, false, false).unwrap();
+            assert!((a - b).abs() <= 1e-9 * a, "{alpha}: {a} {b}");
+        }
+        // fewer degrees of freedom at longer averaging, more with overlap
+        for alpha in -2..=2 {
+            let mut last = f64::INFINITY;
+            for m in [1usize, 2, 4, 8, 16, 32, 64, 128, 256] {
+                let e = edf_greenhall(alpha, 2, m, 4097, true, false).unwrap();
+                assert!(e < last && e > 0.0, "{alpha} {m}: {e}");
+                assert!(e >= edf_greenhall(alpha, 2, m, 4097, false, false).unwrap() * 0.97);
+                last = e;
+            }
+        }
+    }
+
+    #[test]
+    fn bad_alpha_and_sizes_are_errors() {
+        assert!(edf_greenhall(-3, 2, 1, 100, true, false).is_err());
+        assert!(edf_greenhall(3, 2, 1, 100, true, false).is_err());
+        assert!(edf_greenhall(0, 4, 1, 100, true, false).is_err());
+        assert!(edf_greenhall(0, 2, 0, 100, true, false).is_err());
+        assert!(edf_greenhall(0, 2, 50, 100, true, false).is_err());
+    }
+
+    #[test]
+    fn noise_id_of_white_and_differenced_white() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let white: Vec<f64> = (0..4000)
+            .map(|_| {
+                // a cheap uniform generator; its sums are close enough to normal here
+                let mut s = 0.0;
+                for _ in 0..4 {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    s += (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+                }
+                s
+            })
+            .collect();
+        assert_eq!(noise_id(&white, 1, false, 0, 2).unwrap().0, 0);
+        let diff: Vec<f64> = white.windows(2).map(|w| w[1] - w[0]).collect();
+        assert_eq!(noise_id(&diff, 1, false, 0, 2).unwrap().0, 2);
+        let walk: Vec<f64> = white
+            .iter()
+            .scan(0.0, |acc, v| {
+                *acc += v;
+                Some(*acc)
+            })
+            .collect();
+        assert_eq!(noise_id(&walk, 1, false, 0, 2).unwrap().0, -2);
+        // the same white series read as phase is white PM
+        assert_eq!(noise_id(&white, 1, true, 0, 2).unwrap().0, 2);
+        assert!(noise_id(&white, 200, false, 0, 2).is_none());
+    }
+}

@@ -1,0 +1,195 @@
+"""The Allan deviation's confidence (EDF, noise identification, chi-square intervals) and the
+honest IEEE noise fit, against allantools, Stable32's printed results and simulation."""
+
+import itertools
+import os
+
+import allantools
+import numpy as np
+import pytest
+from allantools import ci as at_ci
+
+import rbrlg
+from rbrlg import _rbrlg
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+
+
+def test_greenhall_edf_equals_allantools():
+    # every case of Greenhall's algorithm: modified or not, overlapping or not, d = 2 and 3,
+    # sums below and above 100 terms, r above and below d + 1
+    worst = 0.0
+    for d, alpha, (ov, mod) in itertools.product((2, 3), range(-4, 3), itertools.product((True, False), repeat=2)):
+        if alpha + 2 * d <= 1:
+            continue
+        for n, m in itertools.product((50, 1001, 100001), (1, 2, 3, 8, 33, 34, 100, 256, 4096, 30000)):
+            if n < (m + m * d if mod else 1 + m * d):
+                continue
+            try:
+                want = at_ci.edf_greenhall(alpha=alpha, d=d, m=m, N=n, overlapping=ov, modified=mod)
+            except (NotImplementedError, AssertionError):
+                continue  # allantools leaves alpha = +2 with r <= d and alpha = -4 unmodified out
+            got = _rbrlg.edf_greenhall([alpha], d, [m], n, ov, mod)[0]
+            worst = max(worst, abs(got / want - 1))
+    assert worst < 1e-11
+
+
+def test_lag1_noise_id_equals_allantools(rng):
+    y = np.cumsum(rng.normal(size=5000)) * 0.01 + rng.normal(size=5000)
+    for phase, m in itertools.product((False, True), (1, 4, 16, 64)):
+        data_type = "phase" if phase else "freq"
+        want = at_ci.autocorr_noise_id(y, m, data_type=data_type, dmin=0, dmax=2)
+        got = _rbrlg.noise_ids(y, [m], phase, 0, 2)[0]
+        assert got[0] == want[0] and got[2] == want[2]
+        assert got[1] == pytest.approx(want[1], rel=1e-9, abs=1e-12)
+
+
+def test_exact_white_fm_edf_against_the_variance_of_simulated_allan_variances(rng):
+    # 4000 white-FM series of 257 samples: the EDF 2 AVAR^2 / var(AVAR) of the simulated
+    # Allan variances, against the exact value (sampling error of a variance from 4000
+    # draws of a chi-square-like variable: about 2.5 %; tolerance 8 %, 3 sigma)
+    y = rng.normal(size=(4000, 257))
+    ms = [1, 2, 4, 16]
+    avar = np.array([rbrlg.allan_deviation(row, 1.0, taus=ms, alpha=0).dev ** 2 for row in y])
+    observed = 2 * avar.mean(axis=0) ** 2 / avar.var(axis=0)
+    exact = rbrlg.allan_deviation(y[0], 1.0, taus=ms, alpha=0).edf
+    greenhall = rbrlg.allan_deviation(y[0], 1.0, taus=ms, alpha=0, edf="greenhall").edf
+    np.testing.assert_allclose(observed, exact, rtol=0.08)
+    assert greenhall[0] > 1.15 * exact[0]  # Greenhall's kernel is for phase averaged over each sample
+
+
+def test_intervals_against_stable32_phase_dat():
+    x = np.loadtxt(os.path.join(DATA, "PHASE.DAT"), comments="#")
+    s32 = np.loadtxt(os.path.join(DATA, "stable32_phase_dat_oadev_octave.txt"), comments="#")
+    dev = rbrlg.allan_deviation(x, 1.0, taus=s32[:, 1], data_type="phase", confidence=0.683, edf="greenhall")
+    np.testing.assert_array_equal(dev.m, s32[:, 0])
+    np.testing.assert_array_equal(dev.n, s32[:, 2])
+    np.testing.assert_array_equal(dev.alpha, s32[:, 3])  # white FM identified at every tau, as Stable32
+    np.testing.assert_allclose(dev.dev, s32[:, 5], rtol=5e-5)  # printed to 5 digits
+    # Stable32 1.60's EDF is 1.1-1.4 % above Greenhall's published algorithm at m <= 8
+    # (which allantools implements identically to rbrlg): the bounds agree to 3.3e-4, and
+    # to 1.1e-4 from m = 16 on
+    np.testing.assert_allclose(dev.lo, s32[:, 4], rtol=4e-4)
+    np.testing.assert_allclose(dev.hi, s32[:, 6], rtol=4e-4)
+    np.testing.assert_allclose(dev.lo[4:], s32[4:, 4], rtol=1.2e-4)
+    np.testing.assert_allclose(dev.hi[4:], s32[4:, 6], rtol=1.2e-4)
+
+
+def test_intervals_cover_white_fm_at_their_level(rng):
+    # 1000 white-FM series of 1024 samples; at every tau with EDF >= 5 the truth 1/sqrt(tau)
+    # lies in [lo, hi] in 68.27 % +- 3 % of them (binomial sd 1.47 %, so about 2 sd)
+    inside = 0
+    for _ in range(1000):
+        dev = rbrlg.allan_deviation(rng.normal(size=1024), 1.0)
+        truth = 1 / np.sqrt(dev.taus)
+        inside = inside + ((dev.lo <= truth) & (truth <= dev.hi))
+        edf = dev.edf
+    rate = inside / 1000
+    assert np.all(np.abs(rate[edf >= 5] - 0.6827) <= 0.03), (rate, edf)
+    assert np.all(edf[:-1] >= 5)
+
+
+def test_deviation_fields_and_unpacking(rng):
+    y = rng.normal(size=2000)
+    dev = rbrlg.allan_deviation(y, 0.5)
+    taus, adev = dev
+    assert taus is dev.taus and adev is dev.dev and dev[1] is dev.dev and dev[:2] == (dev.taus, dev.dev)
+    assert dev.kind == "oadev" and dev.confidence == pytest.approx(0.6827, abs=1e-4)
+    assert np.all((dev.lo < dev.dev) & (dev.dev < dev.hi))
+    want_t, want, _, want_n = allantools.oadev(y, rate=2.0, data_type="freq", taus="octave")
+    np.testing.assert_allclose(dev.dev, want, rtol=1e-10)
+    np.testing.assert_array_equal(dev.n, want_n)
+    # phase input: the deviation of its rate
+    x = np.concatenate([[0.0], np.cumsum(y) * 0.5])
+    np.testing.assert_allclose(rbrlg.allan_deviation(x, 0.5, data_type="phase").dev, dev.dev, rtol=1e-9)
+    wider = rbrlg.allan_deviation(y, 0.5, confidence=0.95)
+    assert np.all(wider.hi > dev.hi) and np.all(wider.lo < dev.lo)
+    fixed = rbrlg.allan_deviation(y, 0.5, alpha=-1)
+    assert np.all(fixed.alpha == -1) and not fixed.alpha_identified.any()
+    with pytest.raises(ValueError, match="alpha"):
+        rbrlg.allan_deviation(y, 0.5, alpha=3)
+    with pytest.raises(ValueError, match="confidence"):
+        rbrlg.allan_deviation(y, 0.5, confidence=1.0)
+    with pytest.raises(ValueError, match="data_type"):
+        rbrlg.allan_deviation(y, 0.5, data_type="angle")
+    with pytest.raises(ValueError, match="edf"):
+        rbrlg.allan_deviation(y, 0.5, edf="simple")
+
+
+RBRLG_NOISE = rbrlg.NoiseModel(0.0, 1.7e-8, 4.55e-10)
+
+
+def test_allan_noise_of_rbrlg_period_series_is_unbiased_with_honest_errors():
+    # 100 simulated rate-table records like the paper's (no bias, model exact): N within
+    # +-5 % (the mean's sampling error is 0.65 %), its scatter <= 7 %, and the reported
+    # error 0.7-1.4 times the scatter
+    n_hat, n_err = [], []
+    for seed in range(100):
+        rec = rbrlg.simulate_rate_table(12000, noise=RBRLG_NOISE, seed=1000 + seed)
+        fit = rbrlg.allan_noise(rbrlg.allan_deviation(*rbrlg.rate_series(rec.dtheta, rec.tau)))
+        assert fit.N is not None and fit.Q is not None
+        n_hat.append(fit.N)
+        n_err.append(fit.stderr[1])
+    rel = np.array(n_hat) / np.sqrt(RBRLG_NOISE.sigma_r2)
+    assert abs(rel.mean() - 1) <= 0.05
+    assert rel.std() <= 0.07
+    assert 0.7 <= np.mean(n_err) / np.sqrt(RBRLG_NOISE.sigma_r2) / rel.std() <= 1.4
+
+
+def test_issue_reproducer_recovers_n():
+    rec = rbrlg.simulate_rate_table(12000, noise=RBRLG_NOISE, seed=103)
+    y, t0 = rbrlg.rate_series(rec.dtheta, rec.tau)
+    fit = rbrlg.allan_noise(rbrlg.allan_deviation(y, t0))
+    truth = np.sqrt(RBRLG_NOISE.sigma_r2)
+    assert abs(fit.N - truth) <= 3 * fit.stderr[1]
+
+
+def test_an_absent_term_is_unresolved_with_an_upper_limit_above_zero(rng):
+    y = rng.normal(size=2**16)
+    fit = rbrlg.allan_noise(rbrlg.allan_deviation(y, 1.0))
+    assert fit.resolved == ("N",) and fit.N == pytest.approx(1.0, rel=0.05)
+    for i, name in enumerate("QBKR", start=0):
+        j = "QNBKR".index(name)
+        assert getattr(fit, name) is None and fit.stderr[j] is None and fit.upper[j] > 0
+    assert "B <" in str(fit) and "B = 0" not in str(fit)
+    # terms left out of the model are neither values nor limits
+    only = rbrlg.allan_noise(rbrlg.allan_deviation(y, 1.0), terms=("N", "B"))
+    assert only.fitted == ("N", "B") and only.upper[0] is None and only.upper[2] > 0
+
+
+def test_markov_term_is_found(rng):
+    # a first-order Gauss-Markov rate (correlation time 50 samples) plus white noise
+    n, tc = 2**17, 50.0
+    phi = np.exp(-1 / tc)
+    w = rng.normal(size=n) * np.sqrt(1 - phi**2)
+    m = np.empty(n)
+    m[0] = rng.normal()
+    for i in range(1, n):
+        m[i] = phi * m[i - 1] + w[i]
+    y = m + 0.3 * rng.normal(size=n)
+    fit = rbrlg.allan_noise(rbrlg.allan_deviation(y, 1.0), terms=("N",), markov=True)
+    assert fit.markov is not None
+    q, t_c = fit.markov
+    # sigma^2 = q_c^2 T_c / 2 for an exponentially correlated rate of variance 1 (IEEE 952 C)
+    assert t_c == pytest.approx(tc, rel=0.5)
+    assert q * q * t_c / 2 == pytest.approx(1.0, rel=0.3)
+    assert "Markov" in str(fit)
+
+
+def test_model_band_holds_the_model():
+    dev = rbrlg.allan_deviation(np.random.default_rng(3).normal(size=10000), 1.0)
+    fit = rbrlg.allan_noise(dev)
+    lo, hi = fit.band(dev.taus)
+    model = fit.adev(dev.taus)
+    assert np.all(lo < model) and np.all(model < hi)
+
+
+@pytest.mark.parametrize("call, word", [
+    (lambda: rbrlg.allan_noise(np.ones(3)), "adev"),
+    (lambda: rbrlg.allan_noise([1.0, 2, 4, 8, 16], np.ones(5), edf=np.zeros(5)), "edf"),
+    (lambda: rbrlg.allan_noise([1.0, 2, 4, 8, 16], np.ones(5), terms=("X",)), "terms"),
+    (lambda: rbrlg.allan_noise([1.0, 2, 4, 8, 16], np.ones(5), edf=np.ones(5), min_edf=3), "edf"),
+])
+def test_allan_noise_bad_input(call, word):
+    with pytest.raises((ValueError, TypeError), match=word):
+        call()
