@@ -7,8 +7,22 @@ use rayon::prelude::*;
 
 use crate::error::{check_finite, check_positive, Cancel, Error, Result};
 
+/// One deviation point: `(adev, number of terms)`.
+pub type Point = (f64, usize);
+
 /// `(adev, number of terms)` for every averaging factor of `ms`.
-pub fn oadev(rate: &[f64], tau0: f64, ms: &[usize], cancel: &Cancel) -> Result<Vec<(f64, usize)>> {
+pub fn oadev(rate: &[f64], tau0: f64, ms: &[usize], cancel: &Cancel) -> Result<Vec<Point>> {
+    Ok(oadev_with_phase(rate, tau0, ms, cancel)?.0)
+}
+
+/// `oadev`, and the phase it was computed from: `[0, cumsum(rate - mean)]` in units of tau0
+/// at unit scale (what the noise identification of `stability` reads).
+pub fn oadev_with_phase(
+    rate: &[f64],
+    tau0: f64,
+    ms: &[usize],
+    cancel: &Cancel,
+) -> Result<(Vec<Point>, Vec<f64>)> {
     if rate.len() < 3 {
         return Err(Error::invalid(
             "y",
@@ -43,7 +57,7 @@ pub fn oadev(rate: &[f64], tau0: f64, ms: &[usize], cancel: &Cancel) -> Result<V
     cancel.check()?;
     let sums = second_difference_sums(&phase, ms, cancel);
     cancel.check()?;
-    Ok(ms
+    let out = ms
         .iter()
         .zip(sums)
         .map(|(&m, s)| {
@@ -51,7 +65,8 @@ pub fn oadev(rate: &[f64], tau0: f64, ms: &[usize], cancel: &Cancel) -> Result<V
             let dev = (s / (2.0 * n as f64)).sqrt() / m as f64;
             (crate::scale::ldexp(dev, shift), n)
         })
-        .collect())
+        .collect();
+    Ok((out, phase))
 }
 
 /// Rate samples per block of the parallel prefix sum.

@@ -642,79 +642,81 @@ fn noise_ids(
     }))
 }
 
-/// Confidence of a deviation at the averaging factors `ms`: (alpha, identified, edf, lo
-/// factor, hi factor) arrays.
+/// The overlapping Allan deviation at the averaging factors `ms` with its confidence: a
+/// dict of dev, n, alpha, identified, edf, lo and hi factors. `phase`: `rate` holds the
+/// differences of phase data (for the noise identification).
 #[pyfunction]
-#[pyo3(signature = (x, phase, n_phase, ms, d, overlapping, modified, alpha, level, greenhall_only))]
-#[allow(clippy::too_many_arguments)]
-fn deviation_confidence<'py>(
+#[pyo3(signature = (rate, ms, phase, alpha, level, greenhall_only))]
+fn oadev_confidence<'py>(
     py: Python<'py>,
-    x: PyReadonlyArray1<'py, f64>,
-    phase: bool,
-    n_phase: usize,
+    rate: PyReadonlyArray1<'py, f64>,
     ms: Vec<usize>,
-    d: i32,
-    overlapping: bool,
-    modified: bool,
+    phase: bool,
     alpha: Option<Vec<i32>>,
     level: f64,
     greenhall_only: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    check_layout(&x, "x")?;
-    let view = x.as_array();
+    check_layout(&rate, "y")?;
+    let view = rate.as_array();
     let values: Cow<[f64]> = match view.as_slice() {
         Some(s) => Cow::Borrowed(s),
         None => Cow::Owned(view.to_vec()),
     };
     let estimator = crate::stability::Estimator {
-        d,
-        overlapping,
-        modified,
+        d: 2,
+        overlapping: true,
+        modified: false,
         greenhall_only,
     };
-    let out = py.detach(|| {
-        crate::stability::confidence(
-            &values,
-            phase,
-            n_phase,
-            &ms,
-            estimator,
-            alpha.as_deref(),
-            level,
-        )
+    let (dev, conf) = interruptible(py, values.len().saturating_mul(ms.len().max(1)), |cancel| {
+        let (dev, ph) = crate::allan::oadev_with_phase(&values, 1.0, &ms, cancel)?;
+        let conf =
+            crate::stability::confidence(&ph, phase, &ms, estimator, alpha.as_deref(), level)?;
+        Ok((dev, conf))
     })?;
     let dict = PyDict::new(py);
     dict.set_item(
+        "dev",
+        dev.iter().map(|o| o.0).collect::<Vec<_>>().into_pyarray(py),
+    )?;
+    dict.set_item(
+        "n",
+        dev.iter()
+            .map(|o| o.1 as i64)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
+    )?;
+    dict.set_item(
         "alpha",
-        out.iter()
+        conf.iter()
             .map(|c| i64::from(c.alpha))
             .collect::<Vec<_>>()
             .into_pyarray(py),
     )?;
     dict.set_item(
         "identified",
-        out.iter()
+        conf.iter()
             .map(|c| c.identified)
             .collect::<Vec<_>>()
             .into_pyarray(py),
     )?;
     dict.set_item(
         "edf",
-        out.iter()
+        conf.iter()
             .map(|c| c.edf)
             .collect::<Vec<_>>()
             .into_pyarray(py),
     )?;
     dict.set_item(
         "lo",
-        out.iter()
+        conf.iter()
             .map(|c| c.lo)
             .collect::<Vec<_>>()
             .into_pyarray(py),
     )?;
     dict.set_item(
         "hi",
-        out.iter()
+        conf.iter()
             .map(|c| c.hi)
             .collect::<Vec<_>>()
             .into_pyarray(py),
@@ -751,7 +753,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(oadev, m)?)?;
     m.add_function(wrap_pyfunction!(edf_greenhall, m)?)?;
     m.add_function(wrap_pyfunction!(noise_ids, m)?)?;
-    m.add_function(wrap_pyfunction!(deviation_confidence, m)?)?;
+    m.add_function(wrap_pyfunction!(oadev_confidence, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_ppf, m)?)?;
     m.add("BLOCK_REPS", simulate::BLOCK_REPS)?;
     Ok(())

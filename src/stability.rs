@@ -249,41 +249,153 @@ fn lag1(x: &[f64]) -> f64 {
     }
 }
 
-/// `x` less its least-squares polynomial of degree `deg` (1 or 2) in the index.
-fn detrend(x: &mut [f64], deg: usize) {
-    let n = x.len();
-    let c = (n as f64 - 1.0) / 2.0;
-    let ts: Vec<f64> = (0..n).map(|i| (i as f64 - c) / (c.max(1.0))).collect();
-    // orthogonal polynomials in the centred index: 1, t, t^2 - mean(t^2)
-    let t2_mean = ts.iter().map(|t| t * t).sum::<f64>() / n as f64;
-    let basis = |k: usize, t: f64| match k {
-        0 => 1.0,
-        1 => t,
-        _ => t * t - t2_mean,
-    };
-    for k in 0..=deg {
-        let norm: f64 = ts.iter().map(|&t| basis(k, t).powi(2)).sum();
-        if norm == 0.0 {
-            continue;
+/// The least-squares polynomial of degree 1 or 2 in the index of `k x` (`k` a power of
+/// two that keeps the sums in range), on the orthogonal basis `1, t, t^2 - mean(t^2)` of the
+/// centred, unit-scaled index `t`, whose norms have closed forms.
+struct Trend {
+    coef: [f64; 3],
+    centre: f64,
+    inv_half: f64,
+    t2_mean: f64,
+    k: f64,
+}
+
+impl Trend {
+    fn of(x: &[f64], deg: usize, k: f64) -> Self {
+        let n = x.len() as f64;
+        let centre = (n - 1.0) / 2.0;
+        let inv_half = 1.0 / centre.max(1.0);
+        // sum (i - c)^2 = n (n^2 - 1) / 12, sum (i - c)^4 = n (n^2 - 1) (3 n^2 - 7) / 240
+        let s2 = n * (n * n - 1.0) / 12.0 * inv_half.powi(2);
+        let s4 = n * (n * n - 1.0) * (3.0 * n * n - 7.0) / 240.0 * inv_half.powi(4);
+        let t2_mean = s2 / n;
+        let [sx, sxt, sxt2] = trend_sums_dispatch(x, centre, inv_half, k);
+        let mut coef = [sx / n, 0.0, 0.0];
+        if s2 > 0.0 {
+            coef[1] = sxt / s2;
         }
-        let proj = x
-            .iter()
-            .zip(&ts)
-            .map(|(v, &t)| v * basis(k, t))
-            .sum::<f64>()
-            / norm;
-        for (v, &t) in x.iter_mut().zip(&ts) {
-            *v -= proj * basis(k, t);
+        let norm2 = s4 - n * t2_mean * t2_mean;
+        if deg >= 2 && norm2 > 0.0 {
+            coef[2] = (sxt2 - t2_mean * sx) / norm2;
         }
+        Trend {
+            coef,
+            centre,
+            inv_half,
+            t2_mean,
+            k,
+        }
+    }
+
+    /// The scaled residual at index `i` (an integer held in a float, which vectorises).
+    #[inline(always)]
+    fn residual(&self, i: f64, v: f64) -> f64 {
+        let t = (i - self.centre) * self.inv_half;
+        v * self.k - self.coef[0] - self.coef[1] * t - self.coef[2] * (t * t - self.t2_mean)
+    }
+}
+
+/// `sum k x`, `sum k x t`, `sum k x t^2` over the centred index `t`, in four lanes so the
+/// sums do not wait on each other's additions.
+fn trend_sums(x: &[f64], centre: f64, inv_half: f64, k: f64) -> [f64; 3] {
+    let (mut sx, mut sxt, mut sxt2) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
+    let mut chunks = x.chunks_exact(4);
+    let mut base = -centre;
+    for c in &mut chunks {
+        for l in 0..4 {
+            let t = (base + l as f64) * inv_half;
+            let v = c[l] * k;
+            sx[l] += v;
+            sxt[l] += v * t;
+            sxt2[l] += v * t * t;
+        }
+        base += 4.0;
+    }
+    let lanes = |a: [f64; 4]| (a[0] + a[1]) + (a[2] + a[3]);
+    let mut out = [lanes(sx), lanes(sxt), lanes(sxt2)];
+    for (l, &v) in chunks.remainder().iter().enumerate() {
+        let t = (base + l as f64) * inv_half;
+        let v = v * k;
+        out[0] += v;
+        out[1] += v * t;
+        out[2] += v * t * t;
+    }
+    out
+}
+
+avx2_dispatch! {
+    /// `trend_sums` on the widest vectors the CPU has.
+    fn trend_sums_dispatch(x: &[f64], centre: f64, inv_half: f64, k: f64) -> [f64; 3] = trend_sums
+}
+
+/// `(sum e, sum e^2, sum e_i e_{i+1}, e_last)` of the residuals `e` from `x[1..]` on, given
+/// the first residual.
+fn lag1_sums(x: &[f64], trend: &Trend, first: f64) -> [f64; 4] {
+    let (mut sum, mut sq, mut cross) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
+    let mut prev = first;
+    let rest = &x[1..];
+    let mut chunks = rest.chunks_exact(4);
+    let mut i = 1.0;
+    for c in &mut chunks {
+        let mut e = [0.0f64; 4];
+        for l in 0..4 {
+            e[l] = trend.residual(i + l as f64, c[l]);
+        }
+        let before = [prev, e[0], e[1], e[2]];
+        for l in 0..4 {
+            sum[l] += e[l];
+            sq[l] += e[l] * e[l];
+            cross[l] += before[l] * e[l];
+        }
+        prev = e[3];
+        i += 4.0;
+    }
+    let lanes = |a: [f64; 4]| (a[0] + a[1]) + (a[2] + a[3]);
+    let (mut sum, mut sq, mut cross) =
+        (lanes(sum) + first, lanes(sq) + first * first, lanes(cross));
+    for &v in chunks.remainder() {
+        let e = trend.residual(i, v);
+        sum += e;
+        sq += e * e;
+        cross += prev * e;
+        prev = e;
+        i += 1.0;
+    }
+    [sum, sq, cross, prev]
+}
+
+avx2_dispatch! {
+    /// `lag1_sums` on the widest vectors the CPU has.
+    fn lag1_sums_dispatch(x: &[f64], trend: &Trend, first: f64) -> [f64; 4] = lag1_sums
+}
+
+/// Lag-1 autocorrelation of the detrended series, in one pass without storing it.
+fn lag1_detrended(x: &[f64], trend: &Trend) -> f64 {
+    let first = trend.residual(0.0, x[0]);
+    let [sum, sq, cross, last] = lag1_sums_dispatch(x, trend, first);
+    let nf = x.len() as f64;
+    let mean = sum / nf;
+    let den = sq - nf * mean * mean;
+    let num = cross - mean * ((sum - last) + (sum - first)) + (nf - 1.0) * mean * mean;
+    if den > 0.0 {
+        num / den
+    } else {
+        0.0
     }
 }
 
 /// Fewest points the lag-1 method identifies from (Riley & Greenhall).
 pub const NOISE_ID_MIN_POINTS: usize = 30;
 
+/// Most points the lag-1 method uses (the first ones): the estimate's standard error is then
+/// 0.001, against noise classes 0.5 wide in rho, and a 10^7-sample record is not read
+/// twice more for each short averaging time.
+pub const NOISE_ID_MAX_POINTS: usize = 1 << 20;
+
 /// The power-law exponent at averaging factor `af` by the lag-1 autocorrelation: frequency
 /// data averaged in blocks of `af` and detrended (degree 1), or phase data decimated by `af`
-/// and detrended (degree 2); then differenced until `rho = r1 / (1 + r1) < 0.25` (at least
+/// and detrended (degree 2), at most the first `NOISE_ID_MAX_POINTS` of them; then
+/// differenced until `rho = r1 / (1 + r1) < 0.25` (at least
 /// `dmin`, at most `dmax` times), `alpha = -round(2 rho) - 2 d` (+ 2 for phase). `None`
 /// when fewer than 30 points remain. Returns `(alpha rounded, alpha, d, rho)`.
 pub fn noise_id(
@@ -296,29 +408,91 @@ pub fn noise_id(
     if af == 0 {
         return None;
     }
-    let mut v: Vec<f64> = if phase {
+    let x = &x[..x.len().min(NOISE_ID_MAX_POINTS.saturating_mul(af))];
+    let v: std::borrow::Cow<[f64]> = if af == 1 {
+        std::borrow::Cow::Borrowed(x)
+    } else if phase {
         x.iter().step_by(af).copied().collect()
     } else {
         x.chunks_exact(af)
             .map(|c| c.iter().sum::<f64>() / af as f64)
             .collect()
     };
+    identify(&v, phase, dmin, dmax)
+}
+
+/// `noise_id` read from the phase `ph` (length N + 1, any offset or linear trend, as
+/// `allan::oadev_with_phase` gives it) in O(N / af): for frequency data the block averages
+/// are `(ph[(j+1) af] - ph[j af]) / af`, for phase data the decimated `ph[j af]` (a linear
+/// trend is removed by the degree-2 detrend).
+pub fn noise_id_from_phase(
+    ph: &[f64],
+    af: usize,
+    phase: bool,
+    dmin: usize,
+    dmax: usize,
+) -> Option<(i32, f64, usize, f64)> {
+    if af == 0 || ph.is_empty() {
+        return None;
+    }
+    let points = phase_id_points(ph.len(), af, phase);
+    let v: Vec<f64> = if phase {
+        (0..points).map(|j| ph[j * af]).collect()
+    } else {
+        (0..points)
+            .map(|j| (ph[(j + 1) * af] - ph[j * af]) / af as f64)
+            .collect()
+    };
+    identify(&v, phase, dmin, dmax)
+}
+
+/// Points `noise_id_from_phase` identifies from.
+fn phase_id_points(len: usize, af: usize, phase: bool) -> usize {
+    let points = if phase {
+        len.div_ceil(af)
+    } else {
+        (len - 1) / af
+    };
+    points.min(NOISE_ID_MAX_POINTS)
+}
+
+/// The lag-1 identification of one series (already averaged or decimated).
+fn identify(v: &[f64], phase: bool, dmin: usize, dmax: usize) -> Option<(i32, f64, usize, f64)> {
     if v.len() < NOISE_ID_MIN_POINTS {
         return None;
     }
-    detrend(&mut v, if phase { 2 } else { 1 });
+    let shift = crate::scale::finite_max_abs(v).map_or(0, crate::scale::shift_for);
+    let trend = Trend::of(
+        v,
+        if phase { 2 } else { 1 },
+        crate::scale::ldexp(1.0, -shift),
+    );
+    let shift_alpha = if phase { 2.0 } else { 0.0 };
+    let result = |rho: f64, d: usize| {
+        let alpha = -2.0 * (rho + d as f64) + shift_alpha;
+        let alpha_int = (-(2.0 * rho).round_ties_even() - 2.0 * d as f64 + shift_alpha) as i32;
+        (alpha_int, alpha, d, rho)
+    };
+    let r1 = lag1_detrended(v, &trend);
+    let rho = r1 / (1.0 + r1);
+    if dmin == 0 && (rho < 0.25 || dmax == 0) {
+        return Some(result(rho, 0));
+    }
+    // differencing needed: the detrended series, then its differences
+    let mut e: Vec<f64> = v
+        .iter()
+        .enumerate()
+        .map(|(i, &val)| trend.residual(i as f64, val))
+        .collect();
     let mut d = 0usize;
     loop {
-        let r1 = lag1(&v);
-        let rho = r1 / (1.0 + r1);
-        if d >= dmin && (rho < 0.25 || d >= dmax || v.len() < 3) {
-            let shift = if phase { 2.0 } else { 0.0 };
-            let alpha = -2.0 * (rho + d as f64) + shift;
-            let alpha_int = (-(2.0 * rho).round_ties_even() - 2.0 * d as f64 + shift) as i32;
-            return Some((alpha_int, alpha, d, rho));
-        }
-        v = v.windows(2).map(|w| w[1] - w[0]).collect();
+        e = e.windows(2).map(|w| w[1] - w[0]).collect();
         d += 1;
+        let r1 = lag1(&e);
+        let rho = r1 / (1.0 + r1);
+        if d >= dmin && (rho < 0.25 || d >= dmax || e.len() < 3) {
+            return Some(result(rho, d));
+        }
     }
 }
 
@@ -425,20 +599,20 @@ pub fn interval_factors(edf: f64, level: f64) -> Result<(f64, f64)> {
     Ok(((edf / upper).sqrt(), (edf / lower).sqrt()))
 }
 
-/// The confidence at every averaging factor of `ms` (ascending) of a deviation of `x`
-/// (phase or frequency samples; `n_phase` phase points): the noise exponent from `alpha`
+/// The confidence at every averaging factor of `ms` (ascending) of a deviation of the
+/// phase `ph` (of phase or of frequency data, as `allan::oadev_with_phase` gives it): the noise exponent from `alpha`
 /// when given, else identified by the lag-1 autocorrelation where at least 30 averaged
 /// points remain (kept steady by `settle_alphas`) and carried beyond, clamped to the range the estimator's EDF covers; then Greenhall's EDF and
 /// the chi-square factors.
 pub fn confidence(
-    x: &[f64],
+    ph: &[f64],
     phase: bool,
-    n_phase: usize,
     ms: &[usize],
     estimator: Estimator,
     alpha: Option<&[i32]>,
     level: f64,
 ) -> Result<Vec<Confidence>> {
+    let n_phase = ph.len();
     use rayon::prelude::*;
     let lowest = 2 - 2 * estimator.d;
     let alphas: Vec<(i32, bool)> = match alpha {
@@ -458,12 +632,9 @@ pub fn confidence(
             let ids: Vec<Option<(f64, usize)>> = ms
                 .par_iter()
                 .map(|&m| {
-                    let points = if phase {
-                        x.len().div_ceil(m)
-                    } else {
-                        x.len() / m
-                    };
-                    noise_id(x, m, phase, 0, estimator.d as usize).map(|(_, a, ..)| (a, points))
+                    let points = phase_id_points(ph.len(), m, phase);
+                    noise_id_from_phase(ph, m, phase, 0, estimator.d as usize)
+                        .map(|(_, a, ..)| (a, points))
                 })
                 .collect();
             settle_alphas(&ids, lowest)

@@ -214,10 +214,10 @@ def allan_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_
         rate = x
     r = 1.0 / tau0
     m = _allan_m(taus, r, rate.size + 1)
-    dev, counts = _rbrlg.oadev(rate, 1.0, m.tolist())
+    out = _rbrlg.oadev_confidence(rate, m.tolist(), data_type == "phase", _alpha_arg(alpha, m.size, -2), level,
+                                  _edf_arg(edf))
+    dev, counts, conf = out["dev"], out["n"], out
     dev = dev / tau0 if data_type == "phase" else dev
-    conf = _rbrlg.deviation_confidence(x, data_type == "phase", rate.size + 1, m.tolist(), 2, True, False,
-                                       _alpha_arg(alpha, m.size, -2), level, _edf_arg(edf))
     return Deviation(
         taus=_readonly(m / r), dev=_readonly(dev), n=_readonly(counts), edf=_readonly(conf["edf"]),
         lo=_readonly(dev * conf["lo"]), hi=_readonly(dev * conf["hi"]), alpha=_readonly(conf["alpha"]),
