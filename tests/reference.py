@@ -164,3 +164,27 @@ def variance_curve(dtheta, tau, n, weights_of_segment):
         a.append(np.sum(w * w * t) / np.sum(w * t) ** 2)
         b.append(np.sum(steps**2) / np.sum(w * t) ** 2)
     return np.mean(times), np.var(est, ddof=1), k, np.mean(a), np.mean(b)
+
+
+def ieee952_rate(n, tau0, rng, *, Q=0.0, N=0.0, B=0.0, K=0.0):
+    """A rate series of IEEE Std 952's noise terms, each with its textbook Allan variance:
+    quantization (white phase of sd Q, 3 Q^2 / tau^2), angle random walk (white rate,
+    N^2 / tau), bias instability (flicker rate of one-sided PSD B^2 / (pi f), (2 ln 2 / pi)
+    B^2; drawn by FFT on 4 n points and cut, so the record is not periodic) and rate random
+    walk (cumulative white rate, K^2 tau / 3)."""
+    y = np.zeros(n)
+    if Q:
+        y += np.diff(rng.normal(size=n + 1) * Q) / tau0
+    if N:
+        y += rng.normal(size=n) * N / np.sqrt(tau0)
+    if B:
+        length = 4 * n
+        f = np.fft.rfftfreq(length, tau0)
+        amp = np.zeros(f.size)
+        amp[1:] = np.sqrt(B * B / (np.pi * f[1:]) * length / (2 * tau0))
+        z = (rng.normal(size=f.size) + 1j * rng.normal(size=f.size)) / np.sqrt(2)
+        z[-1] = rng.normal()  # the Nyquist bin of an even length is real
+        y += np.fft.irfft(amp * z, n=length)[:n]
+    if K:
+        y += np.cumsum(rng.normal(size=n)) * K * np.sqrt(tau0)
+    return y

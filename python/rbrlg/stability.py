@@ -372,13 +372,55 @@ def _ldexp(x: float, e: int) -> float:
         return float(np.ldexp(x, e))
 
 
-def _fit_squares(design, v, edf):
+#: Correlation of the Allan variances of one series at averaging times 1 to 5 octaves
+#: apart, by power-law noise type (alpha), measured on 1500 simulated series of 2^14
+#: samples (overlapping estimator; docs/theory.md, "Allan variance"). Beyond 5 octaves the
+#: last ratio continues; between octaves it is interpolated.
+_OCTAVE_CORRELATION = {
+    2: (0.41, 0.50, 0.51, 0.51, 0.50),
+    1: (0.435, 0.30, 0.21, 0.15, 0.105),
+    0: (0.52, 0.19, 0.083, 0.036, 0.023),
+    -1: (0.68, 0.30, 0.11, 0.03, 0.003),
+    -2: (0.88, 0.665, 0.474, 0.34, 0.25),
+}
+
+
+def _correlation(alpha, delta):
+    table = np.array((1.0,) + _OCTAVE_CORRELATION[int(alpha)])
+    if delta <= 5:
+        return float(np.interp(delta, np.arange(6), table))
+    return float(table[5] * (table[5] / table[4]) ** (delta - 5))
+
+
+def _point_correlation(taus, alphas) -> np.ndarray:
+    """The correlation matrix of the Allan variances at ``taus``: the geometric mean of the
+    two points' noise types' correlation at their distance in octaves."""
+    k = len(taus)
+    corr = np.eye(k)
+    octaves = np.log2(taus)
+    for i in range(k):
+        for j in range(i + 1, k):
+            d = abs(octaves[i] - octaves[j])
+            corr[i, j] = corr[j, i] = math.sqrt(_correlation(alphas[i], d) * _correlation(alphas[j], d))
+    return corr
+
+
+def _fit_squares(design, v, edf, corr=None):
     """The EDF- and model-weighted non-negative fit of Allan variances ``v``: each point's
     standard error is ``model sqrt(2 / edf)``, the model iterated from the data (the Rust
-    fit_variances with ``edf + 1`` in place of a segment count). Returns (coef, cov, chi2)."""
-    coef, cov, chi2, _ = _rbrlg.fit_variances(np.ascontiguousarray(design), np.ascontiguousarray(v),
+    fit_variances with ``edf + 1`` in place of a segment count). With ``corr`` (the points'
+    correlation) the covariance is the sandwich ``A^-1 X' S^-1 R S^-1 X A^-1`` of the weighted
+    fit (``A = X' S^-2 X``, ``S`` the points' standard errors), as the points of one series
+    are not independent. Returns (coef, cov, chi2)."""
+    design = np.ascontiguousarray(design)
+    coef, cov, chi2, _ = _rbrlg.fit_variances(design, np.ascontiguousarray(v),
                                                None if edf is None else np.ascontiguousarray(edf + 1.0))
-    return np.maximum(coef, 0.0), cov, chi2
+    coef = np.maximum(coef, 0.0)
+    if corr is not None and edf is not None:
+        model = np.maximum(design @ coef, 1e-3 * v)
+        g = design / (model * np.sqrt(2.0 / edf))[:, None]
+        cov = cov @ (g.T @ corr @ g) @ cov
+    return coef, cov, chi2
 
 
 def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, min_edf=2.0) -> AllanNoise:
@@ -390,6 +432,8 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
     standard error is ``model sqrt(2 / edf)`` (the chi-square law of an Allan variance with
     ``edf`` degrees of freedom), the model iterated from the data, so neither a low nor a
     high scatter point pulls the fit, and a point with few degrees of freedom counts little.
+    The errors of a :class:`Deviation`'s fit allow for the correlation of its points (they
+    come from one series), from a table of correlations by noise type and octave distance.
     A term at its bound, or less than twice its standard error, is unresolved (an absent
     term is then taken for present in about 2 % of records, not 16 %): it is None with a
     one-sided 95 % upper limit, and the resolved terms are refitted without it
@@ -437,12 +481,14 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
         if adev is not None or edf is not None:
             raise TypeError("allan_noise: give a Deviation alone, or taus, adev (and edf)")
         t, a, k = deviation.taus, deviation.dev, np.asarray(deviation.edf, dtype=float)
+        alphas = np.asarray(deviation.alpha)
     else:
         if adev is None:
             raise TypeError(f"allan_noise needs a Deviation, or taus and adev; got {type(deviation).__name__} alone")
         t = as_float_array(deviation, "taus")
         a = as_float_array(adev, "adev")
         k = None if edf is None else as_float_array(edf, "edf")
+        alphas = None
     relative = k is None  # no EDF: equal relative weights, errors scaled by the fit's own scatter
     k = np.full(t.shape, np.inf) if relative else k
     if t.ndim != 1 or a.shape != t.shape or k.shape != t.shape:
@@ -459,6 +505,7 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
     min_edf = as_float(min_edf, "min_edf")
     use = k >= min_edf
     t, a, k = t[use], a[use], k[use]
+    corr = None if alphas is None else _point_correlation(t, alphas[use])
     need = len(fitted) + (1 if markov else 0)
     if t.size < need:
         raise ValueError(f"adev: {t.size} point(s) with edf >= {min_edf:g} cannot determine {need} coefficients")
@@ -477,7 +524,7 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
 
     def solve(names, tc):
         cols = [columns[n](ts) for n in names] + ([] if tc is None else [_markov_column(ts, tc)])
-        return _fit_squares(np.column_stack(cols), v, None if relative else k)
+        return _fit_squares(np.column_stack(cols), v, None if relative else k, corr)
 
     tc = None
     if markov:
