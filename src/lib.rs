@@ -3,7 +3,7 @@
 //! The numerical core, free of Python: the estimators (`estimate`), their exact variances,
 //! the optimal `m` and the BLUE (`theory`), records with known truth (`simulate`, drawing
 //! from `normal`), variance curves (`curve`, on the double-double sums of `dd`), the noise
-//! fits (`fit`), the Allan deviation (`allan`), the confidence of deviations (`stability`), power-of-two scale normalisation (`scale`),
+//! fits (`fit`) and their bootstrap (`bootstrap`), the Allan deviation (`allan`), the confidence of deviations (`stability`), power-of-two scale normalisation (`scale`),
 //! caller-participating parallel loops (`par`), and the one error type with the size checks
 //! and the cancel flag (`error`). `python` (feature "python") is the only binding layer.
 
@@ -30,6 +30,7 @@ macro_rules! avx2_dispatch {
 }
 
 pub mod allan;
+pub mod bootstrap;
 pub mod curve;
 pub mod dd;
 pub mod error;

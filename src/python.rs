@@ -642,6 +642,49 @@ fn noise_ids(
     }))
 }
 
+/// Parametric bootstrap of a curve fit: (reps, 3) coefficients refitted on the curves of
+/// records drawn from `noise` with the record's `tau`.
+#[pyfunction]
+#[pyo3(signature = (tau, n_values, method, m, blue_noise, noise, bias_corr_time, design, reps, seed))]
+#[allow(clippy::too_many_arguments)]
+fn bootstrap_fits<'py>(
+    py: Python<'py>,
+    tau: PyReadonlyArray1<'py, f64>,
+    n_values: Vec<usize>,
+    method: &str,
+    m: Option<Vec<usize>>,
+    blue_noise: Option<(f64, f64, f64)>,
+    noise: (f64, f64, f64),
+    bias_corr_time: Option<f64>,
+    design: &str,
+    reps: usize,
+    seed: u64,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let method = match (method, m, blue_noise) {
+        ("mean", _, _) => CurveMethod::Mean,
+        ("moving_average", Some(m), _) => CurveMethod::MovingAverage(m),
+        ("parabolic", _, _) => CurveMethod::Parabolic,
+        ("blue", _, Some((b2, r2, q2))) => CurveMethod::Blue(Noise::new(b2, r2, q2)?),
+        (other, _, _) => {
+            return Err(Error::invalid("method", format!("cannot bootstrap {other:?}")).into())
+        }
+    };
+    let design = match design {
+        "eq5" => crate::bootstrap::FitDesign::Eq5,
+        "exact" => crate::bootstrap::FitDesign::Exact,
+        other => return Err(Error::invalid("design", format!("unknown {other:?}")).into()),
+    };
+    let model = model(tau, 0.0, noise.0, noise.1, noise.2, bias_corr_time, "gauss")?;
+    let size = reps.saturating_mul(model.n());
+    let fits = interruptible(py, size, |cancel| {
+        crate::bootstrap::bootstrap_fits(&model, &n_values, &method, design, reps, seed, cancel)
+    })?;
+    let flat: Vec<f64> = fits.iter().flatten().copied().collect();
+    Ok(Array2::from_shape_vec((reps, 3), flat)
+        .map_err(shape_error)?
+        .into_pyarray(py))
+}
+
 /// The overlapping Allan deviation at the averaging factors `ms` with its confidence: a
 /// dict of dev, n, alpha, identified, edf, lo and hi factors. `phase`: `rate` holds the
 /// differences of phase data (for the noise identification).
@@ -755,6 +798,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(noise_ids, m)?)?;
     m.add_function(wrap_pyfunction!(oadev_confidence, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_ppf, m)?)?;
+    m.add_function(wrap_pyfunction!(bootstrap_fits, m)?)?;
     m.add("BLOCK_REPS", simulate::BLOCK_REPS)?;
     Ok(())
 }

@@ -76,7 +76,7 @@ impl Model {
 }
 
 /// The per-sample constants of a model, computed once.
-struct Sampler<'a> {
+pub(crate) struct Sampler<'a> {
     model: &'a Model,
     /// `sigma_R sqrt(tau_i)`.
     arw_sd: Vec<f64>,
@@ -88,7 +88,7 @@ struct Sampler<'a> {
 }
 
 impl<'a> Sampler<'a> {
-    fn new(model: &'a Model) -> Self {
+    pub(crate) fn new(model: &'a Model) -> Self {
         let tau = &model.tau;
         let noise = model.noise;
         let arw_sd = tau.iter().map(|t| (noise.sigma_r2 * t).sqrt()).collect();
@@ -136,7 +136,7 @@ impl<'a> Sampler<'a> {
     }
 
     /// Fills `out` (length n) with one record of eq 1.
-    fn record(&self, rng: &mut Xoshiro256PlusPlus, out: &mut [f64]) {
+    pub(crate) fn record(&self, rng: &mut Xoshiro256PlusPlus, out: &mut [f64]) {
         let m = self.model;
         let has_q = self.q_scale > 0.0;
         let has_arw = m.noise.sigma_r2 > 0.0;

@@ -289,3 +289,48 @@ def test_curve_std_intervals_cover_at_their_level():
         lo, hi = curve.std_interval(0.683)
         inside += lo[0] <= truth <= hi[0]
     assert abs(inside / 1000 - 0.683) <= 0.044, inside
+
+
+@pytest.mark.parametrize("grid", ["paper", "wide"])
+def test_fit_errors_cover_over_200_records(grid):
+    # 200 records of 12000 samples (no bias: the curve's b2 is 0), the paper's N grid
+    # (40..160 step 4) or a wide one (4..4000, 40 points); eq 5 on the mean curve and the
+    # exact-design fit of the moving-average curve. The truth lies within one (bootstrap)
+    # standard error in 68 % +- 8 % of the records (binomial sd 3.3 %, so 2.4 sd) for
+    # sigma_r2 and sigma_q2; b2, on its bound in about half of them, is covered at least as
+    # often and carries an upper limit whenever it is 0.
+    noise = rbrlg.NoiseModel(0.0, 1.7e-8, 4.55e-10)
+    tau = np.resize(np.array([2.4, 2.55, 2.4, 2.55]) / 3600, 12000)
+    ns = np.arange(40, 161, 4) if grid == "paper" else np.unique(np.geomspace(4, 4000, 40).astype(int))
+    truth = np.array([0.0, noise.sigma_r2, noise.sigma_q2])
+    records = rbrlg.simulate(tau.size, tau=tau, omega0=7.1, noise=noise, reps=200, seed=2024)
+    inside = {"eq5": 0, "exact": 0}
+    for d in records:
+        mean = rbrlg.variance_curve(d, tau, ns)
+        ma = rbrlg.variance_curve(d, tau, ns, method="moving_average", m="auto")
+        for name, fit in (("eq5", rbrlg.fit_variance_model(mean)), ("exact", rbrlg.fit_noise(ma))):
+            c = np.array([fit.b2, fit.sigma_r2, fit.sigma_q2])
+            inside[name] = inside[name] + (np.abs(c - truth) <= np.array(fit.stderr))
+            if fit.b2 == 0:
+                assert fit.upper[0] > 0 and fit.upper[1] is None
+    for name, count in inside.items():
+        rate = count / len(records)
+        assert np.all(np.abs(rate[1:] - 0.68) <= 0.08), (name, rate)
+        assert rate[0] >= 0.60, (name, rate)
+
+
+def test_bootstrap_errors_are_reproducible_and_optional(rng):
+    d = rbrlg.simulate(4000, tau=1.0, omega0=0.0, noise=rbrlg.NoiseModel(0.0, 1.0, 0.1), seed=3)
+    curve = rbrlg.variance_curve(d, 1.0, range(10, 200, 10))
+    a, b = rbrlg.fit_noise(curve), rbrlg.fit_noise(curve)
+    assert a.stderr == b.stderr and a.stderr != rbrlg.fit_noise(curve, seed=1).stderr
+    independent = rbrlg.fit_noise(curve, errors="independent")
+    assert independent.sigma_r2 == a.sigma_r2 and independent.stderr != a.stderr
+    same = rbrlg.fit_variance_model(curve.T, curve.variance, segments=curve.segments)
+    assert same.sigma_r2 == rbrlg.fit_variance_model(curve).sigma_r2
+    with pytest.raises(ValueError, match="errors"):
+        rbrlg.fit_noise(curve, errors="jackknife")
+    with pytest.raises(ValueError, match="reps"):
+        rbrlg.fit_noise(curve, reps=3)
+    with pytest.raises(TypeError, match="VarianceCurve"):
+        rbrlg.fit_variance_model(curve, curve.variance)

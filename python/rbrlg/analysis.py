@@ -403,8 +403,8 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
         ma_curve = variance_curve(dl, tl, ns, method="moving_average", m=m_arg)
         _step(progress, "fits: eq 5 (Tables 1-2) and the exact design")
         try:
-            table1 = fit_variance_model(mean_curve.T, mean_curve.variance, segments=mean_curve.segments)
-            table2 = fit_variance_model(ma_curve.T, ma_curve.variance, segments=ma_curve.segments)
+            table1 = fit_variance_model(mean_curve)
+            table2 = fit_variance_model(ma_curve)
             exact_mean = fit_noise(mean_curve)
             exact_ma = fit_noise(ma_curve)
         except ValueError as e:  # e.g. a noise-free record: variances of 0

@@ -56,6 +56,9 @@ class VarianceCurve:
         The noise the BLUE weights were built for (method "blue").
     record_length : int
         Samples in the record.
+    tau : (L,) float array or None
+        The record's interval times (read-only), which the fits' bootstrap draws records
+        with; None for a curve built by hand.
     """
 
     n: np.ndarray
@@ -68,6 +71,7 @@ class VarianceCurve:
     design_b: np.ndarray
     noise: NoiseModel | None = None
     record_length: int = 0
+    tau: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def std(self) -> np.ndarray:
@@ -192,14 +196,14 @@ def variance_curve(dtheta, tau, n_values, *, method="mean", m=None, noise=None) 
                 raise ValueError(f"m must have one value per n ({ns.size}), got {ms.size}")
     if method == "blue":
         if noise is None:
-            noise = fit_variance_model_from_curve(variance_curve(d, t, ns))
+            noise = fit_variance_model(variance_curve(d, t, ns), errors="independent")
         noise_args = _noise_args(noise)
     out = _rbrlg.variance_curve(d, t, ns.tolist(), method, None if ms is None else ms.tolist(), noise_args)
     return VarianceCurve(
         n=_readonly(out["n"]), T=_readonly(out["T"]), variance=_readonly(out["variance"]),
         segments=_readonly(out["segments"]), method=method, m=None if ms is None else _readonly(ms),
         design_a=_readonly(out["design_a"]), design_b=_readonly(out["design_b"]),
-        noise=noise if method == "blue" else None, record_length=int(d.size),
+        noise=noise if method == "blue" else None, record_length=int(d.size), tau=_readonly(t),
     )
 
 
@@ -249,7 +253,46 @@ def _check_points(T, variance, segments):
     return np.ascontiguousarray(T), np.ascontiguousarray(v), None if k is None else np.ascontiguousarray(k)
 
 
-def fit_variance_model(T, variance, *, segments=None) -> NoiseModel:
+#: Records the fits' parametric bootstrap draws by default.
+BOOTSTRAP_REPS = 100
+#: Correlation time of the bootstrap's bias, in units of the curve's longest segment time:
+#: a first-order Gauss-Markov bias of variance b2 this slow is a floor across the curve.
+_BIAS_TIME = 2.0
+#: One-sided 95 % normal quantile, for the upper limit of a coefficient at its bound.
+_Z95 = 1.6448536269514722
+
+
+def _bootstrap(curve: VarianceCurve, fit: NoiseModel, design: str, reps, seed) -> NoiseModel:
+    """``fit`` with its errors from a parametric bootstrap (docs/theory.md, "Errors of the
+    noise fits"): ``reps`` records of the curve's length and interval times drawn from the
+    fitted noise (b2 as a Gauss-Markov bias correlated over twice the longest segment, so
+    that it is a floor across the curve), each made into the same curve and refitted; the covariance of the refits is the fit's. A
+    coefficient at its bound (0) gets a one-sided 95 % upper limit ``1.645 stderr``."""
+    reps = as_int(reps, "reps", minimum=10, maximum=100_000)
+    seed = as_int(seed, "seed", minimum=0, maximum=2**64 - 1)
+    check_alloc("reps", 4 * curve.record_length)  # one record and its prefix sums per thread
+    noise_args = None if curve.noise is None else _noise_args(curve.noise)
+    coef = _rbrlg.bootstrap_fits(
+        np.ascontiguousarray(curve.tau), curve.n.tolist(), curve.method,
+        None if curve.m is None else curve.m.tolist(), noise_args,
+        (fit.b2, fit.sigma_r2, fit.sigma_q2), _BIAS_TIME * float(curve.T.max()) if fit.b2 > 0 else None,
+        design, reps, seed)
+    cov = np.cov(coef.T)
+    stderr = tuple(float(v) for v in np.sqrt(np.maximum(np.diag(cov), 0.0)))
+    values = (fit.b2, fit.sigma_r2, fit.sigma_q2)
+    upper = tuple(_Z95 * e if v == 0 else None for v, e in zip(values, stderr))
+    return NoiseModel(*values, stderr=stderr, covariance=cov,
+                      upper=upper if any(u is not None for u in upper) else None)
+
+
+def _errors_arg(errors, curve):
+    if errors not in ("bootstrap", "independent"):
+        raise ValueError(f"errors must be 'bootstrap' or 'independent', got {errors!r}")
+    return errors == "bootstrap" and curve is not None and curve.tau is not None
+
+
+def fit_variance_model(T, variance=None, *, segments=None, errors="bootstrap", reps=BOOTSTRAP_REPS,
+                       seed=0) -> NoiseModel:
     """Fit eq 5, ``sigma^2(T) = b2 + sigma_r2 / T + 2 sigma_q2 / T^2``, to variance points.
 
     An exact non-negative least-squares solve (all three coefficients are variances, so
@@ -261,28 +304,37 @@ def fit_variance_model(T, variance, *, segments=None) -> NoiseModel:
 
     Parameters
     ----------
-    T : array_like, shape (K,)
-        Measuring times (> 0).
+    T : array_like, shape (K,), or VarianceCurve
+        Measuring times (> 0); or a whole curve (its T, variance and segments), whose
+        errors then come from a parametric bootstrap of its record.
     variance : array_like, shape (K,)
-        Variances of the estimate (> 0), rate^2.
+        Variances of the estimate (> 0), rate^2; omitted with a curve.
     segments : array_like, shape (K,), optional
         Segments behind each variance (>= 2).
+    errors : {"bootstrap", "independent"}, default "bootstrap"
+        For a curve: the errors of refits of ``reps`` records drawn from the fitted noise
+        (they hold for the correlated points of one record: docs/theory.md, "Errors of the
+        noise fits"), or those of independent points. Bare points are always treated as
+        independent.
+    reps : int, default 100
+        Bootstrap records (the errors are then known to about 7 %).
+    seed : int, default 0
+        The bootstrap's random stream (the same errors on every call).
 
     Returns
     -------
     NoiseModel
-        With ``stderr`` and ``covariance`` of ``(b2, sigma_r2, sigma_q2)``: from the known
+        With ``stderr`` and ``covariance`` of ``(b2, sigma_r2, sigma_q2)``, and ``upper``
+        (one-sided 95 % limits) for a coefficient at its bound 0. For independent points the
+        covariance is that of the full three-term design at the solution, from the known
         sampling error of the variances when ``segments`` is given, else scaled by the
-        reduced chi-square. The covariance is that of the full three-term design at the
-        solution, also for a coefficient held at 0, so near the bound it is conservative.
-        It treats the points as independent; the points of one :class:`VarianceCurve`
-        share data (in simulations of the paper's record the reported errors come out
-        1.2-1.6 times the true scatter).
+        reduced chi-square.
 
     Raises
     ------
     ValueError
-        Fewer than 3 points, ``T <= 0``, variance <= 0, NaN, ``segments < 2``.
+        Fewer than 3 points, ``T <= 0``, variance <= 0, NaN, ``segments < 2``, an unknown
+        ``errors``, ``reps < 10``.
 
     Examples
     --------
@@ -290,6 +342,15 @@ def fit_variance_model(T, variance, *, segments=None) -> NoiseModel:
     >>> rbrlg.fit_variance_model(T, rbrlg.PAPER_TABLE1[1, 1].variance(T)).paper_form()
     '2.1e-08 + 1.7e-08/T + 9.1e-10/T²'
     """
+    curve = None
+    if isinstance(T, VarianceCurve):
+        if variance is not None or segments is not None:
+            raise TypeError("fit_variance_model: give a VarianceCurve alone, or T and variance (and segments)")
+        curve = T
+        T, variance, segments = curve.T, curve.variance, curve.segments
+    elif variance is None:
+        raise TypeError("fit_variance_model needs T and variance, or a VarianceCurve")
+    bootstrap = _errors_arg(errors, curve)
     T, v, k = _check_points(T, variance, segments)
     # T at unit scale (a power of two, exact) so that 1/T^2 cannot overflow
     e = int(np.frexp(T.max())[1])
@@ -298,15 +359,17 @@ def fit_variance_model(T, variance, *, segments=None) -> NoiseModel:
         design = np.column_stack([np.ones_like(Ts), 1.0 / Ts, 2.0 / Ts**2])
     if not np.all(np.isfinite(design)):
         raise ValueError(f"T spans {T.min():.3g} to {T.max():.3g}, too wide a range for 1/T^2 in floats")
-    return _noise_from_fit(*_unit_fit(design, v, k, extra_powers=(0, e, 2 * e)))
+    fit = _noise_from_fit(*_unit_fit(design, v, k, extra_powers=(0, e, 2 * e)))
+    return _bootstrap(curve, fit, "eq5", reps, seed) if bootstrap else fit
 
 
 def fit_variance_model_from_curve(curve: VarianceCurve) -> NoiseModel:
-    """:func:`fit_variance_model` on a curve's points, weighted by its segments."""
-    return fit_variance_model(curve.T, curve.variance, segments=curve.segments)
+    """:func:`fit_variance_model` on a curve's points, weighted by its segments, with
+    bootstrap errors."""
+    return fit_variance_model(curve)
 
 
-def fit_noise(curve: VarianceCurve) -> NoiseModel:
+def fit_noise(curve: VarianceCurve, *, errors="bootstrap", reps=BOOTSTRAP_REPS, seed=0) -> NoiseModel:
     """Fit the physical noise on the exact design of the estimator that made ``curve``.
 
     ``variance = b2 + sigma_r2 a(n) + sigma_q2 b(n)`` with the curve's exact regressors
@@ -319,11 +382,14 @@ def fit_noise(curve: VarianceCurve) -> NoiseModel:
     Parameters
     ----------
     curve : VarianceCurve
+    errors, reps, seed
+        As :func:`fit_variance_model`: by default the errors come from a parametric
+        bootstrap of the curve's record.
 
     Returns
     -------
     NoiseModel
-        With ``stderr`` and ``covariance`` (treating the points as independent).
+        With ``stderr``, ``covariance`` and, for a coefficient at 0, ``upper``.
 
     Raises
     ------
@@ -342,9 +408,11 @@ def fit_noise(curve: VarianceCurve) -> NoiseModel:
         raise TypeError(f"curve must be a VarianceCurve, got {type(curve).__name__}")
     if len(curve) < 3:
         raise ValueError(f"variance: {len(curve)} point(s) cannot determine 3 coefficients")
+    bootstrap = _errors_arg(errors, curve)
     design = np.column_stack([np.ones(len(curve)), curve.design_a, curve.design_b])
     seg = np.asarray(curve.segments, dtype=np.float64)
-    return _noise_from_fit(*_unit_fit(design, np.ascontiguousarray(curve.variance, dtype=float), seg))
+    fit = _noise_from_fit(*_unit_fit(design, np.ascontiguousarray(curve.variance, dtype=float), seg))
+    return _bootstrap(curve, fit, "exact", reps, seed) if bootstrap else fit
 
 
 def rate_series(dtheta, tau, period=4):

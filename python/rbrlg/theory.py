@@ -42,6 +42,9 @@ class NoiseModel:
     covariance : numpy.ndarray of shape (3, 3), optional
         Their covariance (read-only), when the model comes from a fit (None where it
         overflows the float range; ``stderr`` is still given).
+    upper : tuple of 3 (float or None), optional
+        One-sided 95 % upper limits of fitted coefficients at their bound 0 (None for the
+        others): such a coefficient is not measured, only bounded.
 
     Raises
     ------
@@ -60,6 +63,7 @@ class NoiseModel:
     sigma_q2: float
     stderr: tuple[float, float, float] | None = field(default=None, compare=False)
     covariance: np.ndarray | None = field(default=None, compare=False, repr=False)
+    upper: tuple | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         for name in ("b2", "sigma_r2", "sigma_q2"):
@@ -70,6 +74,11 @@ class NoiseModel:
             if len(stderr) != 3:
                 raise ValueError(f"stderr must hold 3 values (b2, sigma_r2, sigma_q2), got {len(stderr)}")
             object.__setattr__(self, "stderr", stderr)
+        if self.upper is not None:
+            upper = tuple(None if v is None else as_float(v, "upper") for v in self.upper)
+            if len(upper) != 3:
+                raise ValueError(f"upper must hold 3 values (b2, sigma_r2, sigma_q2), got {len(upper)}")
+            object.__setattr__(self, "upper", upper)
         if self.covariance is not None:
             cov = np.array(self.covariance, dtype=np.float64)
             if cov.shape != (3, 3):
