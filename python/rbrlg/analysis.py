@@ -413,7 +413,16 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
     if noise is not None:
         noise_used, source = noise, "given"
     elif exact_ma is not None:
-        noise_used, source = exact_ma, "fit"
+        # an unresolved term (typically the b2 floor of a short curve) is bounded, not measured:
+        # the uncertainties leave it out and the report gives its upper limit
+        noise_used, source = exact_ma.resolved(), "fit"
+        dropped = [name for name, v, u in zip(("b2", "sigma_r2", "sigma_q2"),
+                                              (noise_used.b2, noise_used.sigma_r2, noise_used.sigma_q2),
+                                              noise_used.upper or (None,) * 3) if u is not None]
+        if dropped:
+            warnings.append("not resolved by this record, left out of the uncertainties: "
+                            + ", ".join(f"{n} < {u:.3g} (95 %)" for n, u in zip(
+                                dropped, [u for u in noise_used.upper if u is not None])))
     else:
         noise_used, source = None, None
         warnings.append("uncertainties, the noise-aware m and the BLUE skipped: no noise model (the record is too "

@@ -108,6 +108,30 @@ class NoiseModel:
         out = _rbrlg.noise_variance(np.ravel(t), self.b2, self.sigma_r2, self.sigma_q2)
         return float(out[0]) if t.ndim == 0 else out.reshape(t.shape)
 
+    def resolved(self) -> "NoiseModel":
+        """The model with every fitted coefficient the data do not resolve (below twice its
+        standard error, or at its bound) set to 0, its covariance row and column with it.
+
+        A floor ``b2`` fitted from a short curve is usually of this kind: it is bounded, not
+        measured, and extrapolating it to a whole record would overstate the rate's
+        uncertainty many times over; its ``upper`` limit says how large it may be. A model
+        without errors is returned as it is."""
+        if self.stderr is None:
+            return self
+        values = [self.b2, self.sigma_r2, self.sigma_q2]
+        keep = [v > 2 * e for v, e in zip(values, self.stderr)]
+        if all(keep):
+            return self
+        cov = None
+        if self.covariance is not None:
+            mask = np.array(keep, dtype=float)
+            cov = np.asarray(self.covariance) * np.outer(mask, mask)
+        return NoiseModel(*(v if k else 0.0 for v, k in zip(values, keep)),
+                          stderr=tuple(e if k else 0.0 for e, k in zip(self.stderr, keep)), covariance=cov,
+                          upper=tuple(None if k else (self.upper[i] if self.upper and self.upper[i] is not None
+                                                      else v + 1.6448536269514722 * e)
+                                      for i, (v, e, k) in enumerate(zip(values, self.stderr, keep))))
+
     def paper_form(self, digits: int = 2) -> str:
         """The paper's table form, e.g. ``'2.1e-08 + 1.7e-08/T + 9.1e-10/T²'``.
 
