@@ -333,6 +333,17 @@ def test_finite_valid_input_gives_a_finite_answer_or_a_named_refusal(d, tau, m, 
         assert_finite(call(rbrlg.fit_variance_model, T[: max(3, n)], np.resize(v, T.size)))
         if n >= 5:
             assert_finite(call(rbrlg.allan_noise, np.cumsum(tau), np.abs(d) + 1e-300))
+        dev = call(rbrlg.allan_deviation, d, float(tau[0]), data_type="phase", confidence=0.9)
+        assert_finite(dev)
+        assert_finite(call(rbrlg.allan_deviation, d, float(tau[0]), alpha=-2, edf="greenhall"))
+        if isinstance(dev, rbrlg.Deviation):
+            assert np.all(dev.lo <= dev.dev) and np.all(dev.dev <= dev.hi)
+            assert_finite(call(rbrlg.allan_noise, dev, terms=("N", "B"), min_edf=0.5))
+            assert_finite(call(rbrlg.allan_noise, dev, terms=("N",), markov=True, min_edf=0.5))
+        curve = call(rbrlg.variance_curve, d, tau, [1, 2], method="moving_average", m=1)
+        if isinstance(curve, rbrlg.VarianceCurve):
+            assert_finite(call(rbrlg.fit_noise, curve, reps=10))
+            assert_finite(call(rbrlg.fit_variance_model, curve, reps=10))
 
 
 @given(st.integers(1, 2**42), st.integers(1, 16))

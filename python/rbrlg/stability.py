@@ -217,10 +217,19 @@ def allan_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_
     out = _rbrlg.oadev_confidence(rate, m.tolist(), data_type == "phase", _alpha_arg(alpha, m.size, -2), level,
                                   _edf_arg(edf))
     dev, counts, conf = out["dev"], out["n"], out
-    dev = dev / tau0 if data_type == "phase" else dev
+    if data_type == "phase":
+        with np.errstate(over="ignore"):
+            dev = dev / tau0
+        if not np.all(np.isfinite(dev)):
+            raise ValueError(f"tau0: the rate of these phases overflows the float range at tau0 = {tau0:g}")
+    with np.errstate(over="ignore"):
+        lo, hi = dev * conf["lo"], dev * conf["hi"]
+    if not np.all(np.isfinite(hi)):
+        raise ValueError(f"{name}: the upper confidence bound of a deviation of {dev.max():.3g} exceeds the float "
+                         "range; express the data in a larger unit")
     return Deviation(
         taus=_readonly(m / r), dev=_readonly(dev), n=_readonly(counts), edf=_readonly(conf["edf"]),
-        lo=_readonly(dev * conf["lo"]), hi=_readonly(dev * conf["hi"]), alpha=_readonly(conf["alpha"]),
+        lo=_readonly(lo), hi=_readonly(hi), alpha=_readonly(conf["alpha"]),
         kind="oadev", confidence=level, m=_readonly(m), tau0=tau0,
         alpha_identified=_readonly(conf["identified"] if alpha is None else np.zeros(m.size, bool)),
     )
@@ -417,9 +426,13 @@ def _fit_squares(design, v, edf, corr=None):
                                                None if edf is None else np.ascontiguousarray(edf + 1.0))
     coef = np.maximum(coef, 0.0)
     if corr is not None and edf is not None:
-        model = np.maximum(design @ coef, 1e-3 * v)
-        g = design / (model * np.sqrt(2.0 / edf))[:, None]
-        cov = cov @ (g.T @ corr @ g) @ cov
+        with np.errstate(all="ignore"):
+            model = np.maximum(design @ coef, 1e-3 * v)
+            g = design / (model * np.sqrt(2.0 / edf))[:, None]
+            cov = cov @ (g.T @ corr @ g) @ cov
+        if not np.all(np.isfinite(cov)):
+            raise ValueError("adev: the covariance of the fit overflows the float range (points spanning too "
+                             "many decades)")
     return coef, cov, chi2
 
 
@@ -571,7 +584,8 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
         markov_se = _ldexp(se[-1] / (2 * q), kq)
     elif markov:
         markov_up = _ldexp(math.sqrt(markov_first[0] + _Z95 * markov_first[1]), kq)
-    out = [values.get(n) for n in _NAMES] + [errors.get(n) for n in _NAMES] + [uppers.get(n) for n in _NAMES]
+    out = ([values.get(n) for n in _NAMES] + [errors.get(n) for n in _NAMES] + [uppers.get(n) for n in _NAMES]
+           + list(markov_out or ()) + [markov_se, markov_up])
     if not all(x is None or math.isfinite(x) for x in out):
         raise ValueError("taus: a fitted coefficient (or its error) overflows the float range in these units; "
                          "express taus in a larger time unit")
