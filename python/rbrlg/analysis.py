@@ -4,6 +4,8 @@ the Allan analysis."""
 
 from __future__ import annotations
 
+import math
+
 import sys
 from dataclasses import dataclass, field
 
@@ -119,6 +121,8 @@ class Analysis:
             d = {"b2": n.b2, "sigma_r2": n.sigma_r2, "sigma_q2": n.sigma_q2, "paper_form": n.paper_form()}
             if n.stderr is not None:
                 d["stderr"] = dict(zip(("b2", "sigma_r2", "sigma_q2"), n.stderr))
+            if n.upper is not None:
+                d["upper"] = dict(zip(("b2", "sigma_r2", "sigma_q2"), n.upper))
             return d
 
         def curve(c: VarianceCurve | None):
@@ -436,6 +440,14 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
                           for name, m, w in _candidates(d.size, t, period, noise_used))
     else:
         estimates = _combined(d, t, segments, period, noise_used, coverage)
+    if source == "fit" and noise_used.upper is not None and noise_used.upper[0] is not None and estimates:
+        first = estimates[0]
+        if first.std is not None:
+            # what the unresolved floor could add, so the reader sees the size of what U leaves out
+            u_up = math.sqrt(first.std**2 + noise_used.upper[0])
+            warnings.append(f"U leaves out the unresolved B² (a bias that drifts over hours is not resolved by "
+                            f"segments of T <= {float(ma_curve.T.max()):.3g} in the record's time unit): with B² at its 95 % upper limit the "
+                            f"{first.name} rate's u would be {u_up:.2g} instead of {first.std:.2g}")
     _step(progress, "Allan deviation of the period-averaged rate")
     allan_fit = allan_dev = None
     taus, adev, tau0 = np.array([]), np.array([]), float("nan")

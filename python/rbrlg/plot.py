@@ -67,10 +67,22 @@ def fig3_ratios_vs_n(m=10, n_values=range(20, 101), *, ax=None):
     return fig
 
 
+def _model_band(fit, design):
+    """``(lo, hi)`` one-sigma band of ``sqrt(design @ (b2, sigma_r2, sigma_q2))`` from the
+    fit's covariance (None without one)."""
+    if fit.covariance is None:
+        return None
+    coef = np.array([fit.b2, fit.sigma_r2, fit.sigma_q2])
+    v = design @ coef
+    sd = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", design, np.asarray(fit.covariance), design), 0.0))
+    return np.sqrt(np.maximum(v - sd, 0.0)), np.sqrt(v + sd)
+
+
 def fig4_std_vs_time(mean_curve, ma_curve, *, mean_fit=None, ma_fit=None, exact_fit=None,
                      rate_unit="°/h", time_unit="h", time_scale=1.0, ax=None):
     """The paper's Fig. 4: standard deviation of the static-rate result against measuring
-    time, mean vs moving average, measured points with the fitted model curves.
+    time, mean vs moving average, measured points with their 68 % intervals and the fitted
+    model curves with their 68 % bands (from the fits' covariance).
 
     ``mean_fit`` and ``ma_fit`` (NoiseModel, eq 5 form) draw ``sqrt(variance(T))``;
     ``exact_fit`` draws the exact-design model of each curve. ``time_scale`` converts the
@@ -89,12 +101,17 @@ def fig4_std_vs_time(mean_curve, ma_curve, *, mean_fit=None, ma_fit=None, exact_
         if fit is not None:
             ax.plot(grid * time_scale, np.sqrt(fit.variance(grid)), "-", color=color, lw=1.5, alpha=0.8,
                     label=f"{lab}: eq 5 fit {fit.paper_form()}")
+            band = _model_band(fit, np.column_stack([np.ones_like(grid), 1 / grid, 2 / grid**2]))
+            if band is not None:
+                ax.fill_between(grid * time_scale, *band, color=color, alpha=0.15, lw=0)
         if exact_fit is not None:
             model = exact_fit.b2 + exact_fit.sigma_r2 * curve.design_a + exact_fit.sigma_q2 * curve.design_b
             ax.plot(x, np.sqrt(model), "--", color="0.25" if color == "C0" else "0.55", lw=1.2,
                     dashes=(4, 2) if color == "C0" else (1, 2), label=f"{lab}: exact design, one noise model")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    if mean_fit is not None or ma_fit is not None:
+        ax.fill_between([], [], [], color="0.5", alpha=0.15, lw=0, label="eq 5 fits, 68 % band (bootstrap)")
     ax.set(xlabel=f"measuring time T ({time_unit})", ylabel=f"standard deviation of the rate ({rate_unit})",
            title="Fig. 4: mean vs moving average")
     _log_ticks(ax)

@@ -84,8 +84,10 @@ def format_analysis(analysis, *, rate_unit="°/h", time_unit="h", omega0=None) -
     if n is not None:
         source = "given" if a.noise_source == "given" else "this record's exact-design fit of the MA curve"
         se = n.stderr or (None, None, None)
-        lines += [f"  noise used below ({source}): B² = {_pm(n.b2, se[0])}, σR² = {_pm(n.sigma_r2, se[1])}, "
-                  f"σQ² = {_pm(n.sigma_q2, se[2])}", ""]
+        up = n.upper or (None, None, None)
+        terms = [f"{name} = {_pm(v, e)}" if u is None else f"{name} < {u:.3g} (95 %, unresolved: left out of U)"
+                 for name, v, e, u in zip(("B²", "σR²", "σQ²"), (n.b2, n.sigma_r2, n.sigma_q2), se, up)]
+        lines += [f"  noise used below ({source}): " + ", ".join(terms), ""]
     lines += format_estimates(a, rate_unit=rate_unit)
     if omega0 is not None:
         lines.append(f"  {'true rate of the simulation':<52} {omega0:.7f}")
