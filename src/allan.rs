@@ -75,7 +75,7 @@ const SCAN_BLOCK: usize = 1 << 16;
 /// The phase in units of tau0, `x = [0, cumsum(rate - mean)]`, as a blocked parallel scan: the
 /// block totals first, then each block's running sum from its offset (a fixed split, so the
 /// result does not depend on the thread count).
-fn phase_of(rate: &[f64], mean: f64, cancel: &Cancel) -> Vec<f64> {
+pub(crate) fn phase_of(rate: &[f64], mean: f64, cancel: &Cancel) -> Vec<f64> {
     let totals: Vec<f64> = rate
         .par_chunks(SCAN_BLOCK)
         .map(|block| {
@@ -157,6 +157,11 @@ fn second_difference_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> 
         sums.iter_mut().zip(p).for_each(|(s, v)| *s += v);
     }
     sums
+}
+
+/// `sum (x2 - 2 x1 + x0)^2` of three equal-length views (for `family`).
+pub(crate) fn second_difference_block(x0: &[f64], x1: &[f64], x2: &[f64]) -> f64 {
+    block_sum_dispatch(x0, x1, x2)
 }
 
 avx2_dispatch! {

@@ -35,6 +35,7 @@ pub mod curve;
 pub mod dd;
 pub mod error;
 pub mod estimate;
+pub mod family;
 pub mod fit;
 pub mod normal;
 pub mod par;

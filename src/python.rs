@@ -685,34 +685,49 @@ fn bootstrap_fits<'py>(
         .into_pyarray(py))
 }
 
-/// The overlapping Allan deviation at the averaging factors `ms` with its confidence: a
-/// dict of dev, n, alpha, identified, edf, lo and hi factors. `phase`: `rate` holds the
-/// differences of phase data (for the noise identification).
+/// A deviation of the Allan family (`kind`: oadev, mdev, ohdev, totdev) at the averaging
+/// factors `ms` with its confidence: a dict of dev, n, alpha, identified, edf, lo and hi
+/// factors. `phase`: `rate` holds the differences of phase data (for the noise
+/// identification).
 #[pyfunction]
-#[pyo3(signature = (rate, ms, phase, alpha, level, greenhall_only))]
-fn oadev_confidence<'py>(
+#[pyo3(signature = (rate, kind, ms, phase, alpha, level, greenhall_only))]
+#[allow(clippy::too_many_arguments)]
+fn deviation_confidence<'py>(
     py: Python<'py>,
     rate: PyReadonlyArray1<'py, f64>,
+    kind: &str,
     ms: Vec<usize>,
     phase: bool,
     alpha: Option<Vec<i32>>,
     level: f64,
     greenhall_only: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
+    use crate::family::Kind;
     check_layout(&rate, "y")?;
     let view = rate.as_array();
     let values: Cow<[f64]> = match view.as_slice() {
         Some(s) => Cow::Borrowed(s),
         None => Cow::Owned(view.to_vec()),
     };
+    let family = match kind {
+        "oadev" => None,
+        "mdev" => Some(Kind::Modified),
+        "ohdev" => Some(Kind::Hadamard),
+        "totdev" => Some(Kind::Total),
+        other => return Err(Error::invalid("kind", format!("unknown deviation {other:?}")).into()),
+    };
     let estimator = crate::stability::Estimator {
-        d: 2,
+        d: if family == Some(Kind::Hadamard) { 3 } else { 2 },
         overlapping: true,
-        modified: false,
+        modified: family == Some(Kind::Modified),
         greenhall_only,
+        total: family == Some(Kind::Total),
     };
     let (dev, conf) = interruptible(py, values.len().saturating_mul(ms.len().max(1)), |cancel| {
-        let (dev, ph) = crate::allan::oadev_with_phase(&values, 1.0, &ms, cancel)?;
+        let (dev, ph) = match family {
+            None => crate::allan::oadev_with_phase(&values, 1.0, &ms, cancel)?,
+            Some(k) => crate::family::of_rate(&values, k, &ms, cancel)?,
+        };
         let conf =
             crate::stability::confidence(&ph, phase, &ms, estimator, alpha.as_deref(), level)?;
         Ok((dev, conf))
@@ -796,7 +811,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(oadev, m)?)?;
     m.add_function(wrap_pyfunction!(edf_greenhall, m)?)?;
     m.add_function(wrap_pyfunction!(noise_ids, m)?)?;
-    m.add_function(wrap_pyfunction!(oadev_confidence, m)?)?;
+    m.add_function(wrap_pyfunction!(deviation_confidence, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_ppf, m)?)?;
     m.add_function(wrap_pyfunction!(bootstrap_fits, m)?)?;
     m.add("BLOCK_REPS", simulate::BLOCK_REPS)?;

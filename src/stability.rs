@@ -570,6 +570,20 @@ pub struct Estimator {
     /// Greenhall's EDF for every noise type; else the exact discrete value for white FM
     /// of the overlapping Allan variance.
     pub greenhall_only: bool,
+    /// The total variance: NIST SP 1065 Table 7's EDF for white, flicker and random-walk
+    /// FM, the overlapping Allan variance's (fewer) for the phase noises.
+    pub total: bool,
+}
+
+/// NIST SP 1065 Table 7: the total variance's EDF, `b N / m - c`, for alpha 0, -1, -2.
+fn edf_total(alpha: i32, m: usize, n_phase: usize) -> Option<f64> {
+    let (b, c) = match alpha {
+        0 => (1.50, 0.0),
+        -1 => (1.17, 0.22),
+        -2 => (0.93, 0.36),
+        _ => return None,
+    };
+    Some(b * n_phase as f64 / m as f64 - c)
 }
 
 /// The confidence of one deviation point: the noise exponent used (and whether the data
@@ -648,7 +662,14 @@ pub fn confidence(
                 && estimator.d == 2
                 && estimator.overlapping
                 && !estimator.modified;
-            let edf = if exact {
+            let total = if estimator.total {
+                edf_total(alpha, m, n_phase)
+            } else {
+                None
+            };
+            let edf = if let Some(e) = total {
+                e
+            } else if exact {
                 edf_white_fm_overlapping(m, n_phase)?
             } else {
                 edf_greenhall(

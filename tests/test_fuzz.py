@@ -290,6 +290,9 @@ def test_junk_is_refused_with_a_named_argument(a, b, c, noise):
         (rbrlg.variance_curve, (a, b, c)),
         (rbrlg.fit_variance_model, (a, b)),
         (rbrlg.allan_deviation, (a, c)),
+        (rbrlg.modified_allan_deviation, (a, c)),
+        (rbrlg.hadamard_deviation, (a, c)),
+        (rbrlg.total_deviation, (a, c)),
         (rbrlg.allan_noise, (a, b)),
         (rbrlg.rate_series, (a, b)),
         (rbrlg.NoiseModel, (c, 0.0, 0.0)),
@@ -336,6 +339,10 @@ def test_finite_valid_input_gives_a_finite_answer_or_a_named_refusal(d, tau, m, 
         dev = call(rbrlg.allan_deviation, d, float(tau[0]), data_type="phase", confidence=0.9)
         assert_finite(dev)
         assert_finite(call(rbrlg.allan_deviation, d, float(tau[0]), alpha=-2, edf="greenhall"))
+        for fn in (rbrlg.modified_allan_deviation, rbrlg.time_deviation, rbrlg.hadamard_deviation,
+                   rbrlg.total_deviation):
+            assert_finite(call(fn, d, float(tau[0])))
+            assert_finite(call(fn, d, float(tau[0]), data_type="phase", taus="all"))
         if isinstance(dev, rbrlg.Deviation):
             assert np.all(dev.lo <= dev.dev) and np.all(dev.dev <= dev.hi)
             assert_finite(call(rbrlg.allan_noise, dev, terms=("N", "B"), min_edf=0.5))

@@ -35,7 +35,16 @@ from .simulate import (
     simulate,
     simulate_rate_table,
 )
-from .stability import AllanNoise, Deviation, allan_deviation, allan_noise
+from .stability import (
+    AllanNoise,
+    Deviation,
+    allan_deviation,
+    allan_noise,
+    hadamard_deviation,
+    modified_allan_deviation,
+    time_deviation,
+    total_deviation,
+)
 from .noise import (
     VarianceCurve,
     fit_noise,
@@ -81,6 +90,10 @@ __all__ = [
     "fit_variance_model",
     "fit_noise",
     "allan_deviation",
+    "modified_allan_deviation",
+    "time_deviation",
+    "hadamard_deviation",
+    "total_deviation",
     "Deviation",
     "allan_noise",
     "AllanNoise",

@@ -11,7 +11,8 @@ import numpy as np
 from . import _rbrlg
 from ._validate import as_float, as_float_array, as_int, check_alloc
 
-__all__ = ["Deviation", "allan_deviation", "allan_noise", "AllanNoise"]
+__all__ = ["Deviation", "allan_deviation", "modified_allan_deviation", "time_deviation", "hadamard_deviation",
+           "total_deviation", "allan_noise", "AllanNoise"]
 
 #: The one-sigma confidence of a chi-square interval, erf(1/sqrt(2)), printed 0.683 by Stable32.
 ONE_SIGMA = math.erf(1 / math.sqrt(2))
@@ -50,7 +51,7 @@ class Deviation:
         averaged points); False where it was carried from the longest identified ``tau``
         (or white FM when none was) or fixed by the caller.
     kind : str
-        ``"oadev"``.
+        ``"oadev"``, ``"mdev"``, ``"tdev"``, ``"ohdev"`` or ``"totdev"``.
     confidence : float
         Two-sided probability of ``[lo, hi]``.
     m : (K,) int array
@@ -83,9 +84,19 @@ class Deviation:
                 f"{self.taus[-1]:.4g}, confidence={self.confidence:.3f})")
 
 
-def _allan_m(taus, rate: float, length: int) -> np.ndarray:
+#: Terms averaged at factor m of a series of L phase points, per deviation.
+_TERMS = {
+    "oadev": lambda m, length: length - 2 * m,
+    "mdev": lambda m, length: length - 3 * m + 1,
+    "tdev": lambda m, length: length - 3 * m + 1,
+    "ohdev": lambda m, length: length - 3 * m,
+    "totdev": lambda m, length: np.full(np.shape(m), length - 2),
+}
+
+
+def _allan_m(taus, rate: float, length: int, kind: str = "oadev") -> np.ndarray:
     """allantools' tau_generator for a phase series of ``length`` points (so that the
-    averaging factors are exactly those of ``allantools.oadev``), then its n > 1 rule."""
+    averaging factors are exactly those of allantools' functions), then its n > 1 rule."""
     if isinstance(taus, str):
         if taus == "all":
             t = (1.0 / rate) * np.linspace(1.0, length, length)
@@ -104,7 +115,7 @@ def _allan_m(taus, rate: float, length: int) -> np.ndarray:
     m = np.round(t * rate)
     m = m[(m < length) & (m > 0)]
     m = np.unique(m[m != 0])
-    m = m[length - 2 * m > 1]  # allantools drops points with a single term
+    m = m[_TERMS[kind](m, length) > 1]  # allantools drops points with a single term
     if m.size == 0:
         raise ValueError(f"taus: no averaging time fits a series of {length - 1} samples")
     return m.astype(np.int64)
@@ -130,6 +141,98 @@ def _edf_arg(edf) -> bool:
     if edf not in ("exact", "greenhall"):
         raise ValueError(f"edf must be 'exact' or 'greenhall', got {edf!r}")
     return edf == "greenhall"
+
+
+def _deviation(kind, y, tau0, taus, data_type, confidence, alpha, edf) -> Deviation:
+    """The one implementation behind the deviation family (docs/theory.md, "Confidence of a
+    deviation", "The deviation family")."""
+    if data_type not in ("freq", "phase"):
+        raise ValueError(f"data_type must be 'freq' or 'phase', got {data_type!r}")
+    name = "y"
+    x = as_float_array(y, name)
+    if x.ndim != 1:
+        raise ValueError(f"{name} must be 1-D, got {x.ndim}-D")
+    need = 4 if data_type == "phase" else 3
+    if x.size < need:
+        raise ValueError(f"{name} needs at least {need} samples, got {x.size}")
+    check_alloc(name, (6 if kind == "totdev" else 4) * x.size)  # phase, scaled copy, noise-ID series
+    tau0 = as_float(tau0, "tau0")
+    if not (math.isfinite(tau0) and tau0 > 0):
+        raise ValueError(f"tau0 must be finite and > 0, got {tau0}")
+    level = as_float(confidence, "confidence")
+    if not 0 < level < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    if data_type == "phase":
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"{name} contains NaN or inf")
+        with np.errstate(over="ignore"):
+            rate = np.diff(x)
+        if not np.all(np.isfinite(rate)):
+            raise ValueError(f"{name}: phase differences overflow the float range")
+        rate = np.ascontiguousarray(rate)
+    else:
+        rate = x
+    r = 1.0 / tau0
+    m = _allan_m(taus, r, rate.size + 1, kind)
+    lowest = -4 if kind == "ohdev" else -2
+    conf = _rbrlg.deviation_confidence(rate, "mdev" if kind == "tdev" else kind, m.tolist(), data_type == "phase",
+                                       _alpha_arg(alpha, m.size, lowest), level, _edf_arg(edf))
+    dev, counts = conf["dev"], conf["n"]
+    with np.errstate(over="ignore"):
+        if data_type == "phase":
+            dev = dev / tau0
+        if kind == "tdev":  # TDEV = tau MDEV / sqrt(3), in the unit of the phase
+            dev = dev * (m * tau0) / math.sqrt(3.0)
+        lo, hi = dev * conf["lo"], dev * conf["hi"]
+    if not np.all(np.isfinite(dev)):
+        raise ValueError(f"tau0: the deviation of these data overflows the float range at tau0 = {tau0:g}")
+    if not np.all(np.isfinite(hi)):
+        raise ValueError(f"{name}: the upper confidence bound of a deviation of {dev.max():.3g} exceeds the float "
+                         "range; express the data in a larger unit")
+    return Deviation(
+        taus=_readonly(m / r), dev=_readonly(dev), n=_readonly(counts), edf=_readonly(conf["edf"]),
+        lo=_readonly(lo), hi=_readonly(hi), alpha=_readonly(conf["alpha"]),
+        kind=kind, confidence=level, m=_readonly(m), tau0=tau0,
+        alpha_identified=_readonly(conf["identified"] if alpha is None else np.zeros(m.size, bool)),
+    )
+
+
+_FAMILY_DOC = """
+
+    Parameters
+    ----------
+    y : array_like, shape (N,)
+        Rate samples (e.g. :func:`rate_series` of a record), any rate unit; or, with
+        ``data_type="phase"``, angle samples (the deviation is then of their rate).
+    tau0 : float
+        Sample interval (> 0), any time unit.
+    taus : {{"octave", "decade", "all"}} or array_like
+        Averaging times, in the unit of ``tau0`` (rounded to whole multiples of it; those
+        leaving a single term are left out, as allantools does).
+    data_type : {{"freq", "phase"}}
+    confidence : float, default erf(1/sqrt(2)) = 0.6827
+        Two-sided probability of the interval, in (0, 1).
+    alpha : int or array_like of int, optional
+        The power-law noise exponent for the EDF ({lowest}..2), one for all ``taus`` or one
+        per tau; default: identified from the data (lag-1 autocorrelation).
+    edf : {{"exact", "greenhall"}}, default "exact"
+        {edf}
+
+    Returns
+    -------
+    Deviation
+        ``kind = "{kind}"``; unpacks as ``taus, dev``.
+
+    Raises
+    ------
+    ValueError
+        Fewer than 3 samples, NaN or inf, ``tau0 <= 0``, no usable averaging time, an
+        unknown ``data_type``, ``confidence`` outside (0, 1), ``alpha`` out of range.
+"""
+
+
+def _family_doc(kind, lowest=-2, edf="Only the Allan deviation has an exact white-FM EDF; accepted for a common signature."):
+    return _FAMILY_DOC.format(kind=kind, lowest=lowest, edf=edf)
 
 
 def allan_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_SIGMA, alpha=None,
@@ -186,53 +289,76 @@ def allan_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_
     >>> bool(np.all((dev.lo < dev.dev) & (dev.dev < dev.hi)))
     True
     """
-    if data_type not in ("freq", "phase"):
-        raise ValueError(f"data_type must be 'freq' or 'phase', got {data_type!r}")
-    name = "y"
-    x = as_float_array(y, name)
-    if x.ndim != 1:
-        raise ValueError(f"{name} must be 1-D, got {x.ndim}-D")
-    need = 4 if data_type == "phase" else 3
-    if x.size < need:
-        raise ValueError(f"{name} needs at least {need} samples, got {x.size}")
-    check_alloc(name, 4 * x.size)  # the phase, a copy at unit scale, the noise-ID series
-    tau0 = as_float(tau0, "tau0")
-    if not (math.isfinite(tau0) and tau0 > 0):
-        raise ValueError(f"tau0 must be finite and > 0, got {tau0}")
-    level = as_float(confidence, "confidence")
-    if not 0 < level < 1:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
-    if data_type == "phase":
-        if not np.all(np.isfinite(x)):
-            raise ValueError(f"{name} contains NaN or inf")
-        with np.errstate(over="ignore"):
-            rate = np.diff(x)
-        if not np.all(np.isfinite(rate)):
-            raise ValueError(f"{name}: phase differences overflow the float range")
-        rate = np.ascontiguousarray(rate)
-    else:
-        rate = x
-    r = 1.0 / tau0
-    m = _allan_m(taus, r, rate.size + 1)
-    out = _rbrlg.oadev_confidence(rate, m.tolist(), data_type == "phase", _alpha_arg(alpha, m.size, -2), level,
-                                  _edf_arg(edf))
-    dev, counts, conf = out["dev"], out["n"], out
-    if data_type == "phase":
-        with np.errstate(over="ignore"):
-            dev = dev / tau0
-        if not np.all(np.isfinite(dev)):
-            raise ValueError(f"tau0: the rate of these phases overflows the float range at tau0 = {tau0:g}")
-    with np.errstate(over="ignore"):
-        lo, hi = dev * conf["lo"], dev * conf["hi"]
-    if not np.all(np.isfinite(hi)):
-        raise ValueError(f"{name}: the upper confidence bound of a deviation of {dev.max():.3g} exceeds the float "
-                         "range; express the data in a larger unit")
-    return Deviation(
-        taus=_readonly(m / r), dev=_readonly(dev), n=_readonly(counts), edf=_readonly(conf["edf"]),
-        lo=_readonly(lo), hi=_readonly(hi), alpha=_readonly(conf["alpha"]),
-        kind="oadev", confidence=level, m=_readonly(m), tau0=tau0,
-        alpha_identified=_readonly(conf["identified"] if alpha is None else np.zeros(m.size, bool)),
-    )
+    return _deviation("oadev", y, tau0, taus, data_type, confidence, alpha, edf)
+
+
+def modified_allan_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_SIGMA, alpha=None,
+                             edf="exact") -> Deviation:
+    """Modified Allan deviation (MDEV) with its confidence interval: the averages over
+    ``m`` samples are themselves averaged before differencing, which separates white from
+    flicker phase noise. The numbers of ``allantools.mdev``; the EDF is Greenhall's for the
+    modified variance (docs/theory.md, "The deviation family").
+
+    Examples
+    --------
+    >>> dev = rbrlg.modified_allan_deviation(np.random.default_rng(0).normal(size=4096), 1.0)
+    >>> dev.kind
+    'mdev'
+    """
+    return _deviation("mdev", y, tau0, taus, data_type, confidence, alpha, edf)
+
+
+def time_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_SIGMA, alpha=None,
+                   edf="exact") -> Deviation:
+    """Time deviation (TDEV), ``tau MDEV / sqrt(3)``, in the unit of the phase (rate x time:
+    an angle for a gyro), with the confidence of the modified deviation. The numbers of
+    ``allantools.tdev``.
+
+    Examples
+    --------
+    >>> dev = rbrlg.time_deviation(np.random.default_rng(0).normal(size=4096), 1.0)
+    >>> dev.kind
+    'tdev'
+    """
+    return _deviation("tdev", y, tau0, taus, data_type, confidence, alpha, edf)
+
+
+def hadamard_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_SIGMA, alpha=None,
+                       edf="exact") -> Deviation:
+    """Overlapping Hadamard deviation (third differences of the phase): insensitive to a
+    linear drift of the rate, and it converges for noise as red as alpha = -4. The numbers of
+    ``allantools.ohdev``; the EDF is Greenhall's for d = 3.
+
+    Examples
+    --------
+    >>> dev = rbrlg.hadamard_deviation(np.random.default_rng(0).normal(size=4096), 1.0)
+    >>> dev.kind
+    'ohdev'
+    """
+    return _deviation("ohdev", y, tau0, taus, data_type, confidence, alpha, edf)
+
+
+def total_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_SIGMA, alpha=None,
+                    edf="exact") -> Deviation:
+    """Total deviation (TOTDEV): the overlapping Allan deviation of the phase extended by
+    reflection at both ends, with more degrees of freedom at long averaging times (NIST SP
+    1065 eq 25). The numbers of ``allantools.totdev``; the EDF is NIST SP 1065 Table 7's
+    for white, flicker and random-walk FM, the Allan deviation's (fewer) for phase noise.
+
+    Examples
+    --------
+    >>> dev = rbrlg.total_deviation(np.random.default_rng(0).normal(size=4096), 1.0)
+    >>> dev.kind
+    'totdev'
+    """
+    return _deviation("totdev", y, tau0, taus, data_type, confidence, alpha, edf)
+
+
+# the family shares one signature: each docstring gets the common sections before its example
+for _f, _kind, _lowest in ((modified_allan_deviation, "mdev", -2), (time_deviation, "tdev", -2),
+                           (hadamard_deviation, "ohdev", -4), (total_deviation, "totdev", -2)):
+    _head, _example = _f.__doc__.split("\n\n    Examples")
+    _f.__doc__ = _head + _family_doc(_kind, _lowest).rstrip() + "\n\n    Examples" + _example
 
 
 #: Allan variance of the five IEEE 952/647 terms per unit coefficient squared.

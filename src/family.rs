@@ -1,0 +1,224 @@
+//! The rest of the deviation family (docs/theory.md, "The deviation family"): the modified
+//! Allan deviation (and TDEV from it), the overlapping Hadamard deviation and the total
+//! deviation, each the computation of its `allantools` namesake, on the phase in units of
+//! tau0 that `allan::phase_of` gives (tau0 cancels, as in `allan::oadev`).
+
+use rayon::prelude::*;
+
+use crate::allan::Point;
+use crate::error::{check_finite, Cancel, Error, Result};
+
+/// A deviation of the family besides the overlapping Allan deviation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// `sigma^2 = sum_j (sum_{i=j}^{j+m-1} x_{i+2m} - 2 x_{i+m} + x_i)^2 / (2 m^4 (N - 3m + 1))`.
+    Modified,
+    /// `sigma^2 = sum_i (x_{i+3m} - 3 x_{i+2m} + 3 x_{i+m} - x_i)^2 / (6 m^2 (N - 3m))`.
+    Hadamard,
+    /// The overlapping Allan variance of the phase extended by reflection at both ends,
+    /// `sum_{i=2}^{N-1} (x*_{i-m} - 2 x*_i + x*_{i+m})^2 / (2 m^2 (N - 2))` (NIST SP 1065 eq 25).
+    Total,
+}
+
+impl Kind {
+    /// Terms averaged at factor `m` of `n_phase` phase points (allantools' `ns`).
+    pub fn terms(self, m: usize, n_phase: usize) -> usize {
+        match self {
+            Kind::Modified => (n_phase + 1).saturating_sub(3 * m),
+            Kind::Hadamard => n_phase.saturating_sub(3 * m),
+            Kind::Total => n_phase.saturating_sub(2),
+        }
+    }
+
+    /// Whether factor `m` is computable and averages more than one term (allantools keeps
+    /// n > 1).
+    pub fn fits(self, m: usize, n_phase: usize) -> bool {
+        m >= 1 && m < n_phase && self.terms(m, n_phase) > 1
+    }
+}
+
+/// `(deviation, terms)` for every factor of `ms` of the rate samples `rate` (any scale:
+/// brought to order one by a power of two and put back), and the phase it was computed
+/// from (units of tau0, at unit scale; what the noise identification reads).
+pub fn of_rate(
+    rate: &[f64],
+    kind: Kind,
+    ms: &[usize],
+    cancel: &Cancel,
+) -> Result<(Vec<Point>, Vec<f64>)> {
+    if rate.len() < 3 {
+        return Err(Error::invalid(
+            "y",
+            format!("needs at least 3 samples, got {}", rate.len()),
+        ));
+    }
+    let Some(max_abs) = crate::scale::finite_max_abs(rate) else {
+        check_finite("y", rate)?;
+        return Err(Error::NonFinite { arg: "y", index: 0 });
+    };
+    let shift = crate::scale::shift_for(max_abs);
+    let scaled = crate::scale::scaled(rate, shift);
+    let mean = crate::estimate::lane_sum(&scaled) / scaled.len() as f64;
+    let phase = crate::allan::phase_of(&scaled, mean, cancel);
+    cancel.check()?;
+    let points = deviation(&phase, kind, ms, cancel)?
+        .into_iter()
+        .map(|(d, n)| (crate::scale::ldexp(d, shift), n))
+        .collect();
+    Ok((points, phase))
+}
+
+/// `(deviation, terms)` for every factor of `ms`, of the rate whose phase (in units of
+/// tau0, any offset) is `phase`, in the unit of the rate times `2^shift`.
+pub fn deviation(phase: &[f64], kind: Kind, ms: &[usize], cancel: &Cancel) -> Result<Vec<Point>> {
+    check_finite("y", phase)?;
+    let n = phase.len();
+    for &m in ms {
+        if !kind.fits(m, n) {
+            return Err(Error::invalid(
+                "taus",
+                format!("averaging factor {m} leaves no more than one term in a series of {n} phase points"),
+            ));
+        }
+    }
+    let extended = (kind == Kind::Total).then(|| reflected(phase));
+    let out: Vec<Point> = ms
+        .par_iter()
+        .map(|&m| {
+            if cancel.is_set() {
+                return (0.0, 0);
+            }
+            let terms = kind.terms(m, n);
+            let mf = m as f64;
+            let dev = match kind {
+                Kind::Modified => {
+                    (modified_sum(phase, m) / (2.0 * terms as f64)).sqrt() / (mf * mf)
+                }
+                Kind::Hadamard => (hadamard_sum(phase, m) / (6.0 * terms as f64)).sqrt() / mf,
+                Kind::Total => {
+                    let x = extended.as_deref().unwrap_or(phase);
+                    (total_sum(x, n, m) / (2.0 * terms as f64)).sqrt() / mf
+                }
+            };
+            (dev, terms)
+        })
+        .collect();
+    cancel.check()?;
+    Ok(out)
+}
+
+/// `sum_j W_j^2`, `W_j` the sum of `m` consecutive second differences at lag `m`, by a
+/// running window recomputed from scratch every `max(4096, m)` steps (its rounding stays
+/// that of a fresh sum).
+fn modified_sum(x: &[f64], m: usize) -> f64 {
+    let s = |i: usize| x[i + 2 * m] - 2.0 * x[i + m] + x[i];
+    let windows = x.len() + 1 - 3 * m;
+    let fresh = |j: usize| (j..j + m).map(s).sum::<f64>();
+    let restart = m.max(4096);
+    let mut total = 0.0;
+    let mut w = 0.0;
+    for j in 0..windows {
+        if j % restart == 0 {
+            w = fresh(j);
+        } else {
+            w += s(j + m - 1) - s(j - 1);
+        }
+        total += w * w;
+    }
+    total
+}
+
+/// `sum_i (x_{i+3m} - 3 x_{i+2m} + 3 x_{i+m} - x_i)^2` in 4 lanes.
+fn hadamard_sum(x: &[f64], m: usize) -> f64 {
+    let n = x.len() - 3 * m;
+    hadamard_block_dispatch(
+        &x[..n],
+        &x[m..m + n],
+        &x[2 * m..2 * m + n],
+        &x[3 * m..3 * m + n],
+    )
+}
+
+fn hadamard_block(x0: &[f64], x1: &[f64], x2: &[f64], x3: &[f64]) -> f64 {
+    let n = x0.len().min(x1.len()).min(x2.len()).min(x3.len());
+    let mut lanes = [0.0f64; 4];
+    let chunks = n / 4;
+    for c in 0..chunks {
+        for (l, lane) in lanes.iter_mut().enumerate() {
+            let i = 4 * c + l;
+            let v = x3[i] - 3.0 * x2[i] + 3.0 * x1[i] - x0[i];
+            *lane += v * v;
+        }
+    }
+    let mut s = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+    for i in 4 * chunks..n {
+        let v = x3[i] - 3.0 * x2[i] + 3.0 * x1[i] - x0[i];
+        s += v * v;
+    }
+    s
+}
+
+avx2_dispatch! {
+    /// `hadamard_block` on the widest vectors the CPU has.
+    fn hadamard_block_dispatch(x0: &[f64], x1: &[f64], x2: &[f64], x3: &[f64]) -> f64 = hadamard_block
+}
+
+/// The phase extended by reflection (allantools' totdev): `2 x_0 - x_{N-1-k}`... in full,
+/// `[2 x_0 - x_{N-2}, ..., 2 x_0 - x_1, x_0, ..., x_{N-1}, 2 x_{N-1} - x_{N-2}, ..., 2 x_{N-1} - x_1]`,
+/// of length 3N - 4, the original at offset N - 2.
+fn reflected(x: &[f64]) -> Vec<f64> {
+    let n = x.len();
+    let inner = &x[1..n - 1];
+    let mut out = Vec::with_capacity(3 * n - 4);
+    out.extend(inner.iter().rev().map(|v| 2.0 * x[0] - v));
+    out.extend_from_slice(x);
+    out.extend(inner.iter().rev().map(|v| 2.0 * x[n - 1] - v));
+    out
+}
+
+/// `sum_{k=1}^{N-2} (x*_{k-m} - 2 x*_k + x*_{k+m})^2` over the original interior points `k`.
+fn total_sum(ext: &[f64], n: usize, m: usize) -> f64 {
+    let mid = n - 2; // offset of x_0 in the extension
+    let first = mid + 1;
+    let count = n - 2;
+    crate::allan::second_difference_block(
+        &ext[first - m..first - m + count],
+        &ext[first..first + count],
+        &ext[first + m..first + m + count],
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn modified_sum_equals_the_literal_double_sum() {
+        let x: Vec<f64> = (0..200)
+            .map(|i| ((i * 37 % 101) as f64).sin() * 3.0 + i as f64)
+            .collect();
+        for m in [1usize, 2, 5, 17, 50, 66] {
+            let literal: f64 = (0..x.len() + 1 - 3 * m)
+                .map(|j| {
+                    let w: f64 = (j..j + m)
+                        .map(|i| x[i + 2 * m] - 2.0 * x[i + m] + x[i])
+                        .sum();
+                    w * w
+                })
+                .sum();
+            let got = modified_sum(&x, m);
+            assert!((got / literal - 1.0).abs() < 1e-10, "{m}: {got} {literal}");
+        }
+    }
+
+    #[test]
+    fn reflection_has_the_right_shape() {
+        let x = [1.0, 2.0, 4.0, 8.0];
+        assert_eq!(
+            reflected(&x),
+            vec![-2.0, 0.0, 1.0, 2.0, 4.0, 8.0, 12.0, 14.0]
+        );
+        assert!(!Kind::Total.fits(1, 3) && Kind::Total.fits(3, 4));
+        assert!(!Kind::Modified.fits(2, 6) && Kind::Modified.fits(1, 4));
+    }
+}

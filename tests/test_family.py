@@ -1,0 +1,107 @@
+"""The deviation family (MDEV, TDEV, OHDEV, TOTDEV and OADEV): the same numbers as allantools
+on any length and data type, Stable32's PHASE.DAT results, phase = differenced frequency."""
+
+import os
+
+import allantools
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import rbrlg
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+FAMILY = {
+    "oadev": (rbrlg.allan_deviation, allantools.oadev),
+    "mdev": (rbrlg.modified_allan_deviation, allantools.mdev),
+    "tdev": (rbrlg.time_deviation, allantools.tdev),
+    "ohdev": (rbrlg.hadamard_deviation, allantools.ohdev),
+    "totdev": (rbrlg.total_deviation, allantools.totdev),
+}
+
+
+@settings(deadline=None)
+@given(st.integers(3, 10_000), st.integers(0, 2**32 - 1), st.sampled_from(sorted(FAMILY)),
+       st.sampled_from(["freq", "phase"]), st.sampled_from(["octave", "decade", "all"]))
+def test_every_deviation_equals_allantools(n, seed, kind, data_type, taus):
+    rng = np.random.default_rng(seed)
+    y = rng.normal(size=n) + 0.05 * np.cumsum(rng.normal(size=n)) + 3.0
+    if taus == "all" and n > 600:
+        taus = np.unique(np.geomspace(1, n, 60).round()) * 0.25  # "all" costs allantools O(n^2)
+    ours, theirs = FAMILY[kind]
+    try:
+        want_t, want, _, want_n = theirs(y, rate=4.0, data_type=data_type, taus=taus)
+    except (UserWarning, ValueError, IndexError):
+        with pytest.raises(ValueError):
+            ours(y, 0.25, taus, data_type=data_type)
+        return
+    got = ours(y, 0.25, taus, data_type=data_type)
+    np.testing.assert_allclose(got.taus, want_t, rtol=1e-14)
+    np.testing.assert_array_equal(got.n, want_n)
+    np.testing.assert_allclose(got.dev, want, rtol=1e-10)
+    assert got.kind == kind and np.all((got.lo <= got.dev) & (got.dev <= got.hi))
+
+
+@pytest.mark.parametrize("kind", ["mdev", "tdev", "ohdev", "totdev"])
+def test_stable32_phase_dat(kind):
+    x = np.loadtxt(os.path.join(DATA, "PHASE.DAT"), comments="#")
+    s32 = np.loadtxt(os.path.join(DATA, f"stable32_phase_dat_{kind}_octave.txt"), comments="#")
+    dev = FAMILY[kind][0](x, 1.0, s32[:, 1], data_type="phase", confidence=0.683, edf="greenhall")
+    np.testing.assert_array_equal(dev.m, s32[:, 0])
+    np.testing.assert_array_equal(dev.n, s32[:, 2])
+    np.testing.assert_array_equal(dev.alpha, s32[:, 3])
+    np.testing.assert_allclose(dev.dev, s32[:, 5], rtol=5e-5)  # their printed 5 digits
+    # the intervals agree to 4.6e-4 (Greenhall's EDF, and NIST SP 1065 Table 7 for TOTDEV;
+    # Stable32's EDFs differ from the published formulas by about 1 %)
+    np.testing.assert_allclose(dev.lo, s32[:, 4], rtol=5e-4)
+    np.testing.assert_allclose(dev.hi, s32[:, 6], rtol=5e-4)
+
+
+@pytest.mark.parametrize("kind", sorted(FAMILY))
+def test_phase_gives_the_deviation_of_its_rate(kind, rng):
+    y = rng.normal(size=3000)
+    x = np.concatenate([[5.0], 5.0 + np.cumsum(y) * 0.1])
+    fn = FAMILY[kind][0]
+    a, b = fn(y, 0.1), fn(x, 0.1, data_type="phase")
+    np.testing.assert_allclose(b.dev, a.dev, rtol=1e-9)
+    np.testing.assert_array_equal(a.n, b.n)
+
+
+def test_tdev_is_tau_mdev_over_sqrt3(rng):
+    y = rng.normal(size=5000)
+    m = rbrlg.modified_allan_deviation(y, 0.5)
+    t = rbrlg.time_deviation(y, 0.5)
+    np.testing.assert_allclose(t.dev, m.taus * m.dev / np.sqrt(3), rtol=1e-14)
+    np.testing.assert_allclose(t.edf, m.edf)
+
+
+def test_hadamard_ignores_a_rate_drift(rng):
+    y = rng.normal(size=20000)
+    drift = y + 1e-3 * np.arange(y.size)
+    np.testing.assert_allclose(rbrlg.hadamard_deviation(drift, 1.0).dev, rbrlg.hadamard_deviation(y, 1.0).dev,
+                               rtol=1e-9)
+    assert rbrlg.allan_deviation(drift, 1.0).dev[-1] > 10 * rbrlg.allan_deviation(y, 1.0).dev[-1]
+
+
+def test_total_deviation_reaches_longer_taus_with_more_degrees_of_freedom(rng):
+    y = rng.normal(size=1024)
+    tot, oa = rbrlg.total_deviation(y, 1.0), rbrlg.allan_deviation(y, 1.0)
+    assert tot.taus.size >= oa.taus.size
+    k = oa.taus.size
+    assert np.all(tot.edf[:k][-3:] > oa.edf[-3:])
+
+
+@pytest.mark.parametrize("kind", sorted(FAMILY))
+def test_family_bad_input(kind):
+    fn = FAMILY[kind][0]
+    for call, word in [
+        (lambda: fn([1.0, 2.0], 1.0), "y"),
+        (lambda: fn([1.0, np.nan, 2.0, 3.0, 4.0], 1.0), "y"),
+        (lambda: fn(np.ones(10), 0.0), "tau0"),
+        (lambda: fn(np.ones(10), 1.0, taus="weekly"), "taus"),
+        (lambda: fn(np.ones(100), 1.0, alpha=5), "alpha"),
+        (lambda: fn(np.ones(100), 1.0, confidence=0.0), "confidence"),
+    ]:
+        with pytest.raises(ValueError, match=word):
+            call()
