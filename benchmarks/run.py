@@ -92,7 +92,7 @@ def same(rtol=1e-10):
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="small sizes, one repetition")
-    groups = ("batch", "curve", "simulate", "monte_carlo", "allan")
+    groups = ("batch", "curve", "simulate", "monte_carlo", "allan", "family")
     p.add_argument("--only", nargs="+", choices=groups, default=groups, help="run only these groups")
     p.add_argument("--back-to-back", action="store_true",
                    help="no pause between timed calls (the loop regime) instead of each call from rest")
@@ -123,6 +123,8 @@ def main():
         simulations(q, rep, args.only)
     if "allan" in args.only:
         allan(q, rep, rng)
+    if "family" in args.only:
+        family(q, rep, rng)
     return 0
 
 
@@ -261,6 +263,34 @@ def allan(q, rep, rng):
          [(f"allantools.oadev, {some.size} of {top} taus",
            lambda: allantools.oadev(y, rate=1.0, data_type="freq", taus=some)[1], top / some.size)],
          1, same(1e-9))
+
+
+
+def family(q, rep, rng):
+    """Every deviation of the family against its allantools namesake, octave taus at 2e6 and
+    1e7 samples, and 100 taus of "all" (1..10^4, the peer extrapolated from 10 of them)."""
+    import allantools
+
+    kinds = (("mdev", rbrlg.modified_allan_deviation, allantools.mdev),
+             ("tdev", rbrlg.time_deviation, allantools.tdev),
+             ("ohdev", rbrlg.hadamard_deviation, allantools.ohdev),
+             ("totdev", rbrlg.total_deviation, allantools.totdev))
+    for size in ((10**5,) if q else (2 * 10**6, 10**7)):
+        y = rng.normal(size=size)
+        for kind, ours, peer in kinds:
+            case(f"{kind} octave, {size} samples", lambda ours=ours, y=y: ours(y, 1.0, "octave").dev,
+                 [(f"allantools.{kind}", lambda peer=peer, y=y: peer(y, rate=1.0, data_type="freq", taus="octave")[1],
+                   1)], 1 if size > 2 * 10**6 else rep, same(1e-9))
+    y = rng.normal(size=10**5 if q else 2 * 10**6)
+    many = np.unique(np.geomspace(1, 100 if q else 10**4, 100).round())
+    some = many[:: 10]
+    idx = np.searchsorted(many, some)
+    for kind, ours, peer in kinds:
+        case(f"{kind} {many.size} taus 1..{int(many[-1])}, {y.size} samples",
+             lambda ours=ours: ours(y, 1.0, many).dev[idx],
+             [(f"allantools.{kind}, {some.size} of {many.size} taus",
+               lambda peer=peer: peer(y, rate=1.0, data_type="freq", taus=some)[1], many.size / some.size)],
+             1, same(1e-9))
 
 
 if __name__ == "__main__":

@@ -123,10 +123,33 @@ const BLOCK: usize = 4096;
 const BLOCKS_PER_TASK: usize = 32;
 
 /// `sum_i (x[i+2m] - 2 x[i+m] + x[i])^2` over `i < len(x) - 2m`, for every `m` of `ms`
-/// (each `2m < len(x)`), summed per block in 4 lanes, blocks and tasks added in order.
+/// (each `2m < len(x)`).
 fn second_difference_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
     let len = x.len();
-    let longest = ms.iter().map(|&m| len - 2 * m).max().unwrap_or(0);
+    blocked_sums(
+        ms,
+        |m| len - 2 * m,
+        |start, end, m| {
+            block_sum_dispatch(
+                &x[start..end],
+                &x[start + m..end + m],
+                &x[start + 2 * m..end + 2 * m],
+            )
+        },
+        cancel,
+    )
+}
+
+/// For every `m` of `ms`, `sum` of `kernel(start, end, m)` over the blocks `[start, end)` of
+/// `0..terms(m)`: every factor is summed over one cache block before the next, so the shifted
+/// streams of all factors are read while the block is in cache; blocks and tasks are added
+/// in order (a fixed split, so the sums do not depend on the thread count).
+pub(crate) fn blocked_sums<T, K>(ms: &[usize], terms: T, kernel: K, cancel: &Cancel) -> Vec<f64>
+where
+    T: Fn(usize) -> usize + Sync,
+    K: Fn(usize, usize, usize) -> f64 + Sync,
+{
+    let longest = ms.iter().map(|&m| terms(m)).max().unwrap_or(0);
     let tasks = longest.div_ceil(BLOCK * BLOCKS_PER_TASK);
     let partials: Vec<Vec<f64>> = (0..tasks)
         .into_par_iter()
@@ -139,13 +162,9 @@ fn second_difference_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> 
             let last = (first + BLOCKS_PER_TASK * BLOCK).min(longest);
             for start in (first..last).step_by(BLOCK) {
                 for (sum, &m) in sums.iter_mut().zip(ms) {
-                    let end = (start + BLOCK).min(len - 2 * m);
+                    let end = (start + BLOCK).min(terms(m));
                     if start < end {
-                        *sum += block_sum_dispatch(
-                            &x[start..end],
-                            &x[start + m..end + m],
-                            &x[start + 2 * m..end + 2 * m],
-                        );
+                        *sum += kernel(start, end, m);
                     }
                 }
             }
@@ -157,6 +176,24 @@ fn second_difference_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> 
         sums.iter_mut().zip(p).for_each(|(s, v)| *s += v);
     }
     sums
+}
+
+/// `sum (x2 - 2 x1 + x0)` of three equal-length views, in 4 lanes (for `family`).
+pub(crate) fn second_difference_plain_sum(x0: &[f64], x1: &[f64], x2: &[f64]) -> f64 {
+    let n = x0.len().min(x1.len()).min(x2.len());
+    let mut lanes = [0.0f64; 4];
+    let chunks = n / 4;
+    for c in 0..chunks {
+        for (l, lane) in lanes.iter_mut().enumerate() {
+            let i = 4 * c + l;
+            *lane += x2[i] - 2.0 * x1[i] + x0[i];
+        }
+    }
+    let mut s = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+    for i in 4 * chunks..n {
+        s += x2[i] - 2.0 * x1[i] + x0[i];
+    }
+    s
 }
 
 /// `sum (x2 - 2 x1 + x0)^2` of three equal-length views (for `family`).

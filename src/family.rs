@@ -81,64 +81,126 @@ pub fn deviation(phase: &[f64], kind: Kind, ms: &[usize], cancel: &Cancel) -> Re
             ));
         }
     }
-    let extended = (kind == Kind::Total).then(|| reflected(phase));
-    let out: Vec<Point> = ms
-        .par_iter()
-        .map(|&m| {
-            if cancel.is_set() {
-                return (0.0, 0);
-            }
+    let sums: Vec<f64> = match kind {
+        Kind::Modified => ms
+            .par_iter()
+            .map(|&m| {
+                if cancel.is_set() {
+                    0.0
+                } else {
+                    modified_sum(phase, m)
+                }
+            })
+            .collect(),
+        Kind::Hadamard => crate::allan::blocked_sums(
+            ms,
+            |m| n - 3 * m,
+            |start, end, m| {
+                hadamard_block_dispatch(
+                    &phase[start..end],
+                    &phase[start + m..end + m],
+                    &phase[start + 2 * m..end + 2 * m],
+                    &phase[start + 3 * m..end + 3 * m],
+                )
+            },
+            cancel,
+        ),
+        Kind::Total => {
+            // the original interior points k = 1..N-2 sit at N - 1.. in the extension
+            let ext = reflected(phase);
+            let first = n - 1;
+            crate::allan::blocked_sums(
+                ms,
+                |_| n - 2,
+                |start, end, m| {
+                    crate::allan::second_difference_block(
+                        &ext[first - m + start..first - m + end],
+                        &ext[first + start..first + end],
+                        &ext[first + m + start..first + m + end],
+                    )
+                },
+                cancel,
+            )
+        }
+    };
+    cancel.check()?;
+    Ok(ms
+        .iter()
+        .zip(sums)
+        .map(|(&m, sum)| {
             let terms = kind.terms(m, n);
-            let mf = m as f64;
+            let (mf, t) = (m as f64, terms as f64);
             let dev = match kind {
-                Kind::Modified => {
-                    (modified_sum(phase, m) / (2.0 * terms as f64)).sqrt() / (mf * mf)
-                }
-                Kind::Hadamard => (hadamard_sum(phase, m) / (6.0 * terms as f64)).sqrt() / mf,
-                Kind::Total => {
-                    let x = extended.as_deref().unwrap_or(phase);
-                    (total_sum(x, n, m) / (2.0 * terms as f64)).sqrt() / mf
-                }
+                Kind::Modified => (sum / (2.0 * t)).sqrt() / (mf * mf),
+                Kind::Hadamard => (sum / (6.0 * t)).sqrt() / mf,
+                Kind::Total => (sum / (2.0 * t)).sqrt() / mf,
             };
             (dev, terms)
         })
-        .collect();
-    cancel.check()?;
-    Ok(out)
+        .collect())
 }
 
-/// `sum_j W_j^2`, `W_j` the sum of `m` consecutive second differences at lag `m`, by a
-/// running window recomputed from scratch every `max(4096, m)` steps (its rounding stays
-/// that of a fresh sum).
+/// Second differences per block of the running sums.
+const RUN_BLOCK: usize = 1 << 14;
+
+/// `sum_j W_j^2`, `W_j = sum_{i=j}^{j+m-1} s_i` the window sums of the second differences
+/// `s_i = x_{i+2m} - 2 x_{i+m} + x_i`, as differences `C_{j+m} - C_j` of their running sum
+/// `C`. `C` grows like the phase times `m`, so `W` keeps all but `log10(sqrt(N / m))` of its
+/// digits (1e-13 relative at N = 10^7). `C` is never stored: the block totals first (in
+/// parallel), then each block of `j` carries `C_j` and `C_{j+m}` forward from its start (a
+/// fixed split, so the result does not depend on the thread count), reading the phase in
+/// four streams once.
 fn modified_sum(x: &[f64], m: usize) -> f64 {
+    let count = x.len() - 2 * m; // second differences
+    let windows = count + 1 - m;
     let s = |i: usize| x[i + 2 * m] - 2.0 * x[i + m] + x[i];
-    let windows = x.len() + 1 - 3 * m;
-    let fresh = |j: usize| (j..j + m).map(s).sum::<f64>();
-    let restart = m.max(4096);
-    let mut total = 0.0;
-    let mut w = 0.0;
-    for j in 0..windows {
-        if j % restart == 0 {
-            w = fresh(j);
-        } else {
-            w += s(j + m - 1) - s(j - 1);
-        }
-        total += w * w;
+    let blocks = count.div_ceil(RUN_BLOCK);
+    let totals: Vec<f64> = (0..blocks)
+        .into_par_iter()
+        .map(|b| {
+            let start = b * RUN_BLOCK;
+            let end = (start + RUN_BLOCK).min(count);
+            crate::allan::second_difference_plain_sum(
+                &x[start..end],
+                &x[start + m..end + m],
+                &x[start + 2 * m..end + 2 * m],
+            )
+        })
+        .collect();
+    // C at every block start
+    let mut prefix = Vec::with_capacity(blocks + 1);
+    let mut running = 0.0;
+    prefix.push(0.0);
+    for t in &totals {
+        running += t;
+        prefix.push(running);
     }
-    total
+    let c_at = |k: usize| {
+        let b = k / RUN_BLOCK;
+        prefix[b] + (b * RUN_BLOCK..k).map(s).sum::<f64>()
+    };
+    (0..windows.div_ceil(RUN_BLOCK))
+        .into_par_iter()
+        .map(|b| {
+            let j0 = b * RUN_BLOCK;
+            let j1 = (j0 + RUN_BLOCK).min(windows);
+            let (mut c0, mut c1) = (prefix[b], c_at(j0 + m));
+            let mut acc = 0.0;
+            for j in j0..j1 - 1 {
+                let w = c1 - c0;
+                acc += w * w;
+                c0 += s(j);
+                c1 += s(j + m);
+            }
+            let w = c1 - c0; // the block's last window: nothing to carry past it
+            acc + w * w
+        })
+        .collect::<Vec<f64>>()
+        .iter()
+        .sum()
 }
 
-/// `sum_i (x_{i+3m} - 3 x_{i+2m} + 3 x_{i+m} - x_i)^2` in 4 lanes.
-fn hadamard_sum(x: &[f64], m: usize) -> f64 {
-    let n = x.len() - 3 * m;
-    hadamard_block_dispatch(
-        &x[..n],
-        &x[m..m + n],
-        &x[2 * m..2 * m + n],
-        &x[3 * m..3 * m + n],
-    )
-}
-
+/// `sum (x3 - 3 x2 + 3 x1 - x0)^2` in 4 lanes (equal lengths).
 fn hadamard_block(x0: &[f64], x1: &[f64], x2: &[f64], x3: &[f64]) -> f64 {
     let n = x0.len().min(x1.len()).min(x2.len()).min(x3.len());
     let mut lanes = [0.0f64; 4];
@@ -174,18 +236,6 @@ fn reflected(x: &[f64]) -> Vec<f64> {
     out.extend_from_slice(x);
     out.extend(inner.iter().rev().map(|v| 2.0 * x[n - 1] - v));
     out
-}
-
-/// `sum_{k=1}^{N-2} (x*_{k-m} - 2 x*_k + x*_{k+m})^2` over the original interior points `k`.
-fn total_sum(ext: &[f64], n: usize, m: usize) -> f64 {
-    let mid = n - 2; // offset of x_0 in the extension
-    let first = mid + 1;
-    let count = n - 2;
-    crate::allan::second_difference_block(
-        &ext[first - m..first - m + count],
-        &ext[first..first + count],
-        &ext[first + m..first + m + count],
-    )
 }
 
 #[cfg(test)]

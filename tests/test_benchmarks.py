@@ -12,5 +12,6 @@ def test_benchmark_quick_mode_runs_and_checks():
     assert out.returncode == 0, out.stderr
     lines = [line for line in out.stdout.splitlines() if line.endswith(tuple("0123456789")) and "x " in line]
     for case in ("mean (", "moving average (", "BLUE (", "variance_curve mean", "variance_curve moving average",
-                 "simulate", "monte_carlo", "allan_deviation octave", "allan_deviation all taus"):
+                 "simulate", "monte_carlo", "allan_deviation octave", "allan_deviation all taus",
+                 "mdev octave", "tdev octave", "ohdev octave", "totdev octave"):
         assert any(line.startswith(case) for line in lines), case
