@@ -388,9 +388,9 @@ fn lag1_detrended(x: &[f64], trend: &Trend) -> f64 {
 pub const NOISE_ID_MIN_POINTS: usize = 30;
 
 /// Most points the lag-1 method uses (the first ones): the estimate's standard error is then
-/// 0.001, against noise classes 0.5 wide in rho, and a 10^7-sample record is not read
-/// twice more for each short averaging time.
-pub const NOISE_ID_MAX_POINTS: usize = 1 << 20;
+/// 0.002, against noise classes 0.5 wide in rho, and a long record is not read twice more
+/// for each short averaging time.
+pub const NOISE_ID_MAX_POINTS: usize = 1 << 18;
 
 /// The power-law exponent at averaging factor `af` by the lag-1 autocorrelation: frequency
 /// data averaged in blocks of `af` and detrended (degree 1), or phase data decimated by `af`
