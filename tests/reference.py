@@ -144,11 +144,11 @@ def optimal_m(n, period=1, noise=None, tau=None):
     return best
 
 
-# --- variance curves, SPEC 3 ----------------------------------------------------------
+# --- variance curves (docs/theory.md, "Variance curves and fits") ---------------------
 
 
 def variance_curve(dtheta, tau, n, weights_of_segment):
-    """Literal SPEC 3: consecutive segments from the first sample, remainder dropped, each
+    """The literal definition: consecutive segments from the first sample, remainder dropped, each
     estimated with the weights ``weights_of_segment(segment_tau)``, ddof = 1, T = mean
     segment time; plus the exact regressors a, b averaged over the segments."""
     dtheta = np.asarray(dtheta, float)

@@ -82,7 +82,7 @@ def test_paper_rule_is_not_the_integer_optimum_when_n_is_1_mod_3():
         _, q_paper = rbrlg.ma_variance_ratios(n, (n + 1) // 3)
         _, q_best = rbrlg.ma_variance_ratios(n, want)
         assert q_best < q_paper
-    # SPEC 2.1: 0.15677 vs 0.15699 at N = 40
+    # the integer optimum beats the paper's rule: 0.15677 vs 0.15699 at N = 40
     assert rbrlg.ma_variance_ratios(40, 14)[1] ** 2 == pytest.approx(0.15677, abs=5e-6)
     assert rbrlg.ma_variance_ratios(40, 13)[1] ** 2 == pytest.approx(0.15699, abs=5e-6)
     for n in range(2, 400):
