@@ -504,29 +504,43 @@ fn identify(v: &[f64], phase: bool, dmin: usize, dmax: usize) -> Option<(i32, f6
 /// Greenhall's kernel assumes phase averaged over each sample interval and differs from
 /// this by up to 17 % at m < 64 (docs/theory.md, "Confidence of a deviation").
 pub fn edf_white_fm_overlapping(m: usize, n_phase: usize) -> Result<f64> {
-    if m == 0 || n_phase < 2 * m + 1 {
+    edf_white_fm_blocks(&[-1.0, 1.0], m, n_phase)
+}
+
+/// The exact white-FM EDF of an overlapping variance whose terms are `sum_b c_b` times the
+/// sum of the rate over block `b` (blocks of `m` samples; `[-1, 1]` for the Allan variance,
+/// `[1, -2, 1]` for the Hadamard variance), with `n_phase - B m` terms. The terms'
+/// autocovariance at lag `k = q m + t` is `(m - t) A_q + t A_{q+1}`, `A_q = sum_b c_b c_{b+q}`,
+/// so the sum over lags costs O(B m).
+pub fn edf_white_fm_blocks(coeffs: &[f64], m: usize, n_phase: usize) -> Result<f64> {
+    let blocks = coeffs.len();
+    if m == 0 || n_phase < blocks * m + 2 {
         return Err(Error::invalid(
             "m",
             format!(
                 "averaging factor {m} needs at least {} phase points, got {n_phase}",
-                2 * m + 1
+                blocks * m + 2
             ),
         ));
     }
-    let terms = (n_phase - 2 * m) as f64;
+    let a: Vec<f64> = (0..=blocks)
+        .map(|q| {
+            (0..blocks.saturating_sub(q))
+                .map(|b| coeffs[b] * coeffs[b + q])
+                .sum()
+        })
+        .collect();
+    let terms = n_phase - blocks * m;
     let mf = m as f64;
-    let r0 = 2.0 * mf;
-    let mut den = terms * r0 * r0;
-    for k in 1..=(2 * m).min(n_phase - 2 * m - 1) {
-        let kf = k as f64;
-        let r = if k <= m {
-            2.0 * mf - 3.0 * kf
-        } else {
-            kf - 2.0 * mf
-        };
-        den += 2.0 * (terms - kf) * r * r;
+    let tf = terms as f64;
+    let r0 = mf * a[0];
+    let mut den = tf * r0 * r0;
+    for k in 1..(blocks * m).min(terms) {
+        let (q, t) = (k / m, (k % m) as f64);
+        let r = (mf - t) * a[q] + t * a[q + 1];
+        den += 2.0 * (tf - k as f64) * r * r;
     }
-    Ok(terms * terms * r0 * r0 / den)
+    Ok(tf * tf * r0 * r0 / den)
 }
 
 /// The noise exponent at each averaging factor from the lag-1 estimates `(alpha, points)`
@@ -657,20 +671,29 @@ pub fn confidence(
     ms.par_iter()
         .zip(alphas)
         .map(|(&m, (alpha, identified))| {
-            let exact = !estimator.greenhall_only
-                && alpha == 0
-                && estimator.d == 2
-                && estimator.overlapping
-                && !estimator.modified;
+            // white FM: the exact EDF of independent rate samples for the Allan and
+            // Hadamard variances, and for the total variance at m < 4, where it is the Allan
+            // variance's (Table 7 overstates it there: 1537 against 682 at m = 1)
+            let blocks: Option<&[f64]> = match (estimator.d, estimator.modified) {
+                (2, false) => Some(&[-1.0, 1.0]),
+                (3, false) => Some(&[1.0, -2.0, 1.0]),
+                _ => None,
+            };
+            let exact_blocks = blocks.filter(|c| {
+                !estimator.greenhall_only
+                    && alpha == 0
+                    && estimator.overlapping
+                    && (!estimator.total || (m < 4 && n_phase >= c.len() * m + 2))
+            });
             let total = if estimator.total {
                 edf_total(alpha, m, n_phase)
             } else {
                 None
             };
-            let edf = if let Some(e) = total {
+            let edf = if let Some(c) = exact_blocks {
+                edf_white_fm_blocks(c, m, n_phase)?
+            } else if let Some(e) = total {
                 e
-            } else if exact {
-                edf_white_fm_overlapping(m, n_phase)?
             } else {
                 edf_greenhall(
                     alpha,

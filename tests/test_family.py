@@ -105,3 +105,18 @@ def test_family_bad_input(kind):
     ]:
         with pytest.raises(ValueError, match=word):
             call()
+
+
+def test_exact_white_fm_edf_of_the_hadamard_and_total_variance(rng):
+    # 4000 white-FM series of 257 samples: the EDF 2 E[v]^2 / var(v) of the simulated
+    # Hadamard variances against the exact one (sampling error about 2.5 %; tolerance 8 %);
+    # the total variance at m < 4 takes the Allan variance's, which Table 7 overstates
+    y = rng.normal(size=(4000, 257))
+    ms = [1, 2, 4, 16]
+    hvar = np.array([rbrlg.hadamard_deviation(row, 1.0, taus=ms, alpha=0).dev ** 2 for row in y])
+    observed = 2 * hvar.mean(axis=0) ** 2 / hvar.var(axis=0)
+    np.testing.assert_allclose(observed, rbrlg.hadamard_deviation(y[0], 1.0, taus=ms, alpha=0).edf, rtol=0.08)
+    tot = rbrlg.total_deviation(y[0], 1.0, taus=[1, 2, 4], alpha=0)
+    oa = rbrlg.allan_deviation(y[0], 1.0, taus=[1, 2], alpha=0)
+    np.testing.assert_allclose(tot.edf[:2], oa.edf)
+    assert tot.edf[2] == pytest.approx(1.5 * 258 / 4)  # NIST SP 1065 Table 7 from m = 4 on (258 phases)

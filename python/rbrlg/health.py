@@ -128,7 +128,7 @@ def _interval_glitches(t, period):
     out = []
     typical = np.median(t)
     longest = np.quantile(t, 0.95)
-    for i in np.flatnonzero(t > 1.5 * longest):
+    for i in np.flatnonzero(t / 1.5 > longest):  # divided: 1.5 x a huge interval overflows
         out.append(Glitch("missing crossing", int(i) + 1,
                           f"tau = {t[i]:.6g} is {t[i] / typical:.2f} times the typical interval: a mark pass "
                           "was probably missed (two intervals merged)"))
