@@ -206,3 +206,23 @@ def test_figures_have_the_expected_axes():
     taus, adev = rbrlg.allan_deviation(y, tau0)
     f = plot.allan(taus, adev, rbrlg.allan_noise(taus, adev))
     assert f.axes[0].get_xscale() == "log" and len(f.axes[0].lines) >= 2
+
+
+def test_plot_deviation_draws_every_kind_with_its_band(rng):
+    plot = pytest.importorskip("rbrlg.plot")
+    import matplotlib.pyplot as plt
+
+    y = rng.normal(size=4096)
+    devs = [fn(y, 1.0) for fn in (rbrlg.allan_deviation, rbrlg.modified_allan_deviation,
+                                   rbrlg.hadamard_deviation, rbrlg.total_deviation)]
+    fig = plot.deviation(*devs, rate_unit="deg/h", time_unit="s")
+    ax = fig.axes[0]
+    assert len(ax.collections) == 4  # one band per deviation
+    assert len([t for t in ax.texts if "(" in t.get_text()]) == 5  # the five IEEE slopes
+    assert ax.get_xlabel() == "averaging time τ (s)" and "deg/h" in ax.get_ylabel()
+    plt.close(fig)
+    fig = plot.deviation(rbrlg.time_deviation(y, 1.0), slopes=False)
+    assert "time deviation" in fig.axes[0].get_ylabel()
+    plt.close(fig)
+    with pytest.raises(TypeError, match="Deviation"):
+        plot.deviation(y)

@@ -7,7 +7,8 @@ import numpy as np
 
 from .theory import ma_variance_ratios
 
-__all__ = ["fig2_ratios_vs_m", "fig3_ratios_vs_n", "fig4_std_vs_time", "estimator_comparison", "allan", "save_analysis_figures"]
+__all__ = ["fig2_ratios_vs_m", "fig3_ratios_vs_n", "fig4_std_vs_time", "estimator_comparison", "allan", "deviation",
+           "save_analysis_figures"]
 
 
 def _log_ticks(ax, axis="both"):
@@ -167,6 +168,75 @@ def allan(taus, adev=None, fit=None, *, lo=None, hi=None, rate_unit="°/h", time
         ax.fill_between(grid * time_scale, band_lo, band_hi, color="0.3", alpha=0.2, lw=0, label="model, 68 % band")
         ax.loglog(grid * time_scale, fit.adev(grid), "-", color="0.3", lw=1.2, label="fitted model")
     ax.set(xlabel=f"averaging time τ ({time_unit})", ylabel=f"Allan deviation ({rate_unit})", title="Allan deviation")
+    _log_ticks(ax)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    return fig
+
+
+_DEVIATION_NAMES = {"oadev": "overlapping Allan", "mdev": "modified Allan", "tdev": "time", "ohdev": "Hadamard",
+                    "totdev": "total"}
+#: IEEE 952 terms by their slope on a log-log deviation plot.
+_SLOPES = ((-1.0, "Q (-1)"), (-0.5, "N (-1/2)"), (0.0, "B (0)"), (0.5, "K (+1/2)"), (1.0, "R (+1)"))
+
+
+def deviation(*deviations, rate_unit="°/h", time_unit="s", time_scale=1.0, slopes=True, ax=None):
+    """Any deviations of the family on one log-log plot, each with its confidence band
+    (``lo`` to ``hi``), and the slopes of the IEEE 952 terms as guide lines through the first
+    deviation's first point.
+
+    Parameters
+    ----------
+    *deviations : Deviation
+        One or more results of :func:`rbrlg.allan_deviation` and its family.
+    rate_unit, time_unit : str
+        Axis units (TDEV is drawn in rate_unit x time_unit when it is alone).
+    time_scale : float
+        Multiplies the taus for the axis (3600 shows hours as seconds).
+    slopes : bool
+        Draw the guide lines.
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    TypeError
+        An argument that is not a Deviation, or none given.
+    """
+    from .stability import Deviation
+
+    if not deviations or not all(isinstance(d, Deviation) for d in deviations):
+        raise TypeError("deviation() needs one or more Deviation results")
+    fig, ax = _axes(ax)
+    for k, d in enumerate(deviations):
+        x = d.taus * time_scale
+        ax.fill_between(x, d.lo, d.hi, color=f"C{k}", alpha=0.2, lw=0)
+        ax.loglog(x, d.dev, "o-", color=f"C{k}", ms=3.5, lw=1,
+                  label=f"{_DEVIATION_NAMES.get(d.kind, d.kind)} deviation, {d.confidence:.0%} interval")
+    ylo = min(float(np.min(d.lo[d.lo > 0])) if np.any(d.lo > 0) else float(np.min(d.dev))
+              for d in deviations) / 2
+    yhi = max(float(np.max(d.hi)) for d in deviations) * 2
+    if slopes:
+        first = deviations[0]
+        x0, y0 = first.taus[0] * time_scale, first.dev[0]
+        grid = np.geomspace(first.taus.min() * time_scale, first.taus.max() * time_scale, 200)
+        for slope, label in _SLOPES:
+            line = y0 * (grid / x0) ** slope
+            inside = (line >= ylo) & (line <= yhi)
+            if inside.sum() < 2:
+                continue
+            ax.loglog(grid[inside], line[inside], ":", color="0.6", lw=0.8)
+            k = np.flatnonzero(inside)[-1]
+            ax.annotate(label, (grid[k], line[k]), fontsize=6, color="0.4", xytext=(-2, 3),
+                        textcoords="offset points", ha="right")
+    ylab = f"deviation ({rate_unit})"
+    if all(d.kind == "tdev" for d in deviations):
+        ylab = f"time deviation ({rate_unit}·{time_unit})"
+    ax.set(xlabel=f"averaging time τ ({time_unit})", ylabel=ylab, title="Deviations")
+    ax.set_ylim(ylo, yhi)
     _log_ticks(ax)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
