@@ -23,16 +23,7 @@ pub fn oadev_with_phase(
     ms: &[usize],
     cancel: &Cancel,
 ) -> Result<(Vec<Point>, Vec<f64>)> {
-    if rate.len() < 3 {
-        return Err(Error::invalid(
-            "y",
-            format!("needs at least 3 samples, got {}", rate.len()),
-        ));
-    }
-    let Some(max_abs) = crate::scale::finite_max_abs(rate) else {
-        check_finite("y", rate)?;
-        return Err(Error::NonFinite { arg: "y", index: 0 });
-    };
+    let shift = rate_shift(rate)?;
     check_positive("tau0", std::iter::once(&tau0))?;
     let len = rate.len() + 1;
     for &m in ms {
@@ -47,14 +38,7 @@ pub fn oadev_with_phase(
             ));
         }
     }
-    // tau0 cancels in the deviation, so the phase is summed in units of tau0; a rate far
-    // from order one is brought to it by a power of two, put back at the end
-    // (docs/theory.md, "Scale").
-    let shift = crate::scale::shift_for(max_abs);
-    let rate = crate::scale::scaled(rate, shift);
-    let mean = crate::estimate::lane_sum(&rate) / rate.len() as f64;
-    let phase = phase_of(&rate, mean, cancel);
-    cancel.check()?;
+    let phase = unit_phase(rate, shift, cancel)?;
     let sums = second_difference_sums(&phase, ms, cancel);
     cancel.check()?;
     let out = ms
@@ -69,13 +53,39 @@ pub fn oadev_with_phase(
     Ok((out, phase))
 }
 
+/// The power of two that brings `rate` (at least 3 finite samples) to order one.
+pub(crate) fn rate_shift(rate: &[f64]) -> Result<i32> {
+    if rate.len() < 3 {
+        return Err(Error::invalid(
+            "y",
+            format!("needs at least 3 samples, got {}", rate.len()),
+        ));
+    }
+    let Some(max_abs) = crate::scale::finite_max_abs(rate) else {
+        check_finite("y", rate)?;
+        return Err(Error::NonFinite { arg: "y", index: 0 });
+    };
+    Ok(crate::scale::shift_for(max_abs))
+}
+
+/// The phase of `rate / 2^shift` in units of tau0, `[0, cumsum(rate - mean)]`: tau0 cancels
+/// in every deviation, and a rate far from order one is brought to it by a power of two,
+/// put back at the end (docs/theory.md, "Scale").
+pub(crate) fn unit_phase(rate: &[f64], shift: i32, cancel: &Cancel) -> Result<Vec<f64>> {
+    let rate = crate::scale::scaled(rate, shift);
+    let mean = crate::estimate::lane_sum(&rate) / rate.len() as f64;
+    let phase = phase_of(&rate, mean, cancel);
+    cancel.check()?;
+    Ok(phase)
+}
+
 /// Rate samples per block of the parallel prefix sum.
 const SCAN_BLOCK: usize = 1 << 16;
 
 /// The phase in units of tau0, `x = [0, cumsum(rate - mean)]`, as a blocked parallel scan: the
 /// block totals first, then each block's running sum from its offset (a fixed split, so the
 /// result does not depend on the thread count).
-pub(crate) fn phase_of(rate: &[f64], mean: f64, cancel: &Cancel) -> Vec<f64> {
+fn phase_of(rate: &[f64], mean: f64, cancel: &Cancel) -> Vec<f64> {
     let totals: Vec<f64> = rate
         .par_chunks(SCAN_BLOCK)
         .map(|block| {

@@ -46,21 +46,8 @@ pub fn of_rate(
     ms: &[usize],
     cancel: &Cancel,
 ) -> Result<(Vec<Point>, Vec<f64>)> {
-    if rate.len() < 3 {
-        return Err(Error::invalid(
-            "y",
-            format!("needs at least 3 samples, got {}", rate.len()),
-        ));
-    }
-    let Some(max_abs) = crate::scale::finite_max_abs(rate) else {
-        check_finite("y", rate)?;
-        return Err(Error::NonFinite { arg: "y", index: 0 });
-    };
-    let shift = crate::scale::shift_for(max_abs);
-    let scaled = crate::scale::scaled(rate, shift);
-    let mean = crate::estimate::lane_sum(&scaled) / scaled.len() as f64;
-    let phase = crate::allan::phase_of(&scaled, mean, cancel);
-    cancel.check()?;
+    let shift = crate::allan::rate_shift(rate)?;
+    let phase = crate::allan::unit_phase(rate, shift, cancel)?;
     let points = deviation(&phase, kind, ms, cancel)?
         .into_iter()
         .map(|(d, n)| (crate::scale::ldexp(d, shift), n))

@@ -9,6 +9,10 @@ from statistics import NormalDist
 from . import _rbrlg
 
 
+#: One-sided 95 % normal quantile, for the upper limit of an unresolved coefficient.
+Z95 = 1.6448536269514722
+
+
 def chi2_ppf(p: float, df: float) -> float:
     """The ``p`` quantile of the chi-square distribution with ``df`` degrees of freedom
     (``0 < p < 1``, ``df > 0``), to relative 1e-11 up to ``df = 1e5`` (computed in Rust)."""

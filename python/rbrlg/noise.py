@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _rbrlg
+from ._stats import Z95 as _Z95
 from ._validate import as_float, as_float_array, as_int, as_pattern, check_alloc
 from .theory import NoiseModel, _noise_args
 
@@ -258,8 +259,6 @@ BOOTSTRAP_REPS = 100
 #: Correlation time of the bootstrap's bias, in units of the curve's longest segment time:
 #: a first-order Gauss-Markov bias of variance b2 this slow is a floor across the curve.
 _BIAS_TIME = 2.0
-#: One-sided 95 % normal quantile, for the upper limit of a coefficient at its bound.
-_Z95 = 1.6448536269514722
 
 
 def _bootstrap(curve: VarianceCurve, fit: NoiseModel, design: str, reps, seed) -> NoiseModel:

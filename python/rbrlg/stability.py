@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _rbrlg
+from ._stats import Z95 as _Z95
 from ._validate import as_float, as_float_array, as_int, check_alloc
 
 __all__ = ["Deviation", "allan_deviation", "modified_allan_deviation", "time_deviation", "hadamard_deviation",
@@ -372,8 +373,6 @@ _ALLAN_TERMS = (
 _NAMES = tuple(name for name, _ in _ALLAN_TERMS)
 #: Each coefficient's power of time (Q ~ rate tau, N ~ rate sqrt(tau), ...), doubled.
 _TIME_POWER2 = {"Q": 2, "N": 1, "B": 0, "K": -1, "R": -2}
-#: One-sided 95 % normal quantile, for upper limits.
-_Z95 = 1.6448536269514722
 
 
 def _markov_column(t, tc):

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _rbrlg
-from ._stats import t_ppf
+from ._stats import Z95, t_ppf
 from ._validate import as_count, as_float, as_float_array, as_int, as_pattern, check_alloc
 
 __all__ = [
@@ -129,7 +129,7 @@ class NoiseModel:
         return NoiseModel(*(v if k else 0.0 for v, k in zip(values, keep)),
                           stderr=tuple(e if k else 0.0 for e, k in zip(self.stderr, keep)), covariance=cov,
                           upper=tuple(None if k else (self.upper[i] if self.upper and self.upper[i] is not None
-                                                      else v + 1.6448536269514722 * e)
+                                                      else v + Z95 * e)
                                       for i, (v, e, k) in enumerate(zip(values, self.stderr, keep))))
 
     def paper_form(self, digits: int = 2) -> str:
