@@ -28,7 +28,7 @@ def test_every_deviation_equals_allantools(n, seed, kind, data_type, taus):
     rng = np.random.default_rng(seed)
     y = rng.normal(size=n) + 0.05 * np.cumsum(rng.normal(size=n)) + 3.0
     if taus == "all" and n > 600:
-        taus = np.unique(np.geomspace(1, n, 60).round()) * 0.25  # "all" costs allantools O(n^2)
+        taus = np.unique(np.geomspace(1, n // 4, 60).round()) * 0.25  # "all" costs allantools O(n^2)
     ours, theirs = FAMILY[kind]
     try:
         want_t, want, _, want_n = theirs(y, rate=4.0, data_type=data_type, taus=taus)
@@ -105,6 +105,22 @@ def test_family_bad_input(kind):
     ]:
         with pytest.raises(ValueError, match=word):
             call()
+
+
+@pytest.mark.parametrize("kind", sorted(FAMILY))
+def test_explicit_taus_snapped_merged_and_checked(kind, rng):
+    # explicit averaging times are snapped to multiples of tau0 and merged; a time outside
+    # 1 .. the longest factor with two terms is refused by name, never dropped silently
+    fn, theirs = FAMILY[kind]
+    y = rng.normal(size=100)
+    got = fn(y, 0.5, [1.0, 1.1, 0.9, 2.0, 8.2])
+    np.testing.assert_array_equal(got.m, [2, 4, 16])
+    np.testing.assert_allclose(got.dev, theirs(y, rate=2.0, data_type="freq", taus=[1.0, 2.0, 8.0])[1], rtol=1e-10)
+    longest = {"oadev": 49, "mdev": 33, "tdev": 33, "ohdev": 33, "totdev": 100}[kind]
+    assert fn(y, 0.5, [longest * 0.5]).m[-1] == longest
+    for bad in ([0.2, 1.0], [1.0, (longest + 1) * 0.5]):
+        with pytest.raises(ValueError, match="taus"):
+            fn(y, 0.5, bad)
 
 
 def test_exact_white_fm_edf_of_the_hadamard_and_total_variance(rng):

@@ -187,7 +187,7 @@ def test_eq5_fit_of_the_moving_average_shows_the_papers_reduction(paper_record):
     assert rbrlg.ma_variance_ratios(40, 13)[1] ** 2 == pytest.approx(0.157, abs=1e-3)
 
 
-@pytest.mark.parametrize("taus", ["octave", "decade", "all", np.array([0.5, 1.2, 3.0, 3.1, 40.0, 1e9])])
+@pytest.mark.parametrize("taus", ["octave", "decade", "all", np.array([1.2, 3.0, 3.1, 40.0, 400.0])])
 def test_allan_deviation_equals_allantools(rng, taus):
     series = [
         rng.normal(size=3000),

@@ -94,6 +94,15 @@ _TERMS = {
     "totdev": lambda m, length: np.full(np.shape(m), length - 2),
 }
 
+#: The longest averaging factor with more than one term (and m < L), per deviation.
+_LONGEST = {
+    "oadev": lambda length: (length - 2) // 2,
+    "mdev": lambda length: (length - 1) // 3,
+    "tdev": lambda length: (length - 1) // 3,
+    "ohdev": lambda length: (length - 2) // 3,
+    "totdev": lambda length: length - 1 if length > 3 else 0,
+}
+
 
 def _allan_m(taus, rate: float, length: int, kind: str = "oadev") -> np.ndarray:
     """allantools' tau_generator for a phase series of ``length`` points (so that the
@@ -113,6 +122,13 @@ def _allan_m(taus, rate: float, length: int, kind: str = "oadev") -> np.ndarray:
         t = as_float_array(taus, "taus").ravel()
         if t.size == 0 or not np.all(np.isfinite(t)):
             raise ValueError("taus must be a non-empty array of finite averaging times")
+        m = np.unique(np.round(t * rate))  # snapped to multiples of tau0, duplicates merged
+        longest = _LONGEST[kind](length)
+        if m[0] < 1 or m[-1] > longest:
+            bad = t[(np.round(t * rate) < 1) | (np.round(t * rate) > longest)]
+            raise ValueError(f"taus: {np.array2string(bad[:5], precision=4)} lie outside what this series supports "
+                             f"({1 / rate:.6g} to {longest / rate:.6g}, multiples of tau0 = {1 / rate:.6g})")
+        return m.astype(np.int64)
     m = np.round(t * rate)
     m = m[(m < length) & (m > 0)]
     m = np.unique(m[m != 0])
@@ -208,8 +224,10 @@ _FAMILY_DOC = """
     tau0 : float
         Sample interval (> 0), any time unit.
     taus : {{"octave", "decade", "all"}} or array_like
-        Averaging times, in the unit of ``tau0`` (rounded to whole multiples of it; those
-        leaving a single term are left out, as allantools does).
+        Averaging times, in the unit of ``tau0``. The named grids keep, as allantools
+        does, only the factors with more than one term; explicit times are rounded to
+        whole multiples of ``tau0`` and duplicates merged, and a time outside ``tau0`` to
+        the longest supported factor is refused (ValueError), not dropped.
     data_type : {{"freq", "phase"}}
     confidence : float, default erf(1/sqrt(2)) = 0.6827
         Two-sided probability of the interval, in (0, 1).
@@ -260,7 +278,8 @@ def allan_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_
     tau0 : float
         Sample interval (> 0), any time unit.
     taus : {"octave", "decade", "all"} or array_like
-        Averaging times, in the unit of ``tau0`` (rounded to whole multiples of it).
+        Averaging times, in the unit of ``tau0``; explicit times are rounded to whole
+        multiples of it, merged, and refused when outside the data.
     data_type : {"freq", "phase"}
     confidence : float, default erf(1/sqrt(2)) = 0.6827
         Two-sided probability of the interval, in (0, 1).
