@@ -43,6 +43,32 @@ def test_every_deviation_equals_allantools(n, seed, kind, data_type, taus):
     assert got.kind == kind and np.all((got.lo <= got.dev) & (got.dev <= got.hi))
 
 
+def _nbs14(size):
+    if size == 10:
+        return np.array([892.0, 809.0, 823.0, 798.0, 671.0, 644.0, 883.0, 903.0, 677.0])
+    n = [1234567890]
+    for _ in range(size - 1):
+        n.append(16807 * n[-1] % 2147483647)
+    assert n[1:4] == [395529916, 1209410747, 633705974]  # printed in SP 1065
+    return np.array(n) / 2147483647.0
+
+
+@pytest.mark.parametrize("data_type", ["freq", "phase"])
+@pytest.mark.parametrize("kind", sorted(FAMILY))
+def test_nbs14_reference_values(kind, data_type):
+    # NIST SP 1065's NBS14 deviations, to within half a unit of their last printed digit
+    rows = [line.split() for line in open(os.path.join(DATA, "nbs14_deviations.txt")) if not line.startswith("#")]
+    for size in (1000, 10):
+        mine = [(float(t), r) for s, k, t, r in rows if int(s) == size and k == kind]
+        y = _nbs14(size)
+        y = np.concatenate([[0.0], np.cumsum(y)]) if data_type == "phase" else y
+        got = FAMILY[kind][0](y, 1.0, [t for t, _ in mine], data_type=data_type)
+        for dev, (_, printed) in zip(got.dev, mine):
+            digits = len(printed.split("e")[0].replace(".", "").lstrip("0"))
+            half_unit = 0.5 * 10.0 ** (np.floor(np.log10(float(printed))) - digits + 1)
+            assert abs(dev - float(printed)) <= half_unit, (size, kind, dev, printed)
+
+
 @pytest.mark.parametrize("kind", ["mdev", "tdev", "ohdev", "totdev"])
 def test_stable32_phase_dat(kind):
     x = np.loadtxt(os.path.join(DATA, "PHASE.DAT"), comments="#")
