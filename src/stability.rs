@@ -600,6 +600,21 @@ fn edf_total(alpha: i32, m: usize, n_phase: usize) -> Option<f64> {
     Some(b * n_phase as f64 / m as f64 - c)
 }
 
+/// NIST SP 1065 Table 5: the simple EDF of the overlapping Allan variance for white
+/// (alpha 2) and flicker (alpha 1) phase noise, `N` phase points.
+fn edf_simple_phase_noise(alpha: i32, m: usize, n_phase: usize) -> Option<f64> {
+    let (n, m) = (n_phase as f64, m as f64);
+    match alpha {
+        2 => Some((n + 1.0) * (n - 2.0 * m) / (2.0 * (n - m))),
+        1 => {
+            let a = (n - 1.0) / (2.0 * m);
+            let b = (2.0 * m + 1.0) * (n - 1.0) / 4.0;
+            Some((a.ln() * b.ln()).sqrt().exp())
+        }
+        _ => None,
+    }
+}
+
 /// The confidence of one deviation point: the noise exponent used (and whether the data
 /// identified it), the equivalent degrees of freedom, and the factors that multiply the
 /// deviation to give the chi-square interval.
@@ -686,7 +701,15 @@ pub fn confidence(
                     && (!estimator.total || (m < 4 && n_phase >= c.len() * m + 2))
             });
             let total = if estimator.total {
-                edf_total(alpha, m, n_phase)
+                edf_total(alpha, m, n_phase).or_else(|| {
+                    // phase noise: Stable32 and allantools take Table 5's simple EDF; ours
+                    // keeps the Allan variance's Greenhall EDF, which is smaller (wider)
+                    estimator
+                        .greenhall_only
+                        .then(|| edf_simple_phase_noise(alpha, m, n_phase))
+                        .flatten()
+                        .filter(|e| e.is_finite() && *e > 0.0)
+                })
             } else {
                 None
             };

@@ -1,6 +1,8 @@
 """The deviation family (MDEV, TDEV, OHDEV, TOTDEV and OADEV): the same numbers as allantools
-on any length and data type, Stable32's PHASE.DAT results, phase = differenced frequency."""
+on any length and data type, NBS14's and Stable32's published results, phase = differenced
+frequency."""
 
+import functools
 import os
 
 import allantools
@@ -82,6 +84,45 @@ def test_stable32_phase_dat(kind):
     # Stable32's EDFs differ from the published formulas by about 1 %)
     np.testing.assert_allclose(dev.lo, s32[:, 4], rtol=5e-4)
     np.testing.assert_allclose(dev.hi, s32[:, 6], rtol=5e-4)
+
+
+# Stable32 1.60 result files from allantools' tests (tests/pink_frequency, tests/gps,
+# tests/Cs5071A), with the data they were computed from: (data, data type, grid per kind)
+STABLE32 = {
+    "pink": ("pink_frequency.txt", "freq", {"oadev": "octave", "mdev": "all", "tdev": "all", "ohdev": "all", "totdev": "all"}),
+    "gps": ("gps_1pps_phase.txt.gz", "phase", dict.fromkeys(FAMILY, "octave")),
+    "cs5071a": ("cs5071a_phase.txt.gz", "phase", dict.fromkeys(FAMILY, "decade")),
+}
+
+
+@functools.lru_cache(maxsize=None)
+def _stable32_data(name):
+    return np.loadtxt(os.path.join(DATA, STABLE32[name][0]), comments="#")
+
+
+@pytest.mark.parametrize("kind", sorted(FAMILY))
+@pytest.mark.parametrize("name", sorted(STABLE32))
+def test_stable32_result_files(name, kind):
+    # pink FM (10^4 frequency points), GPS 1PPS (241218 phases), Cs 5071A (556990 phases)
+    data_file, data_type, grid = STABLE32[name]
+    s32 = np.loadtxt(os.path.join(DATA, f"stable32_{name}_{kind}_{grid[kind]}.txt"), comments="#")
+    tau0 = s32[0, 1] / s32[0, 0]
+    # Stable32's noise exponents, so that the intervals compare the EDF alone (our own
+    # identification equals allantools', test_stability.py)
+    dev = FAMILY[kind][0](_stable32_data(name), tau0, s32[:, 1], data_type=data_type, confidence=0.683,
+                          edf="greenhall", alpha=s32[:, 3].astype(int))
+    np.testing.assert_array_equal(dev.m, s32[:, 0])
+    np.testing.assert_array_equal(dev.n, s32[:, 2])
+    half_unit = 0.5 * 10.0 ** (np.floor(np.log10(s32[:, 5])) - 4)  # 5 printed digits
+    # to their digits; 1 % of a unit for Stable32's own rounding (pink TDEV at m = 1245 is
+    # 9.213150e-04 here, 0.4 % of a unit past the boundary, and printed 9.2131e-04)
+    assert np.all(np.abs(dev.dev - s32[:, 5]) <= half_unit * 1.01)
+    has_bounds = s32[:, 4] > 0  # the "all" files carry no intervals
+    # Greenhall's EDF agrees with Stable32's to 6e-4 in the bounds; the total deviation of
+    # phase noise (alpha 1, 2), which SP 1065 Table 7 does not cover, to 3.5e-3
+    rtol = np.where((kind == "totdev") & (s32[:, 3] > 0), 3.5e-3, 6e-4)[has_bounds]
+    for got, want in ((dev.lo, s32[:, 4]), (dev.hi, s32[:, 6])):
+        assert np.all(np.abs(got[has_bounds] / want[has_bounds] - 1) <= rtol)
 
 
 @pytest.mark.parametrize("kind", sorted(FAMILY))

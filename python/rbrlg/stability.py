@@ -363,7 +363,9 @@ def total_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_
     """Total deviation (TOTDEV): the overlapping Allan deviation of the phase extended by
     reflection at both ends, with more degrees of freedom at long averaging times (NIST SP
     1065 eq 25). The numbers of ``allantools.totdev``; the EDF is NIST SP 1065 Table 7's
-    for white, flicker and random-walk FM, the Allan deviation's (fewer) for phase noise.
+    for white, flicker and random-walk FM, the Allan deviation's (fewer) for phase noise
+    (with ``edf="greenhall"``, SP 1065 Table 5's simple formula there, as Stable32 and
+    allantools take).
 
     Examples
     --------
