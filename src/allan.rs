@@ -128,7 +128,7 @@ fn phase_of(rate: &[f64], mean: f64, cancel: &Cancel) -> Vec<f64> {
 /// the next, so the shifted streams `x[i + m]`, `x[i + 2m]` of all factors are read while
 /// the block is in cache (octave factors share them: `2m` of one is `m` of the next; factors
 /// up to ~10^4 fit the whole window in L2), instead of three full passes per factor.
-const BLOCK: usize = 4096;
+pub(crate) const BLOCK: usize = 4096;
 /// Blocks per parallel task; a fixed split, so the sums do not depend on the thread count.
 const BLOCKS_PER_TASK: usize = 32;
 
@@ -151,57 +151,86 @@ fn second_difference_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> 
 }
 
 /// For every `m` of `ms`, `sum` of `kernel(start, end, m)` over the blocks `[start, end)` of
-/// `0..terms(m)`: every factor is summed over one cache block before the next, so the shifted
-/// streams of all factors are read while the block is in cache; blocks and tasks are added
-/// in order (a fixed split, so the sums do not depend on the thread count).
+/// `0..terms(m)` (see `blocked_map`), added in block order.
 pub(crate) fn blocked_sums<T, K>(ms: &[usize], terms: T, kernel: K, cancel: &Cancel) -> Vec<f64>
+where
+    T: Fn(usize) -> usize + Sync,
+    K: Fn(usize, usize, usize) -> f64 + Sync,
+{
+    blocked_map(ms, terms, kernel, cancel)
+        .iter()
+        .map(|blocks| blocks.iter().sum())
+        .collect()
+}
+
+/// For every `m` of `ms`, `kernel(start, end, m)` of every block `[start, end)` of
+/// `0..terms(m)` (`start = b BLOCK`): every factor is evaluated on one cache block before the
+/// next, so the shifted streams of all factors are read while the block is in cache; a
+/// fixed split, so the values do not depend on the thread count.
+pub(crate) fn blocked_map<T, K>(ms: &[usize], terms: T, kernel: K, cancel: &Cancel) -> Vec<Vec<f64>>
 where
     T: Fn(usize) -> usize + Sync,
     K: Fn(usize, usize, usize) -> f64 + Sync,
 {
     let longest = ms.iter().map(|&m| terms(m)).max().unwrap_or(0);
     let tasks = longest.div_ceil(BLOCK * BLOCKS_PER_TASK);
-    let partials: Vec<Vec<f64>> = (0..tasks)
+    let partials: Vec<Vec<Vec<f64>>> = (0..tasks)
         .into_par_iter()
         .map(|task| {
-            let mut sums = vec![0.0; ms.len()];
+            let mut values = vec![Vec::with_capacity(BLOCKS_PER_TASK); ms.len()];
             if cancel.is_set() {
-                return sums;
+                return values;
             }
             let first = task * BLOCKS_PER_TASK * BLOCK;
             let last = (first + BLOCKS_PER_TASK * BLOCK).min(longest);
             for start in (first..last).step_by(BLOCK) {
-                for (sum, &m) in sums.iter_mut().zip(ms) {
+                for (out, &m) in values.iter_mut().zip(ms) {
                     let end = (start + BLOCK).min(terms(m));
                     if start < end {
-                        *sum += kernel(start, end, m);
+                        out.push(kernel(start, end, m));
                     }
                 }
             }
-            sums
+            values
         })
         .collect();
-    let mut sums = vec![0.0; ms.len()];
+    let mut values: Vec<Vec<f64>> = ms
+        .iter()
+        .map(|&m| Vec::with_capacity(terms(m).div_ceil(BLOCK)))
+        .collect();
     for p in partials {
-        sums.iter_mut().zip(p).for_each(|(s, v)| *s += v);
+        values
+            .iter_mut()
+            .zip(p)
+            .for_each(|(v, part)| v.extend(part));
     }
-    sums
+    values
 }
 
 /// `sum (x2 - 2 x1 + x0)` of three equal-length views, in 4 lanes (for `family`).
 pub(crate) fn second_difference_plain_sum(x0: &[f64], x1: &[f64], x2: &[f64]) -> f64 {
+    second_difference_lanes(x0, x1, x2, |v| v)
+}
+
+/// `sum f(x2 - 2 x1 + x0)` in 4 lanes over the common length (`chunks_exact`, so that the
+/// loop has no bounds checks and vectorises).
+#[inline(always)]
+fn second_difference_lanes(x0: &[f64], x1: &[f64], x2: &[f64], f: impl Fn(f64) -> f64) -> f64 {
     let n = x0.len().min(x1.len()).min(x2.len());
+    let (x0, x1, x2) = (&x0[..n], &x1[..n], &x2[..n]);
     let mut lanes = [0.0f64; 4];
-    let chunks = n / 4;
-    for c in 0..chunks {
-        for (l, lane) in lanes.iter_mut().enumerate() {
-            let i = 4 * c + l;
-            *lane += x2[i] - 2.0 * x1[i] + x0[i];
+    for ((a, b), c) in x0
+        .chunks_exact(4)
+        .zip(x1.chunks_exact(4))
+        .zip(x2.chunks_exact(4))
+    {
+        for l in 0..4 {
+            lanes[l] += f(c[l] - 2.0 * b[l] + a[l]);
         }
     }
     let mut s = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
-    for i in 4 * chunks..n {
-        s += x2[i] - 2.0 * x1[i] + x0[i];
+    for i in n - n % 4..n {
+        s += f(x2[i] - 2.0 * x1[i] + x0[i]);
     }
     s
 }
@@ -219,23 +248,7 @@ avx2_dispatch! {
 /// `sum (x2 - 2 x1 + x0)^2` in 4 lanes (equal lengths).
 #[inline(always)]
 fn block_sum(x0: &[f64], x1: &[f64], x2: &[f64]) -> f64 {
-    let n = x0.len().min(x1.len()).min(x2.len());
-    let (x0, x1, x2) = (&x0[..n], &x1[..n], &x2[..n]);
-    let mut lanes = [0.0f64; 4];
-    let chunks = n / 4;
-    for c in 0..chunks {
-        for (l, lane) in lanes.iter_mut().enumerate() {
-            let i = 4 * c + l;
-            let v = x2[i] - 2.0 * x1[i] + x0[i];
-            *lane += v * v;
-        }
-    }
-    let mut s = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
-    for i in 4 * chunks..n {
-        let v = x2[i] - 2.0 * x1[i] + x0[i];
-        s += v * v;
-    }
-    s
+    second_difference_lanes(x0, x1, x2, |v| v * v)
 }
 
 #[cfg(test)]

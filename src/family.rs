@@ -3,8 +3,6 @@
 //! deviation, each the computation of its `allantools` namesake, on the phase in units of
 //! tau0 that `allan::phase_of` gives (tau0 cancels, as in `allan::oadev`).
 
-use rayon::prelude::*;
-
 use crate::allan::Point;
 use crate::error::{check_finite, Cancel, Error, Result};
 
@@ -58,7 +56,9 @@ pub fn of_rate(
 /// `(deviation, terms)` for every factor of `ms`, of the rate whose phase (in units of
 /// tau0, any offset) is `phase`, in the unit of the rate times `2^shift`.
 pub fn deviation(phase: &[f64], kind: Kind, ms: &[usize], cancel: &Cancel) -> Result<Vec<Point>> {
-    check_finite("y", phase)?;
+    if !crate::error::all_finite_from(phase, f64::NEG_INFINITY, false) {
+        check_finite("y", phase)?;
+    }
     let n = phase.len();
     for &m in ms {
         if !kind.fits(m, n) {
@@ -69,16 +69,7 @@ pub fn deviation(phase: &[f64], kind: Kind, ms: &[usize], cancel: &Cancel) -> Re
         }
     }
     let sums: Vec<f64> = match kind {
-        Kind::Modified => ms
-            .par_iter()
-            .map(|&m| {
-                if cancel.is_set() {
-                    0.0
-                } else {
-                    modified_sum(phase, m)
-                }
-            })
-            .collect(),
+        Kind::Modified => modified_sums(phase, ms, cancel),
         Kind::Hadamard => crate::allan::blocked_sums(
             ms,
             |m| n - 3 * m,
@@ -127,84 +118,188 @@ pub fn deviation(phase: &[f64], kind: Kind, ms: &[usize], cancel: &Cancel) -> Re
         .collect())
 }
 
-/// Second differences per block of the running sums.
-const RUN_BLOCK: usize = 1 << 14;
+/// Windows advanced together in `window_squares` (independent chains, one vector wide
+/// twice).
+const LANES: usize = 8;
 
-/// `sum_j W_j^2`, `W_j = sum_{i=j}^{j+m-1} s_i` the window sums of the second differences
-/// `s_i = x_{i+2m} - 2 x_{i+m} + x_i`, as differences `C_{j+m} - C_j` of their running sum
-/// `C`. `C` grows like the phase times `m`, so `W` keeps all but `log10(sqrt(N / m))` of its
-/// digits (1e-13 relative at N = 10^7). `C` is never stored: the block totals first (in
-/// parallel), then each block of `j` carries `C_j` and `C_{j+m}` forward from its start (a
-/// fixed split, so the result does not depend on the thread count), reading the phase in
-/// four streams once.
-fn modified_sum(x: &[f64], m: usize) -> f64 {
-    let count = x.len() - 2 * m; // second differences
-    let windows = count + 1 - m;
-    let s = |i: usize| x[i + 2 * m] - 2.0 * x[i + m] + x[i];
-    let blocks = count.div_ceil(RUN_BLOCK);
-    let totals: Vec<f64> = (0..blocks)
-        .into_par_iter()
-        .map(|b| {
-            let start = b * RUN_BLOCK;
-            let end = (start + RUN_BLOCK).min(count);
-            crate::allan::second_difference_plain_sum(
-                &x[start..end],
-                &x[start + m..end + m],
-                &x[start + 2 * m..end + 2 * m],
+/// `sum_j W_j^2` for every factor of `ms`, `W_j = sum_{i=j}^{j+m-1} s_i` the window sums of
+/// the second differences `s_i = x_{i+2m} - 2 x_{i+m} + x_i`. Consecutive windows differ by
+/// a third difference, `W_{j+1} = W_j + d_j`, `d_j = x_{j+3m} - 3 x_{j+2m} + 3 x_{j+m} - x_j`:
+/// `W_0` is summed directly, the block totals of `d` give `W` at every block start, and
+/// each block carries `W` forward from there, eight windows at a time (`window_squares`);
+/// both passes run over cache blocks shared by all factors (`allan::blocked_map`). `W` stays
+/// the size of a window sum, so it keeps its digits (no running sum of the phase).
+fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
+    use crate::allan::{blocked_map, BLOCK};
+    let n = x.len();
+    let totals = blocked_map(
+        ms,
+        |m| n - 3 * m,
+        |a, b, m| {
+            third_difference_plain_dispatch(
+                &x[a..b],
+                &x[a + m..b + m],
+                &x[a + 2 * m..b + 2 * m],
+                &x[a + 3 * m..b + 3 * m],
             )
+        },
+        cancel,
+    );
+    let w_start: Vec<Vec<f64>> = ms
+        .iter()
+        .zip(&totals)
+        .map(|(&m, d)| {
+            let mut w =
+                crate::allan::second_difference_plain_sum(&x[..m], &x[m..2 * m], &x[2 * m..3 * m]);
+            let mut starts = Vec::with_capacity(d.len() + 1);
+            starts.push(w);
+            for t in d {
+                w += t;
+                starts.push(w);
+            }
+            starts
         })
         .collect();
-    // C at every block start
-    let mut prefix = Vec::with_capacity(blocks + 1);
-    let mut running = 0.0;
-    prefix.push(0.0);
-    for t in &totals {
-        running += t;
-        prefix.push(running);
-    }
-    let c_at = |k: usize| {
-        let b = k / RUN_BLOCK;
-        prefix[b] + (b * RUN_BLOCK..k).map(s).sum::<f64>()
-    };
-    (0..windows.div_ceil(RUN_BLOCK))
-        .into_par_iter()
-        .map(|b| {
-            let j0 = b * RUN_BLOCK;
-            let j1 = (j0 + RUN_BLOCK).min(windows);
-            let (mut c0, mut c1) = (prefix[b], c_at(j0 + m));
-            let mut acc = 0.0;
-            for j in j0..j1 - 1 {
-                let w = c1 - c0;
-                acc += w * w;
-                c0 += s(j);
-                c1 += s(j + m);
-            }
-            let w = c1 - c0; // the block's last window: nothing to carry past it
-            acc + w * w
-        })
-        .collect::<Vec<f64>>()
-        .iter()
-        .sum()
+    let index: std::collections::HashMap<usize, usize> =
+        ms.iter().enumerate().map(|(k, &m)| (m, k)).collect();
+    crate::allan::blocked_sums(
+        ms,
+        |m| n + 1 - 3 * m,
+        |a, b, m| window_squares_dispatch(x, m, a, b, w_start[index[&m]][a / BLOCK]),
+        cancel,
+    )
 }
 
-/// `sum (x3 - 3 x2 + 3 x1 - x0)^2` in 4 lanes (equal lengths).
-fn hadamard_block(x0: &[f64], x1: &[f64], x2: &[f64], x3: &[f64]) -> f64 {
+avx2_dispatch! {
+    /// `window_squares` on the widest vectors the CPU has.
+    fn window_squares_dispatch(x: &[f64], m: usize, j0: usize, j1: usize, w0: f64) -> f64 = window_squares
+}
+
+thread_local! {
+    /// `window_squares`' scratch, kept per thread (zeroing a fresh one per block would cost
+    /// as much as the block's arithmetic).
+    static WINDOW_SCRATCH: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// `sum_{j0 <= j < j1} W_j^2` from `W_{j0} = w0` (see `modified_sums`): the third
+/// differences `d` of the block, their sums of four, then eight chains `W_{j+8} = W_j + d_j
+/// + ... + d_{j+7}` side by side.
+#[inline(always)]
+fn window_squares(x: &[f64], m: usize, j0: usize, j1: usize, w0: f64) -> f64 {
+    WINDOW_SCRATCH.with_borrow_mut(|buf| {
+        let count = j1 - j0;
+        if buf.len() < 2 * count {
+            buf.resize(2 * count, 0.0);
+        }
+        let (d, four) = buf.split_at_mut(count);
+        window_squares_in(x, m, j0, count, w0, d, four)
+    })
+}
+
+#[inline(always)]
+fn window_squares_in(
+    x: &[f64],
+    m: usize,
+    j0: usize,
+    count: usize,
+    w0: f64,
+    d: &mut [f64],
+    four: &mut [f64],
+) -> f64 {
+    let nd = count - 1;
+    let (x0, x1, x2, x3) = (
+        &x[j0..j0 + nd],
+        &x[j0 + m..j0 + m + nd],
+        &x[j0 + 2 * m..j0 + 2 * m + nd],
+        &x[j0 + 3 * m..j0 + 3 * m + nd],
+    );
+    for ((((out, a), b), c), e) in d[..nd].iter_mut().zip(x0).zip(x1).zip(x2).zip(x3) {
+        *out = e - 3.0 * c + 3.0 * b - a;
+    }
+    let groups = if count >= 2 * LANES { count / LANES } else { 0 };
+    let mut acc = [0.0f64; LANES];
+    let mut tail_start = 0;
+    let mut w = w0;
+    if groups > 0 {
+        // four[k] = d[k] + ... + d[k+3], for k + 3 < nd
+        for k in 0..nd - 3 {
+            four[k] = (d[k] + d[k + 1]) + (d[k + 2] + d[k + 3]);
+        }
+        let mut v = [0.0f64; LANES];
+        v[0] = w0;
+        for l in 1..LANES {
+            v[l] = v[l - 1] + d[l - 1];
+        }
+        for c in 0..groups {
+            for l in 0..LANES {
+                acc[l] += v[l] * v[l];
+            }
+            if c + 1 < groups {
+                let k = c * LANES;
+                for l in 0..LANES {
+                    v[l] += four[k + l] + four[k + l + 4];
+                }
+            }
+        }
+        tail_start = groups * LANES;
+        w = v[LANES - 1] + d[tail_start - 1];
+    }
+    let mut sum = acc.iter().sum::<f64>();
+    if tail_start < count {
+        for &step in &d[tail_start..nd] {
+            sum += w * w;
+            w += step;
+        }
+        sum += w * w; // the last window
+    }
+    sum
+}
+
+/// `sum (x3 - 3 x2 + 3 x1 - x0)` in 4 lanes (equal lengths).
+#[inline(always)]
+fn third_difference_plain(x0: &[f64], x1: &[f64], x2: &[f64], x3: &[f64]) -> f64 {
+    third_difference_lanes(x0, x1, x2, x3, |v| v)
+}
+
+/// `sum f(x3 - 3 x2 + 3 x1 - x0)` in 4 lanes over the common length (`chunks_exact`, so
+/// that the loop has no bounds checks and vectorises).
+#[inline(always)]
+fn third_difference_lanes(
+    x0: &[f64],
+    x1: &[f64],
+    x2: &[f64],
+    x3: &[f64],
+    f: impl Fn(f64) -> f64,
+) -> f64 {
     let n = x0.len().min(x1.len()).min(x2.len()).min(x3.len());
+    let (x0, x1, x2, x3) = (&x0[..n], &x1[..n], &x2[..n], &x3[..n]);
     let mut lanes = [0.0f64; 4];
-    let chunks = n / 4;
-    for c in 0..chunks {
-        for (l, lane) in lanes.iter_mut().enumerate() {
-            let i = 4 * c + l;
-            let v = x3[i] - 3.0 * x2[i] + 3.0 * x1[i] - x0[i];
-            *lane += v * v;
+    let quads = x0
+        .chunks_exact(4)
+        .zip(x1.chunks_exact(4))
+        .zip(x2.chunks_exact(4))
+        .zip(x3.chunks_exact(4));
+    for (((a, b), c), d) in quads {
+        for l in 0..4 {
+            lanes[l] += f(d[l] - 3.0 * c[l] + 3.0 * b[l] - a[l]);
         }
     }
     let mut s = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
-    for i in 4 * chunks..n {
-        let v = x3[i] - 3.0 * x2[i] + 3.0 * x1[i] - x0[i];
-        s += v * v;
+    for i in n - n % 4..n {
+        s += f(x3[i] - 3.0 * x2[i] + 3.0 * x1[i] - x0[i]);
     }
     s
+}
+
+avx2_dispatch! {
+    /// `third_difference_plain` on the widest vectors the CPU has.
+    fn third_difference_plain_dispatch(x0: &[f64], x1: &[f64], x2: &[f64], x3: &[f64]) -> f64 = third_difference_plain
+}
+
+/// `sum (x3 - 3 x2 + 3 x1 - x0)^2` in 4 lanes (equal lengths).
+#[inline(always)]
+fn hadamard_block(x0: &[f64], x1: &[f64], x2: &[f64], x3: &[f64]) -> f64 {
+    third_difference_lanes(x0, x1, x2, x3, |v| v * v)
 }
 
 avx2_dispatch! {
@@ -243,7 +338,7 @@ mod tests {
                     w * w
                 })
                 .sum();
-            let got = modified_sum(&x, m);
+            let got = modified_sums(&x, &[m], &Cancel::new())[0];
             assert!((got / literal - 1.0).abs() < 1e-10, "{m}: {got} {literal}");
         }
     }
@@ -257,5 +352,111 @@ mod tests {
         );
         assert!(!Kind::Total.fits(1, 3) && Kind::Total.fits(3, 4));
         assert!(!Kind::Modified.fits(2, 6) && Kind::Modified.fits(1, 4));
+    }
+}
+#[cfg(test)]
+mod perf_tmp {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn perf() {
+        let n = 10_000_000;
+        let x: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1009) as f64 * 0.01).collect();
+        for _ in 0..3 {
+            let t = std::time::Instant::now();
+            let s = hadamard_block_dispatch(&x[..n - 3], &x[1..n - 2], &x[2..n - 1], &x[3..n]);
+            println!(
+                "hadamard serial one call {:.2} ms {s}",
+                t.elapsed().as_secs_f64() * 1e3
+            );
+            let t = std::time::Instant::now();
+            let s = hadamard_block(&x[..n - 3], &x[1..n - 2], &x[2..n - 1], &x[3..n]);
+            println!(
+                "hadamard generic one call {:.2} ms {s}",
+                t.elapsed().as_secs_f64() * 1e3
+            );
+            let t = std::time::Instant::now();
+            let sh = crate::allan::rate_shift(&x).unwrap();
+            println!("rate_shift {:.2} ms", t.elapsed().as_secs_f64() * 1e3);
+            let t = std::time::Instant::now();
+            let ph = crate::allan::unit_phase(&x, sh, &Cancel::new()).unwrap();
+            println!(
+                "unit_phase {:.2} ms {}",
+                t.elapsed().as_secs_f64() * 1e3,
+                ph.len()
+            );
+            let t = std::time::Instant::now();
+            let mut v = vec![0.0f64; n];
+            for (i, o) in v.iter_mut().enumerate() {
+                *o = i as f64;
+            }
+            println!(
+                "alloc+write {:.2} ms {}",
+                t.elapsed().as_secs_f64() * 1e3,
+                v[5]
+            );
+            let t = std::time::Instant::now();
+            let mut v = vec![0.0f64; n];
+            unsafe {
+                extern "C" {
+                    fn madvise(addr: *mut std::ffi::c_void, len: usize, advice: i32) -> i32;
+                }
+                let p = v.as_mut_ptr() as usize;
+                let a = (p + (1 << 21) - 1) & !((1 << 21) - 1);
+                let e = (p + n * 8) & !((1 << 21) - 1);
+                let r = madvise(a as *mut _, e - a, 14);
+                println!("madvise {r}");
+            }
+            for (i, o) in v.iter_mut().enumerate() {
+                *o = i as f64;
+            }
+            println!(
+                "huge alloc+write {:.2} ms {}",
+                t.elapsed().as_secs_f64() * 1e3,
+                v[5]
+            );
+            let t = std::time::Instant::now();
+            let s: f64 = x.iter().sum();
+            println!(
+                "plain iter sum {:.2} ms {s}",
+                t.elapsed().as_secs_f64() * 1e3
+            );
+            let t = std::time::Instant::now();
+            let s = crate::estimate::lane_sum(&x);
+            println!("lane_sum {:.2} ms {s}", t.elapsed().as_secs_f64() * 1e3);
+            let t = std::time::Instant::now();
+            let mut s = 0.0;
+            for b in (0..n - 3).step_by(4096) {
+                let e = (b + 4096).min(n - 3);
+                s += hadamard_block_dispatch(
+                    &x[b..e],
+                    &x[b + 1..e + 1],
+                    &x[b + 2..e + 2],
+                    &x[b + 3..e + 3],
+                );
+            }
+            println!(
+                "hadamard serial blocks {:.2} ms {s}",
+                t.elapsed().as_secs_f64() * 1e3
+            );
+            let t = std::time::Instant::now();
+            let s = crate::allan::blocked_sums(
+                &[1],
+                |_| n - 3,
+                |a, e, m| {
+                    hadamard_block_dispatch(
+                        &x[a..e],
+                        &x[a + m..e + m],
+                        &x[a + 2 * m..e + 2 * m],
+                        &x[a + 3 * m..e + 3 * m],
+                    )
+                },
+                &Cancel::new(),
+            );
+            println!(
+                "blocked_sums {:.2} ms {s:?}",
+                t.elapsed().as_secs_f64() * 1e3
+            );
+        }
     }
 }
