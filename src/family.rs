@@ -83,23 +83,12 @@ pub fn deviation(phase: &[f64], kind: Kind, ms: &[usize], cancel: &Cancel) -> Re
             },
             cancel,
         ),
-        Kind::Total => {
-            // the original interior points k = 1..N-2 sit at N - 1.. in the extension
-            let ext = reflected(phase);
-            let first = n - 1;
-            crate::allan::blocked_sums(
-                ms,
-                |_| n - 2,
-                |start, end, m| {
-                    crate::allan::second_difference_block(
-                        &ext[first - m + start..first - m + end],
-                        &ext[first + start..first + end],
-                        &ext[first + m + start..first + m + end],
-                    )
-                },
-                cancel,
-            )
-        }
+        Kind::Total => crate::allan::blocked_sums(
+            ms,
+            |_| n - 2,
+            |start, end, m| total_block_dispatch(phase, m, start + 1, end + 1),
+            cancel,
+        ),
     };
     cancel.check()?;
     Ok(ms
@@ -307,17 +296,78 @@ avx2_dispatch! {
     fn hadamard_block_dispatch(x0: &[f64], x1: &[f64], x2: &[f64], x3: &[f64]) -> f64 = hadamard_block
 }
 
-/// The phase extended by reflection (allantools' totdev): `2 x_0 - x_{N-1-k}`... in full,
-/// `[2 x_0 - x_{N-2}, ..., 2 x_0 - x_1, x_0, ..., x_{N-1}, 2 x_{N-1} - x_{N-2}, ..., 2 x_{N-1} - x_1]`,
-/// of length 3N - 4, the original at offset N - 2.
-fn reflected(x: &[f64]) -> Vec<f64> {
-    let n = x.len();
-    let inner = &x[1..n - 1];
-    let mut out = Vec::with_capacity(3 * n - 4);
-    out.extend(inner.iter().rev().map(|v| 2.0 * x[0] - v));
-    out.extend_from_slice(x);
-    out.extend(inner.iter().rev().map(|v| 2.0 * x[n - 1] - v));
-    out
+avx2_dispatch! {
+    /// `total_block` on the widest vectors the CPU has.
+    fn total_block_dispatch(x: &[f64], m: usize, lo: usize, hi: usize) -> f64 = total_block
+}
+
+/// `sum_{lo <= i < hi} (x*_{i-m} - 2 x_i + x*_{i+m})^2` (`1 <= lo`, `hi <= N - 1`) over the
+/// phase extended by reflection at both ends, as allantools' totdev builds it:
+/// `x*_k = 2 x_0 - x_{-k}` for `k < 0`, `2 x_{N-1} - x_{2(N-1)-k}` for `k > N - 1`. The
+/// extension is never stored: the range is split where `i - m` and `i + m` leave the record, and the reflected
+/// ends are read backwards.
+#[inline(always)]
+fn total_block(x: &[f64], m: usize, lo: usize, hi: usize) -> f64 {
+    let last = x.len() - 1;
+    let (first, end) = (x[0], x[last]);
+    let mut cuts = [
+        lo,
+        m.clamp(lo, hi),
+        (last + 1).saturating_sub(m).clamp(lo, hi),
+        hi,
+    ];
+    cuts[1..3].sort_unstable();
+    let mut sum = 0.0;
+    for w in cuts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if a >= b {
+            continue;
+        }
+        let centre = &x[a..b];
+        // i - m < 0 for the whole piece iff b <= m; i + m > last iff a + m > last
+        sum += match (b <= m, a + m > last) {
+            (false, false) => {
+                crate::allan::second_difference_block(&x[a - m..b - m], centre, &x[a + m..b + m])
+            }
+            (true, false) => reflected_sum(
+                x[m + 1 - b..=m - a].iter().rev().map(|v| 2.0 * first - v),
+                centre,
+                x[a + m..b + m].iter().copied(),
+            ),
+            (false, true) => reflected_sum(
+                x[a - m..b - m].iter().copied(),
+                centre,
+                x[2 * last + 1 - m - b..=2 * last - m - a]
+                    .iter()
+                    .rev()
+                    .map(|v| 2.0 * end - v),
+            ),
+            (true, true) => reflected_sum(
+                x[m + 1 - b..=m - a].iter().rev().map(|v| 2.0 * first - v),
+                centre,
+                x[2 * last + 1 - m - b..=2 * last - m - a]
+                    .iter()
+                    .rev()
+                    .map(|v| 2.0 * end - v),
+            ),
+        };
+    }
+    sum
+}
+
+/// `sum (before - 2 centre + after)^2` in 4 lanes.
+#[inline(always)]
+fn reflected_sum(
+    before: impl Iterator<Item = f64>,
+    centre: &[f64],
+    after: impl Iterator<Item = f64>,
+) -> f64 {
+    let mut lanes = [0.0f64; 4];
+    for (k, ((b, c), a)) in before.zip(centre).zip(after).enumerate() {
+        let v = b - 2.0 * c + a;
+        lanes[k % 4] += v * v;
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
 }
 
 #[cfg(test)]
@@ -344,12 +394,36 @@ mod tests {
     }
 
     #[test]
-    fn reflection_has_the_right_shape() {
-        let x = [1.0, 2.0, 4.0, 8.0];
-        assert_eq!(
-            reflected(&x),
-            vec![-2.0, 0.0, 1.0, 2.0, 4.0, 8.0, 12.0, 14.0]
-        );
+    fn total_block_equals_the_stored_reflection() {
+        let x: Vec<f64> = (0..23)
+            .map(|i| ((i * 37 % 101) as f64).sin() * 3.0 + 0.1 * i as f64)
+            .collect();
+        let n = x.len();
+        let reflected = |k: isize| {
+            let last = (n - 1) as isize;
+            if k < 0 {
+                2.0 * x[0] - x[(-k) as usize]
+            } else if k > last {
+                2.0 * x[n - 1] - x[(2 * last - k) as usize]
+            } else {
+                x[k as usize]
+            }
+        };
+        for m in 1..n {
+            let literal: f64 = (1..n - 1)
+                .map(|i| {
+                    let (i, m) = (i as isize, m as isize);
+                    (reflected(i - m) - 2.0 * reflected(i) + reflected(i + m)).powi(2)
+                })
+                .sum();
+            for split in [1usize, 5, n / 2, n - 2] {
+                let got = total_block(&x, m, 1, split) + total_block(&x, m, split, n - 1);
+                assert!(
+                    (got - literal).abs() <= 1e-12 * literal,
+                    "m = {m}: {got} {literal}"
+                );
+            }
+        }
         assert!(!Kind::Total.fits(1, 3) && Kind::Total.fits(3, 4));
         assert!(!Kind::Modified.fits(2, 6) && Kind::Modified.fits(1, 4));
     }

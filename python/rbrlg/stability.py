@@ -172,7 +172,7 @@ def _deviation(kind, y, tau0, taus, data_type, confidence, alpha, edf) -> Deviat
     need = 4 if data_type == "phase" else 3
     if x.size < need:
         raise ValueError(f"{name} needs at least {need} samples, got {x.size}")
-    check_alloc(name, (6 if kind == "totdev" else 4) * x.size)  # phase, scaled copy, noise-ID series
+    check_alloc(name, 4 * x.size)  # phase, scaled copy, noise-ID series
     tau0 = as_float(tau0, "tau0")
     if not (math.isfinite(tau0) and tau0 > 0):
         raise ValueError(f"tau0 must be finite and > 0, got {tau0}")
