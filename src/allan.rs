@@ -23,8 +23,13 @@ pub fn oadev_with_phase(
     ms: &[usize],
     cancel: &Cancel,
 ) -> Result<(Vec<Point>, Vec<f64>)> {
-    let shift = rate_shift(rate)?;
     check_positive("tau0", std::iter::once(&tau0))?;
+    if rate.len() < 3 {
+        return Err(Error::invalid(
+            "y",
+            format!("needs at least 3 samples, got {}", rate.len()),
+        ));
+    }
     let len = rate.len() + 1;
     for &m in ms {
         if m == 0 || len <= 2 * m + 1 {
@@ -38,7 +43,7 @@ pub fn oadev_with_phase(
             ));
         }
     }
-    let phase = unit_phase(rate, shift, cancel)?;
+    let (shift, phase) = shift_and_unit_phase(rate, cancel)?;
     let sums = second_difference_sums(&phase, ms, cancel);
     cancel.check()?;
     let out = ms
@@ -53,19 +58,30 @@ pub fn oadev_with_phase(
     Ok((out, phase))
 }
 
-/// The power of two that brings `rate` (at least 3 finite samples) to order one.
-pub(crate) fn rate_shift(rate: &[f64]) -> Result<i32> {
+/// The power of two that brings `rate` (at least 3 finite samples) to order one, and the
+/// sum of the samples when no scaling is needed (one parallel pass over fixed blocks, so
+/// the sum does not depend on the thread count).
+fn rate_scale_and_sum(rate: &[f64]) -> Result<(i32, Option<f64>)> {
     if rate.len() < 3 {
         return Err(Error::invalid(
             "y",
             format!("needs at least 3 samples, got {}", rate.len()),
         ));
     }
-    let Some(max_abs) = crate::scale::finite_max_abs(rate) else {
+    let blocks: Option<Vec<(f64, f64)>> = rate
+        .par_chunks(SCAN_BLOCK)
+        .map(|b| crate::scale::finite_max_abs(b).map(|top| (top, crate::estimate::lane_sum(b))))
+        .collect();
+    let Some(blocks) = blocks else {
         check_finite("y", rate)?;
         return Err(Error::NonFinite { arg: "y", index: 0 });
     };
-    Ok(crate::scale::shift_for(max_abs))
+    let max_abs = blocks.iter().fold(0.0f64, |m, b| m.max(b.0));
+    let shift = crate::scale::shift_for(max_abs);
+    Ok((
+        shift,
+        (shift == 0).then(|| blocks.iter().map(|b| b.1).sum()),
+    ))
 }
 
 /// The phase of `rate / 2^shift` in units of tau0, `[0, cumsum(rate - mean)]`: tau0 cancels
@@ -77,6 +93,18 @@ pub(crate) fn unit_phase(rate: &[f64], shift: i32, cancel: &Cancel) -> Result<Ve
     let phase = phase_of(&rate, mean, cancel);
     cancel.check()?;
     Ok(phase)
+}
+
+/// `(shift, unit_phase)`, the shift's pass also giving the mean.
+pub(crate) fn shift_and_unit_phase(rate: &[f64], cancel: &Cancel) -> Result<(i32, Vec<f64>)> {
+    match rate_scale_and_sum(rate)? {
+        (0, Some(sum)) => {
+            let phase = phase_of(rate, sum / rate.len() as f64, cancel);
+            cancel.check()?;
+            Ok((0, phase))
+        }
+        (shift, _) => Ok((shift, unit_phase(rate, shift, cancel)?)),
+    }
 }
 
 /// Rate samples per block of the parallel prefix sum.

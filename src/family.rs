@@ -44,8 +44,7 @@ pub fn of_rate(
     ms: &[usize],
     cancel: &Cancel,
 ) -> Result<(Vec<Point>, Vec<f64>)> {
-    let shift = crate::allan::rate_shift(rate)?;
-    let phase = crate::allan::unit_phase(rate, shift, cancel)?;
+    let (shift, phase) = crate::allan::shift_and_unit_phase(rate, cancel)?;
     let points = deviation(&phase, kind, ms, cancel)?
         .into_iter()
         .map(|(d, n)| (crate::scale::ldexp(d, shift), n))
@@ -426,111 +425,5 @@ mod tests {
         }
         assert!(!Kind::Total.fits(1, 3) && Kind::Total.fits(3, 4));
         assert!(!Kind::Modified.fits(2, 6) && Kind::Modified.fits(1, 4));
-    }
-}
-#[cfg(test)]
-mod perf_tmp {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn perf() {
-        let n = 10_000_000;
-        let x: Vec<f64> = (0..n).map(|i| ((i * 7919) % 1009) as f64 * 0.01).collect();
-        for _ in 0..3 {
-            let t = std::time::Instant::now();
-            let s = hadamard_block_dispatch(&x[..n - 3], &x[1..n - 2], &x[2..n - 1], &x[3..n]);
-            println!(
-                "hadamard serial one call {:.2} ms {s}",
-                t.elapsed().as_secs_f64() * 1e3
-            );
-            let t = std::time::Instant::now();
-            let s = hadamard_block(&x[..n - 3], &x[1..n - 2], &x[2..n - 1], &x[3..n]);
-            println!(
-                "hadamard generic one call {:.2} ms {s}",
-                t.elapsed().as_secs_f64() * 1e3
-            );
-            let t = std::time::Instant::now();
-            let sh = crate::allan::rate_shift(&x).unwrap();
-            println!("rate_shift {:.2} ms", t.elapsed().as_secs_f64() * 1e3);
-            let t = std::time::Instant::now();
-            let ph = crate::allan::unit_phase(&x, sh, &Cancel::new()).unwrap();
-            println!(
-                "unit_phase {:.2} ms {}",
-                t.elapsed().as_secs_f64() * 1e3,
-                ph.len()
-            );
-            let t = std::time::Instant::now();
-            let mut v = vec![0.0f64; n];
-            for (i, o) in v.iter_mut().enumerate() {
-                *o = i as f64;
-            }
-            println!(
-                "alloc+write {:.2} ms {}",
-                t.elapsed().as_secs_f64() * 1e3,
-                v[5]
-            );
-            let t = std::time::Instant::now();
-            let mut v = vec![0.0f64; n];
-            unsafe {
-                extern "C" {
-                    fn madvise(addr: *mut std::ffi::c_void, len: usize, advice: i32) -> i32;
-                }
-                let p = v.as_mut_ptr() as usize;
-                let a = (p + (1 << 21) - 1) & !((1 << 21) - 1);
-                let e = (p + n * 8) & !((1 << 21) - 1);
-                let r = madvise(a as *mut _, e - a, 14);
-                println!("madvise {r}");
-            }
-            for (i, o) in v.iter_mut().enumerate() {
-                *o = i as f64;
-            }
-            println!(
-                "huge alloc+write {:.2} ms {}",
-                t.elapsed().as_secs_f64() * 1e3,
-                v[5]
-            );
-            let t = std::time::Instant::now();
-            let s: f64 = x.iter().sum();
-            println!(
-                "plain iter sum {:.2} ms {s}",
-                t.elapsed().as_secs_f64() * 1e3
-            );
-            let t = std::time::Instant::now();
-            let s = crate::estimate::lane_sum(&x);
-            println!("lane_sum {:.2} ms {s}", t.elapsed().as_secs_f64() * 1e3);
-            let t = std::time::Instant::now();
-            let mut s = 0.0;
-            for b in (0..n - 3).step_by(4096) {
-                let e = (b + 4096).min(n - 3);
-                s += hadamard_block_dispatch(
-                    &x[b..e],
-                    &x[b + 1..e + 1],
-                    &x[b + 2..e + 2],
-                    &x[b + 3..e + 3],
-                );
-            }
-            println!(
-                "hadamard serial blocks {:.2} ms {s}",
-                t.elapsed().as_secs_f64() * 1e3
-            );
-            let t = std::time::Instant::now();
-            let s = crate::allan::blocked_sums(
-                &[1],
-                |_| n - 3,
-                |a, e, m| {
-                    hadamard_block_dispatch(
-                        &x[a..e],
-                        &x[a + m..e + m],
-                        &x[a + 2 * m..e + 2 * m],
-                        &x[a + 3 * m..e + 3 * m],
-                    )
-                },
-                &Cancel::new(),
-            );
-            println!(
-                "blocked_sums {:.2} ms {s:?}",
-                t.elapsed().as_secs_f64() * 1e3
-            );
-        }
     }
 }
