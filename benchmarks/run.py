@@ -271,7 +271,8 @@ def family(q, rep, rng):
     1e7 samples, and 100 taus of "all" (1..10^4, the peer extrapolated from 10 of them)."""
     import allantools
 
-    kinds = (("mdev", rbrlg.modified_allan_deviation, allantools.mdev),
+    kinds = (("oadev", rbrlg.allan_deviation, allantools.oadev),
+             ("mdev", rbrlg.modified_allan_deviation, allantools.mdev),
              ("tdev", rbrlg.time_deviation, allantools.tdev),
              ("ohdev", rbrlg.hadamard_deviation, allantools.ohdev),
              ("totdev", rbrlg.total_deviation, allantools.totdev))
