@@ -1,0 +1,466 @@
+"""North finding with one RBRLG: the azimuth from the static rates of a horizontal axis at
+several case positions (docs/theory.md, "North finding")."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validate import as_float, as_float_array, as_int
+from .simulate import EARTH_RATE
+from .theory import NoiseModel
+
+class NorthWarning(UserWarning):
+    """A fix that should not be trusted as it stands (ambiguous, unresolved, inconsistent)."""
+
+
+#: The range of rates and stds (deg/h) a fix accepts: their squares stay inside the floats.
+_SMALLEST, _LARGEST = 1e-100, 1e100
+
+#: Positions per fix at most (a full turn in degree steps).
+_MAX_POSITIONS = 3600
+
+
+@dataclass(frozen=True)
+class NorthFix:
+    """An azimuth fix (:func:`north_finding`). Angles in degrees, rates in deg/h.
+
+    Attributes
+    ----------
+    azimuth : azimuth of the position-0 axis, clockwise from north, in [0, 360).
+    azimuth_std : its standard deviation (linearised; inf where the positions do not
+        resolve the azimuth: two opposite positions with the position-0 axis north or south).
+    bias, bias_std : the gyro bias (deg/h) and its standard deviation.
+    residuals : (K,) measured minus fitted rates, deg/h.
+    chi2, dof : weighted residual sum of squares and its degrees of freedom (K - 2).
+    p_value : probability of a chi2 at least as large if the stated noise is right
+        (None when dof = 0).
+    covariance : (2, 2) covariance of (azimuth [deg], bias [deg/h]).
+    mirror : the other azimuth that fits as well, when the positions leave the fix
+        ambiguous (two opposite positions see only cos A), else None.
+    warnings : tuple of str, what the fix should not be trusted for.
+    """
+
+    azimuth: float
+    azimuth_std: float
+    bias: float
+    bias_std: float
+    residuals: np.ndarray
+    chi2: float
+    dof: int
+    p_value: float | None
+    covariance: np.ndarray
+    mirror: float | None
+    warnings: tuple[str, ...]
+
+    def __str__(self) -> str:
+        lines = [f"azimuth {self.azimuth:.4f} ± {self.azimuth_std:.4f} deg (1 sigma)",
+                 f"bias    {self.bias:.6g} ± {self.bias_std:.3g} deg/h",
+                 f"chi2    {self.chi2:.3g} for {self.dof} dof" + (
+                     "" if self.p_value is None else f" (p = {self.p_value:.3g})")]
+        if self.mirror is not None:
+            lines.append(f"mirror  {self.mirror:.4f} deg fits equally")
+        lines += [f"warning: {w}" for w in self.warnings]
+        return "\n".join(lines)
+
+
+def _positions(positions, count: int | None = None) -> np.ndarray:
+    p = as_float_array(positions, "positions").ravel()
+    if p.size == 0 or not np.all(np.isfinite(p)):
+        raise ValueError("positions must be finite case angles in degrees")
+    if count is not None and p.size != count:
+        raise ValueError(f"positions must hold one angle per rate ({count}), got {p.size}")
+    if p.size < 2:
+        raise ValueError(f"positions: a fix solves for the azimuth and the bias, so it needs at least 2 "
+                         f"positions, got {p.size}")
+    if p.size > _MAX_POSITIONS:
+        raise ValueError(f"positions: at most {_MAX_POSITIONS}, got {p.size}")
+    wrapped = np.round(np.mod(p, 360.0), 9) % 360.0
+    if np.unique(wrapped).size != wrapped.size:
+        raise ValueError(f"positions must be distinct (modulo 360 deg), got {p.tolist()}")
+    return p
+
+
+def _latitude(latitude) -> float:
+    lat = as_float(latitude, "latitude")
+    if not (math.isfinite(lat) and abs(lat) < 90):
+        raise ValueError(f"latitude must be in (-90, 90) deg (at a pole north is undefined), got {latitude!r}")
+    return lat
+
+
+def _tilt(tilt) -> float:
+    t = as_float(tilt, "tilt")
+    if not (math.isfinite(t) and abs(t) < 90):
+        raise ValueError(f"tilt must be in (-90, 90) deg, got {tilt!r}")
+    return t
+
+
+def _earth_terms(latitude: float, tilt: float) -> tuple[float, float]:
+    """``(c, s)``: the axis sees ``c cos(A + theta) + s`` of the Earth rate."""
+    lat, tl = math.radians(latitude), math.radians(tilt)
+    return EARTH_RATE * math.cos(lat) * math.cos(tl), EARTH_RATE * math.sin(lat) * math.sin(tl)
+
+
+def north_finding(rates, positions, *, latitude, noise=None, std=None, tilt=0.0) -> NorthFix:
+    """The azimuth and the gyro bias from static rates at several case positions.
+
+    A horizontal sensitive axis at azimuth ``psi`` (clockwise from north) and elevation
+    ``tilt`` sees ``Omega_e [cos(lat) cos(tilt) cos(psi) + sin(lat) sin(tilt)] + b``. With
+    the case turned to ``positions`` ``theta_k``, ``psi_k = A + theta_k``; the fix is the
+    weighted least-squares ``(A, b)`` (global minimum over A, then Gauss-Newton), with the
+    covariance ``(J^T W J)^-1`` of the rates' weights ``W`` (docs/theory.md, "North finding").
+    A constant bias of any size cancels; the Earth rate is :data:`rbrlg.EARTH_RATE`.
+
+    Parameters
+    ----------
+    rates : array_like, shape (K,), or sequence of RateEstimate
+        Static rates at the positions, deg/h; estimates (``.rate``, ``.std``, e.g. from
+        :func:`rbrlg.analyze`) bring their standard deviations.
+    positions : array_like, shape (K,)
+        Case angles, deg, distinct modulo 360 (e.g. 0, 180 or 0, 90, 180, 270).
+    latitude : float
+        Geographic latitude, deg, ``|latitude| < 90``.
+    noise : NoiseModel, optional
+        The rates' standard deviations depend on their records, which this function does
+        not see: with ``noise`` and no ``std`` it refuses (use :func:`north_from_records`,
+        which derives them from ``noise``, or estimates that carry a std).
+    std : float or array_like, shape (K,), optional
+        Standard deviation of each rate, deg/h. None: equal weights, and the covariance is
+        scaled by the residuals (needs K > 2).
+    tilt : float, default 0
+        Elevation of the sensitive axis above the horizontal, deg.
+
+    Returns
+    -------
+    NorthFix
+
+    Raises
+    ------
+    ValueError
+        Fewer than 2 positions, repeated positions, mismatched lengths, non-finite rates,
+        ``|latitude| >= 90``, a non-positive ``std``, no ``std`` with only 2 positions.
+
+    Examples
+    --------
+    >>> lat, az = 28.2, 30.0
+    >>> pos = np.array([0.0, 90.0, 180.0, 270.0])
+    >>> c = rbrlg.EARTH_RATE * np.cos(np.radians(lat))
+    >>> fix = rbrlg.north_finding(c * np.cos(np.radians(az + pos)) + 0.5, pos, latitude=lat, std=0.01)
+    >>> round(fix.azimuth, 9), round(fix.bias, 9)
+    (30.0, 0.5)
+    """
+    if not isinstance(rates, np.ndarray) and isinstance(rates, (list, tuple)) and rates and all(
+            hasattr(e, "rate") for e in rates):
+        # estimates (RateEstimate of rbrlg.analyze): their std unless one is given
+        if std is None and all(getattr(e, "std", None) is not None for e in rates):
+            std = [e.std for e in rates]
+        rates = [e.rate for e in rates]
+    if std is None and noise is not None:
+        raise ValueError("noise: a rate's std depends on its record (length, intervals, estimator), which "
+                         "north_finding does not see; pass std=, rate estimates that carry one, or use "
+                         "north_from_records")
+    r = as_float_array(rates, "rates").ravel()
+    if r.size == 0 or not np.all(np.isfinite(r)):
+        raise ValueError("rates must be finite static rates (deg/h)")
+    if np.any(np.abs(r) > _LARGEST):
+        raise ValueError(f"rates must be static rates in deg/h, within +-{_LARGEST:g}; got {np.abs(r).max():.3g}")
+    theta = _positions(positions, r.size)
+    lat, tl = _latitude(latitude), _tilt(tilt)
+    if std is None:
+        if r.size <= 2:
+            raise ValueError("std is required with 2 positions: the residuals have no degrees of freedom to "
+                             "estimate the noise from")
+        sigma = np.ones(r.size)
+        scaled = True
+    else:
+        sigma = as_float_array(std, "std").ravel()
+        sigma = np.broadcast_to(sigma, r.shape) if sigma.size == 1 else sigma
+        if sigma.shape != r.shape or not (np.all(np.isfinite(sigma)) and np.all(sigma > 0)):
+            raise ValueError(f"std must be positive finite, one per rate or one for all ({r.size})")
+        if np.any(sigma < _SMALLEST) or np.any(sigma > _LARGEST):
+            raise ValueError(f"std must lie in {_SMALLEST:g}..{_LARGEST:g} deg/h (its square weights the fit), got "
+                             f"{sigma.min():.3g}..{sigma.max():.3g}")
+        scaled = False
+    c, s0 = _earth_terms(lat, tl)
+    y = r - s0
+    wts = 1.0 / sigma**2
+    th = np.radians(theta)
+
+    def solve_b(a):
+        # the bias that minimises the cost at azimuths a (radians, any shape): a weighted mean
+        return np.sum(wts * (y - c * np.cos(np.add.outer(a, th))), axis=-1) / np.sum(wts)
+
+    def cost(a):
+        resid = y - c * np.cos(np.add.outer(a, th)) - solve_b(a)[..., None]
+        return np.sum(wts * resid**2, axis=-1)
+
+    grid = np.radians(np.arange(0.0, 360.0, 0.25))
+    costs = cost(grid)
+    minima = np.nonzero((costs <= np.roll(costs, 1)) & (costs <= np.roll(costs, -1)))[0]
+    refined = sorted(((float(cost(a)), a) for a in (_refine(grid[i], y, th, c, wts) for i in minima)))
+    best_cost, a = refined[0]
+    b = float(solve_b(a))
+    mirror = None
+    warn = []
+    scale = max(1.0, best_cost)
+    for other_cost, other in refined[1:]:
+        gap = abs(math.degrees(math.atan2(math.sin(other - a), math.cos(other - a))))
+        if gap > 1.0 and other_cost - best_cost <= 1e-9 * scale + 1e-12:
+            mirror = float(np.mod(math.degrees(other), 360.0))
+            warn.append(f"the positions leave the azimuth ambiguous: {mirror:.4f} deg fits as well; "
+                        "add a position that is not opposite the others")
+            break
+    jac = np.column_stack([c * np.sin(a + th), -np.ones_like(th)])  # d(residual)/d(A, b)
+    info = jac.T @ (wts[:, None] * jac)
+    dof = r.size - 2
+    chi2 = best_cost
+    try:
+        cov = np.linalg.inv(info)
+        if not np.all(np.isfinite(cov)) or np.linalg.cond(info) > 1e14:
+            raise np.linalg.LinAlgError
+    except np.linalg.LinAlgError:
+        cov = np.full((2, 2), np.inf)
+        warn.append("at this azimuth the positions do not resolve it (the rates do not change with A): "
+                    "azimuth_std is infinite")
+    if scaled:
+        cov = cov * (chi2 / dof)
+    cov = cov * np.array([[math.degrees(1) ** 2, math.degrees(1)], [math.degrees(1), 1.0]])
+    p_value = None
+    if dof > 0 and not scaled:
+        from scipy.stats import chi2 as _chi2  # noqa: PLC0415
+
+        p_value = float(_chi2.sf(chi2, dof))
+        if p_value < 0.01:
+            warn.append(f"the residuals are inconsistent with the stated std (chi2 = {chi2:.3g} for {dof} dof, "
+                        f"p = {p_value:.2g}): the noise is larger than stated, or the rates are not static")
+    for w in warn:
+        warnings.warn(w, NorthWarning, stacklevel=2)
+    resid = y - c * np.cos(a + th) - b
+    resid.setflags(write=False)
+    cov.setflags(write=False)
+    return NorthFix(azimuth=float(np.mod(math.degrees(a), 360.0)) % 360.0, azimuth_std=float(math.sqrt(cov[0, 0])),
+                    bias=float(b), bias_std=float(math.sqrt(cov[1, 1])), residuals=resid, chi2=float(chi2), dof=dof,
+                    p_value=p_value, covariance=cov, mirror=mirror, warnings=tuple(warn))
+
+
+def _refine(a: float, y, th, c: float, wts) -> float:
+    """Gauss-Newton on (A, b) from azimuth ``a`` (radians), with step halving."""
+    b = np.sum(wts * (y - c * np.cos(a + th))) / np.sum(wts)
+
+    def cost(a, b):
+        return float(np.sum(wts * (y - c * np.cos(a + th) - b) ** 2))
+
+    current = cost(a, b)
+    for _ in range(60):
+        res = y - c * np.cos(a + th) - b
+        jac = np.column_stack([c * np.sin(a + th), -np.ones_like(th)])
+        info = jac.T @ (wts[:, None] * jac)
+        grad = jac.T @ (wts * res)
+        try:
+            step = np.linalg.solve(info, -grad)
+        except np.linalg.LinAlgError:
+            break
+        t = 1.0
+        while t > 1e-6:
+            na, nb = a + t * step[0], b + t * step[1]
+            new = cost(na, nb)
+            if new <= current:
+                break
+            t /= 2
+        else:
+            break
+        converged = abs(t * step[0]) < 1e-15 and abs(t * step[1]) < 1e-15 * (1 + abs(b))
+        a, b, current = na, nb, new
+        if converged:
+            break
+    return a
+
+
+def _record_std(method: str, dtheta, tau, noise: NoiseModel, period: int) -> tuple[float, float]:
+    """(rate, std without B²) of one record by ``method``."""
+    from .estimators import weighted_rate, weights
+    from .theory import estimator_variance, optimal_m
+
+    d = as_float_array(dtheta, "records").ravel()
+    t = as_float_array(tau, "records").ravel()
+    t = np.broadcast_to(t, d.shape) if t.size == 1 else t
+    n = d.size
+    if method == "mean":
+        w = weights(n, "mean")
+    elif method == "moving_average":
+        w = weights(n, "moving_average", m=optimal_m(n, period=period if n >= period else 1))
+    elif method == "blue":
+        w = weights(n, "blue", noise=noise, tau=np.ascontiguousarray(t))
+    else:
+        raise ValueError(f"method must be 'mean', 'moving_average' or 'blue', got {method!r}")
+    model = NoiseModel(0.0, noise.sigma_r2, noise.sigma_q2)  # a bias common to all positions cancels
+    return weighted_rate(d, np.ascontiguousarray(t), w), math.sqrt(estimator_variance(w, np.ascontiguousarray(t), model))
+
+
+def north_from_records(records, positions, *, latitude, method="blue", noise, tilt=0.0, period=4) -> NorthFix:
+    """A fix from one record per position: each rate by ``method`` with its exact standard
+    deviation under ``noise`` (B² left out: a bias common to the positions is solved for),
+    then :func:`north_finding`.
+
+    Parameters
+    ----------
+    records : sequence of RateTableRecord, Record or (dtheta, tau) pairs
+        One per position; dtheta in deg, tau in h.
+    positions : array_like, shape (K,)
+        Case angles, deg.
+    latitude : float
+        deg.
+    method : {"blue", "moving_average", "mean"}, default "blue"
+    noise : NoiseModel or sequence of NoiseModel
+        Noise of the records (deg/h, h, deg), one for all or one per record, e.g. fitted by
+        :func:`rbrlg.analyze`; it needs ``sigma_r2`` or ``sigma_q2`` (``b2`` is not used).
+    tilt : float, default 0
+    period : int, default 4
+        The moving average keeps windows of whole periods.
+
+    Returns
+    -------
+    NorthFix
+
+    Raises
+    ------
+    ValueError
+        As :func:`north_finding`, and a records/positions count mismatch or a bad record.
+    """
+    records = list(records)
+    theta = _positions(positions, len(records))
+    noises = list(noise) if isinstance(noise, (list, tuple)) else [noise] * len(records)
+    if len(noises) != len(records):
+        raise ValueError(f"noise: one NoiseModel for all records or one per record ({len(records)}), got {len(noises)}")
+    for nm in noises:
+        if not isinstance(nm, NoiseModel):
+            raise TypeError(f"noise must be a NoiseModel (or one per record), got {type(nm).__name__}")
+        if not (nm.sigma_r2 > 0 or nm.sigma_q2 > 0):
+            raise ValueError("noise: sigma_r2 = sigma_q2 = 0 gives every rate a zero std; the fix needs the "
+                             "records' random-walk or latch noise")
+    rates, stds = [], []
+    for rec, nm in zip(records, noises):
+        d, t = (rec.dtheta, rec.tau) if hasattr(rec, "dtheta") else rec
+        r, s = _record_std(method, d, t, nm, as_int(period, "period", minimum=1))
+        rates.append(r)
+        stds.append(s)
+    return north_finding(np.array(rates), theta, latitude=latitude, std=np.array(stds), tilt=tilt)
+
+
+def simulate_north(azimuth, positions, *, latitude, n, noise, seed=None, bias=0.0, tilt=0.0) -> list:
+    """Per-position records of a north-finding run, by the rate-table instrument
+    (:func:`rbrlg.simulate_rate_table`) with ``omega0`` the Earth rate the axis sees at each
+    position, plus ``bias`` (deg/h) and, when ``noise.b2 > 0``, one random bias of variance
+    ``b2`` common to all positions (a turn-on bias: the same gyro, minutes apart).
+
+    Parameters
+    ----------
+    azimuth : float
+        True azimuth of the position-0 axis, deg.
+    positions : array_like
+        Case angles, deg.
+    latitude : float
+        deg.
+    n : int
+        Intervals per record.
+    noise : NoiseModel
+    seed : int, optional
+        The same seed gives the same records.
+    bias : float, default 0
+        Constant gyro bias, deg/h.
+    tilt : float, default 0
+
+    Returns
+    -------
+    list of RateTableRecord
+    """
+    from .simulate import simulate_rate_table
+
+    if not isinstance(noise, NoiseModel):
+        raise TypeError(f"noise must be a NoiseModel, got {type(noise).__name__}")
+    theta = _positions(positions)
+    lat, tl = _latitude(latitude), _tilt(tilt)
+    az = as_float(azimuth, "azimuth")
+    bias = as_float(bias, "bias")
+    if not (math.isfinite(az) and math.isfinite(bias)):
+        raise ValueError("azimuth and bias must be finite")
+    c, s0 = _earth_terms(lat, tl)
+    rng = np.random.default_rng(seed)
+    common = bias + (rng.normal(0.0, math.sqrt(noise.b2)) if noise.b2 > 0 else 0.0)
+    quiet = NoiseModel(0.0, noise.sigma_r2, noise.sigma_q2)
+    seeds = rng.integers(0, 2**63 - 1, size=theta.size)
+    return [simulate_rate_table(n, omega0=c * math.cos(math.radians(az + th)) + s0 + common, noise=quiet,
+                                seed=int(sd)) for th, sd in zip(theta, seeds)]
+
+
+def plan_north(total_time, *, positions, noise, tau, latitude, transpose_time=0.0,
+               methods=("mean", "moving_average", "blue"), period=4, tilt=0.0):
+    """The dwell per position and the estimator that give the least azimuth standard
+    deviation within ``total_time``.
+
+    The time left after ``len(positions) - 1`` transpositions is split equally (the
+    rates' weights in the fix are then equal); each estimator's exact rate std at that
+    dwell (B² left out: the fix solves for a common bias) gives the azimuth std, taken at
+    the worst azimuth for these positions.
+
+    Parameters
+    ----------
+    total_time : float
+        Time budget, unit of tau (h).
+    positions : array_like
+        Case angles, deg.
+    noise : NoiseModel
+    tau : float or array_like
+        Interval time or pattern (h).
+    latitude : float
+    transpose_time : float, default 0
+        Time to turn the case between positions (h).
+    methods : sequence of str
+    period : int, default 4
+    tilt : float, default 0
+
+    Returns
+    -------
+    list of dict
+        Per method, best first: ``method``, ``dwell`` (h), ``n`` (samples per position),
+        ``rate_std`` (deg/h), ``azimuth_std`` (deg, worst azimuth).
+
+    Raises
+    ------
+    ValueError
+        A budget that leaves no time to measure, bad positions, latitude or tau.
+    """
+    from .plan import _pattern, method_std
+
+    theta = np.radians(_positions(positions))
+    lat, tl = _latitude(latitude), _tilt(tilt)
+    pattern = _pattern(tau)
+    total = as_float(total_time, "total_time")
+    move = as_float(transpose_time, "transpose_time")
+    if not (math.isfinite(move) and move >= 0):
+        raise ValueError(f"transpose_time must be finite and >= 0, got {transpose_time!r}")
+    dwell = (total - move * (theta.size - 1)) / theta.size
+    if not (math.isfinite(total) and dwell > 0):
+        raise ValueError(f"total_time {total_time!r} leaves no time to measure after {theta.size - 1} transpositions")
+    cycle = np.cumsum(np.resize(pattern, 1 << 20))
+    n = int(np.searchsorted(cycle, dwell, side="right"))
+    if n < 1:
+        raise ValueError(f"total_time: a dwell of {dwell:.4g} is shorter than one interval ({pattern[0]:.4g})")
+    c, _ = _earth_terms(lat, tl)
+    az = np.radians(np.arange(0.0, 360.0, 1.0))
+    out = []
+    for mth in methods:
+        s, m = method_std(mth, n, pattern, noise, period=period, include_b2=False)
+        # equal weights 1/s^2: var(A) = [(J^T J)^-1]_AA s^2, J = [c sin(A + theta), -1]
+        worst = 0.0
+        for a in az:
+            sn = c * np.sin(a + theta)
+            k = theta.size
+            det = k * np.dot(sn, sn) - sn.sum() ** 2
+            worst = max(worst, math.inf if det <= 1e-12 * k * k * c * c else k / det)
+        out.append({"method": mth, "m": m, "dwell": float(cycle[n - 1]), "n": n, "rate_std": s,
+                    "azimuth_std": math.degrees(s * math.sqrt(worst))})
+    return sorted(out, key=lambda r: r["azimuth_std"])

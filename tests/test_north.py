@@ -1,0 +1,153 @@
+"""North finding: exact recovery on noise-free rates at every azimuth, a constant bias of any
+size cancelled, the stated azimuth std covering over 1000 simulated fixes, bad input."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+import rbrlg
+from rbrlg.north import NorthWarning
+
+LAT = 28.2
+NOISE = rbrlg.PAPER_TABLE1[1, 1]
+
+
+def _rates(azimuth, positions, bias=0.0, latitude=LAT, tilt=0.0):
+    lat, tl = np.radians(latitude), np.radians(tilt)
+    psi = np.radians(azimuth + np.asarray(positions, float))
+    return rbrlg.EARTH_RATE * (np.cos(lat) * np.cos(tl) * np.cos(psi) + np.sin(lat) * np.sin(tl)) + bias
+
+
+def _angle_error(a, b):
+    return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+@pytest.mark.parametrize("positions", [[0, 90, 180, 270], [0, 120, 240], [0, 180], [10, 100, 190, 280, 45]])
+def test_noise_free_recovery_at_every_azimuth(positions):
+    for az in range(360):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", NorthWarning)  # two opposite positions: ambiguous, said so
+            fix = rbrlg.north_finding(_rates(az, positions, bias=0.37, tilt=1.5), positions, latitude=LAT,
+                                      std=1e-3, tilt=1.5)
+        err = _angle_error(fix.azimuth, az)
+        if len(positions) == 2 and fix.mirror is not None:
+            err = min(err, _angle_error(fix.mirror, az))
+        assert err < 1e-9, (positions, az, fix.azimuth)
+        assert 0.0 <= fix.azimuth < 360.0 and abs(fix.bias - 0.37) < 1e-9
+        assert np.max(np.abs(fix.residuals)) < 1e-9
+
+
+def test_two_opposite_positions_say_they_are_ambiguous():
+    with pytest.warns(NorthWarning, match="ambiguous"):
+        fix = rbrlg.north_finding(_rates(40.0, [0, 180]), [0, 180], latitude=LAT, std=1e-3)
+    assert {round(fix.azimuth, 6), round(fix.mirror, 6)} == {40.0, 320.0}
+    # with the axis north the azimuth is not resolved at all: an infinite std, said so
+    with pytest.warns(NorthWarning, match="do not resolve"):
+        fix = rbrlg.north_finding(_rates(0.0, [0, 180]), [0, 180], latitude=LAT, std=1e-3)
+    assert fix.azimuth_std == np.inf
+
+
+@pytest.mark.parametrize("bias", [0.0, 1e-3, 10.0, -500.0, 1e5])
+def test_four_positions_cancel_a_constant_bias_of_any_size(bias):
+    # the same noisy rates with a bias added: the same azimuth, the bias estimate shifted
+    noisy = _rates(77.0, [0, 90, 180, 270]) + np.random.default_rng(1).normal(0, 1e-3, 4)
+    ref = rbrlg.north_finding(noisy, [0, 90, 180, 270], latitude=LAT, std=1e-3)
+    fix = rbrlg.north_finding(noisy + bias, [0, 90, 180, 270], latitude=LAT, std=1e-3)
+    assert fix.azimuth == pytest.approx(ref.azimuth, abs=1e-12 * (1 + abs(bias)) * 1e3)
+    assert fix.bias - ref.bias == pytest.approx(bias, rel=1e-9, abs=1e-9)
+    # and through the instrument: the fix stays within its own error
+    recs = rbrlg.simulate_north(77.0, [0, 90, 180, 270], latitude=LAT, n=400, noise=NOISE, seed=5, bias=bias)
+    fix = rbrlg.north_from_records(recs, [0, 90, 180, 270], latitude=LAT, noise=NOISE)
+    assert _angle_error(fix.azimuth, 77.0) <= 4 * fix.azimuth_std
+
+
+def test_azimuth_std_covers_over_1000_fixes():
+    # 1000 four-position fixes at random azimuths, 400 intervals per position, BLUE rates with
+    # their exact std: the truth within +-2 azimuth_std in 95.4 % of them (binomial sd
+    # 0.66 %; tolerance +-2 %), and the chi-square says "consistent" in 99 % (+-1 %)
+    rng = np.random.default_rng(2024)
+    positions = [0, 90, 180, 270]
+    inside, consistent = 0, 0
+    for k in range(1000):
+        az = rng.uniform(0, 360)
+        recs = rbrlg.simulate_north(az, positions, latitude=LAT, n=400, noise=NOISE, seed=k, bias=rng.normal(0, 0.01))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", NorthWarning)
+            fix = rbrlg.north_from_records(recs, positions, latitude=LAT, noise=NOISE, method="blue")
+        inside += _angle_error(fix.azimuth, az) <= 2 * fix.azimuth_std
+        consistent += fix.p_value >= 0.01
+    assert abs(inside / 1000 - 0.954) <= 0.02, inside
+    assert abs(consistent / 1000 - 0.99) <= 0.01, consistent
+
+
+def test_inconsistent_residuals_are_flagged():
+    r = _rates(30.0, [0, 90, 180, 270]) + np.array([0.0, 0.05, 0.0, 0.0])
+    with pytest.warns(NorthWarning, match="inconsistent"):
+        fix = rbrlg.north_finding(r, [0, 90, 180, 270], latitude=LAT, std=1e-3)
+    assert fix.p_value < 0.01 and fix.warnings
+
+
+def test_estimates_bring_their_std_and_std_from_residuals():
+    from rbrlg.analysis import RateEstimate
+
+    r = _rates(30.0, [0, 90, 180, 270]) + np.array([1e-3, -1e-3, 2e-3, 0.0])
+    est = [RateEstimate("BLUE", None, float(v), 1e-3) for v in r]
+    a = rbrlg.north_finding(est, [0, 90, 180, 270], latitude=LAT)
+    b = rbrlg.north_finding(r, [0, 90, 180, 270], latitude=LAT, std=1e-3)
+    assert a.azimuth == b.azimuth and a.azimuth_std == b.azimuth_std
+    c = rbrlg.north_finding(r, [0, 90, 180, 270], latitude=LAT)  # equal weights, scaled by the residuals
+    assert c.azimuth == pytest.approx(b.azimuth) and c.p_value is None
+    assert c.azimuth_std == pytest.approx(b.azimuth_std * np.sqrt(b.chi2 / b.dof))
+
+
+def test_plan_north_prefers_the_better_estimator():
+    plans = rbrlg.plan_north(0.5, positions=[0, 90, 180, 270], noise=NOISE, tau=np.array([2.4, 2.55, 2.4, 2.55]) / 3600,
+                             latitude=LAT, transpose_time=1 / 60)
+    assert plans[0]["method"] == "blue" and plans[-1]["method"] == "mean"
+    assert all(p["dwell"] * 4 + 3 / 60 <= 0.5 + 1e-12 for p in plans)
+    # four evenly spaced positions: var(A) = s^2 / (2 c^2), the same at every azimuth
+    c = rbrlg.EARTH_RATE * np.cos(np.radians(LAT))
+    for p in plans:
+        assert p["azimuth_std"] == pytest.approx(np.degrees(p["rate_std"] / (c * np.sqrt(2))), rel=1e-9)
+
+
+def test_north_bad_input():
+    r = _rates(30.0, [0, 90, 180, 270])
+    for call, word in [
+        (lambda: rbrlg.north_finding(r[:1], [0], latitude=LAT, std=1e-3), "positions"),
+        (lambda: rbrlg.north_finding(r, [0, 90, 90, 270], latitude=LAT, std=1e-3), "positions"),
+        (lambda: rbrlg.north_finding(r, [0, 90, 180, 450], latitude=LAT, std=1e-3), "positions"),
+        (lambda: rbrlg.north_finding(r, [0, 90, 180], latitude=LAT, std=1e-3), "positions"),
+        (lambda: rbrlg.north_finding(r, [0, 90, 180, 270], latitude=90.0, std=1e-3), "latitude"),
+        (lambda: rbrlg.north_finding(r, [0, 90, 180, 270], latitude=-95.0, std=1e-3), "latitude"),
+        (lambda: rbrlg.north_finding(np.r_[r[:3], np.nan], [0, 90, 180, 270], latitude=LAT, std=1e-3), "rates"),
+        (lambda: rbrlg.north_finding(r, [0, 90, 180, 270], latitude=LAT, std=-1.0), "std"),
+        (lambda: rbrlg.north_finding(r[:2], [0, 180], latitude=LAT), "std"),
+        (lambda: rbrlg.north_finding(r, [0, 90, 180, 270], latitude=LAT, noise=NOISE), "noise"),
+        (lambda: rbrlg.north_finding(r, [0, 90, 180, 270], latitude=LAT, std=1e-3, tilt=90.0), "tilt"),
+        (lambda: rbrlg.plan_north(0.01, positions=[0, 180], noise=NOISE, tau=1e-3, latitude=LAT,
+                                  transpose_time=0.02), "total_time"),
+    ]:
+        with pytest.raises(ValueError, match=word):
+            call()
+
+
+def test_north_cli(tmp_path, capsys):
+    from rbrlg.cli import main
+
+    recs = rbrlg.simulate_north(123.4, [0, 90, 180, 270], latitude=LAT, n=2000, noise=NOISE, seed=3, bias=1.0)
+    files = []
+    for i, r in enumerate(recs):
+        files.append(str(tmp_path / f"p{i}.csv"))
+        rbrlg.save_record(files[-1], r.tau, r.dtheta, angle_unit="arcsec", time_unit="s")
+    assert main(["north", *files, "--positions", "0,90,180,270", "--latitude", "28.2",
+                 "--noise", "2.1e-8,1.7e-8,4.55e-10"]) == 0
+    out = capsys.readouterr().out
+    az = float(out.split()[1])
+    std = float(out.split()[3])
+    assert _angle_error(az, 123.4) < 4 * std
+    assert main(["north", files[0], files[2], "--positions", "0,180", "--latitude", "28.2"]) == 1
+    assert "pass --noise" in capsys.readouterr().err
+    assert main(["north", *files, "--positions", "0,90,180", "--latitude", "28.2"]) == 1
+    assert "--positions" in capsys.readouterr().err
