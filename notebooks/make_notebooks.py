@@ -1,4 +1,4 @@
-"""Writes the three notebooks (run from the repository root: python notebooks/make_notebooks.py).
+"""Writes the four notebooks (run from the repository root: python notebooks/make_notebooks.py).
 The committed .ipynb files are its output; CI executes them (tests/test_notebooks.py)."""
 
 import nbformat as nbf
@@ -162,7 +162,85 @@ print(f"static rate: {best.rate:.6f} ± {best.std:.1g} °/h  (simulated truth {r
 """,
 ]
 
+NORTH = [
+    """md:# North finding with one RBRLG
+
+The paper's motivation includes RBRLG north finders: the static rate of a horizontal sensitive
+axis is the north component of the Earth rate, `Ωe cos(lat) cos(A)` plus the gyro bias. Turning
+the case to several positions separates the two. Here: a dwell plan from a noise model, two- and
+four-position fixes from simulated rate-table records, the azimuth error against dwell time for
+the mean, the moving average and the BLUE, and what the better estimators save in minutes.""",
+    """
+import warnings
+import numpy as np
+import matplotlib.pyplot as plt
+import rbrlg
+LAT = 28.2                                   # the paper's site
+noise = rbrlg.PAPER_TABLE1[1, 1]             # RBRLG No. 1, experiment 1
+tau = np.array([2.4, 2.55, 2.4, 2.55]) / 3600  # the rate table's interval pattern, h
+""",
+    """md:## A dwell plan: 20 minutes, four positions, 30 s to turn the case""",
+    """
+for row in rbrlg.plan_north(20 / 60, positions=[0, 90, 180, 270], noise=noise, tau=tau, latitude=LAT,
+                            transpose_time=30 / 3600):
+    print(f"{row['method']:16} dwell {row['dwell'] * 60:5.2f} min  n {row['n']:4d}  "
+          f"rate std {row['rate_std']:.2e} °/h  azimuth std {row['azimuth_std'] * 60:.3f} arcmin")
+""",
+    """md:## Two- and four-position fixes from simulated records
+
+Two opposite positions see only `cos A`: the fix says which mirror azimuth fits as well.""",
+    """
+truth = 123.4
+for positions in ([0, 180], [0, 90, 180, 270]):
+    recs = rbrlg.simulate_north(truth, positions, latitude=LAT, n=480, noise=noise, seed=1, bias=0.8)
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")
+        fix = rbrlg.north_from_records(recs, positions, latitude=LAT, noise=noise, method="blue")
+    print(f"positions {positions}:  truth {truth} deg")
+    print(fix)
+    print()
+""",
+    """md:## Azimuth error against dwell time (four positions, 200 fixes per point)""",
+    """
+dwells = np.array([40, 80, 160, 320, 640])        # intervals per position
+fig, ax = plt.subplots(figsize=(6.4, 4.4))
+for method in ("mean", "moving_average", "blue"):
+    rms, stated = [], []
+    for n in dwells:
+        err, std = [], []
+        for k in range(200):
+            az = (37.0 * k) % 360
+            recs = rbrlg.simulate_north(az, [0, 90, 180, 270], latitude=LAT, n=int(n), noise=noise, seed=k)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                fix = rbrlg.north_from_records(recs, [0, 90, 180, 270], latitude=LAT, noise=noise, method=method)
+            err.append((fix.azimuth - az + 180) % 360 - 180)
+            std.append(fix.azimuth_std)
+        rms.append(np.sqrt(np.mean(np.square(err))))
+        stated.append(np.mean(std))
+    t = dwells * tau.mean() * 60 * 4
+    line, = ax.loglog(t, np.array(rms) * 60, "o-", label=f"{method}: simulated rms")
+    ax.loglog(t, np.array(stated) * 60, "--", color=line.get_color(), label=f"{method}: stated std")
+ax.set_xlabel("measuring time, four positions (min)")
+ax.set_ylabel("azimuth error (arcmin)")
+ax.legend(fontsize=8);
+""",
+    """md:## Minutes saved at a given accuracy
+
+The least dwell per position at which each estimator's azimuth std reaches 1 arcmin (B² left
+out: the fix solves for a common bias), from the exact variances.""",
+    """
+c = rbrlg.EARTH_RATE * np.cos(np.radians(LAT))
+target_rate_std = np.radians(1 / 60) * c * np.sqrt(2)   # four positions: std(A) = s / (c sqrt 2)
+p = rbrlg.plan(target_rate_std, noise=noise, tau=tau, include_b2=False,
+               methods=["mean", "moving_average_paper", "moving_average", "blue"])
+mean_time = p.row("mean").T
+for r in p.rows:
+    print(f"{r.method:22} {4 * r.T * 60:6.2f} min of measuring  ({4 * (mean_time - r.T) * 60:5.2f} min saved)")
+""",
+]
+
 if __name__ == "__main__":
     for name, cells in (("01_reproduce_the_paper", REPRODUCE), ("02_choosing_m_and_the_estimator", CHOOSING),
-                        ("03_analyse_your_record", ANALYSE)):
+                        ("03_analyse_your_record", ANALYSE), ("04_north_finding", NORTH)):
         nbf.write(notebook(cells), f"notebooks/{name}.ipynb")

@@ -17,6 +17,7 @@ CI runs the default profile (quick); by hand: ``pytest -m fuzz --hypothesis-prof
 from __future__ import annotations
 
 import math
+import warnings
 import re
 
 import numpy as np
@@ -25,6 +26,7 @@ from hypothesis import given, strategies as st
 from hypothesis.extra import numpy as hnp
 
 import rbrlg
+from rbrlg.north import NorthWarning
 from rbrlg.health import check_record
 
 pytestmark = pytest.mark.fuzz
@@ -35,7 +37,8 @@ ALLOWED = (ValueError, TypeError, MemoryError)
 ARGUMENTS = re.compile(
     r"\b(dtheta|tau|tau0|w|n|m|method|noise|b2|sigma_r2|sigma_q2|T|variance|segments|n_values|rate|y|"
     r"taus|adev|period|rule|seed|reps|omega0|digits|curve|stderr|covariance|bias_corr_time|"
-    r"quantization|methods|blocks_per_task|coverage|noise)\b"
+    r"quantization|methods|blocks_per_task|coverage|noise|rates|positions|latitude|tilt|target_std|"
+    r"total_time|transpose_time|azimuth|bias|std|n_max)\b"
 )
 
 
@@ -304,6 +307,16 @@ def test_junk_is_refused_with_a_named_argument(a, b, c, noise):
         call(fn, *args)
     call(rbrlg.weights, c if isinstance(c, int) and 0 < c < 50 else 5, "blue", noise=noise, tau=b)
     call(rbrlg.optimal_m, 40, noise=noise, tau=b)
+    call(rbrlg.plan, c, noise=noise, tau=b, n_max=4096)
+    call(rbrlg.plan, noise=noise, tau=b, n=c, n_max=4096)
+    live = call(rbrlg.OnlineRate, "moving_average", m=c, noise=noise if isinstance(noise, rbrlg.NoiseModel) else None)
+    if live is not None:
+        call(live.update, a, b)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NorthWarning)
+        call(rbrlg.north_finding, a, b, latitude=c, std=a)
+        call(rbrlg.north_finding, a, [0, 90, 180, 270], latitude=28.0, std=b)
+        call(rbrlg.plan_north, c, positions=b, noise=noise, tau=a, latitude=28.0)
 
 
 finite = st.floats(-1e300, 1e300, allow_nan=False, allow_infinity=False)
@@ -347,6 +360,18 @@ def test_finite_valid_input_gives_a_finite_answer_or_a_named_refusal(d, tau, m, 
             assert np.all(dev.lo <= dev.dev) and np.all(dev.dev <= dev.hi)
             assert_finite(call(rbrlg.allan_noise, dev, terms=("N", "B"), min_edf=0.5))
             assert_finite(call(rbrlg.allan_noise, dev, terms=("N",), markov=True, min_edf=0.5))
+        for method in ("mean", "moving_average", "blue"):
+            row = call(rbrlg.plan, float(np.abs(d).max()) + 1e-300, noise=noise, tau=tau, methods=[method],
+                       n_max=4096)
+            assert_finite([r for r in (row.rows if row is not None else ()) if r.n is not None])
+        live = call(rbrlg.OnlineRate, "moving_average", m=m, noise=noise)
+        if live is not None and call(live.update, d, tau) is not None:
+            assert_finite([call(lambda: live.rate), call(lambda: live.std)])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", NorthWarning)
+            fix = call(rbrlg.north_finding, d[:4], [0, 90, 180, 270], latitude=float(tau[0] % 80), std=tau[:4])
+        if fix is not None:
+            assert_finite([fix.azimuth, fix.bias, fix.residuals, fix.chi2])
         curve = call(rbrlg.variance_curve, d, tau, [1, 2], method="moving_average", m=1)
         if isinstance(curve, rbrlg.VarianceCurve):
             assert_finite(call(rbrlg.fit_noise, curve, reps=10))

@@ -55,6 +55,9 @@ from .noise import (
 from .io import Record, RecordError, load_record, save_record
 from .analysis import Analysis, GlitchError, RateEstimate, Repair, analyze
 from .health import Glitch, Health, check_record
+from .plan import Plan, PlanRow, plan
+from .online import OnlineRate
+from .north import NorthFix, north_finding, north_from_records, plan_north, simulate_north
 from . import units
 from ._rbrlg import BLOCK_REPS
 
@@ -110,6 +113,15 @@ __all__ = [
     "Health",
     "Glitch",
     "check_record",
+    "plan",
+    "Plan",
+    "PlanRow",
+    "OnlineRate",
+    "north_finding",
+    "north_from_records",
+    "plan_north",
+    "simulate_north",
+    "NorthFix",
     "units",
     "EARTH_RATE",
     "PAPER_LATITUDE",

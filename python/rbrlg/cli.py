@@ -122,6 +122,49 @@ def _parser():
     c.add_argument("--period", type=int, default=1, help="keep windows of whole periods (the paper: 4)")
     c.add_argument("--noise", default=None, metavar="B2,SR2,SQ2", help="B², σR², σQ² ((deg/h)², T in h)")
     c.add_argument("--tau", type=float, default=2.4, help="interval time, s (default 2.4)")
+    pn = sub.add_parser("plan", parents=[common], help="how long to measure for a target standard deviation",
+                        description="The least samples and measuring time at which each estimator's exact "
+                                    "standard deviation reaches --target (rates in deg/h).")
+    pn.add_argument("--target", type=float, default=None, metavar="STD", help="target std, deg/h")
+    pn.add_argument("--n", type=int, default=None, help="instead of --target: each estimator's std at N samples")
+    pn.add_argument("--noise", required=True, metavar="REPORT.json|B2,SR2,SQ2",
+                    help="B² ((deg/h)²), σR² ((deg/h)² h), σQ² (deg²), or a report.json")
+    pn.add_argument("--tau", default="2.4,2.55,2.4,2.55", metavar="S[,S...]",
+                    help="interval time or pattern, s (default 2.4,2.55,2.4,2.55)")
+    pn.add_argument("--methods", default="mean,moving_average,moving_average_paper,moving_average_noise,parabolic,blue",
+                    help="comma-separated estimators (default: all)")
+    pn.add_argument("--period", type=int, default=4, help="windows of whole periods (default 4)")
+    pn.add_argument("--no-b2", action="store_true", help="leave the bias floor B² out")
+    pn.add_argument("--figure", metavar="FILE.png", default=None, help="also draw std against measuring time")
+    pn.add_argument("--force", action="store_true", help="replace the figure if it exists")
+    pn.add_argument("--json", action="store_true", help="print JSON instead of text")
+
+    nf = sub.add_parser("north", parents=[common], help="azimuth from records at several case positions",
+                        description="Analyse one record per position, then solve for the azimuth of the "
+                                    "position-0 axis (deg from north, clockwise) and the bias.")
+    nf.add_argument("files", nargs="+", metavar="FILE", help="one record per position, in position order")
+    nf.add_argument("--positions", required=True, metavar="DEG[,DEG...]", help="case angles, e.g. 0,90,180,270")
+    nf.add_argument("--latitude", required=True, type=float, help="deg")
+    nf.add_argument("--tilt", type=float, default=0.0, help="elevation of the sensitive axis, deg (default 0)")
+    nf.add_argument("--method", choices=["blue", "moving_average", "mean"], default="blue")
+    nf.add_argument("--noise", default=None, metavar="REPORT.json|B2,SR2,SQ2",
+                    help="noise of the records (default: fitted to each record)")
+    nf.add_argument("--angle-unit", choices=ANGLE_CHOICES, default=None)
+    nf.add_argument("--time-unit", choices=TIME_CHOICES, default=None)
+    nf.add_argument("--json", action="store_true", help="print JSON instead of text")
+
+    w = sub.add_parser("watch", parents=[common], help="follow a growing record and print the live rate",
+                       description="Follow FILE as it grows (as tail -f), print the live rate, its std and the "
+                                   "time left to --target.")
+    w.add_argument("file", metavar="FILE", help="a CSV record being written (header tau,dtheta)")
+    w.add_argument("--noise", default=None, metavar="REPORT.json|B2,SR2,SQ2", help="for the std and time left")
+    w.add_argument("--target", type=float, default=None, metavar="STD", help="stop when the std reaches it, deg/h")
+    w.add_argument("--method", choices=["moving_average", "mean", "blue"], default="moving_average")
+    w.add_argument("--m", type=int, default=None, help="fixed number of windows (default: the exact m)")
+    w.add_argument("--interval", type=float, default=1.0, help="seconds between looks at the file (default 1)")
+    w.add_argument("--timeout", type=float, default=None, help="stop after this many seconds without new data")
+    w.add_argument("--angle-unit", choices=ANGLE_CHOICES, default=None)
+    w.add_argument("--time-unit", choices=TIME_CHOICES, default=None)
     return p
 
 
@@ -521,6 +564,188 @@ def _print(*lines):
     sys.stdout.flush()
 
 
+def _floats(text, option):
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"{option} must be comma-separated numbers, got {text!r}") from None
+    if not values:
+        raise ValueError(f"{option} must hold at least one number, got {text!r}")
+    return np.array(values)
+
+
+def _duration(hours):
+    s = hours * 3600
+    return f"{s:.1f} s" if s < 120 else (f"{s / 60:.1f} min" if s < 7200 else f"{s / 3600:.2f} h")
+
+
+def cmd_plan(args):
+    from .plan import plan
+
+    noise = _noise_option(args.noise)
+    tau = _floats(args.tau, "--tau") / 3600
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    if args.figure is not None:
+        from ._files import check_new_file
+
+        check_new_file(args.figure, args.force)
+    p = plan(args.target, noise=noise, tau=tau, methods=methods, period=args.period, include_b2=not args.no_b2,
+             n=args.n)
+    if args.json:
+        rows = [{"method": r.method, "n": r.n, "T_s": None if r.T is None else r.T * 3600, "std": r.std, "m": r.m,
+                 "floor": r.floor} for r in p.rows]
+        _print(json.dumps({"target_std": p.target_std, "include_b2": p.include_b2, "rows": rows}, indent=1))
+    else:
+        head = f"target std {args.target:g} deg/h" if args.target is not None else f"std at n = {args.n}"
+        lines = [head + ("" if p.include_b2 else " (B² left out)"),
+                 f"{'estimator':<22} {'n':>9} {'time':>10} {'std (deg/h)':>12} {'m':>6}"]
+        for r in p.rows:
+            if r.n is None:
+                lines.append(f"{r.method:<22} {'-':>9} {'-':>10} {'-':>12} {'':>6}  {r.floor}")
+            else:
+                lines.append(f"{r.method:<22} {r.n:>9} {_duration(r.T):>10} {r.std:>12.4g} "
+                             f"{'' if r.m is None else r.m:>6}")
+        _print("\n".join(lines))
+    if args.figure is not None:
+        import io as _io
+
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from ._files import write_atomic
+        from .plot import plan as plan_figure
+
+        fig = plan_figure(p, tau=tau)
+        buf = _io.BytesIO()
+        fig.savefig(buf, format="png", dpi=120)
+        plt.close(fig)
+        write_atomic(args.figure, buf.getvalue())
+        _print(f"wrote {args.figure}")
+    return 0
+
+
+def cmd_north(args):
+    from .analysis import analyze
+    from .io import load_record
+    from .north import north_from_records, north_finding
+
+    positions = _floats(args.positions, "--positions")
+    if positions.size != len(args.files):
+        raise ValueError(f"--positions: {positions.size} angles for {len(args.files)} files")
+    noise = _noise_option(args.noise)
+    records = [load_record(f, angle_unit=args.angle_unit, time_unit=args.time_unit) for f in args.files]
+    import warnings as _warnings
+
+    with _warnings.catch_warnings(record=True) as caught:
+        _warnings.simplefilter("always")
+        if noise is not None:
+            fix = north_from_records([(r.dtheta, r.tau) for r in records], positions, latitude=args.latitude,
+                                     method=args.method, noise=noise, tilt=args.tilt)
+        else:
+            # each record's own fitted noise; where a record does not resolve it, equal
+            # weights with the covariance scaled by the residuals (needs 3 positions or more)
+            fitted = [analyze(r.dtheta, r.tau).noise for r in records]
+            if all(nm is not None and (nm.sigma_r2 > 0 or nm.sigma_q2 > 0) for nm in fitted):
+                fix = north_from_records([(r.dtheta, r.tau) for r in records], positions, latitude=args.latitude,
+                                         method=args.method, noise=fitted, tilt=args.tilt)
+            else:
+                if positions.size < 3:
+                    raise ValueError("the records do not resolve their noise (too short for a random-walk or latch "
+                                     "term) and 2 positions leave no residuals to scale by: pass --noise")
+                print("rbrlg: note: the records do not resolve their noise: equal weights, the std from the "
+                      "residuals", file=sys.stderr)
+                from .north import _record_std
+                from .theory import NoiseModel
+
+                unit = NoiseModel(0.0, 1.0, 1.0)  # only the rates are used
+                rates = [_record_std(args.method if args.method != "blue" else "moving_average", r.dtheta, r.tau,
+                                     unit, 4)[0] for r in records]
+                fix = north_finding(rates, positions, latitude=args.latitude, tilt=args.tilt)
+    if args.json:
+        _print(json.dumps({"azimuth": fix.azimuth, "azimuth_std": fix.azimuth_std, "bias": fix.bias,
+                           "bias_std": fix.bias_std, "residuals": fix.residuals.tolist(), "chi2": fix.chi2,
+                           "dof": fix.dof, "p_value": fix.p_value, "mirror": fix.mirror,
+                           "warnings": list(fix.warnings)}, indent=1))
+    else:
+        _print(str(fix))
+    for w in caught:
+        if str(w.message) not in fix.warnings:
+            print(f"rbrlg: warning: {w.message}", file=sys.stderr)
+    return 0
+
+
+def cmd_watch(args):
+    import tempfile
+
+    from .io import RecordError, load_record
+    from .online import OnlineRate
+
+    noise = _noise_option(args.noise)
+    if args.target is not None and noise is None:
+        raise ValueError("--target needs --noise (the std comes from the noise model)")
+    if not (args.interval > 0):
+        raise ValueError(f"--interval must be > 0 s, got {args.interval}")
+    live = OnlineRate(args.method, m=args.m, noise=noise)
+    seen, idle = 0, 0.0
+    suffix = os.path.splitext(args.file)[1] or ".csv"
+    with tempfile.TemporaryDirectory(prefix="rbrlg-watch-") as scratch:
+        copy = os.path.join(scratch, "record" + suffix)
+        while True:
+            try:
+                with open(args.file, "rb") as f:
+                    data = f.read()
+            except FileNotFoundError:
+                data = b""
+            complete = data[: data.rfind(b"\n") + 1]  # a last line still being written waits
+            grown = False
+            if len(complete) > seen:
+                seen = len(complete)
+                with open(copy, "wb") as f:
+                    f.write(complete)
+                try:
+                    rec = load_record(copy, angle_unit=args.angle_unit, time_unit=args.time_unit)
+                except RecordError as e:
+                    message = str(e).replace(copy, args.file)
+                    if "at least" not in message and "is empty" not in message:
+                        raise RecordError(message) from None
+                    rec = None  # too short yet: wait for more lines
+                if rec is not None and rec.n > live.n:
+                    live.update(rec.dtheta[live.n:], rec.tau[live.n:])
+                    grown = True
+            if grown:
+                idle = 0.0
+                rate = live.rate
+                line = f"n {live.n:>8}  rate {'-' if rate is None else f'{rate:.6f}'} deg/h"
+                if noise is not None and rate is not None:
+                    std = live.std
+                    line += f"  std {std:.3g}"
+                    if args.target is not None:
+                        if std <= args.target:
+                            _print(line + "  target reached")
+                            return 0
+                        line += f"  left {_time_left(live, noise, args.target, rec.tau)}"
+                _print(line)
+            else:
+                idle += args.interval
+                if args.timeout is not None and idle >= args.timeout:
+                    _print(f"no new data for {args.timeout:g} s: stopped at n = {live.n}")
+                    return 0
+            time.sleep(args.interval)
+
+
+def _time_left(live, noise, target, tau):
+    """Measuring time still needed: the plan's least n for this method, minus n."""
+    from .plan import plan
+
+    pattern = np.asarray(tau[-4:])
+    row = plan(target, noise=noise, tau=pattern, methods=[live.method]).rows[0]
+    if row.n is None:
+        return row.floor
+    return _duration(max(0, row.n - live.n) * float(pattern.mean()))
+
+
 def _message(e: BaseException) -> str:
     """One line naming what went wrong, never empty."""
     text = str(e).strip()
@@ -538,7 +763,7 @@ def main(argv=None) -> int:
         parser.print_help()
         return 2
     handler = {"demo": cmd_demo, "analyze": cmd_analyze, "simulate": cmd_simulate, "choose-m": cmd_choose_m,
-               "plot": cmd_plot}[args.command]
+               "plot": cmd_plot, "plan": cmd_plan, "north": cmd_north, "watch": cmd_watch}[args.command]
     try:
         return handler(args)
     except KeyboardInterrupt:

@@ -262,6 +262,49 @@ FIGURE_CAPTIONS = {
 FIGURE_NAMES = tuple(FIGURE_CAPTIONS)
 
 
+def plan(p, *, tau, points=40, time_unit="s", time_scale=3600.0, rate_unit="°/h", ax=None):
+    """Standard deviation against measuring time for each estimator of a
+    :class:`rbrlg.plan.Plan`, with its target and each method's least ``n`` marked.
+
+    Parameters
+    ----------
+    p : Plan
+        From :func:`rbrlg.plan` with a target.
+    tau : float or array_like
+        The interval time or pattern the plan was made for (unit of the noise model).
+    points : int, default 40
+        Record lengths evaluated per method (log-spaced up to twice the longest plan).
+    time_unit, time_scale, rate_unit :
+        Axis labels; times are multiplied by ``time_scale`` (3600: hours to seconds).
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib Figure
+    """
+    from .plan import _pattern, method_std
+
+    pattern = _pattern(tau)
+    fig, ax = _axes(ax)
+    reached = [r.n for r in p.rows if r.n is not None]
+    top = max(8, 2 * max(reached)) if reached else 10**5
+    ns = np.unique(np.geomspace(1, top, points).round().astype(int))
+    for row in p.rows:
+        std = [method_std(row.method, int(k), pattern, p.noise, period=p.period, include_b2=p.include_b2)[0]
+               for k in ns]
+        t = np.array([np.resize(pattern, int(k)).sum() for k in ns]) * time_scale
+        line, = ax.loglog(t, std, label=row.method)
+        if row.n is not None:
+            ax.plot([row.T * time_scale], [row.std], "o", color=line.get_color())
+    if p.target_std is not None:
+        ax.axhline(p.target_std, color="k", ls="--", lw=1, label=f"target {p.target_std:.3g} {rate_unit}")
+    ax.set_xlabel(f"measuring time ({time_unit})")
+    ax.set_ylabel(f"rate std ({rate_unit})")
+    ax.legend(fontsize=8)
+    _log_ticks(ax)
+    return fig
+
+
 def save_analysis_figures(analysis, outdir, *, comparison=None, dpi=120, force=False) -> dict:
     """Draw the report's figures for an :class:`~rbrlg.analysis.Analysis` and save them as
     PNG in ``outdir``; returns ``{name: path}``. Each file is written atomically; a file
