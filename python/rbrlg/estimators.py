@@ -69,6 +69,21 @@ def weights(n, method, *, m=None, noise=None, tau=None) -> np.ndarray:
     return _rbrlg.weights(n, method, m)
 
 
+def _plain(a, ndim: int) -> bool:
+    return (type(a) is np.ndarray and a.ndim == ndim and a.dtype == _F64 and a.flags.c_contiguous
+            and a.flags.aligned)
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _plain_batch(dtheta, tau, w) -> bool:
+    """Whether ``weighted_rate`` can hand its arguments to the kernel as they are: 2-D
+    records, an (N,) tau and (N,) weights, all native aligned C-contiguous float64."""
+    return (_plain(dtheta, 2) and _plain(tau, 1) and _plain(w, 1) and tau.shape[0] == dtheta.shape[1]
+            and w.shape[0] == dtheta.shape[1] and dtheta.size > 0)
+
+
 def _is_dask(x) -> bool:
     return type(x).__module__.startswith("dask.array")
 
@@ -153,6 +168,10 @@ def weighted_rate(dtheta, tau, w):
     >>> rbrlg.weighted_rate([2.0, 2.0, 2.0], 1.0, [1, 2, 1])
     2.0
     """
+    if _plain_batch(dtheta, tau, w):
+        # the common call in a loop (native C-contiguous float64 records, one tau pattern,
+        # weights): straight to the kernel, which checks the values itself
+        return _rbrlg.weighted_rates(dtheta, tau, w)
     if _is_dask(dtheta):
         return _dask_rates(dtheta, tau, w)
     records, single = as_records(dtheta)
