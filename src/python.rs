@@ -788,6 +788,12 @@ fn chi2_ppf(p: f64, df: f64) -> PyResult<f64> {
     Ok(crate::quantile::chi2_ppf(p, df)?)
 }
 
+/// The chi-square survival function (p-value).
+#[pyfunction]
+fn chi2_sf(x: f64, df: f64) -> PyResult<f64> {
+    Ok(crate::quantile::chi2_sf(x, df)?)
+}
+
 #[pymodule(gil_used = false)]
 fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(weighted_rates, m)?)?;
@@ -813,7 +819,10 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(noise_ids, m)?)?;
     m.add_function(wrap_pyfunction!(deviation_confidence, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_ppf, m)?)?;
+    m.add_function(wrap_pyfunction!(chi2_sf, m)?)?;
     m.add_function(wrap_pyfunction!(bootstrap_fits, m)?)?;
     m.add("BLOCK_REPS", simulate::BLOCK_REPS)?;
+    // the one source of the version: Cargo.toml (maturin gives it to the wheel's metadata)
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -34,8 +34,29 @@ pub fn ln_gamma(x: f64) -> f64 {
 
 /// Regularised lower incomplete gamma `P(a, x)`.
 pub fn gamma_p(a: f64, x: f64) -> f64 {
+    match incomplete_gamma(a, x) {
+        Tail::Lower(p) => p,
+        Tail::Upper(q) => 1.0 - q,
+    }
+}
+
+/// Regularised upper incomplete gamma `Q(a, x) = 1 - P(a, x)`, accurate where it is small.
+pub fn gamma_q(a: f64, x: f64) -> f64 {
+    match incomplete_gamma(a, x) {
+        Tail::Lower(p) => 1.0 - p,
+        Tail::Upper(q) => q,
+    }
+}
+
+/// The tail that the series (`x < a + 1`) or the continued fraction computes directly.
+enum Tail {
+    Lower(f64),
+    Upper(f64),
+}
+
+fn incomplete_gamma(a: f64, x: f64) -> Tail {
     if x <= 0.0 {
-        return 0.0;
+        return Tail::Lower(0.0);
     }
     let log_front = -x + a * x.ln() - ln_gamma(a);
     if x < a + 1.0 {
@@ -48,7 +69,7 @@ pub fn gamma_p(a: f64, x: f64) -> f64 {
                 break;
             }
         }
-        return total * log_front.exp();
+        return Tail::Lower(total * log_front.exp());
     }
     let tiny = 1e-300;
     let mut b = x + 1.0 - a;
@@ -72,7 +93,26 @@ pub fn gamma_p(a: f64, x: f64) -> f64 {
             break;
         }
     }
-    1.0 - log_front.exp() * h
+    Tail::Upper(log_front.exp() * h)
+}
+
+/// The chi-square survival function `P(X > x)` with `df` degrees of freedom: the p-value of
+/// a goodness-of-fit sum.
+pub fn chi2_sf(x: f64, df: f64) -> Result<f64> {
+    if !(df.is_finite() && df > 0.0) {
+        return Err(Error::invalid(
+            "df",
+            format!("must be finite and > 0, got {df}"),
+        ));
+    }
+    if x.is_nan() {
+        return Err(Error::invalid("x", "is NaN"));
+    }
+    Ok(if x <= 0.0 {
+        1.0
+    } else {
+        gamma_q(0.5 * df, 0.5 * x)
+    })
 }
 
 /// The standard normal quantile (Acklam's rational approximation, relative 1e-9): only the

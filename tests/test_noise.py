@@ -273,6 +273,14 @@ def test_chi2_and_t_quantiles_match_scipy():
         assert t_ppf(0.975, nu) == pytest.approx(stats.t.ppf(0.975, nu), rel=5e-3)
     with pytest.raises(ValueError):
         chi2_ppf(1.0, 3)
+    from rbrlg._stats import chi2_sf
+
+    for df in (1, 2, 3, 4.5, 10, 100, 1000):
+        for x in (1e-3, 0.5, df / 2, df, 2 * df + 10, 10 * df + 50):
+            assert chi2_sf(x, df) == pytest.approx(stats.chi2.sf(x, df), rel=1e-9), (x, df)
+    assert chi2_sf(0.0, 3) == 1.0
+    with pytest.raises(ValueError, match="df"):
+        chi2_sf(1.0, 0.0)
 
 
 def test_curve_std_intervals_cover_at_their_level():

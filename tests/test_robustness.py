@@ -379,3 +379,19 @@ def test_a_memory_limit_gives_a_memory_error_not_an_abort():
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, preexec_fn=limit)
     assert p.returncode == 0, p.stderr
     assert p.stdout.split("\n")[:3] == ["MemoryError: n", "MemoryError: reps", "MemoryError: n"], p.stdout
+
+
+def test_import_is_light_and_every_public_name_resolves():
+    # `import rbrlg` loads no plotting, dataframe, scipy or dask module (they load with the
+    # functions that need them); every name of __all__ resolves, and the names shared by a
+    # function and its submodule (simulate, plan) stay the functions whatever loads first
+    code = (
+        "import sys, rbrlg; heavy = [m for m in ('matplotlib', 'dask', 'pandas', 'scipy') if m in sys.modules]; "
+        "import rbrlg.plan, rbrlg.simulate, rbrlg.north; "
+        "assert callable(rbrlg.simulate) and callable(rbrlg.plan), (rbrlg.simulate, rbrlg.plan); "
+        "missing = [n for n in rbrlg.__all__ if not hasattr(rbrlg, n)]; "
+        "print(heavy, missing, rbrlg.__version__)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out[:2] == ["[]", "[]"], out
+    assert out[2] == rbrlg.__version__ and set(dir(rbrlg)) >= set(rbrlg.__all__)

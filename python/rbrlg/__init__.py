@@ -7,64 +7,87 @@ core is Rust (``rbrlg._rbrlg``); every function takes numpy arrays and is unit-a
 a rate comes out in (unit of dtheta) / (unit of tau).
 """
 
-from importlib.metadata import PackageNotFoundError, version as _version
+import sys as _sys
+import types as _types
+from typing import TYPE_CHECKING
 
-from .estimators import mean_rate, moving_average_rate, weighted_rate, weights
-from .theory import (
-    EstimatorComparison,
-    EstimatorRow,
-    NoiseModel,
-    compare_estimators,
-    estimator_variance,
-    ma_variance_ratios,
-    optimal_m,
-    rate_uncertainty,
-)
+from ._rbrlg import BLOCK_REPS, __version__ as _rbrlg_version
 
-from .simulate import (
-    EARTH_RATE,
-    PAPER_LATITUDE,
-    PAPER_OMEGA0,
-    PAPER_TABLE1,
-    PAPER_TABLE2,
-    MonteCarloMethod,
-    MonteCarloResult,
-    RateTableRecord,
-    monte_carlo,
-    monte_carlo_dask,
-    simulate,
-    simulate_rate_table,
-)
-from .stability import (
-    AllanNoise,
-    Deviation,
-    allan_deviation,
-    allan_noise,
-    hadamard_deviation,
-    modified_allan_deviation,
-    time_deviation,
-    total_deviation,
-)
-from .noise import (
-    VarianceCurve,
-    fit_noise,
-    fit_variance_model,
-    rate_series,
-    variance_curve,
-)
-from .io import Record, RecordError, load_record, save_record
-from .analysis import Analysis, GlitchError, RateEstimate, Repair, analyze
-from .health import Glitch, Health, check_record
-from .plan import Plan, PlanRow, plan
-from .online import OnlineRate
-from .north import NorthFix, north_finding, north_from_records, plan_north, simulate_north
-from . import units
-from ._rbrlg import BLOCK_REPS
+#: The package version, from Cargo.toml (the extension carries it; no metadata lookup).
+__version__ = _rbrlg_version
 
-try:
-    __version__ = _version("rbrlg")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree
-    __version__ = "0.0.0"
+#: Where each public name lives. A submodule is imported the first time one of its names is
+#: used (PEP 562), so ``import rbrlg`` costs little more than numpy; ``dir(rbrlg)``,
+#: ``from rbrlg import *`` and type checkers see every name.
+_LAZY = {
+    "estimators": ("mean_rate", "moving_average_rate", "weighted_rate", "weights"),
+    "theory": ("EstimatorComparison", "EstimatorRow", "NoiseModel", "compare_estimators", "estimator_variance",
+               "ma_variance_ratios", "optimal_m", "rate_uncertainty"),
+    "simulate": ("EARTH_RATE", "PAPER_LATITUDE", "PAPER_OMEGA0", "PAPER_TABLE1", "PAPER_TABLE2", "MonteCarloMethod",
+                 "MonteCarloResult", "RateTableRecord", "monte_carlo", "monte_carlo_dask", "simulate",
+                 "simulate_rate_table"),
+    "stability": ("AllanNoise", "Deviation", "allan_deviation", "allan_noise", "hadamard_deviation",
+                  "modified_allan_deviation", "time_deviation", "total_deviation"),
+    "noise": ("VarianceCurve", "fit_noise", "fit_variance_model", "rate_series", "variance_curve"),
+    "io": ("Record", "RecordError", "load_record", "save_record"),
+    "analysis": ("Analysis", "GlitchError", "RateEstimate", "Repair", "analyze"),
+    "health": ("Glitch", "Health", "check_record"),
+    "plan": ("Plan", "PlanRow", "plan"),
+    "online": ("OnlineRate",),
+    "north": ("NorthFix", "north_finding", "north_from_records", "plan_north", "simulate_north"),
+}
+_WHERE = {name: module for module, names in _LAZY.items() for name in names}
+_SUBMODULES = ("units", "plot", "report", "cli", "health", "north", "online", "plan", "io", "analysis", "noise",
+               "stability", "simulate", "theory", "estimators")
+
+
+def __getattr__(name):
+    import importlib
+
+    if name in _WHERE:
+        value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+        globals()[name] = value  # the next access is a plain attribute
+        return value
+    if name in _SUBMODULES:
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'rbrlg' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
+
+
+class _Package(_types.ModuleType):
+    """``rbrlg.simulate`` and ``rbrlg.plan`` name functions and submodules alike: the import
+    system sets a package attribute to each submodule it loads, which would hide the function
+    loaded lazily before it. The functions win, as they did when everything loaded eagerly."""
+
+    def __setattr__(self, name, value):
+        if name in _WHERE and isinstance(value, _types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+_sys.modules[__name__].__class__ = _Package
+
+
+if TYPE_CHECKING:  # what a type checker sees; at run time the names load on first use
+    from . import units
+    from .analysis import Analysis, GlitchError, RateEstimate, Repair, analyze
+    from .estimators import mean_rate, moving_average_rate, weighted_rate, weights
+    from .health import Glitch, Health, check_record
+    from .io import Record, RecordError, load_record, save_record
+    from .noise import VarianceCurve, fit_noise, fit_variance_model, rate_series, variance_curve
+    from .north import NorthFix, north_finding, north_from_records, plan_north, simulate_north
+    from .online import OnlineRate
+    from .plan import Plan, PlanRow, plan
+    from .simulate import (EARTH_RATE, PAPER_LATITUDE, PAPER_OMEGA0, PAPER_TABLE1, PAPER_TABLE2, MonteCarloMethod,
+                           MonteCarloResult, RateTableRecord, monte_carlo, monte_carlo_dask, simulate,
+                           simulate_rate_table)
+    from .stability import (AllanNoise, Deviation, allan_deviation, allan_noise, hadamard_deviation,
+                            modified_allan_deviation, time_deviation, total_deviation)
+    from .theory import (EstimatorComparison, EstimatorRow, NoiseModel, compare_estimators, estimator_variance,
+                         ma_variance_ratios, optimal_m, rate_uncertainty)
 
 __all__ = [
     "__version__",

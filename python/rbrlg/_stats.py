@@ -19,6 +19,11 @@ def chi2_ppf(p: float, df: float) -> float:
     return _rbrlg.chi2_ppf(float(p), float(df))
 
 
+def chi2_sf(x: float, df: float) -> float:
+    """``P(X > x)`` for a chi-square ``X`` with ``df`` degrees of freedom (computed in Rust)."""
+    return _rbrlg.chi2_sf(float(x), float(df))
+
+
 def t_ppf(p: float, nu: float) -> float:
     """Student's t quantile: exact for 1 and 2 degrees of freedom, else the Cornish-Fisher
     expansion of Abramowitz & Stegun 26.7.5 (better than 0.5 % for nu >= 3)."""

@@ -230,9 +230,9 @@ def north_finding(rates, positions, *, latitude, noise=None, std=None, tilt=0.0)
     cov = cov * np.array([[math.degrees(1) ** 2, math.degrees(1)], [math.degrees(1), 1.0]])
     p_value = None
     if dof > 0 and not scaled:
-        from scipy.stats import chi2 as _chi2  # noqa: PLC0415
+        from ._stats import chi2_sf
 
-        p_value = float(_chi2.sf(chi2, dof))
+        p_value = chi2_sf(chi2, dof)
         if p_value < 0.01:
             warn.append(f"the residuals are inconsistent with the stated std (chi2 = {chi2:.3g} for {dof} dof, "
                         f"p = {p_value:.2g}): the noise is larger than stated, or the rates are not static")
