@@ -9,8 +9,9 @@ statistically the same ones), then prints the median wall time of each side, the
 Each timed call starts from rest: a pause of REST seconds first lets every thread pool idle
 (OpenBLAS's threads spin ~0.1 s after a call and would otherwise take the cores of whichever
 side runs next), as a call from a notebook does; --back-to-back times the calls in a loop
-without the pause instead (pools warm, as inside a user's own loop). Use --only to run some
-groups.
+without the pause instead (pools warm, as inside a user's own loop); in both, each side starts
+after the same pause, so that neither runs while the other's threads still spin. Use --only to
+run some groups.
 For a fair numpy, run it without OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE if they are set:
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/run.py
 """
@@ -29,6 +30,7 @@ import numpy as np
 import rbrlg
 
 REST = 0.15  # s; longer than OpenBLAS's spin after a call (measured ~0.1 s here)
+SETTLE = 0.15  # s before each side's warm-up, in both regimes
 NOISE = rbrlg.PAPER_TABLE1[1, 1]
 PATTERN = np.array([2.4, 2.55, 2.4, 2.55]) / 3600  # interval times, h
 
@@ -47,6 +49,7 @@ def _status(key):
 def measure(fn, repeat):
     """(median seconds, peak MB above the resident size before), the result of the last run."""
     gc.collect()
+    time.sleep(SETTLE)  # whatever ran before (the other side, a check) has gone quiet
     out = fn()  # warm-up (and the result to check)
     times = []
     peak = 0.0
