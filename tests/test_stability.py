@@ -198,9 +198,9 @@ def test_allan_noise_bad_input(call, word):
 def test_allan_noise_of_ieee952_synthetic_data():
     # 30 records of 2^20 samples at 100 Hz (2.9 h) with quantization, angle random walk, bias
     # instability and rate random walk (crossovers at 0.05 s, 20 s and 300 s), no ramp.
-    # B within +-5 % (the mean's sampling error is 0.8 %), K within +-10 % among the seeds
-    # that resolve it (3.7 %), the reported errors of B and K 0.7-1.4 times the scatter over
-    # seeds (the scatter itself known to about +-14 %), and the absent ramp resolved rarely.
+    # B within +-5 % (the mean's sampling error is 0.8 %), the reported errors 0.7-1.4 times
+    # the scatter over seeds (the scatter itself known to about +-14 %), K below (the weak
+    # terms stay in the fit, so B's value and error allow for K), the absent ramp rarely.
     # Q's error is cautious, 1.6 times its scatter: white phase noise mixed with white rate
     # noise is identified as flicker phase noise at the shortest taus, whose EDF is smaller
     # than the mixture's (the EDF is Greenhall's for one integer noise type).
@@ -213,13 +213,18 @@ def test_allan_noise_of_ieee952_synthetic_data():
     for seed in range(30):
         y = ieee952_rate(2**20, tau0, np.random.default_rng(100 + seed), Q=q, N=n_, B=b, K=k)
         fits.append(rbrlg.allan_noise(rbrlg.allan_deviation(y, tau0)))
-    for name, truth, bias, most in (("Q", q, 0.05, 1.8), ("N", n_, 0.05, 1.4), ("B", b, 0.05, 1.4),
-                                    ("K", k, 0.10, 1.4)):
+    for name, truth, bias, most, least in (("Q", q, 0.05, 1.8, 30), ("N", n_, 0.05, 1.4, 30),
+                                           ("B", b, 0.05, 1.4, 30), ("K", k, 0.20, 1.4, 5)):
         i = "QNBKR".index(name)
         got = [(getattr(f, name), f.stderr[i]) for f in fits if getattr(f, name) is not None]
-        assert len(got) >= 25, name
+        assert len(got) >= least, name
         rel = np.array([g for g, _ in got]) / truth
         err = np.array([e for _, e in got]) / truth
         assert abs(rel.mean() - 1) <= bias, (name, rel.mean())
         assert 0.7 <= err.mean() / rel.std() <= most, (name, err.mean(), rel.std())
-    assert sum(f.R is not None for f in fits) <= 4
+    # K is at the edge of what 2.9 h resolve (its squared coefficient about twice its error):
+    # resolved in 7 of the 30 (those are biased up by the selection), elsewhere an upper limit
+    # that holds the truth in 21 of 23 (one-sided 95 %)
+    limits = [f.upper[3] for f in fits if f.K is None]
+    assert np.mean(np.array(limits) >= k) >= 0.85
+    assert sum(f.R is not None for f in fits) <= 2  # the absent ramp (a 2.3 % test each)

@@ -169,7 +169,7 @@ def variance_curve(dtheta, tau, n_values, *, method="mean", m=None, noise=None) 
     >>> noise = rbrlg.PAPER_TABLE1[1, 1]
     >>> d = rbrlg.simulate(12000, tau=2.4 / 3600, omega0=7.1, noise=noise, seed=1)
     >>> curve = rbrlg.variance_curve(d, 2.4 / 3600, range(40, 161, 4), method="moving_average", m=13)
-    >>> curve.segments[0]
+    >>> int(curve.segments[0])
     300
     """
     d = as_float_array(dtheta, "dtheta")

@@ -3,7 +3,9 @@
 
 from __future__ import annotations
 
+import inspect
 import math
+import textwrap
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -377,10 +379,12 @@ def total_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_
 
 
 # the family shares one signature: each docstring gets the common sections before its example
+# (dedented first: Python 3.13 strips docstring indentation at compile time, 3.11 does not)
 for _f, _kind, _lowest in ((modified_allan_deviation, "mdev", -2), (time_deviation, "tdev", -2),
                            (hadamard_deviation, "ohdev", -4), (total_deviation, "totdev", -2)):
-    _head, _example = _f.__doc__.split("\n\n    Examples")
-    _f.__doc__ = _head + _family_doc(_kind, _lowest).rstrip() + "\n\n    Examples" + _example
+    _head, _example = inspect.cleandoc(_f.__doc__).split("\n\nExamples\n")
+    _f.__doc__ = (_head.rstrip() + "\n\n" + textwrap.dedent(_family_doc(_kind, _lowest)).strip() + "\n\nExamples\n"
+                  + _example)
 
 
 #: Allan variance of the five IEEE 952/647 terms per unit coefficient squared.
@@ -593,9 +597,10 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
     high scatter point pulls the fit, and a point with few degrees of freedom counts little.
     The errors of a :class:`Deviation`'s fit allow for the correlation of its points (they
     come from one series), from a table of correlations by noise type and octave distance.
-    A term at its bound, or less than twice its standard error, is unresolved (an absent
-    term is then taken for present in about 2 % of records, not 16 %): it is None with a
-    one-sided 95 % upper limit, and the resolved terms are refitted without it
+    A term whose squared coefficient is less than twice its standard error is unresolved
+    (an absent term is then taken for present in about 2 % of records): it is None with a
+    one-sided 95 % upper limit, and it stays in the fit, so that the resolved terms' values
+    and errors allow for it; a term at its bound (0) is dropped and the rest refitted
     (docs/theory.md, "Allan variance").
 
     Parameters
@@ -631,7 +636,7 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
 
     Examples
     --------
-    >>> y = np.random.default_rng(1).normal(size=2**16)
+    >>> y = np.random.default_rng(0).normal(size=2**16)
     >>> fit = rbrlg.allan_noise(rbrlg.allan_deviation(y, 1.0))
     >>> fit.resolved, round(fit.N, 1)
     (('N',), 1.0)
@@ -689,7 +694,10 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
     if markov:
         grid = np.geomspace(ts.min() / 2, ts.max() * 2, 61)
         tc = min(grid, key=lambda g: solve(fitted, g)[2])
-    # the resolved set: drop the unresolved terms and refit until none is left to drop
+    # the fit: terms at the bound (0, or an undefined error) are dropped and the rest refitted
+    # until none is left at it; a term kept but below twice its error (on the squared
+    # coefficient: a one-sided 2.3 % test for an absent term) stays in the fit, so that the
+    # others' values and errors allow for it, and is reported unresolved
     names = list(fitted)
     coef, cov, _ = solve(names, tc)
     first = dict(zip(names, zip(coef, np.sqrt(np.maximum(np.diag(cov), 0.0)))))
@@ -697,12 +705,10 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
     markov_on = markov
     while True:
         se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        # resolved: the term above twice its error, se(sqrt c) = se(c) / (2 sqrt c) < sqrt(c) / 2
-        bad = [i for i in range(len(coef)) if not (coef[i] > 0 and se[i] < coef[i])]
+        bad = [i for i in range(len(coef)) if not (coef[i] > 0 and np.isfinite(se[i]))]
         if not bad:
             break
-        # drop the worst (largest relative error) one at a time
-        worst = max(bad, key=lambda i: se[i] / coef[i] if coef[i] > 0 else math.inf)
+        worst = bad[0]
         if markov_on and worst == len(coef) - 1:
             markov_on = False
         else:
@@ -712,31 +718,41 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
             break
         coef, cov, _ = solve(names, tc if markov_on else None)
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    strong = [i for i in range(len(coef)) if 2 * se[i] < coef[i]]
+    kept = names
+    names = [kept[i] for i in strong if i < len(kept)]
+    markov_resolved = markov_on and (len(coef) - 1) in strong
     scale = {n: ea + et * _TIME_POWER2[n] // 2 for n in _NAMES}
     values, errors, uppers = {}, {}, {}
-    for i, n in enumerate(names):
+    for i, n in enumerate(kept):
         c = math.sqrt(coef[i])
-        values[n] = _ldexp(c, scale[n])
-        errors[n] = _ldexp(se[i] / (2 * c), scale[n])
+        if i in strong:
+            values[n] = _ldexp(c, scale[n])
+            errors[n] = _ldexp(se[i] / (2 * c), scale[n])
+        else:
+            uppers[n] = _ldexp(math.sqrt(coef[i] + _Z95 * se[i]), scale[n])
     for n in fitted:
-        if n not in values:
+        if n not in values and n not in uppers:
             c0, s0 = first[n]
-            uppers[n] = _ldexp(math.sqrt(c0 + _Z95 * s0), scale[n])
+            uppers[n] = _ldexp(math.sqrt(max(c0, 0.0) + _Z95 * s0), scale[n])
     markov_out = markov_se = markov_up = None
     kq = ea - et // 2  # q_c scales as K
-    if markov_on:
+    if markov_resolved:
         q = math.sqrt(coef[-1])
         markov_out = (_ldexp(q, kq), _ldexp(float(tc), et))
         markov_se = _ldexp(se[-1] / (2 * q), kq)
     elif markov:
-        markov_up = _ldexp(math.sqrt(markov_first[0] + _Z95 * markov_first[1]), kq)
+        c0, s0 = (coef[-1], se[-1]) if markov_on else markov_first
+        markov_up = _ldexp(math.sqrt(max(c0, 0.0) + _Z95 * s0), kq)
+    strong_idx = strong
+    cov = cov[np.ix_(strong_idx, strong_idx)] if len(strong_idx) else np.zeros((0, 0))
     out = ([values.get(n) for n in _NAMES] + [errors.get(n) for n in _NAMES] + [uppers.get(n) for n in _NAMES]
            + list(markov_out or ()) + [markov_se, markov_up])
     if not all(x is None or math.isfinite(x) for x in out):
         raise ValueError("taus: a fitted coefficient (or its error) overflows the float range in these units; "
                          "express taus in a larger time unit")
-    # the covariance of the squared coefficients in the caller's units
-    p = [2 * scale[n] for n in names] + ([2 * kq] if markov_on else [])
+    # the covariance of the resolved squared coefficients in the caller's units
+    p = [2 * scale[n] for n in names] + ([2 * kq] if markov_resolved else [])
     with np.errstate(over="ignore"):
         cov_out = np.ldexp(cov, np.add.outer(p, p).astype(int)) if len(p) else None
     if cov_out is not None:
