@@ -189,3 +189,27 @@ def test_sums_that_overflow_are_rescaled_and_only_a_true_overflow_is_an_error():
     assert rbrlg.mean_rate([1e308, 1e308], 1.0) == 1e308
     with pytest.raises(ValueError, match="dtheta.*overflows"):
         rbrlg.mean_rate([1e308, 1e308], 1e-10)
+
+
+def test_labelled_containers_give_records_by_column():
+    # a one-column DataFrame is one record (it was read as N one-sample records), a wide
+    # frame one record per column, a Series one record; a DataArray's time dimension is the
+    # samples whatever its position
+    pd = pytest.importorskip("pandas")
+    n = 200
+    tau = np.resize([2.4, 2.55, 2.4, 2.55], n) / 3600
+    d = rbrlg.simulate(n, tau=tau, omega0=7.1, noise=rbrlg.PAPER_TABLE1[1, 1], seed=1)
+    df = pd.DataFrame({"dth": d, "tau": tau})
+    want = rbrlg.mean_rate(d, tau)
+    assert rbrlg.mean_rate(df[["dth"]], df[["tau"]]) == want
+    assert rbrlg.mean_rate(df["dth"], df["tau"]) == want
+    wide = pd.DataFrame({"a": d, "b": 2 * d})
+    np.testing.assert_allclose(rbrlg.moving_average_rate(wide, pd.DataFrame({"a": tau, "b": tau}), 13),
+                               [rbrlg.moving_average_rate(d, tau, 13), 2 * rbrlg.moving_average_rate(d, tau, 13)])
+    with pytest.raises(TypeError, match="dtheta"):
+        rbrlg.mean_rate(pd.DataFrame({"a": ["x"] * 3}), 1.0)
+    xr = pytest.importorskip("xarray")
+    da = xr.DataArray(np.vstack([d, 3 * d]).T, dims=("time", "record"))
+    np.testing.assert_allclose(rbrlg.mean_rate(da, tau), [want, 3 * want])
+    with pytest.raises(ValueError, match="time dimension"):
+        rbrlg.mean_rate(xr.DataArray(np.vstack([d, d]), dims=("a", "b")), tau)

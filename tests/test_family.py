@@ -203,3 +203,24 @@ def test_exact_white_fm_edf_of_the_hadamard_and_total_variance(rng):
     oa = rbrlg.allan_deviation(y[0], 1.0, taus=[1, 2], alpha=0)
     np.testing.assert_allclose(tot.edf[:2], oa.edf)
     assert tot.edf[2] == pytest.approx(1.5 * 258 / 4)  # NIST SP 1065 Table 7 from m = 4 on (258 phases)
+
+
+@pytest.mark.parametrize("kind", sorted(FAMILY))
+def test_allantools_style_call(kind, rng):
+    # rate= is the sampling frequency, as in allantools; the old rate= for the data still
+    # works for a release, with a DeprecationWarning
+    ours, theirs = FAMILY[kind]
+    y = rng.normal(size=2000)
+    got = ours(y, rate=4.0, taus="octave")
+    want = theirs(y, rate=4.0, data_type="freq", taus="octave")
+    np.testing.assert_allclose(got.taus, want[0], rtol=1e-14)
+    np.testing.assert_allclose(got.dev, want[1], rtol=1e-10)
+    with pytest.warns(DeprecationWarning, match="rate= for the data"):
+        old = ours(rate=y, tau0=0.25)
+    np.testing.assert_array_equal(old.dev, got.dev)
+    with pytest.raises(ValueError, match="tau0 and rate"):
+        ours(y, 0.25, rate=4.0)
+    with pytest.raises(TypeError, match="tau0"):
+        ours(y)
+    with pytest.raises(ValueError, match="rate"):
+        ours(y, rate=0.0)

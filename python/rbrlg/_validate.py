@@ -136,9 +136,36 @@ def as_float_array(value, name: str) -> np.ndarray:
         return np.array(arr, dtype=np.float64, order="C")
 
 
+_TIME_DIMS = ("time", "t", "sample", "samples", "n", "index")
+
+
+def samples_last(value, name: str):
+    """Labelled containers in the samples-along-the-last-axis layout the estimators use:
+    a pandas DataFrame holds one record per column (rows are samples: a one-column frame is
+    one record), a Series one record; an xarray DataArray has its time dimension (named
+    time, t, sample(s), n or index) moved last. Anything else is returned as it is. Neither
+    library is imported here."""
+    module = type(value).__module__ or ""
+    if module.startswith("pandas") and hasattr(value, "columns") and hasattr(value, "to_numpy"):
+        try:
+            arr = value.to_numpy(dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            raise TypeError(f"{name}: a DataFrame of numbers is needed ({e})") from None
+        return arr[:, 0] if arr.shape[1] == 1 else arr.T
+    if module.startswith("xarray") and hasattr(value, "dims") and hasattr(value, "transpose"):
+        dims = [d for d in value.dims if str(d).lower() in _TIME_DIMS]
+        if len(value.dims) > 1:
+            if len(dims) != 1:
+                raise ValueError(f"{name}: a {len(value.dims)}-D DataArray needs one time dimension named one of "
+                                 f"{_TIME_DIMS}, got dims {value.dims}")
+            value = value.transpose(..., dims[0])
+        return value.values
+    return value
+
+
 def as_records(dtheta) -> tuple[np.ndarray, bool]:
     """``dtheta`` as a 2-D float64 array of records and whether it was one (N,) record."""
-    arr = as_float_array(dtheta, "dtheta")
+    arr = as_float_array(samples_last(dtheta, "dtheta"), "dtheta")
     if arr.ndim not in (1, 2):
         raise ValueError(
             f"dtheta must be 1-D (one record) or 2-D (one record per row), got {arr.ndim}-D"
@@ -151,7 +178,7 @@ def as_records(dtheta) -> tuple[np.ndarray, bool]:
 
 def as_tau(tau, shape: tuple[int, ...]) -> np.ndarray:
     """``tau`` as 0-D (one value), (N,) (one pattern for every record) or (R, N)."""
-    t = as_float_array(tau, "tau")
+    t = as_float_array(samples_last(tau, "tau"), "tau")
     if t.ndim == 0:
         return t
     try:

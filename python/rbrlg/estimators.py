@@ -175,7 +175,7 @@ def weighted_rate(dtheta, tau, w):
     if _is_dask(dtheta):
         return _dask_rates(dtheta, tau, w)
     records, single = as_records(dtheta)
-    t = as_tau(tau, np.shape(dtheta) if not single else (records.shape[1],))
+    t = as_tau(tau, records.shape if not single else (records.shape[1],))
     w = as_float_array(w, "w")
     if w.ndim != 1:
         raise ValueError(f"w must be 1-D, got {w.ndim}-D")

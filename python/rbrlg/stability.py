@@ -6,6 +6,7 @@ from __future__ import annotations
 import inspect
 import math
 import textwrap
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -162,9 +163,33 @@ def _edf_arg(edf) -> bool:
     return edf == "greenhall"
 
 
-def _deviation(kind, y, tau0, taus, data_type, confidence, alpha, edf) -> Deviation:
+def _sample_interval(y, tau0, rate):
+    """``(y, tau0)`` from the family's arguments: ``tau0``, or allantools' ``rate=`` (the
+    sampling frequency, ``tau0 = 1 / rate``); ``rate=`` holding the data is the old name of
+    ``y`` (deprecated)."""
+    if y is None and rate is not None and np.ndim(rate) > 0:
+        warnings.warn("rate= for the data is deprecated and will be removed in the next minor release: pass the "
+                      "data as y (rate= is now the sampling frequency, as in allantools)", DeprecationWarning,
+                      stacklevel=4)
+        y, rate = rate, None
+    if y is None:
+        raise TypeError("y (the rate or phase samples) is required")
+    if rate is not None:
+        if tau0 is not None:
+            raise ValueError("tau0 and rate: give the sample interval tau0 or the sampling frequency rate, not both")
+        f = as_float(rate, "rate")
+        if not (math.isfinite(f) and f > 0 and math.isfinite(1.0 / f)):
+            raise ValueError(f"rate (the sampling frequency, 1 / tau0) must be finite and > 0, got {rate!r}")
+        return y, 1.0 / f
+    if tau0 is None:
+        raise TypeError("tau0 (the sample interval) is required, or rate= (the sampling frequency, as in allantools)")
+    return y, tau0
+
+
+def _deviation(kind, y, tau0, taus, data_type, confidence, alpha, edf, rate=None) -> Deviation:
     """The one implementation behind the deviation family (docs/theory.md, "Confidence of a
     deviation", "The deviation family")."""
+    y, tau0 = _sample_interval(y, tau0, rate)
     if data_type not in ("freq", "phase"):
         raise ValueError(f"data_type must be 'freq' or 'phase', got {data_type!r}")
     name = "y"
@@ -224,7 +249,8 @@ _FAMILY_DOC = """
         Rate samples (e.g. :func:`rate_series` of a record), any rate unit; or, with
         ``data_type="phase"``, angle samples (the deviation is then of their rate).
     tau0 : float
-        Sample interval (> 0), any time unit.
+        Sample interval (> 0), any time unit. Or, as in allantools, ``rate=`` (the sampling
+        frequency, ``1 / tau0``; keyword only).
     taus : {{"octave", "decade", "all"}} or array_like
         Averaging times, in the unit of ``tau0``. The named grids keep, as allantools
         does, only the factors with more than one term; explicit times are rounded to
@@ -256,8 +282,8 @@ def _family_doc(kind, lowest=-2, edf="Only the Allan deviation has an exact whit
     return _FAMILY_DOC.format(kind=kind, lowest=lowest, edf=edf)
 
 
-def allan_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_SIGMA, alpha=None,
-                    edf="exact") -> Deviation:
+def allan_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type="freq", confidence=ONE_SIGMA,
+                    alpha=None, edf="exact") -> Deviation:
     """Overlapping Allan deviation of a uniformly sampled rate (or phase) series, with its
     confidence interval.
 
@@ -278,7 +304,8 @@ def allan_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_
         Rate samples (e.g. :func:`rate_series` of a record), any rate unit; or, with
         ``data_type="phase"``, angle samples (the deviation is then of their rate).
     tau0 : float
-        Sample interval (> 0), any time unit.
+        Sample interval (> 0), any time unit. Or, as in allantools, ``rate=`` (the sampling
+        frequency, ``1 / tau0``; keyword only).
     taus : {"octave", "decade", "all"} or array_like
         Averaging times, in the unit of ``tau0``; explicit times are rounded to whole
         multiples of it, merged, and refused when outside the data.
@@ -311,11 +338,11 @@ def allan_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_
     >>> bool(np.all((dev.lo < dev.dev) & (dev.dev < dev.hi)))
     True
     """
-    return _deviation("oadev", y, tau0, taus, data_type, confidence, alpha, edf)
+    return _deviation("oadev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
 
 
-def modified_allan_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_SIGMA, alpha=None,
-                             edf="exact") -> Deviation:
+def modified_allan_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type="freq", confidence=ONE_SIGMA,
+                             alpha=None, edf="exact") -> Deviation:
     """Modified Allan deviation (MDEV) with its confidence interval: the averages over
     ``m`` samples are themselves averaged before differencing, which separates white from
     flicker phase noise. The numbers of ``allantools.mdev``; the EDF is Greenhall's for the
@@ -327,11 +354,11 @@ def modified_allan_deviation(y, tau0, taus="octave", *, data_type="freq", confid
     >>> dev.kind
     'mdev'
     """
-    return _deviation("mdev", y, tau0, taus, data_type, confidence, alpha, edf)
+    return _deviation("mdev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
 
 
-def time_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_SIGMA, alpha=None,
-                   edf="exact") -> Deviation:
+def time_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type="freq", confidence=ONE_SIGMA,
+                   alpha=None, edf="exact") -> Deviation:
     """Time deviation (TDEV), ``tau MDEV / sqrt(3)``, in the unit of the phase (rate x time:
     an angle for a gyro), with the confidence of the modified deviation. The numbers of
     ``allantools.tdev``.
@@ -342,11 +369,11 @@ def time_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_S
     >>> dev.kind
     'tdev'
     """
-    return _deviation("tdev", y, tau0, taus, data_type, confidence, alpha, edf)
+    return _deviation("tdev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
 
 
-def hadamard_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_SIGMA, alpha=None,
-                       edf="exact") -> Deviation:
+def hadamard_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type="freq", confidence=ONE_SIGMA,
+                       alpha=None, edf="exact") -> Deviation:
     """Overlapping Hadamard deviation (third differences of the phase): insensitive to a
     linear drift of the rate, and it converges for noise as red as alpha = -4. The numbers of
     ``allantools.ohdev``; the EDF is Greenhall's for d = 3.
@@ -357,11 +384,11 @@ def hadamard_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=O
     >>> dev.kind
     'ohdev'
     """
-    return _deviation("ohdev", y, tau0, taus, data_type, confidence, alpha, edf)
+    return _deviation("ohdev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
 
 
-def total_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_SIGMA, alpha=None,
-                    edf="exact") -> Deviation:
+def total_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type="freq", confidence=ONE_SIGMA,
+                    alpha=None, edf="exact") -> Deviation:
     """Total deviation (TOTDEV): the overlapping Allan deviation of the phase extended by
     reflection at both ends, with more degrees of freedom at long averaging times (NIST SP
     1065 eq 25). The numbers of ``allantools.totdev``; the EDF is NIST SP 1065 Table 7's
@@ -375,7 +402,7 @@ def total_deviation(y, tau0, taus="octave", *, data_type="freq", confidence=ONE_
     >>> dev.kind
     'totdev'
     """
-    return _deviation("totdev", y, tau0, taus, data_type, confidence, alpha, edf)
+    return _deviation("totdev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
 
 
 # the family shares one signature: each docstring gets the common sections before its example
