@@ -226,3 +226,19 @@ def test_plot_deviation_draws_every_kind_with_its_band(rng):
     plt.close(fig)
     with pytest.raises(TypeError, match="Deviation"):
         plot.deviation(y)
+
+
+def test_results_have_short_reprs_and_notebook_tables():
+    # every result prints in a line and shows a small table in Jupyter (arrays summarised)
+    noise = rbrlg.PAPER_TABLE1[1, 1]
+    rec = rbrlg.simulate_rate_table(3000, seed=2)
+    a = rbrlg.analyze(rec.dtheta, rec.tau)
+    mc = rbrlg.monte_carlo(40, tau=2.4 / 3600, noise=noise, methods=["mean", "blue"], reps=200, seed=1, progress=False)
+    for obj in (rec, a, a.ma_curve, a.allan_deviation, a.allan, a.noise, mc,
+                rbrlg.plan(1e-3, noise=noise, tau=rec.tau[:4])):
+        assert len(repr(obj)) <= 300, type(obj).__name__
+        page = obj._repr_html_()
+        assert page.startswith("<table") and page.count("<tr>") <= 16, type(obj).__name__
+    assert rbrlg.summary(a).startswith("record: n = 3000")
+    with pytest.raises(TypeError, match="analysis"):
+        rbrlg.summary(rec)

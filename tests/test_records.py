@@ -364,3 +364,16 @@ def test_rate_uncertainty_with_the_records_own_fitted_noise_covers():
             inside[k] += abs(rbrlg.weighted_rate(d, tau, w) - 7.1) <= U
     rate = inside / len(records)
     assert np.all(np.abs(rate - 0.95) <= 0.02), rate
+
+
+def test_a_record_that_resolves_no_noise_term_is_never_given_a_zero_uncertainty():
+    # 2000 intervals of the paper's instrument resolve none of B², sigma_R², sigma_Q²: the
+    # uncertainties then use the terms' upper limits (a bound), never a model of zeros (U = 0)
+    rec = rbrlg.simulate_rate_table(2000, seed=1)
+    a = rbrlg.analyze(rec.dtheta, rec.tau)
+    assert a.noise_source == "upper limits"
+    assert any("no noise term is resolved" in w for w in a.warnings)
+    for e in a.estimates:
+        assert e.std > 0 and e.U > 0
+        assert abs(e.rate - rec.omega0) <= e.U
+    assert "upper limit" in rbrlg.summary(a)

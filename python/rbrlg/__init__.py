@@ -30,7 +30,7 @@ _LAZY = {
                   "modified_allan_deviation", "time_deviation", "total_deviation"),
     "noise": ("VarianceCurve", "fit_noise", "fit_variance_model", "rate_series", "variance_curve"),
     "io": ("Record", "RecordError", "load_record", "save_record"),
-    "analysis": ("Analysis", "GlitchError", "RateEstimate", "Repair", "analyze"),
+    "analysis": ("Analysis", "GlitchError", "RateEstimate", "Repair", "analyze", "summary"),
     "health": ("Glitch", "Health", "check_record"),
     "plan": ("Plan", "PlanRow", "plan"),
     "online": ("OnlineRate",),
@@ -73,7 +73,7 @@ _sys.modules[__name__].__class__ = _Package
 
 if TYPE_CHECKING:  # what a type checker sees; at run time the names load on first use
     from . import units
-    from .analysis import Analysis, GlitchError, RateEstimate, Repair, analyze
+    from .analysis import Analysis, GlitchError, RateEstimate, Repair, analyze, summary
     from .estimators import mean_rate, moving_average_rate, weighted_rate, weights
     from .health import Glitch, Health, check_record
     from .io import Record, RecordError, load_record, save_record
@@ -129,6 +129,7 @@ __all__ = [
     "save_record",
     "Analysis",
     "analyze",
+    "summary",
     "GlitchError",
     "RateEstimate",
     "Repair",

@@ -94,10 +94,33 @@ class Analysis:
     extra: dict = field(default_factory=dict)
     allan_deviation: Deviation | None = None
     noise_used: NoiseModel | None = None
-    noise_source: str | None = None  # "fit" (this record's) or "given"
+    noise_source: str | None = None  # "fit" (this record's), "upper limits" (none resolved) or "given"
     health: Health | None = None
     repair: Repair | None = None
     warnings: tuple[str, ...] = ()
+
+    def __repr__(self) -> str:
+        best = next((e for e in self.estimates if e.name.startswith("BLUE")), self.estimates[0] if self.estimates
+                    else None)
+        rate = "" if best is None else (f", {best.name} {best.rate:.6f}" + (
+            "" if best.U is None else f" ± {best.U:.2g}") + " deg/h")
+        noise = "" if self.noise is None else f", noise {self.noise.paper_form()}"
+        return f"Analysis(n={self.n}{rate}{noise}, {len(self.warnings)} warning(s))"
+
+    def _repr_html_(self) -> str:
+        import html
+
+        from ._repr import table
+
+        est = self.estimates
+        parts = [table({"estimator": [e.name for e in est], "m": [e.m for e in est],
+                        "rate (deg/h)": [e.rate for e in est], "u": [e.std for e in est], "U": [e.U for e in est]},
+                       caption=f"static rate, {self.n} samples")]
+        if self.noise is not None:
+            parts.append(self.noise._repr_html_())
+        if self.warnings:
+            parts.append("<ul>" + "".join(f"<li>{html.escape(w)}</li>" for w in self.warnings[:8]) + "</ul>")
+        return "".join(parts)
 
     def estimate(self, name: str) -> RateEstimate:
         for e in self.estimates:
@@ -423,7 +446,15 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
         dropped = [name for name, v, u in zip(("b2", "sigma_r2", "sigma_q2"),
                                               (noise_used.b2, noise_used.sigma_r2, noise_used.sigma_q2),
                                               noise_used.upper or (None,) * 3) if u is not None]
-        if dropped:
+        if len(dropped) == 3:
+            # nothing resolved: a model of zeros would claim U = 0; bound the uncertainty instead
+            noise_used, source = NoiseModel(*noise_used.upper), "upper limits"
+            warnings.append("no noise term is resolved by this record: the uncertainties use every term at its "
+                            "one-sided 95 % upper limit (" + ", ".join(
+                                f"{n} < {u:.3g}" for n, u in zip(dropped, (noise_used.b2, noise_used.sigma_r2,
+                                                                          noise_used.sigma_q2)))
+                            + "), a bound, not an estimate; pass noise= (--noise) from a long record")
+        elif dropped:
             warnings.append("not resolved by this record, left out of the uncertainties: "
                             + ", ".join(f"{n} < {u:.3g} (95 %)" for n, u in zip(
                                 dropped, [u for u in noise_used.upper if u is not None])))
@@ -472,3 +503,28 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
         allan_taus=taus, allan_adev=adev, allan=allan_fit, allan_tau0=float(tau0), allan_deviation=allan_dev, m_curve=m_used, truth=truth,
         noise_used=noise_used, noise_source=source, health=health, repair=repaired, warnings=tuple(warnings),
     )
+
+
+def summary(analysis: Analysis) -> str:
+    """The terminal text of an analysis: the estimates with their uncertainties, the noise
+    models, the Allan terms and the warnings (what ``rbrlg analyze`` prints).
+
+    Parameters
+    ----------
+    analysis : Analysis
+        From :func:`analyze`.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    TypeError
+        ``analysis`` is not an :class:`Analysis`.
+    """
+    if not isinstance(analysis, Analysis):
+        raise TypeError(f"analysis must be an Analysis (from rbrlg.analyze), got {type(analysis).__name__}")
+    from .report import format_analysis
+
+    return format_analysis(analysis)

@@ -102,6 +102,13 @@ class VarianceCurve:
         return (f"VarianceCurve(method={self.method!r}, points={len(self)}, n={self.n.min()}..{self.n.max()}, "
                 f"record_length={self.record_length})")
 
+    def _repr_html_(self) -> str:
+        from ._repr import table
+
+        return table({"n": self.n, "T": self.T, "variance": self.variance, "std": np.sqrt(self.variance),
+                      "segments": self.segments},
+                     caption=f"variance curve ({self.method}), record of {self.record_length} samples")
+
 
 def _n_values(n_values, length: int) -> np.ndarray:
     """Segment lengths as int64, each leaving at least 2 segments of a ``length``-sample record."""

@@ -58,6 +58,10 @@ class Plan:
         ok = [r for r in self.rows if r.T is not None]
         return min(ok, key=lambda r: r.T) if ok else None
 
+    def __repr__(self) -> str:
+        rows = ", ".join(f"{r.method} n={r.n}" for r in self.rows)
+        return f"Plan(target_std={self.target_std!r}, include_b2={self.include_b2}, {rows})"
+
     def __str__(self) -> str:
         head = (f"target std {self.target_std:.4g}" if self.target_std is not None else "std at a given n") + (
             "" if self.include_b2 else " (B² left out)")

@@ -82,7 +82,8 @@ def format_analysis(analysis, *, rate_unit="°/h", time_unit="h", omega0=None) -
     n = a.noise
     lines.append("")
     if n is not None:
-        source = "given" if a.noise_source == "given" else "this record's exact-design fit of the MA curve"
+        source = {"given": "given", "upper limits": "every term at the 95 % upper limit of this record's fit: none "
+                  "is resolved"}.get(a.noise_source, "this record's exact-design fit of the MA curve")
         se = n.stderr or (None, None, None)
         up = n.upper or (None, None, None)
         terms = [f"{name} = {_pm(v, e)}" if u is None else f"{name} < {u:.3g} (95 %, unresolved: left out of U)"

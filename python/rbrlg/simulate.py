@@ -186,6 +186,20 @@ class MonteCarloResult:
             lines.append(f"{r.name:<16} {'' if r.m is None else r.m:>4} {r.mean:>12.4g} {r.variance:>12.4g} {r.theory:>12.4g} {r.z:>6.2f}")
         return "\n".join(lines)
 
+    def __repr__(self) -> str:
+        worst = max((abs(r.z) for r in self.methods), default=0.0)
+        return (f"MonteCarloResult(n={self.n}, reps={self.reps}, seed={self.seed}, methods="
+                f"{[r.name for r in self.methods]}, largest |z| = {worst:.2f})")
+
+    def _repr_html_(self) -> str:
+        from ._repr import table
+
+        rows = self.methods
+        return table({"method": [r.name for r in rows], "m": [r.m for r in rows], "mean": [r.mean for r in rows],
+                      "variance": [r.variance for r in rows], "theory": [r.theory for r in rows],
+                      "z": [r.z for r in rows]},
+                     caption=f"Monte Carlo, {self.reps} records of {self.n} samples (seed {self.seed})")
+
 
 _MC_METHODS = ("mean", "moving_average", "triangle", "parabolic", "blue")
 #: Largest Monte Carlo run (records x samples) :func:`monte_carlo` accepts: about an hour
@@ -406,6 +420,20 @@ class RateTableRecord:
     jitter: float
     table_rate: float
     omega0: float
+
+    def __repr__(self) -> str:
+        return (f"RateTableRecord(n={self.tau.size}, T={self.tau.sum():.4g} h, omega0={self.omega0:.6g} deg/h, "
+                f"pulse={self.pulse * 3600:.4g} arcsec, jitter={self.jitter * 1e9:.4g} ns, "
+                f"table_rate={self.table_rate:g} deg/s)")
+
+    def _repr_html_(self) -> str:
+        from ._repr import pairs, span
+
+        return pairs([("intervals", self.tau.size), ("record length (h)", float(self.tau.sum())),
+                      ("interval pattern (s)", ", ".join(f"{v * 3600:.4g}" for v in self.tau[:4])),
+                      ("omega0 (deg/h)", self.omega0), ("pulse (arcsec)", self.pulse * 3600),
+                      ("jitter (ns)", self.jitter * 1e9), ("table rate (deg/s)", self.table_rate),
+                      ("dtheta (deg)", span(self.dtheta))], caption="rate-table record")
 
     @property
     def latch_error_variance(self) -> float:

@@ -87,6 +87,13 @@ class Deviation:
         return (f"Deviation(kind={self.kind!r}, points={self.taus.size}, taus={self.taus[0]:.4g}.."
                 f"{self.taus[-1]:.4g}, confidence={self.confidence:.3f})")
 
+    def _repr_html_(self) -> str:
+        from ._repr import table
+
+        return table({"tau": self.taus, "dev": self.dev, "lo": self.lo, "hi": self.hi, "edf": self.edf,
+                      "alpha": self.alpha, "n": self.n},
+                     caption=f"{self.kind}, {self.confidence:.1%} intervals")
+
 
 #: Terms averaged at factor m of a series of L phase points, per deviation.
 _TERMS = {
@@ -536,6 +543,18 @@ class AllanNoise:
         sd = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", g, cov, g), 0.0))
         z = NormalDist().inv_cdf(0.5 + c / 2)
         return np.sqrt(np.maximum(avar - z * sd, 0.0)), np.sqrt(avar + z * sd)
+
+    def __repr__(self) -> str:
+        return f"AllanNoise({self})"
+
+    def _repr_html_(self) -> str:
+        from ._repr import table
+
+        rows = [(n, getattr(self, n), se, up) for n, se, up in zip(_NAMES, self.stderr, self.upper)
+                if n in self.fitted]
+        return table({"term": [r[0] for r in rows], "value": [r[1] for r in rows],
+                      "stderr": [r[2] for r in rows], "upper (95 %)": [r[3] for r in rows]},
+                     caption=f"IEEE 952 terms from {self.points} points; resolved: {', '.join(self.resolved) or 'none'}")
 
     def __str__(self) -> str:
         parts = []

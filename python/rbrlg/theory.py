@@ -145,6 +145,15 @@ class NoiseModel:
     def __str__(self) -> str:
         return self.paper_form()
 
+    def _repr_html_(self) -> str:
+        from ._repr import table
+
+        se = self.stderr or (None, None, None)
+        up = self.upper if getattr(self, "upper", None) else (None, None, None)
+        return table({"coefficient": ["b2", "sigma_r2", "sigma_q2"],
+                      "value": [self.b2, self.sigma_r2, self.sigma_q2], "stderr": list(se), "upper": list(up)},
+                     caption=f"noise model {self.paper_form()}")
+
 
 def _noise_args(noise) -> tuple[float, float, float]:
     if not isinstance(noise, NoiseModel):

@@ -1,0 +1,55 @@
+"""Short reprs and notebook tables for the result objects: a line for the terminal, a table
+of the key numbers (at most ~15 rows, arrays summarised, never dumped) for Jupyter."""
+
+from __future__ import annotations
+
+import html
+
+import numpy as np
+
+
+def span(a, fmt: str = ".4g") -> str:
+    """``(K,) lo..hi`` of an array, for a one-line repr."""
+    a = np.asarray(a)
+    if a.size == 0:
+        return "(0,)"
+    if a.dtype.kind in "iu":
+        return f"({a.size},) {a.min()}..{a.max()}"
+    return f"({a.size},) {a.min():{fmt}}..{a.max():{fmt}}"
+
+
+def _cell(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, (float, np.floating)):
+        return f"{v:.6g}"
+    return html.escape(str(v))
+
+
+def table(columns: dict, caption: str = "", max_rows: int = 12) -> str:
+    """An HTML table of equal-length columns; beyond ``max_rows`` the first and last rows with
+    an ellipsis row between."""
+    names = list(columns)
+    cols = [np.asarray(columns[n]) if not isinstance(columns[n], (list, tuple)) else list(columns[n]) for n in names]
+    length = len(cols[0]) if cols else 0
+    idx = list(range(length))
+    if length > max_rows:
+        half = max_rows // 2
+        idx = idx[:half] + [None] + idx[-half:]
+    body = []
+    for i in idx:
+        if i is None:
+            body.append("<tr>" + "".join("<td>…</td>" for _ in names) + "</tr>")
+        else:
+            body.append("<tr>" + "".join(f"<td>{_cell(c[i])}</td>" for c in cols) + "</tr>")
+    head = "".join(f"<th>{html.escape(n)}</th>" for n in names)
+    cap = f"<caption>{html.escape(caption)}</caption>" if caption else ""
+    return f"<table>{cap}<tr>{head}</tr>{''.join(body)}</table>"
+
+
+def pairs(items, caption: str = "") -> str:
+    """An HTML table of ``(name, value)`` rows."""
+    rows = "".join(f"<tr><th style='text-align:left'>{html.escape(str(k))}</th><td>{_cell(v)}</td></tr>"
+                   for k, v in items)
+    cap = f"<caption>{html.escape(caption)}</caption>" if caption else ""
+    return f"<table>{cap}{rows}</table>"
