@@ -242,3 +242,30 @@ def test_results_have_short_reprs_and_notebook_tables():
     assert rbrlg.summary(a).startswith("record: n = 3000")
     with pytest.raises(TypeError, match="analysis"):
         rbrlg.summary(rec)
+
+
+def test_results_convert_to_frames_and_json_round_trips():
+    import json
+
+    pd = pytest.importorskip("pandas")
+    noise = rbrlg.NoiseModel(2.1e-8, 1.7e-8, 4.55e-10, stderr=(1e-9, 2e-9, 3e-11), covariance=np.eye(3) * 1e-18)
+    back = rbrlg.NoiseModel.from_dict(json.loads(json.dumps(noise.to_dict())))
+    assert back == noise and back.stderr == noise.stderr
+    np.testing.assert_array_equal(back.covariance, noise.covariance)
+    dev = rbrlg.allan_deviation(np.random.default_rng(0).normal(size=4096), 1.0)
+    again = rbrlg.Deviation.from_dict(json.loads(json.dumps(dev.to_dict())))
+    for k in ("taus", "dev", "lo", "hi", "edf", "alpha", "n", "m"):
+        np.testing.assert_array_equal(getattr(again, k), getattr(dev, k))
+    assert again.kind == dev.kind and again.tau0 == dev.tau0
+    rec = rbrlg.simulate_rate_table(3000, seed=2)
+    a = rbrlg.analyze(rec.dtheta, rec.tau)
+    frames = [dev.to_frame(), a.ma_curve.to_frame(), a.to_frame(),
+              rbrlg.compare_estimators(40, 2.4 / 3600, noise).to_frame(),
+              rbrlg.plan(1e-3, noise=noise, tau=rec.tau[:4]).to_frame(),
+              rbrlg.monte_carlo(40, tau=2.4 / 3600, noise=noise, methods=["mean"], reps=50, seed=1,
+                                progress=False).to_frame()]
+    assert all(isinstance(f, pd.DataFrame) and len(f) > 0 for f in frames)
+    assert list(frames[0].columns[:4]) == ["tau", "dev", "lo", "hi"] and len(frames[0]) == dev.taus.size
+    json.dumps(a.to_dict())  # the analysis is JSON-safe too
+    with pytest.raises(ValueError, match="noise"):
+        rbrlg.NoiseModel.from_dict({"b2": 1.0})

@@ -53,3 +53,26 @@ def pairs(items, caption: str = "") -> str:
                    for k, v in items)
     cap = f"<caption>{html.escape(caption)}</caption>" if caption else ""
     return f"<table>{cap}{rows}</table>"
+
+
+def frame(columns: dict):
+    """A pandas DataFrame of equal-length columns (pandas imported here, on first use)."""
+    try:
+        import pandas as pd
+    except ImportError:  # pragma: no cover - pandas is optional
+        raise ImportError("to_frame needs pandas: pip install pandas") from None
+    return pd.DataFrame({k: np.asarray(v) if not isinstance(v, (list, tuple)) else list(v)
+                         for k, v in columns.items()})
+
+
+def plain(value):
+    """``value`` with numpy scalars and arrays as Python numbers and lists (JSON-safe)."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    return value

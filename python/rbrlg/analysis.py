@@ -99,6 +99,14 @@ class Analysis:
     repair: Repair | None = None
     warnings: tuple[str, ...] = ()
 
+    def to_frame(self):
+        """A pandas DataFrame of the estimates: estimator, m, window, rate, u, U."""
+        from ._repr import frame
+
+        e = self.estimates
+        return frame({"estimator": [x.name for x in e], "m": [x.m for x in e], "window": [x.window for x in e],
+                      "rate": [x.rate for x in e], "u": [x.std for x in e], "U": [x.U for x in e]})
+
     def __repr__(self) -> str:
         best = next((e for e in self.estimates if e.name.startswith("BLUE")), self.estimates[0] if self.estimates
                     else None)

@@ -109,6 +109,13 @@ class VarianceCurve:
                       "segments": self.segments},
                      caption=f"variance curve ({self.method}), record of {self.record_length} samples")
 
+    def to_frame(self):
+        """A pandas DataFrame, one row per n: n, T, variance, std, segments."""
+        from ._repr import frame
+
+        return frame({"n": self.n, "T": self.T, "variance": self.variance, "std": np.sqrt(self.variance),
+                      "segments": self.segments})
+
 
 def _n_values(n_values, length: int) -> np.ndarray:
     """Segment lengths as int64, each leaving at least 2 segments of a ``length``-sample record."""

@@ -58,6 +58,12 @@ class Plan:
         ok = [r for r in self.rows if r.T is not None]
         return min(ok, key=lambda r: r.T) if ok else None
 
+    def to_frame(self):
+        """A pandas DataFrame, one row per method: method, n, T, std, m, floor."""
+        from ._repr import frame
+
+        return frame({k: [getattr(r, k) for r in self.rows] for k in ("method", "n", "T", "std", "m", "floor")})
+
     def __repr__(self) -> str:
         rows = ", ".join(f"{r.method} n={r.n}" for r in self.rows)
         return f"Plan(target_std={self.target_std!r}, include_b2={self.include_b2}, {rows})"

@@ -191,6 +191,15 @@ class MonteCarloResult:
         return (f"MonteCarloResult(n={self.n}, reps={self.reps}, seed={self.seed}, methods="
                 f"{[r.name for r in self.methods]}, largest |z| = {worst:.2f})")
 
+    def to_frame(self):
+        """A pandas DataFrame, one row per method: method, m, mean, variance, theory, z."""
+        from ._repr import frame
+
+        rows = self.methods
+        return frame({"method": [r.name for r in rows], "m": [r.m for r in rows], "mean": [r.mean for r in rows],
+                      "variance": [r.variance for r in rows], "theory": [r.theory for r in rows],
+                      "z": [r.z for r in rows]})
+
     def _repr_html_(self) -> str:
         from ._repr import table
 

@@ -94,6 +94,28 @@ class Deviation:
                       "alpha": self.alpha, "n": self.n},
                      caption=f"{self.kind}, {self.confidence:.1%} intervals")
 
+    def to_frame(self):
+        """A pandas DataFrame, one row per tau: tau, dev, lo, hi, edf, alpha, n, m."""
+        from ._repr import frame
+
+        return frame({"tau": self.taus, "dev": self.dev, "lo": self.lo, "hi": self.hi, "edf": self.edf,
+                      "alpha": self.alpha, "n": self.n, "m": self.m})
+
+    def to_dict(self) -> dict:
+        """JSON-safe (lists and numbers); :meth:`from_dict` gives the deviation back."""
+        from ._repr import plain
+
+        return {"kind": self.kind, "confidence": self.confidence, "tau0": self.tau0,
+                **{k: plain(getattr(self, k)) for k in ("taus", "dev", "n", "edf", "lo", "hi", "alpha", "m",
+                                                        "alpha_identified")}}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Deviation":
+        """The deviation of :meth:`to_dict`."""
+        arrays = {k: _readonly(np.asarray(d[k])) for k in ("taus", "dev", "n", "edf", "lo", "hi", "alpha", "m",
+                                                          "alpha_identified")}
+        return cls(kind=d["kind"], confidence=float(d["confidence"]), tau0=float(d["tau0"]), **arrays)
+
 
 #: Terms averaged at factor m of a series of L phase points, per deviation.
 _TERMS = {

@@ -145,6 +145,37 @@ class NoiseModel:
     def __str__(self) -> str:
         return self.paper_form()
 
+    def to_dict(self) -> dict:
+        """JSON-safe: ``{"b2", "sigma_r2", "sigma_q2", "stderr", "upper", "covariance"}``
+        (lists and None); :meth:`from_dict` gives the model back."""
+        from ._repr import plain
+
+        return {"b2": self.b2, "sigma_r2": self.sigma_r2, "sigma_q2": self.sigma_q2,
+                "stderr": plain(self.stderr), "upper": plain(self.upper),
+                "covariance": None if self.covariance is None else plain(np.asarray(self.covariance))}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "NoiseModel":
+        """The model of :meth:`to_dict` (or of a report.json's ``noise``); extra keys are
+        ignored, missing optional ones are None.
+
+        Raises
+        ------
+        ValueError
+            A missing or bad coefficient.
+        """
+        try:
+            values = (d["b2"], d["sigma_r2"], d["sigma_q2"])
+        except (KeyError, TypeError):
+            raise ValueError("noise: a dict with b2, sigma_r2 and sigma_q2 is needed") from None
+        stderr = d.get("stderr")
+        if isinstance(stderr, dict):  # report.json spells the errors by name
+            stderr = (stderr.get("b2"), stderr.get("sigma_r2"), stderr.get("sigma_q2"))
+        cov = d.get("covariance")
+        return cls(*values, stderr=None if stderr is None else tuple(stderr),
+                   covariance=None if cov is None else np.asarray(cov, dtype=float),
+                   upper=None if d.get("upper") is None else tuple(d["upper"]))
+
     def _repr_html_(self) -> str:
         from ._repr import table
 
@@ -316,6 +347,12 @@ class EstimatorComparison:
     noise: NoiseModel
     include_b2: bool
     rows: tuple[EstimatorRow, ...]
+
+    def to_frame(self):
+        """A pandas DataFrame, one row per estimator: name, m, std, relative."""
+        from ._repr import frame
+
+        return frame({k: [getattr(r, k) for r in self.rows] for k in ("name", "m", "std", "relative")})
 
     def row(self, name: str) -> EstimatorRow:
         """The row called ``name``."""
