@@ -3,7 +3,10 @@
 //! The numerical core, free of Python: the estimators (`estimate`), their exact variances,
 //! the optimal `m` and the BLUE (`theory`), records with known truth (`simulate`, drawing
 //! from `normal`), variance curves (`curve`, on the double-double sums of `dd`), the noise
-//! fits (`fit`) and their bootstrap (`bootstrap`), the Allan deviation (`allan`), the confidence of deviations (`stability`), power-of-two scale normalisation (`scale`),
+//! fits (`fit`) and their bootstrap (`bootstrap`), the overlapping Allan deviation and the
+//! cache-blocked sums the family shares (`allan`), the modified, Hadamard and total
+//! deviations (`family`), the confidence of every deviation (`stability`, with the
+//! chi-square quantiles of `quantile`), power-of-two scale normalisation (`scale`),
 //! caller-participating parallel loops (`par`), and the one error type with the size checks
 //! and the cancel flag (`error`). `python` (feature "python") is the only binding layer.
 

@@ -112,7 +112,8 @@ def layouts(x: np.ndarray, tmp_path_factory=None):
         if pd is not None and x.ndim == 1:
             out["pandas-series"] = pd.Series(x)
         elif pd is not None and x.ndim == 2:
-            out["pandas-frame"] = pd.DataFrame(x)
+            # a DataFrame holds one record per column (rows are samples): the same records
+            out["pandas-frame"] = pd.DataFrame(x.T)
     return out
 
 

@@ -206,3 +206,15 @@ def as_pattern(tau, n: int, name: str = "tau") -> np.ndarray:
 def finish(rates: np.ndarray, single: bool):
     """One record gives a float, R records an (R,) array."""
     return float(rates[0]) if single else rates
+
+
+def noise_args(noise) -> tuple[float, float, float]:
+    """``(b2, sigma_r2, sigma_q2)`` of a noise model (a :class:`rbrlg.NoiseModel`, or any
+    object with those three float attributes); TypeError naming ``noise`` otherwise."""
+    try:
+        values = (noise.b2, noise.sigma_r2, noise.sigma_q2)
+    except AttributeError:
+        raise TypeError(f"noise must be a NoiseModel, got {type(noise).__name__}") from None
+    if not all(isinstance(v, float) for v in values):
+        raise TypeError(f"noise must be a NoiseModel, got {type(noise).__name__} with non-float coefficients")
+    return values

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _rbrlg
-from ._validate import as_count, as_float_array, as_int, as_pattern, as_records, as_tau, check_alloc, finish
+from ._validate import noise_args, as_count, as_float_array, as_int, as_pattern, as_records, as_tau, check_alloc, finish
 
 __all__ = ["mean_rate", "moving_average_rate", "weighted_rate", "weights"]
 
@@ -59,9 +59,7 @@ def weights(n, method, *, m=None, noise=None, tau=None) -> np.ndarray:
     if method == "blue":
         if noise is None or tau is None:
             raise ValueError("method='blue' needs noise (a NoiseModel) and tau")
-        from .theory import _noise_args
-
-        return _rbrlg.blue_weights(as_pattern(tau, n), *_noise_args(noise))
+        return _rbrlg.blue_weights(as_pattern(tau, n), *noise_args(noise))
     if method == "moving_average":
         if m is None:
             raise ValueError("m is required for method='moving_average'")

@@ -12,7 +12,8 @@ import numpy as np
 from . import _rbrlg
 from ._stats import Z95 as _Z95
 from ._validate import as_float, as_float_array, as_int, as_pattern, check_alloc
-from .theory import NoiseModel, _noise_args
+from ._validate import noise_args as _noise_args
+from .theory import NoiseModel
 
 __all__ = [
     "VarianceCurve",

@@ -7,7 +7,8 @@ import math
 import numpy as np
 
 from ._validate import MAX_COUNT, as_float, as_float_array, as_int
-from .theory import NoiseModel, _noise_args
+from ._validate import noise_args as _noise_args
+from .theory import NoiseModel
 
 _ONLINE_METHODS = ("mean", "moving_average", "blue")
 

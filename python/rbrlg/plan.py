@@ -9,7 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validate import as_float, as_float_array, as_int
-from .theory import NoiseModel, _noise_args, estimator_variance, optimal_m
+from ._validate import noise_args as _noise_args
+from .theory import NoiseModel, estimator_variance, optimal_m
 
 #: Estimators a plan can hold: the mean (eq 3), the moving average with the exact
 #: (eq 14, whole periods), the paper's and the noise-aware ``m``, the parabolic weights and

@@ -9,7 +9,7 @@ import numpy as np
 
 from . import _rbrlg
 from ._stats import Z95, t_ppf
-from ._validate import as_count, as_float, as_float_array, as_int, as_pattern, check_alloc
+from ._validate import noise_args, as_count, as_float, as_float_array, as_int, as_pattern, check_alloc
 
 __all__ = [
     "NoiseModel",
@@ -186,10 +186,8 @@ class NoiseModel:
                      caption=f"noise model {self.paper_form()}")
 
 
-def _noise_args(noise) -> tuple[float, float, float]:
-    if not isinstance(noise, NoiseModel):
-        raise TypeError(f"noise must be a NoiseModel, got {type(noise).__name__}")
-    return noise.b2, noise.sigma_r2, noise.sigma_q2
+#: The one coercion of a noise model (kept under this name for the modules that import it).
+_noise_args = noise_args
 
 
 def estimator_variance(w, tau, noise, *, bias_corr_time=None) -> float:
