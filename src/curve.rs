@@ -108,24 +108,26 @@ fn pieces(method: &CurveMethod, n: usize, m: usize) -> (Vec<Piece>, f64) {
 /// Samples between two polls of the cancel flag in the O(L) passes.
 const CANCEL_EVERY: usize = 1 << 16;
 
-/// Prefix moments `M_k[g] = sum_{h<=g} h^k y_h`, h 1-based, k = 0..=order, in double-double.
+/// Prefix moments `M_k[g] = sum_{h<=g} h^k y_h`, h 1-based, k = 1..=order, in double-double;
+/// `M_0` is the running sum the record's `Cumsums` already holds (not stored twice).
 struct Moments {
     m: Vec<Vec<Dd>>,
 }
 
 impl Moments {
     fn new(y: &[f64], order: usize, cancel: &Cancel) -> Result<Self> {
-        let mut m = vec![Vec::with_capacity(y.len() + 1); order + 1];
+        let mut m = vec![Vec::new(); order + 1];
         let mut acc = vec![Dd::default(); order + 1];
-        for v in m.iter_mut() {
+        for v in m.iter_mut().skip(1) {
+            v.reserve_exact(y.len() + 1);
             v.push(Dd::default());
         }
         for (c, chunk) in y.chunks(CANCEL_EVERY).enumerate() {
             cancel.check()?;
             for (j, &v) in chunk.iter().enumerate() {
                 let g = (c * CANCEL_EVERY + j + 1) as f64;
-                let mut power = Dd::from(v);
-                for k in 0..=order {
+                let mut power = Dd::from(v) * g;
+                for k in 1..=order {
                     acc[k] = acc[k] + power;
                     m[k].push(acc[k]);
                     power = power * g;
@@ -135,15 +137,25 @@ impl Moments {
         Ok(Moments { m })
     }
 
+    /// `M_k[hi] - M_k[lo]`, `M_0` from the record's running sums.
+    #[inline]
+    fn diff(&self, k: usize, hi: usize, lo: usize, zero: &Cumsums) -> Dd {
+        if k == 0 {
+            zero.s1_at(hi) - zero.s1_at(lo)
+        } else {
+            self.m[k][hi] - self.m[k][lo]
+        }
+    }
+
     /// `sum_{g in (offset+start, offset+end]} p(g - offset) y_g` for one piece.
-    fn piece_sum(&self, offset: usize, piece: &Piece) -> Dd {
+    fn piece_sum(&self, offset: usize, piece: &Piece, zero: &Cumsums) -> Dd {
         let (lo, hi) = (offset + piece.start, offset + piece.end);
         if let Some(q) = shifted_exact(&piece.coef, offset as f64) {
             return q[..piece.coef.len()]
                 .iter()
                 .enumerate()
                 .fold(Dd::default(), |acc, (k, &qk)| {
-                    acc + (self.m[k][hi] - self.m[k][lo]) * qk
+                    acc + self.diff(k, hi, lo, zero) * qk
                 });
         }
         let shift = -(offset as f64);
@@ -161,23 +173,26 @@ impl Moments {
                     q = q + int_pow(shift, i - k) * (piece.coef[i] * binom);
                 }
             }
-            let diff = self.m[k][hi] - self.m[k][lo];
-            total = total + q * diff;
+            total = total + q * self.diff(k, hi, lo, zero);
         }
         total
     }
 
-    fn weighted(&self, offset: usize, pieces: &[Piece]) -> f64 {
+    fn weighted(&self, offset: usize, pieces: &[Piece], zero: &Cumsums) -> f64 {
         pieces
             .iter()
-            .fold(Dd::default(), |acc, p| acc + self.piece_sum(offset, p))
+            .fold(Dd::default(), |acc, p| {
+                acc + self.piece_sum(offset, p, zero)
+            })
             .to_f64()
     }
 }
 
 /// Repeated cumulative sums of the record in double-double, for the estimates' numerators
 /// without index products: `s1[g] = sum_{h<=g} y_h`, `t[g] = sum_{h<g} s1[h]`,
-/// `u[g] = sum_{h<g} t[h]` (only as many levels as the method needs).
+/// `u[g] = sum_{h<g} t[h]`. Only the highest level the method needs is kept with the one
+/// above it: a lower level is the difference of the next (`s1[g] = t[g+1] - t[g]`, exact in
+/// double-double), so the moving average holds 16 bytes per sample, not 32.
 struct Cumsums {
     s1: Vec<Dd>,
     t: Vec<Dd>,
@@ -186,47 +201,64 @@ struct Cumsums {
 
 impl Cumsums {
     fn new(y: &[f64], levels: usize, cancel: &Cancel) -> Result<Self> {
-        let running = |v: &[Dd]| -> Result<Vec<Dd>> {
-            let mut out = Vec::with_capacity(v.len() + 1);
-            let mut acc = Dd::default();
-            out.push(acc);
-            for chunk in v.chunks(CANCEL_EVERY) {
-                cancel.check()?;
-                for &x in chunk {
-                    acc = acc + x;
-                    out.push(acc);
-                }
+        let (mut s1, mut t, mut u) = (Vec::new(), Vec::new(), Vec::new());
+        let len = y.len() + 1;
+        match levels {
+            1 => s1.reserve_exact(len),
+            2 => t.reserve_exact(len + 1),
+            _ => {
+                t.reserve_exact(len + 1);
+                u.reserve_exact(len + 2);
             }
-            Ok(out)
+        }
+        // s1 at g = 0..=N, t at 0..=N+1, u at 0..=N+2, each carried as a running sum
+        let (mut a1, mut at, mut au) = (Dd::default(), Dd::default(), Dd::default());
+        let mut push = |a1: Dd, at: &mut Dd, au: &mut Dd| match levels {
+            1 => s1.push(a1),
+            2 => {
+                t.push(*at);
+                *at = *at + a1;
+            }
+            _ => {
+                t.push(*at);
+                u.push(*au);
+                *au = *au + *at;
+                *at = *at + a1;
+            }
         };
-        let mut s1 = Vec::with_capacity(y.len() + 1);
-        let mut acc = Dd::default();
-        s1.push(acc);
+        push(a1, &mut at, &mut au);
         for chunk in y.chunks(CANCEL_EVERY) {
             cancel.check()?;
             for &v in chunk {
-                acc = acc + Dd::from(v);
-                s1.push(acc);
+                a1 = a1 + Dd::from(v);
+                push(a1, &mut at, &mut au);
             }
         }
-        let t = if levels >= 2 {
-            running(&s1)?
-        } else {
-            Vec::new()
-        };
-        let u = if levels >= 3 {
-            running(&t)?
-        } else {
-            Vec::new()
-        };
+        if levels >= 2 {
+            t.push(at);
+        }
+        if levels >= 3 {
+            u.push(au);
+            u.push(au + at);
+        }
         Ok(Cumsums { s1, t, u })
+    }
+
+    /// `s1[g]`, stored or as the difference of `t`.
+    #[inline]
+    fn s1_at(&self, g: usize) -> Dd {
+        if self.s1.is_empty() {
+            self.t[g + 1] - self.t[g]
+        } else {
+            self.s1[g]
+        }
     }
 
     /// `sum w y` over the segment after `o` samples, O(1).
     #[inline]
     fn weighted(&self, method: &CurveMethod, o: usize, n: usize, m: usize) -> f64 {
         match method {
-            CurveMethod::Mean => (self.s1[o + n] - self.s1[o]).to_f64(),
+            CurveMethod::Mean => (self.s1_at(o + n) - self.s1_at(o)).to_f64(),
             CurveMethod::MovingAverage(_) => {
                 // sum of the m window sums s1[o+k+P-1] - s1[o+k-1], k = 1..m
                 let p = n + 1 - m;
@@ -419,13 +451,22 @@ fn unit_variance_curve(
         _ => 2,
     };
     let x = Cumsums::new(dtheta, degree + 1, cancel)?;
-    // tau: cumulative sums for sum(w tau) and the segment time, moments for sum(w^2 tau)
+    // tau: cumulative sums for sum(w tau) and the segment time, moments for sum(w^2 tau).
+    // With an exact period p every segment's sums are those of the segment at its offset
+    // modulo p, so they are built over the first p + max(n) intervals only.
+    let period = exact_period(tau);
+    let tau_span = match period {
+        Some(p) => tau
+            .len()
+            .min(p + n_values.iter().copied().max().unwrap_or(0) + 1),
+        None => tau.len(),
+    };
+    let tau = &tau[..tau_span];
     let tau_cs = Cumsums::new(tau, degree + 1, cancel)?;
     let tau_moments = match degree {
         0 => None,
         _ => Some(Moments::new(tau, 2 * degree, cancel)?),
     };
-    let period = exact_period(tau);
     let points = n_values
         .par_iter()
         .enumerate()
@@ -454,7 +495,7 @@ fn unit_variance_curve(
                 let w_tau = tau_cs.weighted(method, offset, n, m);
                 let w2_tau = tau_moments
                     .as_ref()
-                    .map_or(time, |t| t.weighted(offset, &w2));
+                    .map_or(time, |t| t.weighted(offset, &w2, &tau_cs));
                 (w_tau, w2_tau, time)
             };
             let cache: Option<Vec<(f64, f64, f64)>> =
