@@ -100,3 +100,55 @@ def test_online_bad_input():
     with pytest.raises(ValueError, match="noise"):
         live.std
     assert live.n == 1 and live.rate == 1.0  # a refused update changes nothing
+
+
+def test_watch_follows_a_growing_file_to_its_target(tmp_path, capsys):
+    # a writer appends rows while `rbrlg watch` follows the file: the live rate equals the
+    # batch estimate of the rows seen, and it stops when the std reaches the target
+    import threading
+    import time
+
+    from rbrlg.cli import main
+
+    rec = rbrlg.simulate_rate_table(2000, seed=11)
+    path = tmp_path / "live.csv"
+    rbrlg.save_record(str(path), rec.tau, rec.dtheta, angle_unit="arcsec", time_unit="s")
+    rows = path.read_text().splitlines(keepends=True)
+    header, body = rows[:2], rows[2:]
+    path.write_text("".join(header) + body[0][: len(body[0]) // 2])  # a half-written line waits
+
+    def writer():
+        with open(path, "a") as f:
+            f.write(body[0][len(body[0]) // 2:])
+            for start in range(1, len(body), 250):
+                f.write("".join(body[start:start + 250]))
+                f.flush()
+                time.sleep(0.05)
+
+    thread = threading.Thread(target=writer)
+    thread.start()
+    target = 3e-4
+    code = main(["watch", str(path), "--noise", "2.1e-8,1.7e-8,4.55e-10", "--target", str(target),
+                 "--method", "mean", "--interval", "0.02", "--timeout", "5"])
+    thread.join()
+    assert code == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[-1].endswith("target reached")
+    n = int(lines[-1].split()[1])
+    rate = float(lines[-1].split()[3])
+    assert rate == pytest.approx(rbrlg.mean_rate(rec.dtheta[:n], rec.tau[:n]), abs=1e-6)
+    live = rbrlg.OnlineRate("mean", noise=rbrlg.NoiseModel(2.1e-8, 1.7e-8, 4.55e-10)).update(rec.dtheta[:n], rec.tau[:n])
+    assert live.std <= target
+
+
+def test_watch_without_new_data_stops_at_its_timeout(tmp_path, capsys):
+    from rbrlg.cli import main
+
+    rec = rbrlg.simulate_rate_table(100, seed=1)
+    path = tmp_path / "done.csv"
+    rbrlg.save_record(str(path), rec.tau, rec.dtheta)
+    assert main(["watch", str(path), "--interval", "0.02", "--timeout", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert "n      100" in out and "no new data" in out
+    assert main(["watch", str(path), "--target", "0.001"]) == 1
+    assert "--noise" in capsys.readouterr().err
