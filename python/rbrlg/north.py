@@ -186,6 +186,9 @@ def north_finding(rates, positions, *, latitude, noise=None, std=None, tilt=0.0)
         scaled = False
     c, s0 = _earth_terms(lat, tl)
     y = r - s0
+    if (np.abs(y).max() + c) / sigma.min() > _LARGEST:
+        raise ValueError(f"std: the rates are more than {_LARGEST:g} times their std ({sigma.min():.3g} deg/h); "
+                         "the weighted sums would leave the float range")
     wts = 1.0 / sigma**2
     th = np.radians(theta)
 
