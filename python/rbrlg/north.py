@@ -448,10 +448,18 @@ def plan_north(total_time, *, positions, noise, tau, latitude, transpose_time=0.
     dwell = (total - move * (theta.size - 1)) / theta.size
     if not (math.isfinite(total) and dwell > 0):
         raise ValueError(f"total_time {total_time!r} leaves no time to measure after {theta.size - 1} transpositions")
-    cycle = np.cumsum(np.resize(pattern, 1 << 20))
-    n = int(np.searchsorted(cycle, dwell, side="right"))
+    # the whole intervals that fit in the dwell: whole patterns, then the part of one
+    period_time = float(pattern.sum())
+    whole = math.floor(dwell / period_time)
+    part = np.cumsum(pattern)
+    n = whole * pattern.size + int(np.searchsorted(part, dwell - whole * period_time, side="right"))
     if n < 1:
         raise ValueError(f"total_time: a dwell of {dwell:.4g} is shorter than one interval ({pattern[0]:.4g})")
+    from .plan import N_MAX
+
+    if n > N_MAX:
+        raise ValueError(f"total_time: a dwell of {dwell:.4g} holds {n} intervals, more than {N_MAX} a plan evaluates")
+    dwell_used = whole * period_time + (float(part[n - whole * pattern.size - 1]) if n > whole * pattern.size else 0.0)
     c, _ = _earth_terms(lat, tl)
     az = np.radians(np.arange(0.0, 360.0, 1.0))
     out = []
@@ -464,6 +472,6 @@ def plan_north(total_time, *, positions, noise, tau, latitude, transpose_time=0.
             k = theta.size
             det = k * np.dot(sn, sn) - sn.sum() ** 2
             worst = max(worst, math.inf if det <= 1e-12 * k * k * c * c else k / det)
-        out.append({"method": mth, "m": m, "dwell": float(cycle[n - 1]), "n": n, "rate_std": s,
+        out.append({"method": mth, "m": m, "dwell": dwell_used, "n": n, "rate_std": s,
                     "azimuth_std": math.degrees(s * math.sqrt(worst))})
     return sorted(out, key=lambda r: r["azimuth_std"])
