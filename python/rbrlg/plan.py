@@ -96,6 +96,10 @@ def _pattern(tau) -> np.ndarray:
     t = as_float_array(tau, "tau").ravel()
     if t.size == 0 or not np.all(np.isfinite(t)) or np.any(t <= 0):
         raise ValueError("tau must be a positive finite interval time or a non-empty pattern of them")
+    if t.max() > 1e200 or t.min() < 1e-200:
+        # measuring times of up to n_max intervals, and their squares, stay inside the floats
+        raise ValueError(f"tau must lie within 1e-200..1e200 (got {t.min():.3g}..{t.max():.3g}); express it in "
+                         "another time unit")
     return t
 
 
