@@ -656,12 +656,9 @@ def cmd_north(args):
                                      "term) and 2 positions leave no residuals to scale by: pass --noise")
                 print("rbrlg: note: the records do not resolve their noise: equal weights, the std from the "
                       "residuals", file=sys.stderr)
-                from .north import _record_std
-                from .theory import NoiseModel
+                from .north import _record_rate
 
-                unit = NoiseModel(0.0, 1.0, 1.0)  # only the rates are used
-                rates = [_record_std(args.method if args.method != "blue" else "moving_average", r.dtheta, r.tau,
-                                     unit, 4)[0] for r in records]
+                rates = [_record_rate(args.method, r.dtheta, r.tau) for r in records]
                 fix = north_finding(rates, positions, latitude=args.latitude, tilt=args.tilt)
     if args.json:
         _print(json.dumps({"azimuth": fix.azimuth, "azimuth_std": fix.azimuth_std, "bias": fix.bias,

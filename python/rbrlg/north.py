@@ -282,25 +282,42 @@ def _refine(a: float, y, th, c: float, wts) -> float:
     return a
 
 
-def _record_std(method: str, dtheta, tau, noise: NoiseModel, period: int) -> tuple[float, float]:
-    """(rate, std without B²) of one record by ``method``."""
-    from .estimators import weighted_rate, weights
-    from .theory import estimator_variance, optimal_m
+def _record_weights(method: str, dtheta, tau, noise: NoiseModel | None, period: int):
+    """``(dtheta, tau, w)`` of one record for ``method`` (the BLUE needs ``noise``)."""
+    from .estimators import weights
+    from .theory import optimal_m
 
     d = as_float_array(dtheta, "records").ravel()
     t = as_float_array(tau, "records").ravel()
-    t = np.broadcast_to(t, d.shape) if t.size == 1 else t
+    t = np.ascontiguousarray(np.broadcast_to(t, d.shape) if t.size == 1 else t)
     n = d.size
     if method == "mean":
         w = weights(n, "mean")
     elif method == "moving_average":
         w = weights(n, "moving_average", m=optimal_m(n, period=period if n >= period else 1))
     elif method == "blue":
-        w = weights(n, "blue", noise=noise, tau=np.ascontiguousarray(t))
+        w = weights(n, "blue", noise=noise, tau=t)
     else:
         raise ValueError(f"method must be 'mean', 'moving_average' or 'blue', got {method!r}")
+    return d, t, w
+
+
+def _record_rate(method: str, dtheta, tau, period: int = 4) -> float:
+    """The rate of one record by ``method`` (the moving average standing in for the BLUE,
+    which needs a noise model)."""
+    from .estimators import weighted_rate
+
+    return weighted_rate(*_record_weights("moving_average" if method == "blue" else method, dtheta, tau, None, period))
+
+
+def _record_std(method: str, dtheta, tau, noise: NoiseModel, period: int) -> tuple[float, float]:
+    """(rate, std without B²) of one record by ``method``."""
+    from .estimators import weighted_rate
+    from .theory import estimator_variance
+
+    d, t, w = _record_weights(method, dtheta, tau, noise, period)
     model = NoiseModel(0.0, noise.sigma_r2, noise.sigma_q2)  # a bias common to all positions cancels
-    return weighted_rate(d, np.ascontiguousarray(t), w), math.sqrt(estimator_variance(w, np.ascontiguousarray(t), model))
+    return weighted_rate(d, t, w), math.sqrt(estimator_variance(w, t, model))
 
 
 def north_from_records(records, positions, *, latitude, method="blue", noise, tilt=0.0, period=4) -> NorthFix:

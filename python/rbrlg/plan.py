@@ -63,7 +63,7 @@ class Plan:
         """A pandas DataFrame, one row per method: method, n, T, std, m, floor."""
         from ._repr import frame
 
-        return frame({k: [getattr(r, k) for r in self.rows] for k in ("method", "n", "T", "std", "m", "floor")})
+        return frame(self._columns())
 
     def __repr__(self) -> str:
         rows = ", ".join(f"{r.method} n={r.n}" for r in self.rows)
@@ -82,14 +82,13 @@ class Plan:
         return "\n".join(lines)
 
     def _repr_html_(self) -> str:
-        cells = "".join(
-            f"<tr><td>{r.method}</td><td>{'' if r.n is None else r.n}</td>"
-            f"<td>{'' if r.T is None else f'{r.T:.6g}'}</td><td>{'' if r.std is None else f'{r.std:.4g}'}</td>"
-            f"<td>{'' if r.m is None else r.m}</td><td>{r.floor or ''}</td></tr>"
-            for r in self.rows
-        )
-        return ("<table><tr><th>estimator</th><th>n</th><th>T</th><th>std</th><th>m</th><th></th></tr>"
-                f"{cells}</table>")
+        from ._repr import table
+
+        return table(self._columns(),
+                     caption="std at one n" if self.target_std is None else f"target std {self.target_std:.4g}")
+
+    def _columns(self) -> dict:
+        return {k: [getattr(r, k) for r in self.rows] for k in ("method", "n", "T", "std", "m", "floor")}
 
 
 def _pattern(tau) -> np.ndarray:

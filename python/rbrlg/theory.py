@@ -350,7 +350,7 @@ class EstimatorComparison:
         """A pandas DataFrame, one row per estimator: name, m, std, relative."""
         from ._repr import frame
 
-        return frame({k: [getattr(r, k) for r in self.rows] for k in ("name", "m", "std", "relative")})
+        return frame(self._columns())
 
     def row(self, name: str) -> EstimatorRow:
         """The row called ``name``."""
@@ -368,16 +368,12 @@ class EstimatorComparison:
         return "\n".join(lines)
 
     def _repr_html_(self) -> str:
-        cells = "".join(
-            f"<tr><td>{r.name}</td><td>{'' if r.m is None else r.m}</td>"
-            f"<td>{r.std:.4g}</td><td>{r.relative:.3f}</td></tr>"
-            for r in self.rows
-        )
-        return (
-            f"<table><caption>n = {self.n}, T = {self.T:.6g}</caption>"
-            "<tr><th>estimator</th><th>m</th><th>std</th><th>/ mean</th></tr>"
-            f"{cells}</table>"
-        )
+        from ._repr import table
+
+        return table(self._columns(), caption=f"n = {self.n}, T = {self.T:.6g}")
+
+    def _columns(self) -> dict:
+        return {k: [getattr(r, k) for r in self.rows] for k in ("name", "m", "std", "relative")}
 
 
 def compare_estimators(n, tau, noise, period=1, *, include_b2=False) -> EstimatorComparison:
