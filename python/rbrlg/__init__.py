@@ -41,7 +41,7 @@ _SUBMODULES = ("units", "plot", "report", "cli", "health", "north", "online", "p
                "stability", "simulate", "theory", "estimators")
 
 
-def __getattr__(name):
+def __getattr__(name: str) -> object:
     import importlib
 
     if name in _WHERE:
@@ -53,7 +53,7 @@ def __getattr__(name):
     raise AttributeError(f"module 'rbrlg' has no attribute {name!r}")
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
 
 
@@ -62,7 +62,7 @@ class _Package(_types.ModuleType):
     system sets a package attribute to each submodule it loads, which would hide the function
     loaded lazily before it. The functions win, as they did when everything loaded eagerly."""
 
-    def __setattr__(self, name, value):
+    def __setattr__(self, name: str, value: object) -> None:
         if name in _WHERE and isinstance(value, _types.ModuleType):
             return
         super().__setattr__(name, value)

@@ -10,14 +10,16 @@ import hashlib
 import json
 import os
 import tempfile
+from collections.abc import Iterable
+from typing import Any
 
 MANIFEST = ".rbrlg-manifest.json"
 
 
-def write_atomic(path, data: bytes) -> str:
+def write_atomic(path: str | os.PathLike[str], data: bytes) -> str:
     """Write ``data`` to ``path`` through a temporary file in the same folder and a rename.
     An existing ``path`` (file or symbolic link) is replaced, a link's target is untouched."""
-    path = os.fspath(path)
+    path = str(os.fspath(path))
     folder = os.path.dirname(os.path.abspath(path))
     if os.path.isdir(path) and not os.path.islink(path):
         raise IsADirectoryError(f"{path}: is a folder, not a file")
@@ -37,7 +39,7 @@ def write_atomic(path, data: bytes) -> str:
     return path
 
 
-def check_new_file(path, force: bool = False) -> None:
+def check_new_file(path: str | os.PathLike[str], force: bool = False) -> None:
     """Refuse, before any work, an output file that already exists (``force`` replaces it)."""
     path = os.fspath(path)
     if os.path.lexists(path) and not force:
@@ -59,13 +61,13 @@ class OutputDir:
     and records it in the manifest.
     """
 
-    def __init__(self, path, *, force: bool = False):
+    def __init__(self, path: str | os.PathLike[str], *, force: bool = False) -> None:
         self.path = os.fspath(path)
         self.force = force
         if os.path.lexists(self.path) and not os.path.isdir(self.path):
             raise NotADirectoryError(f"{self.path}: exists and is not a folder")
 
-    def _manifest(self) -> dict:
+    def _manifest(self) -> dict[str, Any]:
         try:
             with open(os.path.join(self.path, MANIFEST), encoding="utf-8") as f:
                 data = json.load(f)
@@ -73,7 +75,7 @@ class OutputDir:
         except (OSError, ValueError):
             return {}
 
-    def _ours(self, name: str, manifest: dict) -> bool:
+    def _ours(self, name: str, manifest: dict[str, Any]) -> bool:
         target = os.path.join(self.path, name)
         if os.path.islink(target) or not os.path.isfile(target):
             return False
@@ -83,7 +85,7 @@ class OutputDir:
         except OSError:
             return False
 
-    def check(self, names) -> None:
+    def check(self, names: Iterable[str]) -> None:
         if self.force or not os.path.isdir(self.path):
             return
         manifest = self._manifest()

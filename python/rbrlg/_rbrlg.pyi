@@ -5,6 +5,14 @@ import numpy.typing as npt
 
 _F = npt.NDArray[np.float64]
 
+__all__ = [
+    "weighted_rates", "weights", "blue_weights", "check_noise", "ma_variance_ratios", "optimal_m_paper",
+    "optimal_m_exact", "optimal_m_noise", "optimal_m_exact_many", "estimator_variance", "noise_variance",
+    "simulate_records", "monte_carlo_blocks", "merge_moments", "simulate_rate_table", "variance_curve",
+    "fit_variances", "nnls", "oadev", "edf_greenhall", "noise_ids", "deviation_confidence", "chi2_ppf",
+    "chi2_sf", "bootstrap_fits", "BLOCK_REPS", "__version__",
+]
+
 def weighted_rates(dtheta: _F, tau: _F, w: _F) -> _F: ...
 def weights(n: int, method: str, m: int | None = None) -> _F: ...
 def blue_weights(tau: _F, b2: float, sigma_r2: float, sigma_q2: float) -> _F: ...

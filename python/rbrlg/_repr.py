@@ -4,11 +4,13 @@ of the key numbers (at most ~15 rows, arrays summarised, never dumped) for Jupyt
 from __future__ import annotations
 
 import html
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
 
-def span(a, fmt: str = ".4g") -> str:
+def span(a: Any, fmt: str = ".4g") -> str:
     """``(K,) lo..hi`` of an array, for a one-line repr."""
     a = np.asarray(a)
     if a.size == 0:
@@ -18,7 +20,7 @@ def span(a, fmt: str = ".4g") -> str:
     return f"({a.size},) {a.min():{fmt}}..{a.max():{fmt}}"
 
 
-def _cell(v) -> str:
+def _cell(v: object) -> str:
     if v is None:
         return ""
     if isinstance(v, (float, np.floating)):
@@ -26,13 +28,13 @@ def _cell(v) -> str:
     return html.escape(str(v))
 
 
-def table(columns: dict, caption: str = "", max_rows: int = 12) -> str:
+def table(columns: Mapping[str, Any], caption: str = "", max_rows: int = 12) -> str:
     """An HTML table of equal-length columns; beyond ``max_rows`` the first and last rows with
     an ellipsis row between."""
     names = list(columns)
     cols = [np.asarray(columns[n]) if not isinstance(columns[n], (list, tuple)) else list(columns[n]) for n in names]
     length = len(cols[0]) if cols else 0
-    idx = list(range(length))
+    idx: list[int | None] = list(range(length))
     if length > max_rows:
         half = max_rows // 2
         idx = idx[:half] + [None] + idx[-half:]
@@ -47,7 +49,7 @@ def table(columns: dict, caption: str = "", max_rows: int = 12) -> str:
     return f"<table>{cap}<tr>{head}</tr>{''.join(body)}</table>"
 
 
-def pairs(items, caption: str = "") -> str:
+def pairs(items: Iterable[tuple[str, object]], caption: str = "") -> str:
     """An HTML table of ``(name, value)`` rows."""
     rows = "".join(f"<tr><th style='text-align:left'>{html.escape(str(k))}</th><td>{_cell(v)}</td></tr>"
                    for k, v in items)
@@ -55,7 +57,7 @@ def pairs(items, caption: str = "") -> str:
     return f"<table>{cap}{rows}</table>"
 
 
-def frame(columns: dict):
+def frame(columns: Mapping[str, Any]) -> Any:
     """A pandas DataFrame of equal-length columns (pandas imported here, on first use)."""
     try:
         import pandas as pd
@@ -65,7 +67,7 @@ def frame(columns: dict):
                          for k, v in columns.items()})
 
 
-def plain(value):
+def plain(value: Any) -> Any:
     """``value`` with numpy scalars and arrays as Python numbers and lists (JSON-safe)."""
     if isinstance(value, np.ndarray):
         return value.tolist()

@@ -9,8 +9,12 @@ from __future__ import annotations
 
 import operator
 import os
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
 
 #: Largest record length (and other counts) the exact integer arithmetic accepts: 2**42.
 MAX_COUNT = 1 << 42
@@ -78,28 +82,28 @@ def check_alloc(name: str, count: int, bytes_each: int = 8) -> None:
         )
 
 
-def as_int(value, name: str, *, minimum: int | None = None, maximum: int | None = None) -> int:
+def as_int(value: Any, name: str, *, minimum: int | None = None, maximum: int | None = None) -> int:
     """An integer argument: ints and numpy integers pass; bools, floats and the rest are a
     TypeError; outside ``minimum..maximum`` a ValueError naming it."""
     try:
         if isinstance(value, (bool, np.bool_)):
             raise TypeError
-        value = operator.index(value)
+        index = operator.index(value)
     except TypeError:
         raise TypeError(f"{name} must be an integer, got {type(value).__name__} {value!r}") from None
-    if minimum is not None and value < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value}")
-    if maximum is not None and value > maximum:
-        raise ValueError(f"{name} must be <= {maximum}, got {value}")
-    return value
+    if minimum is not None and index < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {index}")
+    if maximum is not None and index > maximum:
+        raise ValueError(f"{name} must be <= {maximum}, got {index}")
+    return index
 
 
-def as_count(value, name: str, *, minimum: int = 1) -> int:
+def as_count(value: Any, name: str, *, minimum: int = 1) -> int:
     """A count of samples or repetitions: an integer in ``minimum..2**42``."""
     return as_int(value, name, minimum=minimum, maximum=MAX_COUNT)
 
 
-def as_float(value, name: str) -> float:
+def as_float(value: Any, name: str) -> float:
     """A real scalar as a float; a TypeError for other types, a ValueError naming it when
     it does not fit a float (e.g. ``10**400``)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
@@ -113,7 +117,7 @@ def as_float(value, name: str) -> float:
     return out
 
 
-def as_float_array(value, name: str) -> np.ndarray:
+def as_float_array(value: Any, name: str) -> FloatArray:
     """A native float64 array whose strides are whole elements and whose data are aligned:
     no copy when the input already is one (memmaps are read in place), else a C-contiguous
     copy. Masked arrays are refused (their mask would be ignored)."""
@@ -139,7 +143,7 @@ def as_float_array(value, name: str) -> np.ndarray:
 _TIME_DIMS = ("time", "t", "sample", "samples", "n", "index")
 
 
-def samples_last(value, name: str):
+def samples_last(value: Any, name: str) -> Any:
     """Labelled containers in the samples-along-the-last-axis layout the estimators use:
     a pandas DataFrame holds one record per column (rows are samples: a one-column frame is
     one record), a Series one record; an xarray DataArray has its time dimension (named
@@ -163,7 +167,7 @@ def samples_last(value, name: str):
     return value
 
 
-def as_records(dtheta) -> tuple[np.ndarray, bool]:
+def as_records(dtheta: Any) -> tuple[FloatArray, bool]:
     """``dtheta`` as a 2-D float64 array of records and whether it was one (N,) record."""
     arr = as_float_array(samples_last(dtheta, "dtheta"), "dtheta")
     if arr.ndim not in (1, 2):
@@ -176,7 +180,7 @@ def as_records(dtheta) -> tuple[np.ndarray, bool]:
     return (arr[np.newaxis, :] if single else arr), single
 
 
-def as_tau(tau, shape: tuple[int, ...]) -> np.ndarray:
+def as_tau(tau: Any, shape: tuple[int, ...]) -> FloatArray:
     """``tau`` as 0-D (one value), (N,) (one pattern for every record) or (R, N)."""
     t = as_float_array(samples_last(tau, "tau"), "tau")
     if t.ndim == 0:
@@ -192,7 +196,7 @@ def as_tau(tau, shape: tuple[int, ...]) -> np.ndarray:
     return full
 
 
-def as_pattern(tau, n: int, name: str = "tau") -> np.ndarray:
+def as_pattern(tau: Any, n: int, name: str = "tau") -> FloatArray:
     """``tau`` as an (n,) float64 pattern: a scalar is repeated, an (n,) array is kept."""
     t = as_float_array(tau, name)
     if t.ndim == 0:
@@ -203,12 +207,12 @@ def as_pattern(tau, n: int, name: str = "tau") -> np.ndarray:
     return np.ascontiguousarray(t)
 
 
-def finish(rates: np.ndarray, single: bool):
+def finish(rates: FloatArray, single: bool) -> Any:
     """One record gives a float, R records an (R,) array."""
     return float(rates[0]) if single else rates
 
 
-def noise_args(noise) -> tuple[float, float, float]:
+def noise_args(noise: Any) -> tuple[float, float, float]:
     """``(b2, sigma_r2, sigma_q2)`` of a noise model (a :class:`rbrlg.NoiseModel`, or any
     object with those three float attributes); TypeError naming ``noise`` otherwise."""
     try:

@@ -7,7 +7,9 @@ from __future__ import annotations
 import math
 
 import sys
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -23,6 +25,9 @@ from .noise import (
     variance_curve,
 )
 from .theory import NoiseModel, expanded_uncertainty, optimal_m, rate_uncertainty
+
+if TYPE_CHECKING:
+    from ._typing import ArrayLike, FloatArray, IntArray, TauLike
 
 __all__ = ["Analysis", "GlitchError", "RateEstimate", "Repair", "analyze", "default_n_values"]
 
@@ -47,7 +52,7 @@ class RateEstimate:
     def u(self) -> float | None:
         return self.std
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "m": self.m, "window": self.window, "rate": self.rate, "u": self.std,
                 "U": self.U, "coverage": self.coverage}
 
@@ -85,13 +90,13 @@ class Analysis:
     table2: NoiseModel | None  # eq 5 on the moving-average curve (Table 2)
     exact_mean: NoiseModel | None  # exact design, mean curve (docs/theory.md)
     exact_ma: NoiseModel | None  # exact design, moving-average curve
-    allan_taus: np.ndarray
-    allan_adev: np.ndarray
+    allan_taus: FloatArray
+    allan_adev: FloatArray
     allan: AllanNoise | None
     allan_tau0: float
     m_curve: int | None
     truth: NoiseModel | None = None
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
     allan_deviation: Deviation | None = None
     noise_used: NoiseModel | None = None
     noise_source: str | None = None  # "fit" (this record's), "upper limits" (none resolved) or "given"
@@ -99,7 +104,7 @@ class Analysis:
     repair: Repair | None = None
     warnings: tuple[str, ...] = ()
 
-    def to_frame(self):
+    def to_frame(self) -> Any:
         """A pandas DataFrame of the estimates: estimator, m, window, rate, u, U."""
         from ._repr import frame
 
@@ -143,20 +148,20 @@ class Analysis:
         B² and sigma_Q agree with Table 1 within their errors); None when neither exists."""
         return self.noise_used
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """A JSON-ready summary (rates in the record's rate unit, T in its time unit)."""
 
-        def model(n: NoiseModel | None):
+        def model(n: NoiseModel | None) -> dict[str, Any] | None:
             if n is None:
                 return None
-            d = {"b2": n.b2, "sigma_r2": n.sigma_r2, "sigma_q2": n.sigma_q2, "paper_form": n.paper_form()}
+            d: dict[str, Any] = {"b2": n.b2, "sigma_r2": n.sigma_r2, "sigma_q2": n.sigma_q2, "paper_form": n.paper_form()}
             if n.stderr is not None:
                 d["stderr"] = dict(zip(("b2", "sigma_r2", "sigma_q2"), n.stderr))
             if n.upper is not None:
                 d["upper"] = dict(zip(("b2", "sigma_r2", "sigma_q2"), n.upper))
             return d
 
-        def curve(c: VarianceCurve | None):
+        def curve(c: VarianceCurve | None) -> dict[str, Any] | None:
             if c is None:
                 return None
             return {"n": c.n.tolist(), "T": c.T.tolist(), "variance": c.variance.tolist(),
@@ -177,7 +182,7 @@ class Analysis:
             "ma_rate_std": ma.std,
             "m": ma.m,
             "estimates": [e.to_dict() for e in self.estimates],
-            "noise": None if noise is None else {**model(noise), "source": self.noise_source},
+            "noise": None if noise is None else {**(model(noise) or {}), "source": self.noise_source},
             "noise_stderr": None if noise is None or noise.stderr is None
             else dict(zip(("b2", "sigma_r2", "sigma_q2"), noise.stderr)),
             "table1": model(self.table1),
@@ -218,7 +223,7 @@ MIN_CURVE_POINTS = 5
 MIN_SEGMENTS = 4
 
 
-def default_n_values(length: int, period: int = 4) -> np.ndarray | None:
+def default_n_values(length: int, period: int = 4) -> IntArray | None:
     """The paper's N = 40, 44, ..., 160 (10 to 40 bias periods), cut so that every N
     leaves at least 4 segments; shorter records use 1 period up to a quarter of the record.
     None when the record cannot give MIN_CURVE_POINTS points (shorter than 20 periods)."""
@@ -231,7 +236,7 @@ def default_n_values(length: int, period: int = 4) -> np.ndarray | None:
     return ns
 
 
-def _step(progress, text):
+def _step(progress: bool, text: str) -> None:
     if progress:
         print(f"  {text}", file=sys.stderr, flush=True)
 
@@ -244,10 +249,11 @@ def _ma_m(n: int, period: int) -> int:
         return optimal_m(n)
 
 
-def _candidates(n: int, t: np.ndarray, period: int, noise: NoiseModel | None):
+def _candidates(n: int, t: FloatArray, period: int, noise: NoiseModel | None
+                ) -> list[tuple[str, int | None, FloatArray]]:
     """(name, m, weights) of every estimator that applies to ``n`` samples."""
     m_exact = _ma_m(n, period)
-    out = [("mean", None, weights(n, "mean")),
+    out: list[tuple[str, int | None, FloatArray]] = [("mean", None, weights(n, "mean")),
            ("moving average", m_exact, weights(n, "moving_average", m=m_exact))]
     resolved = noise is not None and (noise.sigma_r2 > 0 or noise.sigma_q2 > 0)
     if resolved:
@@ -262,10 +268,11 @@ def _candidates(n: int, t: np.ndarray, period: int, noise: NoiseModel | None):
     return out
 
 
-def _estimate(name, m, w, d, t, noise, coverage):
+def _estimate(name: str, m: int | None, w: FloatArray, d: FloatArray, t: FloatArray, noise: NoiseModel | None,
+              coverage: float) -> RateEstimate:
     n = d.size
     small = None if m is None else min(m, n + 1 - m)
-    window = None if m is None else n + 1 - small
+    window = None if small is None else n + 1 - small
     rate = float(weighted_rate(d, t, w))
     if noise is None:
         return RateEstimate(name, small, rate, None, None, window, coverage)
@@ -273,7 +280,8 @@ def _estimate(name, m, w, d, t, noise, coverage):
     return RateEstimate(name, small, rate, u, U, window, coverage)
 
 
-def _combined(d, t, segments, period, noise, coverage):
+def _combined(d: FloatArray, t: FloatArray, segments: list[tuple[int, int]], period: int, noise: NoiseModel | None,
+              coverage: float) -> tuple[RateEstimate, ...]:
     """Each estimator on every clean segment, combined with inverse-variance weights: the
     segments share the bias (B²) and nothing else (a glitch row between two segments means
     they share no latch), so ``Var = b2 + 1 / sum(1 / v_k)`` with ``v_k`` the segment's
@@ -336,8 +344,9 @@ class GlitchError(ValueError):
         self.health = health
 
 
-def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, truth=None, repair=False,
-            coverage=0.95, progress=False) -> Analysis:
+def analyze(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None, n_values: Iterable[int] | ArrayLike | None = None,
+            m_curve: int = 13, noise: NoiseModel | None = None, truth: NoiseModel | None = None, repair: bool = False,
+            coverage: float = 0.95, progress: bool = False) -> Analysis:
     """Analyse one RBRLG record of any length (n >= 2) the way the paper does, and beyond.
 
     0. The health check (:func:`rbrlg.health.check_record`): the bias period from ``tau``
@@ -427,6 +436,7 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
                         "pass noise= (--noise REPORT.json or B2,SR2,SQ2) from a long record")
     else:
         m_curve = as_int(m_curve, "m_curve", minimum=1)
+        m_arg: int | list[int]
         if m_curve <= int(np.min(ns)):
             m_arg, m_used = m_curve, m_curve
         else:
@@ -450,13 +460,14 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
     elif exact_ma is not None:
         # an unresolved term (typically the b2 floor of a short curve) is bounded, not measured:
         # the uncertainties leave it out and the report gives its upper limit
-        noise_used, source = exact_ma.resolved(), "fit"
-        dropped = [name for name, v, u in zip(("b2", "sigma_r2", "sigma_q2"),
-                                              (noise_used.b2, noise_used.sigma_r2, noise_used.sigma_q2),
-                                              noise_used.upper or (None,) * 3) if u is not None]
+        resolved = exact_ma.resolved()
+        noise_used, source = resolved, "fit"
+        upper = resolved.upper or (None,) * 3
+        dropped = [name for name, u in zip(("b2", "sigma_r2", "sigma_q2"), upper) if u is not None]
         if len(dropped) == 3:
             # nothing resolved: a model of zeros would claim U = 0; bound the uncertainty instead
-            noise_used, source = NoiseModel(*noise_used.upper), "upper limits"
+            b2_up, r2_up, q2_up = (float(u or 0.0) for u in upper)
+            noise_used, source = NoiseModel(b2_up, r2_up, q2_up), "upper limits"
             warnings.append("no noise term is resolved by this record: the uncertainties use every term at its "
                             "one-sided 95 % upper limit (" + ", ".join(
                                 f"{n} < {u:.3g}" for n, u in zip(dropped, (noise_used.b2, noise_used.sigma_r2,
@@ -465,7 +476,7 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
         elif dropped:
             warnings.append("not resolved by this record, left out of the uncertainties: "
                             + ", ".join(f"{n} < {u:.3g} (95 %)" for n, u in zip(
-                                dropped, [u for u in noise_used.upper if u is not None])))
+                                dropped, [u for u in upper if u is not None])))
     else:
         noise_used, source = None, None
         warnings.append("uncertainties, the noise-aware m and the BLUE skipped: no noise model (the record is too "
@@ -479,11 +490,12 @@ def analyze(dtheta, tau, *, period=None, n_values=None, m_curve=13, noise=None, 
                           for name, m, w in _candidates(d.size, t, period, noise_used))
     else:
         estimates = _combined(d, t, segments, period, noise_used, coverage)
-    if source == "fit" and noise_used.upper is not None and noise_used.upper[0] is not None and estimates:
+    b2_upper = noise_used.upper[0] if source == "fit" and noise_used is not None and noise_used.upper else None
+    if b2_upper is not None and estimates and ma_curve is not None:
         first = estimates[0]
         if first.std is not None:
             # what the unresolved floor could add, so the reader sees the size of what U leaves out
-            u_up = math.sqrt(first.std**2 + noise_used.upper[0])
+            u_up = math.sqrt(first.std**2 + b2_upper)
             warnings.append(f"U leaves out the unresolved B² (a bias that drifts over hours is not resolved by "
                             f"segments of T <= {float(ma_curve.T.max()):.3g} in the record's time unit): with B² at its 95 % upper limit the "
                             f"{first.name} rate's u would be {u_up:.2g} instead of {first.std:.2g}")

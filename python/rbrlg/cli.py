@@ -7,8 +7,18 @@ import json
 import os
 import sys
 import time
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ._typing import FloatArray
+    from .analysis import Analysis
+    from .io import Record
+    from .noise import VarianceCurve
+    from .online import OnlineRate
+    from .theory import EstimatorComparison, NoiseModel
 
 EPILOG = """\
 examples:
@@ -43,7 +53,7 @@ ANGLE_CHOICES = ["deg", "arcsec", "rad", "mrad", "urad", "pulse"]
 TIME_CHOICES = ["s", "ms", "min", "h"]
 
 
-def _parser():
+def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="rbrlg",
         description="Static angular rate and noise of a rate-biased ring laser gyro record "
@@ -168,13 +178,13 @@ def _parser():
     return p
 
 
-def _version():
+def _version() -> str:
     from . import __version__
 
     return __version__
 
 
-def _noise(text):
+def _noise(text: str) -> NoiseModel:
     from .theory import NoiseModel
 
     try:
@@ -183,22 +193,22 @@ def _noise(text):
         raise ValueError(f"--noise must be three numbers B2,SR2,SQ2, got {text!r}") from None
     if len(parts) != 3:
         raise ValueError(f"--noise must be three numbers B2,SR2,SQ2, got {text!r}")
-    return NoiseModel(*parts)
+    return NoiseModel(parts[0], parts[1], parts[2])
 
 
 class _Steps:
     """Progress lines on a terminal's stderr."""
 
-    def __init__(self, quiet=False):
+    def __init__(self, quiet: bool = False) -> None:
         self.on = sys.stderr.isatty() and not quiet
         self.t0 = time.perf_counter()
 
-    def __call__(self, text):
+    def __call__(self, text: str) -> None:
         if self.on:
             print(f"[{time.perf_counter() - self.t0:5.1f} s] {text}", file=sys.stderr, flush=True)
 
 
-def _figures(analysis, out, comparison, force):
+def _figures(analysis: Analysis, out: str, comparison: EstimatorComparison | None, force: bool) -> dict[str, str]:
     try:
         import matplotlib
 
@@ -210,7 +220,7 @@ def _figures(analysis, out, comparison, force):
     return save_analysis_figures(analysis, out, comparison=comparison, force=force)
 
 
-def _check_out_dir(out, force):
+def _check_out_dir(out: str, force: bool) -> None:
     """Refuse, before any work, an output folder holding files rbrlg did not write."""
     from ._files import OutputDir
     from .plot import FIGURE_NAMES
@@ -219,7 +229,7 @@ def _check_out_dir(out, force):
     OutputDir(out, force=force).check([*REPORT_NAMES, *(f"{n}.png" for n in FIGURE_NAMES)])
 
 
-def _comparison(analysis, tau):
+def _comparison(analysis: Analysis, tau: FloatArray) -> EstimatorComparison | None:
     """The estimator comparison at the analysis's noise for one measurement of up to 160
     samples; None without a resolved noise model."""
     from .theory import compare_estimators
@@ -231,7 +241,7 @@ def _comparison(analysis, tau):
     return compare_estimators(n, tau[:n], noise, period=analysis.period)
 
 
-def cmd_demo(args):
+def cmd_demo(args: argparse.Namespace) -> int:
     from ._validate import as_count
     from .analysis import analyze
     from .report import format_analysis, write_report
@@ -263,7 +273,7 @@ def cmd_demo(args):
     return 0
 
 
-def _noise_option(text):
+def _noise_option(text: str | None) -> NoiseModel | None:
     """--noise: a report.json (its "noise") or three numbers B2,SR2,SQ2."""
     from .theory import NoiseModel
 
@@ -283,10 +293,10 @@ def _noise_option(text):
     return _noise(text)
 
 
-def _record_files(paths):
+def _record_files(paths: Iterable[str]) -> list[str]:
     """The record files of the arguments: files as given, folders expanded to their
     .csv/.npy/.npz files (sorted)."""
-    out = []
+    out: list[str] = []
     for p in paths:
         if os.path.isdir(p):
             out += sorted(os.path.join(p, f) for f in os.listdir(p)
@@ -297,7 +307,7 @@ def _record_files(paths):
     return out
 
 
-def _report_extra(path, rec):
+def _report_extra(path: str, rec: Record) -> dict[str, Any]:
     """What report.json says about the input: version, file and its sha256, units, date."""
     import datetime
     import hashlib
@@ -312,7 +322,8 @@ def _report_extra(path, rec):
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
 
 
-def _analyze_one(path, args, noise, step):
+def _analyze_one(path: str, args: argparse.Namespace, noise: NoiseModel | None, step: _Steps
+                 ) -> tuple[Record, Analysis]:
     import dataclasses
 
     from .analysis import analyze
@@ -327,7 +338,7 @@ def _analyze_one(path, args, noise, step):
     return rec, result
 
 
-def _write_outputs(result, rec, out, title, force):
+def _write_outputs(result: Analysis, rec: Record, out: str, title: str, force: bool) -> dict[str, str]:
     from .report import write_report
 
     comparison = _comparison(result, np.asarray(rec.tau))
@@ -335,7 +346,7 @@ def _write_outputs(result, rec, out, title, force):
     return write_report(result, out, figures=figs, title=title, force=force, comparison=comparison)
 
 
-def cmd_analyze(args):
+def cmd_analyze(args: argparse.Namespace) -> int:
     from .report import format_analysis
 
     noise = _noise_option(args.noise)
@@ -364,9 +375,10 @@ SUMMARY_COLUMNS = ("file", "status", "n", "T_h", "mean_rate", "ma_rate", "ma_m",
                    "warnings")
 
 
-def _summary_row(path, result=None, error=None):
+def _summary_row(path: str, result: Analysis | None = None, error: str | None = None) -> dict[str, Any]:
     if error is not None:
         return {"file": path, "status": f"error: {error}", **{k: None for k in SUMMARY_COLUMNS[2:]}}
+    assert result is not None
     names = [e.name for e in result.estimates]
     best = next((n for n in ("BLUE", "moving average, noise-aware m", "moving average") if n in names), names[0])
     b = result.estimate(best)
@@ -376,7 +388,7 @@ def _summary_row(path, result=None, error=None):
             "best": best, "best_rate": b.rate, "best_U": b.U, "warnings": len(result.warnings)}
 
 
-def _analyze_batch(files, args, noise):
+def _analyze_batch(files: list[str], args: argparse.Namespace, noise: NoiseModel | None) -> int:
     """One row per record; a file that fails is reported and the rest go on. Exit 1 if any
     failed."""
     import csv
@@ -434,7 +446,7 @@ def _analyze_batch(files, args, noise):
     return 1 if any(r["n"] is None for r in rows) else 0
 
 
-def cmd_simulate(args):
+def cmd_simulate(args: argparse.Namespace) -> int:
     from ._files import check_new_file
     from ._validate import as_count
     from .io import save_record
@@ -460,16 +472,18 @@ def cmd_simulate(args):
     return 0
 
 
-def _curve_from(d):
+def _curve_from(d: dict[str, Any]) -> VarianceCurve:
     from .noise import VarianceCurve
 
-    arr = lambda k, t=float: np.asarray(d[k], dtype=t)  # noqa: E731
+    def arr(k: str, t: Any = float) -> Any:
+        return np.asarray(d[k], dtype=t)
+
     return VarianceCurve(n=arr("n", np.int64), T=arr("T"), variance=arr("variance"), segments=arr("segments", np.int64),
                          method=d.get("method", "mean"), m=None if d.get("m") is None else arr("m", np.int64),
                          design_a=arr("design_a"), design_b=arr("design_b"), record_length=int(d.get("record_length", 0)))
 
 
-def _model_from(d):
+def _model_from(d: dict[str, Any] | None) -> NoiseModel | None:
     from .theory import NoiseModel
 
     if d is None:
@@ -479,7 +493,7 @@ def _model_from(d):
                       stderr=None if se is None else (se["b2"], se["sigma_r2"], se["sigma_q2"]))
 
 
-def cmd_plot(args):
+def cmd_plot(args: argparse.Namespace) -> int:
     """Redraw the record's figures from report.json alone."""
     from ._files import OutputDir
     from .stability import AllanNoise
@@ -515,7 +529,7 @@ def cmd_plot(args):
             fit = None
             if "resolved" in allan_part:
                 cov = allan_part.get("covariance")
-                fit = AllanNoise(*(allan_part[k] for k in ("Q", "N", "B", "K", "R")),
+                fit = AllanNoise(allan_part["Q"], allan_part["N"], allan_part["B"], allan_part["K"], allan_part["R"],
                                  stderr=tuple(allan_part["stderr"]), upper=tuple(allan_part["upper"]),
                                  resolved=tuple(allan_part["resolved"]),
                                  covariance=None if cov is None else np.array(cov, dtype=float))
@@ -535,7 +549,7 @@ def cmd_plot(args):
     return 0
 
 
-def cmd_choose_m(args):
+def cmd_choose_m(args: argparse.Namespace) -> int:
     from ._validate import as_count
     from .theory import compare_estimators, ma_variance_ratios, optimal_m
 
@@ -559,12 +573,12 @@ def cmd_choose_m(args):
     return 0
 
 
-def _print(*lines):
+def _print(*lines: str) -> None:
     sys.stdout.write("\n".join(lines) + "\n")
     sys.stdout.flush()
 
 
-def _floats(text, option):
+def _floats(text: str, option: str) -> FloatArray:
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
@@ -574,15 +588,17 @@ def _floats(text, option):
     return np.array(values)
 
 
-def _duration(hours):
+def _duration(hours: float) -> str:
     s = hours * 3600
     return f"{s:.1f} s" if s < 120 else (f"{s / 60:.1f} min" if s < 7200 else f"{s / 3600:.2f} h")
 
 
-def cmd_plan(args):
+def cmd_plan(args: argparse.Namespace) -> int:
     from .plan import plan
 
     noise = _noise_option(args.noise)
+    if noise is None:
+        raise ValueError("--noise is required (B2,SR2,SQ2 or a report.json)")
     tau = _floats(args.tau, "--tau") / 3600
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     if args.figure is not None:
@@ -600,7 +616,7 @@ def cmd_plan(args):
         lines = [head + ("" if p.include_b2 else " (B² left out)"),
                  f"{'estimator':<22} {'n':>9} {'time':>10} {'std (deg/h)':>12} {'m':>6}"]
         for r in p.rows:
-            if r.n is None:
+            if r.n is None or r.T is None or r.std is None:
                 lines.append(f"{r.method:<22} {'-':>9} {'-':>10} {'-':>12} {'':>6}  {r.floor}")
             else:
                 lines.append(f"{r.method:<22} {r.n:>9} {_duration(r.T):>10} {r.std:>12.4g} "
@@ -626,7 +642,7 @@ def cmd_plan(args):
     return 0
 
 
-def cmd_north(args):
+def cmd_north(args: argparse.Namespace) -> int:
     from .analysis import analyze
     from .io import load_record
     from .north import north_from_records, north_finding
@@ -647,9 +663,10 @@ def cmd_north(args):
             # each record's own fitted noise; where a record does not resolve it, equal
             # weights with the covariance scaled by the residuals (needs 3 positions or more)
             fitted = [analyze(r.dtheta, r.tau).noise for r in records]
-            if all(nm is not None and (nm.sigma_r2 > 0 or nm.sigma_q2 > 0) for nm in fitted):
+            usable = [nm for nm in fitted if nm is not None and (nm.sigma_r2 > 0 or nm.sigma_q2 > 0)]
+            if len(usable) == len(fitted):
                 fix = north_from_records([(r.dtheta, r.tau) for r in records], positions, latitude=args.latitude,
-                                         method=args.method, noise=fitted, tilt=args.tilt)
+                                         method=args.method, noise=usable, tilt=args.tilt)
             else:
                 if positions.size < 3:
                     raise ValueError("the records do not resolve their noise (too short for a random-walk or latch "
@@ -673,7 +690,7 @@ def cmd_north(args):
     return 0
 
 
-def cmd_watch(args):
+def cmd_watch(args: argparse.Namespace) -> int:
     import tempfile
 
     from .io import RecordError, load_record
@@ -710,7 +727,7 @@ def cmd_watch(args):
                     rec = None  # too short yet: wait for more lines
                 if rec is not None and rec.n > live.n:
                     live.update(rec.dtheta[live.n:], rec.tau[live.n:])
-                    grown = True
+                    grown, tau = True, rec.tau
             if grown:
                 idle = 0.0
                 rate = live.rate
@@ -722,7 +739,7 @@ def cmd_watch(args):
                         if std <= args.target:
                             _print(line + "  target reached")
                             return 0
-                        line += f"  left {_time_left(live, noise, args.target, rec.tau)}"
+                        line += f"  left {_time_left(live, noise, args.target, tau)}"
                 _print(line)
             else:
                 idle += args.interval
@@ -732,14 +749,14 @@ def cmd_watch(args):
             time.sleep(args.interval)
 
 
-def _time_left(live, noise, target, tau):
+def _time_left(live: OnlineRate, noise: NoiseModel, target: float, tau: FloatArray) -> str:
     """Measuring time still needed: the plan's least n for this method, minus n."""
     from .plan import plan
 
     pattern = np.asarray(tau[-4:])
     row = plan(target, noise=noise, tau=pattern, methods=[live.method]).rows[0]
     if row.n is None:
-        return row.floor
+        return row.floor or "unreachable"
     return _duration(max(0, row.n - live.n) * float(pattern.mean()))
 
 
@@ -753,7 +770,7 @@ def _message(e: BaseException) -> str:
     return text or type(e).__name__
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     if args.command is None:

@@ -3,17 +3,24 @@ average (eq 7-8), and the general weighted form they are both instances of (docs
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, overload
+
 import numpy as np
 
 from . import _rbrlg
 from ._validate import noise_args, as_count, as_float_array, as_int, as_pattern, as_records, as_tau, check_alloc, finish
+
+if TYPE_CHECKING:
+    from ._typing import ArrayLike, FloatArray, Matrix, Method, TauLike, UnknownShape, Vector
+    from .theory import NoiseModel
 
 __all__ = ["mean_rate", "moving_average_rate", "weighted_rate", "weights"]
 
 _METHODS = ("mean", "moving_average", "triangle", "parabolic", "blue")
 
 
-def weights(n, method, *, m=None, noise=None, tau=None) -> np.ndarray:
+def weights(n: int, method: Method, *, m: int | None = None, noise: NoiseModel | None = None,
+            tau: TauLike | None = None) -> FloatArray:
     """Weight vector ``w`` of an estimator ``sum(w * dtheta) / sum(w * tau)``.
 
     Parameters
@@ -67,7 +74,7 @@ def weights(n, method, *, m=None, noise=None, tau=None) -> np.ndarray:
     return _rbrlg.weights(n, method, m)
 
 
-def _plain(a, ndim: int) -> bool:
+def _plain(a: Any, ndim: int) -> bool:
     return (type(a) is np.ndarray and a.ndim == ndim and a.dtype == _F64 and a.flags.c_contiguous
             and a.flags.aligned)
 
@@ -75,18 +82,18 @@ def _plain(a, ndim: int) -> bool:
 _F64 = np.dtype(np.float64)
 
 
-def _plain_batch(dtheta, tau, w) -> bool:
+def _plain_batch(dtheta: Any, tau: Any, w: Any) -> bool:
     """Whether ``weighted_rate`` can hand its arguments to the kernel as they are: 2-D
     records, an (N,) tau and (N,) weights, all native aligned C-contiguous float64."""
     return (_plain(dtheta, 2) and _plain(tau, 1) and _plain(w, 1) and tau.shape[0] == dtheta.shape[1]
             and w.shape[0] == dtheta.shape[1] and dtheta.size > 0)
 
 
-def _is_dask(x) -> bool:
+def _is_dask(x: object) -> bool:
     return type(x).__module__.startswith("dask.array")
 
 
-def _dask_rates(dtheta, tau, w):
+def _dask_rates(dtheta: Any, tau: Any, w: ArrayLike) -> Any:
     """``weighted_rate`` over a dask array of records: one task per row chunk (rows stay
     whole), so it scales past one machine's memory; each task is the Rust kernel."""
     import dask.array as da
@@ -99,7 +106,7 @@ def _dask_rates(dtheta, tau, w):
         raise ValueError(f"w must have shape ({n},), got {w.shape}")
     records = dtheta.rechunk({1: -1})
 
-    def rates(d, tt, block_info=None):
+    def rates(d: FloatArray, tt: FloatArray, block_info: Any = None) -> Any:
         try:
             return weighted_rate(d, tt, w)
         except ValueError:
@@ -122,15 +129,23 @@ def _dask_rates(dtheta, tau, w):
                          dtype=np.float64)
 
 
-def _n_samples(dtheta) -> int:
+def _n_samples(dtheta: Any) -> int:
     """Samples per record of a numpy-like or dask ``dtheta`` (without computing it)."""
     if _is_dask(dtheta):
         return int(dtheta.shape[-1])
     records, _ = as_records(dtheta)
-    return records.shape[1]
+    return int(records.shape[1])
 
 
-def weighted_rate(dtheta, tau, w):
+@overload
+def weighted_rate(dtheta: UnknownShape, tau: TauLike, w: ArrayLike) -> Any: ...
+@overload
+def weighted_rate(dtheta: Vector, tau: TauLike, w: ArrayLike) -> float: ...
+@overload
+def weighted_rate(dtheta: Matrix, tau: TauLike, w: ArrayLike) -> FloatArray: ...
+@overload
+def weighted_rate(dtheta: ArrayLike, tau: TauLike, w: ArrayLike) -> float | FloatArray: ...
+def weighted_rate(dtheta: Any, tau: Any, w: Any) -> Any:
     """Static rate ``sum(w * dtheta) / sum(w * tau)`` of one or many records.
 
     Unbiased for any ``tau`` pattern and any ``w >= 0`` (docs/theory.md, "Estimators").
@@ -180,7 +195,15 @@ def weighted_rate(dtheta, tau, w):
     return finish(_rbrlg.weighted_rates(records, t, w), single)
 
 
-def mean_rate(dtheta, tau):
+@overload
+def mean_rate(dtheta: UnknownShape, tau: TauLike) -> Any: ...
+@overload
+def mean_rate(dtheta: Vector, tau: TauLike) -> float: ...
+@overload
+def mean_rate(dtheta: Matrix, tau: TauLike) -> FloatArray: ...
+@overload
+def mean_rate(dtheta: ArrayLike, tau: TauLike) -> float | FloatArray: ...
+def mean_rate(dtheta: Any, tau: Any) -> Any:
     """Mean estimator of the static rate, eq 3: ``sum(dtheta) / sum(tau)``.
 
     Parameters
@@ -208,7 +231,15 @@ def mean_rate(dtheta, tau):
     return weighted_rate(dtheta, tau, np.ones(_n_samples(dtheta)))
 
 
-def moving_average_rate(dtheta, tau, m):
+@overload
+def moving_average_rate(dtheta: UnknownShape, tau: TauLike, m: int) -> Any: ...
+@overload
+def moving_average_rate(dtheta: Vector, tau: TauLike, m: int) -> float: ...
+@overload
+def moving_average_rate(dtheta: Matrix, tau: TauLike, m: int) -> FloatArray: ...
+@overload
+def moving_average_rate(dtheta: ArrayLike, tau: TauLike, m: int) -> float | FloatArray: ...
+def moving_average_rate(dtheta: Any, tau: Any, m: int) -> Any:
     """Moving-average estimator of the static rate, eq 7-8 (Zhan et al. 2009).
 
     The ``N`` samples are covered by ``m`` overlapping windows of ``P = N - m + 1``

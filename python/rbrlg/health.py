@@ -7,10 +7,14 @@ gives the clean segments that ``analyze(..., repair=True)`` estimates separately
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._validate import as_float_array, as_int, as_pattern
+
+if TYPE_CHECKING:
+    from ._typing import ArrayLike, FloatArray, TauLike
 
 __all__ = ["Glitch", "Health", "check_record", "detect_period", "split_at_glitches"]
 
@@ -58,12 +62,12 @@ class Health:
             lines.append(f"  ... and {len(self.glitches) - 50} more")
         return "\n".join(lines)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return {"n": self.n, "period": self.period, "ok": self.ok,
                 "glitches": [{"kind": g.kind, "row": g.row, "message": g.message} for g in self.glitches]}
 
 
-def detect_period(tau, max_period: int = 16) -> int | None:
+def detect_period(tau: TauLike, max_period: int = 16) -> int | None:
     """The smallest ``p`` such that ``tau[i + p]`` equals ``tau[i]`` (within 2 %) for at
     least 90 % of the record: the bias period (4 on the paper's rate table). None when no
     period up to ``max_period`` repeats, or the record is too short to tell (< 2 periods)."""
@@ -77,7 +81,7 @@ def detect_period(tau, max_period: int = 16) -> int | None:
     return None
 
 
-def check_record(dtheta, tau, *, period=None) -> Health:
+def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None) -> Health:
     """Run the health check on one record.
 
     Parameters
@@ -122,15 +126,15 @@ def check_record(dtheta, tau, *, period=None) -> Health:
     return Health(n=n, period=found, glitches=tuple(glitches))
 
 
-def _interval_glitches(t, period):
+def _interval_glitches(t: FloatArray, period: int | None) -> list[Glitch]:
     """Missing zero crossings (an interval close to a sum of 2 or more pattern intervals)
     and breaks of the period pattern."""
-    out = []
+    out: list[Glitch] = []
     typical = np.median(t)
     longest = np.quantile(t, 0.95)
-    for i in np.flatnonzero(t / 1.5 > longest):  # divided: 1.5 x a huge interval overflows
-        out.append(Glitch("missing crossing", int(i) + 1,
-                          f"tau = {t[i]:.6g} is {t[i] / typical:.2f} times the typical interval: a mark pass "
+    for r in np.flatnonzero(t / 1.5 > longest):  # divided: 1.5 x a huge interval overflows
+        out.append(Glitch("missing crossing", int(r) + 1,
+                          f"tau = {t[r]:.6g} is {t[r] / typical:.2f} times the typical interval: a mark pass "
                           "was probably missed (two intervals merged)"))
     if period is not None and period > 1:
         # an interval that differs from the one a period before: a missed or extra mark pass
@@ -139,7 +143,8 @@ def _interval_glitches(t, period):
         p = period
         off = np.abs(t[p:] - t[:-p]) > TAU_TOL * np.maximum(t[p:], t[:-p])
         last = -10 * p
-        for i in (np.flatnonzero(off) + p).tolist():
+        for j in (np.flatnonzero(off) + p).tolist():
+            i = int(j)
             if i - last > p and not any(abs(i - f) <= p for f in flagged):
                 out.append(Glitch("broken pattern", i + 1,
                                   f"tau = {t[i]:.6g} where the period-{p} pattern had {t[i - p]:.6g} a period "
@@ -148,13 +153,13 @@ def _interval_glitches(t, period):
     return out
 
 
-def _duplicates(d, t):
+def _duplicates(d: FloatArray, t: FloatArray) -> list[Glitch]:
     same = (d[1:] == d[:-1]) & (t[1:] == t[:-1]) & (d[1:] != 0)
     return [Glitch("duplicate", int(i) + 2, "the row repeats the one before it exactly (written twice?)")
             for i in np.flatnonzero(same)]
 
 
-def _spikes(d, t, period):
+def _spikes(d: FloatArray, t: FloatArray, period: int | None) -> list[Glitch]:
     """Rates dtheta/tau more than SPIKE_MADS robust sigmas from the local median, compared
     within each phase of the period (phases have different intervals, so different noise).
     The local median (a window of 2 SPIKE_HALF_PERIODS + 1 periods) follows drifts; the
@@ -163,7 +168,9 @@ def _spikes(d, t, period):
     ordinary samples). Vectorised over sliding windows, in chunks so memory stays small."""
     from numpy.lib.stride_tricks import sliding_window_view
 
-    out = []
+    out: list[Glitch] = []
+    if period is None:
+        period = 1
     with np.errstate(over="ignore", invalid="ignore"):
         rate = d / t
     if not np.all(np.isfinite(rate)):

@@ -7,18 +7,31 @@ back in them; a unit argument that contradicts the file is an error that names b
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 import os
 import re
 import stat
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import units as _units
 from ._files import write_atomic
 from ._validate import as_float_array, check_alloc
+
+if TYPE_CHECKING:
+    import zipfile
+
+    from ._typing import ArrayLike, FloatArray
+
+    #: ``where(i)``: the place of data row i in the file ("line 12", "element 3")
+    Where = Callable[[int], str]
+    Units = dict[str, str | None]
+    Loaded = tuple[FloatArray, FloatArray, Units, Where]
 
 __all__ = ["Record", "RecordError", "load_record", "save_record", "ANGLE_UNITS", "TIME_UNITS"]
 
@@ -37,13 +50,13 @@ class Record:
     ``time_unit`` the units of the file, ``units_from`` where they came from ("file",
     "argument" or "default"); ``warnings`` what looked wrong (units, plausibility)."""
 
-    tau: np.ndarray
-    dtheta: np.ndarray
+    tau: FloatArray
+    dtheta: FloatArray
     source: str = ""
     angle_unit: str = "deg"
     time_unit: str = "h"
     units_from: str = "argument"
-    warnings: tuple = field(default=())
+    warnings: tuple[str, ...] = field(default=())
 
     @property
     def n(self) -> int:
@@ -55,14 +68,14 @@ class Record:
         return float(self.tau.sum())
 
 
-def _check_finite(path, where, **arrays):
+def _check_finite(path: str, where: Where, **arrays: FloatArray) -> None:
     for name, arr in arrays.items():
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
             raise RecordError(f"{path}: {where(bad[0])}: {name} is {arr[bad[0]]} (NaN or inf)")
 
 
-def _check_rows(path, tau, dtheta, where):
+def _check_rows(path: str, tau: FloatArray, dtheta: FloatArray, where: Where) -> None:
     if tau.size < 2:
         raise RecordError(f"{path}: needs at least 2 rows of data, found {tau.size}")
     _check_finite(path, where, tau=tau, dtheta=dtheta)
@@ -75,7 +88,7 @@ def _check_rows(path, tau, dtheta, where):
 MAX_LINE = 1 << 16
 
 
-def _lines(path, f):
+def _lines(path: str, f: IO[bytes]) -> Iterator[tuple[int, str]]:
     """The lines of the binary file ``f`` as text, with their numbers; each at most MAX_LINE
     bytes (a longer one, e.g. from a binary file, is an error rather than an endless read)
     and valid UTF-8 (an error names the line)."""
@@ -99,7 +112,7 @@ _UNITS_LINE = re.compile(r"#\s*units?\s*:\s*(.*)", re.IGNORECASE)
 _OLD_UNITS_LINE = re.compile(r"#\s*RBRLG record:\s*tau in\s*(\S+),\s*dtheta in\s*(\S+)", re.IGNORECASE)
 
 
-def _units_comment(text):
+def _units_comment(text: str) -> dict[str, str]:
     """Units declared by a comment line: ``# units: dtheta=arcsec tau=s`` (or the older
     ``# RBRLG record: tau in s, dtheta in deg``), as ``{"dtheta": ..., "tau": ...}``."""
     m = _UNITS_LINE.match(text.strip())
@@ -111,24 +124,35 @@ def _units_comment(text):
     return {}
 
 
-def _splitter(header_text):
+def _split_delimited(text: str, delimiter: str) -> list[str]:
+    return [c.strip() for c in next(csv.reader([text], delimiter=delimiter))]
+
+
+#: A white-space separated column; a unit in brackets stays with its column name ("tau [s]").
+_WHITE_COLUMNS = re.compile(r"[^\s\[\(]+(?:\s*[\[\(][^\]\)]*[\]\)])?")
+
+
+def _splitter(header_text: str) -> Callable[[str], list[str]]:
     """The delimiter of a CSV, sniffed from its header line: comma, semicolon, tab or runs
     of white space."""
     for delim in (",", ";", "\t"):
         if delim in header_text:
-            return lambda text, d=delim: [c.strip() for c in next(csv.reader([text], delimiter=d))]
+            return functools.partial(_split_delimited, delimiter=delim)
     # white space; a unit in brackets stays with its column name ("tau [s]")
-    return lambda text: re.findall(r"[^\s\[\(]+(?:\s*[\[\(][^\]\)]*[\]\)])?", text)
+    return _WHITE_COLUMNS.findall
 
 
-def _load_csv(path):
+def _load_csv(path: str) -> Loaded:
     """Streams the file: two float64 columns and one line-number column are all that is
     kept (24 bytes a row), whatever else the rows hold. Returns (tau, dtheta, units, where)."""
     from array import array
 
     a, b, line_of = array("d"), array("d"), array("q")
-    cols = header = kind = split = None
-    declared = {}
+    cols: tuple[int, int] | None = None
+    header: list[str] | None = None
+    kind = head_line = None
+    split: Callable[[str], list[str]] | None = None
+    declared: dict[str, str] = {}
     with open(path, "rb") as f:
         for ln, text in _lines(path, f):
             if not text.strip():
@@ -147,8 +171,9 @@ def _load_csv(path):
                 continue
             if header is None:
                 header, head_line = row, ln
-                names, col_units = zip(*(_units.split_header(h) for h in header))
-                names = list(names)
+                parsed = [_units.split_header(h) for h in header]
+                names = [p[0] for p in parsed]
+                col_units = [p[1] for p in parsed]
                 if all(not _not_number(c) for c in row):
                     raise RecordError(f"{path}: line {ln}: the file has no header; its first line must name "
                                       "the columns, e.g. tau,dtheta (or t,theta), optionally with units: "
@@ -161,9 +186,11 @@ def _load_csv(path):
                     raise RecordError(f"{path}: line {head_line}: the header must name columns tau,dtheta "
                                       f"(or t,theta); found {','.join(header)[:200]}")
                 for key, col in zip(("tau", "dtheta"), cols):
-                    if col_units[col] is not None:
-                        declared[key] = col_units[col]
+                    unit = col_units[col]
+                    if unit is not None:
+                        declared[key] = unit
                 continue
+            assert cols is not None  # the header came first
             if len(row) <= max(cols):
                 raise RecordError(f"{path}: line {ln}: missing column ({len(row)} field(s), header has {len(header)})")
             try:
@@ -176,15 +203,22 @@ def _load_csv(path):
             line_of.append(ln)
     if header is None:
         raise RecordError(f"{path}: the file is empty")
-    a, b = np.frombuffer(a, dtype=np.float64), np.frombuffer(b, dtype=np.float64)
-    units = {"angle": declared.get("dtheta", declared.get("theta")), "time": declared.get("tau", declared.get("t"))}
-    where = lambda i: f"line {line_of[i]}"  # noqa: E731
+    tau, dtheta = np.frombuffer(a, dtype=np.float64), np.frombuffer(b, dtype=np.float64)
+    units: Units = {"angle": declared.get("dtheta", declared.get("theta")), "time": declared.get("tau", declared.get("t"))}
+    def where(i: int) -> str:
+        return f"line {line_of[i]}"
+
     if kind == "cumulative":
-        return (*_difference(path, a, b, where), units, lambda i: where(i + 1))
-    return a, b, units, where
+        return (*_difference(path, tau, dtheta, where), units, _next_row(where))
+    return tau, dtheta, units, where
 
 
-def _difference(path, t, theta, where):
+def _next_row(where: Where) -> Where:
+    """``where`` of the differenced data: row i of (tau, dtheta) ends at row i + 1 of (t, theta)."""
+    return lambda i: where(i + 1)
+
+
+def _difference(path: str, t: FloatArray, theta: FloatArray, where: Where) -> tuple[FloatArray, FloatArray]:
     """Pass times and cumulative angle -> (tau, dtheta)."""
     if t.size < 3:
         raise RecordError(f"{path}: needs at least 3 rows of pass times t and angles theta, found {t.size}")
@@ -196,7 +230,7 @@ def _difference(path, t, theta, where):
     return tau, dtheta
 
 
-def _not_number(text):
+def _not_number(text: str) -> bool:
     try:
         float(text)
         return False
@@ -204,7 +238,8 @@ def _not_number(text):
         return True
 
 
-def _npy_header(path, f, available, text=False):
+def _npy_header(path: str, f: IO[bytes], available: int | None, text: bool = False
+                ) -> tuple[tuple[int, ...], np.dtype[Any], int]:
     """(shape, dtype, header bytes) of the .npy stream ``f``, checked before any data is read:
     the declared size must be what the file holds and must fit in memory (three copies)."""
     from numpy.lib import format as npformat
@@ -233,7 +268,7 @@ def _npy_header(path, f, available, text=False):
     return shape, dtype, header
 
 
-def _load_npy(path):
+def _load_npy(path: str) -> Loaded:
     with open(path, "rb") as f:
         _npy_header(path, f, os.fstat(f.fileno()).st_size)
     try:
@@ -247,7 +282,7 @@ def _load_npy(path):
             lambda i: f"row {i + 1}")
 
 
-def _npz_member(path, z, name, text=False):
+def _npz_member(path: str, z: zipfile.ZipFile, name: str, text: bool = False) -> np.ndarray[Any, Any]:
     """One array of the archive, its header checked against its stored size first."""
     info = z.getinfo(f"{name}.npy")
     with z.open(info) as f:
@@ -260,7 +295,7 @@ def _npz_member(path, z, name, text=False):
     return arr
 
 
-def _npz_unit(path, z, key):
+def _npz_unit(path: str, z: zipfile.ZipFile, key: str) -> str | None:
     if f"{key}.npy" not in z.namelist():
         return None
     value = _npz_member(path, z, key, text=True)
@@ -269,13 +304,13 @@ def _npz_unit(path, z, key):
     return str(value)
 
 
-def _load_npz(path):
+def _load_npz(path: str) -> Loaded:
     import zipfile
 
     try:
         with zipfile.ZipFile(path) as z:
             keys = {n[:-4] for n in z.namelist() if n.endswith(".npy")}
-            units = {"angle": _npz_unit(path, z, "angle_unit"), "time": _npz_unit(path, z, "time_unit")}
+            units: Units = {"angle": _npz_unit(path, z, "angle_unit"), "time": _npz_unit(path, z, "time_unit")}
             if {"tau", "dtheta"} <= keys:
                 tau, dtheta = _npz_member(path, z, "tau"), _npz_member(path, z, "dtheta")
                 kind = "increments"
@@ -293,14 +328,17 @@ def _load_npz(path):
     tau, dtheta = np.asarray(tau), np.asarray(dtheta)
     if tau.ndim != 1 or tau.shape != dtheta.shape:
         raise RecordError(f"{path}: tau and dtheta must be 1-D of one length, got {tau.shape} and {dtheta.shape}")
-    where = lambda i: f"element {i}"  # noqa: E731
-    tau, dtheta = tau.astype(float), dtheta.astype(float)
+    def where(i: int) -> str:
+        return f"element {i}"
+
+    t, d = tau.astype(np.float64), dtheta.astype(np.float64)
     if kind == "cumulative":
-        return (*_difference(path, tau, dtheta, where), units, lambda i: where(i + 1))
-    return tau, dtheta, units, where
+        return (*_difference(path, t, d, where), units, _next_row(where))
+    return t, d, units, where
 
 
-def _resolve(path, name, declared, given, canon, default):
+def _resolve(path: str, name: str, declared: str | None, given: str | None, canon: Callable[[str, str], str],
+             default: str) -> tuple[str, str]:
     """The unit of one column: the file's, the argument's (which must agree with the
     file's), or the default; and where it came from."""
     file_unit = None if declared is None else canon(declared, f"{path}: {name} unit")
@@ -315,7 +353,7 @@ def _resolve(path, name, declared, given, canon, default):
     return default, "default"
 
 
-def _plausibility(rate_dph, tau_h, angle, time):
+def _plausibility(rate_dph: float, tau_h: FloatArray, angle: str, time: str) -> list[str]:
     """Warnings when the rate or the interval times look like a unit mix-up; the hint names
     the unit that would bring them closest to an RBRLG's (rates up to the Earth rate,
     intervals of a few seconds)."""
@@ -323,7 +361,7 @@ def _plausibility(rate_dph, tau_h, angle, time):
     limit = 2 * _units.EARTH_RATE_DPH
     if abs(rate_dph) > limit:
         here = _units.ANGLE_UNITS[angle] or 1.0
-        options = {alt: abs(rate_dph) * _units.ANGLE_UNITS[alt] / here
+        options = {alt: abs(rate_dph) * (_units.ANGLE_UNITS[alt] or 1.0) / here
                    for alt in ("arcsec", "urad", "mrad", "deg", "rad") if alt != angle}
         fits = {alt: r for alt, r in options.items() if 0 < r <= limit}
         if fits:
@@ -347,7 +385,8 @@ def _plausibility(rate_dph, tau_h, angle, time):
     return out
 
 
-def load_record(path, *, angle_unit=None, time_unit=None, scale_factor=None) -> Record:
+def load_record(path: str | os.PathLike[str], *, angle_unit: str | None = None, time_unit: str | None = None,
+                scale_factor: float | None = None) -> Record:
     """Load an RBRLG record and convert it to degrees and hours (the paper's units).
 
     Parameters
@@ -428,7 +467,8 @@ def load_record(path, *, angle_unit=None, time_unit=None, scale_factor=None) -> 
                   warnings=tuple(warnings))
 
 
-def save_record(path, tau, dtheta, *, angle_unit="deg", time_unit="s", scale_factor=None) -> None:
+def save_record(path: str | os.PathLike[str], tau: ArrayLike, dtheta: ArrayLike, *, angle_unit: str = "deg",
+                time_unit: str = "s", scale_factor: float | None = None) -> None:
     """Write a record that :func:`load_record` reads back in the same units without flags:
     ``tau`` (hours) and ``dtheta`` (degrees) are converted to ``time_unit`` and
     ``angle_unit``, which are written into the file (a ``# units:`` line in a CSV, entries

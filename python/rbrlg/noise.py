@@ -5,7 +5,9 @@ estimator's exact design (docs/theory.md, "Variance curves and fits"), and the A
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 
@@ -14,6 +16,9 @@ from ._stats import Z95 as _Z95
 from ._validate import as_float, as_float_array, as_int, as_pattern, check_alloc
 from ._validate import noise_args as _noise_args
 from .theory import NoiseModel
+
+if TYPE_CHECKING:
+    from ._typing import ArrayLike, FloatArray, IntArray, TauLike
 
 __all__ = [
     "VarianceCurve",
@@ -26,7 +31,7 @@ __all__ = [
 _CURVE_METHODS = ("mean", "moving_average", "parabolic", "blue")
 
 
-def _readonly(a):
+def _readonly(a: Any) -> Any:
     a = np.asarray(a)
     a.setflags(write=False)
     return a
@@ -63,20 +68,20 @@ class VarianceCurve:
         with; None for a curve built by hand.
     """
 
-    n: np.ndarray
-    T: np.ndarray
-    variance: np.ndarray
-    segments: np.ndarray
+    n: IntArray
+    T: FloatArray
+    variance: FloatArray
+    segments: IntArray
     method: str
-    m: np.ndarray | None
-    design_a: np.ndarray
-    design_b: np.ndarray
+    m: IntArray | None
+    design_a: FloatArray
+    design_b: FloatArray
     noise: NoiseModel | None = None
     record_length: int = 0
-    tau: np.ndarray | None = field(default=None, repr=False)
+    tau: FloatArray | None = field(default=None, repr=False)
 
     @property
-    def std(self) -> np.ndarray:
+    def std(self) -> FloatArray:
         """Standard deviation of the estimate at each point."""
         return np.sqrt(self.variance)
 
@@ -110,7 +115,7 @@ class VarianceCurve:
                       "segments": self.segments},
                      caption=f"variance curve ({self.method}), record of {self.record_length} samples")
 
-    def to_frame(self):
+    def to_frame(self) -> Any:
         """A pandas DataFrame, one row per n: n, T, variance, std, segments."""
         from ._repr import frame
 
@@ -118,7 +123,7 @@ class VarianceCurve:
                       "segments": self.segments})
 
 
-def _n_values(n_values, length: int) -> np.ndarray:
+def _n_values(n_values: Iterable[int] | ArrayLike, length: int) -> IntArray:
     """Segment lengths as int64, each leaving at least 2 segments of a ``length``-sample record."""
     if isinstance(n_values, (str, bytes)):
         raise TypeError(f"n_values must be a sequence of integers, got {type(n_values).__name__}")
@@ -142,7 +147,10 @@ def _n_values(n_values, length: int) -> np.ndarray:
     return arr.astype(np.int64)
 
 
-def variance_curve(dtheta, tau, n_values, *, method="mean", m=None, noise=None) -> VarianceCurve:
+def variance_curve(dtheta: ArrayLike, tau: TauLike, n_values: Iterable[int] | ArrayLike, *,
+                   method: Literal["mean", "moving_average", "parabolic", "blue"] = "mean",
+                   m: int | Literal["auto"] | Iterable[int] | None = None, noise: NoiseModel | None = None
+                   ) -> VarianceCurve:
     """Variance of the static-rate estimate against measuring time, from one long record.
 
     For each ``n`` of ``n_values`` the record is cut into consecutive, non-overlapping
@@ -204,10 +212,10 @@ def variance_curve(dtheta, tau, n_values, *, method="mean", m=None, noise=None) 
             if m != "auto":
                 raise ValueError(f"m must be an int, a sequence or 'auto', got {m!r}")
             ms = np.array(_rbrlg.optimal_m_exact_many(ns.tolist(), 4), dtype=np.int64)
-        elif np.ndim(m) == 0:
+        elif np.ndim(m_any := cast(Any, m)) == 0:
             ms = np.full(ns.size, as_int(m, "m", minimum=1), dtype=np.int64)
         else:
-            ms = np.array([as_int(v, "m", minimum=1) for v in m], dtype=np.int64)
+            ms = np.array([as_int(v, "m", minimum=1) for v in m_any], dtype=np.int64)
             if ms.shape != ns.shape:
                 raise ValueError(f"m must have one value per n ({ns.size}), got {ms.size}")
     if method == "blue":
@@ -223,7 +231,8 @@ def variance_curve(dtheta, tau, n_values, *, method="mean", m=None, noise=None) 
     )
 
 
-def _unit_fit(design, v, segments=None, extra_powers=(0, 0, 0)):
+def _unit_fit(design: ArrayLike, v: FloatArray, segments: FloatArray | None = None,
+              extra_powers: tuple[int, int, int] = (0, 0, 0)) -> tuple[FloatArray, FloatArray, FloatArray | None]:
     """The weighted non-negative fit of ``v`` on ``design`` at unit scale: every column and
     the values divided by the power of two of their largest magnitude (exact), so the
     result is the same in any unit (docs/theory.md, "Scale"). ``extra_powers`` are binary
@@ -245,12 +254,13 @@ def _unit_fit(design, v, segments=None, extra_powers=(0, 0, 0)):
     return coef, stderr, (cov if np.all(np.isfinite(cov)) else None)
 
 
-def _noise_from_fit(coef, stderr, cov) -> NoiseModel:
+def _noise_from_fit(coef: FloatArray, stderr: FloatArray, cov: FloatArray | None) -> NoiseModel:
     b2, r2, q2 = (float(c) for c in coef)
     return NoiseModel(b2, r2, q2, stderr=tuple(float(e) for e in stderr), covariance=cov)
 
 
-def _check_points(T, variance, segments):
+def _check_points(T: ArrayLike, variance: ArrayLike, segments: ArrayLike | None
+                  ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
     T = as_float_array(T, "T")
     v = as_float_array(variance, "variance")
     if T.ndim != 1 or v.shape != T.shape:
@@ -276,7 +286,7 @@ BOOTSTRAP_REPS = 100
 _BIAS_TIME = 2.0
 
 
-def _bootstrap(curve: VarianceCurve, fit: NoiseModel, design: str, reps, seed) -> NoiseModel:
+def _bootstrap(curve: VarianceCurve, fit: NoiseModel, design: str, reps: int, seed: int) -> NoiseModel:
     """``fit`` with its errors from a parametric bootstrap (docs/theory.md, "Errors of the
     noise fits"): ``reps`` records of the curve's length and interval times drawn from the
     fitted noise (b2 as a Gauss-Markov bias correlated over twice the longest segment, so
@@ -299,14 +309,16 @@ def _bootstrap(curve: VarianceCurve, fit: NoiseModel, design: str, reps, seed) -
                       upper=upper if any(u is not None for u in upper) else None)
 
 
-def _errors_arg(errors, curve):
+def _errors_arg(errors: str, curve: VarianceCurve | None) -> bool:
     if errors not in ("bootstrap", "independent"):
         raise ValueError(f"errors must be 'bootstrap' or 'independent', got {errors!r}")
     return errors == "bootstrap" and curve is not None and curve.tau is not None
 
 
-def fit_variance_model(T, variance=None, *, segments=None, errors="bootstrap", reps=BOOTSTRAP_REPS,
-                       seed=0) -> NoiseModel:
+def fit_variance_model(T: VarianceCurve | ArrayLike, variance: ArrayLike | None = None, *,
+                       segments: ArrayLike | None = None,
+                       errors: Literal["bootstrap", "independent"] = "bootstrap", reps: int = BOOTSTRAP_REPS,
+                       seed: int = 0) -> NoiseModel:
     """Fit eq 5, ``sigma^2(T) = b2 + sigma_r2 / T + 2 sigma_q2 / T^2``, to variance points.
 
     An exact non-negative least-squares solve (all three coefficients are variances, so
@@ -374,7 +386,7 @@ def fit_variance_model(T, variance=None, *, segments=None, errors="bootstrap", r
     if not np.all(np.isfinite(design)):
         raise ValueError(f"T spans {T.min():.3g} to {T.max():.3g}, too wide a range for 1/T^2 in floats")
     fit = _noise_from_fit(*_unit_fit(design, v, k, extra_powers=(0, e, 2 * e)))
-    return _bootstrap(curve, fit, "eq5", reps, seed) if bootstrap else fit
+    return _bootstrap(curve, fit, "eq5", reps, seed) if bootstrap and curve is not None else fit
 
 
 def fit_variance_model_from_curve(curve: VarianceCurve) -> NoiseModel:
@@ -383,7 +395,8 @@ def fit_variance_model_from_curve(curve: VarianceCurve) -> NoiseModel:
     return fit_variance_model(curve)
 
 
-def fit_noise(curve: VarianceCurve, *, errors="bootstrap", reps=BOOTSTRAP_REPS, seed=0) -> NoiseModel:
+def fit_noise(curve: VarianceCurve, *, errors: Literal["bootstrap", "independent"] = "bootstrap",
+              reps: int = BOOTSTRAP_REPS, seed: int = 0) -> NoiseModel:
     """Fit the physical noise on the exact design of the estimator that made ``curve``.
 
     ``variance = b2 + sigma_r2 a(n) + sigma_q2 b(n)`` with the curve's exact regressors
@@ -429,7 +442,7 @@ def fit_noise(curve: VarianceCurve, *, errors="bootstrap", reps=BOOTSTRAP_REPS, 
     return _bootstrap(curve, fit, "exact", reps, seed) if bootstrap else fit
 
 
-def rate_series(dtheta, tau, period=4):
+def rate_series(dtheta: ArrayLike, tau: TauLike, period: int = 4) -> tuple[FloatArray, float]:
     """The uniformly sampled rate series of an RBRLG record, one sample per bias period.
 
     The record's intervals repeat with ``period`` (eq 2), so the rate over each whole

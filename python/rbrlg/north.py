@@ -5,13 +5,19 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from ._validate import as_float, as_float_array, as_int
 from .simulate import EARTH_RATE
 from .theory import NoiseModel
+
+if TYPE_CHECKING:
+    from ._typing import ArrayLike, FloatArray, Seed, TauLike
+    from .simulate import RateTableRecord
 
 class NorthWarning(UserWarning):
     """A fix that should not be trusted as it stands (ambiguous, unresolved, inconsistent)."""
@@ -67,7 +73,7 @@ class NorthFix:
         return "\n".join(lines)
 
 
-def _positions(positions, count: int | None = None) -> np.ndarray:
+def _positions(positions: ArrayLike, count: int | None = None) -> np.ndarray:
     p = as_float_array(positions, "positions").ravel()
     if p.size == 0 or not np.all(np.isfinite(p)):
         raise ValueError("positions must be finite case angles in degrees")
@@ -84,14 +90,14 @@ def _positions(positions, count: int | None = None) -> np.ndarray:
     return p
 
 
-def _latitude(latitude) -> float:
+def _latitude(latitude: float) -> float:
     lat = as_float(latitude, "latitude")
     if not (math.isfinite(lat) and abs(lat) < 90):
         raise ValueError(f"latitude must be in (-90, 90) deg (at a pole north is undefined), got {latitude!r}")
     return lat
 
 
-def _tilt(tilt) -> float:
+def _tilt(tilt: float) -> float:
     t = as_float(tilt, "tilt")
     if not (math.isfinite(t) and abs(t) < 90):
         raise ValueError(f"tilt must be in (-90, 90) deg, got {tilt!r}")
@@ -104,7 +110,8 @@ def _earth_terms(latitude: float, tilt: float) -> tuple[float, float]:
     return EARTH_RATE * math.cos(lat) * math.cos(tl), EARTH_RATE * math.sin(lat) * math.sin(tl)
 
 
-def north_finding(rates, positions, *, latitude, noise=None, std=None, tilt=0.0) -> NorthFix:
+def north_finding(rates: ArrayLike, positions: ArrayLike, *, latitude: float, noise: NoiseModel | None = None,
+                  std: float | ArrayLike | None = None, tilt: float = 0.0) -> NorthFix:
     """The azimuth and the gyro bias from static rates at several case positions.
 
     A horizontal sensitive axis at azimuth ``psi`` (clockwise from north) and elevation
@@ -192,11 +199,11 @@ def north_finding(rates, positions, *, latitude, noise=None, std=None, tilt=0.0)
     wts = 1.0 / sigma**2
     th = np.radians(theta)
 
-    def solve_b(a):
+    def solve_b(a: Any) -> Any:
         # the bias that minimises the cost at azimuths a (radians, any shape): a weighted mean
         return np.sum(wts * (y - c * np.cos(np.add.outer(a, th))), axis=-1) / np.sum(wts)
 
-    def cost(a):
+    def cost(a: Any) -> Any:
         resid = y - c * np.cos(np.add.outer(a, th)) - solve_b(a)[..., None]
         return np.sum(wts * resid**2, axis=-1)
 
@@ -249,11 +256,11 @@ def north_finding(rates, positions, *, latitude, noise=None, std=None, tilt=0.0)
                     p_value=p_value, covariance=cov, mirror=mirror, warnings=tuple(warn))
 
 
-def _refine(a: float, y, th, c: float, wts) -> float:
+def _refine(a: float, y: FloatArray, th: FloatArray, c: float, wts: FloatArray) -> float:
     """Gauss-Newton on (A, b) from azimuth ``a`` (radians), with step halving."""
     b = np.sum(wts * (y - c * np.cos(a + th))) / np.sum(wts)
 
-    def cost(a, b):
+    def cost(a: float, b: float) -> float:
         return float(np.sum(wts * (y - c * np.cos(a + th) - b) ** 2))
 
     current = cost(a, b)
@@ -282,7 +289,8 @@ def _refine(a: float, y, th, c: float, wts) -> float:
     return a
 
 
-def _record_weights(method: str, dtheta, tau, noise: NoiseModel | None, period: int):
+def _record_weights(method: str, dtheta: ArrayLike, tau: TauLike, noise: NoiseModel | None, period: int
+                    ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``(dtheta, tau, w)`` of one record for ``method`` (the BLUE needs ``noise``)."""
     from .estimators import weights
     from .theory import optimal_m
@@ -302,25 +310,29 @@ def _record_weights(method: str, dtheta, tau, noise: NoiseModel | None, period: 
     return d, t, w
 
 
-def _record_rate(method: str, dtheta, tau, period: int = 4) -> float:
+def _record_rate(method: str, dtheta: ArrayLike, tau: TauLike, period: int = 4) -> float:
     """The rate of one record by ``method`` (the moving average standing in for the BLUE,
     which needs a noise model)."""
     from .estimators import weighted_rate
 
-    return weighted_rate(*_record_weights("moving_average" if method == "blue" else method, dtheta, tau, None, period))
+    return float(weighted_rate(*_record_weights("moving_average" if method == "blue" else method, dtheta, tau, None,
+                                                period)))
 
 
-def _record_std(method: str, dtheta, tau, noise: NoiseModel, period: int) -> tuple[float, float]:
+def _record_std(method: str, dtheta: ArrayLike, tau: TauLike, noise: NoiseModel, period: int) -> tuple[float, float]:
     """(rate, std without B²) of one record by ``method``."""
     from .estimators import weighted_rate
     from .theory import estimator_variance
 
     d, t, w = _record_weights(method, dtheta, tau, noise, period)
     model = NoiseModel(0.0, noise.sigma_r2, noise.sigma_q2)  # a bias common to all positions cancels
-    return weighted_rate(d, t, w), math.sqrt(estimator_variance(w, t, model))
+    return float(weighted_rate(d, t, w)), math.sqrt(estimator_variance(w, t, model))
 
 
-def north_from_records(records, positions, *, latitude, method="blue", noise, tilt=0.0, period=4) -> NorthFix:
+def north_from_records(records: Sequence[Any], positions: ArrayLike, *, latitude: float,
+                       method: Literal["mean", "moving_average", "blue"] = "blue",
+                       noise: NoiseModel | Sequence[NoiseModel],
+                       tilt: float = 0.0, period: int = 4) -> NorthFix:
     """A fix from one record per position: each rate by ``method`` with its exact standard
     deviation under ``noise`` (B² left out: a bias common to the positions is solved for),
     then :func:`north_finding`.
@@ -352,7 +364,7 @@ def north_from_records(records, positions, *, latitude, method="blue", noise, ti
     """
     records = list(records)
     theta = _positions(positions, len(records))
-    noises = list(noise) if isinstance(noise, (list, tuple)) else [noise] * len(records)
+    noises: list[Any] = list(noise) if isinstance(noise, (list, tuple)) else [noise] * len(records)
     if len(noises) != len(records):
         raise ValueError(f"noise: one NoiseModel for all records or one per record ({len(records)}), got {len(noises)}")
     for nm in noises:
@@ -370,7 +382,8 @@ def north_from_records(records, positions, *, latitude, method="blue", noise, ti
     return north_finding(np.array(rates), theta, latitude=latitude, std=np.array(stds), tilt=tilt)
 
 
-def simulate_north(azimuth, positions, *, latitude, n, noise, seed=None, bias=0.0, tilt=0.0) -> list:
+def simulate_north(azimuth: float, positions: ArrayLike, *, latitude: float, n: int, noise: NoiseModel,
+                   seed: Seed = None, bias: float = 0.0, tilt: float = 0.0) -> list[RateTableRecord]:
     """Per-position records of a north-finding run, by the rate-table instrument
     (:func:`rbrlg.simulate_rate_table`) with ``omega0`` the Earth rate the axis sees at each
     position, plus ``bias`` (deg/h) and, when ``noise.b2 > 0``, one random bias of variance
@@ -416,8 +429,9 @@ def simulate_north(azimuth, positions, *, latitude, n, noise, seed=None, bias=0.
                                 seed=int(sd)) for th, sd in zip(theta, seeds)]
 
 
-def plan_north(total_time, *, positions, noise, tau, latitude, transpose_time=0.0,
-               methods=("mean", "moving_average", "blue"), period=4, tilt=0.0):
+def plan_north(total_time: float, *, positions: ArrayLike, noise: NoiseModel, tau: TauLike, latitude: float,
+               transpose_time: float = 0.0, methods: Iterable[str] = ("mean", "moving_average", "blue"),
+               period: int = 4, tilt: float = 0.0) -> list[dict[str, Any]]:
     """The dwell per position and the estimator that give the least azimuth standard
     deviation within ``total_time``.
 

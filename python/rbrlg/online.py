@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, Literal, cast
 
 import numpy as np
 
 from ._validate import MAX_COUNT, as_float, as_float_array, as_int
 from ._validate import noise_args as _noise_args
 from .theory import NoiseModel
+
+if TYPE_CHECKING:
+    from ._typing import ArrayLike, FloatArray, TauLike
 
 _ONLINE_METHODS = ("mean", "moving_average", "blue")
 
@@ -96,7 +100,8 @@ class OnlineRate:
     True
     """
 
-    def __init__(self, method="moving_average", *, m=None, noise=None, period=4):
+    def __init__(self, method: Literal["mean", "moving_average", "blue"] = "moving_average", *,
+                 m: int | Literal["auto"] | None = None, noise: NoiseModel | None = None, period: int = 4) -> None:
         if method not in _ONLINE_METHODS:
             raise ValueError(f"method must be one of {_ONLINE_METHODS}, got {method!r}")
         if noise is not None and not isinstance(noise, NoiseModel):
@@ -128,7 +133,7 @@ class OnlineRate:
         """Samples so far."""
         return self._n
 
-    def update(self, dtheta, tau) -> "OnlineRate":
+    def update(self, dtheta: float | ArrayLike, tau: TauLike) -> OnlineRate:
         """Add one increment or a chunk. ``dtheta``: angle increments; ``tau``: their interval
         times (> 0), a scalar for all or one per increment. Returns ``self``.
 
@@ -176,7 +181,7 @@ class OnlineRate:
             self._chunks = [np.concatenate(self._chunks)]
         return self._chunks[0]
 
-    def _weights_now(self):
+    def _weights_now(self) -> tuple[FloatArray, FloatArray]:
         """The current estimator's weights and taus (O(n), for "blue" and m="auto")."""
         from .estimators import weights
         from .theory import optimal_m
@@ -199,7 +204,7 @@ class OnlineRate:
         elif self._keep_all:
             w, data = self._weights_now()
             num, den = np.dot(w, data[:, 0]), np.dot(w, data[:, 1])
-        elif self._n < self.m:
+        elif self._n < cast(int, self.m):
             return None
         else:
             num, den = self._last.total - self._first
@@ -229,7 +234,7 @@ class OnlineRate:
         else:
             # w_i = min(i, s, n + 1 - i), s = min(m, n - m + 1): a ramp up over the first s - 1
             # samples, flat s, a ramp down over the last s - 1
-            n, m = self._n, self.m
+            n, m = self._n, cast(int, self.m)
             s = min(m, n - m + 1)
             head = self._head_tau[: s - 1]
             tail = self._last_tau.ordered()[:, 0][::-1][: s - 1]  # tau_n, tau_{n-1}, ...
@@ -243,7 +248,7 @@ class OnlineRate:
         var = _finite(_finite(float(r2) * float(energy) + float(q2) * float(steps), denom, "std"), denom, "std") + b2
         return math.sqrt(var)
 
-    def done(self, target_std) -> bool:
+    def done(self, target_std: float) -> bool:
         """Whether the standard deviation has reached ``target_std`` (rate unit)."""
         target = as_float(target_std, "target_std")
         if not (math.isfinite(target) and target > 0):

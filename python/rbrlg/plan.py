@@ -3,14 +3,20 @@ standard deviation, from the exact variances (docs/theory.md, "Planning a measur
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._validate import as_float, as_float_array, as_int
 from ._validate import noise_args as _noise_args
 from .theory import NoiseModel, estimator_variance, optimal_m
+
+if TYPE_CHECKING:
+    from ._typing import FloatArray, TauLike
 
 #: Estimators a plan can hold: the mean (eq 3), the moving average with the exact
 #: (eq 14, whole periods), the paper's and the noise-aware ``m``, the parabolic weights and
@@ -57,9 +63,9 @@ class Plan:
     def best(self) -> PlanRow | None:
         """The reachable row with the shortest measuring time (None if none is)."""
         ok = [r for r in self.rows if r.T is not None]
-        return min(ok, key=lambda r: r.T) if ok else None
+        return min(ok, key=lambda r: r.T or 0.0) if ok else None
 
-    def to_frame(self):
+    def to_frame(self) -> Any:
         """A pandas DataFrame, one row per method: method, n, T, std, m, floor."""
         from ._repr import frame
 
@@ -87,11 +93,11 @@ class Plan:
         return table(self._columns(),
                      caption="std at one n" if self.target_std is None else f"target std {self.target_std:.4g}")
 
-    def _columns(self) -> dict:
+    def _columns(self) -> dict[str, list[Any]]:
         return {k: [getattr(r, k) for r in self.rows] for k in ("method", "n", "T", "std", "m", "floor")}
 
 
-def _pattern(tau) -> np.ndarray:
+def _pattern(tau: TauLike) -> FloatArray:
     t = as_float_array(tau, "tau").ravel()
     if t.size == 0 or not np.all(np.isfinite(t)) or np.any(t <= 0):
         raise ValueError("tau must be a positive finite interval time or a non-empty pattern of them")
@@ -135,8 +141,9 @@ def method_std(method: str, n: int, pattern: np.ndarray, noise: NoiseModel, *, p
     return math.sqrt(estimator_variance(w, tau, model)), m
 
 
-def plan(target_std=None, *, noise, tau, methods=("mean", "moving_average", "blue"), period=4,
-         include_b2=True, n=None, n_max=N_MAX) -> Plan:
+def plan(target_std: float | None = None, *, noise: NoiseModel, tau: TauLike,
+         methods: str | Iterable[str] = ("mean", "moving_average", "blue"), period: int = 4, include_b2: bool = True,
+         n: int | None = None, n_max: int = N_MAX) -> Plan:
     """The least number of samples, and the measuring time, at which each estimator's
     standard deviation is at most ``target_std`` (docs/theory.md, "Planning a measurement").
 
@@ -208,7 +215,7 @@ def plan(target_std=None, *, noise, tau, methods=("mean", "moving_average", "blu
         raise ValueError("give target_std (the least n that reaches it) or n (the std at that n), not both")
     b2, r2, q2 = _noise_args(noise)
 
-    def at(mth, k):
+    def at(mth: str, k: int) -> PlanRow:
         s, m = method_std(mth, k, pattern, noise, period=period, include_b2=include_b2)
         return PlanRow(mth, k, float(np.resize(pattern, k).sum()), s, m, None)
 
@@ -234,16 +241,20 @@ def plan(target_std=None, *, noise, tau, methods=("mean", "moving_average", "blu
             rows.append(PlanRow(mth, None, None, None, None,
                                 f"bias floor: sqrt(B²) = {math.sqrt(b2):.4g} >= target {target:.4g}"))
             continue
-        rows.append(_least_n(lambda k, mth=mth: at(mth, k), target, n_max)
+        rows.append(_least_n(functools.partial(at, mth), target, n_max)
                     or PlanRow(mth, None, None, None, None, f"needs more than n_max = {n_max} samples"))
     return Plan(target, noise, include_b2, period, tuple(rows))
 
 
-def _least_n(evaluate, target: float, n_max: int) -> PlanRow | None:
+def _std(row: PlanRow) -> float:
+    return math.inf if row.std is None else row.std
+
+
+def _least_n(evaluate: Callable[[int], PlanRow], target: float, n_max: int) -> PlanRow | None:
     """The first row at which ``evaluate(n).std <= target``: doubling, then bisection."""
     lo, hi = 0, 1  # std(lo) > target (lo = 0: nothing measured), std(hi) unknown
     row = evaluate(hi)
-    while row.std > target:
+    while _std(row) > target:
         if hi >= n_max:
             return None
         lo, hi = hi, min(2 * hi, n_max)
@@ -251,7 +262,7 @@ def _least_n(evaluate, target: float, n_max: int) -> PlanRow | None:
     while hi - lo > 1:
         mid = (lo + hi) // 2
         r = evaluate(mid)
-        if r.std <= target:
+        if _std(r) <= target:
             hi, row = mid, r
         else:
             lo = mid

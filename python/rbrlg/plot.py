@@ -3,15 +3,30 @@
 
 from __future__ import annotations
 
+import os
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any, cast
+
 import numpy as np
 
 from .theory import ma_variance_ratios
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ._typing import ArrayLike, FloatArray
+    from .analysis import Analysis
+    from .noise import VarianceCurve
+    from .plan import Plan
+    from .stability import AllanNoise, Deviation
+    from .theory import EstimatorComparison, NoiseModel
 
 __all__ = ["fig2_ratios_vs_m", "fig3_ratios_vs_n", "fig4_std_vs_time", "estimator_comparison", "allan", "deviation",
            "save_analysis_figures"]
 
 
-def _log_ticks(ax, axis="both"):
+def _log_ticks(ax: Axes, axis: str = "both") -> None:
     """Readable ticks on log axes that span less than a decade or two: labelled 1-2-5
     minor ticks in plain numbers (matplotlib labels only the decades otherwise)."""
     from matplotlib import ticker
@@ -25,16 +40,16 @@ def _log_ticks(ax, axis="both"):
             a.set_major_formatter(ticker.FormatStrFormatter("%.3g"))
 
 
-def _axes(ax, figsize=(6.4, 4.4)):
+def _axes(ax: Axes | None, figsize: tuple[float, float] = (6.4, 4.4)) -> tuple[Figure, Axes]:
     import matplotlib.pyplot as plt
 
     if ax is None:
-        fig, ax = plt.subplots(figsize=figsize, layout="constrained")
-        return fig, ax
-    return ax.figure, ax
+        fig, new = plt.subplots(figsize=figsize, layout="constrained")
+        return fig, new
+    return cast("Figure", ax.figure), ax
 
 
-def fig2_ratios_vs_m(n=100, *, ax=None):
+def fig2_ratios_vs_m(n: int = 100, *, ax: Axes | None = None) -> Figure:
     """The paper's Fig. 2: ``sigma_Q'/sigma_Q`` (curve A) and ``sigma_R'/sigma_R`` (curve B)
     of the moving average against the number of windows M, for N = ``n`` (eq 13-14)."""
     fig, ax = _axes(ax)
@@ -54,7 +69,7 @@ def fig2_ratios_vs_m(n=100, *, ax=None):
     return fig
 
 
-def fig3_ratios_vs_n(m=10, n_values=range(20, 101), *, ax=None):
+def fig3_ratios_vs_n(m: int = 10, n_values: Iterable[int] = range(20, 101), *, ax: Axes | None = None) -> Figure:
     """The paper's Fig. 3: the two ratios against N for a fixed M = ``m``."""
     fig, ax = _axes(ax)
     ns = np.array([n for n in n_values if n >= m])
@@ -68,7 +83,7 @@ def fig3_ratios_vs_n(m=10, n_values=range(20, 101), *, ax=None):
     return fig
 
 
-def _model_band(fit, design):
+def _model_band(fit: NoiseModel, design: FloatArray) -> tuple[FloatArray, FloatArray] | None:
     """``(lo, hi)`` one-sigma band of ``sqrt(design @ (b2, sigma_r2, sigma_q2))`` from the
     fit's covariance (None without one)."""
     if fit.covariance is None:
@@ -79,8 +94,9 @@ def _model_band(fit, design):
     return np.sqrt(np.maximum(v - sd, 0.0)), np.sqrt(v + sd)
 
 
-def fig4_std_vs_time(mean_curve, ma_curve, *, mean_fit=None, ma_fit=None, exact_fit=None,
-                     rate_unit="°/h", time_unit="h", time_scale=1.0, ax=None):
+def fig4_std_vs_time(mean_curve: VarianceCurve, ma_curve: VarianceCurve, *, mean_fit: NoiseModel | None = None,
+                     ma_fit: NoiseModel | None = None, exact_fit: NoiseModel | None = None, rate_unit: str = "°/h",
+                     time_unit: str = "h", time_scale: float = 1.0, ax: Axes | None = None) -> Figure:
     """The paper's Fig. 4: standard deviation of the static-rate result against measuring
     time, mean vs moving average, measured points with their 68 % intervals and the fitted
     model curves with their 68 % bands (from the fits' covariance).
@@ -121,7 +137,8 @@ def fig4_std_vs_time(mean_curve, ma_curve, *, mean_fit=None, ma_fit=None, exact_
     return fig
 
 
-def estimator_comparison(comparison, *, time_unit="h", time_scale=1.0, ax=None):
+def estimator_comparison(comparison: EstimatorComparison, *, time_unit: str = "h", time_scale: float = 1.0,
+                         ax: Axes | None = None) -> Figure:
     """Bars of each estimator's standard deviation relative to the mean estimator, from an
     :class:`~rbrlg.EstimatorComparison` (``T`` shown in ``time_unit``: its own time unit
     times ``time_scale``)."""
@@ -137,7 +154,9 @@ def estimator_comparison(comparison, *, time_unit="h", time_scale=1.0, ax=None):
     return fig
 
 
-def allan(taus, adev=None, fit=None, *, lo=None, hi=None, rate_unit="°/h", time_unit="h", time_scale=1.0, ax=None):
+def allan(taus: Deviation | ArrayLike, adev: ArrayLike | None = None, fit: AllanNoise | None = None, *,
+          lo: ArrayLike | None = None, hi: ArrayLike | None = None, rate_unit: str = "°/h", time_unit: str = "h",
+          time_scale: float = 1.0, ax: Axes | None = None) -> Figure:
     """Allan deviation (log-log) with its confidence intervals, the fitted IEEE noise lines
     of an :class:`~rbrlg.AllanNoise` and the model's one-sigma band. ``taus`` may be a
     :class:`~rbrlg.Deviation` (its ``lo``/``hi`` drawn as error bars); ``time_scale``
@@ -146,23 +165,24 @@ def allan(taus, adev=None, fit=None, *, lo=None, hi=None, rate_unit="°/h", time
 
     fig, ax = _axes(ax)
     if isinstance(taus, Deviation):
-        taus, adev, lo, hi = taus.taus, taus.dev, taus.lo, taus.hi
-    taus = np.asarray(taus, float)
-    adev = np.asarray(adev, float)
+        d = taus
+        taus, adev, lo, hi = d.taus, d.dev, d.lo, d.hi
+    t = np.asarray(taus, float)
+    dev = np.asarray(adev, float)
     if lo is not None and hi is not None:
-        err = np.vstack([adev - np.asarray(lo, float), np.asarray(hi, float) - adev])
-        ax.errorbar(taus * time_scale, adev, yerr=err, fmt="o", ms=4, color="k", capsize=2, lw=0.8,
+        err = np.vstack([dev - np.asarray(lo, float), np.asarray(hi, float) - dev])
+        ax.errorbar(t * time_scale, dev, yerr=err, fmt="o", ms=4, color="k", capsize=2, lw=0.8,
                     label="overlapping Allan deviation, 68 % interval")
     else:
-        ax.loglog(taus * time_scale, adev, "o", ms=4, color="k", label="overlapping Allan deviation")
+        ax.loglog(t * time_scale, dev, "o", ms=4, color="k", label="overlapping Allan deviation")
     ax.set_xscale("log")
     ax.set_yscale("log")
     if fit is not None:
-        grid = np.geomspace(taus.min(), taus.max(), 200)
+        grid = np.geomspace(t.min(), t.max(), 200)
         labels = {"Q": "quantization Q", "N": "angle random walk N", "B": "bias instability B",
                   "K": "rate random walk K", "R": "rate ramp R", "Markov": "correlated (Markov)"}
         for k, (name, line) in enumerate(fit.lines(grid).items()):
-            value = fit.markov[0] if name == "Markov" else getattr(fit, name)
+            value = fit.markov[0] if name == "Markov" and fit.markov else getattr(fit, name)
             ax.loglog(grid * time_scale, line, "--", color=f"C{k}", lw=1, label=f"{labels[name]} = {value:.3g}")
         band_lo, band_hi = fit.band(grid)
         ax.fill_between(grid * time_scale, band_lo, band_hi, color="0.3", alpha=0.2, lw=0, label="model, 68 % band")
@@ -180,7 +200,8 @@ _DEVIATION_NAMES = {"oadev": "overlapping Allan", "mdev": "modified Allan", "tde
 _SLOPES = ((-1.0, "Q (-1)"), (-0.5, "N (-1/2)"), (0.0, "B (0)"), (0.5, "K (+1/2)"), (1.0, "R (+1)"))
 
 
-def deviation(*deviations, rate_unit="°/h", time_unit="s", time_scale=1.0, slopes=True, ax=None):
+def deviation(*deviations: Deviation, rate_unit: str = "°/h", time_unit: str = "s", time_scale: float = 1.0,
+              slopes: bool = True, ax: Axes | None = None) -> Figure:
     """Any deviations of the family on one log-log plot, each with its confidence band
     (``lo`` to ``hi``), and the slopes of the IEEE 952 terms as guide lines through the first
     deviation's first point.
@@ -262,7 +283,8 @@ FIGURE_CAPTIONS = {
 FIGURE_NAMES = tuple(FIGURE_CAPTIONS)
 
 
-def plan(p, *, tau, points=40, time_unit="s", time_scale=3600.0, rate_unit="°/h", ax=None):
+def plan(p: Plan, *, tau: ArrayLike, points: int = 40, time_unit: str = "s", time_scale: float = 3600.0,
+         rate_unit: str = "°/h", ax: Axes | None = None) -> Figure:
     """Standard deviation against measuring time for each estimator of a
     :class:`rbrlg.plan.Plan`, with its target and each method's least ``n`` marked.
 
@@ -294,7 +316,7 @@ def plan(p, *, tau, points=40, time_unit="s", time_scale=3600.0, rate_unit="°/h
                for k in ns]
         t = np.array([np.resize(pattern, int(k)).sum() for k in ns]) * time_scale
         line, = ax.loglog(t, std, label=row.method)
-        if row.n is not None:
+        if row.T is not None and row.std is not None:
             ax.plot([row.T * time_scale], [row.std], "o", color=line.get_color())
     if p.target_std is not None:
         ax.axhline(p.target_std, color="k", ls="--", lw=1, label=f"target {p.target_std:.3g} {rate_unit}")
@@ -305,7 +327,9 @@ def plan(p, *, tau, points=40, time_unit="s", time_scale=3600.0, rate_unit="°/h
     return fig
 
 
-def save_analysis_figures(analysis, outdir, *, comparison=None, dpi=120, force=False) -> dict:
+def save_analysis_figures(analysis: Analysis, outdir: str | os.PathLike[str], *,
+                          comparison: EstimatorComparison | None = None, dpi: int = 120, force: bool = False
+                          ) -> dict[str, str]:
     """Draw the report's figures for an :class:`~rbrlg.analysis.Analysis` and save them as
     PNG in ``outdir``; returns ``{name: path}``. Each file is written atomically; a file
     rbrlg did not write there is not replaced unless ``force`` (FileExistsError)."""
@@ -321,13 +345,13 @@ def save_analysis_figures(analysis, outdir, *, comparison=None, dpi=120, force=F
         "fig2_ratios_vs_m": fig2_ratios_vs_m(100),
         "fig3_ratios_vs_n": fig3_ratios_vs_n(10),
     }
-    if analysis.mean_curve is not None:
+    if analysis.mean_curve is not None and analysis.ma_curve is not None:
         figs["fig4_std_vs_time"] = fig4_std_vs_time(analysis.mean_curve, analysis.ma_curve, mean_fit=analysis.table1,
                                                     ma_fit=analysis.table2, exact_fit=analysis.exact_ma,
                                                     time_unit="s", time_scale=3600.0)
     if comparison is not None:
         figs["estimators"] = estimator_comparison(comparison, time_unit="s", time_scale=3600.0)
-    if analysis.allan is not None:
+    if analysis.allan is not None and analysis.allan_deviation is not None:
         figs["allan"] = allan(analysis.allan_deviation, fit=analysis.allan, time_unit="s", time_scale=3600.0)
     paths = {}
     for name, fig in figs.items():

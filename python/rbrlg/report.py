@@ -7,17 +7,23 @@ import html
 import json
 import math
 import os
+from collections.abc import Iterable, Mapping
+from typing import TYPE_CHECKING, Any
 
 from .simulate import PAPER_TABLE1, PAPER_TABLE2
+
+if TYPE_CHECKING:
+    from .analysis import Analysis, RateEstimate
+    from .theory import EstimatorComparison, NoiseModel
 
 __all__ = ["format_analysis", "format_estimates", "write_report"]
 
 
-def _pm(value, err):
+def _pm(value: float, err: float | None) -> str:
     return f"{value:.6g} ± {err:.2g}" if err is not None and math.isfinite(err) else f"{value:.6g}"
 
 
-def _rows(analysis):
+def _rows(analysis: Analysis) -> list[tuple[str, str, NoiseModel | None]]:
     """(label, paper, fitted) rows of the noise tables, for the fits that were made."""
     a = analysis
     m = f"M = {a.m_curve}" if a.m_curve is not None else "exact optimal M per N"
@@ -30,13 +36,13 @@ def _rows(analysis):
     return [r for r in rows if r[2] is not None]
 
 
-def _estimate_label(e):
+def _estimate_label(e: RateEstimate) -> str:
     if e.m is None:
         return e.name
     return f"{e.name} (m = {e.m}, windows of {e.window})"
 
 
-def format_estimates(analysis, *, rate_unit="°/h") -> list[str]:
+def format_estimates(analysis: Analysis, *, rate_unit: str = "°/h") -> list[str]:
     """The static-rate table: each estimator's rate ± U (k from the coverage), or the rate
     alone when no noise model is known."""
     a = analysis
@@ -55,7 +61,8 @@ def format_estimates(analysis, *, rate_unit="°/h") -> list[str]:
     return lines
 
 
-def format_analysis(analysis, *, rate_unit="°/h", time_unit="h", omega0=None) -> str:
+def format_analysis(analysis: Analysis, *, rate_unit: str = "°/h", time_unit: str = "h",
+                    omega0: float | None = None) -> str:
     """The analysis as the text a terminal prints: the record and its health, the paper's
     tables next to this record's fits (and the truth, for a simulated record), the static
     rate by each estimator with its uncertainty, the Allan terms, and what was skipped."""
@@ -66,13 +73,13 @@ def format_analysis(analysis, *, rate_unit="°/h", time_unit="h", omega0=None) -
     if a.repair is not None:
         lines.append(str(a.repair))
     rows = _rows(a)
-    if rows:
+    if rows and a.mean_curve is not None:
         lines += [f"variance curves: n = {a.mean_curve.n[0]}..{a.mean_curve.n[-1]} ({len(a.mean_curve)} points)", "",
                   f"Noise, B² + σR²/T + 2σQ²/T² in ({rate_unit})², T in {time_unit}:"]
         width = 48
         lines.append(f"  {'':<{width}} {'paper (RBRLG No. 1, exp. 1)':<34} this record")
         for label, paper, fit in rows:
-            lines.append(f"  {label:<{width}} {paper:<34} {fit.paper_form()}")
+            lines.append(f"  {label:<{width}} {paper:<34} {fit.paper_form() if fit else ''}")
     if a.truth is not None:
         lines.append(f"  {'true noise of the simulation':<48} {'':<34} {a.truth.paper_form(3)}")
     if a.table1 is not None and a.table2 is not None and a.table1.sigma_q2 > 0:
@@ -83,7 +90,7 @@ def format_analysis(analysis, *, rate_unit="°/h", time_unit="h", omega0=None) -
     lines.append("")
     if n is not None:
         source = {"given": "given", "upper limits": "every term at the 95 % upper limit of this record's fit: none "
-                  "is resolved"}.get(a.noise_source, "this record's exact-design fit of the MA curve")
+                  "is resolved"}.get(a.noise_source or "", "this record's exact-design fit of the MA curve")
         se = n.stderr or (None, None, None)
         up = n.upper or (None, None, None)
         terms = [f"{name} = {_pm(v, e)}" if u is None else f"{name} < {u:.3g} (95 %, unresolved: left out of U)"
@@ -103,7 +110,7 @@ def format_analysis(analysis, *, rate_unit="°/h", time_unit="h", omega0=None) -
     return "\n".join(lines)
 
 
-def _img(path):
+def _img(path: str) -> str:
     with open(path, "rb") as f:
         data = base64.b64encode(f.read()).decode("ascii")
     return f'<img alt="{html.escape(os.path.basename(path))}" src="data:image/png;base64,{data}">'
@@ -113,8 +120,9 @@ def _img(path):
 REPORT_NAMES = ("report.json", "report.html")
 
 
-def write_report(analysis, outdir, *, figures=None, title="rbrlg report", omega0=None, extra=None,
-                 force=False, comparison=None) -> dict:
+def write_report(analysis: Analysis, outdir: str | os.PathLike[str], *, figures: Mapping[str, str] | None = None,
+                 title: str = "rbrlg report", omega0: float | None = None, extra: Mapping[str, Any] | None = None,
+                 force: bool = False, comparison: EstimatorComparison | None = None) -> dict[str, str]:
     """Write ``report.json`` and a self-contained ``report.html`` (figures embedded) to
     ``outdir``; returns the paths. Each file is written atomically; a file rbrlg did not
     write there is not replaced unless ``force`` (FileExistsError)."""

@@ -3,16 +3,25 @@ eq 1 describes, and a Monte Carlo of the estimators that never stores the record
 
 from __future__ import annotations
 
+import importlib
 import math
 import secrets
 import sys
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple, cast, overload
 
 import numpy as np
 
 from . import _rbrlg
 from ._validate import as_count, as_float, as_int, as_pattern, check_alloc
 from .theory import NoiseModel, _noise_args, estimator_variance
+
+if TYPE_CHECKING:
+    from ._typing import FloatArray, IntArray, Method, Seed, TauLike
+
+    _ModelArgs = tuple[FloatArray, float, float, float, float, float | None, str]
+    Quantization = Literal["gauss", "uniform"]
 
 __all__ = [
     "simulate",
@@ -53,7 +62,7 @@ PAPER_TABLE2 = {
 }
 
 
-def _seed(seed) -> int:
+def _seed(seed: Any) -> int:
     """A 64-bit seed; None draws one from the operating system."""
     if seed is None:
         return secrets.randbits(64)
@@ -64,7 +73,7 @@ def _seed(seed) -> int:
     return int(seed)
 
 
-def _count(value, name) -> int:
+def _count(value: Any, name: str) -> int:
     """A count >= 1; anything else is a ValueError naming it."""
     try:
         return as_count(value, name)
@@ -72,7 +81,8 @@ def _count(value, name) -> int:
         raise ValueError(str(e)) from None
 
 
-def _model_args(n, tau, omega0, noise, bias_corr_time, quantization):
+def _model_args(n: int, tau: TauLike, omega0: float, noise: NoiseModel, bias_corr_time: float | None,
+                quantization: str) -> _ModelArgs:
     t = as_pattern(tau, n)
     omega0 = as_float(omega0, "omega0")
     if quantization not in ("gauss", "uniform"):
@@ -81,7 +91,15 @@ def _model_args(n, tau, omega0, noise, bias_corr_time, quantization):
     return (t, omega0, *_noise_args(noise), tc, quantization)
 
 
-def simulate(n, *, tau, omega0, noise, reps=1, seed=None, bias_corr_time=None, quantization="gauss"):
+@overload
+def simulate(n: int, *, tau: TauLike, omega0: float, noise: NoiseModel, reps: Literal[1] = 1, seed: Seed = None,
+             bias_corr_time: float | None = None, quantization: Quantization = "gauss"
+             ) -> np.ndarray[tuple[int], np.dtype[np.float64]]: ...
+@overload
+def simulate(n: int, *, tau: TauLike, omega0: float, noise: NoiseModel, reps: int, seed: Seed = None,
+             bias_corr_time: float | None = None, quantization: Quantization = "gauss") -> FloatArray: ...
+def simulate(n: int, *, tau: TauLike, omega0: float, noise: NoiseModel, reps: int = 1, seed: Seed = None,
+             bias_corr_time: float | None = None, quantization: Quantization = "gauss") -> Any:
     """RBRLG records drawn from the measurement model, eq 1.
 
     ``dtheta_i = (omega0 + b_i) tau_i + xi_i + Q_i - Q_{i-1}``, i = 1..n, with
@@ -191,7 +209,7 @@ class MonteCarloResult:
         return (f"MonteCarloResult(n={self.n}, reps={self.reps}, seed={self.seed}, methods="
                 f"{[r.name for r in self.methods]}, largest |z| = {worst:.2f})")
 
-    def to_frame(self):
+    def to_frame(self) -> Any:
         """A pandas DataFrame, one row per method: method, m, mean, variance, theory, z."""
         from ._repr import frame
 
@@ -221,8 +239,9 @@ MAX_DASK_TASKS = 100_000
 class _Progress:
     """tqdm when it is installed (notebook-aware), else a line on a terminal's stderr."""
 
-    def __init__(self, total, enabled):
-        self.total, self.done, self.bar = total, 0, None
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total, self.done = total, 0
+        self.bar: Any = None
         self.enabled = enabled
         if not enabled:
             return
@@ -233,7 +252,7 @@ class _Progress:
         except ImportError:
             self.bar = None
 
-    def update(self, k):
+    def update(self, k: int) -> None:
         self.done += k
         if not self.enabled:
             return
@@ -243,15 +262,16 @@ class _Progress:
             sys.stderr.write(f"\rmonte_carlo: {100 * self.done / self.total:5.1f}% of {self.total} reps")
             sys.stderr.flush()
 
-    def close(self):
+    def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
         elif self.enabled and sys.stderr.isatty():
             sys.stderr.write("\n")
 
 
-def monte_carlo(n, *, tau, noise, methods=("mean", "moving_average", "blue"), reps, seed=None, m=None,
-                bias_corr_time=None, quantization="gauss", progress=None) -> MonteCarloResult:
+def monte_carlo(n: int, *, tau: TauLike, noise: NoiseModel, methods: str | Iterable[str] = ("mean", "moving_average", "blue"),
+                reps: int, seed: Seed = None, m: int | None = None, bias_corr_time: float | None = None,
+                quantization: Quantization = "gauss", progress: bool | None = None) -> MonteCarloResult:
     """Simulate records of eq 1 and estimate each with every method, in Rust, one record at
     a time: memory stays O(n) whatever ``reps`` (10^7 repetitions are fine).
 
@@ -322,7 +342,20 @@ def monte_carlo(n, *, tau, noise, methods=("mean", "moving_average", "blue"), re
     return _mc_result(plan, noise, bias_corr_time, parts)
 
 
-def _mc_plan(n, tau, noise, methods, reps, seed, m, bias_corr_time, quantization, limit=MAX_MC_SAMPLES):
+class _MCPlan(NamedTuple):
+    n: int
+    reps: int
+    seed: int
+    args: _ModelArgs
+    methods: tuple[str, ...]
+    ms: list[int | None]
+    rows: list[FloatArray]
+    w: FloatArray
+
+
+def _mc_plan(n: int, tau: TauLike, noise: NoiseModel, methods: str | Iterable[str], reps: int, seed: Seed,
+             m: int | None, bias_corr_time: float | None, quantization: str,
+             limit: float | None = MAX_MC_SAMPLES) -> _MCPlan:
     """Validated arguments and the weight matrix of a Monte Carlo run."""
     from .estimators import weights as make_weights
     from .theory import optimal_m
@@ -340,27 +373,27 @@ def _mc_plan(n, tau, noise, methods, reps, seed, m, bias_corr_time, quantization
     seed = _seed(seed)
     args = _model_args(n, tau, 0.0, noise, bias_corr_time, quantization)
     t = args[0]
-    if isinstance(methods, str):
-        methods = (methods,)
-    methods = tuple(methods)
-    if not methods:
+    names = (methods,) if isinstance(methods, str) else tuple(methods)
+    if not names:
         raise ValueError("methods must name at least one estimator")
     # the per-block moments kept until the exact merge
-    check_alloc("reps", -(-reps // _rbrlg.BLOCK_REPS) * len(methods) * 3)
-    rows, ms = [], []
-    for name in methods:
+    check_alloc("reps", -(-reps // _rbrlg.BLOCK_REPS) * len(names) * 3)
+    rows: list[FloatArray] = []
+    ms: list[int | None] = []
+    for name in names:
         if name not in _MC_METHODS:
             raise ValueError(f"methods: unknown method {name!r}; use {_MC_METHODS}")
         mm = None
         if name == "moving_average":
             mm = optimal_m(n) if m is None else as_int(m, "m", minimum=1, maximum=n)
-        rows.append(make_weights(n, name, m=mm, noise=noise, tau=t))
+        rows.append(make_weights(n, cast("Method", name), m=mm, noise=noise, tau=t))
         ms.append(mm)
     w = np.ascontiguousarray(np.vstack(rows))
-    return n, reps, seed, args, methods, ms, rows, w
+    return _MCPlan(n, reps, seed, args, names, ms, rows, w)
 
 
-def _mc_result(plan, noise, bias_corr_time, parts) -> "MonteCarloResult":
+def _mc_result(plan: _MCPlan, noise: NoiseModel, bias_corr_time: float | None, parts: list[FloatArray]
+               ) -> MonteCarloResult:
     """Merges per-block moments (in block order: exact, whatever the chunking) into the result."""
     n, reps, seed, args, methods, ms, rows, w = plan
     t = args[0]
@@ -374,8 +407,10 @@ def _mc_result(plan, noise, bias_corr_time, parts) -> "MonteCarloResult":
     return MonteCarloResult(n=n, reps=reps, seed=seed, methods=tuple(out))
 
 
-def monte_carlo_dask(n, *, tau, noise, methods=("mean", "moving_average", "blue"), reps, seed=None, m=None,
-                     bias_corr_time=None, quantization="gauss", blocks_per_task=64) -> MonteCarloResult:
+def monte_carlo_dask(n: int, *, tau: TauLike, noise: NoiseModel,
+                     methods: str | Iterable[str] = ("mean", "moving_average", "blue"), reps: int, seed: Seed = None,
+                     m: int | None = None, bias_corr_time: float | None = None, quantization: Quantization = "gauss",
+                     blocks_per_task: int = 64) -> MonteCarloResult:
     """:func:`monte_carlo` on Dask: one ``dask.delayed`` task per ``blocks_per_task``
     seeded blocks of ``rbrlg.BLOCK_REPS`` repetitions, computed by the current Dask
     scheduler (local threads, processes or a distributed cluster). Every block draws from
@@ -383,7 +418,7 @@ def monte_carlo_dask(n, *, tau, noise, methods=("mean", "moving_average", "blue"
     same number for number as :func:`monte_carlo` with the same seed, whatever
     ``blocks_per_task`` and wherever the tasks ran. Needs ``dask`` (``pip install dask``).
     """
-    import dask
+    dask: Any = importlib.import_module("dask")  # untyped; ImportError here when it is missing
 
     per = as_int(blocks_per_task, "blocks_per_task", minimum=1)
     reps_checked = _count(reps, "reps")
@@ -419,12 +454,12 @@ class RateTableRecord:
     table_rate : deg/s.  omega0 : deg/h.
     """
 
-    pass_times: np.ndarray
-    counts: np.ndarray
-    direction: np.ndarray
-    turns: np.ndarray
-    tau: np.ndarray
-    dtheta: np.ndarray
+    pass_times: FloatArray
+    counts: IntArray
+    direction: IntArray
+    turns: IntArray
+    tau: FloatArray
+    dtheta: FloatArray
     pulse: float
     jitter: float
     table_rate: float
@@ -451,8 +486,9 @@ class RateTableRecord:
         return self.pulse**2 / 12 + (self.table_rate * self.jitter) ** 2
 
 
-def simulate_rate_table(n, *, omega0=PAPER_OMEGA0, noise=None, table_rate=150.0, acceleration=1000.0,
-                        pulse=None, jitter=None, bias_corr_time=None, seed=None) -> RateTableRecord:
+def simulate_rate_table(n: int, *, omega0: float = PAPER_OMEGA0, noise: NoiseModel | None = None, table_rate: float = 150.0,
+                        acceleration: float = 1000.0, pulse: float | None = None, jitter: float | None = None,
+                        bias_corr_time: float | None = None, seed: Seed = None) -> RateTableRecord:
     """Simulate the instrument: a gyro on a reversing rate table, latched at a reference mark.
 
     The table turns at ``table_rate`` two turns forward and two back, reversing half a turn

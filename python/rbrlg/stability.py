@@ -7,13 +7,21 @@ import inspect
 import math
 import textwrap
 import warnings
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+import numpy.typing as npt
 
 from . import _rbrlg
 from ._stats import Z95 as _Z95
 from ._validate import as_float, as_float_array, as_int, check_alloc
+
+if TYPE_CHECKING:
+    from ._typing import ArrayLike, DataType, FloatArray, IntArray, Taus
+
+    EdfRule = Literal["exact", "greenhall"]
 
 __all__ = ["Deviation", "allan_deviation", "modified_allan_deviation", "time_deviation", "hadamard_deviation",
            "total_deviation", "allan_noise", "AllanNoise"]
@@ -22,7 +30,7 @@ __all__ = ["Deviation", "allan_deviation", "modified_allan_deviation", "time_dev
 ONE_SIGMA = math.erf(1 / math.sqrt(2))
 
 
-def _readonly(a, dtype=None):
+def _readonly(a: Any, dtype: Any = None) -> Any:
     a = np.array(a, dtype=dtype)
     a.setflags(write=False)
     return a
@@ -64,23 +72,23 @@ class Deviation:
         Sample interval.
     """
 
-    taus: np.ndarray
-    dev: np.ndarray
-    n: np.ndarray
-    edf: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-    alpha: np.ndarray
+    taus: FloatArray
+    dev: FloatArray
+    n: IntArray
+    edf: FloatArray
+    lo: FloatArray
+    hi: FloatArray
+    alpha: IntArray
     kind: str
     confidence: float
-    m: np.ndarray = field(repr=False, default=None)
+    m: IntArray = field(repr=False, default=None)  # type: ignore[arg-type]  # every constructor fills it
     tau0: float = 1.0
-    alpha_identified: np.ndarray = field(repr=False, default=None)
+    alpha_identified: npt.NDArray[np.bool_] = field(repr=False, default=None)  # type: ignore[arg-type]
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[FloatArray]:
         return iter((self.taus, self.dev))
 
-    def __getitem__(self, index):
+    def __getitem__(self, index: int) -> FloatArray:
         return (self.taus, self.dev)[index]
 
     def __repr__(self) -> str:
@@ -94,14 +102,14 @@ class Deviation:
                       "alpha": self.alpha, "n": self.n},
                      caption=f"{self.kind}, {self.confidence:.1%} intervals")
 
-    def to_frame(self):
+    def to_frame(self) -> Any:
         """A pandas DataFrame, one row per tau: tau, dev, lo, hi, edf, alpha, n, m."""
         from ._repr import frame
 
         return frame({"tau": self.taus, "dev": self.dev, "lo": self.lo, "hi": self.hi, "edf": self.edf,
                       "alpha": self.alpha, "n": self.n, "m": self.m})
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-safe (lists and numbers); :meth:`from_dict` gives the deviation back."""
         from ._repr import plain
 
@@ -110,7 +118,7 @@ class Deviation:
                                                         "alpha_identified")}}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Deviation":
+    def from_dict(cls, d: dict[str, Any]) -> "Deviation":
         """The deviation of :meth:`to_dict`."""
         arrays = {k: _readonly(np.asarray(d[k])) for k in ("taus", "dev", "n", "edf", "lo", "hi", "alpha", "m",
                                                           "alpha_identified")}
@@ -118,7 +126,7 @@ class Deviation:
 
 
 #: Terms averaged at factor m of a series of L phase points, per deviation.
-_TERMS = {
+_TERMS: dict[str, Callable[[Any, int], Any]] = {
     "oadev": lambda m, length: length - 2 * m,
     "mdev": lambda m, length: length - 3 * m + 1,
     "tdev": lambda m, length: length - 3 * m + 1,
@@ -127,7 +135,7 @@ _TERMS = {
 }
 
 #: The longest averaging factor with more than one term (and m < L), per deviation.
-_LONGEST = {
+_LONGEST: dict[str, Callable[[int], int]] = {
     "oadev": lambda length: (length - 2) // 2,
     "mdev": lambda length: (length - 1) // 3,
     "tdev": lambda length: (length - 1) // 3,
@@ -136,7 +144,7 @@ _LONGEST = {
 }
 
 
-def _allan_m(taus, rate: float, length: int, kind: str = "oadev") -> np.ndarray:
+def _allan_m(taus: Taus, rate: float, length: int, kind: str = "oadev") -> IntArray:
     """allantools' tau_generator for a phase series of ``length`` points (so that the
     averaging factors are exactly those of allantools' functions), then its n > 1 rule."""
     if isinstance(taus, str):
@@ -167,10 +175,11 @@ def _allan_m(taus, rate: float, length: int, kind: str = "oadev") -> np.ndarray:
     m = m[_TERMS[kind](m, length) > 1]  # allantools drops points with a single term
     if m.size == 0:
         raise ValueError(f"taus: no averaging time fits a series of {length - 1} samples")
-    return m.astype(np.int64)
+    out: IntArray = m.astype(np.int64)
+    return out
 
 
-def _alpha_arg(alpha, size: int, lowest: int):
+def _alpha_arg(alpha: int | ArrayLike | None, size: int, lowest: int) -> list[int] | None:
     if alpha is None:
         return None
     a = np.asarray(alpha)
@@ -186,13 +195,13 @@ def _alpha_arg(alpha, size: int, lowest: int):
     return [int(v) for v in a]
 
 
-def _edf_arg(edf) -> bool:
+def _edf_arg(edf: str) -> bool:
     if edf not in ("exact", "greenhall"):
         raise ValueError(f"edf must be 'exact' or 'greenhall', got {edf!r}")
     return edf == "greenhall"
 
 
-def _sample_interval(y, tau0, rate):
+def _sample_interval(y: Any, tau0: float | None, rate: Any) -> tuple[Any, float]:
     """``(y, tau0)`` from the family's arguments: ``tau0``, or allantools' ``rate=`` (the
     sampling frequency, ``tau0 = 1 / rate``); ``rate=`` holding the data is the old name of
     ``y`` (deprecated)."""
@@ -215,7 +224,8 @@ def _sample_interval(y, tau0, rate):
     return y, tau0
 
 
-def _deviation(kind, y, tau0, taus, data_type, confidence, alpha, edf, rate=None) -> Deviation:
+def _deviation(kind: str, y: Any, tau0: float | None, taus: Taus, data_type: str, confidence: float,
+               alpha: int | ArrayLike | None, edf: str, rate: Any = None) -> Deviation:
     """The one implementation behind the deviation family (docs/theory.md, "Confidence of a
     deviation", "The deviation family")."""
     y, tau0 = _sample_interval(y, tau0, rate)
@@ -307,12 +317,13 @@ _FAMILY_DOC = """
 """
 
 
-def _family_doc(kind, lowest=-2, edf="Only the Allan deviation has an exact white-FM EDF; accepted for a common signature."):
+def _family_doc(kind: str, lowest: int = -2, edf: str = "Only the Allan deviation has an exact white-FM EDF; accepted for a common signature.") -> str:
     return _FAMILY_DOC.format(kind=kind, lowest=lowest, edf=edf)
 
 
-def allan_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type="freq", confidence=ONE_SIGMA,
-                    alpha=None, edf="exact") -> Deviation:
+def allan_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus: Taus = "octave", *,
+                    rate: float | None = None, data_type: DataType = "freq", confidence: float = ONE_SIGMA,
+                    alpha: int | ArrayLike | None = None, edf: EdfRule = "exact") -> Deviation:
     """Overlapping Allan deviation of a uniformly sampled rate (or phase) series, with its
     confidence interval.
 
@@ -370,8 +381,9 @@ def allan_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type="f
     return _deviation("oadev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
 
 
-def modified_allan_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type="freq", confidence=ONE_SIGMA,
-                             alpha=None, edf="exact") -> Deviation:
+def modified_allan_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus: Taus = "octave", *,
+                             rate: float | None = None, data_type: DataType = "freq", confidence: float = ONE_SIGMA,
+                             alpha: int | ArrayLike | None = None, edf: EdfRule = "exact") -> Deviation:
     """Modified Allan deviation (MDEV) with its confidence interval: the averages over
     ``m`` samples are themselves averaged before differencing, which separates white from
     flicker phase noise. The numbers of ``allantools.mdev``; the EDF is Greenhall's for the
@@ -386,8 +398,9 @@ def modified_allan_deviation(y=None, tau0=None, taus="octave", *, rate=None, dat
     return _deviation("mdev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
 
 
-def time_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type="freq", confidence=ONE_SIGMA,
-                   alpha=None, edf="exact") -> Deviation:
+def time_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus: Taus = "octave", *,
+                   rate: float | None = None, data_type: DataType = "freq", confidence: float = ONE_SIGMA,
+                   alpha: int | ArrayLike | None = None, edf: EdfRule = "exact") -> Deviation:
     """Time deviation (TDEV), ``tau MDEV / sqrt(3)``, in the unit of the phase (rate x time:
     an angle for a gyro), with the confidence of the modified deviation. The numbers of
     ``allantools.tdev``.
@@ -401,8 +414,9 @@ def time_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type="fr
     return _deviation("tdev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
 
 
-def hadamard_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type="freq", confidence=ONE_SIGMA,
-                       alpha=None, edf="exact") -> Deviation:
+def hadamard_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus: Taus = "octave", *,
+                       rate: float | None = None, data_type: DataType = "freq", confidence: float = ONE_SIGMA,
+                       alpha: int | ArrayLike | None = None, edf: EdfRule = "exact") -> Deviation:
     """Overlapping Hadamard deviation (third differences of the phase): insensitive to a
     linear drift of the rate, and it converges for noise as red as alpha = -4. The numbers of
     ``allantools.ohdev``; the EDF is Greenhall's for d = 3.
@@ -416,8 +430,9 @@ def hadamard_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type
     return _deviation("ohdev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
 
 
-def total_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type="freq", confidence=ONE_SIGMA,
-                    alpha=None, edf="exact") -> Deviation:
+def total_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus: Taus = "octave", *,
+                    rate: float | None = None, data_type: DataType = "freq", confidence: float = ONE_SIGMA,
+                    alpha: int | ArrayLike | None = None, edf: EdfRule = "exact") -> Deviation:
     """Total deviation (TOTDEV): the overlapping Allan deviation of the phase extended by
     reflection at both ends, with more degrees of freedom at long averaging times (NIST SP
     1065 eq 25). The numbers of ``allantools.totdev``; the EDF is NIST SP 1065 Table 7's
@@ -438,13 +453,13 @@ def total_deviation(y=None, tau0=None, taus="octave", *, rate=None, data_type="f
 # (dedented first: Python 3.13 strips docstring indentation at compile time, 3.11 does not)
 for _f, _kind, _lowest in ((modified_allan_deviation, "mdev", -2), (time_deviation, "tdev", -2),
                            (hadamard_deviation, "ohdev", -4), (total_deviation, "totdev", -2)):
-    _head, _example = inspect.cleandoc(_f.__doc__).split("\n\nExamples\n")
+    _head, _example = inspect.cleandoc(_f.__doc__ or "").split("\n\nExamples\n")
     _f.__doc__ = (_head.rstrip() + "\n\n" + textwrap.dedent(_family_doc(_kind, _lowest)).strip() + "\n\nExamples\n"
                   + _example)
 
 
 #: Allan variance of the five IEEE 952/647 terms per unit coefficient squared.
-_ALLAN_TERMS = (
+_ALLAN_TERMS: tuple[tuple[str, Callable[[FloatArray], FloatArray]], ...] = (
     ("Q", lambda t: 3.0 / t**2),  # quantization: 3 Q^2 / tau^2
     ("N", lambda t: 1.0 / t),  # angle random walk: N^2 / tau
     ("B", lambda t: np.full_like(t, 2 * math.log(2) / math.pi)),  # bias instability: 0.4413 B^2
@@ -456,7 +471,7 @@ _NAMES = tuple(name for name, _ in _ALLAN_TERMS)
 _TIME_POWER2 = {"Q": 2, "N": 1, "B": 0, "K": -1, "R": -2}
 
 
-def _markov_column(t, tc):
+def _markov_column(t: FloatArray, tc: float) -> FloatArray:
     """Allan variance of an exponentially correlated (first-order Markov) rate of unit
     ``q_c`` and correlation time ``tc`` (IEEE Std 952, annex C):
     ``(q_c tc)^2 / tau [1 - tc / (2 tau) (3 - 4 exp(-tau/tc) + exp(-2 tau/tc))]``."""
@@ -507,14 +522,14 @@ class AllanNoise:
     B: float | None
     K: float | None
     R: float | None
-    stderr: tuple = field(default=(None,) * 5, compare=False)
-    upper: tuple = field(default=(None,) * 5, compare=False)
-    resolved: tuple = field(default=(), compare=False)
-    fitted: tuple = field(default=_NAMES, compare=False)
-    markov: tuple | None = field(default=None, compare=False)
+    stderr: tuple[float | None, ...] = field(default=(None,) * 5, compare=False)
+    upper: tuple[float | None, ...] = field(default=(None,) * 5, compare=False)
+    resolved: tuple[str, ...] = field(default=(), compare=False)
+    fitted: tuple[str, ...] = field(default=_NAMES, compare=False)
+    markov: tuple[float, float] | None = field(default=None, compare=False)
     markov_stderr: float | None = field(default=None, compare=False)
     markov_upper: float | None = field(default=None, compare=False)
-    covariance: np.ndarray | None = field(default=None, compare=False, repr=False)
+    covariance: FloatArray | None = field(default=None, compare=False, repr=False)
     points: int = field(default=0, compare=False)
 
     def value(self, name: str) -> float:
@@ -522,20 +537,20 @@ class AllanNoise:
         v = getattr(self, name)
         return 0.0 if v is None else float(v)
 
-    def avar(self, taus) -> np.ndarray:
+    def avar(self, taus: ArrayLike) -> FloatArray:
         """The model's Allan variance at ``taus`` (resolved terms only)."""
         t = as_float_array(taus, "taus")
-        total = sum(self.value(name) ** 2 * f(t) for name, f in _ALLAN_TERMS)
+        total: Any = sum(self.value(name) ** 2 * f(t) for name, f in _ALLAN_TERMS)
         if self.markov is not None:
             q, tc = self.markov
             total = total + q * q * _markov_column(t, tc)
         return np.asarray(total, dtype=float)
 
-    def adev(self, taus) -> np.ndarray:
+    def adev(self, taus: ArrayLike) -> FloatArray:
         """The model's Allan deviation at ``taus``."""
         return np.sqrt(self.avar(taus))
 
-    def lines(self, taus) -> dict[str, np.ndarray]:
+    def lines(self, taus: ArrayLike) -> dict[str, FloatArray]:
         """Each resolved term's Allan deviation at ``taus`` (for plotting the fitted lines)."""
         t = as_float_array(taus, "taus")
         out = {name: getattr(self, name) * np.sqrt(f(t)) for name, f in _ALLAN_TERMS if getattr(self, name)}
@@ -543,7 +558,7 @@ class AllanNoise:
             out["Markov"] = self.markov[0] * np.sqrt(_markov_column(t, self.markov[1]))
         return out
 
-    def band(self, taus, confidence: float = ONE_SIGMA) -> tuple[np.ndarray, np.ndarray]:
+    def band(self, taus: ArrayLike, confidence: float = ONE_SIGMA) -> tuple[FloatArray, FloatArray]:
         """A two-sided ``confidence`` band ``(lo, hi)`` of the model deviation at ``taus``,
         from the covariance of the resolved coefficients (normal on the Allan variance,
         the delta method)."""
@@ -612,14 +627,14 @@ _OCTAVE_CORRELATION = {
 }
 
 
-def _correlation(alpha, delta):
+def _correlation(alpha: int, delta: float) -> float:
     table = np.array((1.0,) + _OCTAVE_CORRELATION[int(alpha)])
     if delta <= 5:
         return float(np.interp(delta, np.arange(6), table))
     return float(table[5] * (table[5] / table[4]) ** (delta - 5))
 
 
-def _point_correlation(taus, alphas) -> np.ndarray:
+def _point_correlation(taus: FloatArray, alphas: IntArray) -> FloatArray:
     """The correlation matrix of the Allan variances at ``taus``: the geometric mean of the
     two points' noise types' correlation at their distance in octaves."""
     k = len(taus)
@@ -632,7 +647,8 @@ def _point_correlation(taus, alphas) -> np.ndarray:
     return corr
 
 
-def _fit_squares(design, v, edf, corr=None):
+def _fit_squares(design: FloatArray, v: FloatArray, edf: FloatArray | None, corr: FloatArray | None = None
+                 ) -> tuple[FloatArray, FloatArray, float]:
     """The EDF- and model-weighted non-negative fit of Allan variances ``v``: each point's
     standard error is ``model sqrt(2 / edf)``, the model iterated from the data (the Rust
     fit_variances with ``edf + 1`` in place of a segment count). With ``corr`` (the points'
@@ -654,7 +670,8 @@ def _fit_squares(design, v, edf, corr=None):
     return coef, cov, chi2
 
 
-def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, min_edf=2.0) -> AllanNoise:
+def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None, *, edf: ArrayLike | None = None,
+                terms: Sequence[str] = _NAMES, markov: bool = False, min_edf: float = 2.0) -> AllanNoise:
     """Fit the IEEE Std 952/647 Allan variance model to an Allan deviation.
 
     ``sigma^2(tau) = 3 Q^2 / tau^2 + N^2 / tau + (2 ln 2 / pi) B^2 + K^2 tau / 3 +
@@ -709,6 +726,8 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
     >>> fit.resolved, round(fit.N, 1)
     (('N',), 1.0)
     """
+    k: FloatArray | None
+    alphas: IntArray | None = None
     if isinstance(deviation, Deviation):
         if adev is not None or edf is not None:
             raise TypeError("allan_noise: give a Deviation alone, or taus, adev (and edf)")
@@ -720,9 +739,8 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
         t = as_float_array(deviation, "taus")
         a = as_float_array(adev, "adev")
         k = None if edf is None else as_float_array(edf, "edf")
-        alphas = None
     relative = k is None  # no EDF: equal relative weights, errors scaled by the fit's own scatter
-    k = np.full(t.shape, np.inf) if relative else k
+    k = np.full(t.shape, np.inf) if k is None else k
     if t.ndim != 1 or a.shape != t.shape or k.shape != t.shape:
         raise ValueError(f"taus, adev and edf must be 1-D of one length, got {t.shape}, {a.shape} and {k.shape}")
     if isinstance(terms, str) or not set(terms) <= set(_NAMES) or not terms:
@@ -754,14 +772,14 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
         raise ValueError(f"adev and taus span too many decades (adev {a.min():.3g}..{a.max():.3g}, taus "
                          f"{t.min():.3g}..{t.max():.3g}) for their squares to fit the float range")
 
-    def solve(names, tc):
+    def solve(names: list[str], tc: float | None) -> tuple[FloatArray, FloatArray, float]:
         cols = [columns[n](ts) for n in names] + ([] if tc is None else [_markov_column(ts, tc)])
         return _fit_squares(np.column_stack(cols), v, None if relative else k, corr)
 
-    tc = None
+    tc: float | None = None
     if markov:
         grid = np.geomspace(ts.min() / 2, ts.max() * 2, 61)
-        tc = min(grid, key=lambda g: solve(fitted, g)[2])
+        tc = float(min(grid, key=lambda g: solve(list(fitted), float(g))[2]))
     # the fit: terms at the bound (0, or an undefined error) are dropped and the rest refitted
     # until none is left at it; a term kept but below twice its error (on the squared
     # coefficient: a one-sided 2.3 % test for an absent term) stays in the fit, so that the
@@ -769,7 +787,7 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
     names = list(fitted)
     coef, cov, _ = solve(names, tc)
     first = dict(zip(names, zip(coef, np.sqrt(np.maximum(np.diag(cov), 0.0)))))
-    markov_first = (coef[-1], math.sqrt(max(cov[-1, -1], 0.0))) if markov else None
+    markov_first = (float(coef[-1]), math.sqrt(max(cov[-1, -1], 0.0)))
     markov_on = markov
     while True:
         se = np.sqrt(np.maximum(np.diag(cov), 0.0))
@@ -791,7 +809,9 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
     names = [kept[i] for i in strong if i < len(kept)]
     markov_resolved = markov_on and (len(coef) - 1) in strong
     scale = {n: ea + et * _TIME_POWER2[n] // 2 for n in _NAMES}
-    values, errors, uppers = {}, {}, {}
+    values: dict[str, float] = {}
+    errors: dict[str, float] = {}
+    uppers: dict[str, float] = {}
     for i, n in enumerate(kept):
         c = math.sqrt(coef[i])
         if i in strong:
@@ -803,18 +823,20 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
         if n not in values and n not in uppers:
             c0, s0 = first[n]
             uppers[n] = _ldexp(math.sqrt(max(c0, 0.0) + _Z95 * s0), scale[n])
-    markov_out = markov_se = markov_up = None
+    markov_out: tuple[float, float] | None = None
+    markov_se: float | None = None
+    markov_up: float | None = None
     kq = ea - et // 2  # q_c scales as K
     if markov_resolved:
         q = math.sqrt(coef[-1])
-        markov_out = (_ldexp(q, kq), _ldexp(float(tc), et))
+        markov_out = (_ldexp(q, kq), _ldexp(float(tc or 0.0), et))
         markov_se = _ldexp(se[-1] / (2 * q), kq)
     elif markov:
         c0, s0 = (coef[-1], se[-1]) if markov_on else markov_first
         markov_up = _ldexp(math.sqrt(max(c0, 0.0) + _Z95 * s0), kq)
     strong_idx = strong
     cov = cov[np.ix_(strong_idx, strong_idx)] if len(strong_idx) else np.zeros((0, 0))
-    out = ([values.get(n) for n in _NAMES] + [errors.get(n) for n in _NAMES] + [uppers.get(n) for n in _NAMES]
+    out: list[float | None] = ([values.get(n) for n in _NAMES] + [errors.get(n) for n in _NAMES] + [uppers.get(n) for n in _NAMES]
            + list(markov_out or ()) + [markov_se, markov_up])
     if not all(x is None or math.isfinite(x) for x in out):
         raise ValueError("taus: a fitted coefficient (or its error) overflows the float range in these units; "
@@ -826,7 +848,7 @@ def allan_noise(deviation, adev=None, *, edf=None, terms=_NAMES, markov=False, m
     if cov_out is not None:
         cov_out = _readonly(cov_out) if np.all(np.isfinite(cov_out)) else None
     return AllanNoise(
-        *(values.get(n) for n in _NAMES),
+        values.get("Q"), values.get("N"), values.get("B"), values.get("K"), values.get("R"),
         stderr=tuple(errors.get(n) for n in _NAMES), upper=tuple(uppers.get(n) for n in _NAMES),
         resolved=tuple(names), fitted=fitted, markov=markov_out, markov_stderr=markov_se, markov_upper=markov_up,
         covariance=cov_out, points=int(t.size),

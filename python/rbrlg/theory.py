@@ -3,13 +3,18 @@ number of windows, and the comparison of estimators (docs/theory.md, "Estimators
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 
 from . import _rbrlg
 from ._stats import Z95, t_ppf
 from ._validate import noise_args, as_count, as_float, as_float_array, as_int, as_pattern, check_alloc
+
+if TYPE_CHECKING:
+    from ._typing import ArrayLike, FloatArray, TauLike
 
 __all__ = [
     "NoiseModel",
@@ -61,11 +66,11 @@ class NoiseModel:
     b2: float
     sigma_r2: float
     sigma_q2: float
-    stderr: tuple[float, float, float] | None = field(default=None, compare=False)
-    covariance: np.ndarray | None = field(default=None, compare=False, repr=False)
-    upper: tuple | None = field(default=None, compare=False, repr=False)
+    stderr: tuple[float, ...] | None = field(default=None, compare=False)
+    covariance: FloatArray | None = field(default=None, compare=False, repr=False)
+    upper: tuple[float | None, ...] | None = field(default=None, compare=False, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("b2", "sigma_r2", "sigma_q2"):
             object.__setattr__(self, name, as_float(getattr(self, name), name))
         _rbrlg.check_noise(self.b2, self.sigma_r2, self.sigma_q2)
@@ -86,7 +91,11 @@ class NoiseModel:
             cov.setflags(write=False)
             object.__setattr__(self, "covariance", cov)
 
-    def variance(self, T):
+    @overload
+    def variance(self, T: float) -> float: ...
+    @overload
+    def variance(self, T: ArrayLike) -> Any: ...
+    def variance(self, T: ArrayLike) -> Any:
         """Eq 5: variance of the mean estimator over measuring time ``T`` (> 0).
 
         Parameters
@@ -126,11 +135,12 @@ class NoiseModel:
         if self.covariance is not None:
             mask = np.array(keep, dtype=float)
             cov = np.asarray(self.covariance) * np.outer(mask, mask)
-        return NoiseModel(*(v if k else 0.0 for v, k in zip(values, keep)),
-                          stderr=tuple(e if k else 0.0 for e, k in zip(self.stderr, keep)), covariance=cov,
-                          upper=tuple(None if k else (self.upper[i] if self.upper and self.upper[i] is not None
-                                                      else v + Z95 * e)
-                                      for i, (v, e, k) in enumerate(zip(values, self.stderr, keep))))
+        kept = [v if k else 0.0 for v, k in zip(values, keep)]
+        stderr = [e if k else 0.0 for e, k in zip(self.stderr, keep)]
+        upper: list[float | None] = [
+            None if k else (self.upper[i] if self.upper and self.upper[i] is not None else v + Z95 * e)
+            for i, (v, e, k) in enumerate(zip(values, self.stderr, keep))]
+        return NoiseModel(kept[0], kept[1], kept[2], stderr=tuple(stderr), covariance=cov, upper=tuple(upper))
 
     def paper_form(self, digits: int = 2) -> str:
         """The paper's table form, e.g. ``'2.1e-08 + 1.7e-08/T + 9.1e-10/T²'``.
@@ -139,13 +149,13 @@ class NoiseModel:
         significant digits.
         """
         d = as_int(digits, "digits", minimum=1)
-        f = lambda v: f"{v:.{d}g}"  # noqa: E731
-        return f"{f(self.b2)} + {f(self.sigma_r2)}/T + {f(2 * self.sigma_q2)}/T²"
+        b2, r2, q2 = (f"{v:.{d}g}" for v in (self.b2, self.sigma_r2, 2 * self.sigma_q2))
+        return f"{b2} + {r2}/T + {q2}/T²"
 
     def __str__(self) -> str:
         return self.paper_form()
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-safe: ``{"b2", "sigma_r2", "sigma_q2", "stderr", "upper", "covariance"}``
         (lists and None); :meth:`from_dict` gives the model back."""
         from ._repr import plain
@@ -155,7 +165,7 @@ class NoiseModel:
                 "covariance": None if self.covariance is None else plain(np.asarray(self.covariance))}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "NoiseModel":
+    def from_dict(cls, d: dict[str, Any]) -> "NoiseModel":
         """The model of :meth:`to_dict` (or of a report.json's ``noise``); extra keys are
         ignored, missing optional ones are None.
 
@@ -168,7 +178,7 @@ class NoiseModel:
             values = (d["b2"], d["sigma_r2"], d["sigma_q2"])
         except (KeyError, TypeError):
             raise ValueError("noise: a dict with b2, sigma_r2 and sigma_q2 is needed") from None
-        stderr = d.get("stderr")
+        stderr: Any = d.get("stderr")
         if isinstance(stderr, dict):  # report.json spells the errors by name
             stderr = (stderr.get("b2"), stderr.get("sigma_r2"), stderr.get("sigma_q2"))
         cov = d.get("covariance")
@@ -180,7 +190,7 @@ class NoiseModel:
         from ._repr import table
 
         se = self.stderr or (None, None, None)
-        up = self.upper if getattr(self, "upper", None) else (None, None, None)
+        up = self.upper or (None, None, None)
         return table({"coefficient": ["b2", "sigma_r2", "sigma_q2"],
                       "value": [self.b2, self.sigma_r2, self.sigma_q2], "stderr": list(se), "upper": list(up)},
                      caption=f"noise model {self.paper_form()}")
@@ -190,7 +200,7 @@ class NoiseModel:
 _noise_args = noise_args
 
 
-def estimator_variance(w, tau, noise, *, bias_corr_time=None) -> float:
+def estimator_variance(w: ArrayLike, tau: TauLike, noise: NoiseModel, *, bias_corr_time: float | None = None) -> float:
     """Exact variance of the estimator ``sum(w dtheta) / sum(w tau)`` under eq 1 (docs/theory.md, "Estimators").
 
     ``Var = [sigma_r2 sum(w_i^2 tau_i) + sigma_q2 sum_{i=0}^{N} (w_{i+1} - w_i)^2]
@@ -234,7 +244,7 @@ def estimator_variance(w, tau, noise, *, bias_corr_time=None) -> float:
     return _rbrlg.estimator_variance(np.ascontiguousarray(w), as_pattern(tau, w.size), *_noise_args(noise), tc)
 
 
-def ma_variance_ratios(n, m) -> tuple[float, float]:
+def ma_variance_ratios(n: int, m: int) -> tuple[float, float]:
     """Eq 13 and 14: ``(sigma_R'/sigma_R, sigma_Q'/sigma_Q)`` of the moving average, as
     **standard-deviation** ratios (square them for the variance ratios: at N = 40, M = 13 the
     quantization ratio is 0.396, i.e. 0.157 in variance, the paper's "about 0.16").
@@ -274,7 +284,8 @@ def ma_variance_ratios(n, m) -> tuple[float, float]:
     return _rbrlg.ma_variance_ratios(n, m)
 
 
-def optimal_m(n, *, period=1, rule="exact", noise=None, tau=None) -> int:
+def optimal_m(n: int, *, period: int = 1, rule: Literal["exact", "paper", "noise"] = "exact",
+              noise: NoiseModel | None = None, tau: TauLike | None = None) -> int:
     """The number of moving-average windows ``m`` for a record of ``n`` samples.
 
     Parameters
@@ -346,7 +357,7 @@ class EstimatorComparison:
     include_b2: bool
     rows: tuple[EstimatorRow, ...]
 
-    def to_frame(self):
+    def to_frame(self) -> Any:
         """A pandas DataFrame, one row per estimator: name, m, std, relative."""
         from ._repr import frame
 
@@ -372,11 +383,12 @@ class EstimatorComparison:
 
         return table(self._columns(), caption=f"n = {self.n}, T = {self.T:.6g}")
 
-    def _columns(self) -> dict:
+    def _columns(self) -> dict[str, list[Any]]:
         return {k: [getattr(r, k) for r in self.rows] for k in ("name", "m", "std", "relative")}
 
 
-def compare_estimators(n, tau, noise, period=1, *, include_b2=False) -> EstimatorComparison:
+def compare_estimators(n: int, tau: TauLike, noise: NoiseModel, period: int = 1, *,
+                       include_b2: bool = False) -> EstimatorComparison:
     """Standard deviation of each estimator for ``n`` samples of interval ``tau``.
 
     Rows: ``mean`` (eq 3), ``moving average, paper m`` (``net[(n+1)/3]``), ``moving
@@ -416,12 +428,12 @@ def compare_estimators(n, tau, noise, period=1, *, include_b2=False) -> Estimato
     b2, r2, q2 = _noise_args(noise)
     model = noise if include_b2 else NoiseModel(0.0, r2, q2)
 
-    def std(w):
+    def std(w: FloatArray) -> float:
         return float(np.sqrt(estimator_variance(w, t, model)))
 
     from .estimators import weights
 
-    candidates = [
+    candidates: list[tuple[str, int | None, FloatArray]] = [
         ("mean", None, weights(n, "mean")),
     ]
     for label, m in (
@@ -445,7 +457,7 @@ def compare_estimators(n, tau, noise, period=1, *, include_b2=False) -> Estimato
     return EstimatorComparison(n=n, T=float(t.sum()), noise=noise, include_b2=bool(include_b2), rows=rows)
 
 
-def rate_uncertainty(w, tau, noise, *, coverage=0.95) -> tuple[float, float]:
+def rate_uncertainty(w: ArrayLike, tau: TauLike, noise: NoiseModel, *, coverage: float = 0.95) -> tuple[float, float]:
     """Standard and expanded uncertainty ``(u, U)`` of ``sum(w dtheta) / sum(w tau)``.
 
     ``u^2`` is the estimator's exact variance under ``noise`` (:func:`estimator_variance`,
@@ -488,7 +500,8 @@ def rate_uncertainty(w, tau, noise, *, coverage=0.95) -> tuple[float, float]:
     return expanded_uncertainty(var, (1.0, a, b), noise, coverage)
 
 
-def expanded_uncertainty(var, gradient, noise, coverage=0.95) -> tuple[float, float]:
+def expanded_uncertainty(var: float, gradient: Sequence[float], noise: NoiseModel, coverage: float = 0.95
+                         ) -> tuple[float, float]:
     """``(u, U)`` of an estimate whose variance ``var`` was computed from ``noise``, with
     ``gradient`` = d var / d (b2, sigma_r2, sigma_q2): Welch-Satterthwaite degrees of freedom
     from the noise's covariance (or stderr), Student's t at ``coverage`` (normal when the

@@ -67,7 +67,9 @@ def angle_factor(unit: str, scale_factor: float | None = None) -> float:
         if not (math.isfinite(sf) and sf > 0):
             raise ValueError(f"scale_factor must be finite and > 0 (arcsec/pulse), got {scale_factor}")
         return sf / 3600.0
-    return ANGLE_UNITS[unit]
+    factor = ANGLE_UNITS[unit]
+    assert factor is not None  # only pulses have no fixed factor
+    return factor
 
 
 def time_factor(unit: str) -> float:
