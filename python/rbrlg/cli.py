@@ -12,6 +12,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .units import convert
+
+#: Figures draw the record's hours as seconds.
+H_TO_S = convert(1.0, "h", "s")
+
 if TYPE_CHECKING:
     from ._typing import FloatArray
     from .analysis import Analysis
@@ -464,7 +469,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from ._validate import check_alloc
 
         check_alloc("--n", n)
-        tau = np.resize(np.array([2.4, 2.55, 2.4, 2.55]) / 3600, n)
+        tau = np.resize(convert(np.array([2.4, 2.55, 2.4, 2.55]), "s", "h"), n)
         dtheta = simulate(n, tau=tau, omega0=PAPER_OMEGA0, noise=noise, seed=args.seed,
                           bias_corr_time=args.bias_corr_time)
     save_record(args.out, tau, dtheta, angle_unit=args.angle_unit, time_unit=args.time_unit)
@@ -524,7 +529,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
             figs["fig4_std_vs_time"] = plot.fig4_std_vs_time(
                 _curve_from(curves["mean"]), _curve_from(curves["moving_average"]),
                 mean_fit=_model_from(report.get("table1")), ma_fit=_model_from(report.get("table2")),
-                exact_fit=_model_from(report.get("exact_fit_ma")), time_unit="s", time_scale=3600.0)
+                exact_fit=_model_from(report.get("exact_fit_ma")), time_unit="s", time_scale=H_TO_S)
         if allan_part and allan_part.get("taus"):
             fit = None
             if "resolved" in allan_part:
@@ -534,7 +539,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
                                  resolved=tuple(allan_part["resolved"]),
                                  covariance=None if cov is None else np.array(cov, dtype=float))
             figs["allan"] = plot.allan(allan_part["taus"], allan_part["dev"], fit, lo=allan_part.get("lo"),
-                                       hi=allan_part.get("hi"), time_unit="s", time_scale=3600.0)
+                                       hi=allan_part.get("hi"), time_unit="s", time_scale=H_TO_S)
     except (KeyError, TypeError, ValueError) as e:
         raise ValueError(f"{args.report}: incomplete report ({_message(e)})") from None
     if not figs:
@@ -564,7 +569,7 @@ def cmd_choose_m(args: argparse.Namespace) -> int:
              f"  paper's rule net[(N+1)/3]:       m = {paper}   σQ'/σQ = {ma_variance_ratios(n, paper)[1]:.4f}",
              f"  exact optimum of eq 14:          m = {exact}   σQ'/σQ = {ma_variance_ratios(n, exact)[1]:.4f}"]
     if noise is not None:
-        tau = args.tau / 3600
+        tau = convert(args.tau, "s", "h")
         best = optimal_m(n, period=args.period, noise=noise, tau=tau)
         small = min(best, n + 1 - best)  # m and N+1-m are the same estimator
         lines += [f"  least total variance (noise):    m = {small} (windows of {n + 1 - small})", "",
@@ -589,8 +594,9 @@ def _floats(text: str, option: str) -> FloatArray:
 
 
 def _duration(hours: float) -> str:
-    s = hours * 3600
-    return f"{s:.1f} s" if s < 120 else (f"{s / 60:.1f} min" if s < 7200 else f"{s / 3600:.2f} h")
+    s = convert(hours, "h", "s")
+    return (f"{s:.1f} s" if s < 120 else f"{convert(s, 's', 'min'):.1f} min" if s < 7200
+            else f"{hours:.2f} h")
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -599,7 +605,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     noise = _noise_option(args.noise)
     if noise is None:
         raise ValueError("--noise is required (B2,SR2,SQ2 or a report.json)")
-    tau = _floats(args.tau, "--tau") / 3600
+    tau = convert(_floats(args.tau, "--tau"), "s", "h")
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     if args.figure is not None:
         from ._files import check_new_file
@@ -608,7 +614,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     p = plan(args.target, noise=noise, tau=tau, methods=methods, period=args.period, include_b2=not args.no_b2,
              n=args.n)
     if args.json:
-        rows = [{"method": r.method, "n": r.n, "T_s": None if r.T is None else r.T * 3600, "std": r.std, "m": r.m,
+        rows = [{"method": r.method, "n": r.n, "T_s": None if r.T is None else convert(r.T, "h", "s"), "std": r.std, "m": r.m,
                  "floor": r.floor} for r in p.rows]
         _print(json.dumps({"target_std": p.target_std, "include_b2": p.include_b2, "rows": rows}, indent=1))
     else:

@@ -371,10 +371,10 @@ def _plausibility(rate_dph: float, tau_h: FloatArray, angle: str, time: str) -> 
             hint = "check the angle and time units"
         out.append(f"the static rate {rate_dph:.6g} deg/h is more than twice the Earth rate "
                    f"({_units.EARTH_RATE_DPH} deg/h) with dtheta in {angle} and tau in {time}; {hint}")
-    typical = float(np.median(tau_h)) * 3600.0  # s
+    typical = _units.convert(float(np.median(tau_h)), "h", "s")
     if not (1e-3 <= typical <= 3600.0):
-        in_file = typical / (_units.TIME_UNITS[time] * 3600.0)
-        fits = {alt: in_file * _units.TIME_UNITS[alt] * 3600.0 for alt in ("ms", "s", "min", "h") if alt != time}
+        in_file = _units.convert(typical, "s", time)
+        fits = {alt: _units.convert(in_file, alt, "s") for alt in ("ms", "s", "min", "h") if alt != time}
         fits = {alt: v for alt, v in fits.items() if 1e-3 <= v <= 3600.0}
         if fits:
             alt = min(fits, key=lambda u: abs(math.log(fits[u] / 3.0)))

@@ -10,6 +10,10 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from .theory import ma_variance_ratios
+from .units import convert
+
+#: The report figures draw the record's hours as seconds.
+_H_TO_S = convert(1.0, "h", "s")
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -348,11 +352,11 @@ def save_analysis_figures(analysis: Analysis, outdir: str | os.PathLike[str], *,
     if analysis.mean_curve is not None and analysis.ma_curve is not None:
         figs["fig4_std_vs_time"] = fig4_std_vs_time(analysis.mean_curve, analysis.ma_curve, mean_fit=analysis.table1,
                                                     ma_fit=analysis.table2, exact_fit=analysis.exact_ma,
-                                                    time_unit="s", time_scale=3600.0)
+                                                    time_unit="s", time_scale=_H_TO_S)
     if comparison is not None:
-        figs["estimators"] = estimator_comparison(comparison, time_unit="s", time_scale=3600.0)
+        figs["estimators"] = estimator_comparison(comparison, time_unit="s", time_scale=_H_TO_S)
     if analysis.allan is not None and analysis.allan_deviation is not None:
-        figs["allan"] = allan(analysis.allan_deviation, fit=analysis.allan, time_unit="s", time_scale=3600.0)
+        figs["allan"] = allan(analysis.allan_deviation, fit=analysis.allan, time_unit="s", time_scale=_H_TO_S)
     paths = {}
     for name, fig in figs.items():
         buf = io.BytesIO()

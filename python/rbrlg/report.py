@@ -11,9 +11,11 @@ from collections.abc import Iterable, Mapping
 from typing import TYPE_CHECKING, Any
 
 from .simulate import PAPER_TABLE1, PAPER_TABLE2
+from .units import convert
 
 if TYPE_CHECKING:
     from .analysis import Analysis, RateEstimate
+    from .stability import AllanNoise
     from .theory import EstimatorComparison, NoiseModel
 
 __all__ = ["format_analysis", "format_estimates", "write_report"]
@@ -101,13 +103,30 @@ def format_analysis(analysis: Analysis, *, rate_unit: str = "°/h", time_unit: s
         lines.append(f"  {'true rate of the simulation':<52} {omega0:.7f}")
     if a.allan is not None:
         q = a.allan
-        lines += ["", f"Allan deviation of the rate averaged over each bias period (τ0 = {a.allan_tau0 * 3600:.4g} s; "
+        lines += ["", f"Allan deviation of the rate averaged over each bias period (τ0 = {convert(a.allan_tau0, 'h', 's'):.4g} s; "
                       f"Q in deg, N in {rate_unit}·√{time_unit}, B in {rate_unit}, K in {rate_unit}/√{time_unit}, "
                       f"R in {rate_unit}/{time_unit}; ± one standard error, < a one-sided 95 % upper limit "
                       "for a term the data do not resolve):", f"  {q}"]
+        sheet = _data_sheet(q, rate_unit, time_unit)
+        if sheet:
+            lines.append(f"  in data-sheet units: {sheet}")
     if a.warnings:
         lines += [""] + [f"note: {w}" for w in a.warnings]
     return "\n".join(lines)
+
+
+def _data_sheet(fit: AllanNoise, rate_unit: str, time_unit: str) -> str | None:
+    """The Allan terms in the units gyro data sheets quote (None if the record's units are
+    not ones rbrlg.units reads)."""
+    from .units import allan_coefficients
+
+    try:
+        terms = allan_coefficients(fit, rate_unit=rate_unit, time_unit=time_unit)
+    except (ValueError, TypeError):
+        return None
+    parts = [f"{k} = {v['value']:.3g} {v['unit']}" if v["value"] is not None else f"{k} < {v['upper']:.3g} {v['unit']}"
+             for k, v in terms.items() if v["value"] is not None or v["upper"] is not None]
+    return ", ".join(parts)
 
 
 def _img(path: str) -> str:
