@@ -38,7 +38,7 @@ ARGUMENTS = re.compile(
     r"\b(dtheta|tau|tau0|w|n|m|method|noise|b2|sigma_r2|sigma_q2|T|variance|segments|n_values|rate|y|"
     r"taus|adev|period|rule|seed|reps|omega0|digits|curve|stderr|covariance|bias_corr_time|"
     r"quantization|methods|blocks_per_task|coverage|noise|rates|positions|latitude|tilt|target_std|"
-    r"total_time|transpose_time|azimuth|bias|std|n_max)\b"
+    r"total_time|transpose_time|azimuth|bias|std|n_max|d|path|from_unit|to_unit|value)\b"
 )
 
 
@@ -424,3 +424,38 @@ def test_cli_on_junk_files_answers_or_refuses_in_one_line(tmp_path_factory, data
         one = err.getvalue().startswith("rbrlg: error: ") and out.getvalue() == ""
         batch = "error: " in out.getvalue()
         assert one or batch, (out.getvalue(), err.getvalue())
+
+
+json_values = st.recursive(st.none() | st.booleans() | st.integers(-10, 10**20) | st.floats() | st.text(max_size=8)
+                           | st.sampled_from(["nan", "inf", "-inf"]),
+                           lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner,
+                                                                                       max_size=4), max_leaves=12)
+RESULT_TYPES = ["NoiseModel", "Deviation", "VarianceCurve", "AllanNoise", "MonteCarloResult", "Plan", "PlanRow",
+                "EstimatorComparison", "RateTableRecord", "Health", "NorthFix", "Record", "Analysis"]
+
+
+@given(st.sampled_from(RESULT_TYPES), json_values, st.data())
+def test_from_dict_of_junk_is_refused_by_name(name, junk, data):
+    """``from_dict`` of anything: an object, or a ValueError/TypeError naming ``d`` (or the
+    field the class itself checks). A valid dict with one field replaced by junk too."""
+    cls = getattr(rbrlg, name)
+    call(cls.from_dict, junk)
+    if isinstance(junk, dict):
+        call(cls.from_dict, {"state": junk})
+
+
+@pytest.fixture(scope="module")
+def valid_dicts():
+    noise = rbrlg.PAPER_TABLE1[1, 1]
+    rec = rbrlg.simulate_rate_table(800, seed=2)
+    a = rbrlg.analyze(rec.dtheta, rec.tau)
+    return {"Analysis": a.to_dict()["state"], "Plan": rbrlg.plan(1e-3, noise=noise, tau=rec.tau[:4]).to_dict(),
+            "VarianceCurve": a.ma_curve.to_dict(), "RateTableRecord": rec.to_dict()}
+
+
+@given(st.sampled_from(["Analysis", "Plan", "VarianceCurve", "RateTableRecord"]), json_values, st.data())
+def test_a_valid_dict_with_one_field_of_junk_is_refused_or_kept(valid_dicts, name, junk, data):
+    d = dict(valid_dicts[name])
+    key = data.draw(st.sampled_from(sorted(d)))
+    d[key] = junk
+    call(getattr(rbrlg, name).from_dict, d if name != "Analysis" else {"state": d})

@@ -269,3 +269,60 @@ def test_results_convert_to_frames_and_json_round_trips():
     json.dumps(a.to_dict())  # the analysis is JSON-safe too
     with pytest.raises(ValueError, match="noise"):
         rbrlg.NoiseModel.from_dict({"b2": 1.0})
+
+
+def _every_result():
+    noise = rbrlg.PAPER_TABLE1[1, 1]
+    rec = rbrlg.simulate_rate_table(3000, seed=2)
+    a = rbrlg.analyze(rec.dtheta, rec.tau)
+    glitchy = np.array(rec.tau)
+    glitchy[100] += glitchy[101]
+    fix_records = rbrlg.simulate_north(30.0, [0, 90, 180, 270], latitude=28.0, n=400, noise=noise, seed=3)
+    return {
+        "RateTableRecord": rec, "Analysis": a, "VarianceCurve": a.ma_curve, "Deviation": a.allan_deviation,
+        "AllanNoise": a.allan, "NoiseModel": a.noise,
+        "MonteCarloResult": rbrlg.monte_carlo(40, tau=2.4 / 3600, noise=noise, methods=["mean", "blue"], reps=200,
+                                              seed=1, progress=False),
+        "Plan": rbrlg.plan(1e-3, noise=noise, tau=rec.tau[:4]),
+        "EstimatorComparison": rbrlg.compare_estimators(40, 2.4 / 3600, noise),
+        "Health": rbrlg.check_record(rec.dtheta, glitchy),
+        "NorthFix": rbrlg.north_from_records(fix_records, [0, 90, 180, 270], latitude=28.0, noise=noise),
+        "Record": rbrlg.load_record(__import__("pandas").DataFrame({"tau [h]": rec.tau, "dtheta [deg]": rec.dtheta})),
+    }
+
+
+def test_every_result_has_a_table_a_frame_and_a_json_round_trip():
+    """Each result type: a short repr, a notebook table, a DataFrame (when it has rows), and
+    ``from_dict(json.loads(json.dumps(to_dict(), allow_nan=False)))`` that gives the same
+    object (the same dict again, the same type, equal numbers)."""
+    import json
+
+    pd = pytest.importorskip("pandas")
+    results = _every_result()
+    for name, obj in results.items():
+        assert type(obj).__name__ == name
+        text = json.dumps(obj.to_dict(), allow_nan=False)
+        back = type(obj).from_dict(json.loads(text))
+        assert type(back) is type(obj) and back.to_dict() == obj.to_dict(), name
+        if name not in ("Record",):
+            assert len(repr(obj)) <= 300, name
+            assert obj._repr_html_().startswith("<table"), name
+        if hasattr(obj, "to_frame"):
+            frame = obj.to_frame()
+            assert isinstance(frame, pd.DataFrame) and len(frame) > 0, name
+    a, back = results["Analysis"], rbrlg.Analysis.from_dict(json.loads(json.dumps(results["Analysis"].to_dict())))
+    assert [e.rate for e in back.estimates] == [e.rate for e in a.estimates]
+    np.testing.assert_array_equal(back.ma_curve.variance, a.ma_curve.variance)
+    assert back.ma_curve.tau is None and not back.ma_curve.variance.flags.writeable
+    assert back.noise == a.noise and back.allan == a.allan
+    assert rbrlg.summary(back) == rbrlg.summary(a)
+    rec = results["RateTableRecord"]
+    assert rbrlg.RateTableRecord.from_dict(rec.to_dict()).counts.dtype == np.int64
+    # nothing wrong passes silently
+    with pytest.raises(ValueError, match="d: MonteCarloResult has no field"):
+        rbrlg.MonteCarloResult.from_dict({**results["MonteCarloResult"].to_dict(), "extra": 1})
+    with pytest.raises(TypeError, match="d\\['n'\\]"):
+        rbrlg.Plan.from_dict({**results["Plan"].to_dict(), "rows": [{**results["Plan"].to_dict()["rows"][0],
+                                                                         "n": "many"}]})
+    with pytest.raises(ValueError, match="no 'state'"):
+        rbrlg.Analysis.from_dict({"n": 3})

@@ -139,6 +139,43 @@ def test_units_in_column_headers_and_any_delimiter(tmp_path, header, sep):
     assert rbrlg.mean_rate(rec.dtheta, rec.tau) == pytest.approx(7.1, rel=1e-12)
 
 
+def test_a_dataframe_is_a_record_like_a_csv(tmp_path):
+    """load_record and analyze take a DataFrame with tau/dtheta (or t/theta) columns: the
+    same record as the CSV with that header, units from the column names."""
+    import pandas as pd
+
+    tau_s = np.resize(PATTERN_S, 200)
+    d_arcsec = rbrlg.simulate(200, tau=tau_s / 3600, omega0=7.1, noise=rbrlg.PAPER_TABLE1[1, 1], seed=5) * 3600
+    frame = pd.DataFrame({"tau [s]": tau_s, "dtheta [arcsec]": d_arcsec, "temperature": 20.0},
+                         index=pd.RangeIndex(100, 300))
+    path = tmp_path / "r.csv"
+    frame.to_csv(path, index=False)
+    from_frame, from_file = rbrlg.load_record(frame), rbrlg.load_record(path)
+    np.testing.assert_array_equal(from_frame.dtheta, from_file.dtheta)
+    np.testing.assert_array_equal(from_frame.tau, from_file.tau)
+    assert (from_frame.source, from_frame.angle_unit, from_frame.time_unit) == ("DataFrame", "arcsec", "s")
+    a, b = rbrlg.analyze(frame), rbrlg.analyze(from_file.dtheta, from_file.tau)
+    assert [e.rate for e in a.estimates] == [e.rate for e in b.estimates]
+    assert rbrlg.analyze(from_file).estimate("mean").rate == b.estimate("mean").rate  # a Record alone
+    # cumulative columns are differenced; bare names take the defaults with a warning
+    t = np.concatenate([[0.0], np.cumsum(tau_s)])
+    theta = np.concatenate([[0.0], np.cumsum(d_arcsec)]) / 3600
+    cumulative = rbrlg.load_record(pd.DataFrame({"T": t, "Theta": theta}))
+    np.testing.assert_allclose(cumulative.dtheta, from_file.dtheta, rtol=1e-9, atol=1e-12)
+    assert any("column names give no units" in w for w in cumulative.warnings)
+    assert any("column names give no units" in w for w in rbrlg.analyze(pd.DataFrame(
+        {"tau": tau_s, "dtheta": d_arcsec})).warnings)
+    # what is wrong is named, with the frame's index
+    with pytest.raises(ValueError, match="path: a DataFrame record needs columns tau and dtheta"):
+        rbrlg.load_record(pd.DataFrame({"x": [1.0, 2.0]}))
+    bad = frame.copy()
+    bad.iloc[7, 0] = np.nan
+    with pytest.raises(ValueError, match=r"DataFrame: row 7 \(index 107\): tau is nan"):
+        rbrlg.load_record(bad)
+    with pytest.raises(TypeError, match="tau is required"):
+        rbrlg.analyze(d_arcsec)
+
+
 def test_a_file_without_header_says_so(tmp_path):
     path = tmp_path / "nohead.csv"
     path.write_text("2.4,17.0\n2.55,18.1\n")

@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from ._serial import Serial
+
 from ._validate import as_float_array, as_int, as_pattern
 from .estimators import weighted_rate, weights
 from .health import Health, check_record, split_at_glitches
@@ -27,13 +29,16 @@ from .noise import (
 from .theory import NoiseModel, expanded_uncertainty, optimal_m, rate_uncertainty
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from ._typing import ArrayLike, FloatArray, IntArray, TauLike
+    from .io import Record
 
 __all__ = ["Analysis", "GlitchError", "RateEstimate", "Repair", "analyze", "default_n_values"]
 
 
 @dataclass(frozen=True)
-class RateEstimate:
+class RateEstimate(Serial):
     """A static-rate estimate (rate unit of the record) with, when a noise model is known,
     its standard uncertainty ``u`` (= ``std``, :func:`estimator_variance` with B²) and the
     expanded uncertainty ``U`` at ``coverage`` (:func:`rate_uncertainty`). For a moving
@@ -56,9 +61,25 @@ class RateEstimate:
         return {"name": self.name, "m": self.m, "window": self.window, "rate": self.rate, "u": self.std,
                 "U": self.U, "coverage": self.coverage}
 
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RateEstimate:
+        """The estimate of :meth:`to_dict` (which spells ``std`` as ``u``).
+
+        Parameters
+        ----------
+        d : dict
+            As :meth:`to_dict` made it.
+        """
+        from ._serial import build
+
+        if isinstance(d, dict) and "u" in d:
+            d = {("std" if k == "u" else k): v for k, v in d.items()}
+        out: RateEstimate = build(cls, d)
+        return out
+
 
 @dataclass(frozen=True)
-class Repair:
+class Repair(Serial):
     """What ``analyze(..., repair=True)`` cut: the glitch rows left out (1-based) and the
     clean segments ``(first_row, last_row)`` (1-based, inclusive) that were estimated and
     combined."""
@@ -75,7 +96,7 @@ class Repair:
 
 
 @dataclass(frozen=True, eq=False)
-class Analysis:
+class Analysis(Serial):
     """Everything :func:`analyze` found. Rates in (angle unit)/(time unit) of the record:
     deg/h for records in the paper's units. Sections the record could not support are
     None, each with a line in ``warnings`` that says why."""
@@ -149,7 +170,10 @@ class Analysis:
         return self.noise_used
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready summary (rates in the record's rate unit, T in its time unit)."""
+        """A JSON-ready summary (rates in the record's rate unit, T in its time unit), the
+        numbers of ``report.json``; its ``"state"`` holds every field, from which
+        :meth:`from_dict` rebuilds the analysis (the variance curves without the record's
+        interval times ``tau``, which are not stored)."""
 
         def model(n: NoiseModel | None) -> dict[str, Any] | None:
             if n is None:
@@ -214,6 +238,39 @@ class Analysis:
         if self.truth is not None:
             out["truth"] = model(self.truth)
         out.update(self.extra)
+        out["state"] = self._state()
+        return out
+
+    def _state(self) -> dict[str, Any]:
+        import dataclasses
+
+        from ._serial import to_plain
+
+        state = {f.name: to_plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        for name in ("mean_curve", "ma_curve"):
+            if state[name] is not None:
+                state[name]["tau"] = None  # the record itself: not part of the result
+        return state
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Analysis:
+        """The analysis of :meth:`to_dict` (or of a ``report.json``), from its ``"state"``.
+
+        Parameters
+        ----------
+        d : dict
+            An :meth:`to_dict` (or a loaded report.json).
+
+        Raises
+        ------
+        ValueError
+            ``d`` holds no ``"state"`` (a report.json of an earlier rbrlg) or a damaged one.
+        """
+        from ._serial import build
+
+        if not isinstance(d, dict) or not isinstance(d.get("state"), dict):
+            raise ValueError("d: no 'state' in it: an Analysis.to_dict() (or report.json) of this rbrlg is needed")
+        out: Analysis = build(cls, d["state"], "Analysis")
         return out
 
 
@@ -344,7 +401,7 @@ class GlitchError(ValueError):
         self.health = health
 
 
-def analyze(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None, n_values: Iterable[int] | ArrayLike | None = None,
+def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = None, *, period: int | None = None, n_values: Iterable[int] | ArrayLike | None = None,
             m_curve: int = 13, noise: NoiseModel | None = None, truth: NoiseModel | None = None, repair: bool = False,
             coverage: float = 0.95, progress: bool = False) -> Analysis:
     """Analyse one RBRLG record of any length (n >= 2) the way the paper does, and beyond.
@@ -368,7 +425,10 @@ def analyze(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None, n_val
     Parameters
     ----------
     dtheta, tau : array_like
-        The record (any units; the paper's are deg and h).
+        The record (any units; the paper's are deg and h). Or ``dtheta`` alone: a
+        :class:`Record`, or a pandas DataFrame with ``tau`` and ``dtheta`` columns (or ``t``
+        and ``theta``), which :func:`load_record` reads (to degrees and hours, the units
+        from the column names, ``"tau [s]"``; its warnings join the analysis's).
     period : int, optional
         Samples per bias period. Default 4 (the paper's rate table) when the interval times
         allow it (they repeat every 1, 2 or 4 samples), else the period found in ``tau``.
@@ -399,6 +459,17 @@ def analyze(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None, n_val
     ValueError
         Bad input (as the functions it calls), a ``period`` that contradicts ``tau``.
     """
+    loaded: tuple[str, ...] = ()
+    if tau is None:
+        from .io import Record, _is_frame, load_record
+
+        if _is_frame(dtheta):
+            dtheta = load_record(dtheta)
+            loaded = dtheta.warnings
+        if not isinstance(dtheta, Record):
+            raise TypeError("tau is required, unless dtheta is a Record or a DataFrame with tau and dtheta columns")
+        record = dtheta
+        dtheta, tau = record.dtheta, record.tau
     d = as_float_array(dtheta, "dtheta")
     if d.ndim != 1 or d.size < 2:
         raise ValueError(f"dtheta must be one 1-D record of at least 2 samples, got shape {d.shape}")
@@ -412,7 +483,7 @@ def analyze(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None, n_val
         period = 4  # the paper's rate table: tau may repeat every 2, the motion every 4
     else:
         period = health.period or 1
-    warnings: list[str] = []
+    warnings: list[str] = list(loaded)
     repaired = None
     segments = [(0, d.size)]
     if not health.ok:

@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._serial import Serial
+
 from ._validate import as_float_array, as_int, as_pattern
 
 if TYPE_CHECKING:
@@ -28,7 +30,7 @@ SPIKE_HALF_PERIODS = 25
 
 
 @dataclass(frozen=True)
-class Glitch:
+class Glitch(Serial):
     """One glitch: its kind, its row (1-based) and what it is."""
 
     kind: str  # "missing crossing", "broken pattern", "spike", "duplicate", "non-positive tau"
@@ -37,7 +39,7 @@ class Glitch:
 
 
 @dataclass(frozen=True)
-class Health:
+class Health(Serial):
     """The health check of one record: the period found (None: no repeating pattern), the
     glitches in row order, and whether the record is clean."""
 
@@ -65,6 +67,40 @@ class Health:
     def to_dict(self) -> dict[str, Any]:
         return {"n": self.n, "period": self.period, "ok": self.ok,
                 "glitches": [{"kind": g.kind, "row": g.row, "message": g.message} for g in self.glitches]}
+
+    def __repr__(self) -> str:
+        rows = self.rows()
+        shown = ", ".join(map(str, rows[:8])) + (", ..." if len(rows) > 8 else "")
+        return f"Health(n={self.n}, period={self.period}, glitches={len(self.glitches)} at rows [{shown}])"
+
+    def to_frame(self) -> Any:
+        """A pandas DataFrame, one row per glitch: row (1-based), kind, message."""
+        from ._repr import frame
+
+        return frame({"row": [g.row for g in self.glitches], "kind": [g.kind for g in self.glitches],
+                      "message": [g.message for g in self.glitches]})
+
+    def _repr_html_(self) -> str:
+        from ._repr import table
+
+        return table({"row": [g.row for g in self.glitches], "kind": [g.kind for g in self.glitches],
+                      "message": [g.message for g in self.glitches]},
+                     caption=f"record health: n = {self.n}, period {self.period or 'not found'}, "
+                             f"{len(self.glitches)} glitch(es)")
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Health:
+        """The health of :meth:`to_dict` (its ``ok`` is derived, not stored).
+
+        Parameters
+        ----------
+        d : dict
+            As :meth:`to_dict` made it.
+        """
+        from ._serial import build
+
+        out: Health = build(cls, {k: v for k, v in d.items() if k != "ok"} if isinstance(d, dict) else d)
+        return out
 
 
 def detect_period(tau: TauLike, max_period: int = 16) -> int | None:

@@ -15,9 +15,11 @@ import re
 import stat
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import IO, TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any, TypeGuard, cast
 
 import numpy as np
+
+from ._serial import Serial
 
 from . import units as _units
 from ._files import write_atomic
@@ -25,6 +27,8 @@ from ._validate import as_float_array, check_alloc
 
 if TYPE_CHECKING:
     import zipfile
+
+    import pandas as pd
 
     from ._typing import ArrayLike, FloatArray
 
@@ -44,7 +48,7 @@ class RecordError(ValueError):
 
 
 @dataclass(frozen=True, eq=False)
-class Record:
+class Record(Serial):
     """One RBRLG record in the paper's units: ``tau`` in hours, ``dtheta`` in degrees, so
     rates come out in deg/h. ``source`` is the file it came from; ``angle_unit`` and
     ``time_unit`` the units of the file, ``units_from`` where they came from ("file",
@@ -337,6 +341,46 @@ def _load_npz(path: str) -> Loaded:
     return t, d, units, where
 
 
+def _is_frame(value: object) -> TypeGuard[pd.DataFrame]:
+    module = type(value).__module__ or ""
+    return module.startswith("pandas") and hasattr(value, "columns") and hasattr(value, "to_numpy")
+
+
+def record_columns(frame: Any, name: str = "dtheta") -> tuple[str, str, str]:
+    """The columns of a record in a pandas DataFrame: ``("tau", "dtheta", "increments")``
+    or ``("t", "theta", "cumulative")`` as the frame spells them (a unit in brackets after
+    the name, ``"tau [s]"``, is allowed; case is ignored). A ValueError naming ``name``
+    otherwise."""
+    names: dict[str, Any] = {}
+    for column in frame.columns:
+        names.setdefault(_units.split_header(str(column))[0], column)
+    for a, b, kind in (("tau", "dtheta", "increments"), ("t", "theta", "cumulative")):
+        if a in names and b in names:
+            return names[a], names[b], kind
+    raise ValueError(f"{name}: a DataFrame record needs columns tau and dtheta (or t and theta), optionally with "
+                     f"units such as 'tau [s]'; found {[str(c) for c in frame.columns][:20]}")
+
+
+def _load_frame(frame: Any) -> Loaded:
+    """A record from a pandas DataFrame's tau/dtheta (or t/theta) columns, units from their
+    names (``"dtheta [arcsec]"``)."""
+    a, b, kind = record_columns(frame, "path")
+    units: Units = {"angle": _units.split_header(str(b))[1], "time": _units.split_header(str(a))[1]}
+    try:
+        tau = np.array(frame[a].to_numpy(dtype=np.float64))
+        dtheta = np.array(frame[b].to_numpy(dtype=np.float64))
+    except (TypeError, ValueError) as e:
+        raise RecordError(f"DataFrame: columns {a!r} and {b!r} must be numbers ({e})") from None
+    check_alloc("the record", 3 * tau.size)
+
+    def where(i: int) -> str:
+        return f"row {i} (index {frame.index[i]!r})"
+
+    if kind == "cumulative":
+        return (*_difference("DataFrame", tau, dtheta, where), units, _next_row(where))
+    return tau, dtheta, units, where
+
+
 def _resolve(path: str, name: str, declared: str | None, given: str | None, canon: Callable[[str, str], str],
              default: str) -> tuple[str, str]:
     """The unit of one column: the file's, the argument's (which must agree with the
@@ -385,13 +429,15 @@ def _plausibility(rate_dph: float, tau_h: FloatArray, angle: str, time: str) -> 
     return out
 
 
-def load_record(path: str | os.PathLike[str], *, angle_unit: str | None = None, time_unit: str | None = None,
+def load_record(path: str | os.PathLike[str] | pd.DataFrame, *, angle_unit: str | None = None, time_unit: str | None = None,
                 scale_factor: float | None = None) -> Record:
     """Load an RBRLG record and convert it to degrees and hours (the paper's units).
 
     Parameters
     ----------
-    path : str or os.PathLike
+    path : str, os.PathLike or pandas.DataFrame
+        A DataFrame: columns ``tau`` and ``dtheta`` (or ``t`` and ``theta``), whose names may
+        carry their units (``"tau [s]"``), as a CSV's header does.
         ``.csv``: a header row naming columns ``tau,dtheta`` (interval times and angle
         increments), or ``t,theta`` (mark pass times and the cumulative RBRLG angle, which
         are differenced); columns may carry their unit (``tau [s]``, ``dtheta (arcsec)``);
@@ -436,22 +482,30 @@ def load_record(path: str | os.PathLike[str], *, angle_unit: str | None = None, 
         _units.angle_unit(angle_unit)
     if time_unit is not None:
         _units.time_unit(time_unit)
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise FileNotFoundError(f"{path}: no such file")
-    if not stat.S_ISREG(os.stat(path).st_mode):
-        raise RecordError(f"{path}: not a regular file (a folder, device or pipe cannot hold a record)")
-    ext = os.path.splitext(path)[1].lower()
-    loader = {".npy": _load_npy, ".npz": _load_npz}.get(ext, _load_csv)
-    tau, dtheta, declared, where = loader(path)
+    if _is_frame(path):
+        ext = ".frame"
+        tau, dtheta, declared, where = _load_frame(path)
+        path = "DataFrame"
+    else:
+        path = os.fspath(cast("str | os.PathLike[str]", path))
+        if not os.path.exists(path):
+            raise FileNotFoundError(f"{path}: no such file")
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            raise RecordError(f"{path}: not a regular file (a folder, device or pipe cannot hold a record)")
+        ext = os.path.splitext(path)[1].lower()
+        loader = {".npy": _load_npy, ".npz": _load_npz}.get(ext, _load_csv)
+        tau, dtheta, declared, where = loader(path)
     angle, angle_from = _resolve(path, "angle", declared["angle"], angle_unit, _units.angle_unit, "deg")
     time, time_from = _resolve(path, "time", declared["time"], time_unit, _units.time_unit, "s")
     _check_rows(path, tau, dtheta, where)
     warnings = []
     if "default" in (angle_from, time_from):
-        carries = "a .npy file carries no units" if ext == ".npy" else "the file declares no units"
-        warnings.append(f"{carries}: assumed dtheta in {angle} and tau in {time}; pass --angle-unit/--time-unit "
-                        "(angle_unit=, time_unit=) to say which")
+        carries = {".npy": "a .npy file carries no units", ".frame": "the DataFrame's column names give no units"
+                   }.get(ext, "the file declares no units")
+        how = ("name the columns with their units ('tau [s]', 'dtheta [arcsec]') or pass angle_unit=, "
+               "time_unit= to load_record" if ext == ".frame" else "pass --angle-unit/--time-unit (angle_unit=, "
+               "time_unit=)")
+        warnings.append(f"{carries}: assumed dtheta in {angle} and tau in {time}; {how} to say which")
     with np.errstate(over="ignore"):
         t = np.ascontiguousarray(tau * _units.time_factor(time), dtype=np.float64)
         d = np.ascontiguousarray(dtheta * _units.angle_factor(angle, scale_factor), dtype=np.float64)
@@ -477,7 +531,27 @@ def save_record(path: str | os.PathLike[str], tau: ArrayLike, dtheta: ArrayLike,
 
     The file is written whole to a temporary file in the same folder and renamed to
     exactly ``path``: an existing file (or symbolic link, never its target) is replaced
-    only when the new one is complete."""
+    only when the new one is complete.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write.
+    tau, dtheta : array_like of shape (n,)
+        Interval times in hours and angle increments in degrees (a :class:`Record`'s).
+    angle_unit, time_unit : str, default "deg", "s"
+        The units written to the file (any of :data:`rbrlg.units.ANGLE_UNITS`,
+        :data:`rbrlg.units.TIME_UNITS`).
+    scale_factor : float, optional
+        Arcsec per pulse, for ``angle_unit="pulse"``.
+
+    Raises
+    ------
+    ValueError
+        An unknown unit, arrays of different lengths.
+    IsADirectoryError
+        ``path`` is a folder.
+    """
     angle = _units.angle_unit(angle_unit)
     time = _units.time_unit(time_unit)
     t = as_float_array(tau, "tau") / _units.time_factor(time)

@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
 
+from ._serial import Serial
+
 from . import _rbrlg
 from ._stats import Z95 as _Z95
 from ._validate import as_float, as_float_array, as_int, as_pattern, check_alloc
@@ -38,7 +40,7 @@ def _readonly(a: Any) -> Any:
 
 
 @dataclass(frozen=True, eq=False)
-class VarianceCurve:
+class VarianceCurve(Serial):
     """Sample variance of the static-rate estimate against measuring time, from one record.
 
     Attributes
@@ -90,7 +92,18 @@ class VarianceCurve:
         chi-square distribution of a sample variance of ``segments`` independent estimates
         (``segments - 1`` degrees of freedom): ``std sqrt((K-1) / chi2_{(1+c)/2})`` to
         ``std sqrt((K-1) / chi2_{(1-c)/2})``. Exact for normal segment estimates that do not
-        share noise (adjacent segments share one latch error, a small correlation)."""
+        share noise (adjacent segments share one latch error, a small correlation).
+
+        Parameters
+        ----------
+        confidence : float, default 0.683
+            Two-sided probability, in (0, 1).
+
+        Returns
+        -------
+        lo, hi : numpy.ndarray
+            One value per point, in the rate unit.
+        """
         from ._stats import chi2_ppf
 
         c = as_float(confidence, "confidence")

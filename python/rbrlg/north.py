@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from ._serial import Serial
+
 from ._validate import as_float, as_float_array, as_int
 from .simulate import EARTH_RATE
 from .theory import NoiseModel
@@ -31,7 +33,7 @@ _MAX_POSITIONS = 3600
 
 
 @dataclass(frozen=True)
-class NorthFix:
+class NorthFix(Serial):
     """An azimuth fix (:func:`north_finding`). Angles in degrees, rates in deg/h.
 
     Attributes
@@ -54,11 +56,11 @@ class NorthFix:
     azimuth_std: float
     bias: float
     bias_std: float
-    residuals: np.ndarray
+    residuals: FloatArray
     chi2: float
     dof: int
     p_value: float | None
-    covariance: np.ndarray
+    covariance: FloatArray
     mirror: float | None
     warnings: tuple[str, ...]
 
@@ -71,6 +73,25 @@ class NorthFix:
             lines.append(f"mirror  {self.mirror:.4f} deg fits equally")
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return (f"NorthFix(azimuth={self.azimuth:.4f} ± {self.azimuth_std:.4f} deg, bias={self.bias:.6g} deg/h, "
+                f"positions={self.residuals.size}, warnings={len(self.warnings)})")
+
+    def _repr_html_(self) -> str:
+        from ._repr import pairs
+
+        return pairs([("azimuth (deg)", self.azimuth), ("azimuth std (deg)", self.azimuth_std),
+                      ("bias (deg/h)", self.bias), ("bias std (deg/h)", self.bias_std),
+                      ("chi2 / dof", f"{self.chi2:.3g} / {self.dof}"), ("p-value", self.p_value),
+                      ("mirror azimuth (deg)", self.mirror), ("warnings", len(self.warnings))], caption="north fix")
+
+    def to_frame(self) -> Any:
+        """A pandas DataFrame, one row per position: its residual (measured minus fitted
+        rate, deg/h)."""
+        from ._repr import frame
+
+        return frame({"position": np.arange(self.residuals.size), "residual": self.residuals})
 
 
 def _positions(positions: ArrayLike, count: int | None = None) -> np.ndarray:

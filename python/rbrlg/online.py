@@ -134,8 +134,19 @@ class OnlineRate:
         return self._n
 
     def update(self, dtheta: float | ArrayLike, tau: TauLike) -> OnlineRate:
-        """Add one increment or a chunk. ``dtheta``: angle increments; ``tau``: their interval
-        times (> 0), a scalar for all or one per increment. Returns ``self``.
+        """Add one increment or a chunk.
+
+        Parameters
+        ----------
+        dtheta : float or array_like of shape (k,)
+            Angle increments.
+        tau : float or array_like of shape (k,)
+            Their interval times (> 0): a scalar for all, or one per increment.
+
+        Returns
+        -------
+        OnlineRate
+            ``self``, so that ``live.update(d, t).rate`` reads on.
 
         Raises
         ------
@@ -249,7 +260,18 @@ class OnlineRate:
         return math.sqrt(var)
 
     def done(self, target_std: float) -> bool:
-        """Whether the standard deviation has reached ``target_std`` (rate unit)."""
+        """Whether the standard deviation has reached ``target_std``.
+
+        Parameters
+        ----------
+        target_std : float
+            The standard deviation wanted (> 0), in the rate unit.
+
+        Raises
+        ------
+        ValueError
+            ``target_std`` not positive and finite, or no ``noise`` (see :attr:`std`).
+        """
         target = as_float(target_std, "target_std")
         if not (math.isfinite(target) and target > 0):
             raise ValueError(f"target_std must be a positive finite rate, got {target_std!r}")

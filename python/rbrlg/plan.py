@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ._serial import Serial
+
 from ._validate import as_float, as_float_array, as_int
 from ._validate import noise_args as _noise_args
 from .theory import NoiseModel, estimator_variance, optimal_m
@@ -28,7 +30,7 @@ N_MAX = 1 << 25
 
 
 @dataclass(frozen=True)
-class PlanRow:
+class PlanRow(Serial):
     """One estimator of a :class:`Plan`: the least ``n`` (samples), its measuring time
     ``T = sum tau`` (unit of tau) and standard deviation (unit of the rate), and ``m`` for
     the moving averages; ``n``, ``T``, ``std`` are None when the target cannot be reached,
@@ -43,7 +45,7 @@ class PlanRow:
 
 
 @dataclass(frozen=True)
-class Plan:
+class Plan(Serial):
     """What :func:`plan` returns: one :class:`PlanRow` per method. With ``at_n`` given it
     is the inverse table: each method's standard deviation at that ``n``."""
 
@@ -54,7 +56,18 @@ class Plan:
     rows: tuple[PlanRow, ...]
 
     def row(self, method: str) -> PlanRow:
-        """The row of ``method``."""
+        """The row of ``method``.
+
+        Parameters
+        ----------
+        method : str
+            One of the plan's methods.
+
+        Raises
+        ------
+        KeyError
+            The plan has no such method.
+        """
         for r in self.rows:
             if r.method == method:
                 return r

@@ -55,7 +55,20 @@ def _axes(ax: Axes | None, figsize: tuple[float, float] = (6.4, 4.4)) -> tuple[F
 
 def fig2_ratios_vs_m(n: int = 100, *, ax: Axes | None = None) -> Figure:
     """The paper's Fig. 2: ``sigma_Q'/sigma_Q`` (curve A) and ``sigma_R'/sigma_R`` (curve B)
-    of the moving average against the number of windows M, for N = ``n`` (eq 13-14)."""
+    of the moving average against the number of windows M, for N = ``n`` (eq 13-14).
+
+    Parameters
+    ----------
+    n : int, default 100
+        Samples in the record.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure by default.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn on (``ax``'s, when given).
+    """
     fig, ax = _axes(ax)
     ms = np.arange(1, n + 1)
     r, q = np.array([ma_variance_ratios(n, int(m)) for m in ms]).T
@@ -74,7 +87,22 @@ def fig2_ratios_vs_m(n: int = 100, *, ax: Axes | None = None) -> Figure:
 
 
 def fig3_ratios_vs_n(m: int = 10, n_values: Iterable[int] = range(20, 101), *, ax: Axes | None = None) -> Figure:
-    """The paper's Fig. 3: the two ratios against N for a fixed M = ``m``."""
+    """The paper's Fig. 3: the two ratios against N for a fixed M = ``m``.
+
+    Parameters
+    ----------
+    m : int, default 10
+        Number of windows.
+    n_values : iterable of int, default 20..100
+        Record lengths N (each >= ``m``).
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure by default.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn on (``ax``'s, when given).
+    """
     fig, ax = _axes(ax)
     ns = np.array([n for n in n_values if n >= m])
     r, q = np.array([ma_variance_ratios(int(n), m) for n in ns]).T
@@ -107,7 +135,28 @@ def fig4_std_vs_time(mean_curve: VarianceCurve, ma_curve: VarianceCurve, *, mean
 
     ``mean_fit`` and ``ma_fit`` (NoiseModel, eq 5 form) draw ``sqrt(variance(T))``;
     ``exact_fit`` draws the exact-design model of each curve. ``time_scale`` converts the
-    curve's time unit for the axis (3600 shows hours as seconds)."""
+    curve's time unit for the axis (3600 shows hours as seconds).
+
+    Parameters
+    ----------
+    mean_curve, ma_curve : VarianceCurve
+        The mean's and the moving average's curves of one record.
+    mean_fit, ma_fit : NoiseModel, optional
+        Eq 5 fits of each curve (the paper's Tables 1 and 2).
+    exact_fit : NoiseModel, optional
+        The physical noise (an exact-design fit), drawn through each curve's design.
+    rate_unit, time_unit : str
+        Axis labels.
+    time_scale : float, default 1
+        Multiplies the curves' times for the axis.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure by default.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn on (``ax``'s, when given).
+    """
     fig, ax = _axes(ax)
     ms = ma_curve.m
     ma_label = ("moving average" if ms is None else f"moving average (M = {int(ms[0])})"
@@ -145,7 +194,24 @@ def estimator_comparison(comparison: EstimatorComparison, *, time_unit: str = "h
                          ax: Axes | None = None) -> Figure:
     """Bars of each estimator's standard deviation relative to the mean estimator, from an
     :class:`~rbrlg.EstimatorComparison` (``T`` shown in ``time_unit``: its own time unit
-    times ``time_scale``)."""
+    times ``time_scale``).
+
+    Parameters
+    ----------
+    comparison : EstimatorComparison
+        From :func:`rbrlg.compare_estimators`.
+    time_unit : str, default "h"
+        Label of the measuring time.
+    time_scale : float, default 1
+        Multiplies the comparison's ``T`` for the label.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure by default.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn on (``ax``'s, when given).
+    """
     fig, ax = _axes(ax, figsize=(6.4, 3.8))
     names = [r.name + (f" (m={r.m})" if r.m is not None else "") for r in comparison.rows]
     rel = [r.relative for r in comparison.rows]
@@ -164,7 +230,30 @@ def allan(taus: Deviation | ArrayLike, adev: ArrayLike | None = None, fit: Allan
     """Allan deviation (log-log) with its confidence intervals, the fitted IEEE noise lines
     of an :class:`~rbrlg.AllanNoise` and the model's one-sigma band. ``taus`` may be a
     :class:`~rbrlg.Deviation` (its ``lo``/``hi`` drawn as error bars); ``time_scale``
-    converts ``taus`` for the axis."""
+    converts ``taus`` for the axis.
+
+    Parameters
+    ----------
+    taus : Deviation or array_like
+        A deviation, or its averaging times.
+    adev : array_like, optional
+        The deviation at ``taus`` (with array ``taus``).
+    fit : AllanNoise, optional
+        The fitted IEEE terms, drawn as lines with the model's band.
+    lo, hi : array_like, optional
+        An interval per point (with array ``taus``).
+    rate_unit, time_unit : str
+        Axis labels.
+    time_scale : float, default 1
+        Multiplies ``taus`` for the axis.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into; a new figure by default.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn on (``ax``'s, when given).
+    """
     from .stability import Deviation
 
     fig, ax = _axes(ax)

@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Any, Literal, NamedTuple, cast, overload
 
 import numpy as np
 
+from ._serial import Serial
+
 from . import _rbrlg
 from ._validate import as_count, as_float, as_int, as_pattern, check_alloc
 from .theory import NoiseModel, _noise_args, estimator_variance
@@ -164,7 +166,7 @@ def simulate(n: int, *, tau: TauLike, omega0: float, noise: NoiseModel, reps: in
 
 
 @dataclass(frozen=True)
-class MonteCarloMethod:
+class MonteCarloMethod(Serial):
     """One estimator in a Monte Carlo run: the empirical mean and variance of its estimates,
     the theoretical variance, and the standard error of the empirical variance
     (``theory sqrt(2 / (reps - 1))`` for normal estimates)."""
@@ -183,7 +185,7 @@ class MonteCarloMethod:
 
 
 @dataclass(frozen=True)
-class MonteCarloResult:
+class MonteCarloResult(Serial):
     """The result of :func:`monte_carlo`; index it by method name."""
 
     n: int
@@ -417,6 +419,25 @@ def monte_carlo_dask(n: int, *, tau: TauLike, noise: NoiseModel,
     its own stream and the block moments are merged in block order, so the result is the
     same number for number as :func:`monte_carlo` with the same seed, whatever
     ``blocks_per_task`` and wherever the tasks ran. Needs ``dask`` (``pip install dask``).
+
+    Parameters
+    ----------
+    n, tau, noise, methods, reps, seed, m, bias_corr_time, quantization
+        As :func:`monte_carlo`.
+    blocks_per_task : int, default 64
+        Blocks of ``rbrlg.BLOCK_REPS`` repetitions per task (at most 10^5 tasks).
+
+    Returns
+    -------
+    MonteCarloResult
+        Equal to :func:`monte_carlo`'s with the same arguments.
+
+    Raises
+    ------
+    ValueError, TypeError
+        As :func:`monte_carlo`, and too many tasks.
+    ImportError
+        dask is not installed.
     """
     dask: Any = importlib.import_module("dask")  # untyped; ImportError here when it is missing
 
@@ -438,7 +459,7 @@ def monte_carlo_dask(n: int, *, tau: TauLike, noise: NoiseModel,
 
 
 @dataclass(frozen=True)
-class RateTableRecord:
+class RateTableRecord(Serial):
     """What the rate-table instrument records (:func:`simulate_rate_table`). Times in hours,
     angles in degrees (the paper's units), so rates come out in deg/h.
 
@@ -478,6 +499,14 @@ class RateTableRecord:
                       ("omega0 (deg/h)", self.omega0), ("pulse (arcsec)", self.pulse * 3600),
                       ("jitter (ns)", self.jitter * 1e9), ("table rate (deg/s)", self.table_rate),
                       ("dtheta (deg)", span(self.dtheta))], caption="rate-table record")
+
+    def to_frame(self) -> Any:
+        """A pandas DataFrame, one row per interval: start (the pass time that opens it, h),
+        tau (h), dtheta (deg), turns, direction (of the table at the opening pass)."""
+        from ._repr import frame
+
+        return frame({"start": self.pass_times[:-1], "tau": self.tau, "dtheta": self.dtheta, "turns": self.turns,
+                      "direction": self.direction[:-1]})
 
     @property
     def latch_error_variance(self) -> float:

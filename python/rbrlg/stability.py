@@ -12,10 +12,13 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+
+from ._serial import Serial
 import numpy.typing as npt
 
 from . import _rbrlg
 from ._stats import Z95 as _Z95
+from ._serial import Serial
 from ._validate import as_float, as_float_array, as_int, check_alloc
 
 if TYPE_CHECKING:
@@ -37,7 +40,7 @@ def _readonly(a: Any, dtype: Any = None) -> Any:
 
 
 @dataclass(frozen=True, eq=False)
-class Deviation:
+class Deviation(Serial):
     """A deviation of the Allan family at a set of averaging times, with its confidence.
 
     Unpacks as ``taus, dev = result`` (and ``result[0]``, ``result[1]``), as the plain
@@ -109,20 +112,6 @@ class Deviation:
         return frame({"tau": self.taus, "dev": self.dev, "lo": self.lo, "hi": self.hi, "edf": self.edf,
                       "alpha": self.alpha, "n": self.n, "m": self.m})
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-safe (lists and numbers); :meth:`from_dict` gives the deviation back."""
-        from ._repr import plain
-
-        return {"kind": self.kind, "confidence": self.confidence, "tau0": self.tau0,
-                **{k: plain(getattr(self, k)) for k in ("taus", "dev", "n", "edf", "lo", "hi", "alpha", "m",
-                                                        "alpha_identified")}}
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Deviation":
-        """The deviation of :meth:`to_dict`."""
-        arrays = {k: _readonly(np.asarray(d[k])) for k in ("taus", "dev", "n", "edf", "lo", "hi", "alpha", "m",
-                                                          "alpha_identified")}
-        return cls(kind=d["kind"], confidence=float(d["confidence"]), tau0=float(d["tau0"]), **arrays)
 
 
 #: Terms averaged at factor m of a series of L phase points, per deviation.
@@ -295,6 +284,10 @@ _FAMILY_DOC = """
         does, only the factors with more than one term; explicit times are rounded to
         whole multiples of ``tau0`` and duplicates merged, and a time outside ``tau0`` to
         the longest supported factor is refused (ValueError), not dropped.
+    rate : float, optional
+        The sampling frequency ``1 / tau0`` instead of ``tau0`` (keyword only), as in
+        allantools. (An array passed as ``rate`` is taken as the data, with a
+        DeprecationWarning: the data parameter is ``y``.)
     data_type : {{"freq", "phase"}}
     confidence : float, default erf(1/sqrt(2)) = 0.6827
         Two-sided probability of the interval, in (0, 1).
@@ -349,6 +342,10 @@ def allan_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus:
     taus : {"octave", "decade", "all"} or array_like
         Averaging times, in the unit of ``tau0``; explicit times are rounded to whole
         multiples of it, merged, and refused when outside the data.
+    rate : float, optional
+        The sampling frequency ``1 / tau0`` instead of ``tau0`` (keyword only), as in
+        allantools. (An array passed as ``rate`` is taken as the data, with a
+        DeprecationWarning: the data parameter is ``y``.)
     data_type : {"freq", "phase"}
     confidence : float, default erf(1/sqrt(2)) = 0.6827
         Two-sided probability of the interval, in (0, 1).
@@ -484,7 +481,7 @@ def _markov_column(t: FloatArray, tc: float) -> FloatArray:
 
 
 @dataclass(frozen=True)
-class AllanNoise:
+class AllanNoise(Serial):
     """IEEE Std 952/647 noise coefficients read off an Allan deviation (:func:`allan_noise`).
 
     ``Q`` quantization (angle), ``N`` angle random walk (rate x sqrt(time)), ``B`` bias
@@ -533,12 +530,23 @@ class AllanNoise:
     points: int = field(default=0, compare=False)
 
     def value(self, name: str) -> float:
-        """The term ``name``, 0.0 when unresolved (for drawing the model)."""
+        """The term ``name``, 0.0 when unresolved (for drawing the model).
+
+        Parameters
+        ----------
+        name : {"Q", "N", "B", "K", "R"}
+        """
         v = getattr(self, name)
         return 0.0 if v is None else float(v)
 
     def avar(self, taus: ArrayLike) -> FloatArray:
-        """The model's Allan variance at ``taus`` (resolved terms only)."""
+        """The model's Allan variance at ``taus`` (resolved terms only).
+
+        Parameters
+        ----------
+        taus : array_like
+            Averaging times, in the unit of the fitted deviation's.
+        """
         t = as_float_array(taus, "taus")
         total: Any = sum(self.value(name) ** 2 * f(t) for name, f in _ALLAN_TERMS)
         if self.markov is not None:
@@ -547,11 +555,23 @@ class AllanNoise:
         return np.asarray(total, dtype=float)
 
     def adev(self, taus: ArrayLike) -> FloatArray:
-        """The model's Allan deviation at ``taus``."""
+        """The model's Allan deviation at ``taus``.
+
+        Parameters
+        ----------
+        taus : array_like
+            Averaging times, in the unit of the fitted deviation's.
+        """
         return np.sqrt(self.avar(taus))
 
     def lines(self, taus: ArrayLike) -> dict[str, FloatArray]:
-        """Each resolved term's Allan deviation at ``taus`` (for plotting the fitted lines)."""
+        """Each resolved term's Allan deviation at ``taus`` (for plotting the fitted lines).
+
+        Parameters
+        ----------
+        taus : array_like
+            Averaging times, in the unit of the fitted deviation's.
+        """
         t = as_float_array(taus, "taus")
         out = {name: getattr(self, name) * np.sqrt(f(t)) for name, f in _ALLAN_TERMS if getattr(self, name)}
         if self.markov is not None:
@@ -561,7 +581,15 @@ class AllanNoise:
     def band(self, taus: ArrayLike, confidence: float = ONE_SIGMA) -> tuple[FloatArray, FloatArray]:
         """A two-sided ``confidence`` band ``(lo, hi)`` of the model deviation at ``taus``,
         from the covariance of the resolved coefficients (normal on the Allan variance,
-        the delta method)."""
+        the delta method).
+
+        Parameters
+        ----------
+        taus : array_like
+            Averaging times, in the unit of the fitted deviation's.
+        confidence : float, default erf(1/sqrt(2)) = 0.6827
+            Two-sided probability, in (0, 1).
+        """
         from statistics import NormalDist
 
         c = as_float(confidence, "confidence")
@@ -592,6 +620,15 @@ class AllanNoise:
         return table({"term": [r[0] for r in rows], "value": [r[1] for r in rows],
                       "stderr": [r[2] for r in rows], "upper (95 %)": [r[3] for r in rows]},
                      caption=f"IEEE 952 terms from {self.points} points; resolved: {', '.join(self.resolved) or 'none'}")
+
+    def to_frame(self) -> Any:
+        """A pandas DataFrame, one row per fitted term: term, value (None if unresolved),
+        stderr, upper (one-sided 95 %), in the fitted deviation's units."""
+        from ._repr import frame
+
+        rows = [(n, getattr(self, n), se, up) for n, se, up in zip(_NAMES, self.stderr, self.upper) if n in self.fitted]
+        return frame({"term": [r[0] for r in rows], "value": [r[1] for r in rows], "stderr": [r[2] for r in rows],
+                      "upper": [r[3] for r in rows]})
 
     def __str__(self) -> str:
         parts = []

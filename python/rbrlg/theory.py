@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 
+from ._serial import Serial
+
 from . import _rbrlg
 from ._stats import Z95, t_ppf
 from ._validate import noise_args, as_count, as_float, as_float_array, as_int, as_pattern, check_alloc
@@ -145,8 +147,11 @@ class NoiseModel:
     def paper_form(self, digits: int = 2) -> str:
         """The paper's table form, e.g. ``'2.1e-08 + 1.7e-08/T + 9.1e-10/T²'``.
 
-        The three coefficients are ``b2``, ``sigma_r2`` and ``2 sigma_q2`` with ``digits``
-        significant digits.
+        Parameters
+        ----------
+        digits : int, default 2
+            Significant digits of the three coefficients ``b2``, ``sigma_r2`` and
+            ``2 sigma_q2``.
         """
         d = as_int(digits, "digits", minimum=1)
         b2, r2, q2 = (f"{v:.{d}g}" for v in (self.b2, self.sigma_r2, 2 * self.sigma_q2))
@@ -168,6 +173,12 @@ class NoiseModel:
     def from_dict(cls, d: dict[str, Any]) -> "NoiseModel":
         """The model of :meth:`to_dict` (or of a report.json's ``noise``); extra keys are
         ignored, missing optional ones are None.
+
+        Parameters
+        ----------
+        d : dict
+            ``b2``, ``sigma_r2``, ``sigma_q2`` and optionally ``stderr``, ``upper``,
+            ``covariance``.
 
         Raises
         ------
@@ -336,7 +347,7 @@ def optimal_m(n: int, *, period: int = 1, rule: Literal["exact", "paper", "noise
 
 
 @dataclass(frozen=True)
-class EstimatorRow:
+class EstimatorRow(Serial):
     """One estimator of a comparison: its name, ``m`` (moving averages only), its standard
     deviation (rate) and that relative to the mean estimator."""
 
@@ -347,7 +358,7 @@ class EstimatorRow:
 
 
 @dataclass(frozen=True)
-class EstimatorComparison:
+class EstimatorComparison(Serial):
     """Standard deviations of the estimators for one record design (see
     :func:`compare_estimators`). ``rows`` is a tuple of :class:`EstimatorRow`."""
 
@@ -364,11 +375,22 @@ class EstimatorComparison:
         return frame(self._columns())
 
     def row(self, name: str) -> EstimatorRow:
-        """The row called ``name``."""
+        """The row called ``name``.
+
+        Parameters
+        ----------
+        name : str
+            An estimator's name, as in the table (e.g. ``"mean"``, ``"BLUE"``).
+        """
         for r in self.rows:
             if r.name == name:
                 return r
         raise KeyError(name)
+
+    def __repr__(self) -> str:
+        best = min(self.rows, key=lambda r: r.std)
+        return (f"EstimatorComparison(n={self.n}, T={self.T:.4g}, estimators={len(self.rows)}, "
+                f"best={best.name!r} std={best.std:.4g})")
 
     def __str__(self) -> str:
         head = f"n = {self.n}, T = {self.T:.6g}" + ("" if self.include_b2 else " (B² left out)")

@@ -157,6 +157,13 @@ def dimension(unit: str, name: str = "unit") -> tuple[Fraction, Fraction]:
     """The powers ``(angle, time)`` of a unit expression, e.g. ``"deg/sqrt(h)"`` ->
     ``(1, -1/2)``: an angle random walk.
 
+    Parameters
+    ----------
+    unit : str
+        A unit expression, as :func:`convert` reads them.
+    name : str, default "unit"
+        The argument's name, for the error message.
+
     Raises
     ------
     ValueError
