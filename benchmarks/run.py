@@ -95,7 +95,7 @@ def same(rtol=1e-10):
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="small sizes, one repetition")
-    groups = ("batch", "curve", "simulate", "monte_carlo", "allan", "family")
+    groups = ("batch", "curve", "simulate", "monte_carlo", "allan", "family", "family_ci")
     p.add_argument("--only", nargs="+", choices=groups, default=groups, help="run only these groups")
     p.add_argument("--back-to-back", action="store_true",
                    help="no pause between timed calls (the loop regime) instead of each call from rest")
@@ -128,6 +128,8 @@ def main():
         allan(q, rep, rng)
     if "family" in args.only:
         family(q, rep, rng)
+    if "family_ci" in args.only:
+        family_ci(q, rep, rng)
     return 0
 
 
@@ -295,6 +297,63 @@ def family(q, rep, rng):
              [(f"allantools.{kind}, {some.size} of {many.size} taus",
                lambda peer=peer: peer(y, rate=1.0, data_type="freq", taus=some)[1], many.size / some.size)],
              1, same(1e-9))
+
+
+def family_ci(q, rep, rng):
+    """Like for like: a deviation with its confidence intervals. rbrlg gives them with every
+    deviation (here with ``edf="greenhall"``, the EDF of Stable32 and allantools); with
+    allantools they take, per tau, its noise identification (``autocorr_noise_id``, on the
+    phase; where too few points are left for it, the noise type of the tau before, as rbrlg
+    does), its EDF (``edf_greenhall``, ``edf_totdev``) and ``confidence_interval``."""
+    import allantools as at
+
+    kinds = (("oadev", rbrlg.allan_deviation, at.oadev), ("mdev", rbrlg.modified_allan_deviation, at.mdev),
+             ("tdev", rbrlg.time_deviation, at.tdev), ("ohdev", rbrlg.hadamard_deviation, at.ohdev),
+             ("totdev", rbrlg.total_deviation, at.totdev))
+
+    edf_args = {"oadev": (2, True, False), "mdev": (2, True, True), "tdev": (2, True, True),
+                "ohdev": (3, True, False)}
+
+    def theirs(kind, peer, y):
+        x = at.frequency2phase(y, 1.0)
+        taus, dev, _, _ = peer(y, rate=1.0, data_type="freq", taus="octave")
+        bounds, alpha = [], 0
+        for t, d in zip(taus, dev):
+            try:
+                alpha = at.autocorr_noise_id(x, int(t), data_type="phase", dmax=3 if kind == "ohdev" else 2)[0]
+            except NotImplementedError:  # fewer than 30 points at this tau: keep the last type
+                pass
+            if kind == "totdev":
+                edf = at.edf_totdev(len(x), t, alpha)
+            else:
+                dd, overlapping, modified = edf_args[kind]
+                edf = at.edf_greenhall(alpha=alpha, d=dd, m=int(t), N=len(x), overlapping=overlapping,
+                                       modified=modified)
+            bounds.append((*at.confidence_interval(d, edf), alpha))
+        lo, hi, alphas = zip(*bounds)
+        return np.array([dev, lo, hi, alphas, taus])
+
+    def ours(fn, y):
+        d = fn(y, 1.0, "octave", edf="greenhall")
+        return np.array([d.dev, d.lo, d.hi, d.alpha, d.taus])
+
+    def close(a, b):
+        same(1e-9)(a[0], b[0])  # the deviations: to rounding
+        # the noise types and intervals wherever the identification has 1000 points or more
+        # (at the longest taus a few dozen points leave either identification to chance)
+        sure = y_size[0] / a[4] >= 1000
+        if not np.array_equal(a[3, sure], b[3, sure]):
+            raise AssertionError(f"noise types differ: {a[3, sure]} vs {b[3, sure]}")
+        same(1e-6)(a[1:3, sure], b[1:3, sure])
+
+    y_size = [0]
+    for size in ((10**5,) if q else (2 * 10**6, 10**7)):
+        y = rng.normal(size=size)
+        y_size[0] = size
+        for kind, fn, peer in kinds:
+            case(f"{kind} octave + intervals, {size} samples", lambda fn=fn, y=y: ours(fn, y),
+                 [(f"allantools.{kind} + CI per tau", lambda kind=kind, peer=peer, y=y: theirs(kind, peer, y), 1)],
+                 1 if size > 2 * 10**6 else rep, close)
 
 
 if __name__ == "__main__":

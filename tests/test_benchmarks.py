@@ -13,5 +13,6 @@ def test_benchmark_quick_mode_runs_and_checks():
     lines = [line for line in out.stdout.splitlines() if line.endswith(tuple("0123456789")) and "x " in line]
     for case in ("mean (", "moving average (", "BLUE (", "variance_curve mean", "variance_curve moving average",
                  "simulate", "monte_carlo", "allan_deviation octave", "allan_deviation all taus",
-                 "mdev octave", "tdev octave", "ohdev octave", "totdev octave"):
+                 "mdev octave", "tdev octave", "ohdev octave", "totdev octave", "oadev octave + intervals",
+                 "mdev octave + intervals", "totdev octave + intervals"):
         assert any(line.startswith(case) for line in lines), case

@@ -66,12 +66,22 @@ def _hints(cls: type) -> dict[str, Any]:
     return _HINTS[cls]
 
 
+def _is_array(hint: Any) -> bool:
+    """``np.ndarray[...]``, or numpy's ``NDArray[...]`` (a ``type`` alias on Python >= 3.12
+    with numpy >= 2.3, whose origin is the alias, not ``np.ndarray``)."""
+    origin = typing.get_origin(hint)
+    if origin is np.ndarray or hint is np.ndarray:
+        return True
+    value = getattr(origin, "__value__", None)
+    return value is not None and (typing.get_origin(value) is np.ndarray or value is np.ndarray)
+
+
 def _dtype(hint: Any) -> Any:
-    args = typing.get_args(hint)
-    if len(args) == 2:
-        dt = typing.get_args(args[1])
-        if dt and isinstance(dt[0], type) and issubclass(dt[0], np.generic):
-            return dt[0]
+    """The scalar type of an array annotation: ``ndarray[shape, dtype[T]]`` or ``NDArray[T]``."""
+    for arg in typing.get_args(hint):
+        for candidate in (arg, *typing.get_args(arg)):
+            if isinstance(candidate, type) and issubclass(candidate, np.generic):
+                return candidate
     return np.float64
 
 
@@ -91,7 +101,7 @@ def from_plain(hint: Any, value: Any, where: str) -> Any:
             except (TypeError, ValueError, KeyError) as e:
                 errors.append(str(e))
         raise ValueError(f"{where}: {value!r:.80} fits none of {options} ({'; '.join(errors)})")
-    if origin is np.ndarray or hint is np.ndarray:
+    if _is_array(hint):
         if not isinstance(value, list):
             raise TypeError(f"{where}: an array is stored as a list, got {type(value).__name__}")
         dtype = _dtype(hint)

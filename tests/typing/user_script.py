@@ -29,10 +29,16 @@ assert_type(rbrlg.mean_rate([[1.0, 2.0], [3.0, 4.0]], 0.5), F)
 records = np.zeros((3, 4))  # (mypy infers a call's type inline in each overload's context: name it first)
 assert_type(rbrlg.mean_rate(records, 1.0), F)
 assert_type(rbrlg.weighted_rate(np.ones(5), 1.0, [1, 2, 2, 2, 1]), float)
-# an array whose shape the checker cannot know may be either: Any, so both annotations pass
-unknown = np.asarray(d)
-one: float = rbrlg.mean_rate(unknown, tau)
-many: F = rbrlg.mean_rate(unknown, tau)
+
+
+def either(unknown: F) -> None:
+    """An array whose shape the checker cannot know may be one record or many: Any, so both
+    annotations pass."""
+    one: float = rbrlg.mean_rate(unknown, tau)
+    many: F = rbrlg.mean_rate(unknown, tau)
+    print(one, many)
+
+
 w = rbrlg.weights(40, "moving_average", m=13)
 assert_type(w, F)
 
