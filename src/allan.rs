@@ -240,24 +240,35 @@ pub(crate) fn second_difference_plain_sum(x0: &[f64], x1: &[f64], x2: &[f64]) ->
     second_difference_lanes(x0, x1, x2, |v| v)
 }
 
-/// `sum f(x2 - 2 x1 + x0)` in 4 lanes over the common length (`chunks_exact`, so that the
+/// Independent partial sums of the difference kernels.
+pub(crate) const SUM_LANES: usize = 8;
+
+/// The lanes' sum, pairwise (a fixed order).
+#[inline(always)]
+pub(crate) fn lane_total(lanes: &[f64; SUM_LANES]) -> f64 {
+    ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3]))
+        + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]))
+}
+
+/// `sum f(x2 - 2 x1 + x0)` in SUM_LANES lanes over the common length (`chunks_exact`, so that the
 /// loop has no bounds checks and vectorises).
 #[inline(always)]
 fn second_difference_lanes(x0: &[f64], x1: &[f64], x2: &[f64], f: impl Fn(f64) -> f64) -> f64 {
     let n = x0.len().min(x1.len()).min(x2.len());
     let (x0, x1, x2) = (&x0[..n], &x1[..n], &x2[..n]);
-    let mut lanes = [0.0f64; 4];
+    // 8 lanes: two vector accumulators, so that the adds do not wait on one another
+    let mut lanes = [0.0f64; SUM_LANES];
     for ((a, b), c) in x0
-        .chunks_exact(4)
-        .zip(x1.chunks_exact(4))
-        .zip(x2.chunks_exact(4))
+        .chunks_exact(SUM_LANES)
+        .zip(x1.chunks_exact(SUM_LANES))
+        .zip(x2.chunks_exact(SUM_LANES))
     {
-        for l in 0..4 {
+        for l in 0..SUM_LANES {
             lanes[l] += f(c[l] - 2.0 * b[l] + a[l]);
         }
     }
-    let mut s = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
-    for i in n - n % 4..n {
+    let mut s = lane_total(&lanes);
+    for i in n - n % SUM_LANES..n {
         s += f(x2[i] - 2.0 * x1[i] + x0[i]);
     }
     s

@@ -388,9 +388,10 @@ fn lag1_detrended(x: &[f64], trend: &Trend) -> f64 {
 pub const NOISE_ID_MIN_POINTS: usize = 30;
 
 /// Most points the lag-1 method uses (the first ones): the estimate's standard error is then
-/// 0.002, against noise classes 0.5 wide in rho, and a long record is not read twice more
-/// for each short averaging time.
-pub const NOISE_ID_MAX_POINTS: usize = 1 << 18;
+/// 0.004, against noise classes 0.5 wide in rho, and a long record is not read twice more
+/// for each short averaging time (at 2^18 points the identification took a fifth of an
+/// octave Allan deviation of 2e6 samples).
+pub const NOISE_ID_MAX_POINTS: usize = 1 << 16;
 
 /// The power-law exponent at averaging factor `af` by the lag-1 autocorrelation: frequency
 /// data averaged in blocks of `af` and detrended (degree 1), or phase data decimated by `af`
@@ -534,13 +535,36 @@ pub fn edf_white_fm_blocks(coeffs: &[f64], m: usize, n_phase: usize) -> Result<f
     let mf = m as f64;
     let tf = terms as f64;
     let r0 = mf * a[0];
+    // den = T r_0^2 + 2 sum_{k=1}^{K-1} (T - k) r_k^2, K = min(blocks m, T), where the lag-k
+    // covariance r_k = (m - t) a_q + t a_{q+1} (k = q m + t) is linear in t over each q: the
+    // sum over a q is a cubic in t, summed in closed form (O(blocks), not O(m))
+    let lags = (blocks * m).min(terms);
     let mut den = tf * r0 * r0;
-    for k in 1..(blocks * m).min(terms) {
-        let (q, t) = (k / m, (k % m) as f64);
-        let r = (mf - t) * a[q] + t * a[q + 1];
-        den += 2.0 * (tf - k as f64) * r * r;
+    for q in 0..blocks {
+        let first = if q == 0 { 1 } else { 0 };
+        let last = m.min(lags.saturating_sub(q * m));
+        if first >= last {
+            continue;
+        }
+        den += 2.0 * cubic_sum(tf - (q * m) as f64, mf * a[q], a[q + 1] - a[q], first, last);
     }
     Ok(tf * tf * r0 * r0 / den)
+}
+
+/// `sum_{t = t0}^{t1 - 1} (c - t) (alpha + beta t)^2` from the power sums of t.
+fn cubic_sum(c: f64, alpha: f64, beta: f64, t0: usize, t1: usize) -> f64 {
+    // P_p(n) = sum_{t < n} t^p
+    let p = |n: usize| {
+        let n = n as f64;
+        let s1 = n * (n - 1.0) / 2.0;
+        [n, s1, (n - 1.0) * n * (2.0 * n - 1.0) / 6.0, s1 * s1]
+    };
+    let (hi, lo) = (p(t1), p(t0));
+    let s: [f64; 4] = std::array::from_fn(|i| hi[i] - lo[i]);
+    c * alpha * alpha * s[0]
+        + (2.0 * c * alpha * beta - alpha * alpha) * s[1]
+        + (c * beta * beta - 2.0 * alpha * beta) * s[2]
+        - beta * beta * s[3]
 }
 
 /// The noise exponent at each averaging factor from the lag-1 estimates `(alpha, points)`
@@ -741,6 +765,58 @@ pub fn confidence(
 
 #[cfg(test)]
 mod tests {
+    /// The closed form of `edf_white_fm_blocks` against its defining O(m) sum.
+    #[test]
+    fn white_fm_edf_equals_its_lag_sum() {
+        fn by_lags(coeffs: &[f64], m: usize, n_phase: usize) -> f64 {
+            let blocks = coeffs.len();
+            let a: Vec<f64> = (0..=blocks)
+                .map(|q| {
+                    (0..blocks.saturating_sub(q))
+                        .map(|b| coeffs[b] * coeffs[b + q])
+                        .sum()
+                })
+                .collect();
+            let terms = n_phase - blocks * m;
+            let (mf, tf) = (m as f64, terms as f64);
+            let r0 = mf * a[0];
+            let mut den = tf * r0 * r0;
+            for k in 1..(blocks * m).min(terms) {
+                let (q, t) = (k / m, (k % m) as f64);
+                let r = (mf - t) * a[q] + t * a[q + 1];
+                den += 2.0 * (tf - k as f64) * r * r;
+            }
+            tf * tf * r0 * r0 / den
+        }
+        for coeffs in [&[-1.0, 1.0][..], &[1.0, -2.0, 1.0][..]] {
+            for &(m, n_phase) in &[
+                (1, 10),
+                (1, 1000),
+                (2, 7),
+                (3, 100),
+                (7, 16),
+                (7, 17),
+                (7, 23),
+                (64, 200),
+                (1000, 2100),
+                (1000, 2999),
+                (1000, 3001),
+                (4096, 1 << 20),
+                (1 << 19, 1 << 21),
+            ] {
+                if n_phase < coeffs.len() * m + 2 {
+                    continue;
+                }
+                let exact = edf_white_fm_blocks(coeffs, m, n_phase).unwrap();
+                let direct = by_lags(coeffs, m, n_phase);
+                assert!(
+                    (exact / direct - 1.0).abs() < 1e-10,
+                    "{coeffs:?} m={m} N={n_phase}: {exact} vs {direct}"
+                );
+            }
+        }
+    }
+
     use super::*;
 
     #[test]
