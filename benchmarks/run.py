@@ -327,8 +327,12 @@ def family_ci(q, rep, rng):
                 edf = at.edf_totdev(len(x), t, alpha)
             else:
                 dd, overlapping, modified = edf_args[kind]
-                edf = at.edf_greenhall(alpha=alpha, d=dd, m=int(t), N=len(x), overlapping=overlapping,
-                                       modified=modified)
+                try:
+                    edf = at.edf_greenhall(alpha=alpha, d=dd, m=int(t), N=len(x), overlapping=overlapping,
+                                           modified=modified)
+                except NotImplementedError:  # a case allantools lacks (white PM at the longest taus)
+                    edf = at.edf_greenhall(alpha=0, d=dd, m=int(t), N=len(x), overlapping=overlapping,
+                                           modified=modified)
             bounds.append((*at.confidence_interval(d, edf), alpha))
         lo, hi, alphas = zip(*bounds)
         return np.array([dev, lo, hi, alphas, taus])

@@ -179,15 +179,38 @@ fn second_difference_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> 
 }
 
 /// For every `m` of `ms`, `sum` of `kernel(start, end, m)` over the blocks `[start, end)` of
-/// `0..terms(m)` (see `blocked_map`), added in block order.
+/// `0..terms(m)` (the traversal of `blocked_map`), added in block order within each task and
+/// the tasks in order: a fixed order whatever the thread count, and `tasks x len(ms)` partial
+/// sums held, not one per block (which for 10^4 factors of 10^7 samples was 200 MB).
 pub(crate) fn blocked_sums<T, K>(ms: &[usize], terms: T, kernel: K, cancel: &Cancel) -> Vec<f64>
 where
     T: Fn(usize) -> usize + Sync,
     K: Fn(usize, usize, usize) -> f64 + Sync,
 {
-    blocked_map(ms, terms, kernel, cancel)
-        .iter()
-        .map(|blocks| blocks.iter().sum())
+    let longest = ms.iter().map(|&m| terms(m)).max().unwrap_or(0);
+    let tasks = longest.div_ceil(BLOCK * BLOCKS_PER_TASK);
+    let partials: Vec<Vec<f64>> = (0..tasks)
+        .into_par_iter()
+        .map(|task| {
+            let mut sums = vec![0.0; ms.len()];
+            if cancel.is_set() {
+                return sums;
+            }
+            let first = task * BLOCKS_PER_TASK * BLOCK;
+            let last = (first + BLOCKS_PER_TASK * BLOCK).min(longest);
+            for start in (first..last).step_by(BLOCK) {
+                for (sum, &m) in sums.iter_mut().zip(ms) {
+                    let end = (start + BLOCK).min(terms(m));
+                    if start < end {
+                        *sum += kernel(start, end, m);
+                    }
+                }
+            }
+            sums
+        })
+        .collect();
+    (0..ms.len())
+        .map(|i| partials.iter().map(|p| p[i]).sum())
         .collect()
 }
 

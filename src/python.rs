@@ -822,6 +822,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chi2_sf, m)?)?;
     m.add_function(wrap_pyfunction!(bootstrap_fits, m)?)?;
     m.add("BLOCK_REPS", simulate::BLOCK_REPS)?;
+    m.add("BLOCK_SAMPLES", crate::allan::BLOCK)?;
     // the one source of the version: Cargo.toml (maturin gives it to the wheel's metadata)
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

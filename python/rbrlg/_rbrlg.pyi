@@ -10,7 +10,7 @@ __all__ = [
     "optimal_m_exact", "optimal_m_noise", "optimal_m_exact_many", "estimator_variance", "noise_variance",
     "simulate_records", "monte_carlo_blocks", "merge_moments", "simulate_rate_table", "variance_curve",
     "fit_variances", "nnls", "oadev", "edf_greenhall", "noise_ids", "deviation_confidence", "chi2_ppf",
-    "chi2_sf", "bootstrap_fits", "BLOCK_REPS", "__version__",
+    "chi2_sf", "bootstrap_fits", "BLOCK_REPS", "BLOCK_SAMPLES", "__version__",
 ]
 
 def weighted_rates(dtheta: _F, tau: _F, w: _F) -> _F: ...
@@ -28,6 +28,8 @@ def estimator_variance(
 def noise_variance(t: _F, b2: float, sigma_r2: float, sigma_q2: float) -> _F: ...
 
 BLOCK_REPS: int
+#: Samples per cache block of the deviation kernels.
+BLOCK_SAMPLES: int
 __version__: str
 
 def simulate_records(

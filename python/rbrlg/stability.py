@@ -246,6 +246,8 @@ def _deviation(kind: str, y: Any, tau0: float | None, taus: Taus, data_type: str
         rate = x
     r = 1.0 / tau0
     m = _allan_m(taus, r, rate.size + 1, kind)
+    if kind in ("mdev", "tdev"):  # the window sums carried at each cache block start, per factor
+        check_alloc("taus", -(-rate.size // _rbrlg.BLOCK_SAMPLES) * m.size)
     lowest = -4 if kind == "ohdev" else -2
     conf = _rbrlg.deviation_confidence(rate, "mdev" if kind == "tdev" else kind, m.tolist(), data_type == "phase",
                                        _alpha_arg(alpha, m.size, lowest), level, _edf_arg(edf))
