@@ -178,73 +178,87 @@ fn second_difference_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> 
     )
 }
 
-/// For every `m` of `ms`, `sum` of `kernel(start, end, m)` over the blocks `[start, end)` of
-/// `0..terms(m)` (the traversal of `blocked_map`), added in block order within each task and
-/// the tasks in order: a fixed order whatever the thread count, and `tasks x len(ms)` partial
-/// sums held, not one per block (which for 10^4 factors of 10^7 samples was 200 MB).
+/// The traversal both `blocked_sums` and `blocked_map` make: the blocks `[start, end)` of
+/// `0..terms(m)` (`start = b BLOCK`) in tasks of BLOCKS_PER_TASK blocks, every factor
+/// evaluated on one cache block before the next, so the shifted streams of all factors are
+/// read while the block is in cache; a fixed split, so nothing depends on the thread count.
+/// `visit(state, i, value)` gets `kernel(start, end, ms[i])` of each block in block order;
+/// returns each task's state, in task order.
+fn blocked_tasks<T, K, S, V>(
+    ms: &[usize],
+    terms: T,
+    kernel: K,
+    new: impl Fn() -> S + Sync,
+    visit: V,
+    cancel: &Cancel,
+) -> Vec<S>
+where
+    T: Fn(usize) -> usize + Sync,
+    K: Fn(usize, usize, usize) -> f64 + Sync,
+    S: Send,
+    V: Fn(&mut S, usize, f64) + Sync,
+{
+    let longest = ms.iter().map(|&m| terms(m)).max().unwrap_or(0);
+    let tasks = longest.div_ceil(BLOCK * BLOCKS_PER_TASK);
+    (0..tasks)
+        .into_par_iter()
+        .map(|task| {
+            let mut state = new();
+            if cancel.is_set() {
+                return state;
+            }
+            let first = task * BLOCKS_PER_TASK * BLOCK;
+            let last = (first + BLOCKS_PER_TASK * BLOCK).min(longest);
+            for start in (first..last).step_by(BLOCK) {
+                for (i, &m) in ms.iter().enumerate() {
+                    let end = (start + BLOCK).min(terms(m));
+                    if start < end {
+                        visit(&mut state, i, kernel(start, end, m));
+                    }
+                }
+            }
+            state
+        })
+        .collect()
+}
+
+/// For every `m` of `ms`, `sum` of `kernel(start, end, m)` over the blocks of `0..terms(m)`
+/// (see `blocked_tasks`), added in block order within each task and the tasks in order:
+/// `tasks x len(ms)` partial sums held, not one per block (which for 10^4 factors of 10^7
+/// samples was 200 MB).
 pub(crate) fn blocked_sums<T, K>(ms: &[usize], terms: T, kernel: K, cancel: &Cancel) -> Vec<f64>
 where
     T: Fn(usize) -> usize + Sync,
     K: Fn(usize, usize, usize) -> f64 + Sync,
 {
-    let longest = ms.iter().map(|&m| terms(m)).max().unwrap_or(0);
-    let tasks = longest.div_ceil(BLOCK * BLOCKS_PER_TASK);
-    let partials: Vec<Vec<f64>> = (0..tasks)
-        .into_par_iter()
-        .map(|task| {
-            let mut sums = vec![0.0; ms.len()];
-            if cancel.is_set() {
-                return sums;
-            }
-            let first = task * BLOCKS_PER_TASK * BLOCK;
-            let last = (first + BLOCKS_PER_TASK * BLOCK).min(longest);
-            for start in (first..last).step_by(BLOCK) {
-                for (sum, &m) in sums.iter_mut().zip(ms) {
-                    let end = (start + BLOCK).min(terms(m));
-                    if start < end {
-                        *sum += kernel(start, end, m);
-                    }
-                }
-            }
-            sums
-        })
-        .collect();
+    let partials = blocked_tasks(
+        ms,
+        terms,
+        kernel,
+        || vec![0.0; ms.len()],
+        |sums: &mut Vec<f64>, i, v| sums[i] += v,
+        cancel,
+    );
     (0..ms.len())
         .map(|i| partials.iter().map(|p| p[i]).sum())
         .collect()
 }
 
-/// For every `m` of `ms`, `kernel(start, end, m)` of every block `[start, end)` of
-/// `0..terms(m)` (`start = b BLOCK`): every factor is evaluated on one cache block before the
-/// next, so the shifted streams of all factors are read while the block is in cache; a
-/// fixed split, so the values do not depend on the thread count.
+/// For every `m` of `ms`, `kernel(start, end, m)` of every block of `0..terms(m)` (see
+/// `blocked_tasks`), in block order.
 pub(crate) fn blocked_map<T, K>(ms: &[usize], terms: T, kernel: K, cancel: &Cancel) -> Vec<Vec<f64>>
 where
     T: Fn(usize) -> usize + Sync,
     K: Fn(usize, usize, usize) -> f64 + Sync,
 {
-    let longest = ms.iter().map(|&m| terms(m)).max().unwrap_or(0);
-    let tasks = longest.div_ceil(BLOCK * BLOCKS_PER_TASK);
-    let partials: Vec<Vec<Vec<f64>>> = (0..tasks)
-        .into_par_iter()
-        .map(|task| {
-            let mut values = vec![Vec::with_capacity(BLOCKS_PER_TASK); ms.len()];
-            if cancel.is_set() {
-                return values;
-            }
-            let first = task * BLOCKS_PER_TASK * BLOCK;
-            let last = (first + BLOCKS_PER_TASK * BLOCK).min(longest);
-            for start in (first..last).step_by(BLOCK) {
-                for (out, &m) in values.iter_mut().zip(ms) {
-                    let end = (start + BLOCK).min(terms(m));
-                    if start < end {
-                        out.push(kernel(start, end, m));
-                    }
-                }
-            }
-            values
-        })
-        .collect();
+    let partials = blocked_tasks(
+        ms,
+        &terms,
+        kernel,
+        || vec![Vec::with_capacity(BLOCKS_PER_TASK); ms.len()],
+        |values: &mut Vec<Vec<f64>>, i, v| values[i].push(v),
+        cancel,
+    );
     let mut values: Vec<Vec<f64>> = ms
         .iter()
         .map(|&m| Vec::with_capacity(terms(m).div_ceil(BLOCK)))
