@@ -32,6 +32,10 @@ def test_user_script_passes_mypy_strict(tmp_path):
     assert rc == 0, out
 
 
+# pyright is told the project (-p): it would otherwise take any pyrightconfig.json it finds in
+# a folder above the checkout
+
+
 def _pyright():
     exe = shutil.which("pyright", path=os.path.dirname(sys.executable))
     if exe is None:
@@ -40,7 +44,7 @@ def _pyright():
 
 
 def test_user_script_passes_pyright_strict(tmp_path):
-    rc, out = _run([_pyright(), SCRIPT], tmp_path, PYRIGHT_PYTHON_IGNORE_WARNINGS="1")
+    rc, out = _run([_pyright(), "-p", ROOT, SCRIPT], tmp_path, PYRIGHT_PYTHON_IGNORE_WARNINGS="1")
     assert rc == 0, out
     assert "0 errors" in out
 
@@ -63,7 +67,7 @@ def test_each_misuse_is_rejected(tmp_path):
         rc, out = _run([sys.executable, "-m", "mypy", "--strict", "--warn-unused-ignores", rel], tmp_path)
         flagged = {int(m) for m in re.findall(rf"^{re.escape(rel)}:(\d+): error", out, re.M)}
         assert rc == 1 and flagged == marked, out
-        rc, out = _run([_pyright(), rel], tmp_path, PYRIGHT_PYTHON_IGNORE_WARNINGS="1")
+        rc, out = _run([_pyright(), "-p", ROOT, rel], tmp_path, PYRIGHT_PYTHON_IGNORE_WARNINGS="1")
         flagged = {int(m) for m in re.findall(r"_probe_misuse\.py:(\d+):\d+ - error", out)}
         assert rc == 1 and flagged == marked, out
     finally:
