@@ -168,6 +168,8 @@ def test_a_dataframe_is_a_record_like_a_csv(tmp_path):
     # what is wrong is named, with the frame's index
     with pytest.raises(ValueError, match="path: a DataFrame record needs columns tau and dtheta"):
         rbrlg.load_record(pd.DataFrame({"x": [1.0, 2.0]}))
+    with pytest.raises(ValueError, match="path: the DataFrame has 2 columns named tau"):
+        rbrlg.load_record(pd.DataFrame(np.ones((10, 3)), columns=["tau [s]", "tau", "dtheta"]))
     bad = frame.copy()
     bad.iloc[7, 0] = np.nan
     with pytest.raises(ValueError, match=r"DataFrame: row 7 \(index 107\): tau is nan"):

@@ -351,12 +351,16 @@ def record_columns(frame: Any, name: str = "dtheta") -> tuple[str, str, str]:
     or ``("t", "theta", "cumulative")`` as the frame spells them (a unit in brackets after
     the name, ``"tau [s]"``, is allowed; case is ignored). A ValueError naming ``name``
     otherwise."""
-    names: dict[str, Any] = {}
+    names: dict[str, list[Any]] = {}
     for column in frame.columns:
-        names.setdefault(_units.split_header(str(column))[0], column)
+        names.setdefault(_units.split_header(str(column))[0], []).append(column)
     for a, b, kind in (("tau", "dtheta", "increments"), ("t", "theta", "cumulative")):
         if a in names and b in names:
-            return names[a], names[b], kind
+            for key in (a, b):
+                if len(names[key]) > 1:
+                    raise ValueError(f"{name}: the DataFrame has {len(names[key])} columns named {key} "
+                                     f"({[str(c) for c in names[key]]}); keep one")
+            return names[a][0], names[b][0], kind
     raise ValueError(f"{name}: a DataFrame record needs columns tau and dtheta (or t and theta), optionally with "
                      f"units such as 'tau [s]'; found {[str(c) for c in frame.columns][:20]}")
 
