@@ -143,6 +143,12 @@ def as_float_array(value: Any, name: str) -> FloatArray:
 _TIME_DIMS = ("time", "t", "sample", "samples", "n", "index")
 
 
+def is_dataframe(value: object) -> bool:
+    """Whether ``value`` is a pandas DataFrame (without importing pandas)."""
+    module = type(value).__module__ or ""
+    return module.startswith("pandas") and hasattr(value, "columns") and hasattr(value, "to_numpy")
+
+
 def samples_last(value: Any, name: str) -> Any:
     """Labelled containers in the samples-along-the-last-axis layout the estimators use:
     a pandas DataFrame holds one record per column (rows are samples: a one-column frame is
@@ -150,7 +156,7 @@ def samples_last(value: Any, name: str) -> Any:
     time, t, sample(s), n or index) moved last. Anything else is returned as it is. Neither
     library is imported here."""
     module = type(value).__module__ or ""
-    if module.startswith("pandas") and hasattr(value, "columns") and hasattr(value, "to_numpy"):
+    if is_dataframe(value):
         try:
             arr = value.to_numpy(dtype=np.float64)
         except (TypeError, ValueError) as e:

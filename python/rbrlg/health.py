@@ -77,16 +77,17 @@ class Health(Serial):
         """A pandas DataFrame, one row per glitch: row (1-based), kind, message."""
         from ._repr import frame
 
-        return frame({"row": [g.row for g in self.glitches], "kind": [g.kind for g in self.glitches],
-                      "message": [g.message for g in self.glitches]})
+        return frame(self._columns())
 
     def _repr_html_(self) -> str:
         from ._repr import table
 
-        return table({"row": [g.row for g in self.glitches], "kind": [g.kind for g in self.glitches],
-                      "message": [g.message for g in self.glitches]},
-                     caption=f"record health: n = {self.n}, period {self.period or 'not found'}, "
+        return table(self._columns(), caption=f"record health: n = {self.n}, period {self.period or 'not found'}, "
                              f"{len(self.glitches)} glitch(es)")
+
+    def _columns(self) -> dict[str, list[Any]]:
+        return {"row": [g.row for g in self.glitches], "kind": [g.kind for g in self.glitches],
+                "message": [g.message for g in self.glitches]}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Health:

@@ -23,7 +23,7 @@ from ._serial import Serial
 
 from . import units as _units
 from ._files import write_atomic
-from ._validate import as_float_array, check_alloc
+from ._validate import as_float_array, check_alloc, is_dataframe
 
 if TYPE_CHECKING:
     import zipfile
@@ -342,8 +342,7 @@ def _load_npz(path: str) -> Loaded:
 
 
 def _is_frame(value: object) -> TypeGuard[pd.DataFrame]:
-    module = type(value).__module__ or ""
-    return module.startswith("pandas") and hasattr(value, "columns") and hasattr(value, "to_numpy")
+    return is_dataframe(value)
 
 
 def record_columns(frame: Any, name: str = "dtheta") -> tuple[str, str, str]:

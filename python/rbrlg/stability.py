@@ -617,20 +617,20 @@ class AllanNoise(Serial):
     def _repr_html_(self) -> str:
         from ._repr import table
 
-        rows = [(n, getattr(self, n), se, up) for n, se, up in zip(_NAMES, self.stderr, self.upper)
-                if n in self.fitted]
-        return table({"term": [r[0] for r in rows], "value": [r[1] for r in rows],
-                      "stderr": [r[2] for r in rows], "upper (95 %)": [r[3] for r in rows]},
-                     caption=f"IEEE 952 terms from {self.points} points; resolved: {', '.join(self.resolved) or 'none'}")
+        columns = self._columns()
+        columns["upper (95 %)"] = columns.pop("upper")
+        return table(columns, caption=f"IEEE 952 terms from {self.points} points; resolved: {', '.join(self.resolved) or 'none'}")
 
     def to_frame(self) -> Any:
         """A pandas DataFrame, one row per fitted term: term, value (None if unresolved),
         stderr, upper (one-sided 95 %), in the fitted deviation's units."""
         from ._repr import frame
 
+        return frame(self._columns())
+
+    def _columns(self) -> dict[str, list[Any]]:
         rows = [(n, getattr(self, n), se, up) for n, se, up in zip(_NAMES, self.stderr, self.upper) if n in self.fitted]
-        return frame({"term": [r[0] for r in rows], "value": [r[1] for r in rows], "stderr": [r[2] for r in rows],
-                      "upper": [r[3] for r in rows]})
+        return {k: [r[i] for r in rows] for i, k in enumerate(("term", "value", "stderr", "upper"))}
 
     def __str__(self) -> str:
         parts = []

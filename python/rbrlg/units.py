@@ -339,9 +339,9 @@ def _convert(value: ArrayLike, from_unit: str, to_unit: str, scale_factor: float
     return out
 
 
-#: The IEEE Std 952 coefficient each of rbrlg's noise terms corresponds to, and the unit of
-#: each in terms of the record's rate and time units.
-_IEEE_UNITS = {"N": "{rate}*sqrt{time}", "Q": "{rate}*{time}"}
+def _term_unit(name: str, rate_unit: str, time_unit: str) -> str:
+    """The unit of IEEE term ``name`` (:data:`ALLAN_TERM_UNITS`) in a record's units."""
+    return ALLAN_TERM_UNITS[name][0].format(rate=f"({rate_unit})", time=f"({time_unit})")
 
 
 def ieee_coefficients(noise: NoiseModel, *, rate_unit: str = "deg/h", time_unit: str = "h",
@@ -383,10 +383,10 @@ def ieee_coefficients(noise: NoiseModel, *, rate_unit: str = "deg/h", time_unit:
     from ._validate import noise_args
 
     _, sigma_r2, sigma_q2 = noise_args(noise)
-    units = {k: v.format(rate=f"({rate_unit})", time=f"({time_unit})") for k, v in _IEEE_UNITS.items()}
+    n_unit, q_unit = (_term_unit(k, rate_unit, time_unit) for k in ("N", "Q"))
     model = "rate_unit, time_unit"
-    return {"N": float(_convert(math.sqrt(sigma_r2), units["N"], N_unit, None, model, "N_unit")),
-            "Q": float(_convert(math.sqrt(sigma_q2), units["Q"], Q_unit, None, model, "Q_unit"))}
+    return {"N": float(_convert(math.sqrt(sigma_r2), n_unit, N_unit, None, model, "N_unit")),
+            "Q": float(_convert(math.sqrt(sigma_q2), q_unit, Q_unit, None, model, "Q_unit"))}
 
 
 def noise_from_ieee(N: float = 0.0, Q: float = 0.0, *, b2: float = 0.0, N_unit: str = "deg/sqrt(h)",
@@ -422,10 +422,10 @@ def noise_from_ieee(N: float = 0.0, Q: float = 0.0, *, b2: float = 0.0, N_unit: 
     from ._validate import as_float
     from .theory import NoiseModel
 
-    units = {k: v.format(rate=f"({rate_unit})", time=f"({time_unit})") for k, v in _IEEE_UNITS.items()}
+    n_unit, q_unit = (_term_unit(k, rate_unit, time_unit) for k in ("N", "Q"))
     model = "rate_unit, time_unit"
-    n = float(_convert(as_float(N, "N"), N_unit, units["N"], None, "N_unit", model))
-    q = float(_convert(as_float(Q, "Q"), Q_unit, units["Q"], None, "Q_unit", model))
+    n = float(_convert(as_float(N, "N"), N_unit, n_unit, None, "N_unit", model))
+    q = float(_convert(as_float(Q, "Q"), Q_unit, q_unit, None, "Q_unit", model))
     for name, v in (("N", n), ("Q", q)):
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"{name} must be finite and >= 0, got {v}")
@@ -491,8 +491,8 @@ def allan_coefficients(fit: Any, *, rate_unit: str = "deg/h", time_unit: str = "
         raise ValueError(f"to: unknown term(s) {sorted(unknown)}; the terms are {list(ALLAN_TERM_UNITS)}")
     out: dict[str, dict[str, Any]] = {}
     for i, name in enumerate(_NAMES):
-        source, default = ALLAN_TERM_UNITS[name]
-        source = source.format(rate=f"({rate_unit})", time=f"({time_unit})")
+        source = _term_unit(name, rate_unit, time_unit)
+        default = ALLAN_TERM_UNITS[name][1]
         unit = wanted.get(name, default)
         value, se, up = getattr(fit, name), fit.stderr[i], fit.upper[i]
         factor = float(_convert(1.0, source, unit, None, "rate_unit, time_unit", f"to[{name!r}]"))
