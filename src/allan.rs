@@ -125,7 +125,7 @@ fn phase_of(rate: &[f64], mean: f64, cancel: &Cancel) -> Vec<f64> {
                 }
             }
             let tail: f64 = chunks.remainder().iter().map(|y| y - mean).sum();
-            (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]) + tail
+            crate::lanes::total4(lanes) + tail
         })
         .collect();
     let mut offsets = Vec::with_capacity(totals.len());
@@ -280,13 +280,6 @@ pub(crate) fn second_difference_plain_sum(x0: &[f64], x1: &[f64], x2: &[f64]) ->
 /// Independent partial sums of the difference kernels.
 pub(crate) const SUM_LANES: usize = 8;
 
-/// The lanes' sum, pairwise (a fixed order).
-#[inline(always)]
-pub(crate) fn lane_total(lanes: &[f64; SUM_LANES]) -> f64 {
-    ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3]))
-        + ((lanes[4] + lanes[5]) + (lanes[6] + lanes[7]))
-}
-
 /// `sum f(x2 - 2 x1 + x0)` in SUM_LANES lanes over the common length (`chunks_exact`, so that the
 /// loop has no bounds checks and vectorises).
 #[inline(always)]
@@ -304,7 +297,7 @@ fn second_difference_lanes(x0: &[f64], x1: &[f64], x2: &[f64], f: impl Fn(f64) -
             lanes[l] += f(c[l] - 2.0 * b[l] + a[l]);
         }
     }
-    let mut s = lane_total(&lanes);
+    let mut s = crate::lanes::total8(lanes);
     for i in n - n % SUM_LANES..n {
         s += f(x2[i] - 2.0 * x1[i] + x0[i]);
     }

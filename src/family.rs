@@ -272,7 +272,7 @@ fn third_difference_lanes(
             lanes[l] += f(d[l] - 3.0 * c[l] + 3.0 * b[l] - a[l]);
         }
     }
-    let mut s = (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+    let mut s = crate::lanes::total4(lanes);
     for i in n - n % 4..n {
         s += f(x3[i] - 3.0 * x2[i] + 3.0 * x1[i] - x0[i]);
     }
@@ -366,7 +366,7 @@ fn reflected_sum(
         let v = b - 2.0 * c + a;
         lanes[k % 4] += v * v;
     }
-    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
+    crate::lanes::total4(lanes)
 }
 
 #[cfg(test)]

@@ -40,6 +40,7 @@ pub mod error;
 pub mod estimate;
 pub mod family;
 pub mod fit;
+mod lanes;
 pub mod normal;
 pub mod par;
 pub mod quantile;

@@ -297,6 +297,7 @@ impl Trend {
 
 /// `sum k x`, `sum k x t`, `sum k x t^2` over the centred index `t`, in four lanes so the
 /// sums do not wait on each other's additions.
+#[inline(always)]
 fn trend_sums(x: &[f64], centre: f64, inv_half: f64, k: f64) -> [f64; 3] {
     let (mut sx, mut sxt, mut sxt2) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
     let mut chunks = x.chunks_exact(4);
@@ -311,7 +312,7 @@ fn trend_sums(x: &[f64], centre: f64, inv_half: f64, k: f64) -> [f64; 3] {
         }
         base += 4.0;
     }
-    let lanes = |a: [f64; 4]| (a[0] + a[1]) + (a[2] + a[3]);
+    let lanes = crate::lanes::total4;
     let mut out = [lanes(sx), lanes(sxt), lanes(sxt2)];
     for (l, &v) in chunks.remainder().iter().enumerate() {
         let t = (base + l as f64) * inv_half;
@@ -330,6 +331,7 @@ avx2_dispatch! {
 
 /// `(sum e, sum e^2, sum e_i e_{i+1}, e_last)` of the residuals `e` from `x[1..]` on, given
 /// the first residual.
+#[inline(always)]
 fn lag1_sums(x: &[f64], trend: &Trend, first: f64) -> [f64; 4] {
     let (mut sum, mut sq, mut cross) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
     let mut prev = first;
@@ -350,7 +352,7 @@ fn lag1_sums(x: &[f64], trend: &Trend, first: f64) -> [f64; 4] {
         prev = e[3];
         i += 4.0;
     }
-    let lanes = |a: [f64; 4]| (a[0] + a[1]) + (a[2] + a[3]);
+    let lanes = crate::lanes::total4;
     let (mut sum, mut sq, mut cross) =
         (lanes(sum) + first, lanes(sq) + first * first, lanes(cross));
     for &v in chunks.remainder() {
