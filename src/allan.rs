@@ -5,6 +5,7 @@
 
 use rayon::prelude::*;
 
+use crate::dd::Dd;
 use crate::error::{check_finite, check_positive, Cancel, Error, Result};
 
 /// One deviation point: `(adev, number of terms)`.
@@ -58,19 +59,20 @@ pub fn oadev_with_phase(
     Ok((out, phase))
 }
 
-/// The power of two that brings `rate` (at least 3 finite samples) to order one, and the
-/// sum of the samples when no scaling is needed (one parallel pass over fixed blocks, so
-/// the sum does not depend on the thread count).
-fn rate_scale_and_sum(rate: &[f64]) -> Result<(i32, Option<f64>)> {
+/// The power of two that brings `rate` (at least 3 finite samples) to order one, and when
+/// no scaling is needed the double-double sum of each SCAN_BLOCK block (one parallel pass
+/// over fixed blocks, so nothing depends on the thread count; the phase's mean and block
+/// offsets come from these sums, so the phase pass is the rate's only other read).
+fn rate_scale_and_sums(rate: &[f64]) -> Result<(i32, Option<Vec<Dd>>)> {
     if rate.len() < 3 {
         return Err(Error::invalid(
             "y",
             format!("needs at least 3 samples, got {}", rate.len()),
         ));
     }
-    let blocks: Option<Vec<(f64, f64)>> = rate
+    let blocks: Option<Vec<(f64, Dd)>> = rate
         .par_chunks(SCAN_BLOCK)
-        .map(|b| crate::scale::finite_max_abs(b).map(|top| (top, crate::estimate::lane_sum(b))))
+        .map(|b| crate::scale::finite_max_abs(b).map(|top| (top, crate::dd::sum(b))))
         .collect();
     let Some(blocks) = blocks else {
         check_finite("y", rate)?;
@@ -80,8 +82,13 @@ fn rate_scale_and_sum(rate: &[f64]) -> Result<(i32, Option<f64>)> {
     let shift = crate::scale::shift_for(max_abs);
     Ok((
         shift,
-        (shift == 0).then(|| blocks.iter().map(|b| b.1).sum()),
+        (shift == 0).then(|| blocks.into_iter().map(|b| b.1).collect()),
     ))
+}
+
+/// The double-double sum of each SCAN_BLOCK block of `rate`.
+fn block_sums(rate: &[f64]) -> Vec<Dd> {
+    rate.par_chunks(SCAN_BLOCK).map(crate::dd::sum).collect()
 }
 
 /// The phase of `rate / 2^shift` in units of tau0, `[0, cumsum(rate - mean)]`: tau0 cancels
@@ -89,17 +96,16 @@ fn rate_scale_and_sum(rate: &[f64]) -> Result<(i32, Option<f64>)> {
 /// put back at the end (docs/theory.md, "Scale").
 pub(crate) fn unit_phase(rate: &[f64], shift: i32, cancel: &Cancel) -> Result<Vec<f64>> {
     let rate = crate::scale::scaled(rate, shift);
-    let mean = crate::estimate::lane_sum(&rate) / rate.len() as f64;
-    let phase = phase_of(&rate, mean, cancel);
+    let phase = phase_of(&rate, &block_sums(&rate), cancel);
     cancel.check()?;
     Ok(phase)
 }
 
-/// `(shift, unit_phase)`, the shift's pass also giving the mean.
+/// `(shift, unit_phase)`, the shift's pass also giving the block sums.
 pub(crate) fn shift_and_unit_phase(rate: &[f64], cancel: &Cancel) -> Result<(i32, Vec<f64>)> {
-    match rate_scale_and_sum(rate)? {
-        (0, Some(sum)) => {
-            let phase = phase_of(rate, sum / rate.len() as f64, cancel);
+    match rate_scale_and_sums(rate)? {
+        (0, Some(sums)) => {
+            let phase = phase_of(rate, &sums, cancel);
             cancel.check()?;
             Ok((0, phase))
         }
@@ -110,45 +116,46 @@ pub(crate) fn shift_and_unit_phase(rate: &[f64], cancel: &Cancel) -> Result<(i32
 /// Rate samples per block of the parallel prefix sum.
 const SCAN_BLOCK: usize = 1 << 16;
 
-/// The phase in units of tau0, `x = [0, cumsum(rate - mean)]`, as a blocked parallel scan: the
-/// block totals first, then each block's running sum from its offset (a fixed split, so the
-/// result does not depend on the thread count).
-fn phase_of(rate: &[f64], mean: f64, cancel: &Cancel) -> Vec<f64> {
-    let totals: Vec<f64> = rate
-        .par_chunks(SCAN_BLOCK)
-        .map(|block| {
-            let mut lanes = [0.0f64; 4];
-            let mut chunks = block.chunks_exact(4);
-            for c in &mut chunks {
-                for (lane, y) in lanes.iter_mut().zip(c) {
-                    *lane += y - mean;
-                }
-            }
-            let tail: f64 = chunks.remainder().iter().map(|y| y - mean).sum();
-            crate::lanes::total4(lanes) + tail
-        })
-        .collect();
-    let mut offsets = Vec::with_capacity(totals.len());
-    let mut running = 0.0;
-    for t in totals {
-        offsets.push(running);
-        running += t;
+/// The phase in units of tau0, `x = [0, cumsum(rate - mean)]`, from the double-double sums
+/// `S_b` of the SCAN_BLOCK blocks of `rate` (`block_sums`): the mean is `sum S_b / N`, and
+/// block `b` starts from `sum_{c < b} (S_c - len_c mean)`, exact in double-double whatever
+/// the rate's bias; each block's running sum of `rate - mean` is then written once, from
+/// its offset, into memory that is not zeroed first (a fixed split, so the result does not
+/// depend on the thread count).
+fn phase_of(rate: &[f64], sums: &[Dd], cancel: &Cancel) -> Vec<f64> {
+    let total = sums.iter().fold(Dd::from(0.0), |t, &s| t + s);
+    let mean = total.to_f64() / rate.len() as f64;
+    let mut offsets = Vec::with_capacity(sums.len());
+    let mut running = Dd::from(0.0);
+    for (&s, block) in sums.iter().zip(rate.chunks(SCAN_BLOCK)) {
+        offsets.push(running.to_f64());
+        running = running + s - Dd::from(block.len() as f64) * mean;
     }
-    let mut phase = vec![0.0; rate.len() + 1];
-    phase[1..]
+    let len = rate.len() + 1;
+    let mut phase: Vec<f64> = Vec::with_capacity(len);
+    let out = &mut phase.spare_capacity_mut()[..len];
+    out[0].write(0.0);
+    out[1..]
         .par_chunks_mut(SCAN_BLOCK)
         .zip(rate.par_chunks(SCAN_BLOCK))
         .zip(offsets)
         .for_each(|((out, block), offset)| {
             if cancel.is_set() {
+                // still written: the caller reads the cancel flag, not the values
+                out.iter_mut().for_each(|x| {
+                    x.write(0.0);
+                });
                 return;
             }
             let mut acc = offset;
             for (x, y) in out.iter_mut().zip(block) {
                 acc += y - mean;
-                *x = acc;
+                x.write(acc);
             }
         });
+    // SAFETY: out[0] and every chunk of out[1..] (which cover it, one rate block each) were
+    // written above, so all `len` elements are initialised.
+    unsafe { phase.set_len(len) };
     phase
 }
 
@@ -358,7 +365,7 @@ mod tests {
             .map(|i| ((i * 31) % 17) as f64 - 8.0)
             .collect();
         let mean = rate.iter().sum::<f64>() / rate.len() as f64;
-        let phase = phase_of(&rate, mean, &Cancel::new());
+        let phase = phase_of(&rate, &block_sums(&rate), &Cancel::new());
         let mut acc = 0.0;
         assert_eq!(phase[0], 0.0);
         for (i, y) in rate.iter().enumerate() {
@@ -369,8 +376,30 @@ mod tests {
             .num_threads(1)
             .build()
             .unwrap()
-            .install(|| phase_of(&rate, mean, &Cancel::new()));
+            .install(|| phase_of(&rate, &block_sums(&rate), &Cancel::new()));
         assert_eq!(one_thread, phase);
+    }
+
+    #[test]
+    fn phase_under_a_large_bias_is_the_exact_running_sum() {
+        // a rate-biased record: 1e8 plus milli-units; every y - mean is exact (Sterbenz), so
+        // the phase must be the running sum of those differences to the rounding of its own
+        // size, block offsets included
+        let rate: Vec<f64> = (0..3 * SCAN_BLOCK + 11)
+            .map(|i| 1e8 + (((i * 31) % 17) as f64 - 8.0) * 1e-3)
+            .collect();
+        let phase = phase_of(&rate, &block_sums(&rate), &Cancel::new());
+        let mean = crate::dd::sum(&rate).to_f64() / rate.len() as f64;
+        let mut exact = Dd::from(0.0);
+        for (i, y) in rate.iter().enumerate() {
+            exact = exact + Dd::from(y - mean);
+            let want = exact.to_f64();
+            assert!(
+                (phase[i + 1] - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                "i = {i}: {} against {want}",
+                phase[i + 1]
+            );
+        }
     }
 
     #[test]

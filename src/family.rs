@@ -113,15 +113,26 @@ const LANES: usize = 8;
 /// `sum_j W_j^2` for every factor of `ms`, `W_j = sum_{i=j}^{j+m-1} s_i` the window sums of
 /// the second differences `s_i = x_{i+2m} - 2 x_{i+m} + x_i`. Consecutive windows differ by
 /// a third difference, `W_{j+1} = W_j + d_j`, `d_j = x_{j+3m} - 3 x_{j+2m} + 3 x_{j+m} - x_j`:
-/// `W_0` is summed directly, the block totals of `d` give `W` at every block start, and
-/// each block carries `W` forward from there, eight windows at a time (`window_squares`);
-/// both passes run over cache blocks shared by all factors (`allan::blocked_map`). `W` stays
-/// the size of a window sum, so it keeps its digits (no running sum of the phase).
+/// `W` at each block start is summed directly when `m <= BLOCK` (its `3m` phase points are
+/// the block's own, so this costs less than a pass over `d`); for longer windows `W_0` is
+/// summed directly and a first pass of block totals of `d` carries it to every block start.
+/// Each block carries `W` forward from its start, eight windows at a time
+/// (`window_squares`); both passes run over cache blocks shared by all factors
+/// (`allan::blocked_map`). `W` stays the size of a window sum, so it keeps its digits (no
+/// running sum of the phase).
 fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
     use crate::allan::{blocked_map, BLOCK};
     let n = x.len();
+    let window_at = |j: usize, m: usize| {
+        crate::allan::second_difference_plain_sum(
+            &x[j..j + m],
+            &x[j + m..j + 2 * m],
+            &x[j + 2 * m..j + 3 * m],
+        )
+    };
+    let carried: Vec<usize> = ms.iter().copied().filter(|&m| m > BLOCK).collect();
     let totals = blocked_map(
-        ms,
+        &carried,
         |m| n - 3 * m,
         |a, b, m| {
             third_difference_plain_dispatch(
@@ -133,12 +144,11 @@ fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
         },
         cancel,
     );
-    let w_start: Vec<Vec<f64>> = ms
+    let w_start: Vec<Vec<f64>> = carried
         .iter()
         .zip(&totals)
         .map(|(&m, d)| {
-            let mut w =
-                crate::allan::second_difference_plain_sum(&x[..m], &x[m..2 * m], &x[2 * m..3 * m]);
+            let mut w = window_at(0, m);
             let mut starts = Vec::with_capacity(d.len() + 1);
             starts.push(w);
             for t in d {
@@ -149,18 +159,19 @@ fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
         })
         .collect();
     let index: std::collections::HashMap<usize, usize> =
-        ms.iter().enumerate().map(|(k, &m)| (m, k)).collect();
+        carried.iter().enumerate().map(|(k, &m)| (m, k)).collect();
     crate::allan::blocked_sums(
         ms,
         |m| n + 1 - 3 * m,
-        |a, b, m| window_squares_dispatch(x, m, a, b, w_start[index[&m]][a / BLOCK]),
+        |a, b, m| {
+            let w0 = match index.get(&m) {
+                Some(&k) => w_start[k][a / BLOCK],
+                None => window_at(a, m),
+            };
+            window_squares(x, m, a, b, w0)
+        },
         cancel,
     )
-}
-
-avx2_dispatch! {
-    /// `window_squares` on the widest vectors the CPU has.
-    fn window_squares_dispatch(x: &[f64], m: usize, j0: usize, j1: usize, w0: f64) -> f64 = window_squares
 }
 
 thread_local! {
@@ -172,7 +183,6 @@ thread_local! {
 /// `sum_{j0 <= j < j1} W_j^2` from `W_{j0} = w0` (see `modified_sums`): the third
 /// differences `d` of the block, their sums of four, then eight chains `W_{j+8} = W_j + d_j
 /// + ... + d_{j+7}` side by side.
-#[inline(always)]
 fn window_squares(x: &[f64], m: usize, j0: usize, j1: usize, w0: f64) -> f64 {
     WINDOW_SCRATCH.with_borrow_mut(|buf| {
         let count = j1 - j0;
@@ -180,8 +190,15 @@ fn window_squares(x: &[f64], m: usize, j0: usize, j1: usize, w0: f64) -> f64 {
             buf.resize(2 * count, 0.0);
         }
         let (d, four) = buf.split_at_mut(count);
-        window_squares_in(x, m, j0, count, w0, d, four)
+        // the dispatch inside the closure: code the closure calls is not compiled for AVX2
+        // by a `target_feature` function around `with_borrow_mut` (that ran at SSE2 speed)
+        window_squares_dispatch(x, m, j0, count, w0, d, four)
     })
+}
+
+avx2_dispatch! {
+    /// `window_squares_in` on the widest vectors the CPU has.
+    fn window_squares_dispatch(x: &[f64], m: usize, j0: usize, count: usize, w0: f64, d: &mut [f64], four: &mut [f64]) -> f64 = window_squares_in
 }
 
 #[inline(always)]
@@ -218,21 +235,22 @@ fn window_squares_in(
         for l in 1..LANES {
             v[l] = v[l - 1] + d[l - 1];
         }
-        for c in 0..groups {
+        // one slice per step (one bounds check), so that the chains stay in vector registers
+        for k in (0..(groups - 1) * LANES).step_by(LANES) {
+            let q = &four[k..k + LANES + 4];
             for l in 0..LANES {
                 acc[l] += v[l] * v[l];
+                v[l] += q[l] + q[l + 4];
             }
-            if c + 1 < groups {
-                let k = c * LANES;
-                for l in 0..LANES {
-                    v[l] += four[k + l] + four[k + l + 4];
-                }
-            }
+        }
+        for l in 0..LANES {
+            acc[l] += v[l] * v[l];
         }
         tail_start = groups * LANES;
         w = v[LANES - 1] + d[tail_start - 1];
     }
-    let mut sum = acc.iter().sum::<f64>();
+    // black_box: see `lanes` (the sum in lane order would make the chains 2-wide)
+    let mut sum = std::hint::black_box(acc).iter().sum::<f64>();
     if tail_start < count {
         for &step in &d[tail_start..nd] {
             sum += w * w;
