@@ -5,7 +5,6 @@
 
 use rayon::prelude::*;
 
-use crate::dd::Dd;
 use crate::error::{check_finite, check_positive, Cancel, Error, Result};
 
 /// One deviation point: `(adev, number of terms)`.
@@ -59,36 +58,85 @@ pub fn oadev_with_phase(
     Ok((out, phase))
 }
 
+/// The sums of one rate pass: `max |y|` and, per SCAN_BLOCK block, `sum (y - c)` about the
+/// first sample `c` (so that a rate's bias costs no digits; see `phase_of`).
+struct RateSums {
+    reference: f64,
+    blocks: Vec<f64>,
+}
+
 /// The power of two that brings `rate` (at least 3 finite samples) to order one, and when
-/// no scaling is needed the double-double sum of each SCAN_BLOCK block (one parallel pass
-/// over fixed blocks, so nothing depends on the thread count; the phase's mean and block
-/// offsets come from these sums, so the phase pass is the rate's only other read).
-fn rate_scale_and_sums(rate: &[f64]) -> Result<(i32, Option<Vec<Dd>>)> {
+/// no scaling is needed the block sums about the first sample (one parallel pass over fixed
+/// blocks, so nothing depends on the thread count; the phase's mean and block offsets come
+/// from these sums, so the phase pass is the rate's only other read).
+fn rate_scale_and_sums(rate: &[f64]) -> Result<(i32, Option<RateSums>)> {
     if rate.len() < 3 {
         return Err(Error::invalid(
             "y",
             format!("needs at least 3 samples, got {}", rate.len()),
         ));
     }
-    let blocks: Option<Vec<(f64, Dd)>> = rate
+    let reference = rate[0];
+    let blocks: Vec<(f64, f64)> = rate
         .par_chunks(SCAN_BLOCK)
-        .map(|b| crate::scale::finite_max_abs(b).map(|top| (top, crate::dd::sum(b))))
+        .map(|b| max_abs_and_sum(b, reference))
         .collect();
-    let Some(blocks) = blocks else {
+    let sums_finite = blocks.iter().all(|b| b.0.is_finite() && b.1.is_finite());
+    let max_abs = if sums_finite {
+        blocks.iter().fold(0.0f64, |m, b| m.max(b.0))
+    } else {
+        // a NaN or infinity, or sums of finite values beyond f64 (which need a scale)
         check_finite("y", rate)?;
-        return Err(Error::NonFinite { arg: "y", index: 0 });
+        crate::scale::finite_max_abs(rate).unwrap_or(f64::MAX)
     };
-    let max_abs = blocks.iter().fold(0.0f64, |m, b| m.max(b.0));
     let shift = crate::scale::shift_for(max_abs);
     Ok((
         shift,
-        (shift == 0).then(|| blocks.into_iter().map(|b| b.1).collect()),
+        (shift == 0).then(|| RateSums {
+            reference,
+            blocks: blocks.into_iter().map(|b| b.1).collect(),
+        }),
     ))
 }
 
-/// The double-double sum of each SCAN_BLOCK block of `rate`.
-fn block_sums(rate: &[f64]) -> Vec<Dd> {
-    rate.par_chunks(SCAN_BLOCK).map(crate::dd::sum).collect()
+/// `RateSums` of an already scaled rate.
+fn block_sums(rate: &[f64]) -> RateSums {
+    let reference = rate[0];
+    RateSums {
+        reference,
+        blocks: rate
+            .par_chunks(SCAN_BLOCK)
+            .map(|b| max_abs_and_sum(b, reference).1)
+            .collect(),
+    }
+}
+
+avx2_dispatch! {
+    /// `(max |v|, sum (v - reference))` of one block, in four lanes; a NaN or infinity
+    /// makes the sum non-finite (the max alone may miss a NaN).
+    fn max_abs_and_sum(values: &[f64], reference: f64) -> (f64, f64) = max_abs_and_sum_generic
+}
+
+#[inline(always)]
+fn max_abs_and_sum_generic(values: &[f64], reference: f64) -> (f64, f64) {
+    let (mut top, mut sum) = ([0.0f64; 4], [0.0f64; 4]);
+    let mut chunks = values.chunks_exact(4);
+    for c in &mut chunks {
+        for l in 0..4 {
+            let a = c[l].abs();
+            // a select, not f64::max: one vector max instruction (NaN is caught by the sum)
+            top[l] = if a > top[l] { a } else { top[l] };
+            sum[l] += c[l] - reference;
+        }
+    }
+    let mut top = top.iter().fold(0.0f64, |m, &t| if t > m { t } else { m });
+    let mut sum = crate::lanes::total4(sum);
+    for &v in chunks.remainder() {
+        let a = v.abs();
+        top = if a > top { a } else { top };
+        sum += v - reference;
+    }
+    (top, sum)
 }
 
 /// The phase of `rate / 2^shift` in units of tau0, `[0, cumsum(rate - mean)]`: tau0 cancels
@@ -116,20 +164,22 @@ pub(crate) fn shift_and_unit_phase(rate: &[f64], cancel: &Cancel) -> Result<(i32
 /// Rate samples per block of the parallel prefix sum.
 const SCAN_BLOCK: usize = 1 << 16;
 
-/// The phase in units of tau0, `x = [0, cumsum(rate - mean)]`, from the double-double sums
-/// `S_b` of the SCAN_BLOCK blocks of `rate` (`block_sums`): the mean is `sum S_b / N`, and
-/// block `b` starts from `sum_{c < b} (S_c - len_c mean)`, exact in double-double whatever
-/// the rate's bias; each block's running sum of `rate - mean` is then written once, from
-/// its offset, into memory that is not zeroed first (a fixed split, so the result does not
-/// depend on the thread count).
-fn phase_of(rate: &[f64], sums: &[Dd], cancel: &Cancel) -> Vec<f64> {
-    let total = sums.iter().fold(Dd::from(0.0), |t, &s| t + s);
-    let mean = total.to_f64() / rate.len() as f64;
-    let mut offsets = Vec::with_capacity(sums.len());
-    let mut running = Dd::from(0.0);
-    for (&s, block) in sums.iter().zip(rate.chunks(SCAN_BLOCK)) {
-        offsets.push(running.to_f64());
-        running = running + s - Dd::from(block.len() as f64) * mean;
+/// The phase in units of tau0, `x = [0, cumsum(rate - mean)]`, from the sums
+/// `S_b = sum (y - c)` of the SCAN_BLOCK blocks of `rate` about its first sample `c`
+/// (`RateSums`): the mean is `c + sum S_b / N`, and block `b` starts from
+/// `sum_{c < b} (S_c - len_c d)`, `d = mean - c` taken after the mean is rounded (so that
+/// the offsets are the sums of the same `y - mean` the blocks add); sums of deviations from
+/// the rate's level, so a large bias costs no digits. Each block's running sum of
+/// `rate - mean` is then written once, from its offset, into memory that is not zeroed first
+/// (a fixed split, so the result does not depend on the thread count).
+fn phase_of(rate: &[f64], sums: &RateSums, cancel: &Cancel) -> Vec<f64> {
+    let mean = sums.reference + sums.blocks.iter().sum::<f64>() / rate.len() as f64;
+    let excess = mean - sums.reference;
+    let mut offsets = Vec::with_capacity(sums.blocks.len());
+    let mut running = 0.0;
+    for (&s, block) in sums.blocks.iter().zip(rate.chunks(SCAN_BLOCK)) {
+        offsets.push(running);
+        running += s - block.len() as f64 * excess;
     }
     let len = rate.len() + 1;
     let mut phase: Vec<f64> = Vec::with_capacity(len);
@@ -389,15 +439,48 @@ mod tests {
             .map(|i| 1e8 + (((i * 31) % 17) as f64 - 8.0) * 1e-3)
             .collect();
         let phase = phase_of(&rate, &block_sums(&rate), &Cancel::new());
-        let mean = crate::dd::sum(&rate).to_f64() / rate.len() as f64;
-        let mut exact = Dd::from(0.0);
+        let c = rate[0];
+        let mean = c + rate.iter().map(|y| y - c).sum::<f64>() / rate.len() as f64;
+        let mut exact = crate::dd::Dd::from(0.0);
         for (i, y) in rate.iter().enumerate() {
-            exact = exact + Dd::from(y - mean);
+            exact = exact + crate::dd::Dd::from(y - mean);
             let want = exact.to_f64();
             assert!(
                 (phase[i + 1] - want).abs() <= 1e-12 * (1.0 + want.abs()),
                 "i = {i}: {} against {want}",
                 phase[i + 1]
+            );
+        }
+    }
+
+    #[test]
+    fn the_rate_pass_finds_non_finite_values_and_overflowing_sums() {
+        let cancel = Cancel::new();
+        let mut rate: Vec<f64> = (0..SCAN_BLOCK + 100).map(|i| (i % 7) as f64).collect();
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let index = SCAN_BLOCK + 50;
+            let saved = std::mem::replace(&mut rate[index], bad);
+            match oadev(&rate, 1.0, &[1, 2], &cancel) {
+                Err(Error::NonFinite { arg: "y", index: i }) => assert_eq!(i, index),
+                other => panic!("{bad}: {other:?}"),
+            }
+            rate[index] = saved;
+        }
+        // finite values whose sums overflow f64: the pass must take the scaled path
+        let huge: Vec<f64> = rate.iter().map(|v| (v - 3.0) * 1.5e307).collect();
+        let small: Vec<f64> = rate
+            .iter()
+            .map(|v| (v - 3.0) * 1.5e307 / 2f64.powi(1000))
+            .collect();
+        let (a, b) = (
+            oadev(&huge, 1.0, &[1, 4], &cancel).unwrap(),
+            oadev(&small, 1.0, &[1, 4], &cancel).unwrap(),
+        );
+        for (x, y) in a.iter().zip(&b) {
+            assert!(x.0.is_finite() && x.0 > 0.0);
+            assert!(
+                (x.0 / (y.0 * 2f64.powi(1000)) - 1.0).abs() < 1e-12,
+                "{x:?} {y:?}"
             );
         }
     }

@@ -89,41 +89,6 @@ impl std::ops::Mul<f64> for Dd {
     }
 }
 
-/// `sum(values)` as a double-double: four lanes of error-free additions (`two_sum`) and
-/// their rounding errors, so the result is the exact sum to ~2^-100 relative whatever the
-/// values' common offset; no FMA, so it vectorises to the same values on every CPU.
-#[inline(always)]
-fn sum_generic(values: &[f64]) -> Dd {
-    let (mut hi, mut lo) = ([0.0f64; 4], [0.0f64; 4]);
-    let mut chunks = values.chunks_exact(4);
-    for c in &mut chunks {
-        for l in 0..4 {
-            let (s, e) = two_sum(hi[l], c[l]);
-            hi[l] = s;
-            lo[l] += e;
-        }
-    }
-    // black_box: see `lanes` (the lanes' total would otherwise shape the loop)
-    let (hi, lo) = std::hint::black_box((hi, lo));
-    let mut total = Dd::from(0.0);
-    for l in 0..4 {
-        total = total
-            + Dd {
-                hi: hi[l],
-                lo: lo[l],
-            };
-    }
-    for &v in chunks.remainder() {
-        total = total + Dd::from(v);
-    }
-    total
-}
-
-avx2_dispatch! {
-    /// `sum_generic` on the widest vectors the CPU has.
-    pub fn sum(values: &[f64]) -> Dd = sum_generic
-}
-
 /// `g^k` as a double-double (exact for the integers used here).
 #[inline]
 pub fn int_pow(g: f64, k: usize) -> Dd {
@@ -145,22 +110,5 @@ mod tests {
         let p = int_pow(123_456_789.0, 3); // 1.88e24, not exact in f64
         let q = p - int_pow(123_456_789.0, 2) * 123_456_788.0;
         assert_eq!(q.to_f64(), 123_456_789.0f64 * 123_456_789.0);
-    }
-
-    #[test]
-    fn sum_is_exact_under_a_large_offset() {
-        // 1e15 + k/8 for k = 0..1001, each exact: their partial sums need up to 63 bits
-        let values: Vec<f64> = (0..1001).map(|k| 1e15 + k as f64 / 8.0).collect();
-        let exact = Dd::from(1001e15) + Dd::from(1000.0 * 1001.0 / 2.0 / 8.0);
-        let s = sum(&values);
-        assert_eq!((s - exact).to_f64(), 0.0);
-        let plain: f64 = values.iter().sum();
-        assert_ne!(
-            Dd::from(plain) - exact,
-            Dd::from(0.0),
-            "a plain sum rounds here"
-        );
-        assert_eq!(sum(&values[..3]).to_f64(), 3e15 + 3.0 / 8.0);
-        assert_eq!(sum(&[]).to_f64(), 0.0);
     }
 }

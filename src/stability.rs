@@ -425,9 +425,10 @@ pub fn noise_id(
 }
 
 /// `noise_id` read from the phase `ph` (length N + 1, any offset or linear trend, as
-/// `allan::oadev_with_phase` gives it) in O(N / af): for frequency data the block averages
-/// are `(ph[(j+1) af] - ph[j af]) / af`, for phase data the decimated `ph[j af]` (a linear
-/// trend is removed by the degree-2 detrend).
+/// `allan::oadev_with_phase` gives it) in O(N / af): for frequency data the block sums
+/// `ph[(j+1) af] - ph[j af]` (the averages times `af`: the identification is a ratio of
+/// sums, so the scale does not matter and no division is spent per point), for phase data
+/// the decimated `ph[j af]` (a linear trend is removed by the degree-2 detrend).
 pub fn noise_id_from_phase(
     ph: &[f64],
     af: usize,
@@ -442,9 +443,7 @@ pub fn noise_id_from_phase(
     let v: Vec<f64> = if phase {
         (0..points).map(|j| ph[j * af]).collect()
     } else {
-        (0..points)
-            .map(|j| (ph[(j + 1) * af] - ph[j * af]) / af as f64)
-            .collect()
+        (0..points).map(|j| ph[(j + 1) * af] - ph[j * af]).collect()
     };
     identify(&v, phase, dmin, dmax)
 }
