@@ -217,45 +217,188 @@ pub(crate) const BLOCK: usize = 4096;
 /// Blocks per parallel task; a fixed split, so the sums do not depend on the thread count.
 const BLOCKS_PER_TASK: usize = 32;
 
+/// Factors summed together by `doubling_chain_block`: `m, 2m, .., 2^(CHAIN - 1) m` read
+/// CHAIN + 2 streams (`x[i + 2^k m]` is `x[i + 2m']` of one factor and `x[i + m']` of the
+/// next) instead of 3 CHAIN, and keep their 2 CHAIN accumulators in vector registers.
+const CHAIN: usize = 4;
+
 /// `sum_i (x[i+2m] - 2 x[i+m] + x[i])^2` over `i < len(x) - 2m`, for every `m` of `ms`
-/// (each `2m < len(x)`).
+/// (each `2m < len(x)`). Factors that double one another (the octave taus) are summed
+/// CHAIN at a time over each full block (`doubling_chain_block`), the rest one by one; both
+/// give a factor the same lanes in the same order, so the sums do not depend on which
+/// other factors were asked for.
 fn second_difference_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
     let len = x.len();
-    blocked_sums(
-        ms,
-        |m| len - 2 * m,
-        |start, end, m| {
-            block_sum_dispatch(
-                &x[start..end],
-                &x[start + m..end + m],
-                &x[start + 2 * m..end + 2 * m],
-            )
+    let terms = |m: usize| len - 2 * m;
+    let one = |start: usize, end: usize, m: usize| {
+        block_sum_dispatch(
+            &x[start..end],
+            &x[start + m..end + m],
+            &x[start + 2 * m..end + 2 * m],
+        )
+    };
+    let (chains, single) = doubling_chains(ms);
+    let longest = ms.iter().map(|&m| terms(m)).max().unwrap_or(0);
+    blocked_sums_with(
+        ms.len(),
+        longest,
+        |start, emit| {
+            for chain in &chains {
+                let m = ms[chain[0]];
+                // the longest factor has the fewest terms: the chain needs a full block of it
+                if start + BLOCK <= terms(ms[chain[CHAIN - 1]]) {
+                    let sums = doubling_chain_dispatch(x, start, m);
+                    chain.iter().zip(sums).for_each(|(&i, s)| emit(i, s));
+                } else {
+                    for &i in chain {
+                        let end = (start + BLOCK).min(terms(ms[i]));
+                        if start < end {
+                            emit(i, one(start, end, ms[i]));
+                        }
+                    }
+                }
+            }
+            for &i in &single {
+                let end = (start + BLOCK).min(terms(ms[i]));
+                if start < end {
+                    emit(i, one(start, end, ms[i]));
+                }
+            }
         },
         cancel,
     )
+}
+
+/// The indices of `ms` split into runs of CHAIN factors `m, 2m, 4m, ..` (taken from the
+/// smallest factor up) and the rest.
+fn doubling_chains(ms: &[usize]) -> (Vec<[usize; CHAIN]>, Vec<usize>) {
+    let index: std::collections::HashMap<usize, usize> =
+        ms.iter().enumerate().map(|(i, &m)| (m, i)).collect();
+    let mut order: Vec<usize> = (0..ms.len()).collect();
+    order.sort_by_key(|&i| ms[i]);
+    let mut used = vec![false; ms.len()];
+    let (mut chains, mut single) = (Vec::new(), Vec::new());
+    for &i in &order {
+        if used[i] {
+            continue;
+        }
+        let mut run = vec![i];
+        while run.len() < CHAIN {
+            let next = ms[*run.last().unwrap_or(&i)].checked_mul(2);
+            match next.and_then(|m| index.get(&m)) {
+                Some(&j) if !used[j] => run.push(j),
+                _ => break,
+            }
+        }
+        if run.len() == CHAIN {
+            run.iter().for_each(|&j| used[j] = true);
+            let mut chain = [0; CHAIN];
+            chain.copy_from_slice(&run);
+            chains.push(chain);
+        } else {
+            used[i] = true;
+            single.push(i);
+        }
+    }
+    (chains, single)
+}
+
+/// `block_sum` of the full block at `start` for the factors `m, 2m, .., 2^(CHAIN-1) m`
+/// together, on the fastest kernel this CPU has: factor `k` reads `x[i]`, `x[i + 2^k m]`,
+/// `x[i + 2^(k+1) m]` with the same lanes and operations as `block_sum` (a full block has
+/// no tail), so the same values. Needs `start + 2^CHAIN m + BLOCK <= len(x)`.
+fn doubling_chain_dispatch(x: &[f64], start: usize, m: usize) -> [f64; CHAIN] {
+    let streams: [&[f64]; CHAIN + 2] = std::array::from_fn(|j| {
+        let o = if j == 0 {
+            start
+        } else {
+            start + (m << (j - 1))
+        };
+        &x[o..o + BLOCK]
+    });
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { doubling_chain_avx2(&streams) };
+    }
+    doubling_chain_generic(&streams)
+}
+
+/// `doubling_chain_dispatch` on any CPU: `streams[0]` is `x[i]`, `streams[j]` is
+/// `x[i + 2^(j-1) m]`, each BLOCK long.
+fn doubling_chain_generic(streams: &[&[f64]; CHAIN + 2]) -> [f64; CHAIN] {
+    let mut lanes = [[0.0f64; SUM_LANES]; CHAIN];
+    for base in (0..BLOCK).step_by(SUM_LANES) {
+        for (k, lane) in lanes.iter_mut().enumerate() {
+            let (a, b, c) = (streams[0], streams[k + 1], streams[k + 2]);
+            for l in 0..SUM_LANES {
+                let v = c[base + l] - 2.0 * b[base + l] + a[base + l];
+                lane[l] += v * v;
+            }
+        }
+    }
+    lanes.map(crate::lanes::total8)
+}
+
+/// The same with AVX2 intrinsics: lanes 0..4 and 4..8 of each factor in two registers,
+/// and the generic kernel's operations in its order (no FMA), so bit-identical results.
+/// LLVM vectorises the generic loop across the factors instead of along the data (3x
+/// slower than one factor at a time), hence the intrinsics.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn doubling_chain_avx2(streams: &[&[f64]; CHAIN + 2]) -> [f64; CHAIN] {
+    use std::arch::x86_64::*;
+    assert!(
+        streams.iter().all(|s| s.len() >= BLOCK),
+        "streams shorter than a block"
+    );
+    let ptr: [*const f64; CHAIN + 2] = streams.map(|s| s.as_ptr());
+    let two = _mm256_set1_pd(2.0);
+    let mut acc = [[_mm256_setzero_pd(); 2]; CHAIN];
+    for base in (0..BLOCK).step_by(SUM_LANES) {
+        // SAFETY: base + SUM_LANES <= BLOCK <= every stream's length (asserted above).
+        let load = |j: usize, h: usize| unsafe { _mm256_loadu_pd(ptr[j].add(base + 4 * h)) };
+        let a = [load(0, 0), load(0, 1)];
+        let mut b = [load(1, 0), load(1, 1)];
+        for (k, acc) in acc.iter_mut().enumerate() {
+            let c = [load(k + 2, 0), load(k + 2, 1)];
+            for h in 0..2 {
+                let v = _mm256_add_pd(_mm256_sub_pd(c[h], _mm256_mul_pd(two, b[h])), a[h]);
+                acc[h] = _mm256_add_pd(acc[h], _mm256_mul_pd(v, v));
+            }
+            b = c;
+        }
+    }
+    acc.map(|[lo, hi]| {
+        let mut lanes = [0.0f64; SUM_LANES];
+        // SAFETY: lanes holds 2 x 4 f64.
+        unsafe {
+            _mm256_storeu_pd(lanes.as_mut_ptr(), lo);
+            _mm256_storeu_pd(lanes.as_mut_ptr().add(4), hi);
+        }
+        crate::lanes::total8(lanes)
+    })
 }
 
 /// The traversal both `blocked_sums` and `blocked_map` make: the blocks `[start, end)` of
 /// `0..terms(m)` (`start = b BLOCK`) in tasks of BLOCKS_PER_TASK blocks, every factor
 /// evaluated on one cache block before the next, so the shifted streams of all factors are
 /// read while the block is in cache; a fixed split, so nothing depends on the thread count.
-/// `visit(state, i, value)` gets `kernel(start, end, ms[i])` of each block in block order;
-/// returns each task's state, in task order.
-fn blocked_tasks<T, K, S, V>(
-    ms: &[usize],
-    terms: T,
-    kernel: K,
+/// `block(start, emit)` emits `(i, value)` for the factors `ms[i]` of the block at `start`
+/// (`each_factor`: `kernel(start, end, ms[i])`); `visit(state, i, value)` gets them in
+/// block order. Returns each task's state, in task order.
+fn blocked_tasks<B, S, V>(
+    longest: usize,
+    block: B,
     new: impl Fn() -> S + Sync,
     visit: V,
     cancel: &Cancel,
 ) -> Vec<S>
 where
-    T: Fn(usize) -> usize + Sync,
-    K: Fn(usize, usize, usize) -> f64 + Sync,
+    B: Fn(usize, &mut dyn FnMut(usize, f64)) + Sync,
     S: Send,
     V: Fn(&mut S, usize, f64) + Sync,
 {
-    let longest = ms.iter().map(|&m| terms(m)).max().unwrap_or(0);
     let tasks = longest.div_ceil(BLOCK * BLOCKS_PER_TASK);
     (0..tasks)
         .into_par_iter()
@@ -267,16 +410,37 @@ where
             let first = task * BLOCKS_PER_TASK * BLOCK;
             let last = (first + BLOCKS_PER_TASK * BLOCK).min(longest);
             for start in (first..last).step_by(BLOCK) {
-                for (i, &m) in ms.iter().enumerate() {
-                    let end = (start + BLOCK).min(terms(m));
-                    if start < end {
-                        visit(&mut state, i, kernel(start, end, m));
-                    }
-                }
+                block(start, &mut |i, v| visit(&mut state, i, v));
             }
             state
         })
         .collect()
+}
+
+/// The `block` of `blocked_tasks` that evaluates `kernel(start, end, m)` for every factor
+/// `m` of `ms` whose range `0..terms(m)` reaches the block, and that range's longest.
+fn each_factor<'a, T, K>(
+    ms: &'a [usize],
+    terms: &'a T,
+    kernel: &'a K,
+) -> (
+    usize,
+    impl Fn(usize, &mut dyn FnMut(usize, f64)) + Sync + 'a,
+)
+where
+    T: Fn(usize) -> usize + Sync,
+    K: Fn(usize, usize, usize) -> f64 + Sync,
+{
+    let longest = ms.iter().map(|&m| terms(m)).max().unwrap_or(0);
+    let block = move |start: usize, emit: &mut dyn FnMut(usize, f64)| {
+        for (i, &m) in ms.iter().enumerate() {
+            let end = (start + BLOCK).min(terms(m));
+            if start < end {
+                emit(i, kernel(start, end, m));
+            }
+        }
+    };
+    (longest, block)
 }
 
 /// For every `m` of `ms`, `sum` of `kernel(start, end, m)` over the blocks of `0..terms(m)`
@@ -288,15 +452,23 @@ where
     T: Fn(usize) -> usize + Sync,
     K: Fn(usize, usize, usize) -> f64 + Sync,
 {
+    let (longest, block) = each_factor(ms, &terms, &kernel);
+    blocked_sums_with(ms.len(), longest, block, cancel)
+}
+
+/// `blocked_sums` of any `block` over `factors` factors (see `blocked_tasks`).
+fn blocked_sums_with<B>(factors: usize, longest: usize, block: B, cancel: &Cancel) -> Vec<f64>
+where
+    B: Fn(usize, &mut dyn FnMut(usize, f64)) + Sync,
+{
     let partials = blocked_tasks(
-        ms,
-        terms,
-        kernel,
-        || vec![0.0; ms.len()],
+        longest,
+        block,
+        || vec![0.0; factors],
         |sums: &mut Vec<f64>, i, v| sums[i] += v,
         cancel,
     );
-    (0..ms.len())
+    (0..factors)
         .map(|i| partials.iter().map(|p| p[i]).sum())
         .collect()
 }
@@ -308,10 +480,10 @@ where
     T: Fn(usize) -> usize + Sync,
     K: Fn(usize, usize, usize) -> f64 + Sync,
 {
+    let (longest, block) = each_factor(ms, &terms, &kernel);
     let partials = blocked_tasks(
-        ms,
-        &terms,
-        kernel,
+        longest,
+        block,
         || vec![Vec::with_capacity(BLOCKS_PER_TASK); ms.len()],
         |values: &mut Vec<Vec<f64>>, i, v| values[i].push(v),
         cancel,
@@ -518,5 +690,45 @@ mod tests {
             .unwrap()
             .install(|| second_difference_sums(&x, &ms, &Cancel::new()));
         assert_eq!(one_thread, blocked);
+    }
+
+    #[test]
+    fn doubling_chains_give_each_factor_its_own_sum() {
+        let len = 2 * BLOCK * BLOCKS_PER_TASK + 3 * BLOCK + 321;
+        let x: Vec<f64> = (0..len)
+            .map(|i| ((i * 7919) % 1009) as f64 * 0.01 + (i as f64).sqrt())
+            .collect();
+        // two chains of CHAIN (1..128), near misses (3, 6, 12 and 9000.. one short), factors
+        // near the end of the data (only partial blocks), and one out of order
+        let ms: Vec<usize> = [
+            256, 1, 2, 4, 8, 16, 32, 64, 128, 3, 6, 12, 9000, 18000, 36000,
+        ]
+        .into_iter()
+        .chain([(len - 1) / 8, (len - 1) / 4, (len - 1) / 2])
+        .collect();
+        let (chains, single) = doubling_chains(&ms);
+        assert_eq!(chains.len(), 2, "{chains:?}");
+        assert_eq!(chains[0].map(|i| ms[i]), [1, 2, 4, 8]);
+        assert_eq!(single.len(), ms.len() - 2 * CHAIN);
+        let together = second_difference_sums(&x, &ms, &Cancel::new());
+        for (&m, t) in ms.iter().zip(&together) {
+            let alone = second_difference_sums(&x, &[m], &Cancel::new())[0];
+            assert_eq!(t.to_bits(), alone.to_bits(), "m = {m}");
+        }
+        let one_thread = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(|| second_difference_sums(&x, &ms, &Cancel::new()));
+        assert_eq!(one_thread, together);
+        // the generic kernel (CPUs without AVX2) gives the same bits as the one dispatched here
+        for (start, m) in [(0, 1), (BLOCK, 3), (5 * BLOCK, 700)] {
+            let streams: [&[f64]; CHAIN + 2] = std::array::from_fn(|j| {
+                let o = if j == 0 { start } else { start + (m << (j - 1)) };
+                &x[o..o + BLOCK]
+            });
+            let generic = doubling_chain_generic(&streams).map(f64::to_bits);
+            assert_eq!(generic, doubling_chain_dispatch(&x, start, m).map(f64::to_bits));
+        }
     }
 }
