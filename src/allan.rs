@@ -238,10 +238,9 @@ fn second_difference_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> 
         )
     };
     let (chains, single) = doubling_chains(ms);
-    let longest = ms.iter().map(|&m| terms(m)).max().unwrap_or(0);
     blocked_sums_with(
         ms.len(),
-        longest,
+        longest(ms, terms),
         |start, emit| {
             for chain in &chains {
                 let m = ms[chain[0]];
@@ -418,29 +417,29 @@ where
 }
 
 /// The `block` of `blocked_tasks` that evaluates `kernel(start, end, m)` for every factor
-/// `m` of `ms` whose range `0..terms(m)` reaches the block, and that range's longest.
+/// `m` of `ms` whose range `0..terms(m)` reaches the block.
 fn each_factor<'a, T, K>(
     ms: &'a [usize],
     terms: &'a T,
     kernel: &'a K,
-) -> (
-    usize,
-    impl Fn(usize, &mut dyn FnMut(usize, f64)) + Sync + 'a,
-)
+) -> impl Fn(usize, &mut dyn FnMut(usize, f64)) + Sync + 'a
 where
     T: Fn(usize) -> usize + Sync,
     K: Fn(usize, usize, usize) -> f64 + Sync,
 {
-    let longest = ms.iter().map(|&m| terms(m)).max().unwrap_or(0);
-    let block = move |start: usize, emit: &mut dyn FnMut(usize, f64)| {
+    move |start: usize, emit: &mut dyn FnMut(usize, f64)| {
         for (i, &m) in ms.iter().enumerate() {
             let end = (start + BLOCK).min(terms(m));
             if start < end {
                 emit(i, kernel(start, end, m));
             }
         }
-    };
-    (longest, block)
+    }
+}
+
+/// The longest range `0..terms(m)` of the factors of `ms`.
+fn longest(ms: &[usize], terms: impl Fn(usize) -> usize) -> usize {
+    ms.iter().map(|&m| terms(m)).max().unwrap_or(0)
 }
 
 /// For every `m` of `ms`, `sum` of `kernel(start, end, m)` over the blocks of `0..terms(m)`
@@ -452,8 +451,8 @@ where
     T: Fn(usize) -> usize + Sync,
     K: Fn(usize, usize, usize) -> f64 + Sync,
 {
-    let (longest, block) = each_factor(ms, &terms, &kernel);
-    blocked_sums_with(ms.len(), longest, block, cancel)
+    let block = each_factor(ms, &terms, &kernel);
+    blocked_sums_with(ms.len(), longest(ms, &terms), block, cancel)
 }
 
 /// `blocked_sums` of any `block` over `factors` factors (see `blocked_tasks`).
@@ -480,10 +479,9 @@ where
     T: Fn(usize) -> usize + Sync,
     K: Fn(usize, usize, usize) -> f64 + Sync,
 {
-    let (longest, block) = each_factor(ms, &terms, &kernel);
     let partials = blocked_tasks(
-        longest,
-        block,
+        longest(ms, &terms),
+        each_factor(ms, &terms, &kernel),
         || vec![Vec::with_capacity(BLOCKS_PER_TASK); ms.len()],
         |values: &mut Vec<Vec<f64>>, i, v| values[i].push(v),
         cancel,
@@ -724,11 +722,18 @@ mod tests {
         // the generic kernel (CPUs without AVX2) gives the same bits as the one dispatched here
         for (start, m) in [(0, 1), (BLOCK, 3), (5 * BLOCK, 700)] {
             let streams: [&[f64]; CHAIN + 2] = std::array::from_fn(|j| {
-                let o = if j == 0 { start } else { start + (m << (j - 1)) };
+                let o = if j == 0 {
+                    start
+                } else {
+                    start + (m << (j - 1))
+                };
                 &x[o..o + BLOCK]
             });
             let generic = doubling_chain_generic(&streams).map(f64::to_bits);
-            assert_eq!(generic, doubling_chain_dispatch(&x, start, m).map(f64::to_bits));
+            assert_eq!(
+                generic,
+                doubling_chain_dispatch(&x, start, m).map(f64::to_bits)
+            );
         }
     }
 }
