@@ -215,7 +215,7 @@ fn phase_of(rate: &[f64], sums: &RateSums, cancel: &Cancel) -> Vec<f64> {
 /// up to ~10^4 fit the whole window in L2), instead of three full passes per factor.
 pub(crate) const BLOCK: usize = 4096;
 /// Blocks per parallel task; a fixed split, so the sums do not depend on the thread count.
-const BLOCKS_PER_TASK: usize = 32;
+pub(crate) const BLOCKS_PER_TASK: usize = 32;
 
 /// Factors summed together by `doubling_chain_block`: `m, 2m, .., 2^(CHAIN - 1) m` read
 /// CHAIN + 2 streams (`x[i + 2^k m]` is `x[i + 2m']` of one factor and `x[i + m']` of the
@@ -398,6 +398,28 @@ where
     S: Send,
     V: Fn(&mut S, usize, f64) + Sync,
 {
+    task_blocks(
+        longest,
+        new,
+        |state, start| block(start, &mut |i, v| visit(state, i, v)),
+        cancel,
+    )
+}
+
+/// The tasks of `blocked_tasks`: `step(state, start)` for the block starts of
+/// `0..longest` in BLOCKS_PER_TASK-block tasks, in order within a task, each task with its
+/// own `new()` state (which may carry a value from one block to the next); the states in
+/// task order.
+pub(crate) fn task_blocks<S, F>(
+    longest: usize,
+    new: impl Fn() -> S + Sync,
+    step: F,
+    cancel: &Cancel,
+) -> Vec<S>
+where
+    S: Send,
+    F: Fn(&mut S, usize) + Sync,
+{
     let tasks = longest.div_ceil(BLOCK * BLOCKS_PER_TASK);
     (0..tasks)
         .into_par_iter()
@@ -409,7 +431,7 @@ where
             let first = task * BLOCKS_PER_TASK * BLOCK;
             let last = (first + BLOCKS_PER_TASK * BLOCK).min(longest);
             for start in (first..last).step_by(BLOCK) {
-                block(start, &mut |i, v| visit(&mut state, i, v));
+                step(&mut state, start);
             }
             state
         })

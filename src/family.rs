@@ -113,16 +113,16 @@ const LANES: usize = 8;
 /// `sum_j W_j^2` for every factor of `ms`, `W_j = sum_{i=j}^{j+m-1} s_i` the window sums of
 /// the second differences `s_i = x_{i+2m} - 2 x_{i+m} + x_i`. Consecutive windows differ by
 /// a third difference, `W_{j+1} = W_j + d_j`, `d_j = x_{j+3m} - 3 x_{j+2m} + 3 x_{j+m} - x_j`:
-/// `W` at each block start is summed directly when `m <= BLOCK` (its `3m` phase points are
-/// the block's own, so this costs less than a pass over `d`); for longer windows `W_0` is
-/// summed directly and a first pass of block totals of `d` carries it to every block start.
-/// Each block carries `W` forward from its start, eight windows at a time
-/// (`window_squares`); both passes run over cache blocks shared by all factors
-/// (`allan::blocked_map`). `W` stays the size of a window sum, so it keeps its digits (no
+/// each cache block (shared by all factors, `allan::task_blocks`) carries `W` forward eight
+/// windows at a time (`window_squares`) and hands its last window, plus one step, to the
+/// next block of its task. A task's first `W` is summed directly when `3m` is at most a
+/// task's length (cheaper than a pass over `d`), else a first pass of block totals of `d`
+/// carries `W_0` to it. `W` stays the size of a window sum, so it keeps its digits (no
 /// running sum of the phase).
 fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
-    use crate::allan::{blocked_map, BLOCK};
+    use crate::allan::{blocked_map, task_blocks, BLOCK, BLOCKS_PER_TASK};
     let n = x.len();
+    let terms = |m: usize| n + 1 - 3 * m;
     let window_at = |j: usize, m: usize| {
         crate::allan::second_difference_plain_sum(
             &x[j..j + m],
@@ -130,7 +130,11 @@ fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
             &x[j + 2 * m..j + 3 * m],
         )
     };
-    let carried: Vec<usize> = ms.iter().copied().filter(|&m| m > BLOCK).collect();
+    let carried: Vec<usize> = ms
+        .iter()
+        .copied()
+        .filter(|&m| 3 * m > BLOCK * BLOCKS_PER_TASK)
+        .collect();
     let totals = blocked_map(
         &carried,
         |m| n - 3 * m,
@@ -160,18 +164,39 @@ fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
         .collect();
     let index: std::collections::HashMap<usize, usize> =
         carried.iter().enumerate().map(|(k, &m)| (m, k)).collect();
-    crate::allan::blocked_sums(
-        ms,
-        |m| n + 1 - 3 * m,
-        |a, b, m| {
-            let w0 = match index.get(&m) {
-                Some(&k) => w_start[k][a / BLOCK],
-                None => window_at(a, m),
-            };
-            window_squares(x, m, a, b, w0)
+    let longest = ms.iter().map(|&m| terms(m)).max().unwrap_or(0);
+    let states = task_blocks(
+        longest,
+        || (vec![0.0; ms.len()], vec![None; ms.len()]),
+        |(sums, next): &mut (Vec<f64>, Vec<Option<f64>>), a| {
+            for (i, &m) in ms.iter().enumerate() {
+                let b = (a + BLOCK).min(terms(m));
+                if a >= b {
+                    continue;
+                }
+                let w0 = next[i].unwrap_or_else(|| match index.get(&m) {
+                    Some(&k) => w_start[k][a / BLOCK],
+                    None => window_at(a, m),
+                });
+                let (squares, last) = window_squares(x, m, a, b, w0);
+                sums[i] += squares;
+                // the next block's first window: one more step (there is one if b < terms)
+                next[i] = (b < terms(m)).then(|| {
+                    let j = b - 1;
+                    last + (x[j + 3 * m] - 3.0 * x[j + 2 * m] + 3.0 * x[j + m] - x[j])
+                });
+            }
         },
         cancel,
-    )
+    );
+    (0..ms.len())
+        .map(|i| states.iter().map(|s| s.0[i]).sum())
+        .collect()
+}
+
+avx2_dispatch! {
+    /// `window_squares_in` on the widest vectors the CPU has.
+    fn window_squares_dispatch(x: &[f64], m: usize, j0: usize, count: usize, w0: f64, d: &mut [f64], four: &mut [f64]) -> (f64, f64) = window_squares_in
 }
 
 thread_local! {
@@ -180,10 +205,10 @@ thread_local! {
     static WINDOW_SCRATCH: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
-/// `sum_{j0 <= j < j1} W_j^2` from `W_{j0} = w0` (see `modified_sums`): the third
+/// `(sum_{j0 <= j < j1} W_j^2, W_{j1 - 1})` from `W_{j0} = w0` (see `modified_sums`): the third
 /// differences `d` of the block, their sums of four, then eight chains `W_{j+8} = W_j + d_j
 /// + ... + d_{j+7}` side by side.
-fn window_squares(x: &[f64], m: usize, j0: usize, j1: usize, w0: f64) -> f64 {
+fn window_squares(x: &[f64], m: usize, j0: usize, j1: usize, w0: f64) -> (f64, f64) {
     WINDOW_SCRATCH.with_borrow_mut(|buf| {
         let count = j1 - j0;
         if buf.len() < 2 * count {
@@ -196,11 +221,6 @@ fn window_squares(x: &[f64], m: usize, j0: usize, j1: usize, w0: f64) -> f64 {
     })
 }
 
-avx2_dispatch! {
-    /// `window_squares_in` on the widest vectors the CPU has.
-    fn window_squares_dispatch(x: &[f64], m: usize, j0: usize, count: usize, w0: f64, d: &mut [f64], four: &mut [f64]) -> f64 = window_squares_in
-}
-
 #[inline(always)]
 fn window_squares_in(
     x: &[f64],
@@ -210,7 +230,7 @@ fn window_squares_in(
     w0: f64,
     d: &mut [f64],
     four: &mut [f64],
-) -> f64 {
+) -> (f64, f64) {
     let nd = count - 1;
     let (x0, x1, x2, x3) = (
         &x[j0..j0 + nd],
@@ -247,7 +267,10 @@ fn window_squares_in(
             acc[l] += v[l] * v[l];
         }
         tail_start = groups * LANES;
-        w = v[LANES - 1] + d[tail_start - 1];
+        w = v[LANES - 1];
+        if tail_start < count {
+            w += d[tail_start - 1];
+        }
     }
     // black_box: see `lanes` (the sum in lane order would make the chains 2-wide)
     let mut sum = std::hint::black_box(acc).iter().sum::<f64>();
@@ -258,7 +281,7 @@ fn window_squares_in(
         }
         sum += w * w; // the last window
     }
-    sum
+    (sum, w)
 }
 
 /// `sum (x3 - 3 x2 + 3 x1 - x0)` in 4 lanes (equal lengths).
@@ -408,6 +431,48 @@ mod tests {
             let got = modified_sums(&x, &[m], &Cancel::new())[0];
             assert!((got / literal - 1.0).abs() < 1e-10, "{m}: {got} {literal}");
         }
+    }
+
+    #[test]
+    fn modified_sums_carry_the_windows_across_blocks_and_tasks() {
+        use crate::allan::{BLOCK, BLOCKS_PER_TASK};
+        // several parallel tasks of blocks, a partial last block, windows shorter and longer
+        // than a block and than a third of a task; the windows from prefix sums of the
+        // second differences
+        let len = 3 * BLOCK * BLOCKS_PER_TASK + 1234;
+        let x: Vec<f64> = (0..len)
+            .map(|i| ((i * 7919) % 1009) as f64 * 0.01 + (i as f64 * 1e-3).sin() * 50.0)
+            .collect();
+        let ms = [
+            1usize,
+            3,
+            8,
+            64,
+            BLOCK - 1,
+            BLOCK,
+            BLOCK + 5,
+            50_000,
+            len / 3 - 1,
+        ];
+        let got = modified_sums(&x, &ms, &Cancel::new());
+        for (&m, got) in ms.iter().zip(&got) {
+            let mut prefix = vec![0.0f64; len - 2 * m + 1];
+            for i in 0..len - 2 * m {
+                prefix[i + 1] = prefix[i] + (x[i + 2 * m] - 2.0 * x[i + m] + x[i]);
+            }
+            let want: f64 = (0..len + 1 - 3 * m)
+                .map(|j| (prefix[j + m] - prefix[j]).powi(2))
+                .sum();
+            assert!((got / want - 1.0).abs() < 1e-9, "m = {m}: {got} {want}");
+            let alone = modified_sums(&x, &[m], &Cancel::new())[0];
+            assert_eq!(alone.to_bits(), got.to_bits(), "m = {m} alone");
+        }
+        let one_thread = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap()
+            .install(|| modified_sums(&x, &ms, &Cancel::new()));
+        assert_eq!(one_thread, got);
     }
 
     #[test]
