@@ -217,16 +217,17 @@ pub(crate) const BLOCK: usize = 4096;
 /// Blocks per parallel task; a fixed split, so the sums do not depend on the thread count.
 pub(crate) const BLOCKS_PER_TASK: usize = 32;
 
-/// Factors summed together by `doubling_chain_block`: `m, 2m, .., 2^(CHAIN - 1) m` read
-/// CHAIN + 2 streams (`x[i + 2^k m]` is `x[i + 2m']` of one factor and `x[i + m']` of the
-/// next) instead of 3 CHAIN, and keep their 2 CHAIN accumulators in vector registers.
+/// Factors summed together by `factor_group_dispatch`: CHAIN factors keep their 2 CHAIN
+/// accumulators in vector registers and read `x[i]` once for all; doubling factors `m, 2m,
+/// .., 2^(CHAIN - 1) m` read CHAIN + 2 streams (`x[i + 2^k m]` is `x[i + 2m']` of one and
+/// `x[i + m']` of the next) instead of 3 CHAIN.
 const CHAIN: usize = 4;
 
 /// `sum_i (x[i+2m] - 2 x[i+m] + x[i])^2` over `i < len(x) - 2m`, for every `m` of `ms`
-/// (each `2m < len(x)`). Factors that double one another (the octave taus) are summed
-/// CHAIN at a time over each full block (`doubling_chain_block`), the rest one by one; both
-/// give a factor the same lanes in the same order, so the sums do not depend on which
-/// other factors were asked for.
+/// (each `2m < len(x)`). Over each full block the factors are summed CHAIN at a time
+/// (`factor_group_dispatch`; runs of doubling factors, such as the octave taus, first),
+/// the rest one by one; both give a factor the same lanes in the same order, so the sums
+/// do not depend on which other factors were asked for.
 fn second_difference_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
     let len = x.len();
     let terms = |m: usize| len - 2 * m;
@@ -237,27 +238,33 @@ fn second_difference_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> 
             &x[start + 2 * m..end + 2 * m],
         )
     };
-    let (chains, single) = doubling_chains(ms);
+    let (mut groups, single) = doubling_chains(ms);
+    let mut single_chunks = single.chunks_exact(CHAIN);
+    groups.extend(single_chunks.by_ref().map(|c| {
+        let mut group = [0; CHAIN];
+        group.copy_from_slice(c);
+        group
+    }));
+    let rest = single_chunks.remainder();
     blocked_sums_with(
         ms.len(),
         longest(ms, terms),
         |start, emit| {
-            for chain in &chains {
-                let m = ms[chain[0]];
-                // the longest factor has the fewest terms: the chain needs a full block of it
-                if start + BLOCK <= terms(ms[chain[CHAIN - 1]]) {
-                    let sums = doubling_chain_dispatch(x, start, m);
-                    chain.iter().zip(sums).for_each(|(&i, s)| emit(i, s));
-                } else {
-                    for &i in chain {
-                        let end = (start + BLOCK).min(terms(ms[i]));
-                        if start < end {
-                            emit(i, one(start, end, ms[i]));
-                        }
+            for group in &groups {
+                // a group (ascending) needs a full block of its longest factor
+                if start + BLOCK <= terms(ms[group[CHAIN - 1]]) {
+                    let sums = factor_group_dispatch(x, start, group.map(|i| ms[i]));
+                    group.iter().zip(sums).for_each(|(&i, s)| emit(i, s));
+                    continue;
+                }
+                for &i in group {
+                    let end = (start + BLOCK).min(terms(ms[i]));
+                    if start < end {
+                        emit(i, one(start, end, ms[i]));
                     }
                 }
             }
-            for &i in &single {
+            for &i in rest {
                 let end = (start + BLOCK).min(terms(ms[i]));
                 if start < end {
                     emit(i, one(start, end, ms[i]));
@@ -269,7 +276,7 @@ fn second_difference_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> 
 }
 
 /// The indices of `ms` split into runs of CHAIN factors `m, 2m, 4m, ..` (taken from the
-/// smallest factor up) and the rest.
+/// smallest factor up) and the rest, ascending.
 fn doubling_chains(ms: &[usize]) -> (Vec<[usize; CHAIN]>, Vec<usize>) {
     let index: std::collections::HashMap<usize, usize> =
         ms.iter().enumerate().map(|(i, &m)| (m, i)).collect();
@@ -302,34 +309,31 @@ fn doubling_chains(ms: &[usize]) -> (Vec<[usize; CHAIN]>, Vec<usize>) {
     (chains, single)
 }
 
-/// `block_sum` of the full block at `start` for the factors `m, 2m, .., 2^(CHAIN-1) m`
-/// together, on the fastest kernel this CPU has: factor `k` reads `x[i]`, `x[i + 2^k m]`,
-/// `x[i + 2^(k+1) m]` with the same lanes and operations as `block_sum` (a full block has
-/// no tail), so the same values. Needs `start + 2^CHAIN m + BLOCK <= len(x)`.
-fn doubling_chain_dispatch(x: &[f64], start: usize, m: usize) -> [f64; CHAIN] {
-    let streams: [&[f64]; CHAIN + 2] = std::array::from_fn(|j| {
-        let o = if j == 0 {
-            start
-        } else {
-            start + (m << (j - 1))
-        };
-        &x[o..o + BLOCK]
-    });
+/// `block_sum` of the full block at `start` for CHAIN factors together, on the fastest
+/// kernel this CPU has: factor `k` reads `x[i]`, `x[i + m_k]`, `x[i + 2 m_k]` with the same
+/// lanes and operations as `block_sum` (a full block has no tail), so the same values.
+/// Doubling factors (`m_{k+1} = 2 m_k`) share their streams. Needs
+/// `start + 2 m_k + BLOCK <= len(x)`.
+fn factor_group_dispatch(x: &[f64], start: usize, ms: [usize; CHAIN]) -> [f64; CHAIN] {
+    let view = |o: usize| &x[o..o + BLOCK];
+    let a = view(start);
+    let pairs: [[&[f64]; 2]; CHAIN] = ms.map(|m| [view(start + m), view(start + 2 * m)]);
+    let doubling = ms.windows(2).all(|w| w[1] == 2 * w[0]);
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { doubling_chain_avx2(&streams) };
+        return unsafe { factor_group_avx2(a, &pairs, doubling) };
     }
-    doubling_chain_generic(&streams)
+    let _ = doubling;
+    factor_group_generic(a, &pairs)
 }
 
-/// `doubling_chain_dispatch` on any CPU: `streams[0]` is `x[i]`, `streams[j]` is
-/// `x[i + 2^(j-1) m]`, each BLOCK long.
-fn doubling_chain_generic(streams: &[&[f64]; CHAIN + 2]) -> [f64; CHAIN] {
+/// `factor_group_dispatch` on any CPU: `pairs[k]` are `x[i + m_k]` and `x[i + 2 m_k]`
+/// beside `a = x[i]`, each BLOCK long.
+fn factor_group_generic(a: &[f64], pairs: &[[&[f64]; 2]; CHAIN]) -> [f64; CHAIN] {
     let mut lanes = [[0.0f64; SUM_LANES]; CHAIN];
     for base in (0..BLOCK).step_by(SUM_LANES) {
-        for (k, lane) in lanes.iter_mut().enumerate() {
-            let (a, b, c) = (streams[0], streams[k + 1], streams[k + 2]);
+        for (lane, [b, c]) in lanes.iter_mut().zip(pairs) {
             for l in 0..SUM_LANES {
                 let v = c[base + l] - 2.0 * b[base + l] + a[base + l];
                 lane[l] += v * v;
@@ -340,32 +344,45 @@ fn doubling_chain_generic(streams: &[&[f64]; CHAIN + 2]) -> [f64; CHAIN] {
 }
 
 /// The same with AVX2 intrinsics: lanes 0..4 and 4..8 of each factor in two registers,
-/// and the generic kernel's operations in its order (no FMA), so bit-identical results.
+/// and the generic kernel's operations in its order (no FMA), so bit-identical results;
+/// for doubling factors `x[i + 2 m_k]` is loaded once, as the next factor's `x[i + m]`.
 /// LLVM vectorises the generic loop across the factors instead of along the data (3x
 /// slower than one factor at a time), hence the intrinsics.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn doubling_chain_avx2(streams: &[&[f64]; CHAIN + 2]) -> [f64; CHAIN] {
+unsafe fn factor_group_avx2(
+    a: &[f64],
+    pairs: &[[&[f64]; 2]; CHAIN],
+    doubling: bool,
+) -> [f64; CHAIN] {
     use std::arch::x86_64::*;
     assert!(
-        streams.iter().all(|s| s.len() >= BLOCK),
+        a.len() >= BLOCK && pairs.iter().flatten().all(|s| s.len() >= BLOCK),
         "streams shorter than a block"
     );
-    let ptr: [*const f64; CHAIN + 2] = streams.map(|s| s.as_ptr());
+    let ap = a.as_ptr();
+    let ptr: [[*const f64; 2]; CHAIN] = pairs.map(|p| p.map(|s| s.as_ptr()));
     let two = _mm256_set1_pd(2.0);
     let mut acc = [[_mm256_setzero_pd(); 2]; CHAIN];
     for base in (0..BLOCK).step_by(SUM_LANES) {
         // SAFETY: base + SUM_LANES <= BLOCK <= every stream's length (asserted above).
-        let load = |j: usize, h: usize| unsafe { _mm256_loadu_pd(ptr[j].add(base + 4 * h)) };
-        let a = [load(0, 0), load(0, 1)];
-        let mut b = [load(1, 0), load(1, 1)];
+        let load = |p: *const f64| unsafe {
+            [
+                _mm256_loadu_pd(p.add(base)),
+                _mm256_loadu_pd(p.add(base + 4)),
+            ]
+        };
+        let a = load(ap);
+        let mut b = load(ptr[0][0]);
         for (k, acc) in acc.iter_mut().enumerate() {
-            let c = [load(k + 2, 0), load(k + 2, 1)];
+            let c = load(ptr[k][1]);
             for h in 0..2 {
                 let v = _mm256_add_pd(_mm256_sub_pd(c[h], _mm256_mul_pd(two, b[h])), a[h]);
                 acc[h] = _mm256_add_pd(acc[h], _mm256_mul_pd(v, v));
             }
-            b = c;
+            if k + 1 < CHAIN {
+                b = if doubling { c } else { load(ptr[k + 1][0]) };
+            }
         }
     }
     acc.map(|[lo, hi]| {
@@ -718,8 +735,9 @@ mod tests {
         let x: Vec<f64> = (0..len)
             .map(|i| ((i * 7919) % 1009) as f64 * 0.01 + (i as f64).sqrt())
             .collect();
-        // two chains of CHAIN (1..128), near misses (3, 6, 12 and 9000.. one short), factors
-        // near the end of the data (only partial blocks), and one out of order
+        // two chains of CHAIN (1..128), near misses (3, 6, 12 and 9000.. one short) that go
+        // into groups of any factors, factors near the end of the data (only partial
+        // blocks), and one out of order
         let ms: Vec<usize> = [
             256, 1, 2, 4, 8, 16, 32, 64, 128, 3, 6, 12, 9000, 18000, 36000,
         ]
@@ -741,21 +759,18 @@ mod tests {
             .unwrap()
             .install(|| second_difference_sums(&x, &ms, &Cancel::new()));
         assert_eq!(one_thread, together);
-        // the generic kernel (CPUs without AVX2) gives the same bits as the one dispatched here
-        for (start, m) in [(0, 1), (BLOCK, 3), (5 * BLOCK, 700)] {
-            let streams: [&[f64]; CHAIN + 2] = std::array::from_fn(|j| {
-                let o = if j == 0 {
-                    start
-                } else {
-                    start + (m << (j - 1))
-                };
-                &x[o..o + BLOCK]
-            });
-            let generic = doubling_chain_generic(&streams).map(f64::to_bits);
-            assert_eq!(
-                generic,
-                doubling_chain_dispatch(&x, start, m).map(f64::to_bits)
-            );
+        // the generic kernel (CPUs without AVX2) gives the same bits as the one dispatched
+        // here, for doubling factors and any others
+        for (start, group) in [
+            (0, [1, 2, 4, 8]),
+            (BLOCK, [3, 6, 12, 24]),
+            (5 * BLOCK, [700, 1400, 2800, 5600]),
+            (2 * BLOCK, [5, 7, 1000, 9000]),
+        ] {
+            let pairs = group.map(|m| [&x[start + m..][..BLOCK], &x[start + 2 * m..][..BLOCK]]);
+            let generic = factor_group_generic(&x[start..start + BLOCK], &pairs).map(f64::to_bits);
+            let dispatched = factor_group_dispatch(&x, start, group).map(f64::to_bits);
+            assert_eq!(generic, dispatched, "{group:?}");
         }
     }
 }
