@@ -273,8 +273,14 @@ def allan(q, rep, rng):
 
 def family(q, rep, rng):
     """Every deviation of the family against its allantools namesake, octave taus at 2e6 and
-    1e7 samples, and 100 taus of "all" (1..10^4, the peer extrapolated from 10 of them)."""
+    1e7 samples, and 100 taus of "all" (1..10^4, the peer extrapolated from 10 of them).
+    Medians of 9 calls at 2e6, 5 with many taus and 3 at 1e7: on this project's 2-vCPU VM a
+    call from rest varies by +-30 % (after a 0.15 s pause two 20-ms halves of parallel work
+    took 33 ms, the vCPUs taking turns on one core; a 40-ms call from rest took as long as on
+    one thread), so one or five calls would leave the ratio to chance."""
     import allantools
+
+    reps = (1, 1, 1) if q else (9, 3, 5)  # 2e6 octave, 1e7 octave, many taus
 
     kinds = (("oadev", rbrlg.allan_deviation, allantools.oadev),
              ("mdev", rbrlg.modified_allan_deviation, allantools.mdev),
@@ -286,7 +292,7 @@ def family(q, rep, rng):
         for kind, ours, peer in kinds:
             case(f"{kind} octave, {size} samples", lambda ours=ours, y=y: ours(y, 1.0, "octave").dev,
                  [(f"allantools.{kind}", lambda peer=peer, y=y: peer(y, rate=1.0, data_type="freq", taus="octave")[1],
-                   1)], 1 if size > 2 * 10**6 else rep, same(1e-9))
+                   1)], reps[1] if size > 2 * 10**6 else reps[0], same(1e-9))
     y = rng.normal(size=10**5 if q else 2 * 10**6)
     many = np.unique(np.geomspace(1, 100 if q else 10**4, 100).round())
     some = many[:: 10]
@@ -296,7 +302,7 @@ def family(q, rep, rng):
              lambda ours=ours: ours(y, 1.0, many).dev[idx],
              [(f"allantools.{kind}, {some.size} of {many.size} taus",
                lambda peer=peer: peer(y, rate=1.0, data_type="freq", taus=some)[1], many.size / some.size)],
-             1, same(1e-9))
+             reps[2], same(1e-9))
 
 
 def family_ci(q, rep, rng):
