@@ -115,9 +115,9 @@ const LANES: usize = 8;
 /// a third difference, `W_{j+1} = W_j + d_j`, `d_j = x_{j+3m} - 3 x_{j+2m} + 3 x_{j+m} - x_j`:
 /// each cache block (shared by all factors, `allan::task_blocks`) carries `W` forward eight
 /// windows at a time (`window_squares`) and hands its last window, plus one step, to the
-/// next block of its task. A task's first `W` is summed directly when `3m` is at most a
-/// task's length (cheaper than a pass over `d`), else a first pass of block totals of `d`
-/// carries `W_0` to it. `W` stays the size of a window sum, so it keeps its digits (no
+/// next block of its task. A task's first `W` is summed directly (`3m` loads) when that is
+/// cheaper than a first pass of block totals of `d` (4 loads per term of the task), which
+/// otherwise carries `W_0` to it. `W` stays the size of a window sum, so it keeps its digits (no
 /// running sum of the phase).
 fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
     use crate::allan::{blocked_map, task_blocks, BLOCK, BLOCKS_PER_TASK};
@@ -133,7 +133,7 @@ fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
     let carried: Vec<usize> = ms
         .iter()
         .copied()
-        .filter(|&m| 3 * m > BLOCK * BLOCKS_PER_TASK)
+        .filter(|&m| 3 * m > 4 * BLOCK * BLOCKS_PER_TASK)
         .collect();
     let totals = blocked_map(
         &carried,
