@@ -120,10 +120,10 @@ const WINDOW_BLOCK: usize = 1024;
 /// a third difference, `W_{j+1} = W_j + d_j`, `d_j = x_{j+3m} - 3 x_{j+2m} + 3 x_{j+m} - x_j`:
 /// each cache block (shared by all factors, `allan::task_blocks`, in WINDOW_BLOCK steps)
 /// carries `W` forward eight windows at a time (`window_squares`) and hands its last window,
-/// plus one step, to the next step of its task. A task's first `W` is summed directly (`3m` loads) when that is
-/// cheaper than a first pass of block totals of `d` (4 loads per term of the task), which
-/// otherwise carries `W_0` to it. `W` stays the size of a window sum, so it keeps its digits (no
-/// running sum of the phase).
+/// plus one step, to the next step of its task. A task's first `W` is summed directly (`3m`
+/// loads) when that is cheaper than a first pass of block totals of `d` (4 loads per term of
+/// the task), which otherwise carries `W_0` to it. `W` stays the size of a window sum, so it
+/// keeps its digits (no running sum of the phase).
 fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
     use crate::allan::{blocked_map, task_blocks, BLOCK, BLOCKS_PER_TASK};
     let n = x.len();
@@ -186,7 +186,7 @@ fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
                     });
                     let (squares, last) = window_squares(x, m, a, b, w0);
                     sums[i] += squares;
-                    // the next block's first window: one more step (there is one if b < terms)
+                    // the next step's first window: one more third difference (if b < terms)
                     next[i] = (b < terms(m)).then(|| {
                         let j = b - 1;
                         last + (x[j + 3 * m] - 3.0 * x[j + 2 * m] + 3.0 * x[j + m] - x[j])
@@ -444,9 +444,10 @@ mod tests {
     fn modified_sums_carry_the_windows_across_blocks_and_tasks() {
         use crate::allan::{BLOCK, BLOCKS_PER_TASK};
         // several parallel tasks of blocks, a partial last block, windows shorter and longer
-        // than a block and than a third of a task; the windows from prefix sums of the
+        // than a block, summed directly at each task's start or (the last two: 3m over 4
+        // tasks) carried from W_0 by block totals; the windows from prefix sums of the
         // second differences
-        let len = 3 * BLOCK * BLOCKS_PER_TASK + 1234;
+        let len = 6 * BLOCK * BLOCKS_PER_TASK + 1234;
         let x: Vec<f64> = (0..len)
             .map(|i| ((i * 7919) % 1009) as f64 * 0.01 + (i as f64 * 1e-3).sin() * 50.0)
             .collect();
@@ -459,8 +460,10 @@ mod tests {
             BLOCK,
             BLOCK + 5,
             50_000,
+            200_000,
             len / 3 - 1,
         ];
+        assert!(ms[ms.len() - 2] * 3 > 4 * BLOCK * BLOCKS_PER_TASK);
         let got = modified_sums(&x, &ms, &Cancel::new());
         for (&m, got) in ms.iter().zip(&got) {
             let mut prefix = vec![0.0f64; len - 2 * m + 1];
