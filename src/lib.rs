@@ -6,7 +6,8 @@
 //! fits (`fit`) and their bootstrap (`bootstrap`), the overlapping Allan deviation and the
 //! cache-blocked sums the family shares (`allan`), the modified, Hadamard and total
 //! deviations (`family`), the confidence of every deviation (`stability`, with the
-//! chi-square quantiles of `quantile`), power-of-two scale normalisation (`scale`),
+//! chi-square quantiles of `quantile`), power-of-two scale normalisation (`scale`), the
+//! kernels' fixed-order lane totals (`lanes`),
 //! caller-participating parallel loops (`par`), and the one error type with the size checks
 //! and the cancel flag (`error`). `python` (feature "python") is the only binding layer.
 
