@@ -477,7 +477,7 @@ where
 }
 
 /// The longest range `0..terms(m)` of the factors of `ms`.
-fn longest(ms: &[usize], terms: impl Fn(usize) -> usize) -> usize {
+pub(crate) fn longest(ms: &[usize], terms: impl Fn(usize) -> usize) -> usize {
     ms.iter().map(|&m| terms(m)).max().unwrap_or(0)
 }
 
@@ -631,11 +631,8 @@ mod tests {
             acc += y - mean;
             assert!((phase[i + 1] - acc).abs() < 1e-9, "i = {i}");
         }
-        let one_thread = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap()
-            .install(|| phase_of(&rate, &block_sums(&rate), &Cancel::new()));
+        let one_thread =
+            crate::par::on_one_thread(|| phase_of(&rate, &block_sums(&rate), &Cancel::new()));
         assert_eq!(one_thread, phase);
     }
 
@@ -721,11 +718,8 @@ mod tests {
                 "m = {m}: {b} vs {direct}"
             );
         }
-        let one_thread = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap()
-            .install(|| second_difference_sums(&x, &ms, &Cancel::new()));
+        let one_thread =
+            crate::par::on_one_thread(|| second_difference_sums(&x, &ms, &Cancel::new()));
         assert_eq!(one_thread, blocked);
     }
 
@@ -753,11 +747,8 @@ mod tests {
             let alone = second_difference_sums(&x, &[m], &Cancel::new())[0];
             assert_eq!(t.to_bits(), alone.to_bits(), "m = {m}");
         }
-        let one_thread = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap()
-            .install(|| second_difference_sums(&x, &ms, &Cancel::new()));
+        let one_thread =
+            crate::par::on_one_thread(|| second_difference_sums(&x, &ms, &Cancel::new()));
         assert_eq!(one_thread, together);
         // the generic kernel (CPUs without AVX2) gives the same bits as the one dispatched
         // here, for doubling factors and any others

@@ -169,9 +169,8 @@ fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
         .collect();
     let index: std::collections::HashMap<usize, usize> =
         carried.iter().enumerate().map(|(k, &m)| (m, k)).collect();
-    let longest = ms.iter().map(|&m| terms(m)).max().unwrap_or(0);
     let states = task_blocks(
-        longest,
+        crate::allan::longest(ms, terms),
         || (vec![0.0; ms.len()], vec![None; ms.len()]),
         |(sums, next): &mut (Vec<f64>, Vec<Option<f64>>), block| {
             for a in (block..block + BLOCK).step_by(WINDOW_BLOCK) {
@@ -477,11 +476,7 @@ mod tests {
             let alone = modified_sums(&x, &[m], &Cancel::new())[0];
             assert_eq!(alone.to_bits(), got.to_bits(), "m = {m} alone");
         }
-        let one_thread = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap()
-            .install(|| modified_sums(&x, &ms, &Cancel::new()));
+        let one_thread = crate::par::on_one_thread(|| modified_sums(&x, &ms, &Cancel::new()));
         assert_eq!(one_thread, got);
     }
 

@@ -43,6 +43,17 @@ where
     });
 }
 
+/// `f()` on a pool of one thread: the tests' check that results do not depend on the
+/// thread count.
+#[cfg(test)]
+pub(crate) fn on_one_thread<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap_or_else(|e| panic!("a one-thread pool: {e}"))
+        .install(f)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -457,11 +457,7 @@ mod tests {
     fn same_seed_same_numbers_across_thread_counts() {
         let m = model(40, Noise::new(0.3, 1.0, 0.5).unwrap(), Some(50.0));
         let a = simulate(&m, 1000, 42, &Cancel::new()).unwrap();
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .build()
-            .unwrap();
-        let b = pool.install(|| simulate(&m, 1000, 42, &Cancel::new()).unwrap());
+        let b = crate::par::on_one_thread(|| simulate(&m, 1000, 42, &Cancel::new()).unwrap());
         assert_eq!(a, b);
         assert_ne!(a, simulate(&m, 1000, 43, &Cancel::new()).unwrap());
         // the first records do not depend on how many are drawn
