@@ -111,7 +111,7 @@ fn block_sums(rate: &[f64]) -> RateSums {
     }
 }
 
-avx2_dispatch! {
+simd_dispatch! {
     /// `(max |v|, sum (v - reference))` of one block, in four lanes; a NaN or infinity
     /// makes the sum non-finite (the max alone may miss a NaN).
     fn max_abs_and_sum(values: &[f64], reference: f64) -> (f64, f64) = max_abs_and_sum_generic
@@ -212,10 +212,14 @@ fn phase_of(rate: &[f64], sums: &RateSums, cancel: &Cancel) -> Vec<f64> {
 /// Samples of `i` per cache block: every averaging factor is summed over one block before
 /// the next, so the shifted streams `x[i + m]`, `x[i + 2m]` of all factors are read while
 /// the block is in cache (octave factors share them: `2m` of one is `m` of the next; factors
-/// up to ~10^4 fit the whole window in L2), instead of three full passes per factor.
-pub(crate) const BLOCK: usize = 4096;
-/// Blocks per parallel task; a fixed split, so the sums do not depend on the thread count.
-pub(crate) const BLOCKS_PER_TASK: usize = 32;
+/// up to ~10^4 fit the whole window in L2), instead of three full passes per factor. 1024:
+/// one factor's streams (up to 4 x 8 KB) stay in L1 while it is summed, and the next
+/// factor's, when close, find theirs there (single-thread, 2e6 samples, 84 factors: OHDEV
+/// 57.5 -> 54 ms against 4096; the others unchanged).
+pub(crate) const BLOCK: usize = 1024;
+/// Blocks per parallel task (131072 samples); a fixed split, so the sums do not depend on
+/// the thread count.
+pub(crate) const BLOCKS_PER_TASK: usize = 128;
 
 /// Factors summed together by `factor_group_dispatch`: CHAIN factors keep their 2 CHAIN
 /// accumulators in vector registers and read `x[i]` once for all; doubling factors `m, 2m,
@@ -575,7 +579,7 @@ pub(crate) fn second_difference_block(x0: &[f64], x1: &[f64], x2: &[f64]) -> f64
     block_sum_dispatch(x0, x1, x2)
 }
 
-avx2_dispatch! {
+simd_dispatch! {
     /// `block_sum` on the widest vectors the CPU has.
     fn block_sum_dispatch(x0: &[f64], x1: &[f64], x2: &[f64]) -> f64 = block_sum
 }

@@ -54,7 +54,7 @@ pub fn check_finite<'a>(
     }
 }
 
-avx2_dispatch! {
+simd_dispatch! {
     /// Whether every value is finite and `>= min` (`> min` when `strict`); branch-free within
     /// blocks so that it vectorises (the early-exit `position` scans run at a sample a cycle
     /// and cost as much as the estimate itself). The error paths then locate the bad value.

@@ -200,7 +200,7 @@ fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
         .collect()
 }
 
-avx2_dispatch! {
+simd_dispatch! {
     /// `window_squares_in` on the widest vectors the CPU has.
     fn window_squares_dispatch(x: &[f64], m: usize, j0: usize, count: usize, w0: f64, d: &mut [f64], four: &mut [f64]) -> (f64, f64) = window_squares_in
 }
@@ -290,14 +290,22 @@ fn window_squares_in(
     (sum, w)
 }
 
-/// `sum (x3 - 3 x2 + 3 x1 - x0)` in 4 lanes (equal lengths).
+/// `sum (x3 - 3 x2 + 3 x1 - x0)` in 8 lanes (equal lengths).
 #[inline(always)]
 fn third_difference_plain(x0: &[f64], x1: &[f64], x2: &[f64], x3: &[f64]) -> f64 {
     third_difference_lanes(x0, x1, x2, x3, |v| v)
 }
 
-/// `sum f(x3 - 3 x2 + 3 x1 - x0)` in 4 lanes over the common length (`chunks_exact`, so
-/// that the loop has no bounds checks and vectorises).
+/// The third difference `x3 - 3 x2 + 3 x1 - x0`, as `(x3 - x0) - 3 (x2 - x1)`: four
+/// operations, not five (the kernels are bound by their arithmetic).
+#[inline(always)]
+fn third_difference(x0: f64, x1: f64, x2: f64, x3: f64) -> f64 {
+    (x3 - x0) - 3.0 * (x2 - x1)
+}
+
+/// `sum f(third_difference)` in SUM_LANES lanes over the common length (`chunks_exact`, so
+/// that the loop has no bounds checks and vectorises; two vector accumulators, so that the
+/// adds do not wait on one another).
 #[inline(always)]
 fn third_difference_lanes(
     x0: &[f64],
@@ -306,43 +314,44 @@ fn third_difference_lanes(
     x3: &[f64],
     f: impl Fn(f64) -> f64,
 ) -> f64 {
+    use crate::allan::SUM_LANES;
     let n = x0.len().min(x1.len()).min(x2.len()).min(x3.len());
     let (x0, x1, x2, x3) = (&x0[..n], &x1[..n], &x2[..n], &x3[..n]);
-    let mut lanes = [0.0f64; 4];
-    let quads = x0
-        .chunks_exact(4)
-        .zip(x1.chunks_exact(4))
-        .zip(x2.chunks_exact(4))
-        .zip(x3.chunks_exact(4));
-    for (((a, b), c), d) in quads {
-        for l in 0..4 {
-            lanes[l] += f(d[l] - 3.0 * c[l] + 3.0 * b[l] - a[l]);
+    let mut lanes = [0.0f64; SUM_LANES];
+    let groups = x0
+        .chunks_exact(SUM_LANES)
+        .zip(x1.chunks_exact(SUM_LANES))
+        .zip(x2.chunks_exact(SUM_LANES))
+        .zip(x3.chunks_exact(SUM_LANES));
+    for (((a, b), c), d) in groups {
+        for l in 0..SUM_LANES {
+            lanes[l] += f(third_difference(a[l], b[l], c[l], d[l]));
         }
     }
-    let mut s = crate::lanes::total4(lanes);
-    for i in n - n % 4..n {
-        s += f(x3[i] - 3.0 * x2[i] + 3.0 * x1[i] - x0[i]);
+    let mut s = crate::lanes::total8(lanes);
+    for i in n - n % SUM_LANES..n {
+        s += f(third_difference(x0[i], x1[i], x2[i], x3[i]));
     }
     s
 }
 
-avx2_dispatch! {
+simd_dispatch! {
     /// `third_difference_plain` on the widest vectors the CPU has.
     fn third_difference_plain_dispatch(x0: &[f64], x1: &[f64], x2: &[f64], x3: &[f64]) -> f64 = third_difference_plain
 }
 
-/// `sum (x3 - 3 x2 + 3 x1 - x0)^2` in 4 lanes (equal lengths).
+/// `sum (x3 - 3 x2 + 3 x1 - x0)^2` in 8 lanes (equal lengths).
 #[inline(always)]
 fn hadamard_block(x0: &[f64], x1: &[f64], x2: &[f64], x3: &[f64]) -> f64 {
     third_difference_lanes(x0, x1, x2, x3, |v| v * v)
 }
 
-avx2_dispatch! {
+simd_dispatch! {
     /// `hadamard_block` on the widest vectors the CPU has.
     fn hadamard_block_dispatch(x0: &[f64], x1: &[f64], x2: &[f64], x3: &[f64]) -> f64 = hadamard_block
 }
 
-avx2_dispatch! {
+simd_dispatch! {
     /// `total_block` on the widest vectors the CPU has.
     fn total_block_dispatch(x: &[f64], m: usize, lo: usize, hi: usize) -> f64 = total_block
 }

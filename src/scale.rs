@@ -49,7 +49,7 @@ pub fn frexp(x: f64) -> (f64, i32) {
     (ldexp(x, -e), e)
 }
 
-avx2_dispatch! {
+simd_dispatch! {
     /// The largest `|v|` of finite values, or `None` if any value is NaN or infinite; written
     /// as block-wise compares and counts, which LLVM vectorises (AVX2 where the CPU has it).
     pub fn finite_max_abs(values: &[f64]) -> Option<f64> = finite_max_abs_generic

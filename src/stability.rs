@@ -324,7 +324,7 @@ fn trend_sums(x: &[f64], centre: f64, inv_half: f64, k: f64) -> [f64; 3] {
     out
 }
 
-avx2_dispatch! {
+simd_dispatch! {
     /// `trend_sums` on the widest vectors the CPU has.
     fn trend_sums_dispatch(x: &[f64], centre: f64, inv_half: f64, k: f64) -> [f64; 3] = trend_sums
 }
@@ -366,7 +366,7 @@ fn lag1_sums(x: &[f64], trend: &Trend, first: f64) -> [f64; 4] {
     [sum, sq, cross, prev]
 }
 
-avx2_dispatch! {
+simd_dispatch! {
     /// `lag1_sums` on the widest vectors the CPU has.
     fn lag1_sums_dispatch(x: &[f64], trend: &Trend, first: f64) -> [f64; 4] = lag1_sums
 }
