@@ -110,20 +110,19 @@ pub fn deviation(phase: &[f64], kind: Kind, ms: &[usize], cancel: &Cancel) -> Re
 /// twice).
 const LANES: usize = 8;
 
-/// Windows per step of `modified_sums` within a cache block: a factor's four streams and its
-/// scratch (6 x 8 KB) stay in L1 while every factor takes its step (measured single-thread
-/// at 2e6 samples: octave 42 -> 36 ms, 84 factors 157 -> 124 ms against whole blocks).
-const WINDOW_BLOCK: usize = 1024;
-
 /// `sum_j W_j^2` for every factor of `ms`, `W_j = sum_{i=j}^{j+m-1} s_i` the window sums of
 /// the second differences `s_i = x_{i+2m} - 2 x_{i+m} + x_i`. Consecutive windows differ by
 /// a third difference, `W_{j+1} = W_j + d_j`, `d_j = x_{j+3m} - 3 x_{j+2m} + 3 x_{j+m} - x_j`:
-/// each cache block (shared by all factors, `allan::task_blocks`, in WINDOW_BLOCK steps)
-/// carries `W` forward eight windows at a time (`window_squares`) and hands its last window,
-/// plus one step, to the next step of its task. A task's first `W` is summed directly (`3m`
-/// loads) when that is cheaper than a first pass of block totals of `d` (4 loads per term of
-/// the task), which otherwise carries `W_0` to it. `W` stays the size of a window sum, so it
-/// keeps its digits (no running sum of the phase).
+/// each cache block (shared by all factors, `allan::task_blocks`) carries `W` forward eight
+/// windows at a time and hands its last window, plus one step, to the next block of its
+/// task. Factors with `3m` up to a task's span read the steps of eight from the task's
+/// eight-sums of the phase (`window_squares_eight`: four loads per window, nothing stored;
+/// single-thread at 2e6 samples, octave 36 -> 28 ms, 84 factors 120 -> 60 ms), longer ones
+/// from their own third differences (`window_squares`, whose eight-sums would cost more
+/// than they save). A task's first `W` is summed directly (`3m` loads) when that is cheaper
+/// than a first pass of block totals of `d` (4 loads per term of the task), which otherwise
+/// carries `W_0` to it. `W` stays the size of a window sum, so it keeps its digits (no
+/// running sum of the phase).
 fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
     use crate::allan::{blocked_map, task_blocks, BLOCK, BLOCKS_PER_TASK};
     let n = x.len();
@@ -169,28 +168,45 @@ fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
         .collect();
     let index: std::collections::HashMap<usize, usize> =
         carried.iter().enumerate().map(|(k, &m)| (m, k)).collect();
+    let span = BLOCK * BLOCKS_PER_TASK;
+    let eight_reach = ms.iter().map(|&m| 3 * m).filter(|&r| r <= span).max();
+    let longest = crate::allan::longest(ms, terms);
     let states = task_blocks(
-        crate::allan::longest(ms, terms),
-        || (vec![0.0; ms.len()], vec![None; ms.len()]),
-        |(sums, next): &mut (Vec<f64>, Vec<Option<f64>>), block| {
-            for a in (block..block + BLOCK).step_by(WINDOW_BLOCK) {
-                for (i, &m) in ms.iter().enumerate() {
-                    let b = (a + WINDOW_BLOCK).min(terms(m));
-                    if a >= b {
-                        continue;
-                    }
-                    let w0 = next[i].unwrap_or_else(|| match index.get(&m) {
-                        Some(&k) => w_start[k][a / BLOCK],
-                        None => window_at(a, m),
-                    });
-                    let (squares, last) = window_squares(x, m, a, b, w0);
-                    sums[i] += squares;
-                    // the next step's first window: one more third difference (if b < terms)
-                    next[i] = (b < terms(m)).then(|| {
-                        let j = b - 1;
-                        last + (x[j + 3 * m] - 3.0 * x[j + 2 * m] + 3.0 * x[j + m] - x[j])
-                    });
+        longest,
+        || (vec![0.0; ms.len()], vec![None; ms.len()], Vec::new()),
+        |(sums, next, eight): &mut (Vec<f64>, Vec<Option<f64>>, Vec<f64>), block| {
+            let task_start = block - block % span;
+            if let (true, Some(reach)) = (block == task_start, eight_reach) {
+                // the eight-sums this task's short factors read (`window_squares_eight`)
+                let end = (block + span + reach).min(n.saturating_sub(7));
+                if block < end {
+                    *eight = eight_sums(&x[block..end + 7]);
                 }
+            }
+            let a = block;
+            for (i, &m) in ms.iter().enumerate() {
+                let b = (a + BLOCK).min(terms(m));
+                if a >= b {
+                    continue;
+                }
+                let w0 = next[i].unwrap_or_else(|| match index.get(&m) {
+                    Some(&k) => w_start[k][a / BLOCK],
+                    None => window_at(a, m),
+                });
+                let (squares, last) = if 3 * m <= span {
+                    window_squares_eight(x, eight, a - task_start, m, a, b - a, w0)
+                } else {
+                    window_squares(x, m, a, b, w0)
+                };
+                sums[i] += squares;
+                // the next block's first window: one more third difference (if b < terms)
+                next[i] = (b < terms(m)).then(|| {
+                    let j = b - 1;
+                    last + third_difference(x[j], x[j + m], x[j + 2 * m], x[j + 3 * m])
+                });
+            }
+            if block + BLOCK >= (task_start + span).min(longest) {
+                *eight = Vec::new(); // freed with its task: one per thread at a time
             }
         },
         cancel,
@@ -198,6 +214,97 @@ fn modified_sums(x: &[f64], ms: &[usize], cancel: &Cancel) -> Vec<f64> {
     (0..ms.len())
         .map(|i| states.iter().map(|s| s.0[i]).sum())
         .collect()
+}
+
+/// `E_k = x_k + .. + x_{k+7}` (in a fixed order) for `k < len(x) - 7`, written once into
+/// memory that is not zeroed first.
+fn eight_sums(x: &[f64]) -> Vec<f64> {
+    let len = x.len() - 7;
+    let mut eight = Vec::with_capacity(len);
+    eight_sums_dispatch(x, &mut eight.spare_capacity_mut()[..len]);
+    // SAFETY: eight_sums_in writes every one of the `len` elements.
+    unsafe { eight.set_len(len) };
+    eight
+}
+
+simd_dispatch! {
+    /// `eight_sums_in` on the widest vectors the CPU has.
+    fn eight_sums_dispatch(x: &[f64], out: &mut [std::mem::MaybeUninit<f64>]) -> () = eight_sums_in
+}
+
+#[inline(always)]
+fn eight_sums_in(x: &[f64], out: &mut [std::mem::MaybeUninit<f64>]) {
+    let n = out.len();
+    let at = |t: usize| &x[t..t + n];
+    let (x0, x1, x2, x3, x4, x5, x6, x7) = (at(0), at(1), at(2), at(3), at(4), at(5), at(6), at(7));
+    for (k, e) in out.iter_mut().enumerate() {
+        e.write(((x0[k] + x1[k]) + (x2[k] + x3[k])) + ((x4[k] + x5[k]) + (x6[k] + x7[k])));
+    }
+}
+
+simd_dispatch! {
+    /// `window_squares_eight_in` on the widest vectors the CPU has.
+    fn window_squares_eight(x: &[f64], eight: &[f64], local: usize, m: usize, a: usize, count: usize, w0: f64) -> (f64, f64) = window_squares_eight_in
+}
+
+/// `window_squares` of the windows `a .. a + count` read from the eight-sums
+/// `E_k = x_k + .. + x_{k+7}` (`eight[local + k - a]`): eight consecutive third differences
+/// add up to the third difference of `E`, `d_j + .. + d_{j+7} = E_{j+3m} - 3 E_{j+2m} +
+/// 3 E_{j+m} - E_j`, so the chains `W_{j+8} = W_j + ..` read four streams and nothing is
+/// stored (the d and four-sum passes of `window_squares` cost twice the loads).
+#[inline(always)]
+fn window_squares_eight_in(
+    x: &[f64],
+    eight: &[f64],
+    local: usize,
+    m: usize,
+    a: usize,
+    count: usize,
+    w0: f64,
+) -> (f64, f64) {
+    let d = |j: usize| third_difference(x[j], x[j + m], x[j + 2 * m], x[j + 3 * m]);
+    let (mut sum, mut w) = (0.0, w0);
+    if count < 2 * LANES {
+        for j in a..a + count {
+            if j > a {
+                w += d(j - 1);
+            }
+            sum += w * w;
+        }
+        return (sum, w);
+    }
+    let groups = count / LANES;
+    let mut v = [0.0f64; LANES];
+    v[0] = w0;
+    for l in 1..LANES {
+        v[l] = v[l - 1] + d(a + l - 1);
+    }
+    let steps = (groups - 1) * LANES;
+    let at = |c: usize| &eight[local + c * m..local + c * m + steps];
+    let (e0, e1, e2, e3) = (at(0), at(1), at(2), at(3));
+    let mut acc = [0.0f64; LANES];
+    let quads = e0
+        .chunks_exact(LANES)
+        .zip(e1.chunks_exact(LANES))
+        .zip(e2.chunks_exact(LANES))
+        .zip(e3.chunks_exact(LANES));
+    for (((p, q), r), s) in quads {
+        for l in 0..LANES {
+            acc[l] += v[l] * v[l];
+            v[l] += third_difference(p[l], q[l], r[l], s[l]);
+        }
+    }
+    for l in 0..LANES {
+        acc[l] += v[l] * v[l];
+    }
+    // black_box: see `lanes` (the sum in lane order would make the chains 2-wide)
+    sum = std::hint::black_box(acc).iter().sum::<f64>();
+    w = v[LANES - 1];
+    for j in a + groups * LANES..a + count {
+        w += d(j - 1);
+        sum += w * w;
+    }
+    (sum, w)
 }
 
 simd_dispatch! {
@@ -428,6 +535,54 @@ fn reflected_sum(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn eight_sums_give_the_windows_of_the_third_differences() {
+        let x: Vec<f64> = (0..6000)
+            .map(|i| ((i * 7919) % 1009) as f64 * 0.01 + (i as f64 * 1e-2).sin() * 50.0)
+            .collect();
+        let eight = eight_sums(&x);
+        assert_eq!(eight.len(), x.len() - 7);
+        for m in [1usize, 2, 7, 100, 1000] {
+            for (a, count) in [
+                (0, 1),
+                (3, 15),
+                (5, 16),
+                (9, 17),
+                (0, 40),
+                (123, 1024),
+                (1, 999),
+            ] {
+                let w0 = (a..a + m)
+                    .map(|i| x[i + 2 * m] - 2.0 * x[i + m] + x[i])
+                    .sum::<f64>();
+                let (mut want, mut w) = (0.0, w0);
+                for j in a..a + count {
+                    if j > a {
+                        let k = j - 1;
+                        w += x[k + 3 * m] - 3.0 * x[k + 2 * m] + 3.0 * x[k + m] - x[k];
+                    }
+                    want += w * w;
+                }
+                let (got, last) = window_squares_eight(&x, &eight, a, m, a, count, w0);
+                let (old, old_last) = window_squares(&x, m, a, a + count, w0);
+                for (g, label) in [(got, "eight"), (old, "third differences")] {
+                    assert!(
+                        (g / want - 1.0).abs() < 1e-12,
+                        "{label} m={m} a={a} n={count}"
+                    );
+                }
+                assert!((last - w).abs() <= 1e-9 * w.abs().max(1.0), "m={m} a={a}");
+                assert!(
+                    (old_last - w).abs() <= 1e-9 * w.abs().max(1.0),
+                    "m={m} a={a}"
+                );
+                // read from an offset copy of the eight-sums, as a task does
+                let shifted = window_squares_eight(&x, &eight[a..], 0, m, a, count, w0);
+                assert_eq!(shifted.0.to_bits(), got.to_bits());
+            }
+        }
+    }
 
     #[test]
     fn modified_sum_equals_the_literal_double_sum() {
