@@ -45,7 +45,7 @@ pub fn of_rate(
     cancel: &Cancel,
 ) -> Result<(Vec<Point>, Vec<f64>)> {
     let (shift, phase) = crate::allan::shift_and_unit_phase(rate, cancel)?;
-    let points = deviation(&phase, kind, ms, cancel)?
+    let points = finite_phase_deviation(&phase, kind, ms, cancel)?
         .into_iter()
         .map(|(d, n)| (crate::scale::ldexp(d, shift), n))
         .collect();
@@ -58,6 +58,17 @@ pub fn deviation(phase: &[f64], kind: Kind, ms: &[usize], cancel: &Cancel) -> Re
     if !crate::error::all_finite_from(phase, f64::NEG_INFINITY, false) {
         check_finite("y", phase)?;
     }
+    finite_phase_deviation(phase, kind, ms, cancel)
+}
+
+/// `deviation` of a phase known to be finite (`of_rate`'s, from a checked rate brought to
+/// order one: its check would be one more pass over the record).
+fn finite_phase_deviation(
+    phase: &[f64],
+    kind: Kind,
+    ms: &[usize],
+    cancel: &Cancel,
+) -> Result<Vec<Point>> {
     let n = phase.len();
     for &m in ms {
         if !kind.fits(m, n) {
