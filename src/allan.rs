@@ -324,6 +324,11 @@ fn factor_group_dispatch(x: &[f64], start: usize, ms: [usize; CHAIN]) -> [f64; C
     let pairs: [[&[f64]; 2]; CHAIN] = ms.map(|m| [view(start + m), view(start + 2 * m)]);
     let doubling = ms.windows(2).all(|w| w[1] == 2 * w[0]);
     #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        // SAFETY: the CPU supports AVX-512F, checked just above.
+        return unsafe { factor_group_avx512(a, &pairs, doubling) };
+    }
+    #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
         return unsafe { factor_group_avx2(a, &pairs, doubling) };
@@ -396,6 +401,46 @@ unsafe fn factor_group_avx2(
             _mm256_storeu_pd(lanes.as_mut_ptr(), lo);
             _mm256_storeu_pd(lanes.as_mut_ptr().add(4), hi);
         }
+        crate::lanes::total8(lanes)
+    })
+}
+
+/// `factor_group_avx2` on AVX-512: the eight lanes of a factor in one register (lane `l`
+/// takes the terms `l mod 8`, as there), so half the loads and the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn factor_group_avx512(
+    a: &[f64],
+    pairs: &[[&[f64]; 2]; CHAIN],
+    doubling: bool,
+) -> [f64; CHAIN] {
+    use std::arch::x86_64::*;
+    assert!(
+        a.len() >= BLOCK && pairs.iter().flatten().all(|s| s.len() >= BLOCK),
+        "streams shorter than a block"
+    );
+    let ap = a.as_ptr();
+    let ptr: [[*const f64; 2]; CHAIN] = pairs.map(|p| p.map(|s| s.as_ptr()));
+    let two = _mm512_set1_pd(2.0);
+    let mut acc = [_mm512_setzero_pd(); CHAIN];
+    for base in (0..BLOCK).step_by(SUM_LANES) {
+        // SAFETY: base + SUM_LANES <= BLOCK <= every stream's length (asserted above).
+        let load = |p: *const f64| unsafe { _mm512_loadu_pd(p.add(base)) };
+        let a = load(ap);
+        let mut b = load(ptr[0][0]);
+        for (k, acc) in acc.iter_mut().enumerate() {
+            let c = load(ptr[k][1]);
+            let v = _mm512_add_pd(_mm512_sub_pd(c, _mm512_mul_pd(two, b)), a);
+            *acc = _mm512_add_pd(*acc, _mm512_mul_pd(v, v));
+            if k + 1 < CHAIN {
+                b = if doubling { c } else { load(ptr[k + 1][0]) };
+            }
+        }
+    }
+    acc.map(|lanes_register| {
+        let mut lanes = [0.0f64; SUM_LANES];
+        // SAFETY: lanes holds 8 f64.
+        unsafe { _mm512_storeu_pd(lanes.as_mut_ptr(), lanes_register) };
         crate::lanes::total8(lanes)
     })
 }
@@ -763,9 +808,29 @@ mod tests {
             (2 * BLOCK, [5, 7, 1000, 9000]),
         ] {
             let pairs = group.map(|m| [&x[start + m..][..BLOCK], &x[start + 2 * m..][..BLOCK]]);
-            let generic = factor_group_generic(&x[start..start + BLOCK], &pairs).map(f64::to_bits);
+            let a = &x[start..start + BLOCK];
+            let generic = factor_group_generic(a, &pairs).map(f64::to_bits);
             let dispatched = factor_group_dispatch(&x, start, group).map(f64::to_bits);
             assert_eq!(generic, dispatched, "{group:?}");
+            // each vector kernel this CPU can run, not only the one dispatched
+            let doubling = group.windows(2).all(|w| w[1] == 2 * w[0]);
+            #[cfg(target_arch = "x86_64")]
+            for (has, kernel) in [
+                (
+                    std::arch::is_x86_feature_detected!("avx2"),
+                    factor_group_avx2 as unsafe fn(&[f64], &[[&[f64]; 2]; CHAIN], bool) -> _,
+                ),
+                (
+                    std::arch::is_x86_feature_detected!("avx512f"),
+                    factor_group_avx512,
+                ),
+            ] {
+                if has {
+                    // SAFETY: the CPU has the kernel's features, checked in `has`.
+                    let bits = unsafe { kernel(a, &pairs, doubling) }.map(f64::to_bits);
+                    assert_eq!(generic, bits, "{group:?}");
+                }
+            }
         }
     }
 }
