@@ -3,8 +3,6 @@
 //! of the mean-removed rate times tau0 (with a leading 0), and for each averaging factor m
 //! `sigma^2 = sum (x_{i+2m} - 2 x_{i+m} + x_i)^2 / (2 (m tau0)^2 (N - 2m))`, N = len(x).
 
-use rayon::prelude::*;
-
 use crate::error::{check_finite, check_positive, Cancel, Error, Result};
 
 /// One deviation point: `(adev, number of terms)`.
@@ -77,10 +75,7 @@ fn rate_scale_and_sums(rate: &[f64]) -> Result<(i32, Option<RateSums>)> {
         ));
     }
     let reference = rate[0];
-    let blocks: Vec<(f64, f64)> = rate
-        .par_chunks(SCAN_BLOCK)
-        .map(|b| max_abs_and_sum(b, reference))
-        .collect();
+    let blocks = block_map(rate, |b| max_abs_and_sum(b, reference));
     let sums_finite = blocks.iter().all(|b| b.0.is_finite() && b.1.is_finite());
     let max_abs = if sums_finite {
         blocks.iter().fold(0.0f64, |m, b| m.max(b.0))
@@ -104,11 +99,16 @@ fn block_sums(rate: &[f64]) -> RateSums {
     let reference = rate[0];
     RateSums {
         reference,
-        blocks: rate
-            .par_chunks(SCAN_BLOCK)
-            .map(|b| max_abs_and_sum(b, reference).1)
-            .collect(),
+        blocks: block_map(rate, |b| max_abs_and_sum(b, reference).1),
     }
+}
+
+/// `f` of every SCAN_BLOCK block of `rate`, in block order (in parallel, the calling thread
+/// included: `par::map`).
+fn block_map<R: Send>(rate: &[f64], f: impl Fn(&[f64]) -> R + Sync) -> Vec<R> {
+    crate::par::map(rate.len().div_ceil(SCAN_BLOCK), |b| {
+        f(&rate[b * SCAN_BLOCK..((b + 1) * SCAN_BLOCK).min(rate.len())])
+    })
 }
 
 simd_dispatch! {
@@ -185,24 +185,21 @@ fn phase_of(rate: &[f64], sums: &RateSums, cancel: &Cancel) -> Vec<f64> {
     let mut phase: Vec<f64> = Vec::with_capacity(len);
     let out = &mut phase.spare_capacity_mut()[..len];
     out[0].write(0.0);
-    out[1..]
-        .par_chunks_mut(SCAN_BLOCK)
-        .zip(rate.par_chunks(SCAN_BLOCK))
-        .zip(offsets)
-        .for_each(|((out, block), offset)| {
-            if cancel.is_set() {
-                // still written: the caller reads the cancel flag, not the values
-                out.iter_mut().for_each(|x| {
-                    x.write(0.0);
-                });
-                return;
-            }
-            let mut acc = offset;
-            for (x, y) in out.iter_mut().zip(block) {
-                acc += y - mean;
-                x.write(acc);
-            }
-        });
+    crate::par::for_each_chunk(&mut out[1..], SCAN_BLOCK, |b, out| {
+        if cancel.is_set() {
+            // still written: the caller reads the cancel flag, not the values
+            out.iter_mut().for_each(|x| {
+                x.write(0.0);
+            });
+            return;
+        }
+        let block = &rate[b * SCAN_BLOCK..][..out.len()];
+        let mut acc = offsets[b];
+        for (x, y) in out.iter_mut().zip(block) {
+            acc += y - mean;
+            x.write(acc);
+        }
+    });
     // SAFETY: out[0] and every chunk of out[1..] (which cover it, one rate block each) were
     // written above, so all `len` elements are initialised.
     unsafe { phase.set_len(len) };
@@ -475,7 +472,8 @@ where
 /// The tasks of `blocked_tasks`: `step(state, start)` for the block starts of
 /// `0..longest` in BLOCKS_PER_TASK-block tasks, in order within a task, each task with its
 /// own `new()` state (which may carry a value from one block to the next); the states in
-/// task order.
+/// task order. The calling thread takes tasks at once and pool threads join as they wake
+/// (`par::map`; a record of one task never wakes the pool).
 pub(crate) fn task_blocks<S, F>(
     longest: usize,
     new: impl Fn() -> S + Sync,
@@ -487,21 +485,17 @@ where
     F: Fn(&mut S, usize) + Sync,
 {
     let tasks = longest.div_ceil(BLOCK * BLOCKS_PER_TASK);
-    (0..tasks)
-        .into_par_iter()
-        .map(|task| {
-            let mut state = new();
-            if cancel.is_set() {
-                return state;
-            }
+    crate::par::map(tasks, |task| {
+        let mut state = new();
+        if !cancel.is_set() {
             let first = task * BLOCKS_PER_TASK * BLOCK;
             let last = (first + BLOCKS_PER_TASK * BLOCK).min(longest);
             for start in (first..last).step_by(BLOCK) {
                 step(&mut state, start);
             }
-            state
-        })
-        .collect()
+        }
+        state
+    })
 }
 
 /// The `block` of `blocked_tasks` that evaluates `kernel(start, end, m)` for every factor

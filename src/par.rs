@@ -43,6 +43,19 @@ where
     });
 }
 
+/// `f(i)` for every `i < count`, in parallel as `for_each_chunk` (the calling thread
+/// included), the results in order of `i`.
+pub fn map<R, F>(count: usize, f: F) -> Vec<R>
+where
+    R: Send,
+    F: Fn(usize) -> R + Sync,
+{
+    let mut out: Vec<Option<R>> = (0..count).map(|_| None).collect();
+    for_each_chunk(&mut out, 1, |i, slot| slot[0] = Some(f(i)));
+    // every slot was written (a panic in `f` would have reached the caller)
+    out.into_iter().flatten().collect()
+}
+
 /// `f()` on a pool of one thread: the tests' check that results do not depend on the
 /// thread count.
 #[cfg(test)]
@@ -75,6 +88,10 @@ mod tests {
                 }
             });
             assert_eq!(out, (1..=len).collect::<Vec<_>>());
+        }
+        for count in [0usize, 1, 2, 100] {
+            let squares = map(count, |i| i * i);
+            assert_eq!(squares, (0..count).map(|i| i * i).collect::<Vec<_>>());
         }
     }
 }

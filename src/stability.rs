@@ -681,7 +681,6 @@ pub fn confidence(
     level: f64,
 ) -> Result<Vec<Confidence>> {
     let n_phase = ph.len();
-    use rayon::prelude::*;
     let lowest = 2 - 2 * estimator.d;
     let alphas: Vec<(i32, bool)> = match alpha {
         Some(a) => {
@@ -697,71 +696,68 @@ pub fn confidence(
             a.iter().map(|&v| (v, false)).collect()
         }
         None => {
-            let ids: Vec<Option<(f64, usize)>> = ms
-                .par_iter()
-                .map(|&m| {
-                    let points = phase_id_points(ph.len(), m, phase);
-                    noise_id_from_phase(ph, m, phase, 0, estimator.d as usize)
-                        .map(|(_, a, ..)| (a, points))
-                })
-                .collect();
+            let ids: Vec<Option<(f64, usize)>> = crate::par::map(ms.len(), |i| {
+                let points = phase_id_points(ph.len(), ms[i], phase);
+                noise_id_from_phase(ph, ms[i], phase, 0, estimator.d as usize)
+                    .map(|(_, a, ..)| (a, points))
+            });
             settle_alphas(&ids, lowest)
         }
     };
-    ms.par_iter()
-        .zip(alphas)
-        .map(|(&m, (alpha, identified))| {
-            // white FM: the exact EDF of independent rate samples for the Allan and
-            // Hadamard variances, and for the total variance at m < 4, where it is the Allan
-            // variance's (Table 7 overstates it there: 1537 against 682 at m = 1)
-            let blocks: Option<&[f64]> = match (estimator.d, estimator.modified) {
-                (2, false) => Some(&[-1.0, 1.0]),
-                (3, false) => Some(&[1.0, -2.0, 1.0]),
-                _ => None,
-            };
-            let exact_blocks = blocks.filter(|c| {
-                !estimator.greenhall_only
-                    && alpha == 0
-                    && estimator.overlapping
-                    && (!estimator.total || (m < 4 && n_phase >= c.len() * m + 2))
-            });
-            let total = if estimator.total {
-                edf_total(alpha, m, n_phase).or_else(|| {
-                    // phase noise: Stable32 and allantools take Table 5's simple EDF; ours
-                    // keeps the Allan variance's Greenhall EDF, which is smaller (wider)
-                    estimator
-                        .greenhall_only
-                        .then(|| edf_simple_phase_noise(alpha, m, n_phase))
-                        .flatten()
-                        .filter(|e| e.is_finite() && *e > 0.0)
-                })
-            } else {
-                None
-            };
-            let edf = if let Some(c) = exact_blocks {
-                edf_white_fm_blocks(c, m, n_phase)?
-            } else if let Some(e) = total {
-                e
-            } else {
-                edf_greenhall(
-                    alpha,
-                    estimator.d,
-                    m,
-                    n_phase,
-                    estimator.overlapping,
-                    estimator.modified,
-                )?
-            };
-            let (lo, hi) = interval_factors(edf, level)?;
-            Ok(Confidence {
-                alpha,
-                identified,
-                edf,
-                lo,
-                hi,
+    crate::par::map(ms.len(), |i| {
+        let (m, (alpha, identified)) = (ms[i], alphas[i]);
+        // white FM: the exact EDF of independent rate samples for the Allan and
+        // Hadamard variances, and for the total variance at m < 4, where it is the Allan
+        // variance's (Table 7 overstates it there: 1537 against 682 at m = 1)
+        let blocks: Option<&[f64]> = match (estimator.d, estimator.modified) {
+            (2, false) => Some(&[-1.0, 1.0]),
+            (3, false) => Some(&[1.0, -2.0, 1.0]),
+            _ => None,
+        };
+        let exact_blocks = blocks.filter(|c| {
+            !estimator.greenhall_only
+                && alpha == 0
+                && estimator.overlapping
+                && (!estimator.total || (m < 4 && n_phase >= c.len() * m + 2))
+        });
+        let total = if estimator.total {
+            edf_total(alpha, m, n_phase).or_else(|| {
+                // phase noise: Stable32 and allantools take Table 5's simple EDF; ours
+                // keeps the Allan variance's Greenhall EDF, which is smaller (wider)
+                estimator
+                    .greenhall_only
+                    .then(|| edf_simple_phase_noise(alpha, m, n_phase))
+                    .flatten()
+                    .filter(|e| e.is_finite() && *e > 0.0)
             })
+        } else {
+            None
+        };
+        let edf = if let Some(c) = exact_blocks {
+            edf_white_fm_blocks(c, m, n_phase)?
+        } else if let Some(e) = total {
+            e
+        } else {
+            edf_greenhall(
+                alpha,
+                estimator.d,
+                m,
+                n_phase,
+                estimator.overlapping,
+                estimator.modified,
+            )?
+        };
+        let (lo, hi) = interval_factors(edf, level)?;
+        Ok(Confidence {
+            alpha,
+            identified,
+            edf,
+            lo,
+            hi,
         })
-        .collect()
+    })
+    .into_iter()
+    .collect()
 }
 
 #[cfg(test)]
