@@ -362,16 +362,11 @@ unsafe fn factor_group_avx2(
     doubling: bool,
 ) -> [f64; CHAIN] {
     use std::arch::x86_64::*;
-    assert!(
-        a.len() >= BLOCK && pairs.iter().flatten().all(|s| s.len() >= BLOCK),
-        "streams shorter than a block"
-    );
-    let ap = a.as_ptr();
-    let ptr: [[*const f64; 2]; CHAIN] = pairs.map(|p| p.map(|s| s.as_ptr()));
+    let (ap, ptr) = block_pointers(a, pairs);
     let two = _mm256_set1_pd(2.0);
     let mut acc = [[_mm256_setzero_pd(); 2]; CHAIN];
     for base in (0..BLOCK).step_by(SUM_LANES) {
-        // SAFETY: base + SUM_LANES <= BLOCK <= every stream's length (asserted above).
+        // SAFETY: base + SUM_LANES <= BLOCK <= every stream's length (`block_pointers`).
         let load = |p: *const f64| unsafe {
             [
                 _mm256_loadu_pd(p.add(base)),
@@ -402,6 +397,20 @@ unsafe fn factor_group_avx2(
     })
 }
 
+/// The start pointers of the group kernels' streams, each checked to hold a block (so
+/// that their loads at `base + lane < BLOCK` stay inside).
+#[cfg(target_arch = "x86_64")]
+fn block_pointers(
+    a: &[f64],
+    pairs: &[[&[f64]; 2]; CHAIN],
+) -> (*const f64, [[*const f64; 2]; CHAIN]) {
+    assert!(
+        a.len() >= BLOCK && pairs.iter().flatten().all(|s| s.len() >= BLOCK),
+        "streams shorter than a block"
+    );
+    (a.as_ptr(), pairs.map(|p| p.map(|s| s.as_ptr())))
+}
+
 /// `factor_group_avx2` on AVX-512: the eight lanes of a factor in one register (lane `l`
 /// takes the terms `l mod 8`, as there), so half the loads and the same bits.
 #[cfg(target_arch = "x86_64")]
@@ -412,16 +421,11 @@ unsafe fn factor_group_avx512(
     doubling: bool,
 ) -> [f64; CHAIN] {
     use std::arch::x86_64::*;
-    assert!(
-        a.len() >= BLOCK && pairs.iter().flatten().all(|s| s.len() >= BLOCK),
-        "streams shorter than a block"
-    );
-    let ap = a.as_ptr();
-    let ptr: [[*const f64; 2]; CHAIN] = pairs.map(|p| p.map(|s| s.as_ptr()));
+    let (ap, ptr) = block_pointers(a, pairs);
     let two = _mm512_set1_pd(2.0);
     let mut acc = [_mm512_setzero_pd(); CHAIN];
     for base in (0..BLOCK).step_by(SUM_LANES) {
-        // SAFETY: base + SUM_LANES <= BLOCK <= every stream's length (asserted above).
+        // SAFETY: base + SUM_LANES <= BLOCK <= every stream's length (`block_pointers`).
         let load = |p: *const f64| unsafe { _mm512_loadu_pd(p.add(base)) };
         let a = load(ap);
         let mut b = load(ptr[0][0]);

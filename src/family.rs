@@ -4,7 +4,7 @@
 //! tau0 that `allan::phase_of` gives (tau0 cancels, as in `allan::oadev`).
 
 use crate::allan::Point;
-use crate::error::{check_finite, Cancel, Error, Result};
+use crate::error::{Cancel, Error, Result};
 
 /// A deviation of the family besides the overlapping Allan deviation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,7 +45,7 @@ pub fn of_rate(
     cancel: &Cancel,
 ) -> Result<(Vec<Point>, Vec<f64>)> {
     let (shift, phase) = crate::allan::shift_and_unit_phase(rate, cancel)?;
-    let points = finite_phase_deviation(&phase, kind, ms, cancel)?
+    let points = deviation(&phase, kind, ms, cancel)?
         .into_iter()
         .map(|(d, n)| (crate::scale::ldexp(d, shift), n))
         .collect();
@@ -53,22 +53,10 @@ pub fn of_rate(
 }
 
 /// `(deviation, terms)` for every factor of `ms`, of the rate whose phase (in units of
-/// tau0, any offset) is `phase`, in the unit of the rate times `2^shift`.
-pub fn deviation(phase: &[f64], kind: Kind, ms: &[usize], cancel: &Cancel) -> Result<Vec<Point>> {
-    if !crate::error::all_finite_from(phase, f64::NEG_INFINITY, false) {
-        check_finite("y", phase)?;
-    }
-    finite_phase_deviation(phase, kind, ms, cancel)
-}
-
-/// `deviation` of a phase known to be finite (`of_rate`'s, from a checked rate brought to
-/// order one: its check would be one more pass over the record).
-fn finite_phase_deviation(
-    phase: &[f64],
-    kind: Kind,
-    ms: &[usize],
-    cancel: &Cancel,
-) -> Result<Vec<Point>> {
+/// tau0, any offset) is `phase`, in the unit of the rate times `2^shift`. The phase is
+/// `of_rate`'s, from a checked rate brought to order one, so finite: it is not checked
+/// again (one pass less over the record).
+fn deviation(phase: &[f64], kind: Kind, ms: &[usize], cancel: &Cancel) -> Result<Vec<Point>> {
     let n = phase.len();
     for &m in ms {
         if !kind.fits(m, n) {
