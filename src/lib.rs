@@ -56,6 +56,7 @@ mod lanes;
 pub mod normal;
 pub mod par;
 pub mod quantile;
+pub mod record_noise;
 pub mod scale;
 pub mod simulate;
 pub mod stability;

@@ -437,6 +437,7 @@ fn simulate_rate_table<'py>(
     out.set_item("turns", rec.turns.into_pyarray(py))?;
     out.set_item("tau", rec.tau_h.into_pyarray(py))?;
     out.set_item("dtheta", rec.dtheta_deg.into_pyarray(py))?;
+    out.set_item("bias", rec.bias_dph)?;
     Ok(out)
 }
 
@@ -788,6 +789,52 @@ fn chi2_ppf(p: f64, df: f64) -> PyResult<f64> {
     Ok(crate::quantile::chi2_ppf(p, df)?)
 }
 
+/// Student's t quantile.
+#[pyfunction]
+fn t_ppf(p: f64, nu: f64) -> PyResult<f64> {
+    Ok(crate::quantile::t_ppf(p, nu)?)
+}
+
+/// The REML noise of a record made of clean `segments` (docs/theory.md, "The noise of one
+/// record"): a dict of sigma_r2, sigma_q2, cov (2 x 2 or None), dof, fit_samples, rate, rho.
+#[pyfunction]
+fn record_noise<'py>(
+    py: Python<'py>,
+    dtheta: PyReadonlyArray1<'py, f64>,
+    tau: PyReadonlyArray1<'py, f64>,
+    segments: Vec<(usize, usize)>,
+) -> PyResult<Bound<'py, PyDict>> {
+    check_layout(&dtheta, "dtheta")?;
+    check_layout(&tau, "tau")?;
+    let (d, t) = (dtheta.as_array(), tau.as_array());
+    let (d, t) = (
+        d.as_slice()
+            .map_or_else(|| Cow::Owned(d.to_vec()), Cow::Borrowed),
+        t.as_slice()
+            .map_or_else(|| Cow::Owned(t.to_vec()), Cow::Borrowed),
+    );
+    let fit = interruptible(py, d.len(), |cancel| {
+        crate::record_noise::record_noise(&d, &t, &segments, cancel)
+    })?;
+    let out = PyDict::new(py);
+    out.set_item("sigma_r2", fit.sigma_r2)?;
+    out.set_item("sigma_q2", fit.sigma_q2)?;
+    match fit.cov {
+        Some(c) => out.set_item(
+            "cov",
+            Array2::from_shape_vec((2, 2), c.to_vec())
+                .map_err(shape_error)?
+                .into_pyarray(py),
+        )?,
+        None => out.set_item("cov", py.None())?,
+    }
+    out.set_item("dof", fit.dof)?;
+    out.set_item("fit_samples", fit.fit_samples)?;
+    out.set_item("rate", fit.rate)?;
+    out.set_item("rho", fit.rho)?;
+    Ok(out)
+}
+
 /// The chi-square survival function (p-value).
 #[pyfunction]
 fn chi2_sf(x: f64, df: f64) -> PyResult<f64> {
@@ -820,6 +867,8 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(deviation_confidence, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_ppf, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_sf, m)?)?;
+    m.add_function(wrap_pyfunction!(t_ppf, m)?)?;
+    m.add_function(wrap_pyfunction!(record_noise, m)?)?;
     m.add_function(wrap_pyfunction!(bootstrap_fits, m)?)?;
     m.add("BLOCK_REPS", simulate::BLOCK_REPS)?;
     m.add("BLOCK_SAMPLES", crate::allan::BLOCK)?;

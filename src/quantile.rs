@@ -219,6 +219,146 @@ pub fn chi2_ppf(p: f64, df: f64) -> Result<f64> {
     Ok(x)
 }
 
+/// Regularised incomplete beta `I_x(a, b)` (continued fraction, modified Lentz; Numerical
+/// Recipes 6.4), for `a, b > 0` and `0 <= x <= 1`.
+pub fn beta_inc(a: f64, b: f64, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    let front =
+        (ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln()).exp();
+    // the continued fraction converges fast for x < (a + 1) / (a + b + 2); else by symmetry
+    if x < (a + 1.0) / (a + b + 2.0) {
+        front * beta_fraction(a, b, x) / a
+    } else {
+        1.0 - front * beta_fraction(b, a, 1.0 - x) / b
+    }
+}
+
+fn beta_fraction(a: f64, b: f64, x: f64) -> f64 {
+    let tiny = 1e-300;
+    let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
+    let mut c = 1.0;
+    let mut d = 1.0 - qab * x / qap;
+    if d.abs() < tiny {
+        d = tiny;
+    }
+    d = 1.0 / d;
+    let mut h = d;
+    for m in 1..100_000 {
+        let m = m as f64;
+        let m2 = 2.0 * m;
+        for aa in [
+            m * (b - m) * x / ((qam + m2) * (a + m2)),
+            -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2)),
+        ] {
+            d = 1.0 + aa * d;
+            if d.abs() < tiny {
+                d = tiny;
+            }
+            c = 1.0 + aa / c;
+            if c.abs() < tiny {
+                c = tiny;
+            }
+            d = 1.0 / d;
+            h *= d * c;
+        }
+        if (d * c - 1.0).abs() < 1e-16 {
+            break;
+        }
+    }
+    h
+}
+
+/// Student's t distribution function `P(T <= t)` with `nu > 0` degrees of freedom.
+pub fn t_cdf(t: f64, nu: f64) -> f64 {
+    if t.is_nan() {
+        return f64::NAN;
+    }
+    if nu.is_infinite() {
+        return 0.5 * erfc(-t / std::f64::consts::SQRT_2);
+    }
+    let tail = 0.5 * beta_inc(0.5 * nu, 0.5, nu / (nu + t * t));
+    if t > 0.0 {
+        1.0 - tail
+    } else {
+        tail
+    }
+}
+
+/// `erfc(x)` to relative 1e-13 (Numerical Recipes' Chebyshev fit, erfccheb, from the
+/// incomplete gamma identity where that is more accurate).
+fn erfc(x: f64) -> f64 {
+    if x < 0.0 {
+        return 2.0 - erfc(-x);
+    }
+    if x == 0.0 {
+        return 1.0;
+    }
+    gamma_q(0.5, x * x)
+}
+
+/// The `p` quantile of Student's t with `nu > 0` degrees of freedom (infinite: the normal),
+/// to relative 1e-12: bisection on a bracket from the normal quantile, then Newton.
+pub fn t_ppf(p: f64, nu: f64) -> Result<f64> {
+    if !(p > 0.0 && p < 1.0) {
+        return Err(Error::invalid("p", format!("must be in (0, 1), got {p}")));
+    }
+    if nu.is_nan() || nu <= 0.0 {
+        return Err(Error::invalid("nu", format!("must be > 0, got {nu}")));
+    }
+    if p < 0.5 {
+        return t_ppf(1.0 - p, nu).map(|t| -t);
+    }
+    if p == 0.5 {
+        return Ok(0.0);
+    }
+    let z = normal_ppf(p);
+    if nu.is_infinite() || nu > 1e12 {
+        // Newton on the normal itself
+        let mut x = z;
+        for _ in 0..8 {
+            let f = t_cdf(x, f64::INFINITY) - p;
+            let dens = (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
+            x -= f / dens;
+        }
+        return Ok(x);
+    }
+    // the t quantile lies above the normal one; double until the bracket holds it
+    let (mut lo, mut hi) = (z.max(0.0) * 0.999, z.max(1.0));
+    while t_cdf(hi, nu) < p {
+        lo = hi;
+        hi *= 2.0;
+        if hi > 1e300 {
+            return Ok(f64::INFINITY);
+        }
+    }
+    let ln_norm =
+        ln_gamma(0.5 * (nu + 1.0)) - ln_gamma(0.5 * nu) - 0.5 * (nu * std::f64::consts::PI).ln();
+    let mut x = 0.5 * (lo + hi);
+    for _ in 0..200 {
+        let f = t_cdf(x, nu) - p;
+        if f > 0.0 {
+            hi = x;
+        } else {
+            lo = x;
+        }
+        let dens = (ln_norm - 0.5 * (nu + 1.0) * (x * x / nu).ln_1p()).exp();
+        let mut next = x - f / dens;
+        if !(next > lo && next < hi) {
+            next = 0.5 * (lo + hi);
+        }
+        if (next - x).abs() <= 1e-13 * x.abs().max(1e-300) {
+            return Ok(next);
+        }
+        x = next;
+    }
+    Ok(x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -237,5 +377,24 @@ mod tests {
             );
         }
         assert!(chi2_ppf(0.0, 1.0).is_err() && chi2_ppf(0.5, 0.0).is_err());
+    }
+
+    #[test]
+    fn t_quantiles_at_known_values() {
+        // t_{0.975}(1) = tan(0.475 pi), t_{0.975}(2) = 4.302652729911275, t_{0.975}(10) =
+        // 2.2281388519649385 (scipy.stats.t.ppf), the normal 1.959963984540054
+        let cases = [
+            (1.0, (0.475 * std::f64::consts::PI).tan()),
+            (2.0, 4.302_652_729_911_275),
+            (10.0, 2.228_138_851_964_938_5),
+            (f64::INFINITY, 1.959_963_984_540_054),
+        ];
+        for (nu, want) in cases {
+            let got = t_ppf(0.975, nu).unwrap();
+            assert!((got / want - 1.0).abs() < 1e-9, "nu {nu}: {got} vs {want}");
+            assert!((t_cdf(want, nu) - 0.975).abs() < 1e-11);
+        }
+        assert!((t_ppf(0.025, 10.0).unwrap() + 2.228_138_851_964_938_5).abs() < 1e-9);
+        assert!(t_ppf(1.0, 3.0).is_err() && t_ppf(0.5, 0.0).is_err());
     }
 }

@@ -325,6 +325,9 @@ pub struct RateTableRecord {
     pub tau_h: Vec<f64>,
     /// RBRLG output of eq 1, deg (n): pulses x weight minus the turns.
     pub dtheta_deg: Vec<f64>,
+    /// The bias averaged over the record's time, deg/h: the record measures
+    /// `omega0 + bias` (a bias constant over the record is this one draw).
+    pub bias_dph: f64,
 }
 
 impl RateTable {
@@ -386,7 +389,9 @@ impl RateTable {
             turns: Vec::with_capacity(n),
             tau_h: Vec::with_capacity(n),
             dtheta_deg: Vec::with_capacity(n),
+            bias_dph: 0.0,
         };
+        let (mut bias_time, mut time_h) = (0.0, 0.0);
         let mut inertial_deg = 0.0; // integral of (omega0 + bias) + ARW at the pass
         let mut prev_tau_h = 0.0;
         let rate_dps = self.table_rate_dps;
@@ -406,6 +411,8 @@ impl RateTable {
                 let arw = standard_normal(&mut rng);
                 inertial_deg +=
                     (self.omega0_dph + bias) * tau_h + (self.sigma_r2 * tau_h).sqrt() * arw;
+                bias_time += bias * tau_h;
+                time_h += tau_h;
                 prev_tau_h = tau_h;
             }
             // The counter latches at the pass plus jitter: the table has moved dir * rate * dt
@@ -440,6 +447,7 @@ impl RateTable {
             rec.counts.push(count);
             rec.direction.push(pass_dir[phase]);
         }
+        rec.bias_dph = bias_time / time_h;
         Ok(rec)
     }
 }

@@ -25,13 +25,6 @@ def chi2_sf(x: float, df: float) -> float:
 
 
 def t_ppf(p: float, nu: float) -> float:
-    """Student's t quantile: exact for 1 and 2 degrees of freedom, else the Cornish-Fisher
-    expansion of Abramowitz & Stegun 26.7.5 (better than 0.5 % for nu >= 3)."""
-    if nu <= 1:
-        return math.tan(math.pi * (p - 0.5))
-    if nu <= 2:
-        return (2 * p - 1) / math.sqrt(2 * p * (1 - p))
-    z = NormalDist().inv_cdf(p)
-    return (z + (z**3 + z) / (4 * nu) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * nu**2)
-            + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * nu**3)
-            + (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / (92160 * nu**4))
+    """Student's t quantile with ``nu > 0`` degrees of freedom (``math.inf``: the normal),
+    to relative 1e-9 (the regularised incomplete beta function inverted, in Rust)."""
+    return float(_rbrlg.t_ppf(float(p), float(nu)))

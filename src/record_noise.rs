@@ -1,0 +1,599 @@
+//! The noise of one record, from the record itself (docs/theory.md, "The noise of one
+//! record"): restricted maximum likelihood (REML) of `(sigma_r2, sigma_q2)` under eq 1.
+//!
+//! With a common rate `omega`, the increments are `dtheta = omega tau + e` with
+//! `e ~ N(0, V)`, `V = sigma_r2 diag(tau) + sigma_q2 D` (D = tridiag(-1, 2, -1): the latch
+//! errors telescope). Written as `V = s V0(rho)`, `V0 = (1 - rho) diag(tau / mean tau) +
+//! rho D / 2`, the restricted likelihood with `s` profiled out is
+//! `-1/2 [ln|V0| + ln(tau' V0^-1 tau) + (n - 1) ln Q(rho)]`, `Q` the generalised residual sum
+//! of squares, and every term comes from one forward pass of the LDL' factorisation of the
+//! tridiagonal `V0`: O(n) per `rho`. `rho` is searched as `rho = 1 - e^lambda` (a grid in
+//! `lambda`, then golden section), from pure latch error (`rho = 1`) to the diagonally
+//! dominant limit below 0: `sigma_q2` may come out negative (the estimate is not truncated
+//! at 0, which would bias every uncertainty built from it low when the truth is 0), but `V`
+//! stays positive definite. The covariance of the estimate is the inverse expected
+//! restricted Fisher information `I_jk = tr(P V_j P V_k) / 2`, computed exactly (O(m^2))
+//! over the first `INFO_SAMPLES` samples and scaled to the whole record by the residual
+//! degrees of freedom. Records longer than `FIT_SAMPLES` are profiled on evenly spaced
+//! chunks of them, and `s` is then taken from the whole record.
+
+use crate::error::{Cancel, Error, Result};
+use crate::scale::{exponent, finite_max_abs, ldexp, shift_for};
+
+/// Samples the likelihood profile is evaluated on (evenly spaced chunks of longer records).
+pub const FIT_SAMPLES: usize = 1 << 16;
+/// Chunk length of that subsample.
+const FIT_CHUNK: usize = 4096;
+/// Samples the exact Fisher information is computed over (then scaled to the record).
+pub const INFO_SAMPLES: usize = 512;
+/// The search grid in `lambda = ln(1 - rho)`: pure latch error is `rho = 1`, reached as
+/// its own end point; `e^-46 = 1e-20`.
+const LAMBDA_MIN: f64 = -46.0;
+const LAMBDA_STEP: f64 = 1.0;
+
+/// The REML noise of one record, in the record's units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordNoise {
+    /// Angle random walk coefficient squared, rate^2 x time.
+    pub sigma_r2: f64,
+    /// Latch error variance, angle^2 (may be negative, see the module docs).
+    pub sigma_q2: f64,
+    /// Covariance of `(sigma_r2, sigma_q2)`, row-major; None where it overflows.
+    pub cov: Option<[f64; 4]>,
+    /// Residual degrees of freedom, samples - 1.
+    pub dof: usize,
+    /// Samples the likelihood profile used.
+    pub fit_samples: usize,
+    /// The generalised least-squares rate (the BLUE at the fitted noise).
+    pub rate: f64,
+    /// `rho`: the latch error's share of `V0`; 1 is pure latch error.
+    pub rho: f64,
+}
+
+/// One contiguous run of samples.
+#[derive(Clone, Copy)]
+struct Block<'a> {
+    d: &'a [f64],
+    t: &'a [f64],
+}
+
+/// Sums of one LDL' pass at one `rho`.
+#[derive(Debug, Clone, Copy)]
+struct Pass {
+    log_det: f64,
+    ttv: f64,
+    tdv: f64,
+    ddv: f64,
+    n: usize,
+}
+
+impl Pass {
+    /// `Q = d' P d`, the generalised residual sum of squares.
+    fn q(&self) -> f64 {
+        self.ddv - self.tdv * self.tdv / self.ttv
+    }
+
+    fn loglik(&self) -> f64 {
+        let dof = (self.n - 1) as f64;
+        -0.5 * (self.log_det + self.ttv.ln() + dof * self.q().max(f64::MIN_POSITIVE).ln())
+    }
+}
+
+/// One forward pass of the LDL' factorisation of `V0(rho)` over every block (blocks are
+/// independent: a left-out row between them means they share no latch), or None where
+/// `V0` is not positive definite.
+fn pass(blocks: &[Block<'_>], tbar: f64, rho: f64, cancel: &Cancel) -> Result<Option<Pass>> {
+    let (off, keep) = (-0.5 * rho, 1.0 - rho);
+    let (mut ttv, mut tdv, mut ddv) = (0.0, 0.0, 0.0);
+    let mut log_det = 0.0;
+    let mut n = 0;
+    let scale = keep / tbar;
+    for b in blocks {
+        cancel.check()?;
+        // pivots p_i = diag_i - off^2 / p_{i-1}, multipliers l_i = off / p_{i-1}: one
+        // division a sample (1 / p_i), the latency chain of the pass
+        let (mut inv_prev, mut zt, mut zd) = (0.0f64, 0.0f64, 0.0f64);
+        // ln|V0| as the exponent sums of a running product (a log per sample would cost more
+        // than the pass)
+        let mut product = 1.0f64;
+        for (i, (&d, &t)) in b.d.iter().zip(b.t).enumerate() {
+            let l = off * inv_prev;
+            let p = scale * t + rho - off * l;
+            if p.is_nan() || p <= 0.0 {
+                return Ok(None);
+            }
+            let inv = 1.0 / p;
+            zt = t - l * zt;
+            zd = d - l * zd;
+            ttv += zt * zt * inv;
+            tdv += zt * zd * inv;
+            ddv += zd * zd * inv;
+            product *= p;
+            if i % 32 == 31 {
+                let e = exponent(product);
+                log_det += e as f64 * std::f64::consts::LN_2;
+                product = ldexp(product, -e);
+            }
+            inv_prev = inv;
+        }
+        log_det += product.ln();
+        n += b.d.len();
+    }
+    Ok(Some(Pass {
+        log_det,
+        ttv,
+        tdv,
+        ddv,
+        n,
+    }))
+}
+
+fn rho_of(lambda: f64) -> f64 {
+    if lambda == f64::NEG_INFINITY {
+        1.0
+    } else {
+        -lambda.exp_m1()
+    }
+}
+
+/// The `rho` of the largest restricted likelihood: a grid in `lambda`, then golden section
+/// between the best point's neighbours.
+fn search(blocks: &[Block<'_>], tbar: f64, lambda_max: f64, cancel: &Cancel) -> Result<f64> {
+    let value = |lambda: f64| -> Result<f64> {
+        Ok(pass(blocks, tbar, rho_of(lambda), cancel)?.map_or(f64::NEG_INFINITY, |p| p.loglik()))
+    };
+    let mut grid: Vec<f64> = vec![f64::NEG_INFINITY];
+    let mut l = LAMBDA_MIN;
+    while l < lambda_max {
+        grid.push(l);
+        l += LAMBDA_STEP;
+    }
+    grid.push(lambda_max);
+    let values: Vec<f64> = crate::par::map(grid.len(), |k| value(grid[k]))
+        .into_iter()
+        .collect::<Result<_>>()?;
+    let best = values
+        .iter()
+        .enumerate()
+        .fold(0, |b, (i, &v)| if v > values[b] { i } else { b });
+    if !values[best].is_finite() {
+        return Err(Error::invalid(
+            "dtheta",
+            "the noise likelihood could not be evaluated (interval times too uneven?)",
+        ));
+    }
+    if best == 0 {
+        // pure latch error beats every grid point: refine between it and the first one
+        let (v_end, v_first) = (values[0], values[1]);
+        return Ok(if v_end >= v_first {
+            1.0
+        } else {
+            rho_of(grid[1])
+        });
+    }
+    let lo = grid[best - 1].max(LAMBDA_MIN - LAMBDA_STEP);
+    let hi = grid[(best + 1).min(grid.len() - 1)];
+    let (mut a, mut b) = (lo, hi);
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
+    let (mut f1, mut f2) = (value(x1)?, value(x2)?);
+    for _ in 0..60 {
+        if (b - a).abs() < 1e-6 {
+            break;
+        }
+        if f1 >= f2 {
+            b = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = b - g * (b - a);
+            f1 = value(x1)?;
+        } else {
+            a = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = a + g * (b - a);
+            f2 = value(x2)?;
+        }
+    }
+    let (l_best, f_best) = if f1 >= f2 { (x1, f1) } else { (x2, f2) };
+    Ok(if f_best >= values[best] {
+        rho_of(l_best)
+    } else {
+        rho_of(grid[best])
+    })
+}
+
+/// Evenly spaced chunks of at most `FIT_SAMPLES` samples in all (the blocks themselves when
+/// they are shorter).
+fn fit_subset<'a>(blocks: &[Block<'a>]) -> Vec<Block<'a>> {
+    let total: usize = blocks.iter().map(|b| b.d.len()).sum();
+    if total <= FIT_SAMPLES {
+        return blocks.to_vec();
+    }
+    let chunks: Vec<Block<'a>> = blocks
+        .iter()
+        .flat_map(|b| {
+            b.d.chunks(FIT_CHUNK)
+                .zip(b.t.chunks(FIT_CHUNK))
+                .map(|(d, t)| Block { d, t })
+        })
+        .collect();
+    let want = FIT_SAMPLES / FIT_CHUNK;
+    (0..want)
+        .map(|k| chunks[k * (chunks.len() - 1) / (want - 1)])
+        .collect()
+}
+
+/// The LDL' factors of one block of `V = alpha A + beta B`: pivots and multipliers.
+struct Factor {
+    start: usize,
+    piv: Vec<f64>,
+    inv: Vec<f64>,
+    l: Vec<f64>,
+}
+
+impl Factor {
+    fn new(start: usize, a: &[f64], alpha: f64, beta: f64) -> Self {
+        let off = -0.5 * beta;
+        let mut piv = vec![0.0; a.len()];
+        let mut l = vec![0.0; a.len()];
+        for i in 0..a.len() {
+            let diag = alpha * a[i] + beta;
+            if i == 0 {
+                piv[0] = diag;
+            } else {
+                l[i] = off / piv[i - 1];
+                piv[i] = diag - l[i] * off;
+            }
+        }
+        let inv = piv.iter().map(|p| 1.0 / p).collect();
+        Factor { start, piv, inv, l }
+    }
+
+    /// `x = V^-1 b` in place over the block.
+    fn solve(&self, x: &mut [f64]) {
+        let len = x.len();
+        for i in 1..len {
+            x[i] -= self.l[i] * x[i - 1];
+        }
+        for (v, p) in x.iter_mut().zip(&self.inv) {
+            *v *= p;
+        }
+        for i in (0..len.saturating_sub(1)).rev() {
+            x[i] -= self.l[i + 1] * x[i + 1];
+        }
+    }
+}
+
+/// The inverse expected restricted Fisher information of `(alpha, beta)` in
+/// `V = alpha A + beta B` (A = diag(tau / mean tau), B = D / 2), exactly over `blocks`
+/// (at most `INFO_SAMPLES` samples), as `[I_aa, I_ab, I_bb]`. O(m^2) time and O(m) memory:
+/// the rows of `P = G - (G t)(G t)' / (t' G t)` (G = V^-1, block-diagonal) are made one at
+/// a time from a solve each and kept three at a time.
+fn information(blocks: &[Block<'_>], tbar: f64, alpha: f64, beta: f64) -> [f64; 3] {
+    let m: usize = blocks.iter().map(|b| b.d.len()).sum();
+    let a: Vec<f64> = blocks
+        .iter()
+        .flat_map(|b| b.t.iter().map(|t| t / tbar))
+        .collect();
+    let t: Vec<f64> = blocks.iter().flat_map(|b| b.t.iter().copied()).collect();
+    let mut factors = Vec::with_capacity(blocks.len());
+    let mut block_of = Vec::with_capacity(m);
+    let mut start = 0;
+    for (k, b) in blocks.iter().enumerate() {
+        let len = b.d.len();
+        factors.push(Factor::new(start, &a[start..start + len], alpha, beta));
+        block_of.extend(std::iter::repeat_n(k, len));
+        start += len;
+    }
+    let mut gt = t.clone();
+    for f in &factors {
+        f.solve(&mut gt[f.start..f.start + f.piv.len()]);
+    }
+    let c: f64 = gt.iter().zip(&t).map(|(x, y)| x * y).sum();
+    // B couples neighbours within a block only: half weights 0 across block edges
+    let mut left = vec![0.5; m];
+    let mut right = vec![0.5; m];
+    for f in &factors {
+        left[f.start] = 0.0;
+        right[f.start + f.piv.len() - 1] = 0.0;
+    }
+    // padded row i of P (index j + 1 holds P_ij; 0 and m + 1 hold zeros)
+    let row_of = |i: usize, out: &mut Vec<f64>| {
+        out.iter_mut().for_each(|v| *v = 0.0);
+        if i >= m {
+            return;
+        }
+        let f = &factors[block_of[i]];
+        let len = f.piv.len();
+        let seg = &mut out[1 + f.start..1 + f.start + len];
+        seg[i - f.start] = 1.0;
+        f.solve(seg);
+        let gi = gt[i] / c;
+        for (v, &gj) in out[1..=m].iter_mut().zip(&gt) {
+            *v -= gi * gj;
+        }
+    };
+    let w = m + 2;
+    let (mut up, mut row, mut down) = (vec![0.0; w], vec![0.0; w], vec![0.0; w]);
+    row_of(0, &mut row);
+    // P and B are symmetric, so (P B)' = B P: with (P B)_ij = P_ij - (P_{i,j-1} + P_{i,j+1}) / 2
+    // and (B P)_ij = P_ij - (P_{i-1,j} + P_{i+1,j}) / 2, tr(PAPA) = sum P_ij^2 a_i a_j,
+    // tr(PAPB) = sum P_ij a_j (BP)_ij and tr(PBPB) = sum (PB)_ij (BP)_ij, row by row
+    let (mut iaa, mut iab, mut ibb) = (0.0, 0.0, 0.0);
+    for i in 0..m {
+        row_of(i + 1, &mut down);
+        let (saa, sab, sbb) = row_sums(&up, &row, &down, &a, &left, &right, left[i], right[i]);
+        iaa += saa * a[i];
+        iab += sab;
+        ibb += sbb;
+        std::mem::swap(&mut up, &mut row);
+        std::mem::swap(&mut row, &mut down);
+    }
+    [0.5 * iaa, 0.5 * iab, 0.5 * ibb]
+}
+
+simd_dispatch! {
+    /// One row's terms of the information sums, in four lanes each.
+    #[allow(clippy::too_many_arguments)]
+    fn row_sums(up: &[f64], row: &[f64], down: &[f64], a: &[f64], left: &[f64], right: &[f64], cu: f64, cd: f64) -> (f64, f64, f64) = row_sums_generic
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn row_sums_generic(
+    up: &[f64],
+    row: &[f64],
+    down: &[f64],
+    a: &[f64],
+    left: &[f64],
+    right: &[f64],
+    cu: f64,
+    cd: f64,
+) -> (f64, f64, f64) {
+    let m = a.len();
+    let (mut saa, mut sab, mut sbb) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
+    let full = m / 4 * 4;
+    let mut term = |j: usize, lane: usize| {
+        let pij = row[j + 1];
+        let pb = pij - left[j] * row[j] - right[j] * row[j + 2];
+        let bp = pij - cu * up[j + 1] - cd * down[j + 1];
+        saa[lane] += pij * pij * a[j];
+        sab[lane] += pij * a[j] * bp;
+        sbb[lane] += pb * bp;
+    };
+    for j0 in (0..full).step_by(4) {
+        for lane in 0..4 {
+            term(j0 + lane, lane);
+        }
+    }
+    for j in full..m {
+        term(j, 0);
+    }
+    (
+        crate::lanes::total4(saa),
+        crate::lanes::total4(sab),
+        crate::lanes::total4(sbb),
+    )
+}
+
+/// The first `INFO_SAMPLES` samples of `blocks`, in order.
+fn info_subset<'a>(blocks: &[Block<'a>]) -> Vec<Block<'a>> {
+    let mut left = INFO_SAMPLES;
+    let mut out = Vec::new();
+    for b in blocks {
+        if left == 0 {
+            break;
+        }
+        let k = b.d.len().min(left);
+        out.push(Block {
+            d: &b.d[..k],
+            t: &b.t[..k],
+        });
+        left -= k;
+    }
+    out
+}
+
+/// The REML noise of a record made of the clean `segments` (half-open sample ranges) of
+/// `dtheta`/`tau`, which share one rate. Fails on fewer than 3 samples in all, overlapping
+/// or out-of-range segments, NaN/inf or `tau <= 0`, and on a record without noise.
+pub fn record_noise(
+    dtheta: &[f64],
+    tau: &[f64],
+    segments: &[(usize, usize)],
+    cancel: &Cancel,
+) -> Result<RecordNoise> {
+    if tau.len() != dtheta.len() {
+        return Err(Error::invalid(
+            "tau",
+            format!("has length {} but dtheta has {}", tau.len(), dtheta.len()),
+        ));
+    }
+    let mut last = 0;
+    for &(a, b) in segments {
+        if a < last || b <= a || b > dtheta.len() {
+            return Err(Error::invalid(
+                "segments",
+                "must be increasing, non-empty, disjoint ranges inside the record",
+            ));
+        }
+        last = b;
+    }
+    let n: usize = segments.iter().map(|(a, b)| b - a).sum();
+    if n < 3 {
+        return Err(Error::invalid(
+            "dtheta",
+            format!(
+                "{n} sample(s) cannot tell angle random walk from latch error (at least 3 are needed)"
+            ),
+        ));
+    }
+    let (d_max, t_max) = match (finite_max_abs(dtheta), finite_max_abs(tau)) {
+        (Some(d), Some(t)) => (d, t),
+        (None, _) => return Err(Error::invalid("dtheta", "contains NaN or inf")),
+        _ => return Err(Error::invalid("tau", "contains NaN or inf")),
+    };
+    if tau.iter().any(|&t| t.is_nan() || t <= 0.0) {
+        return Err(Error::invalid("tau", "must be > 0"));
+    }
+    // everything at unit scale (powers of two, exact): the forms below are sums of squares
+    let (sa, sb) = (
+        exponent(d_max).max(-1000),
+        shift_for(t_max).max(exponent(t_max)),
+    );
+    let d: Vec<f64> = dtheta.iter().map(|&v| ldexp(v, -sa)).collect();
+    let t: Vec<f64> = tau.iter().map(|&v| ldexp(v, -sb)).collect();
+    let blocks: Vec<Block<'_>> = segments
+        .iter()
+        .map(|&(a, b)| Block {
+            d: &d[a..b],
+            t: &t[a..b],
+        })
+        .collect();
+    let tbar = blocks.iter().flat_map(|b| b.t.iter()).sum::<f64>() / n as f64;
+    let a_min = blocks
+        .iter()
+        .flat_map(|b| b.t.iter())
+        .fold(f64::INFINITY, |m, &v| m.min(v / tbar));
+    // rho below 0 down to diagonal dominance, (1 + |rho|) a_min > 2 |rho|
+    let lambda_max = (0.999 * a_min / (2.0 - a_min.min(1.999))).ln_1p();
+    let fit = fit_subset(&blocks);
+    let rho = search(&fit, tbar, lambda_max, cancel)?;
+    let whole = pass(&blocks, tbar, rho, cancel)?.ok_or_else(|| {
+        Error::invalid("dtheta", "the fitted noise model is not positive definite")
+    })?;
+    let dof = n - 1;
+    let q = whole.q();
+    if q.is_nan() || q <= 1e-26 * whole.ddv {
+        return Err(Error::invalid(
+            "dtheta",
+            "the record has no noise: its increments are exactly proportional to tau, so no \
+             uncertainty can be estimated from it",
+        ));
+    }
+    let s = q / dof as f64;
+    let (alpha, beta) = (s * (1.0 - rho), s * rho);
+    let info_blocks = info_subset(&fit);
+    let m: usize = info_blocks.iter().map(|b| b.d.len()).sum();
+    let [iaa, iab, ibb] = information(&info_blocks, tbar, alpha, beta);
+    // the information grows with the residual degrees of freedom
+    let grow = dof as f64 / (m - 1) as f64;
+    let det = (iaa * ibb - iab * iab) * grow * grow;
+    // unit-scale sigma_r2 = alpha / tbar (time unit 2^sb), sigma_q2 = beta / 2; angle 2^sa
+    let (er, eq) = (2 * sa - sb, 2 * sa);
+    let sigma_r2 = ldexp(alpha / tbar, er);
+    let sigma_q2 = ldexp(beta / 2.0, eq);
+    let cov = if det > 0.0 && det.is_finite() {
+        let (caa, cab, cbb) = (ibb * grow / det, -iab * grow / det, iaa * grow / det);
+        let c = [
+            ldexp(caa / (tbar * tbar), 2 * er),
+            ldexp(cab / (2.0 * tbar), er + eq),
+            ldexp(cab / (2.0 * tbar), er + eq),
+            ldexp(cbb / 4.0, 2 * eq),
+        ];
+        c.iter().all(|v| v.is_finite()).then_some(c)
+    } else {
+        None
+    };
+    if !(sigma_r2.is_finite() && sigma_q2.is_finite()) {
+        return Err(Error::invalid(
+            "dtheta",
+            "the noise of the record (rate^2 x time, angle^2) overflows the float range",
+        ));
+    }
+    Ok(RecordNoise {
+        sigma_r2,
+        sigma_q2,
+        cov,
+        dof,
+        fit_samples: fit.iter().map(|b| b.d.len()).sum(),
+        rate: ldexp(whole.tdv / whole.ttv, sa - sb),
+        rho,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `ln|V0|`, `t'V0^-1 t`, `t'V0^-1 d`, `d'V0^-1 d` by dense Cholesky.
+    fn dense(d: &[f64], t: &[f64], tbar: f64, rho: f64) -> (f64, f64, f64, f64) {
+        let n = d.len();
+        let mut v = vec![0.0; n * n];
+        for i in 0..n {
+            v[i * n + i] = (1.0 - rho) * t[i] / tbar + rho;
+            if i + 1 < n {
+                v[i * n + i + 1] = -rho / 2.0;
+                v[(i + 1) * n + i] = -rho / 2.0;
+            }
+        }
+        let mut l = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..=i {
+                let s: f64 =
+                    v[i * n + j] - (0..j).map(|k| l[i * n + k] * l[j * n + k]).sum::<f64>();
+                l[i * n + j] = if i == j { s.sqrt() } else { s / l[j * n + j] };
+            }
+        }
+        let solve = |b: &[f64]| {
+            let mut z = vec![0.0; n];
+            for i in 0..n {
+                z[i] = (b[i] - (0..i).map(|k| l[i * n + k] * z[k]).sum::<f64>()) / l[i * n + i];
+            }
+            z
+        };
+        let (zt, zd) = (solve(t), solve(d));
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let ld = 2.0 * (0..n).map(|i| l[i * n + i].ln()).sum::<f64>();
+        (ld, dot(&zt, &zt), dot(&zt, &zd), dot(&zd, &zd))
+    }
+
+    #[test]
+    fn the_pass_equals_dense_algebra() {
+        let n = 77;
+        let t: Vec<f64> = (0..n).map(|i| [2.4, 2.55, 2.4, 2.55][i % 4]).collect();
+        let d: Vec<f64> = (0..n)
+            .map(|i| 7.0 * t[i] + ((i * 7919) % 101) as f64 * 0.01)
+            .collect();
+        let tbar = t.iter().sum::<f64>() / n as f64;
+        for rho in [-0.5, 0.0, 0.3, 0.99, 1.0] {
+            let p = pass(&[Block { d: &d, t: &t }], tbar, rho, &Cancel::new())
+                .unwrap()
+                .unwrap();
+            let (ld, ttv, tdv, ddv) = dense(&d, &t, tbar, rho);
+            for (a, b) in [(p.log_det, ld), (p.ttv, ttv), (p.tdv, tdv), (p.ddv, ddv)] {
+                assert!(
+                    (a - b).abs() <= 1e-10 * b.abs().max(1.0),
+                    "rho {rho}: {a} vs {b}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn bad_input_is_refused() {
+        let d = vec![1.0; 10];
+        let t = vec![1.0; 10];
+        let c = Cancel::new();
+        assert_eq!(
+            record_noise(&d[..2], &t[..2], &[(0, 2)], &c)
+                .unwrap_err()
+                .arg(),
+            "dtheta"
+        );
+        assert_eq!(
+            record_noise(&d, &t, &[(5, 3)], &c).unwrap_err().arg(),
+            "segments"
+        );
+        assert_eq!(
+            record_noise(&d, &t, &[(0, 11)], &c).unwrap_err().arg(),
+            "segments"
+        );
+        // noise-free: exactly proportional to tau
+        assert_eq!(
+            record_noise(&d, &t, &[(0, 10)], &c).unwrap_err().arg(),
+            "dtheta"
+        );
+    }
+}
