@@ -147,7 +147,12 @@ def test_north_cli(tmp_path, capsys):
     az = float(out.split()[1])
     std = float(out.split()[3])
     assert _angle_error(az, 123.4) < 4 * std
-    assert main(["north", files[0], files[2], "--positions", "0,180", "--latitude", "28.2"]) == 1
-    assert "pass --noise" in capsys.readouterr().err
+    # without --noise each record's own noise weighs it: two opposite positions give a fix and
+    # name its mirror
+    assert main(["north", *files, "--positions", "0,90,180,270", "--latitude", "28.2"]) == 0
+    out = capsys.readouterr().out
+    assert _angle_error(float(out.split()[1]), 123.4) < 4 * float(out.split()[3])
+    assert main(["north", files[0], files[2], "--positions", "0,180", "--latitude", "28.2"]) == 0
+    assert "mirror" in capsys.readouterr().out
     assert main(["north", *files, "--positions", "0,90,180", "--latitude", "28.2"]) == 1
     assert "--positions" in capsys.readouterr().err

@@ -21,14 +21,14 @@ __version__ = _rbrlg_version
 #: ``from rbrlg import *`` and type checkers see every name.
 _LAZY = {
     "estimators": ("mean_rate", "moving_average_rate", "weighted_rate", "weights"),
-    "theory": ("EstimatorComparison", "EstimatorRow", "NoiseModel", "compare_estimators", "estimator_variance",
+    "theory": ("EstimatorComparison", "EstimatorRow", "NoiseModel", "RecordNoise", "compare_estimators", "estimator_variance",
                "ma_variance_ratios", "optimal_m", "rate_uncertainty"),
     "simulate": ("EARTH_RATE", "PAPER_LATITUDE", "PAPER_OMEGA0", "PAPER_TABLE1", "PAPER_TABLE2", "MonteCarloMethod",
                  "MonteCarloResult", "RateTableRecord", "monte_carlo", "monte_carlo_dask", "simulate",
                  "simulate_rate_table"),
     "stability": ("AllanNoise", "Deviation", "allan_deviation", "allan_noise", "hadamard_deviation",
                   "modified_allan_deviation", "time_deviation", "total_deviation"),
-    "noise": ("VarianceCurve", "fit_noise", "fit_variance_model", "rate_series", "variance_curve"),
+    "noise": ("VarianceCurve", "fit_noise", "fit_variance_model", "rate_series", "record_noise", "variance_curve"),
     "io": ("Record", "RecordError", "load_record", "save_record"),
     "analysis": ("Analysis", "GlitchError", "RateEstimate", "Repair", "analyze", "summary"),
     "health": ("Glitch", "Health", "check_record"),
@@ -77,7 +77,7 @@ if TYPE_CHECKING:  # what a type checker sees; at run time the names load on fir
     from .estimators import mean_rate, moving_average_rate, weighted_rate, weights
     from .health import Glitch, Health, check_record
     from .io import Record, RecordError, load_record, save_record
-    from .noise import VarianceCurve, fit_noise, fit_variance_model, rate_series, variance_curve
+    from .noise import VarianceCurve, fit_noise, fit_variance_model, rate_series, record_noise, variance_curve
     from .north import NorthFix, north_finding, north_from_records, plan_north, simulate_north
     from .online import OnlineRate
     from .plan import Plan, PlanRow, plan
@@ -86,7 +86,7 @@ if TYPE_CHECKING:  # what a type checker sees; at run time the names load on fir
                            simulate_rate_table)
     from .stability import (AllanNoise, Deviation, allan_deviation, allan_noise, hadamard_deviation,
                             modified_allan_deviation, time_deviation, total_deviation)
-    from .theory import (EstimatorComparison, EstimatorRow, NoiseModel, compare_estimators, estimator_variance,
+    from .theory import (EstimatorComparison, EstimatorRow, NoiseModel, RecordNoise, compare_estimators, estimator_variance,
                          ma_variance_ratios, optimal_m, rate_uncertainty)
 
 __all__ = [
@@ -96,6 +96,8 @@ __all__ = [
     "weighted_rate",
     "weights",
     "NoiseModel",
+    "RecordNoise",
+    "record_noise",
     "estimator_variance",
     "rate_uncertainty",
     "ma_variance_ratios",

@@ -24,9 +24,10 @@ from .noise import (
     fit_noise,
     fit_variance_model,
     rate_series,
+    record_noise,
     variance_curve,
 )
-from .theory import NoiseModel, expanded_uncertainty, optimal_m, rate_uncertainty
+from .theory import NoiseModel, RecordNoise, interval, optimal_m, rate_uncertainty_dof
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -34,16 +35,20 @@ if TYPE_CHECKING:
     from ._typing import ArrayLike, FloatArray, IntArray, TauLike
     from .io import Record
 
-__all__ = ["Analysis", "GlitchError", "RateEstimate", "Repair", "analyze", "default_n_values"]
+__all__ = ["Analysis", "GlitchError", "RateEstimate", "Repair", "analyze", "default_n_values", "static_rates"]
 
 
 @dataclass(frozen=True)
 class RateEstimate(Serial):
     """A static-rate estimate (rate unit of the record) with, when a noise model is known,
-    its standard uncertainty ``u`` (= ``std``, :func:`estimator_variance` with B²) and the
-    expanded uncertainty ``U`` at ``coverage`` (:func:`rate_uncertainty`). For a moving
-    average ``m`` is the smaller of the equivalent pair ``m``, ``n + 1 - m`` and ``window``
-    the samples per window, ``n + 1 - m``."""
+    its standard uncertainty ``u`` (= ``std``, :func:`estimator_variance`) and the expanded
+    uncertainty ``U`` at ``coverage`` (:func:`rate_uncertainty`), ``U = k u`` with Student's
+    ``k`` on ``dof`` effective degrees of freedom (``math.inf``: a noise known exactly).
+    ``includes_b2``: whether ``U`` holds the bias across records (``b2`` of a given noise
+    model), so that it covers the bias-free rate; without it ``U`` covers the rate over the
+    record, the gyro's own bias during it included (docs/theory.md, "Uncertainty of a
+    rate"). For a moving average ``m`` is the smaller of the equivalent pair ``m``,
+    ``n + 1 - m`` and ``window`` the samples per window, ``n + 1 - m``."""
 
     name: str
     m: int | None
@@ -52,6 +57,13 @@ class RateEstimate(Serial):
     U: float | None = None
     window: int | None = None
     coverage: float = 0.95
+    dof: float | None = None
+    includes_b2: bool = False
+
+    @property
+    def k(self) -> float | None:
+        """The coverage factor ``U / u``."""
+        return None if self.U is None or not self.std else self.U / self.std
 
     @property
     def u(self) -> float | None:
@@ -59,7 +71,9 @@ class RateEstimate(Serial):
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "m": self.m, "window": self.window, "rate": self.rate, "u": self.std,
-                "U": self.U, "coverage": self.coverage}
+                "U": self.U, "coverage": self.coverage,
+                "dof": None if self.dof is None or math.isinf(self.dof) else self.dof,
+                "includes_b2": self.includes_b2}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> RateEstimate:
@@ -74,6 +88,8 @@ class RateEstimate(Serial):
 
         if isinstance(d, dict) and "u" in d:
             d = {("std" if k == "u" else k): v for k, v in d.items()}
+            if d.get("dof", 0.0) is None and d.get("U") is not None:
+                d["dof"] = math.inf  # JSON has no infinity: a noise known exactly
         out: RateEstimate = build(cls, d)
         return out
 
@@ -120,10 +136,11 @@ class Analysis(Serial):
     extra: dict[str, Any] = field(default_factory=dict)
     allan_deviation: Deviation | None = None
     noise_used: NoiseModel | None = None
-    noise_source: str | None = None  # "fit" (this record's), "upper limits" (none resolved) or "given"
+    noise_source: str | None = None  # "record" (this record's REML) or "given"
     health: Health | None = None
     repair: Repair | None = None
     warnings: tuple[str, ...] = ()
+    record_noise: RecordNoise | None = None
 
     def to_frame(self) -> Any:
         """A pandas DataFrame of the estimates: estimator, m, window, rate, u, U."""
@@ -164,9 +181,9 @@ class Analysis(Serial):
 
     @property
     def noise(self) -> NoiseModel | None:
-        """The noise behind the uncertainties: the one given to :func:`analyze`, else this
-        record's exact-design fit of the moving-average curve (which pins sigma_R best; its
-        B² and sigma_Q agree with Table 1 within their errors); None when neither exists."""
+        """The noise behind the BLUE, the noise-aware ``m`` and the uncertainties: the one
+        given to :func:`analyze`, else this record's own (:attr:`record_noise`, REML, as a
+        NoiseModel with ``b2 = 0``); None when neither exists."""
         return self.noise_used
 
     def to_dict(self) -> dict[str, Any]:
@@ -274,6 +291,9 @@ class Analysis(Serial):
         return out
 
 
+#: Below this many effective degrees of freedom a rate's U is said to be wide (a noise the
+#: record barely resolves: the coverage factor k is then above 2.23 at 95 %).
+LOOSE_DOF = 10.0
 #: Fewest variance-curve points a noise fit is made from (3 coefficients and their errors).
 MIN_CURVE_POINTS = 5
 #: Fewest segments behind each point of a variance curve.
@@ -325,33 +345,38 @@ def _candidates(n: int, t: FloatArray, period: int, noise: NoiseModel | None
     return out
 
 
-def _estimate(name: str, m: int | None, w: FloatArray, d: FloatArray, t: FloatArray, noise: NoiseModel | None,
-              coverage: float) -> RateEstimate:
+def _estimate(name: str, m: int | None, w: FloatArray, d: FloatArray, t: FloatArray,
+              noise: NoiseModel | RecordNoise | None, coverage: float) -> RateEstimate:
     n = d.size
     small = None if m is None else min(m, n + 1 - m)
     window = None if small is None else n + 1 - small
     rate = float(weighted_rate(d, t, w))
     if noise is None:
         return RateEstimate(name, small, rate, None, None, window, coverage)
-    u, U = rate_uncertainty(w, t, noise, coverage=coverage)
-    return RateEstimate(name, small, rate, u, U, window, coverage)
+    u, U, nu = rate_uncertainty_dof(w, t, noise, coverage=coverage)
+    return RateEstimate(name, small, rate, u, U, window, coverage, nu, _includes_b2(noise))
 
 
-def _combined(d: FloatArray, t: FloatArray, segments: list[tuple[int, int]], period: int, noise: NoiseModel | None,
+def _includes_b2(noise: NoiseModel | RecordNoise) -> bool:
+    return isinstance(noise, NoiseModel) and noise.b2 > 0
+
+
+def _combined(d: FloatArray, t: FloatArray, segments: list[tuple[int, int]], period: int,
+              noise: NoiseModel | RecordNoise | None, weights_noise: NoiseModel | None,
               coverage: float) -> tuple[RateEstimate, ...]:
     """Each estimator on every clean segment, combined with inverse-variance weights: the
-    segments share the bias (B²) and nothing else (a glitch row between two segments means
+    segments share the bias and nothing else (a glitch row between two segments means
     they share no latch), so ``Var = b2 + 1 / sum(1 / v_k)`` with ``v_k`` the segment's
     variance without B². Without a noise model: the mean over all clean rows."""
-    from .theory import estimator_variance
+    from .theory import design_sums
 
-    if noise is None or not (noise.sigma_r2 > 0 or noise.sigma_q2 > 0):
+    if noise is None or weights_noise is None or not (weights_noise.sigma_r2 > 0 or weights_noise.sigma_q2 > 0):
         # no variances to weigh by: the segments' measuring times (for the mean this is the
         # mean over all clean rows); uncertainty only from a bias-only noise (b2, the same
         # for every unbiased estimate)
-        u = U = None
-        if noise is not None:
-            u, U = expanded_uncertainty(noise.b2, (1.0, 0.0, 0.0), noise, coverage)
+        u = U = nu = None
+        if isinstance(noise, NoiseModel) and noise.b2 > 0:
+            u, U, nu = interval(noise.b2, (1.0, 0.0, 0.0), noise, coverage)
         weights_of = [{c[0]: c[2] for c in _candidates(b - a, t[a:b], period, None)} for a, b in segments]
         out = []
         for name in ("mean", "moving average", "parabolic"):
@@ -360,11 +385,13 @@ def _combined(d: FloatArray, t: FloatArray, segments: list[tuple[int, int]], per
                 w = ws[name]
                 T_k = float(t[a:b].sum())
                 num, den = num + T_k * float(weighted_rate(d[a:b], t[a:b], w)), den + T_k
-            out.append(RateEstimate(name, None, num / den, u, U, None, coverage))
+            out.append(RateEstimate(name, None, num / den, u, U, None, coverage, nu,
+                                    noise is not None and _includes_b2(noise)))
         return tuple(out)
+    b2 = noise.b2 if isinstance(noise, NoiseModel) else 0.0
     a0, b0 = max(segments, key=lambda s: s[1] - s[0])
-    names = [c[0] for c in _candidates(b0 - a0, t[a0:b0], period, noise)]
-    weights_of = [{c[0]: c[2] for c in _candidates(b - a, t[a:b], period, noise)} for a, b in segments]
+    names = [c[0] for c in _candidates(b0 - a0, t[a0:b0], period, weights_noise)]
+    weights_of = [{c[0]: c[2] for c in _candidates(b - a, t[a:b], period, weights_noise)} for a, b in segments]
     out = []
     for name in names:
         parts = []  # (rate, v, a, b) per segment: v = sigma_r2 a + sigma_q2 b
@@ -373,8 +400,7 @@ def _combined(d: FloatArray, t: FloatArray, segments: list[tuple[int, int]], per
             if name not in ws:
                 break
             w = ws[name]
-            arw = estimator_variance(w, ts, NoiseModel(0.0, 1.0, 0.0))
-            steps = estimator_variance(w, ts, NoiseModel(0.0, 0.0, 1.0))
+            arw, steps = design_sums(w, ts)
             v = noise.sigma_r2 * arw + noise.sigma_q2 * steps
             parts.append((float(weighted_rate(ds, ts, w)), v, arw, steps))
         if len(parts) != len(segments) or any(v <= 0 for _, v, _, _ in parts):
@@ -382,13 +408,54 @@ def _combined(d: FloatArray, t: FloatArray, segments: list[tuple[int, int]], per
         inv = np.array([1.0 / v for _, v, _, _ in parts])
         share = inv / inv.sum()
         rate = float(sum(s * r for s, (r, _, _, _) in zip(share, parts)))
-        var = noise.b2 + 1.0 / inv.sum()
-        # d var / d(sigma_r2, sigma_q2) = sum share_k^2 (a_k, b_k)
+        var = b2 + 1.0 / inv.sum()
+        # d var / d(b2, sigma_r2, sigma_q2) = (1, sum share_k^2 a_k, sum share_k^2 b_k)
         gradient = (1.0, float(sum(s * s * a for s, (_, _, a, _) in zip(share, parts))),
                     float(sum(s * s * b for s, (_, _, _, b) in zip(share, parts))))
-        u, U = expanded_uncertainty(var, gradient, noise, coverage)
-        out.append(RateEstimate(name, None, rate, u, U, None, coverage))
+        u, U, nu = interval(var, gradient, noise, coverage)
+        out.append(RateEstimate(name, None, rate, u, U, None, coverage, nu, _includes_b2(noise)))
     return tuple(out)
+
+
+def static_rates(d: FloatArray, t: FloatArray, period: int, noise: NoiseModel | None, coverage: float = 0.95,
+                 segments: list[tuple[int, int]] | None = None
+                 ) -> tuple[tuple[RateEstimate, ...], RecordNoise | None, NoiseModel | None, str | None, list[str]]:
+    """The static rate by every estimator that applies, with ``u`` and ``U``: the step of
+    :func:`analyze` after the health check (the coverage tests run exactly this).
+
+    ``noise`` None: the record's own noise (REML on the clean rows, ``segments`` when
+    repaired, which share the rate), so from 3 samples up. Returns ``(estimates, own,
+    noise_used, source, warnings)``."""
+    warnings: list[str] = []
+    own = None
+    if noise is None:
+        try:
+            own = record_noise(d, t, segments=segments)
+        except ValueError as e:
+            warnings.append(f"uncertainties, the noise-aware m and the BLUE skipped: {e}; pass noise= "
+                            "(--noise) from a longer record")
+    noise_for_u: NoiseModel | RecordNoise | None = noise if noise is not None else own
+    noise_used = noise if noise is not None else (None if own is None else own.model())
+    source = "given" if noise is not None else ("record" if own is not None else None)
+    if noise_used is not None and not (noise_used.sigma_r2 > 0 or noise_used.sigma_q2 > 0):
+        warnings.append("the noise model has no random-walk or latch noise: the BLUE and the noise-aware m "
+                        "are not defined (every estimator has the same variance)")
+    if segments is None:
+        estimates = tuple(_estimate(name, m, w, d, t, noise_for_u, coverage)
+                          for name, m, w in _candidates(d.size, t, period, noise_used))
+    else:
+        estimates = _combined(d, t, segments, period, noise_for_u, noise_used, coverage)
+    if own is not None:
+        warnings.append("U covers the rate over this record, the gyro's bias during it included: a bias constant "
+                        "over a record is invisible to the record itself; pass noise= with B² (from a long "
+                        "record or a turn-on repeatability) for an uncertainty of the bias-free rate")
+    loose = [e for e in estimates if e.dof is not None and e.dof < LOOSE_DOF]
+    if loose:
+        worst = min(loose, key=lambda e: e.dof or 0.0)
+        warnings.append(f"this record does not resolve its own noise well (the {worst.name} rate's U rests on "
+                        f"{worst.dof:.1f} effective degrees of freedom, k = {worst.k:.3g}): U is wide, not narrow; "
+                        "a noise model from a longer record (noise=, --noise) would narrow it")
+    return estimates, own, noise_used, source, warnings
 
 
 class GlitchError(ValueError):
@@ -502,9 +569,9 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
     mean_curve = ma_curve = table1 = table2 = exact_mean = exact_ma = None
     m_used = None
     if ns is None:
-        warnings.append(f"noise fit skipped: a {dl.size}-sample record gives fewer than {MIN_CURVE_POINTS} variance "
-                        f"points of {MIN_SEGMENTS} segments (needs {MIN_CURVE_POINTS * MIN_SEGMENTS * period} samples); "
-                        "pass noise= (--noise REPORT.json or B2,SR2,SQ2) from a long record")
+        warnings.append(f"variance curves and their fits (Tables 1-2) skipped: a {dl.size}-sample record gives fewer "
+                        f"than {MIN_CURVE_POINTS} variance points of {MIN_SEGMENTS} segments (needs "
+                        f"{MIN_CURVE_POINTS * MIN_SEGMENTS * period} samples)")
     else:
         m_curve = as_int(m_curve, "m_curve", minimum=1)
         m_arg: int | list[int]
@@ -526,50 +593,10 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
         except ValueError as e:  # e.g. a noise-free record: variances of 0
             table1 = table2 = exact_mean = exact_ma = None
             warnings.append(f"noise fit skipped: {e}")
-    if noise is not None:
-        noise_used, source = noise, "given"
-    elif exact_ma is not None:
-        # an unresolved term (typically the b2 floor of a short curve) is bounded, not measured:
-        # the uncertainties leave it out and the report gives its upper limit
-        resolved = exact_ma.resolved()
-        noise_used, source = resolved, "fit"
-        upper = resolved.upper or (None,) * 3
-        dropped = [name for name, u in zip(("b2", "sigma_r2", "sigma_q2"), upper) if u is not None]
-        if len(dropped) == 3:
-            # nothing resolved: a model of zeros would claim U = 0; bound the uncertainty instead
-            b2_up, r2_up, q2_up = (float(u or 0.0) for u in upper)
-            noise_used, source = NoiseModel(b2_up, r2_up, q2_up), "upper limits"
-            warnings.append("no noise term is resolved by this record: the uncertainties use every term at its "
-                            "one-sided 95 % upper limit (" + ", ".join(
-                                f"{n} < {u:.3g}" for n, u in zip(dropped, (noise_used.b2, noise_used.sigma_r2,
-                                                                          noise_used.sigma_q2)))
-                            + "), a bound, not an estimate; pass noise= (--noise) from a long record")
-        elif dropped:
-            warnings.append("not resolved by this record, left out of the uncertainties: "
-                            + ", ".join(f"{n} < {u:.3g} (95 %)" for n, u in zip(
-                                dropped, [u for u in upper if u is not None])))
-    else:
-        noise_used, source = None, None
-        warnings.append("uncertainties, the noise-aware m and the BLUE skipped: no noise model (the record is too "
-                        "short to fit one); pass noise= (--noise) from a long record")
-    if noise_used is not None and not (noise_used.sigma_r2 > 0 or noise_used.sigma_q2 > 0):
-        warnings.append("the noise model has no random-walk or latch noise: the BLUE and the noise-aware m "
-                        "are not defined (every estimator has the same variance)")
-    _step(progress, "static rate: every estimator that applies")
-    if repaired is None:
-        estimates = tuple(_estimate(name, m, w, d, t, noise_used, coverage)
-                          for name, m, w in _candidates(d.size, t, period, noise_used))
-    else:
-        estimates = _combined(d, t, segments, period, noise_used, coverage)
-    b2_upper = noise_used.upper[0] if source == "fit" and noise_used is not None and noise_used.upper else None
-    if b2_upper is not None and estimates and ma_curve is not None:
-        first = estimates[0]
-        if first.std is not None:
-            # what the unresolved floor could add, so the reader sees the size of what U leaves out
-            u_up = math.sqrt(first.std**2 + b2_upper)
-            warnings.append(f"U leaves out the unresolved B² (a bias that drifts over hours is not resolved by "
-                            f"segments of T <= {float(ma_curve.T.max()):.3g} in the record's time unit): with B² at its 95 % upper limit the "
-                            f"{first.name} rate's u would be {u_up:.2g} instead of {first.std:.2g}")
+    _step(progress, "static rate: the record's own noise and every estimator that applies")
+    estimates, own, noise_used, source, notes = static_rates(d, t, period, noise, coverage,
+                                                             None if repaired is None else segments)
+    warnings += notes
     _step(progress, "Allan deviation of the period-averaged rate")
     allan_fit = allan_dev = None
     taus, adev, tau0 = np.array([]), np.array([]), float("nan")
@@ -593,6 +620,7 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
         ma_curve=ma_curve, table1=table1, table2=table2, exact_mean=exact_mean, exact_ma=exact_ma,
         allan_taus=taus, allan_adev=adev, allan=allan_fit, allan_tau0=float(tau0), allan_deviation=allan_dev, m_curve=m_used, truth=truth,
         noise_used=noise_used, noise_source=source, health=health, repair=repaired, warnings=tuple(warnings),
+        record_noise=own,
     )
 
 

@@ -649,7 +649,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_north(args: argparse.Namespace) -> int:
-    from .analysis import analyze
     from .io import load_record
     from .north import north_from_records, north_finding
 
@@ -666,19 +665,27 @@ def cmd_north(args: argparse.Namespace) -> int:
             fix = north_from_records([(r.dtheta, r.tau) for r in records], positions, latitude=args.latitude,
                                      method=args.method, noise=noise, tilt=args.tilt)
         else:
-            # each record's own fitted noise; where a record does not resolve it, equal
-            # weights with the covariance scaled by the residuals (needs 3 positions or more)
-            fitted = [analyze(r.dtheta, r.tau).noise for r in records]
+            # each record's own noise (restricted maximum likelihood on the record, from 3
+            # samples up); a record without noise leaves equal weights with the covariance
+            # scaled by the residuals (needs 3 positions or more)
+            from .noise import record_noise
+
+            fitted: list[NoiseModel | None] = []
+            for r in records:
+                try:
+                    fitted.append(record_noise(r.dtheta, r.tau).model())
+                except ValueError:
+                    fitted.append(None)
             usable = [nm for nm in fitted if nm is not None and (nm.sigma_r2 > 0 or nm.sigma_q2 > 0)]
             if len(usable) == len(fitted):
                 fix = north_from_records([(r.dtheta, r.tau) for r in records], positions, latitude=args.latitude,
                                          method=args.method, noise=usable, tilt=args.tilt)
             else:
                 if positions.size < 3:
-                    raise ValueError("the records do not resolve their noise (too short for a random-walk or latch "
-                                     "term) and 2 positions leave no residuals to scale by: pass --noise")
-                print("rbrlg: note: the records do not resolve their noise: equal weights, the std from the "
-                      "residuals", file=sys.stderr)
+                    raise ValueError("a record shows no noise to weigh it by and 2 positions leave no residuals to "
+                                     "scale by: pass --noise")
+                print("rbrlg: note: a record shows no noise: equal weights, the std from the residuals",
+                      file=sys.stderr)
                 from .north import _record_rate
 
                 rates = [_record_rate(args.method, r.dtheta, r.tau) for r in records]

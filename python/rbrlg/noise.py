@@ -17,12 +17,13 @@ from . import _rbrlg
 from ._stats import Z95 as _Z95
 from ._validate import as_float, as_float_array, as_int, as_pattern, check_alloc
 from ._validate import noise_args as _noise_args
-from .theory import NoiseModel
+from .theory import NoiseModel, RecordNoise
 
 if TYPE_CHECKING:
     from ._typing import ArrayLike, FloatArray, IntArray, TauLike
 
 __all__ = [
+    "record_noise",
     "VarianceCurve",
     "variance_curve",
     "fit_variance_model",
@@ -453,6 +454,71 @@ def fit_noise(curve: VarianceCurve, *, errors: Literal["bootstrap", "independent
     seg = np.asarray(curve.segments, dtype=np.float64)
     fit = _noise_from_fit(*_unit_fit(design, np.ascontiguousarray(curve.variance, dtype=float), seg))
     return _bootstrap(curve, fit, "exact", reps, seed) if bootstrap else fit
+
+
+def record_noise(dtheta: ArrayLike, tau: TauLike, *, segments: Iterable[tuple[int, int]] | None = None
+                 ) -> RecordNoise:
+    """The angle random walk and latch noise of one record, from the record itself.
+
+    Restricted maximum likelihood under eq 1 with one common rate: the increments are
+    ``dtheta = omega tau + e``, ``e`` normal with covariance ``sigma_r2 diag(tau) +
+    sigma_q2 D`` (D = tridiag(-1, 2, -1): each latch error enters two neighbouring
+    increments with opposite signs), O(n) per likelihood evaluation from the tridiagonal
+    factorisation (docs/theory.md, "The noise of one record"). It needs no variance curve,
+    so it works from 3 samples up, and it uses every sample: at the paper's noise the latch
+    error is known to 12 % from 160 samples. A bias constant over the record is invisible
+    to it (and to any analysis of this record alone).
+
+    Parameters
+    ----------
+    dtheta : array_like, shape (n,)
+        Angle increments.
+    tau : float or array_like, shape (n,)
+        Interval times (> 0).
+    segments : sequence of (start, stop), optional
+        Clean stretches of the record (0-based, stop exclusive, increasing and disjoint)
+        that share the rate but no latch, e.g. those between glitches; default the whole
+        record.
+
+    Returns
+    -------
+    RecordNoise
+        ``sigma_r2`` (rate^2 x time), ``sigma_q2`` (angle^2) and their covariance.
+
+    Raises
+    ------
+    ValueError
+        Fewer than 3 samples, NaN or inf, ``tau <= 0``, bad segments, or a record without
+        noise (increments exactly proportional to ``tau``).
+
+    Examples
+    --------
+    >>> rec = rbrlg.simulate_rate_table(4000, seed=1)
+    >>> fit = rbrlg.record_noise(rec.dtheta, rec.tau)
+    >>> round(fit.sigma_q2 / 4.55e-10, 1)
+    1.0
+    """
+    d = as_float_array(dtheta, "dtheta")
+    if d.ndim != 1:
+        raise ValueError(f"dtheta must be one 1-D record, got shape {d.shape}")
+    t = as_pattern(tau, d.size)
+    check_alloc("dtheta", 4 * d.size)  # the record at unit scale
+    if segments is None:
+        segs = [(0, int(d.size))]
+    else:
+        if isinstance(segments, (str, bytes)):
+            raise TypeError("segments must be a sequence of (start, stop) pairs")
+        try:
+            segs = [(as_int(a, "segments", minimum=0), as_int(b, "segments", minimum=0)) for a, b in segments]
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"segments must be (start, stop) pairs of integers: {e}") from None
+    out: dict[str, Any] = _rbrlg.record_noise(np.ascontiguousarray(d), np.ascontiguousarray(t), segs)
+    cov = out["cov"]
+    if cov is not None:
+        cov.setflags(write=False)
+    return RecordNoise(sigma_r2=float(out["sigma_r2"]), sigma_q2=float(out["sigma_q2"]), covariance=cov,
+                       dof=int(out["dof"]), samples=int(sum(b - a for a, b in segs)),
+                       fit_samples=int(out["fit_samples"]), rho=float(out["rho"]))
 
 
 def rate_series(dtheta: ArrayLike, tau: TauLike, period: int = 4) -> tuple[FloatArray, float]:

@@ -90,14 +90,18 @@ def format_analysis(analysis: Analysis, *, rate_unit: str = "°/h", time_unit: s
                      f"eq 14 at N = 40, M = 13, as a variance ratio: 0.157)")
     n = a.noise
     lines.append("")
-    if n is not None:
-        source = {"given": "given", "upper limits": "every term at the 95 % upper limit of this record's fit: none "
-                  "is resolved"}.get(a.noise_source or "", "this record's exact-design fit of the MA curve")
-        se = n.stderr or (None, None, None)
-        up = n.upper or (None, None, None)
-        terms = [f"{name} = {_pm(v, e)}" if u is None else f"{name} < {u:.3g} (95 %, unresolved: left out of U)"
-                 for name, v, e, u in zip(("B²", "σR²", "σQ²"), (n.b2, n.sigma_r2, n.sigma_q2), se, up)]
-        lines += [f"  noise used below ({source}): " + ", ".join(terms), ""]
+    own = a.record_noise
+    if own is not None:
+        se = own.stderr or (None, None)
+        lines += [f"  noise used below (this record's own, restricted maximum likelihood on {own.samples} samples): "
+                  f"σR² = {_pm(own.sigma_r2, se[0])} ({rate_unit})²·{time_unit}, "
+                  f"σQ² = {_pm(own.sigma_q2, se[1])} deg²; B² is not measured by one record", ""]
+    elif n is not None:
+        ses: tuple[float | None, ...] = n.stderr or (None, None, None)
+        terms = [f"{name} = {_pm(v, e)} {unit}" for name, v, e, unit in zip(
+            ("B²", "σR²", "σQ²"), (n.b2, n.sigma_r2, n.sigma_q2), ses,
+            (f"({rate_unit})²", f"({rate_unit})²·{time_unit}", "deg²"))]
+        lines += ["  noise used below (given): " + ", ".join(terms), ""]
     lines += format_estimates(a, rate_unit=rate_unit)
     if omega0 is not None:
         lines.append(f"  {'true rate of the simulation':<52} {omega0:.7f}")

@@ -473,6 +473,10 @@ class RateTableRecord(Serial):
     dtheta : (n,) RBRLG output of eq 1, deg: ``pulse * diff(counts) - 360 * turns``.
     pulse : pulse weight, deg.  jitter : latch timing jitter (standard deviation), s.
     table_rate : deg/s.  omega0 : deg/h.
+    bias : the gyro's bias averaged over the record's time, deg/h: the record measures
+        ``omega0 + bias``. With a bias constant over the record (the default) it is one
+        draw of variance ``b2`` per record, which no analysis of this record alone can
+        see; it is what a calibration or a noise model with ``b2`` accounts for.
     """
 
     pass_times: FloatArray
@@ -485,6 +489,7 @@ class RateTableRecord(Serial):
     jitter: float
     table_rate: float
     omega0: float
+    bias: float = 0.0
 
     def __repr__(self) -> str:
         return (f"RateTableRecord(n={self.tau.size}, T={self.tau.sum():.4g} h, omega0={self.omega0:.6g} deg/h, "
@@ -600,6 +605,7 @@ def simulate_rate_table(n: int, *, omega0: float = PAPER_OMEGA0, noise: NoiseMod
     tc = None if bias_corr_time is None else as_float(bias_corr_time, "bias_corr_time")
     out = _rbrlg.simulate_rate_table(n, omega0, b2, sigma_r2, tc, rate, as_float(acceleration, "acceleration"),
                                      pulse_arcsec / 3600, jitter_s, _seed(seed))
+    bias = float(out.pop("bias"))
     for v in out.values():
         v.setflags(write=False)
-    return RateTableRecord(**out, pulse=pulse_arcsec / 3600, jitter=jitter_s, table_rate=rate, omega0=float(omega0))
+    return RateTableRecord(**out, bias=bias, pulse=pulse_arcsec / 3600, jitter=jitter_s, table_rate=rate, omega0=float(omega0))

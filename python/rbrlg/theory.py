@@ -20,6 +20,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "NoiseModel",
+    "RecordNoise",
     "estimator_variance",
     "ma_variance_ratios",
     "optimal_m",
@@ -205,6 +206,82 @@ class NoiseModel:
         return table({"coefficient": ["b2", "sigma_r2", "sigma_q2"],
                       "value": [self.b2, self.sigma_r2, self.sigma_q2], "stderr": list(se), "upper": list(up)},
                      caption=f"noise model {self.paper_form()}")
+
+
+@dataclass(frozen=True)
+class RecordNoise(Serial):
+    """The white noise of one record, estimated from the record itself: restricted maximum
+    likelihood (REML) of ``sigma_r2`` (angle random walk) and ``sigma_q2`` (latch error)
+    under eq 1 with one common rate (docs/theory.md, "The noise of one record";
+    :func:`rbrlg.record_noise`).
+
+    A bias constant over the record is not part of it: the record cannot see one. Rates
+    whose uncertainty comes from this noise are the rate over the record, the gyro's own
+    bias included; a noise model with ``b2`` (from a long record or a repeatability) is
+    what an uncertainty about the bias-free rate needs.
+
+    Attributes
+    ----------
+    sigma_r2 : float
+        rate^2 x time (e.g. (deg/h)^2 h).
+    sigma_q2 : float
+        angle^2. Not truncated at 0: where the record holds no latch error it scatters
+        about 0 and may be slightly negative (the covariance of the increments stays
+        positive definite); a truncated estimate would bias every uncertainty built on it
+        low.
+    covariance : (2, 2) float array or None
+        Of ``(sigma_r2, sigma_q2)``: the inverse expected restricted Fisher information.
+    dof : int
+        Residual degrees of freedom (samples - 1).
+    samples, fit_samples : int
+        Samples in the record and samples the likelihood was profiled on (evenly spaced
+        chunks of records longer than 65536).
+    rho : float
+        The latch error's share of the increments' variance model (1: latch error only).
+    """
+
+    sigma_r2: float
+    sigma_q2: float
+    covariance: FloatArray | None
+    dof: int
+    samples: int
+    fit_samples: int
+    rho: float
+
+    @property
+    def stderr(self) -> tuple[float, float] | None:
+        """Standard errors of ``(sigma_r2, sigma_q2)``."""
+        if self.covariance is None:
+            return None
+        c = np.asarray(self.covariance)
+        return float(np.sqrt(max(c[0, 0], 0.0))), float(np.sqrt(max(c[1, 1], 0.0)))
+
+    def model(self) -> NoiseModel:
+        """A :class:`NoiseModel` for the BLUE and the noise-aware ``m``: ``b2 = 0`` (not
+        measured by one record), the coefficients truncated at 0, their errors and
+        covariance kept."""
+        se = self.stderr
+        cov = None
+        if self.covariance is not None:
+            cov = np.zeros((3, 3))
+            cov[1:, 1:] = self.covariance
+        return NoiseModel(0.0, max(self.sigma_r2, 0.0), max(self.sigma_q2, 0.0),
+                          stderr=None if se is None else (0.0, *se), covariance=cov)
+
+    def variance(self, a: float, b: float) -> float:
+        """``sigma_r2 a + sigma_q2 b``: the variance of an estimator with design sums
+        ``a = sum(w^2 tau) / (sum w tau)^2`` and ``b = sum (w_{i+1} - w_i)^2 / (sum w tau)^2``.
+        Positive for every estimator (the increments' covariance is positive definite)."""
+        return self.sigma_r2 * a + self.sigma_q2 * b
+
+    def __str__(self) -> str:
+        se = self.stderr or (float("nan"), float("nan"))
+        return (f"sigma_r2 = {self.sigma_r2:.3g} ± {se[0]:.2g}, sigma_q2 = {self.sigma_q2:.3g} ± {se[1]:.2g} "
+                f"(REML, {self.samples} samples)")
+
+    def __repr__(self) -> str:
+        return (f"RecordNoise(sigma_r2={self.sigma_r2:.4g}, sigma_q2={self.sigma_q2:.4g}, samples={self.samples}, "
+                f"dof={self.dof})")
 
 
 #: The one coercion of a noise model (kept under this name for the modules that import it).
@@ -479,16 +556,18 @@ def compare_estimators(n: int, tau: TauLike, noise: NoiseModel, period: int = 1,
     return EstimatorComparison(n=n, T=float(t.sum()), noise=noise, include_b2=bool(include_b2), rows=rows)
 
 
-def rate_uncertainty(w: ArrayLike, tau: TauLike, noise: NoiseModel, *, coverage: float = 0.95) -> tuple[float, float]:
+def rate_uncertainty(w: ArrayLike, tau: TauLike, noise: NoiseModel | RecordNoise, *, coverage: float = 0.95
+                     ) -> tuple[float, float]:
     """Standard and expanded uncertainty ``(u, U)`` of ``sum(w dtheta) / sum(w tau)``.
 
     ``u^2`` is the estimator's exact variance under ``noise`` (:func:`estimator_variance`,
     ``b2`` included). When ``noise`` comes from a fit (it carries ``covariance`` or
-    ``stderr``), the uncertainty of ``u^2`` itself is propagated: ``u^2 = b2 + sigma_r2 a +
-    sigma_q2 b`` is linear in the fitted coefficients, so its variance is ``g' C g`` with
-    ``g = (1, a, b)``, and its effective degrees of freedom ``nu = 2 u^4 / (g' C g)``
-    (Welch-Satterthwaite); ``U = t_nu u`` with Student's ``t`` at ``coverage``. A noise
-    model known exactly gives the normal coverage factor (1.96 at 95 %).
+    ``stderr``; a :class:`RecordNoise` always does), the uncertainty of ``u^2`` itself is
+    propagated: ``u^2 = b2 + sigma_r2 a + sigma_q2 b`` is linear in the fitted coefficients,
+    so its variance is ``g' C g`` with ``g = (1, a, b)``, and its effective degrees of
+    freedom ``nu = 2 u^4 / (g' C g)`` (Welch-Satterthwaite); ``U = t_nu u`` with Student's
+    ``t`` at ``coverage``. A noise model known exactly gives the normal coverage factor
+    (1.96 at 95 %).
 
     Parameters
     ----------
@@ -496,7 +575,7 @@ def rate_uncertainty(w: ArrayLike, tau: TauLike, noise: NoiseModel, *, coverage:
         Weights (finite, >= 0, not all zero).
     tau : float or array_like, shape (N,)
         Interval times (> 0).
-    noise : NoiseModel
+    noise : NoiseModel or RecordNoise
     coverage : float, default 0.95
         Probability that the interval ``rate +- U`` holds the true rate, in (0, 1).
 
@@ -516,34 +595,73 @@ def rate_uncertainty(w: ArrayLike, tau: TauLike, noise: NoiseModel, *, coverage:
     >>> round(u * u * 40, 12), round(U / u, 2)
     (1.0, 1.96)
     """
-    var = estimator_variance(w, tau, noise)
+    u, U, _ = rate_uncertainty_dof(w, tau, noise, coverage=coverage)
+    return u, U
+
+
+def design_sums(w: ArrayLike, tau: TauLike) -> tuple[float, float]:
+    """``(a, b)``: ``sum(w^2 tau) / (sum w tau)^2`` and ``sum (w_{i+1} - w_i)^2 / (sum w tau)^2``,
+    so that an estimator's variance is ``b2 + sigma_r2 a + sigma_q2 b`` (docs/theory.md,
+    "Estimators")."""
     a = estimator_variance(w, tau, NoiseModel(0.0, 1.0, 0.0))
     b = estimator_variance(w, tau, NoiseModel(0.0, 0.0, 1.0))
-    return expanded_uncertainty(var, (1.0, a, b), noise, coverage)
+    return a, b
 
 
-def expanded_uncertainty(var: float, gradient: Sequence[float], noise: NoiseModel, coverage: float = 0.95
-                         ) -> tuple[float, float]:
-    """``(u, U)`` of an estimate whose variance ``var`` was computed from ``noise``, with
-    ``gradient`` = d var / d (b2, sigma_r2, sigma_q2): Welch-Satterthwaite degrees of freedom
-    from the noise's covariance (or stderr), Student's t at ``coverage`` (normal when the
-    noise is exact). See :func:`rate_uncertainty`."""
+def rate_uncertainty_dof(w: ArrayLike, tau: TauLike, noise: NoiseModel | RecordNoise, *, coverage: float = 0.95
+                         ) -> tuple[float, float, float]:
+    """:func:`rate_uncertainty` with the effective degrees of freedom: ``(u, U, nu)``
+    (``nu`` is ``math.inf`` for a noise known exactly)."""
+    a, b = design_sums(w, tau)
+    if isinstance(noise, RecordNoise):
+        return interval(noise.variance(a, b), (0.0, a, b), noise, coverage)
+    var = estimator_variance(w, tau, noise)
+    return interval(var, (1.0, a, b), noise, coverage)
+
+
+def _covariance3(noise: NoiseModel | RecordNoise) -> FloatArray | None:
+    """The covariance of ``(b2, sigma_r2, sigma_q2)`` a noise carries (diagonal from its
+    standard errors when it has no covariance), None for an exact noise."""
+    if isinstance(noise, RecordNoise):
+        if noise.covariance is None:
+            return None
+        cov = np.zeros((3, 3))
+        cov[1:, 1:] = noise.covariance
+        return cov
+    if noise.covariance is not None:
+        return np.asarray(noise.covariance)
+    if noise.stderr is not None:
+        return np.diag(np.square(noise.stderr))
+    return None
+
+
+def interval(var: float, gradient: Sequence[float], noise: NoiseModel | RecordNoise, coverage: float = 0.95
+             ) -> tuple[float, float, float]:
+    """``(u, U, nu)`` of an estimate whose variance ``var`` was computed from ``noise``,
+    with ``gradient`` = d var / d (b2, sigma_r2, sigma_q2): Welch-Satterthwaite degrees of
+    freedom ``nu = 2 var^2 / (g' C g)`` from the noise's covariance ``C`` (at least 1),
+    Student's t at ``coverage`` (the normal factor when the noise is exact).
+    See :func:`rate_uncertainty`."""
     import math
-    from statistics import NormalDist
 
     p = as_float(coverage, "coverage")
     if not 0 < p < 1:
         raise ValueError(f"coverage must be in (0, 1), got {coverage}")
+    if not var >= 0:
+        raise ValueError(f"variance: {var} (the noise model gives no positive variance for these weights)")
     u = math.sqrt(var)
-    cov = noise.covariance
-    if cov is None and noise.stderr is not None:
-        cov = np.diag(np.square(noise.stderr))
+    cov = _covariance3(noise)
     nu = math.inf
     if cov is not None and var > 0:
         g = np.asarray(gradient, dtype=float)
         var_of_var = float(g @ np.asarray(cov) @ g)
         if var_of_var > 0:
             nu = max(1.0, 2.0 * var * var / var_of_var)
-    q = 0.5 + p / 2
-    k = NormalDist().inv_cdf(q) if math.isinf(nu) else t_ppf(q, nu)
-    return u, k * u
+    return u, t_ppf(0.5 + p / 2, nu) * u, nu
+
+
+def expanded_uncertainty(var: float, gradient: Sequence[float], noise: NoiseModel | RecordNoise,
+                         coverage: float = 0.95) -> tuple[float, float]:
+    """``(u, U)`` of :func:`interval`."""
+    u, U, _ = interval(var, gradient, noise, coverage)
+    return u, U
