@@ -1,11 +1,14 @@
 """The record health check that runs before an analysis: the bias period found from tau,
-and every glitch named with its row (1-based, as a spreadsheet shows it): a missing zero
-crossing (an interval about 2, 3.. times the pattern's), a broken period pattern, a spike
-in the rate dtheta/tau, a duplicated row, a non-positive interval. ``split_at_glitches``
-gives the clean segments that ``analyze(..., repair=True)`` estimates separately."""
+and every glitch named with its data row (1-based) and, for a file, its line: a missing
+zero crossing (an interval about 2, 3.. times the pattern's), a broken period pattern, a
+spike in the rate dtheta/tau, a duplicated row, a non-positive interval. Each test has a
+stated false-alarm rate on clean records (docs/theory.md, "Record health and repair").
+``split_at_glitches`` gives the clean segments that ``analyze(..., repair=True)``
+estimates separately."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -22,20 +25,34 @@ __all__ = ["Glitch", "Health", "check_record", "detect_period", "split_at_glitch
 
 #: Relative tolerance of "the same interval time" (the mark-pass jitter is ~1e-7 of tau).
 TAU_TOL = 0.02
-#: A spike: the rate is more than this many robust standard deviations (1.4826 MAD) from
-#: the local median.
-SPIKE_MADS = 6.0
-#: Half-width of the local window of the spike test, in bias periods.
+#: The spike test (Rosner's generalised extreme studentised deviate test) claims one or
+#: more spikes in a clean normal record with this probability.
+SPIKE_ALPHA = 1e-4
+#: At most this share of the record (and at most SPIKE_MAX rows) can be named as spikes.
+SPIKE_SHARE = 0.05
+SPIKE_MAX = 100
+#: Half-width of the moving level the rates of a long record are compared with, in bias
+#: periods (a shorter record is compared with its mean).
 SPIKE_HALF_PERIODS = 25
+#: Exact repeats of a row are glitches when chance, given the quantisation of dtheta,
+#: explains so many with less than this probability.
+DUPLICATE_ALPHA = 1e-6
 
 
 @dataclass(frozen=True)
 class Glitch(Serial):
-    """One glitch: its kind, its row (1-based) and what it is."""
+    """One glitch: its kind, its data row (1-based: the first row of data is 1), what it
+    is, and its line in the file the record came from (None for an array)."""
 
     kind: str  # "missing crossing", "broken pattern", "spike", "duplicate", "non-positive tau"
     row: int
     message: str
+    line: int | None = None
+
+    @property
+    def where(self) -> str:
+        """``"row 80"``, or ``"row 80 (file line 82)"`` for a record from a file."""
+        return f"row {self.row}" + ("" if self.line is None else f" (file line {self.line})")
 
 
 @dataclass(frozen=True)
@@ -59,14 +76,15 @@ class Health(Serial):
         if self.ok:
             return head + ", no glitches"
         lines = [head + f", {len(self.glitches)} glitch(es):"]
-        lines += [f"  row {g.row}: {g.kind}: {g.message}" for g in self.glitches[:50]]
+        lines += [f"  {g.where}: {g.kind}: {g.message}" for g in self.glitches[:50]]
         if len(self.glitches) > 50:
             lines.append(f"  ... and {len(self.glitches) - 50} more")
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
         return {"n": self.n, "period": self.period, "ok": self.ok,
-                "glitches": [{"kind": g.kind, "row": g.row, "message": g.message} for g in self.glitches]}
+                "glitches": [{"kind": g.kind, "row": g.row, "line": g.line, "message": g.message}
+                             for g in self.glitches]}
 
     def __repr__(self) -> str:
         rows = self.rows()
@@ -74,7 +92,7 @@ class Health(Serial):
         return f"Health(n={self.n}, period={self.period}, glitches={len(self.glitches)} at rows [{shown}])"
 
     def to_frame(self) -> Any:
-        """A pandas DataFrame, one row per glitch: row (1-based), kind, message."""
+        """A pandas DataFrame, one row per glitch: row (1-based), line (in the file), kind, message."""
         from ._repr import frame
 
         return frame(self._columns())
@@ -86,8 +104,8 @@ class Health(Serial):
                              f"{len(self.glitches)} glitch(es)")
 
     def _columns(self) -> dict[str, list[Any]]:
-        return {"row": [g.row for g in self.glitches], "kind": [g.kind for g in self.glitches],
-                "message": [g.message for g in self.glitches]}
+        return {"row": [g.row for g in self.glitches], "line": [g.line for g in self.glitches],
+                "kind": [g.kind for g in self.glitches], "message": [g.message for g in self.glitches]}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Health:
@@ -118,8 +136,24 @@ def detect_period(tau: TauLike, max_period: int = 16) -> int | None:
     return None
 
 
-def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None) -> Health:
+def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
+                 lines: ArrayLike | None = None) -> Health:
     """Run the health check on one record.
+
+    Each test's false alarms are stated and measured (docs/theory.md, "Record health and
+    repair"; README): at the defaults fewer than 1 in 1000 clean records is stopped.
+
+    - a **missing zero crossing**: an interval above 1.5 times the 95th percentile of the
+      intervals (two merged intervals are about twice the pattern's);
+    - a **broken pattern**: an interval that differs by more than 2 % from the one a period
+      before (a deleted or repeated row shifts a periodic pattern);
+    - a **spike**: Rosner's generalised ESD test on the rates ``dtheta / tau`` (about their
+      mean, or a moving level of 51 periods in a long record; phases of the period scaled
+      alike), at an overall false-alarm probability of ``SPIKE_ALPHA`` = 1e-4;
+    - a **duplicate**: a row equal to the one before, when the quantisation of ``dtheta``
+      does not explain that many exact repeats (a record of 6-decimal numbers repeats rows by
+      chance; a full-precision one does not);
+    - a non-positive interval.
 
     Parameters
     ----------
@@ -130,10 +164,18 @@ def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None) 
     period : int, optional
         The bias period the user expects; one that contradicts the period found in ``tau``
         (not a multiple of it) is a ValueError.
+    lines : array_like of int, shape (n,), optional
+        The file line of each row (:attr:`rbrlg.Record.lines`), named with each glitch.
 
     Returns
     -------
     Health
+
+    Raises
+    ------
+    ValueError
+        NaN or inf (the row named), a ``period`` that contradicts ``tau``, ``lines`` of the
+        wrong length.
     """
     d = as_float_array(dtheta, "dtheta")
     if d.ndim != 1 or d.size == 0:
@@ -141,10 +183,16 @@ def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None) 
     raw_tau = as_float_array(tau, "tau")
     t = np.full(d.size, float(raw_tau)) if raw_tau.ndim == 0 else as_pattern(raw_tau, d.size)
     n = d.size
+    line_of = None
+    if lines is not None:
+        line_of = np.asarray(lines).ravel()
+        if line_of.size != n:
+            raise ValueError(f"lines must have one entry per row ({n}), got {line_of.size}")
     for name, x in (("dtheta", d), ("tau", t)):
         bad = np.flatnonzero(~np.isfinite(x))
         if bad.size:
-            raise ValueError(f"{name}: row {bad[0] + 1} is {x[bad[0]]} (NaN or inf)")
+            where = f"row {bad[0] + 1}" + ("" if line_of is None else f" (file line {int(line_of[bad[0]])})")
+            raise ValueError(f"{name}: {where} is {x[bad[0]]} (NaN or inf)")
     glitches: list[Glitch] = []
     for i in np.flatnonzero(~(t > 0)):
         glitches.append(Glitch("non-positive tau", int(i) + 1, f"tau = {t[i]}"))
@@ -159,6 +207,8 @@ def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None) 
         glitches += _interval_glitches(t, found)
         glitches += _duplicates(d, t)
         glitches += _spikes(d, t, p)
+    if line_of is not None:
+        glitches = [Glitch(g.kind, g.row, g.message, int(line_of[g.row - 1])) for g in glitches]
     glitches.sort(key=lambda g: g.row)
     return Health(n=n, period=found, glitches=tuple(glitches))
 
@@ -190,52 +240,137 @@ def _interval_glitches(t: FloatArray, period: int | None) -> list[Glitch]:
     return out
 
 
+def quantum(values: FloatArray) -> float:
+    """The step of the grid the values lie on (decimal places written to a file, whole
+    pulses), or 0 when they are not quantised: the smallest spacing of the distinct values,
+    kept when every value lies on its multiples (to 1e-6 of a step)."""
+    u = np.unique(values)
+    if u.size < 3:
+        return 0.0
+    q = float(np.min(np.diff(u)))
+    if not q > 0:
+        return 0.0
+    k = (u - u[0]) / q
+    # a count's rounding error grows with the count: 4 ulp of it
+    return q if float(np.max(np.abs(k - np.round(k)))) <= 1e-6 + 1e-15 * float(np.max(k)) else 0.0
+
+
 def _duplicates(d: FloatArray, t: FloatArray) -> list[Glitch]:
+    """Rows equal to the row before, when chance does not explain that many: with dtheta on
+    a grid of step q, two neighbouring rows of spread s (of their difference) are equal by
+    chance with probability about q / (sqrt(2 pi) s), so a record of 6-decimal numbers or
+    whole pulses repeats rows now and then; a full-precision record (q = 0) does not."""
     same = (d[1:] == d[:-1]) & (t[1:] == t[:-1]) & (d[1:] != 0)
-    return [Glitch("duplicate", int(i) + 2, "the row repeats the one before it exactly (written twice?)")
-            for i in np.flatnonzero(same)]
+    k = int(np.count_nonzero(same))
+    if k == 0:
+        return []
+    q = quantum(d)
+    if q > 0:
+        spread = 1.4826 * float(np.median(np.abs(np.diff(d) - np.median(np.diff(d)))))
+        chance = 1.0 if spread <= q else q / (math.sqrt(2 * math.pi) * spread)
+        expected = (d.size - 1) * chance
+        if _poisson_tail(k, expected) >= DUPLICATE_ALPHA:
+            return []
+        why = (f"{k} exact repeats where the record's quantisation (steps of {q:.3g}) explains about "
+               f"{expected:.2g}: written twice?")
+    else:
+        why = "the row repeats the one before it exactly (full-precision values do not by chance): written twice?"
+    return [Glitch("duplicate", int(i) + 2, why) for i in np.flatnonzero(same)]
+
+
+def _poisson_tail(k: int, mean: float) -> float:
+    """``P(N >= k)`` for a Poisson ``N`` of the given mean."""
+    from ._stats import chi2_sf
+
+    if mean <= 0:
+        return 0.0 if k > 0 else 1.0
+    return 1.0 - chi2_sf(2 * mean, 2 * k) if k > 0 else 1.0
+
+
+def _esd_limits(n: int, r: int, alpha: float) -> FloatArray:
+    """Rosner's (1983) critical values lambda_i, i = 1..r, of the generalised ESD test."""
+    from ._stats import t_ppf
+
+    out = np.empty(r)
+    for i in range(1, r + 1):
+        m = n - i + 1  # points left before the i-th removal
+        p = 1.0 - alpha / (2.0 * m)
+        tq = t_ppf(p, m - 2)
+        out[i - 1] = (m - 1) * tq / math.sqrt((m - 2 + tq * tq) * m)
+    return out
 
 
 def _spikes(d: FloatArray, t: FloatArray, period: int | None) -> list[Glitch]:
-    """Rates dtheta/tau more than SPIKE_MADS robust sigmas from the local median, compared
-    within each phase of the period (phases have different intervals, so different noise).
-    The local median (a window of 2 SPIKE_HALF_PERIODS + 1 periods) follows drifts; the
-    robust sigma is one per phase, 1.4826 MAD of the deviations from it over the whole
-    record, so that it is not itself noisy (a local MAD of a few dozen values would flag
-    ordinary samples). Vectorised over sliding windows, in chunks so memory stays small."""
-    from numpy.lib.stride_tricks import sliding_window_view
-
+    """Spikes in the rate dtheta/tau by Rosner's generalised ESD test at the overall
+    false-alarm probability SPIKE_ALPHA: the rate less its level (the mean, or in a long
+    record a moving mean over 2 SPIKE_HALF_PERIODS + 1 periods, so slow drifts do not count),
+    each phase of the period scaled by its own robust spread (phases have different
+    intervals, so different noise); then the point farthest from the mean of the rest, in
+    standard deviations of the rest, is tested against lambda_i, removed, and so on up to
+    SPIKE_SHARE of the record; the spikes are the points up to the last one beyond its
+    limit. Only the points farthest from the median are candidates (two per possible spike),
+    so the test costs O(n)."""
     out: list[Glitch] = []
     if period is None:
         period = 1
+    n = d.size
+    if n < 8:
+        return out  # too few rates to tell a spike from the noise
     with np.errstate(over="ignore", invalid="ignore"):
         rate = d / t
     if not np.all(np.isfinite(rate)):
-        return out  # rates beyond the float range: no robust statistics to compare with
-    half = SPIKE_HALF_PERIODS
-    for phase in range(period):
-        idx = np.arange(phase, rate.size, period)
-        r = rate[idx]
-        if r.size < 5:
-            continue
-        if r.size < 2 * half + 1:
-            med = np.full(r.size, np.median(r))
-        else:
-            padded = np.concatenate([r[half:0:-1], r, r[-2:-half - 2:-1]])
-            windows = sliding_window_view(padded, 2 * half + 1)
-            med = np.concatenate([np.median(windows[i:i + (1 << 15)], axis=1) for i in range(0, r.size, 1 << 15)])
-        dev = np.abs(r - med)
-        sigma = 1.4826 * np.median(dev)
-        if sigma == 0:  # more than half the samples on their local median (quantised data)
-            sigma = 1.2533 * dev.mean()
-        if sigma == 0:
-            continue
-        with np.errstate(over="ignore"):
-            ratio = dev / sigma
-        for j in np.flatnonzero(dev > SPIKE_MADS * sigma):
-            i = int(idx[j])
-            out.append(Glitch("spike", i + 1, f"rate dtheta/tau = {r[j]:.6g} is {ratio[j]:.3g} robust "
-                                              f"sigmas from the local median {med[j]:.6g}"))
+        return out  # rates beyond the float range: no statistics to compare with
+    # at unit scale (a power of two, exact), so that sums of squares cannot overflow
+    top = float(np.max(np.abs(rate)))
+    x = np.ldexp(rate, -int(np.frexp(top)[1])) if top > 0 else rate.copy()
+    window = 2 * SPIKE_HALF_PERIODS * period + 1
+    if n >= 4 * window:
+        c = np.concatenate([[0.0], np.cumsum(x)])
+        lo = np.clip(np.arange(n) - window // 2, 0, n - window)
+        level = (c[lo + window] - c[lo]) / window
+    else:
+        level = np.full(n, float(np.mean(x)))
+    x = x - level
+    if period > 1 and n // period >= 50:
+        # each phase by the spread of its central 96 % (a few spikes do not inflate it, and
+        # unlike the MAD it holds for rates on a coarse grid of whole pulses)
+        for phase in range(period):
+            sl = slice(phase, None, period)
+            lo, hi = np.quantile(x[sl], [0.02, 0.98])
+            core = x[sl][(x[sl] >= lo) & (x[sl] <= hi)]
+            spread = float(np.std(core))
+            if spread > 0:
+                x[sl] = x[sl] / spread
+    r = int(min(SPIKE_MAX, max(1, SPIKE_SHARE * n)))
+    limits = _esd_limits(n, r, SPIKE_ALPHA)
+    cand = np.argpartition(-np.abs(x - np.median(x)), min(2 * r, n - 1))[: min(2 * r + 1, n)]
+    total, squares, left = float(x.sum()), float(np.dot(x, x)), n
+    removed: list[int] = []
+    stats: list[tuple[float, float]] = []
+    alive = list(map(int, cand))
+    count = 0
+    for i in range(r):
+        if left < 3 or not alive:
+            break
+        mean = total / left
+        var = (squares - total * total / left) / (left - 1)
+        if not var > 0:
+            break
+        sd = math.sqrt(var)
+        j = max(alive, key=lambda k: abs(x[k] - mean))
+        ratio = abs(x[j] - mean) / sd
+        removed.append(j)
+        stats.append((ratio, float(limits[i])))
+        if ratio > limits[i]:
+            count = i + 1
+        alive.remove(j)
+        total -= float(x[j])
+        squares -= float(x[j]) ** 2
+        left -= 1
+    for j, (ratio, limit) in zip(removed[:count], stats[:count]):
+        out.append(Glitch("spike", j + 1, f"rate dtheta/tau = {rate[j]:.6g} is {ratio:.3g} standard deviations "
+                                          f"from the others (ESD test limit {limit:.3g}, false-alarm rate "
+                                          f"{SPIKE_ALPHA:g} a record)"))
     return out
 
 
