@@ -48,9 +48,15 @@ def test_short_records_are_analysed_and_say_what_was_skipped(folder, n):
     names = [e["name"] for e in out["estimates"]]
     assert {"mean", "moving average", "parabolic"} <= set(names)
     assert abs(out["mean_rate"] - rbrlg.PAPER_OMEGA0) < 0.5
-    if n < 80:  # too short for a noise fit: said, in one line
-        assert any(w.startswith("noise fit skipped") for w in out["warnings"])
+    if n < 80:  # too short for variance curves: said, in one line
+        assert any(w.startswith("variance curves and their fits (Tables 1-2) skipped") for w in out["warnings"])
+    if n < 3:  # two samples cannot tell angle random walk from latch error: no U, and why
+        assert any("uncertainties, the noise-aware m and the BLUE skipped" in w and "at least 3" in w
+                   for w in out["warnings"])
         assert out["noise"] is None and out["estimates"][0]["U"] is None
+    else:  # the record's own noise (REML) gives every estimate a U
+        assert out["noise"]["source"] == "record"
+        assert all(e["U"] is not None and e["U"] > e["u"] > 0 for e in out["estimates"])
     text = cli("analyze", folder / f"short{n}.csv").stdout
     assert "Static rate" in text
 
@@ -185,22 +191,59 @@ def test_a_file_without_header_says_so(tmp_path):
         rbrlg.load_record(path)
 
 
-def test_forgotten_arcsec_is_a_warning_naming_the_mix_up(tmp_path):
-    path = tmp_path / "plain.csv"
-    tau = np.resize(PATTERN_S, 200).tolist()
-    path.write_text("tau,dtheta\n" + "".join(f"{t!r},{7.1 * t!r}\n" for t in tau))  # arcsec, no units
-    rec = rbrlg.load_record(path)
-    assert any("declares no units" in w for w in rec.warnings)
-    assert any("dtheta looks like arcsec" in w for w in rec.warnings)
-    p = cli("analyze", path)
-    assert p.returncode == 0 and "dtheta looks like arcsec: pass --angle-unit arcsec" in p.stderr
-    hours = tmp_path / "hours.csv"  # intervals in hours, declared as seconds
-    hours.write_text("# units: dtheta=deg tau=s\ntau,dtheta\n" + "".join(
-        f"{t / 3600!r},{7.1 * t / 3600!r}\n" for t in tau))
-    w = rbrlg.load_record(hours).warnings
-    assert any("outside 1 ms..1 h" in x and "tau looks like h" in x for x in w), w
+def _csv(path, tau, dtheta, units=None):
+    head = "" if units is None else f"# units: {units}\n"
+    path.write_text(head + "tau,dtheta\n" + "".join(f"{t!r},{d!r}\n" for t, d in zip(tau, dtheta)))
+    return path
+
+
+# (case, omega0 deg/h, file's angle factor from deg, file's time factor from h, declared units,
+#  load_record arguments, a hint that must be there (or None), a text that must be there)
+UNIT_CASES = [
+    ("a MEMS-like 187 deg/h bias, units declared", 187.0, 1, 3600, "dtheta=deg tau=s", {}, None,
+     "not an Earth rate"),
+    ("unit-less deg and s, read with a wrong time_unit='ms'", 7.1, 1, 3600, None, {"time_unit": "ms"},
+     "--time-unit s", "mark-pass intervals"),
+    ("unit-less deg and s, read with a wrong angle_unit='arcsec'", 7.1, 1, 3600, None, {"angle_unit": "arcsec"},
+     "--angle-unit deg", "angle noise"),
+    ("arcsec and s without units (forgotten): 25560 deg/h, plausible for consumer MEMS only", 7.1, 3600, 3600, None,
+     {}, None, "consumer MEMS"),
+    ("deg and hours without units, taken as seconds", 7.1, 1, 1, None, {}, "--time-unit h", "outside"),
+    ("deg and s without units, right", 7.1, 1, 3600, None, {}, None, "declares no units"),
+]
+
+
+@pytest.mark.parametrize("case", UNIT_CASES, ids=[c[0] for c in UNIT_CASES])
+def test_unit_plausibility_names_a_unit_only_where_no_gyro_could_show_the_record(tmp_path, case):
+    # a hint only where the rate, the angle noise or the intervals fit no gyro class
+    # (docs/theory.md, "Units"), naming the unit that makes them fit; a plausible rate that is
+    # not an Earth rate is said to be one, with no unit suggested
+    _, omega0, af, tf, units, kwargs, hint, text = case
+    rec = rbrlg.simulate_rate_table(2000, seed=3, omega0=omega0)
+    path = _csv(tmp_path / "r.csv", (rec.tau * tf).tolist(), (rec.dtheta * af).tolist(), units)
+    warnings = " | ".join(rbrlg.load_record(path, **kwargs).warnings)
+    assert text in warnings, warnings
+    if hint is None:
+        assert "pass --angle-unit" not in warnings.replace("pass --angle-unit/--time-unit", "") and \
+            "pass --time-unit" not in warnings, warnings
+    else:
+        assert f"pass {hint}" in warnings, warnings
+        fixed = dict(kwargs)
+        flag, unit = hint.split()
+        fixed["angle_unit" if flag == "--angle-unit" else "time_unit"] = unit
+        again = rbrlg.load_record(path, **fixed)
+        assert rbrlg.mean_rate(again.dtheta, again.tau) == pytest.approx(omega0, abs=0.01)
+        assert not any("looks wrong" in w for w in again.warnings)
+
+
+def test_unit_hints_on_the_command_line_and_for_npy(tmp_path):
+    rec = rbrlg.simulate_rate_table(2000, seed=3)
+    path = _csv(tmp_path / "plain.csv", (rec.tau * 3600).tolist(), rec.dtheta.tolist())
+    p = cli("analyze", path, "--angle-unit", "arcsec")
+    assert p.returncode == 0 and "pass --angle-unit deg" in p.stderr, p.stderr
+    assert "arcsec (given)" in p.stderr
     npy = tmp_path / "plain.npy"
-    np.save(npy, np.column_stack([tau, 7.1 * np.array(tau) / 3600]))
+    np.save(npy, np.column_stack([rec.tau * 3600, rec.dtheta]))
     assert any("a .npy file carries no units" in w for w in rbrlg.load_record(npy).warnings)
 
 

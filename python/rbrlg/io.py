@@ -400,36 +400,92 @@ def _resolve(path: str, name: str, declared: str | None, given: str | None, cano
     return default, "default"
 
 
-def _plausibility(rate_dph: float, tau_h: FloatArray, angle: str, time: str) -> list[str]:
-    """Warnings when the rate or the interval times look like a unit mix-up; the hint names
-    the unit that would bring them closest to an RBRLG's (rates up to the Earth rate,
-    intervals of a few seconds)."""
-    out = []
-    limit = 2 * _units.EARTH_RATE_DPH
-    if abs(rate_dph) > limit:
-        here = _units.ANGLE_UNITS[angle] or 1.0
-        options = {alt: abs(rate_dph) * (_units.ANGLE_UNITS[alt] or 1.0) / here
-                   for alt in ("arcsec", "urad", "mrad", "deg", "rad") if alt != angle}
-        fits = {alt: r for alt, r in options.items() if 0 < r <= limit}
-        if fits:
-            alt = min(fits, key=lambda u: abs(math.log(fits[u] / (limit / 4))))
-            hint = f"dtheta looks like {alt}: pass --angle-unit {alt} (angle_unit={alt!r})"
-        else:
-            hint = "check the angle and time units"
-        out.append(f"the static rate {rate_dph:.6g} deg/h is more than twice the Earth rate "
-                   f"({_units.EARTH_RATE_DPH} deg/h) with dtheta in {angle} and tau in {time}; {hint}")
-    typical = _units.convert(float(np.median(tau_h)), "h", "s")
-    if not (1e-3 <= typical <= 3600.0):
-        in_file = _units.convert(typical, "s", time)
-        fits = {alt: _units.convert(in_file, alt, "s") for alt in ("ms", "s", "min", "h") if alt != time}
-        fits = {alt: v for alt, v in fits.items() if 1e-3 <= v <= 3600.0}
-        if fits:
-            alt = min(fits, key=lambda u: abs(math.log(fits[u] / 3.0)))
-            hint = f"tau looks like {alt}: pass --time-unit {alt} (time_unit={alt!r})"
-        else:
-            hint = "check the time unit"
-        out.append(f"the interval times are {typical:.3g} s (with tau in {time}), outside 1 ms..1 h; {hint}")
-    return out
+#: What a record of any gyro rbrlg serves can show (docs/theory.md, "Units"): a static rate
+#: up to the largest MEMS zero-rate offsets (10 deg/s), an angle noise between the best
+#: navigation-grade gyros' and consumer MEMS' (as an angle random walk, 1e-5..30 deg/sqrt(h)),
+#: samples from 10 us to 1 h apart; a rate-table record (a periodic, non-constant interval
+#: pattern: mark passes) has intervals of 0.1 s..100 s (tables at 3.6..3600 deg/s).
+PLAUSIBLE_RATE_DPH = 36_000.0
+PLAUSIBLE_NOISE = (1e-5, 30.0)  # deg/sqrt(h)
+PLAUSIBLE_TAU_S = (1e-5, 3600.0)
+PLAUSIBLE_MARK_TAU_S = (0.1, 100.0)
+
+
+def _noise_dpsh(d_deg: FloatArray, tau_h: FloatArray) -> float:
+    """The angle noise of a record as an angle random walk, deg/sqrt(h): the spread of the
+    increments about the mean rate over the root of the interval (an upper bound of the
+    random walk, the latch error included; only its order of magnitude is used)."""
+    rate = float(d_deg.sum() / tau_h.sum())
+    resid = d_deg - rate * tau_h
+    return float(np.std(resid) / math.sqrt(float(np.median(tau_h))))
+
+
+def _plausibility(rate_dph: float, d_deg: FloatArray, tau_h: FloatArray, angle: str, time: str,
+                  angle_from: str, time_from: str) -> list[str]:
+    """Unit checks by what any gyro can show (PLAUSIBLE_*): a hint only when the rate, the
+    angle noise or the intervals are implausible for every gyro class, naming the unit that
+    makes them all plausible; a plausible rate that is not an Earth rate is said to be one,
+    without a unit suggested."""
+    from .health import detect_period
+
+    noise = _noise_dpsh(d_deg, tau_h) if d_deg.size > 2 else float("nan")
+    typical_s = _units.convert(float(np.median(tau_h)), "h", "s")
+    period = detect_period(tau_h) if tau_h.size >= 8 else None
+    marks = period is not None and period > 1 and float(np.ptp(tau_h[: 2 * period])) > 0
+    tau_range = PLAUSIBLE_MARK_TAU_S if marks else PLAUSIBLE_TAU_S
+
+    def problems(rate: float, noise_v: float, tau_s: float) -> list[str]:
+        out = []
+        if abs(rate) > PLAUSIBLE_RATE_DPH:
+            out.append(f"a static rate of {rate:.4g} deg/h is more than any gyro's bias (10 deg/s)")
+        if math.isfinite(noise_v) and noise_v > 0 and not PLAUSIBLE_NOISE[0] <= noise_v <= PLAUSIBLE_NOISE[1]:
+            out.append(f"an angle noise of {noise_v:.2g} deg/sqrt(h) is outside any gyro's "
+                       f"({PLAUSIBLE_NOISE[0]:g}..{PLAUSIBLE_NOISE[1]:g} deg/sqrt(h))")
+        if not tau_range[0] <= tau_s <= tau_range[1]:
+            what = "mark-pass intervals of a rate table" if marks else "sample intervals"
+            out.append(f"{what} of {tau_s:.3g} s are outside {tau_range[0]:g}..{tau_range[1]:g} s")
+        return out
+
+    found = problems(rate_dph, noise, typical_s)
+    how = {"file": "from the file", "argument": "given", "default": "assumed"}
+    units_now = f"dtheta in {angle} ({how[angle_from]}) and tau in {time} ({how[time_from]})"
+    if not found:
+        if abs(rate_dph) > 2 * _units.EARTH_RATE_DPH:
+            bias = abs(rate_dph) - _units.EARTH_RATE_DPH
+            usual = ("ordinary for tactical gyros (FOG, MEMS), large for a ring laser gyro" if bias <= 10 else
+                     "ordinary for MEMS and some FOGs, far above a ring laser gyro's" if bias <= 1000 else
+                     "seen only in consumer MEMS")
+            return [f"the static rate {rate_dph:.6g} deg/h is not an Earth rate (at most "
+                    f"{_units.EARTH_RATE_DPH} deg/h): the gyro's bias is then at least {bias:.4g} deg/h ({usual}), "
+                    f"or the units are not those used ({units_now})"]
+        return []
+    # alternatives: the units the file does not declare, one or both changed
+    angles = [angle] if angle_from == "file" or angle == "pulse" else ["deg", "arcsec", "rad", "mrad", "urad"]
+    times = [time] if time_from == "file" else [u for u in ("s", "ms", "min", "h")]
+    here_a = _units.ANGLE_UNITS[angle] or 1.0
+    fits = []
+    for a in angles:
+        for u in times:
+            if (a, u) == (angle, time):
+                continue
+            fa = (_units.ANGLE_UNITS[a] or 1.0) / here_a
+            ft = _units.TIME_UNITS[u] / _units.TIME_UNITS[time]
+            rate, noise_v, tau_s = rate_dph * fa / ft, noise * fa / math.sqrt(ft), typical_s * ft
+            if not problems(rate, noise_v, tau_s):
+                changed = (a != angle) + (u != time)
+                # fewest units changed, then the rate nearest the Earth-rate range
+                fits.append((changed, max(0.0, math.log10(max(abs(rate), 1e-300) / _units.EARTH_RATE_DPH)), a, u,
+                             rate))
+    head = f"the record looks wrong in these units ({units_now}): " + "; ".join(found)
+    if not fits:
+        return [head + "; check the angle and time units"]
+    _, _, a, u, rate = min(fits)
+    flags = " ".join(f for f in ((f"--angle-unit {a}" if a != angle else ""), (f"--time-unit {u}" if u != time else ""))
+                     if f)
+    args = ", ".join(f for f in ((f"angle_unit={a!r}" if a != angle else ""), (f"time_unit={u!r}" if u != time else ""))
+                     if f)
+    return [head + f"; with dtheta in {a} and tau in {u} the rate would be {rate:.4g} deg/h and everything "
+            f"plausible: pass {flags} ({args})"]
 
 
 def load_record(path: str | os.PathLike[str] | pd.DataFrame, *, angle_unit: str | None = None, time_unit: str | None = None,
@@ -508,14 +564,16 @@ def load_record(path: str | os.PathLike[str] | pd.DataFrame, *, angle_unit: str 
         how = ("name the columns with their units ('tau [s]', 'dtheta [arcsec]') or pass angle_unit=, "
                "time_unit= to load_record" if ext == ".frame" else "pass --angle-unit/--time-unit (angle_unit=, "
                "time_unit=)")
-        warnings.append(f"{carries}: assumed dtheta in {angle} and tau in {time}; {how} to say which")
+        said = {"file": "from the file", "argument": "given", "default": "assumed"}
+        warnings.append(f"{carries}: dtheta in {angle} ({said[angle_from]}), tau in {time} ({said[time_from]}); "
+                        f"{how} to say which")
     with np.errstate(over="ignore"):
         t = np.ascontiguousarray(tau * _units.time_factor(time), dtype=np.float64)
         d = np.ascontiguousarray(dtheta * _units.angle_factor(angle, scale_factor), dtype=np.float64)
     _check_finite(path, lambda i: f"{where(i)} (in deg and h)", tau=t, dtheta=d)
     with np.errstate(over="ignore", invalid="ignore"):
         rate = float(d.sum() / t.sum())
-    warnings += _plausibility(rate, t, angle, time)
+    warnings += _plausibility(rate, d, t, angle, time, angle_from, time_from)
     t.setflags(write=False)
     d.setflags(write=False)
     units_from = "file" if angle_from == time_from == "file" else ("default" if "default" in (angle_from, time_from)
