@@ -47,6 +47,7 @@ macro_rules! simd_dispatch {
 pub mod allan;
 pub mod bootstrap;
 pub mod curve;
+pub mod curve_cov;
 pub mod dd;
 pub mod error;
 pub mod estimate;

@@ -468,17 +468,7 @@ fn variance_curve<'py>(
     m: Option<Vec<usize>>,
     noise: Option<(f64, f64, f64)>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let method = match (method, m, noise) {
-        ("mean", _, _) => CurveMethod::Mean,
-        ("moving_average", Some(m), _) => CurveMethod::MovingAverage(m),
-        ("parabolic", _, _) => CurveMethod::Parabolic,
-        ("blue", _, Some((b2, r2, q2))) => CurveMethod::Blue(Noise::new(b2, r2, q2)?),
-        (other, _, _) => {
-            return Err(
-                Error::invalid("method", format!("cannot make a curve with {other:?}")).into(),
-            )
-        }
-    };
+    let method = curve_method(method, m, noise)?;
     let (d, t) = (vec1(&dtheta, "dtheta")?, vec1(&tau, "tau")?);
     let points = interruptible(py, d.len(), |cancel| {
         curve::variance_curve(&d, &t, &n_values, &method, cancel)
@@ -789,6 +779,52 @@ fn chi2_ppf(p: f64, df: f64) -> PyResult<f64> {
     Ok(crate::quantile::chi2_ppf(p, df)?)
 }
 
+/// The covariance (P x P) of a variance curve's points under a Gaussian noise model
+/// (docs/theory.md, "Errors of the noise fits").
+#[pyfunction]
+#[pyo3(signature = (tau, n_values, method, m, blue_noise, noise, corr_time))]
+#[allow(clippy::too_many_arguments)]
+fn curve_covariance<'py>(
+    py: Python<'py>,
+    tau: PyReadonlyArray1<'py, f64>,
+    n_values: Vec<usize>,
+    method: &str,
+    m: Option<Vec<usize>>,
+    blue_noise: Option<(f64, f64, f64)>,
+    noise: (f64, f64, f64),
+    corr_time: Option<f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let method = curve_method(method, m, blue_noise)?;
+    let t = vec1(&tau, "tau")?;
+    let noise = Noise::new(noise.0, noise.1, noise.2)?;
+    let p = n_values.len();
+    let cov = interruptible(py, t.len().saturating_mul(p * p / 8 + 1), |cancel| {
+        crate::curve_cov::curve_covariance(&t, &n_values, &method, &noise, corr_time, cancel)
+    })?;
+    Ok(Array2::from_shape_vec((p, p), cov)
+        .map_err(shape_error)?
+        .into_pyarray(py))
+}
+
+/// A curve's estimator from its name, windows and BLUE noise.
+fn curve_method(
+    method: &str,
+    m: Option<Vec<usize>>,
+    noise: Option<(f64, f64, f64)>,
+) -> PyResult<CurveMethod> {
+    Ok(match (method, m, noise) {
+        ("mean", _, _) => CurveMethod::Mean,
+        ("moving_average", Some(m), _) => CurveMethod::MovingAverage(m),
+        ("parabolic", _, _) => CurveMethod::Parabolic,
+        ("blue", _, Some((b2, r2, q2))) => CurveMethod::Blue(Noise::new(b2, r2, q2)?),
+        (other, _, _) => {
+            return Err(
+                Error::invalid("method", format!("cannot make a curve with {other:?}")).into(),
+            )
+        }
+    })
+}
+
 /// Student's t quantile.
 #[pyfunction]
 fn t_ppf(p: f64, nu: f64) -> PyResult<f64> {
@@ -868,6 +904,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chi2_ppf, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_sf, m)?)?;
     m.add_function(wrap_pyfunction!(t_ppf, m)?)?;
+    m.add_function(wrap_pyfunction!(curve_covariance, m)?)?;
     m.add_function(wrap_pyfunction!(record_noise, m)?)?;
     m.add_function(wrap_pyfunction!(bootstrap_fits, m)?)?;
     m.add("BLOCK_REPS", simulate::BLOCK_REPS)?;

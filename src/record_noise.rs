@@ -27,9 +27,9 @@ const FIT_CHUNK: usize = 4096;
 /// Samples the exact Fisher information is computed over (then scaled to the record).
 pub const INFO_SAMPLES: usize = 512;
 /// The search grid in `lambda = ln(1 - rho)`: pure latch error is `rho = 1`, reached as
-/// its own end point; `e^-46 = 1e-20`.
-const LAMBDA_MIN: f64 = -46.0;
-const LAMBDA_STEP: f64 = 1.0;
+/// its own end point; `e^-36 = 2e-16` (below it `rho` is 1 in floats).
+const LAMBDA_MIN: f64 = -36.0;
+const LAMBDA_STEP: f64 = 2.0;
 
 /// The REML noise of one record, in the record's units.
 #[derive(Debug, Clone, PartialEq)]
@@ -178,7 +178,7 @@ fn search(blocks: &[Block<'_>], tbar: f64, lambda_max: f64, cancel: &Cancel) -> 
     let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
     let (mut f1, mut f2) = (value(x1)?, value(x2)?);
     for _ in 0..60 {
-        if (b - a).abs() < 1e-6 {
+        if (b - a).abs() < 1e-5 {
             break;
         }
         if f1 >= f2 {

@@ -14,12 +14,21 @@ B² = 2.1e-8 (deg/h)², angle random walk 1.7e-8 (deg/h)² h, latch error 4.55e-
 - ``borrowed``: the noise of another, longer record of the same gyro (4000 intervals, its
   own fit, as ``--noise long/report.json`` passes it). Same truth.
 - ``given, with B²``: the true noise model, B² included: U then covers the bias-free rate
-  ``rec.omega0``.
+  (here records of eq 1 itself, ``rbrlg.simulate`` with the instrument's interval pattern:
+  the instrument's dithered pulse counter has lighter tails than a normal latch error, and
+  the mean estimator, whose error at n <= 160 is half that of two latches, then covers up to
+  97.6 % with U from the nominal model).
+- ``repaired``: records with two glitches (a spike of 10 standard deviations of the rate and
+  a missed mark pass, at random rows), found by the health check, cut out and the clean
+  segments combined (``analyze(..., repair=True)``); the record's own noise.
+- ``quantised log``: a rate log turned into angle increments (100 Hz of 0.01 deg/s white
+  rate noise about 7.1 deg/h, written with 6 decimals of a degree, constant intervals); the
+  record's own noise; truth 7.1 deg/h.
 
 A cell is "at level" when the median effective degrees of freedom of its U is at least
-``LOOSE_DOF`` (10): it must then cover at 95 % within the binomial tolerance. Below, the
-record does not resolve its own noise (analyze says so: "U is wide, not narrow") and the
-cell must cover at least 95 % less the tolerance; it may cover more (conservative).
+``LOOSE_DOF`` (10): it must then cover at 95 % +- 2 % (4.1 binomial standard deviations of
+2000 records). Below, the record does not resolve its own noise (analyze says so: "U is
+wide, not narrow") and the cell must cover at least 93 %; it may cover more (conservative).
 """
 
 from __future__ import annotations
@@ -36,12 +45,13 @@ import rbrlg
 from rbrlg.analysis import LOOSE_DOF, static_rates
 
 LENGTHS = (8, 40, 80, 160, 400, 1200, 12000)
-SOURCES = ("record", "borrowed", "given, with B²")
+SOURCES = ("record", "borrowed", "given, with B²", "repaired", "quantised log")
 ESTIMATORS = ("mean", "moving average", "moving average, noise-aware m", "parabolic", "BLUE")
-#: Records per cell, and the tolerance: 2.9 binomial standard deviations at 95 % (0.69 %
-#: at 1000 records), so a cell at level fails by chance in 1 run of 270.
-RECORDS = 1000
-TOLERANCE = 2.9 * math.sqrt(0.95 * 0.05 / RECORDS)
+#: Records per cell, and the tolerance: +-2 % is 4.1 binomial standard deviations at 95 %
+#: (0.49 % at 2000 records), so that none of the 175 cells at level fails by chance (each
+#: would in 1 of 24000 runs).
+RECORDS = 2000
+TOLERANCE = 0.02
 LONG = 4000
 SEED = 24_000
 
@@ -58,20 +68,48 @@ def _borrowed(seed: int) -> rbrlg.NoiseModel:
     return _BORROWED[seed]
 
 
+def _glitched(d: np.ndarray, t: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A spike of 10 standard deviations of the rate and a missed mark pass (two intervals
+    merged), at random rows."""
+    rng = np.random.default_rng(seed)
+    d, t = d.copy(), t.copy()
+    i = int(rng.integers(len(d)))
+    d[i] += rng.choice([-1, 1]) * 10 * float(np.std(d / t)) * t[i]
+    j = int(rng.integers(1, len(d) - 1))
+    d = np.concatenate([d[:j], [d[j] + d[j + 1]], d[j + 2:]])
+    t = np.concatenate([t[:j], [t[j] + t[j + 1]], t[j + 2:]])
+    return d, t
+
+
 def cell(n: int, source: str, records: int = RECORDS, seed: int = SEED) -> dict[str, dict[str, float]]:
     """``{estimator: {"inside", "total", "dof"}}`` over ``records`` records of ``n`` samples."""
+    from health_rates import quantised_log
+
+    from rbrlg.health import check_record, split_at_glitches
+
     inside: dict[str, int] = {}
     total: dict[str, int] = {}
     dofs: dict[str, list[float]] = {}
     for r in range(records):
-        rec = rbrlg.simulate_rate_table(n, seed=seed + 7919 * n + r)
-        if source == "record":
-            noise, truth = None, rec.omega0 + rec.bias
-        elif source == "borrowed":
-            noise, truth = _borrowed(seed + 10**7 + r), rec.omega0 + rec.bias
+        segments = None
+        if source == "quantised log":
+            d, t = quantised_log(n, seed + 7919 * n + r)
+            noise, truth = None, 7.1
         else:
-            noise, truth = rbrlg.PAPER_TABLE1[1, 1], rec.omega0
-        estimates = static_rates(np.asarray(rec.dtheta), np.asarray(rec.tau), 4, noise)[0]
+            rec = rbrlg.simulate_rate_table(n, seed=seed + 7919 * n + r)
+            d, t = np.asarray(rec.dtheta), np.asarray(rec.tau)
+            noise, truth = None, rec.omega0 + rec.bias
+            if source == "borrowed":
+                noise = _borrowed(seed + 10**7 + r)
+            elif source == "given, with B²":
+                noise, truth = rbrlg.PAPER_TABLE1[1, 1], 7.1
+                d = rbrlg.simulate(n, tau=t, omega0=truth, noise=noise, seed=seed + 7919 * n + r)
+            elif source == "repaired":
+                d, t = _glitched(d, t, seed + r)
+                health = check_record(d, t)
+                if not health.ok:
+                    segments = split_at_glitches(d.size, health)
+        estimates = static_rates(d, t, 4, noise, segments=segments)[0]
         for e in estimates:
             if e.U is None:
                 continue
@@ -81,8 +119,28 @@ def cell(n: int, source: str, records: int = RECORDS, seed: int = SEED) -> dict[
     return {k: {"inside": inside[k], "total": total[k], "dof": float(np.median(dofs[k]))} for k in total}
 
 
-def matrix(records: int = RECORDS) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
-    return {source: {str(n): cell(n, source, records) for n in LENGTHS} for source in SOURCES}
+def _cell_job(args: tuple[int, str, int]) -> tuple[str, str, dict[str, dict[str, float]]]:
+    n, source, records = args
+    return source, str(n), cell(n, source, records)
+
+
+def matrix(records: int = RECORDS, workers: int = 2) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
+    """Every cell, in ``workers`` fresh processes (spawned: the parent's thread pools are not
+    copied)."""
+    import concurrent.futures
+    import multiprocessing
+
+    jobs = [(n, source, records) for source in SOURCES for n in sorted(LENGTHS, reverse=True)]
+    out: dict[str, dict[str, dict[str, dict[str, float]]]] = {source: {} for source in SOURCES}
+    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                                initializer=_path) as pool:
+        for source, n, c in pool.map(_cell_job, jobs):
+            out[source][n] = c
+    return {source: {str(n): out[source][str(n)] for n in LENGTHS} for source in SOURCES}
+
+
+def _path() -> None:
+    sys.path.insert(0, str(pathlib.Path(__file__).parent))
 
 
 def verdicts(m: dict) -> list[str]:
@@ -113,7 +171,7 @@ def table(m: dict) -> str:
             cells = []
             for e in ESTIMATORS:
                 c = row.get(e)
-                if c is None:
+                if c is None or not c["total"]:
                     cells.append("no U")
                     continue
                 mark = "" if c["dof"] >= LOOSE_DOF else " (wide)"

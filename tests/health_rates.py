@@ -91,6 +91,30 @@ def table(m: dict[str, dict[str, int]]) -> str:
     return "\n".join(lines)
 
 
+README = __import__("pathlib").Path(__file__).parent.parent / "README.md"
+BEGIN, END = "<!-- health check rates: begin -->", "<!-- health check rates: end -->"
+
+
+def readme_table() -> str | None:
+    import re
+
+    found = re.search(re.escape(BEGIN) + r"\n(.*?)\n" + re.escape(END), README.read_text(encoding="utf-8"), re.S)
+    return None if found is None else found.group(1)
+
+
+def write_readme(m: dict[str, dict[str, int]]) -> None:
+    import re
+
+    text = README.read_text(encoding="utf-8")
+    if BEGIN not in text:
+        raise SystemExit(f"README.md has no {BEGIN} marker")
+    text = re.sub(re.escape(BEGIN) + r".*?" + re.escape(END), lambda _: f"{BEGIN}\n{table(m)}\n{END}", text,
+                  flags=re.S)
+    README.write_text(text, encoding="utf-8")
+
+
 if __name__ == "__main__":
-    measured = rates(int(sys.argv[1]) if len(sys.argv) > 1 else RECORDS)
+    measured = rates()
     print(table(measured))
+    if "--readme" in sys.argv:
+        write_readme(measured)

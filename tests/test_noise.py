@@ -299,41 +299,71 @@ def test_curve_std_intervals_cover_at_their_level():
     assert abs(inside / 1000 - 0.683) <= 0.044, inside
 
 
-@pytest.mark.parametrize("grid", ["paper", "wide"])
-def test_fit_errors_cover_over_200_records(grid):
-    # 200 records of 12000 samples (no bias: the curve's b2 is 0), the paper's N grid
-    # (40..160 step 4) or a wide one (4..4000, 40 points); eq 5 on the mean curve and the
-    # exact-design fit of the moving-average curve. The truth lies within one (bootstrap)
-    # standard error in 68 % +- 8 % of the records (binomial sd 3.3 %, so 2.4 sd) for
-    # sigma_r2 and sigma_q2; b2, on its bound in about half of them, is covered at least as
-    # often and carries an upper limit whenever it is 0.
+@pytest.mark.slow
+@pytest.mark.parametrize("grid, length, records", [("paper", 12000, 400), ("wide", 12000, 400),
+                                                    ("wide", 100000, 100)])
+def test_fit_errors_cover_on_every_grid_and_length(grid, length, records):
+    # records without bias (the curve's b2 is 0), the paper's N grid (40..160 step 4) or a
+    # wide one (4..4000, 40 points); eq 5 on the mean curve and the exact-design fit of the
+    # moving-average curve, errors from the exact covariance of the curve's points
+    # (Isserlis). The truth lies within one standard error in 68 % +- 8 % of the records for
+    # sigma_r2 and sigma_q2 (binomial sd 2.3 % at 400 records: 3.4 sd; at 100, 4.7 %: 1.7
+    # sd), and the stated errors are 0.8-1.25 times the scatter of the estimates. b2 is 0 or
+    # bounded on the paper grid, and on the wide one not determined (its longest segments are
+    # more than 1/50 of the record), with the reason.
     noise = rbrlg.NoiseModel(0.0, 1.7e-8, 4.55e-10)
-    tau = np.resize(np.array([2.4, 2.55, 2.4, 2.55]) / 3600, 12000)
+    tau = np.resize(np.array([2.4, 2.55, 2.4, 2.55]) / 3600, length)
     ns = np.arange(40, 161, 4) if grid == "paper" else np.unique(np.geomspace(4, 4000, 40).astype(int))
-    truth = np.array([0.0, noise.sigma_r2, noise.sigma_q2])
-    records = rbrlg.simulate(tau.size, tau=tau, omega0=7.1, noise=noise, reps=200, seed=2024)
-    inside = {"eq5": 0, "exact": 0}
+    truth = np.array([noise.sigma_r2, noise.sigma_q2])
+    records = rbrlg.simulate(tau.size, tau=tau, omega0=7.1, noise=noise, reps=records, seed=2024 + length)
+    got: dict[str, list] = {"eq5": [], "exact": []}
     for d in records:
         mean = rbrlg.variance_curve(d, tau, ns)
         ma = rbrlg.variance_curve(d, tau, ns, method="moving_average", m="auto")
         for name, fit in (("eq5", rbrlg.fit_variance_model(mean)), ("exact", rbrlg.fit_noise(ma))):
-            c = np.array([fit.b2, fit.sigma_r2, fit.sigma_q2])
-            inside[name] = inside[name] + (np.abs(c - truth) <= np.array(fit.stderr))
-            if fit.b2 == 0:
+            got[name].append(([fit.sigma_r2, fit.sigma_q2], fit.stderr[1:]))
+            if grid == "wide":
+                assert fit.b2_note is not None and "not determined" in fit.b2_note
+                assert fit.resolved().upper is None or fit.resolved().upper[0] is None
+            elif fit.b2 == 0:
                 assert fit.upper[0] > 0 and fit.upper[1] is None
-    for name, count in inside.items():
-        rate = count / len(records)
-        assert np.all(np.abs(rate[1:] - 0.68) <= 0.08), (name, rate)
-        assert rate[0] >= 0.60, (name, rate)
+    for name, rows in got.items():
+        c = np.array([r[0] for r in rows])
+        e = np.array([r[1] for r in rows])
+        inside = np.mean(np.abs(c - truth) <= e, axis=0)
+        assert np.all(np.abs(inside - 0.68) <= 0.08), (name, inside)
+        ratio = e.mean(axis=0) / c.std(axis=0)
+        assert np.all((0.8 <= ratio) & (ratio <= 1.25)), (name, ratio)
+
+
+@pytest.mark.slow
+def test_a_floor_the_curve_determines_is_covered():
+    # a bias drifting within the record (Gauss-Markov, correlated over twice the longest
+    # segment, as the errors assume) in 48000 intervals: the paper grid's segments are 1/300
+    # of the record, so b2 is determined, and within one standard error in 60-95 % of 100
+    # records (the errors are cautious: a bias correlated over longer times would add to them)
+    noise = rbrlg.NoiseModel(2.1e-8, 1.7e-8, 4.55e-10)
+    tau = np.resize(np.array([2.4, 2.55, 2.4, 2.55]) / 3600, 48000)
+    ns = np.arange(40, 161, 4)
+    tc = 2 * 160 * float(np.mean(tau))
+    inside = 0
+    for d in rbrlg.simulate(tau.size, tau=tau, omega0=7.1, noise=noise, reps=100, seed=77, bias_corr_time=tc):
+        fit = rbrlg.fit_variance_model(rbrlg.variance_curve(d, tau, ns))
+        assert fit.b2_note is None
+        inside += abs(fit.b2 - noise.b2) <= fit.stderr[0]
+    assert 60 <= inside <= 95, inside
 
 
 def test_bootstrap_errors_are_reproducible_and_optional(rng):
     d = rbrlg.simulate(4000, tau=1.0, omega0=0.0, noise=rbrlg.NoiseModel(0.0, 1.0, 0.1), seed=3)
     curve = rbrlg.variance_curve(d, 1.0, range(10, 200, 10))
-    a, b = rbrlg.fit_noise(curve), rbrlg.fit_noise(curve)
-    assert a.stderr == b.stderr and a.stderr != rbrlg.fit_noise(curve, seed=1).stderr
+    a, b = rbrlg.fit_noise(curve, errors="bootstrap"), rbrlg.fit_noise(curve, errors="bootstrap")
+    assert a.stderr == b.stderr and a.stderr != rbrlg.fit_noise(curve, errors="bootstrap", seed=1).stderr
     independent = rbrlg.fit_noise(curve, errors="independent")
     assert independent.sigma_r2 == a.sigma_r2 and independent.stderr != a.stderr
+    # the default, the exact covariance of the points, has no randomness: the seed is not used
+    exact = rbrlg.fit_noise(curve)
+    assert exact.stderr == rbrlg.fit_noise(curve, seed=1).stderr and exact.sigma_r2 == a.sigma_r2
     same = rbrlg.fit_variance_model(curve.T, curve.variance, segments=curve.segments)
     assert same.sigma_r2 == rbrlg.fit_variance_model(curve).sigma_r2
     with pytest.raises(ValueError, match="errors"):

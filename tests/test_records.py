@@ -425,37 +425,18 @@ def test_repair_with_a_bias_only_noise_still_reports_every_estimate():
     assert a.estimate("mean").u == pytest.approx(1e-3) and a.to_dict()["ma_rate"] is not None
 
 
-def test_rate_uncertainty_with_the_records_own_fitted_noise_covers():
-    # 1000 simulated records of 12000 samples whose noise is unknown to the analysis: each
-    # record's noise is fitted from its own moving-average curve (bootstrap covariance, the
-    # unresolved terms set to 0, as analyze does), and its whole-record estimates carry U at
-    # 95 % (Welch-Satterthwaite on the fitted noise's covariance). The truth lies within +-U in 95 % +- 2 % of the records
-    # (binomial sd 0.69 %, so 2.9 sd), for the mean, the moving average and the BLUE. No
-    # bias here: a bias constant over a record is invisible in its own curve (README).
-    noise = rbrlg.NoiseModel(0.0, 1.7e-8, 4.55e-10)
-    tau = np.resize(PATTERN_S / 3600, 12000)
-    ns = np.arange(40, 161, 4)
-    records = rbrlg.simulate(tau.size, tau=tau, omega0=7.1, noise=noise, reps=1000, seed=808)
-    inside = np.zeros(3)
-    for d in records:
-        fitted = rbrlg.fit_noise(rbrlg.variance_curve(d, tau, ns, method="moving_average", m="auto")).resolved()
-        m = rbrlg.optimal_m(tau.size, period=4)
-        for k, (method, mm) in enumerate((("mean", None), ("moving_average", m), ("blue", None))):
-            w = rbrlg.weights(tau.size, method, m=mm, noise=fitted, tau=tau)
-            _, U = rbrlg.rate_uncertainty(w, tau, fitted)
-            inside[k] += abs(rbrlg.weighted_rate(d, tau, w) - 7.1) <= U
-    rate = inside / len(records)
-    assert np.all(np.abs(rate - 0.95) <= 0.02), rate
-
-
-def test_a_record_that_resolves_no_noise_term_is_never_given_a_zero_uncertainty():
-    # 2000 intervals of the paper's instrument resolve none of B², sigma_R², sigma_Q²: the
-    # uncertainties then use the terms' upper limits (a bound), never a model of zeros (U = 0)
+def test_a_record_without_noise_is_never_given_a_zero_uncertainty():
+    # increments exactly proportional to tau: no noise to estimate, so no U (and why), never U = 0
+    tau = np.resize(PATTERN_S / 3600, 400)
+    a = rbrlg.analyze(7.1 * tau, tau)
+    assert all(e.U is None for e in a.estimates)
+    assert any("has no noise" in w for w in a.warnings)
+    # 2000 intervals of the paper's instrument: the record's own noise, both terms resolved
     rec = rbrlg.simulate_rate_table(2000, seed=1)
     a = rbrlg.analyze(rec.dtheta, rec.tau)
-    assert a.noise_source == "upper limits"
-    assert any("no noise term is resolved" in w for w in a.warnings)
+    own = a.record_noise
+    assert a.noise_source == "record" and own is not None
+    assert own.sigma_q2 > 3 * own.stderr[1] and own.sigma_r2 > own.stderr[0]
     for e in a.estimates:
-        assert e.std > 0 and e.U > 0
-        assert abs(e.rate - rec.omega0) <= e.U
-    assert "upper limit" in rbrlg.summary(a)
+        assert e.std > 0 and e.U > e.std
+    assert "restricted maximum likelihood" in rbrlg.summary(a)

@@ -395,3 +395,26 @@ def test_import_is_light_and_every_public_name_resolves():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out[:2] == ["[]", "[]"], out
     assert out[2] == rbrlg.__version__ and set(dir(rbrlg)) >= set(rbrlg.__all__)
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
+def test_written_files_get_the_mode_the_umask_gives(tmp_path, umask):
+    # a record, a figure and a report folder, written with the umask set in a fresh process:
+    # each file has 0o666 & ~umask, as open(path, "w") would give (a temporary file's 0600
+    # must not survive the rename)
+    script = (
+        "import os, sys, numpy as np, rbrlg\n"
+        f"os.umask({umask})\n"
+        "d = sys.argv[1]\n"
+        "rec = rbrlg.simulate_rate_table(400, seed=1)\n"
+        "rbrlg.save_record(os.path.join(d, 'r.csv'), rec.tau, rec.dtheta)\n"
+        "from rbrlg.report import write_report\n"
+        "write_report(rbrlg.analyze(rec.dtheta, rec.tau), os.path.join(d, 'out'))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script, str(tmp_path)], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    want = 0o666 & ~umask
+    files = [tmp_path / "r.csv", *(p for p in (tmp_path / "out").iterdir() if p.is_file())]
+    assert len(files) >= 3
+    for p in files:
+        assert (p.stat().st_mode & 0o777) == want, (p.name, oct(p.stat().st_mode & 0o777), oct(want))

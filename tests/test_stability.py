@@ -195,36 +195,39 @@ def test_allan_noise_bad_input(call, word):
         call()
 
 
+@pytest.mark.slow
 def test_allan_noise_of_ieee952_synthetic_data():
-    # 30 records of 2^20 samples at 100 Hz (2.9 h) with quantization, angle random walk, bias
+    # 100 records of 2^20 samples at 100 Hz (2.9 h) with quantization, angle random walk, bias
     # instability and rate random walk (crossovers at 0.05 s, 20 s and 300 s), no ramp.
-    # B within +-5 % (the mean's sampling error is 0.8 %), the reported errors 0.7-1.4 times
-    # the scatter over seeds (the scatter itself known to about +-14 %), K below (the weak
-    # terms stay in the fit, so B's value and error allow for K), the absent ramp rarely.
-    # Q's error is cautious, 1.6 times its scatter: white phase noise mixed with white rate
-    # noise is identified as flicker phase noise at the shortest taus, whose EDF is smaller
-    # than the mixture's (the EDF is Greenhall's for one integer noise type).
+    # Q, N, B within +-5 % (the mean's sampling error is under 1 %), their reported errors
+    # 0.7-1.4 times the scatter over the records (the scatter itself known to +-7 %: three
+    # of its standard errors either way). Where quantisation and angle random walk make the
+    # model, the points' EDF is their mixture's (white PM + white FM) and their correlation
+    # that of the type the model says dominates (the noise identification calls the mixture
+    # flicker PM, whose EDF is 20 % smaller). K, at the edge of what 2.9 h resolve (its
+    # squared coefficient about twice its error), is resolved in some records and elsewhere
+    # an upper limit that holds the truth where unresolved in at least 90 % (stated 95 %: the 99 %
+    # one-sided bound of an unresolved term: 67 of 71 here, 94 %); the absent ramp
+    # is resolved in at most 6 of 100 (a 2.3 % test each: P(7 or more) = 0.007).
     from reference import ieee952_rate
 
     tau0, n_ = 0.01, 1.0
     q, b = np.sqrt(0.05 / 3), np.sqrt(1 / (0.4413 * 20))
     k = np.sqrt(1.324 * b * b / 300)
     fits = []
-    for seed in range(30):
-        y = ieee952_rate(2**20, tau0, np.random.default_rng(100 + seed), Q=q, N=n_, B=b, K=k)
+    for seed in range(100):
+        y = ieee952_rate(2**20, tau0, np.random.default_rng(7000 + seed), Q=q, N=n_, B=b, K=k)
         fits.append(rbrlg.allan_noise(rbrlg.allan_deviation(y, tau0)))
-    for name, truth, bias, most, least in (("Q", q, 0.05, 1.8, 30), ("N", n_, 0.05, 1.4, 30),
-                                           ("B", b, 0.05, 1.4, 30), ("K", k, 0.20, 1.4, 5)):
+    for name, truth, bias, least in (("Q", q, 0.05, 100), ("N", n_, 0.05, 100), ("B", b, 0.05, 100),
+                                     ("K", k, 0.30, 10)):
         i = "QNBKR".index(name)
         got = [(getattr(f, name), f.stderr[i]) for f in fits if getattr(f, name) is not None]
         assert len(got) >= least, name
         rel = np.array([g for g, _ in got]) / truth
         err = np.array([e for _, e in got]) / truth
         assert abs(rel.mean() - 1) <= bias, (name, rel.mean())
-        assert 0.7 <= err.mean() / rel.std() <= most, (name, err.mean(), rel.std())
-    # K is at the edge of what 2.9 h resolve (its squared coefficient about twice its error):
-    # resolved in 7 of the 30 (those are biased up by the selection), elsewhere an upper limit
-    # that holds the truth in 21 of 23 (one-sided 95 %)
+        if name != "K":  # K's resolved ones are a selection, biased up (1.2x): only their mean is bounded
+            assert 0.7 <= err.mean() / rel.std() <= 1.4, (name, err.mean(), rel.std())
     limits = [f.upper[3] for f in fits if f.K is None]
-    assert np.mean(np.array(limits) >= k) >= 0.85
-    assert sum(f.R is not None for f in fits) <= 2  # the absent ramp (a 2.3 % test each)
+    assert np.mean(np.array(limits) >= k) >= 0.90
+    assert sum(f.R is not None for f in fits) <= 6

@@ -16,15 +16,26 @@ from typing import Any
 MANIFEST = ".rbrlg-manifest.json"
 
 
+def new_file_mode() -> int:
+    """The mode the process umask gives a new file (``0o666 & ~umask``): what ``open(path,
+    "w")`` would give. ``mkstemp`` makes its file 0600 whatever the umask, and a rename
+    keeps that, so the files rbrlg writes take this mode explicitly."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def write_atomic(path: str | os.PathLike[str], data: bytes) -> str:
     """Write ``data`` to ``path`` through a temporary file in the same folder and a rename.
-    An existing ``path`` (file or symbolic link) is replaced, a link's target is untouched."""
+    An existing ``path`` (file or symbolic link) is replaced, a link's target is untouched.
+    The file gets the mode the umask gives a new file (colleagues can read a report)."""
     path = str(os.fspath(path))
     folder = os.path.dirname(os.path.abspath(path))
     if os.path.isdir(path) and not os.path.islink(path):
         raise IsADirectoryError(f"{path}: is a folder, not a file")
     fd, tmp = tempfile.mkstemp(prefix=".rbrlg-", suffix=".tmp", dir=folder)
     try:
+        os.fchmod(fd, new_file_mode())
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()

@@ -586,10 +586,15 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
         ma_curve = variance_curve(dl, tl, ns, method="moving_average", m=m_arg)
         _step(progress, "fits: eq 5 (Tables 1-2) and the exact design")
         try:
-            table1 = fit_variance_model(mean_curve)
-            table2 = fit_variance_model(ma_curve)
-            exact_mean = fit_noise(mean_curve)
-            exact_ma = fit_noise(ma_curve)
+            # the covariance of each curve's points once, for both of its fits
+            from .noise import _physical, points_covariance
+
+            cov_mean = points_covariance(mean_curve, _physical(mean_curve))
+            cov_ma = points_covariance(ma_curve, _physical(ma_curve))
+            table1 = fit_variance_model(mean_curve, points_cov=cov_mean)
+            table2 = fit_variance_model(ma_curve, points_cov=cov_ma)
+            exact_mean = fit_noise(mean_curve, points_cov=cov_mean)
+            exact_ma = fit_noise(ma_curve, points_cov=cov_ma)
         except ValueError as e:  # e.g. a noise-free record: variances of 0
             table1 = table2 = exact_mean = exact_ma = None
             warnings.append(f"noise fit skipped: {e}")

@@ -27,7 +27,7 @@ __all__ = ["Glitch", "Health", "check_record", "detect_period", "split_at_glitch
 TAU_TOL = 0.02
 #: The spike test (Rosner's generalised extreme studentised deviate test) claims one or
 #: more spikes in a clean normal record with this probability.
-SPIKE_ALPHA = 1e-4
+SPIKE_ALPHA = 1e-5
 #: At most this share of the record (and at most SPIKE_MAX rows) can be named as spikes.
 SPIKE_SHARE = 0.05
 SPIKE_MAX = 100
@@ -149,7 +149,7 @@ def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
       before (a deleted or repeated row shifts a periodic pattern);
     - a **spike**: Rosner's generalised ESD test on the rates ``dtheta / tau`` (about their
       mean, or a moving level of 51 periods in a long record; phases of the period scaled
-      alike), at an overall false-alarm probability of ``SPIKE_ALPHA`` = 1e-4;
+      alike), at an overall false-alarm probability of ``SPIKE_ALPHA`` = 1e-5;
     - a **duplicate**: a row equal to the one before, when the quantisation of ``dtheta``
       does not explain that many exact repeats (a record of 6-decimal numbers repeats rows by
       chance; a full-precision one does not);
@@ -304,8 +304,8 @@ def _spikes(d: FloatArray, t: FloatArray, period: int | None) -> list[Glitch]:
     """Spikes in the rate dtheta/tau by Rosner's generalised ESD test at the overall
     false-alarm probability SPIKE_ALPHA: the rate less its level (the mean, or in a long
     record a moving mean over 2 SPIKE_HALF_PERIODS + 1 periods, so slow drifts do not count),
-    each phase of the period scaled by its own robust spread (phases have different
-    intervals, so different noise); then the point farthest from the mean of the rest, in
+    each interval time scaled by the spread of its own rates (different intervals, different
+    noise); then the point farthest from the mean of the rest, in
     standard deviations of the rest, is tested against lambda_i, removed, and so on up to
     SPIKE_SHARE of the record; the spikes are the points up to the last one beyond its
     limit. Only the points farthest from the median are candidates (two per possible spike),
@@ -325,22 +325,34 @@ def _spikes(d: FloatArray, t: FloatArray, period: int | None) -> list[Glitch]:
     x = np.ldexp(rate, -int(np.frexp(top)[1])) if top > 0 else rate.copy()
     window = 2 * SPIKE_HALF_PERIODS * period + 1
     if n >= 4 * window:
-        c = np.concatenate([[0.0], np.cumsum(x)])
+        # a moving mean of the rates clipped at 4 spreads of their central 96 % from the
+        # median, so that a spike does not move its neighbours' level
+        lo, hi = np.quantile(x, [0.02, 0.98])
+        core = x[(x >= lo) & (x <= hi)]
+        mid, spread = float(np.median(x)), float(np.std(core))
+        clipped = np.clip(x, mid - 4 * spread, mid + 4 * spread) if spread > 0 else x
+        c = np.concatenate([[0.0], np.cumsum(clipped)])
         lo = np.clip(np.arange(n) - window // 2, 0, n - window)
         level = (c[lo + window] - c[lo]) / window
     else:
         level = np.full(n, float(np.mean(x)))
     x = x - level
-    if period > 1 and n // period >= 50:
-        # each phase by the spread of its central 96 % (a few spikes do not inflate it, and
-        # unlike the MAD it holds for rates on a coarse grid of whole pulses)
-        for phase in range(period):
-            sl = slice(phase, None, period)
-            lo, hi = np.quantile(x[sl], [0.02, 0.98])
-            core = x[sl][(x[sl] >= lo) & (x[sl] <= hi)]
+    # each interval time (within TAU_TOL) by the spread of its rates' central 96 %: the
+    # intervals have different noise; grouped by time, not by phase, so that a pattern shifted
+    # by a missed mark pass keeps its groups; the central spread is not inflated by a few
+    # spikes and, unlike the MAD, holds for rates on a grid of whole pulses
+    classes = np.round(np.log(t) / TAU_TOL)
+    kinds, which = np.unique(classes, return_inverse=True)
+    if kinds.size > 1:
+        for k in range(kinds.size):
+            members = which == k
+            if np.count_nonzero(members) < 50:
+                continue
+            lo, hi = np.quantile(x[members], [0.02, 0.98])
+            core = x[members][(x[members] >= lo) & (x[members] <= hi)]
             spread = float(np.std(core))
             if spread > 0:
-                x[sl] = x[sl] / spread
+                x[members] = x[members] / spread
     r = int(min(SPIKE_MAX, max(1, SPIKE_SHARE * n)))
     limits = _esd_limits(n, r, SPIKE_ALPHA)
     cand = np.argpartition(-np.abs(x - np.median(x)), min(2 * r, n - 1))[: min(2 * r + 1, n)]

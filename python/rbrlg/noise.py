@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal, cast
 
 import numpy as np
+import numpy.typing as npt
 
 from ._serial import Serial
 
@@ -23,6 +24,7 @@ if TYPE_CHECKING:
     from ._typing import ArrayLike, FloatArray, IntArray, TauLike
 
 __all__ = [
+    "points_covariance",
     "record_noise",
     "VarianceCurve",
     "variance_curve",
@@ -246,18 +248,24 @@ def variance_curve(dtheta: ArrayLike, tau: TauLike, n_values: Iterable[int] | Ar
 
 
 def _unit_fit(design: ArrayLike, v: FloatArray, segments: FloatArray | None = None,
-              extra_powers: tuple[int, int, int] = (0, 0, 0)) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+              extra_powers: tuple[int, int, int] = (0, 0, 0), points_cov: FloatArray | None = None
+              ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
     """The weighted non-negative fit of ``v`` on ``design`` at unit scale: every column and
     the values divided by the power of two of their largest magnitude (exact), so the
     result is the same in any unit (docs/theory.md, "Scale"). ``extra_powers`` are binary
-    exponents already taken out of the columns by the caller. Returns (coef, stderr, cov),
-    cov None where it overflows the float range (the standard errors still do not)."""
+    exponents already taken out of the columns by the caller. With ``points_cov`` (the
+    covariance of the points) the coefficients' covariance is the sandwich of the weighted
+    fit, ``A^-1 X' W C W X A^-1`` (``A = X' W X``, ``W`` the fit's final weights); else that of
+    independent points. Returns (coef, stderr, cov), cov None where it overflows the float
+    range (the standard errors still do not)."""
     design = np.asarray(design, dtype=np.float64)
     col_exp = np.frexp(np.abs(design).max(axis=0))[1]
     v_exp = int(np.frexp(np.max(v))[1])
-    coef, cov, _, _ = _rbrlg.fit_variances(
-        np.ascontiguousarray(np.ldexp(design, -col_exp)), np.ldexp(v, -v_exp), segments
-    )
+    xs = np.ascontiguousarray(np.ldexp(design, -col_exp))
+    vs = np.ldexp(v, -v_exp)
+    coef, cov, _, _ = _rbrlg.fit_variances(xs, vs, segments)
+    if points_cov is not None:
+        cov = _sandwich(xs, vs, segments, np.asarray(coef), np.ldexp(np.asarray(points_cov), -2 * v_exp))
     powers = v_exp - col_exp + np.asarray(extra_powers)
     with np.errstate(over="ignore"):
         stderr = np.ldexp(np.sqrt(np.maximum(np.diag(cov), 0.0)), powers)
@@ -266,6 +274,64 @@ def _unit_fit(design: ArrayLike, v: FloatArray, segments: FloatArray | None = No
     if not (np.all(np.isfinite(coef)) and np.all(np.isfinite(stderr))):
         raise ValueError("variance: a fitted coefficient overflows the float range")
     return coef, stderr, (cov if np.all(np.isfinite(cov)) else None)
+
+
+def _sandwich(x: FloatArray, v: FloatArray, segments: FloatArray | None, coef: FloatArray,
+              points_cov: FloatArray) -> FloatArray:
+    """``A^-1 X' W C W X A^-1`` at unit scale, ``W`` the weights the fit ended with: each
+    point's relative standard error ``sqrt(2 / (K - 1))`` times its fitted value (at least
+    1e-3 of its observed one), as ``fit_variances`` weighs them. The coefficients the fit
+    left free get the sandwich of the fit on their own columns (a coefficient held at its
+    bound 0 does not vary with the data there); one at its bound gets that of the full
+    design, for its upper limit."""
+    model = x @ np.maximum(coef, 0.0)
+    rel = np.ones_like(v) if segments is None else np.sqrt(2.0 / (np.asarray(segments) - 1.0))
+    sigma = np.maximum(model, 1e-3 * v) * rel
+
+    def on(cols: npt.NDArray[np.intp]) -> FloatArray:
+        xc = x[:, cols]
+        xw = xc / sigma[:, None] ** 2
+        a_inv = np.linalg.pinv(xc.T @ xw)
+        out: FloatArray = a_inv @ (xw.T @ points_cov @ xw) @ a_inv
+        return 0.5 * (out + out.T)
+
+    full = on(np.arange(x.shape[1]))
+    free = np.flatnonzero(coef > 0)
+    if free.size == 0 or free.size == x.shape[1]:
+        return full
+    cov = np.diag(np.diag(full))
+    cov[np.ix_(free, free)] = on(free)
+    return cov
+
+
+def points_covariance(curve: VarianceCurve, noise: NoiseModel) -> FloatArray:
+    """The covariance of ``curve``'s points under ``noise``, for normal data (docs/theory.md,
+    "Errors of the noise fits"): each point is the sample variance of segment estimates that
+    are linear in the record, so ``Cov(v_k, v_l) = 2 tr(A_k V A_l V)`` (Isserlis), summed
+    over the segments that share samples or latches, ``b2`` a Gauss-Markov bias correlated
+    over twice the longest segment time (a floor across the curve).
+
+    Parameters
+    ----------
+    curve : VarianceCurve
+        With its record's interval times (``curve.tau``).
+    noise : NoiseModel
+        The physical noise (an exact-design fit, :func:`fit_noise`).
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, K)
+        In the curve's variance unit squared.
+    """
+    if curve.tau is None:
+        raise ValueError("curve: built by hand, without its record's interval times (tau); the covariance of its "
+                         "points needs them")
+    noise_args = None if curve.noise is None else _noise_args(curve.noise)
+    out: FloatArray = _rbrlg.curve_covariance(
+        np.ascontiguousarray(curve.tau), curve.n.tolist(), curve.method, None if curve.m is None else curve.m.tolist(),
+        noise_args, (noise.b2, noise.sigma_r2, noise.sigma_q2),
+        _BIAS_TIME * float(curve.T.max()) if noise.b2 > 0 else None)
+    return out
 
 
 def _noise_from_fit(coef: FloatArray, stderr: FloatArray, cov: FloatArray | None) -> NoiseModel:
@@ -317,22 +383,63 @@ def _bootstrap(curve: VarianceCurve, fit: NoiseModel, design: str, reps: int, se
         design, reps, seed)
     cov = np.cov(coef.T)
     stderr = tuple(float(v) for v in np.sqrt(np.maximum(np.diag(cov), 0.0)))
+    return _with_upper(NoiseModel(fit.b2, fit.sigma_r2, fit.sigma_q2, stderr=stderr, covariance=cov), curve)
+
+
+def _errors_arg(errors: str, curve: VarianceCurve | None) -> str:
+    """The error method that applies: "exact" and "bootstrap" need the curve's record."""
+    if errors not in ("exact", "bootstrap", "independent"):
+        raise ValueError(f"errors must be 'exact', 'bootstrap' or 'independent', got {errors!r}")
+    if curve is None or curve.tau is None:
+        return "independent"
+    return errors
+
+
+#: Curves with more points than this get bootstrap errors instead of the exact covariance,
+#: whose cost grows with the square of the points.
+EXACT_MAX_POINTS = 200
+
+
+def _physical(curve: VarianceCurve) -> NoiseModel:
+    """The exact-design fit of a curve (its physical noise), without errors."""
+    design = np.column_stack([np.ones(len(curve)), curve.design_a, curve.design_b])
+    seg = np.asarray(curve.segments, dtype=np.float64)
+    return _noise_from_fit(*_unit_fit(design, np.ascontiguousarray(curve.variance, dtype=float), seg))
+
+
+#: A curve determines b2 (the floor between its segments) only when its longest segment is
+#: at most this share of the record: a bias correlated over twice that then decorrelates
+#: 25 times within the record, so that it shows as a floor.
+B2_SEGMENT_SHARE = 1 / 50
+
+
+def _b2_note(curve: VarianceCurve) -> str | None:
+    """Why ``curve`` cannot determine b2, or None when it can."""
+    longest = int(curve.n.max())
+    if longest <= B2_SEGMENT_SHARE * curve.record_length:
+        return None
+    return (f"B² is not determined by this curve: its longest segments ({longest} samples) exceed 1/50 of the "
+            f"record ({curve.record_length} samples), and a bias correlated over such times does not show as a "
+            "floor between segments (segments much shorter than the record are needed)")
+
+
+def _with_upper(fit: NoiseModel, curve: VarianceCurve | None = None) -> NoiseModel:
+    """A coefficient at its bound (0) gets a one-sided 95 % upper limit ``1.645 stderr``;
+    a b2 the curve cannot determine gets its note instead."""
+    if fit.stderr is None:
+        return fit
     values = (fit.b2, fit.sigma_r2, fit.sigma_q2)
-    upper = tuple(_Z95 * e if v == 0 else None for v, e in zip(values, stderr))
-    return NoiseModel(*values, stderr=stderr, covariance=cov,
-                      upper=upper if any(u is not None for u in upper) else None)
-
-
-def _errors_arg(errors: str, curve: VarianceCurve | None) -> bool:
-    if errors not in ("bootstrap", "independent"):
-        raise ValueError(f"errors must be 'bootstrap' or 'independent', got {errors!r}")
-    return errors == "bootstrap" and curve is not None and curve.tau is not None
+    note = None if curve is None else _b2_note(curve)
+    upper = tuple(None if (i == 0 and note) else (_Z95 * e if v == 0 else None)
+                  for i, (v, e) in enumerate(zip(values, fit.stderr)))
+    return NoiseModel(*values, stderr=fit.stderr, covariance=fit.covariance,
+                      upper=upper if any(u is not None for u in upper) else None, b2_note=note)
 
 
 def fit_variance_model(T: VarianceCurve | ArrayLike, variance: ArrayLike | None = None, *,
                        segments: ArrayLike | None = None,
-                       errors: Literal["bootstrap", "independent"] = "bootstrap", reps: int = BOOTSTRAP_REPS,
-                       seed: int = 0) -> NoiseModel:
+                       errors: Literal["exact", "bootstrap", "independent"] = "exact", reps: int = BOOTSTRAP_REPS,
+                       seed: int = 0, points_cov: ArrayLike | None = None) -> NoiseModel:
     """Fit eq 5, ``sigma^2(T) = b2 + sigma_r2 / T + 2 sigma_q2 / T^2``, to variance points.
 
     An exact non-negative least-squares solve (all three coefficients are variances, so
@@ -346,20 +453,24 @@ def fit_variance_model(T: VarianceCurve | ArrayLike, variance: ArrayLike | None 
     ----------
     T : array_like, shape (K,), or VarianceCurve
         Measuring times (> 0); or a whole curve (its T, variance and segments), whose
-        errors then come from a parametric bootstrap of its record.
+        errors then come from the exact covariance of its points.
     variance : array_like, shape (K,)
         Variances of the estimate (> 0), rate^2; omitted with a curve.
     segments : array_like, shape (K,), optional
         Segments behind each variance (>= 2).
-    errors : {"bootstrap", "independent"}, default "bootstrap"
-        For a curve: the errors of refits of ``reps`` records drawn from the fitted noise
-        (they hold for the correlated points of one record: docs/theory.md, "Errors of the
-        noise fits"), or those of independent points. Bare points are always treated as
-        independent.
+    errors : {"exact", "bootstrap", "independent"}, default "exact"
+        For a curve: the covariance of the weighted fit from the exact covariance of the
+        curve's correlated points under the fitted noise (:func:`points_covariance`;
+        docs/theory.md, "Errors of the noise fits"), or from refits of ``reps`` records drawn
+        from the fitted noise, or as if the points were independent. Bare points are always
+        treated as independent.
     reps : int, default 100
         Bootstrap records (the errors are then known to about 7 %).
     seed : int, default 0
         The bootstrap's random stream (the same errors on every call).
+    points_cov : array_like, shape (K, K), optional
+        For ``errors="exact"``: the covariance of the curve's points when it is already
+        known (:func:`points_covariance`), so it is not computed again.
 
     Returns
     -------
@@ -390,7 +501,7 @@ def fit_variance_model(T: VarianceCurve | ArrayLike, variance: ArrayLike | None 
         T, variance, segments = curve.T, curve.variance, curve.segments
     elif variance is None:
         raise TypeError("fit_variance_model needs T and variance, or a VarianceCurve")
-    bootstrap = _errors_arg(errors, curve)
+    how = _errors_arg(errors, curve)
     T, v, k = _check_points(T, variance, segments)
     # T at unit scale (a power of two, exact) so that 1/T^2 cannot overflow
     e = int(np.frexp(T.max())[1])
@@ -399,8 +510,15 @@ def fit_variance_model(T: VarianceCurve | ArrayLike, variance: ArrayLike | None 
         design = np.column_stack([np.ones_like(Ts), 1.0 / Ts, 2.0 / Ts**2])
     if not np.all(np.isfinite(design)):
         raise ValueError(f"T spans {T.min():.3g} to {T.max():.3g}, too wide a range for 1/T^2 in floats")
+    if curve is not None and how == "exact" and len(curve) > EXACT_MAX_POINTS:
+        how = "bootstrap"
+    if curve is not None and how == "exact":
+        cov_points = points_covariance(curve, _physical(curve)) if points_cov is None else \
+            as_float_array(points_cov, "points_cov")
+        return _with_upper(_noise_from_fit(*_unit_fit(design, v, k, extra_powers=(0, e, 2 * e),
+                                                      points_cov=cov_points)), curve)
     fit = _noise_from_fit(*_unit_fit(design, v, k, extra_powers=(0, e, 2 * e)))
-    return _bootstrap(curve, fit, "eq5", reps, seed) if bootstrap and curve is not None else fit
+    return _bootstrap(curve, fit, "eq5", reps, seed) if how == "bootstrap" and curve is not None else fit
 
 
 def fit_variance_model_from_curve(curve: VarianceCurve) -> NoiseModel:
@@ -409,8 +527,8 @@ def fit_variance_model_from_curve(curve: VarianceCurve) -> NoiseModel:
     return fit_variance_model(curve)
 
 
-def fit_noise(curve: VarianceCurve, *, errors: Literal["bootstrap", "independent"] = "bootstrap",
-              reps: int = BOOTSTRAP_REPS, seed: int = 0) -> NoiseModel:
+def fit_noise(curve: VarianceCurve, *, errors: Literal["exact", "bootstrap", "independent"] = "exact",
+              reps: int = BOOTSTRAP_REPS, seed: int = 0, points_cov: ArrayLike | None = None) -> NoiseModel:
     """Fit the physical noise on the exact design of the estimator that made ``curve``.
 
     ``variance = b2 + sigma_r2 a(n) + sigma_q2 b(n)`` with the curve's exact regressors
@@ -423,9 +541,9 @@ def fit_noise(curve: VarianceCurve, *, errors: Literal["bootstrap", "independent
     Parameters
     ----------
     curve : VarianceCurve
-    errors, reps, seed
-        As :func:`fit_variance_model`: by default the errors come from a parametric
-        bootstrap of the curve's record.
+    errors, reps, seed, points_cov
+        As :func:`fit_variance_model`: by default the errors come from the exact covariance
+        of the curve's points.
 
     Returns
     -------
@@ -449,11 +567,17 @@ def fit_noise(curve: VarianceCurve, *, errors: Literal["bootstrap", "independent
         raise TypeError(f"curve must be a VarianceCurve, got {type(curve).__name__}")
     if len(curve) < 3:
         raise ValueError(f"variance: {len(curve)} point(s) cannot determine 3 coefficients")
-    bootstrap = _errors_arg(errors, curve)
+    how = _errors_arg(errors, curve)
+    if how == "exact" and len(curve) > EXACT_MAX_POINTS:
+        how = "bootstrap"
     design = np.column_stack([np.ones(len(curve)), curve.design_a, curve.design_b])
     seg = np.asarray(curve.segments, dtype=np.float64)
-    fit = _noise_from_fit(*_unit_fit(design, np.ascontiguousarray(curve.variance, dtype=float), seg))
-    return _bootstrap(curve, fit, "exact", reps, seed) if bootstrap else fit
+    v = np.ascontiguousarray(curve.variance, dtype=float)
+    fit = _noise_from_fit(*_unit_fit(design, v, seg))
+    if how == "exact":
+        cov_points = points_covariance(curve, fit) if points_cov is None else as_float_array(points_cov, "points_cov")
+        return _with_upper(_noise_from_fit(*_unit_fit(design, v, seg, points_cov=cov_points)), curve)
+    return _bootstrap(curve, fit, "exact", reps, seed) if how == "bootstrap" else fit
 
 
 def record_noise(dtheta: ArrayLike, tau: TauLike, *, segments: Iterable[tuple[int, int]] | None = None

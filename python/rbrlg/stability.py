@@ -18,6 +18,13 @@ import numpy.typing as npt
 
 from . import _rbrlg
 from ._stats import Z95 as _Z95
+
+#: The upper limit of an unresolved term is its squared coefficient plus this many standard
+#: errors: the 99 % one-sided normal quantile, so that the limit holds the truth in 95 % of
+#: the records that leave the term unresolved even for a term at the edge of resolution
+#: (2-2.5 standard errors, unresolved in a third of its records); for an absent term it
+#: holds nearly always.
+_Z_UPPER = 2.3263478740408408
 from ._serial import Serial
 from ._validate import as_float, as_float_array, as_int, check_alloc
 
@@ -709,6 +716,27 @@ def _fit_squares(design: FloatArray, v: FloatArray, edf: FloatArray | None, corr
     return coef, cov, chi2
 
 
+#: The power-law noise type of each IEEE 952 term's Allan variance (the ramp's, like rate
+#: random walk, rises with tau).
+_TERM_ALPHA = {"Q": 2, "N": 0, "B": -1, "K": -2, "R": -2}
+
+
+def edf_white_pm_fm(m: int, terms: int, ratio: float) -> float:
+    """The equivalent degrees of freedom of an overlapping Allan variance of ``terms`` second
+    differences at averaging factor ``m`` of white FM mixed with white PM (docs/theory.md,
+    "Allan variance"): the second differences' autocovariance at lag ``k`` is
+    ``w_k + ratio p_k`` (in units of the white FM's ``N^2 tau0``: ``w_k = 2m - 3|k|`` up to
+    ``m``, ``|k| - 2m`` up to ``2m``; ``p = 6, -4, 1`` at ``|k| = 0, m, 2m``, ``ratio =
+    Q^2 / (N^2 tau0)``), and ``edf = M^2 r_0^2 / sum_{|k| < M} (M - |k|) r_k^2``. With
+    ``ratio = 0`` it is the white-FM EDF (``stability::edf_white_fm_overlapping``)."""
+    top = min(2 * m, terms - 1)
+    lag = np.abs(np.arange(-top, top + 1))
+    w = np.where(lag <= m, 2 * m - 3 * lag, lag - 2 * m).astype(float)
+    p = np.select([lag == 0, lag == m, lag == 2 * m], [6.0, -4.0, 1.0], 0.0)
+    r = w + ratio * p
+    return float(terms * terms * (2 * m + 6 * ratio) ** 2 / np.sum((terms - lag) * r * r))
+
+
 def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None, *, edf: ArrayLike | None = None,
                 terms: Sequence[str] = _NAMES, markov: bool = False, min_edf: float = 2.0) -> AllanNoise:
     """Fit the IEEE Std 952/647 Allan variance model to an Allan deviation.
@@ -767,11 +795,14 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
     """
     k: FloatArray | None
     alphas: IntArray | None = None
+    mixed: tuple[IntArray, IntArray] | None = None  # (m, terms) of an OADEV, for mixed-noise EDFs
     if isinstance(deviation, Deviation):
         if adev is not None or edf is not None:
             raise TypeError("allan_noise: give a Deviation alone, or taus, adev (and edf)")
         t, a, k = deviation.taus, deviation.dev, np.asarray(deviation.edf, dtype=float)
         alphas = np.asarray(deviation.alpha)
+        if deviation.kind == "oadev" and deviation.m is not None:
+            mixed = (np.asarray(deviation.m), np.asarray(deviation.n))
     else:
         if adev is None:
             raise TypeError(f"allan_noise needs a Deviation, or taus and adev; got {type(deviation).__name__} alone")
@@ -794,6 +825,8 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
     min_edf = as_float(min_edf, "min_edf")
     use = k >= min_edf
     t, a, k = t[use], a[use], k[use]
+    if mixed is not None:
+        mixed = (mixed[0][use], mixed[1][use])
     corr = None if alphas is None else _point_correlation(t, alphas[use])
     need = len(fitted) + (1 if markov else 0)
     if t.size < need:
@@ -825,6 +858,24 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
     # others' values and errors allow for it, and is reported unresolved
     names = list(fitted)
     coef, cov, _ = solve(names, tc)
+    if mixed is not None and not relative and {"Q", "N"} <= set(names):
+        # where quantisation and angle random walk make the model, the points' EDF is that
+        # of their mixture (white PM + white FM), not of the one noise type identified
+        # (which calls the mixture flicker PM, of smaller EDF): then refit
+        # and the points' correlation is that of the noise type the fitted model says
+        # dominates each (the identification's type, from one series, may not be it)
+        parts = {n: columns[n](ts) * c for n, c in zip(names, coef)}
+        total = sum(parts.values())
+        qn = parts["Q"] + parts["N"]
+        mix = (qn >= 0.9 * total) & (parts["N"] > 0)
+        k = k.copy()
+        for point in map(int, np.flatnonzero(mix)):
+            m_i, terms_i = int(mixed[0][point]), int(mixed[1][point])
+            k[point] = edf_white_pm_fm(m_i, terms_i, float(parts["Q"][point] / parts["N"][point]) * m_i / 3.0)
+        stack = np.vstack([parts[n] for n in names])
+        dominant = np.array([_TERM_ALPHA[names[j]] for j in np.argmax(stack, axis=0)])
+        corr = _point_correlation(t, dominant)
+        coef, cov, _ = solve(names, tc)
     first = dict(zip(names, zip(coef, np.sqrt(np.maximum(np.diag(cov), 0.0)))))
     markov_first = (float(coef[-1]), math.sqrt(max(cov[-1, -1], 0.0)))
     markov_on = markov
@@ -857,11 +908,11 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
             values[n] = _ldexp(c, scale[n])
             errors[n] = _ldexp(se[i] / (2 * c), scale[n])
         else:
-            uppers[n] = _ldexp(math.sqrt(coef[i] + _Z95 * se[i]), scale[n])
+            uppers[n] = _ldexp(math.sqrt(coef[i] + _Z_UPPER * se[i]), scale[n])
     for n in fitted:
         if n not in values and n not in uppers:
             c0, s0 = first[n]
-            uppers[n] = _ldexp(math.sqrt(max(c0, 0.0) + _Z95 * s0), scale[n])
+            uppers[n] = _ldexp(math.sqrt(max(c0, 0.0) + _Z_UPPER * s0), scale[n])
     markov_out: tuple[float, float] | None = None
     markov_se: float | None = None
     markov_up: float | None = None
@@ -872,7 +923,7 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
         markov_se = _ldexp(se[-1] / (2 * q), kq)
     elif markov:
         c0, s0 = (coef[-1], se[-1]) if markov_on else markov_first
-        markov_up = _ldexp(math.sqrt(max(c0, 0.0) + _Z95 * s0), kq)
+        markov_up = _ldexp(math.sqrt(max(c0, 0.0) + _Z_UPPER * s0), kq)
     strong_idx = strong
     cov = cov[np.ix_(strong_idx, strong_idx)] if len(strong_idx) else np.zeros((0, 0))
     out: list[float | None] = ([values.get(n) for n in _NAMES] + [errors.get(n) for n in _NAMES] + [uppers.get(n) for n in _NAMES]

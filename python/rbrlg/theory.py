@@ -53,6 +53,10 @@ class NoiseModel:
     upper : tuple of 3 (float or None), optional
         One-sided 95 % upper limits of fitted coefficients at their bound 0 (None for the
         others): such a coefficient is not measured, only bounded.
+    b2_note : str, optional
+        Set by a fit whose curve cannot determine ``b2`` (its segments are too long against
+        the record for a bias correlated over them to show as a floor): the reason. ``b2``
+        is then neither a value nor a bound (:meth:`resolved` leaves it out).
 
     Raises
     ------
@@ -72,6 +76,7 @@ class NoiseModel:
     stderr: tuple[float, ...] | None = field(default=None, compare=False)
     covariance: FloatArray | None = field(default=None, compare=False, repr=False)
     upper: tuple[float | None, ...] | None = field(default=None, compare=False, repr=False)
+    b2_note: str | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for name in ("b2", "sigma_r2", "sigma_q2"):
@@ -132,6 +137,8 @@ class NoiseModel:
             return self
         values = [self.b2, self.sigma_r2, self.sigma_q2]
         keep = [v > 2 * e for v, e in zip(values, self.stderr)]
+        if self.b2_note is not None:
+            keep[0] = False
         if all(keep):
             return self
         cov = None
@@ -143,7 +150,10 @@ class NoiseModel:
         upper: list[float | None] = [
             None if k else (self.upper[i] if self.upper and self.upper[i] is not None else v + Z95 * e)
             for i, (v, e, k) in enumerate(zip(values, self.stderr, keep))]
-        return NoiseModel(kept[0], kept[1], kept[2], stderr=tuple(stderr), covariance=cov, upper=tuple(upper))
+        if self.b2_note is not None:
+            upper[0] = None  # not determined: not bounded either
+        return NoiseModel(kept[0], kept[1], kept[2], stderr=tuple(stderr), covariance=cov, upper=tuple(upper),
+                          b2_note=self.b2_note)
 
     def paper_form(self, digits: int = 2) -> str:
         """The paper's table form, e.g. ``'2.1e-08 + 1.7e-08/T + 9.1e-10/T²'``.
@@ -168,7 +178,8 @@ class NoiseModel:
 
         return {"b2": self.b2, "sigma_r2": self.sigma_r2, "sigma_q2": self.sigma_q2,
                 "stderr": plain(self.stderr), "upper": plain(self.upper),
-                "covariance": None if self.covariance is None else plain(np.asarray(self.covariance))}
+                "covariance": None if self.covariance is None else plain(np.asarray(self.covariance)),
+                "b2_note": self.b2_note}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "NoiseModel":
@@ -194,9 +205,11 @@ class NoiseModel:
         if isinstance(stderr, dict):  # report.json spells the errors by name
             stderr = (stderr.get("b2"), stderr.get("sigma_r2"), stderr.get("sigma_q2"))
         cov = d.get("covariance")
+        note = d.get("b2_note")
         return cls(*values, stderr=None if stderr is None else tuple(stderr),
                    covariance=None if cov is None else np.asarray(cov, dtype=float),
-                   upper=None if d.get("upper") is None else tuple(d["upper"]))
+                   upper=None if d.get("upper") is None else tuple(d["upper"]),
+                   b2_note=note if isinstance(note, str) else None)
 
     def _repr_html_(self) -> str:
         from ._repr import table

@@ -1,0 +1,479 @@
+//! The covariance of a variance curve's points under a Gaussian noise model (docs/theory.md,
+//! "Errors of the noise fits"), from Isserlis' theorem instead of re-simulated records.
+//!
+//! Point `k` is the sample variance of `K_k` segment estimates `x_kj = sum_i h_kj(i) dtheta_i`
+//! (`h` the estimator's weights over its segment divided by `sum w tau`), each linear in the
+//! record, so `v_k = x_k' M_k x_k / (K_k - 1)` with `M` the centring matrix and, for normal
+//! data, `Cov(v_k, v_l) = 2 tr(M_k S M_l S') / ((K_k - 1)(K_l - 1))`, `S = Cov(x_k, x_l)`.
+//! With `F = sum S_jj'^2`, row sums `r_j`, column sums `c_j'` and total `s` of `S`:
+//! `tr(M_k S M_l S') = F - sum r_j^2 / K_l - sum c_j'^2 / K_k + s^2 / (K_k K_l)`.
+//! `S = S_w + S_b`: the white part (angle random walk `sigma_r2 sum h h tau` over the samples
+//! two segments share, latch error `sigma_q2 sum c c` over the latches they share, `c(p) =
+//! h(p - 1) - h(p)` the weight step at latch `p`) couples only overlapping or touching
+//! segments; the bias, a first-order Gauss-Markov process of variance `b2` and correlation
+//! time `corr_time` taken at each segment's middle, couples all of them through
+//! `b2 exp(-|t_j - t_j'| / corr_time)`, whose sums over all pairs come from geometric
+//! recursions in O(K). Records longer than `reference_samples` are computed on their first
+//! part, whose covariance grows with the record as `L / ((K_k - 1)(K_l - 1))`.
+
+use rayon::prelude::*;
+
+use crate::curve::CurveMethod;
+use crate::error::{check_positive, Cancel, Error, Result};
+use crate::estimate::ma_weight;
+use crate::theory::{blue_weights, Noise};
+
+/// Reference length: the covariance is computed over at most this many samples, or 16 of
+/// the longest segment if more (scaled to the record beyond).
+pub const REFERENCE_SAMPLES: usize = 1 << 15;
+
+/// One curve point's estimator over the reference part: the weights of each segment
+/// (shared when every segment has the same) and `1 / sum(w tau)` per segment.
+struct Point {
+    n: usize,
+    segments: usize,
+    weights: Vec<Vec<f64>>,
+    /// The weight steps at the segment's latches 0..=n: `w(i - 1) - w(i)`, `w` 0 outside.
+    steps: Vec<Vec<f64>>,
+    inv_w: Vec<f64>,
+    /// The middle time of each segment.
+    mid: Vec<f64>,
+}
+
+impl Point {
+    fn w(&self, j: usize) -> &[f64] {
+        &self.weights[if self.weights.len() == 1 { 0 } else { j }]
+    }
+
+    fn steps(&self, j: usize) -> &[f64] {
+        &self.steps[if self.steps.len() == 1 { 0 } else { j }]
+    }
+}
+
+fn point(
+    tau: &[f64],
+    cum: &[f64],
+    n: usize,
+    segments: usize,
+    method: &CurveMethod,
+    m: usize,
+) -> Result<Point> {
+    let one = |len: usize| -> Vec<f64> {
+        match method {
+            CurveMethod::Mean => vec![1.0; len],
+            CurveMethod::MovingAverage(_) => (1..=len).map(|i| ma_weight(i, len, m)).collect(),
+            CurveMethod::Parabolic => (1..=len)
+                .map(|i| (i as f64) * ((len + 1 - i) as f64))
+                .collect(),
+            CurveMethod::Blue(_) => Vec::new(),
+        }
+    };
+    let weights: Vec<Vec<f64>> = match method {
+        CurveMethod::Blue(noise) => (0..segments)
+            .map(|j| blue_weights(&tau[j * n..(j + 1) * n], noise))
+            .collect::<Result<_>>()?,
+        _ => vec![one(n)],
+    };
+    let mut inv_w = Vec::with_capacity(segments);
+    let mut mid = Vec::with_capacity(segments);
+    for j in 0..segments {
+        let w = &weights[if weights.len() == 1 { 0 } else { j }];
+        let wt: f64 = w
+            .iter()
+            .zip(&tau[j * n..(j + 1) * n])
+            .map(|(a, b)| a * b)
+            .sum();
+        inv_w.push(1.0 / wt);
+        mid.push(0.5 * (cum[j * n] + cum[(j + 1) * n]));
+    }
+    let steps = weights
+        .iter()
+        .map(|w| {
+            (0..=w.len())
+                .map(|i| (if i > 0 { w[i - 1] } else { 0.0 }) - w.get(i).copied().unwrap_or(0.0))
+                .collect()
+        })
+        .collect();
+    Ok(Point {
+        n,
+        segments,
+        weights,
+        steps,
+        inv_w,
+        mid,
+    })
+}
+
+/// `sum_j' exp(-a |x_j - y_j'|)` for each `j` (both sorted increasing), by decayed running
+/// sums from the left and the right: O(len x + len y), no overflow.
+fn exp_sums(x: &[f64], y: &[f64], a: f64) -> Vec<f64> {
+    let mut out = vec![0.0; x.len()];
+    // left: sum over y_j' <= x_j of exp(-a (x_j - y_j'))
+    let (mut acc, mut at, mut k) = (0.0f64, f64::NEG_INFINITY, 0usize);
+    for (j, &xj) in x.iter().enumerate() {
+        while k < y.len() && y[k] <= xj {
+            acc = if at.is_finite() {
+                acc * (-a * (y[k] - at)).exp()
+            } else {
+                0.0
+            } + 1.0;
+            at = y[k];
+            k += 1;
+        }
+        if at.is_finite() {
+            out[j] += acc * (-a * (xj - at)).exp();
+        }
+    }
+    // right: sum over y_j' > x_j of exp(-a (y_j' - x_j))
+    let (mut acc, mut at, mut k) = (0.0f64, f64::INFINITY, y.len());
+    for (j, &xj) in x.iter().enumerate().rev() {
+        while k > 0 && y[k - 1] > xj {
+            acc = if at.is_finite() {
+                acc * (-a * (at - y[k - 1])).exp()
+            } else {
+                0.0
+            } + 1.0;
+            at = y[k - 1];
+            k -= 1;
+        }
+        if at.is_finite() {
+            out[j] += acc * (-a * (at - xj)).exp();
+        }
+    }
+    out
+}
+
+/// `tr(M_k S M_l S')` of one pair of points.
+#[allow(clippy::needless_range_loop)] // j and jl index both points' segments and the sums
+fn pair_trace(p: &Point, q: &Point, tau: &[f64], noise: &Noise, corr_time: Option<f64>) -> f64 {
+    let (kk, kl) = (p.segments, q.segments);
+    let mut rows = vec![0.0; kk];
+    let mut cols = vec![0.0; kl];
+    let (mut frob, mut total) = (0.0, 0.0);
+    let bias = match corr_time {
+        Some(tc) if noise.b2 > 0.0 => Some((noise.b2, 1.0 / tc)),
+        _ => None,
+    };
+    for j in 0..kk {
+        let (a, b) = (j * p.n, (j + 1) * p.n);
+        // l-segments sharing a sample or a latch (latches a..=b) with segment j
+        let lo = a.saturating_sub(1) / q.n;
+        let hi = (b / q.n).min(kl - 1);
+        for jl in lo..=hi {
+            let (c, d) = (jl * q.n, (jl + 1) * q.n);
+            let mut s = 0.0;
+            // angle random walk over the shared samples
+            let (i0, i1) = (a.max(c), b.min(d));
+            if i0 < i1 && noise.sigma_r2 > 0.0 {
+                let (wp, wq) = (&p.w(j)[i0 - a..i1 - a], &q.w(jl)[i0 - c..i1 - c]);
+                let acc: f64 = wp
+                    .iter()
+                    .zip(wq)
+                    .zip(&tau[i0..i1])
+                    .map(|((x, y), t)| x * y * t)
+                    .sum();
+                s += noise.sigma_r2 * acc * p.inv_w[j] * q.inv_w[jl];
+            }
+            // latch errors at the shared latches p = max(a, c) ..= min(b, d)
+            let (l0, l1) = (a.max(c), b.min(d));
+            if l0 <= l1 && noise.sigma_q2 > 0.0 {
+                let (sp, sq) = (&p.steps(j)[l0 - a..=l1 - a], &q.steps(jl)[l0 - c..=l1 - c]);
+                let acc: f64 = sp.iter().zip(sq).map(|(x, y)| x * y).sum();
+                s += noise.sigma_q2 * acc * p.inv_w[j] * q.inv_w[jl];
+            }
+            if let Some((b2, rate)) = bias {
+                let sb = b2 * (-rate * (p.mid[j] - q.mid[jl]).abs()).exp();
+                // the white part's cross term with the bias; the bias's own square below
+                frob += s * s + 2.0 * s * sb;
+            } else {
+                frob += s * s;
+            }
+            rows[j] += s;
+            cols[jl] += s;
+            total += s;
+        }
+    }
+    if let Some((b2, rate)) = bias {
+        // the bias couples every pair: its sums over all of them in closed form
+        let sq = exp_sums(&p.mid, &q.mid, 2.0 * rate);
+        frob += b2 * b2 * sq.iter().sum::<f64>();
+        let rb = exp_sums(&p.mid, &q.mid, rate);
+        let cb = exp_sums(&q.mid, &p.mid, rate);
+        for (r, x) in rows.iter_mut().zip(&rb) {
+            *r += b2 * x;
+        }
+        for (c, x) in cols.iter_mut().zip(&cb) {
+            *c += b2 * x;
+        }
+        total += b2 * rb.iter().sum::<f64>();
+    }
+    let (kkf, klf) = (kk as f64, kl as f64);
+    frob - rows.iter().map(|r| r * r).sum::<f64>() / klf
+        - cols.iter().map(|c| c * c).sum::<f64>() / kkf
+        + total * total / (kkf * klf)
+}
+
+/// The covariance (row-major `P x P`) of the points of the variance curve of a record with
+/// interval times `tau`, at `n_values`, by `method`, under `noise` (its `b2` a Gauss-Markov
+/// bias of `corr_time`, ignored when None).
+pub fn curve_covariance(
+    tau: &[f64],
+    n_values: &[usize],
+    method: &CurveMethod,
+    noise: &Noise,
+    corr_time: Option<f64>,
+    cancel: &Cancel,
+) -> Result<Vec<f64>> {
+    check_positive("tau", tau)?;
+    if let Some(tc) = corr_time {
+        check_positive("corr_time", std::iter::once(&tc))?;
+    }
+    // at unit scale (powers of two, exact): time by 2^b, angle by 2^a, so that the largest
+    // noise term is of order one; the covariance (rate^4) then carries 2^(4a - 4b)
+    let b = crate::scale::exponent(tau.iter().fold(0.0f64, |m, &t| m.max(t)));
+    let r2 = crate::scale::ldexp(noise.sigma_r2, b);
+    let b2 = crate::scale::ldexp(noise.b2, 2 * b);
+    let top = r2.max(noise.sigma_q2).max(b2);
+    if top == 0.0 {
+        return Ok(vec![0.0; n_values.len() * n_values.len()]);
+    }
+    let a2 = crate::scale::exponent(top);
+    let unit = Noise::new(
+        crate::scale::ldexp(b2, -a2),
+        crate::scale::ldexp(r2, -a2),
+        crate::scale::ldexp(noise.sigma_q2, -a2),
+    )?;
+    let tau_s: Vec<f64> = tau.iter().map(|&t| crate::scale::ldexp(t, -b)).collect();
+    let method = match method {
+        CurveMethod::Blue(nm) => CurveMethod::Blue(Noise::new(
+            0.0,
+            crate::scale::ldexp(nm.sigma_r2, b),
+            nm.sigma_q2,
+        )?),
+        other => other.clone(),
+    };
+    let cov = unit_covariance(
+        &tau_s,
+        n_values,
+        &method,
+        &unit,
+        corr_time.map(|tc| crate::scale::ldexp(tc, -b)),
+        cancel,
+    )?;
+    let out: Vec<f64> = cov
+        .iter()
+        .map(|&c| crate::scale::ldexp(c, 2 * a2 - 4 * b))
+        .collect();
+    if out.iter().any(|v| !v.is_finite()) {
+        return Err(Error::invalid(
+            "noise",
+            "the covariance of the curve's points (rate^4) overflows the float range",
+        ));
+    }
+    Ok(out)
+}
+
+fn unit_covariance(
+    tau: &[f64],
+    n_values: &[usize],
+    method: &CurveMethod,
+    noise: &Noise,
+    corr_time: Option<f64>,
+    cancel: &Cancel,
+) -> Result<Vec<f64>> {
+    let len = tau.len();
+    let ms: Vec<usize> = match method {
+        CurveMethod::MovingAverage(ms) => {
+            if ms.len() != n_values.len() {
+                return Err(Error::invalid("m", "needs one value per entry of n_values"));
+            }
+            ms.clone()
+        }
+        _ => vec![1; n_values.len()],
+    };
+    let n_max = n_values.iter().copied().max().unwrap_or(0);
+    for &n in n_values {
+        if n == 0 || len / n < 2 {
+            return Err(Error::invalid(
+                "n_values",
+                format!("n = {n} leaves fewer than 2 segments of a {len}-sample record"),
+            ));
+        }
+    }
+    let reference = len.min(REFERENCE_SAMPLES.max(16 * n_max));
+    let tau_ref = &tau[..reference];
+    let mut cum = Vec::with_capacity(reference + 1);
+    cum.push(0.0);
+    for &t in tau_ref {
+        cum.push(cum[cum.len() - 1] + t);
+    }
+    let points: Vec<Point> = n_values
+        .iter()
+        .zip(&ms)
+        .map(|(&n, &m)| point(tau_ref, &cum, n, reference / n, method, m))
+        .collect::<Result<_>>()?;
+    let count = points.len();
+    let pairs: Vec<(usize, usize)> = (0..count)
+        .flat_map(|k| (k..count).map(move |l| (k, l)))
+        .collect();
+    let traces: Vec<f64> = pairs
+        .par_iter()
+        .map(|&(k, l)| {
+            cancel.check()?;
+            Ok(pair_trace(
+                &points[k], &points[l], tau_ref, noise, corr_time,
+            ))
+        })
+        .collect::<Result<_>>()?;
+    let mut cov = vec![0.0; count * count];
+    for (&(k, l), &tr) in pairs.iter().zip(&traces) {
+        let (kr, lr) = (points[k].segments as f64, points[l].segments as f64);
+        let mut c = 2.0 * tr / ((kr - 1.0) * (lr - 1.0));
+        if reference < len {
+            // the sums grow with the record; the segments with it
+            let (kf, lf) = ((len / n_values[k]) as f64, (len / n_values[l]) as f64);
+            c *= (len as f64 / reference as f64) * (kr - 1.0) * (lr - 1.0)
+                / ((kf - 1.0) * (lf - 1.0));
+        }
+        cov[k * count + l] = c;
+        cov[l * count + k] = c;
+    }
+    Ok(cov)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `Cov(v_k, v_l) = 2 tr(A_k V A_l V)` by dense matrices.
+    fn dense(
+        tau: &[f64],
+        ns: &[usize],
+        w: impl Fn(usize) -> Vec<f64>,
+        noise: &Noise,
+        tc: Option<f64>,
+    ) -> Vec<f64> {
+        let len = tau.len();
+        let mut v = vec![0.0; len * len];
+        let mut mid = vec![0.0; len];
+        let mut t = 0.0;
+        for i in 0..len {
+            mid[i] = t + 0.5 * tau[i];
+            t += tau[i];
+        }
+        for i in 0..len {
+            v[i * len + i] += noise.sigma_r2 * tau[i] + 2.0 * noise.sigma_q2;
+            if i + 1 < len {
+                v[i * len + i + 1] -= noise.sigma_q2;
+                v[(i + 1) * len + i] -= noise.sigma_q2;
+            }
+        }
+        // per-point estimate operators C (K x len) and A = C' M C / (K - 1)
+        let a_of = |n: usize| {
+            let k = len / n;
+            let wv = w(n);
+            let mut c = vec![0.0; k * len];
+            let mut mids = vec![0.0; k];
+            for j in 0..k {
+                let wt: f64 = (0..n).map(|i| wv[i] * tau[j * n + i]).sum();
+                for i in 0..n {
+                    c[j * len + j * n + i] = wv[i] / wt;
+                }
+                let start: f64 = tau[..j * n].iter().sum();
+                let seg: f64 = tau[j * n..(j + 1) * n].iter().sum();
+                mids[j] = start + 0.5 * seg;
+            }
+            (k, c, mids)
+        };
+        let ops: Vec<_> = ns.iter().map(|&n| a_of(n)).collect();
+        let p = ns.len();
+        let mut out = vec![0.0; p * p];
+        for (a, (ka, ca, ma)) in ops.iter().enumerate() {
+            for (b, (kb, cb, mb)) in ops.iter().enumerate() {
+                // S = Ca V Cb' (+ the bias at the segments' middles)
+                let mut s = vec![0.0; ka * kb];
+                for j in 0..*ka {
+                    for jl in 0..*kb {
+                        let mut acc = 0.0;
+                        for i in 0..len {
+                            if ca[j * len + i] == 0.0 {
+                                continue;
+                            }
+                            for i2 in 0..len {
+                                acc += ca[j * len + i] * v[i * len + i2] * cb[jl * len + i2];
+                            }
+                        }
+                        if let Some(tc) = tc {
+                            acc += noise.b2 * (-(ma[j] - mb[jl]).abs() / tc).exp();
+                        }
+                        s[j * kb + jl] = acc;
+                    }
+                }
+                let frob: f64 = s.iter().map(|x| x * x).sum();
+                let rows: f64 = (0..*ka)
+                    .map(|j| (0..*kb).map(|l| s[j * kb + l]).sum::<f64>().powi(2))
+                    .sum();
+                let cols: f64 = (0..*kb)
+                    .map(|l| (0..*ka).map(|j| s[j * kb + l]).sum::<f64>().powi(2))
+                    .sum();
+                let tot: f64 = s.iter().sum();
+                let (kaf, kbf) = (*ka as f64, *kb as f64);
+                let tr = frob - rows / kbf - cols / kaf + tot * tot / (kaf * kbf);
+                out[a * p + b] = 2.0 * tr / ((kaf - 1.0) * (kbf - 1.0));
+            }
+        }
+        out
+    }
+
+    type Weights = Box<dyn Fn(usize) -> Vec<f64>>;
+
+    #[test]
+    fn equals_dense_isserlis() {
+        let len = 97;
+        for tau in [
+            (0..len)
+                .map(|i| [2.4, 2.55, 2.4, 2.55][i % 4])
+                .collect::<Vec<f64>>(),
+            (0..len)
+                .map(|i| 1.0 + ((i * 31) % 17) as f64 * 0.05)
+                .collect(),
+        ] {
+            let ns = [3usize, 4, 7, 10, 24];
+            for tc in [None, Some(9.0)] {
+                let noise = Noise::new(if tc.is_some() { 0.7 } else { 0.0 }, 0.3, 1.9).unwrap();
+                let cases: Vec<(CurveMethod, Weights)> = vec![
+                    (CurveMethod::Mean, Box::new(|n| vec![1.0; n])),
+                    (
+                        CurveMethod::MovingAverage(ns.iter().map(|&n| n.div_ceil(3)).collect()),
+                        Box::new(|n| (1..=n).map(|i| ma_weight(i, n, n.div_ceil(3))).collect()),
+                    ),
+                    (
+                        CurveMethod::Parabolic,
+                        Box::new(|n| (1..=n).map(|i| (i * (n + 1 - i)) as f64).collect()),
+                    ),
+                ];
+                for (method, w) in cases {
+                    let got =
+                        curve_covariance(&tau, &ns, &method, &noise, tc, &Cancel::new()).unwrap();
+                    let want = dense(&tau, &ns, w, &noise, tc);
+                    for (g, x) in got.iter().zip(&want) {
+                        assert!(
+                            (g - x).abs() <= 1e-10 * x.abs().max(1e-300),
+                            "{method:?}: {g} vs {x}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn exp_sums_equal_direct_sums() {
+        let x = [0.5, 1.5, 4.0, 9.0];
+        let y = [0.0, 1.0, 1.5, 7.0, 20.0];
+        for (j, got) in exp_sums(&x, &y, 0.7).iter().enumerate() {
+            let want: f64 = y.iter().map(|v| (-0.7 * (x[j] - v).abs()).exp()).sum();
+            assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+        }
+    }
+}
