@@ -386,10 +386,13 @@ def _bootstrap(curve: VarianceCurve, fit: NoiseModel, design: str, reps: int, se
     return _with_upper(NoiseModel(fit.b2, fit.sigma_r2, fit.sigma_q2, stderr=stderr, covariance=cov), curve)
 
 
-def _errors_arg(errors: str, curve: VarianceCurve | None) -> str:
-    """The error method that applies: "exact" and "bootstrap" need the curve's record."""
+def _errors_arg(errors: str, curve: VarianceCurve | None, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> str:
+    """The error method that applies: "exact" and "bootstrap" need the curve's record.
+    ``reps`` and ``seed`` are checked whatever the method, so a bad one is never silent."""
     if errors not in ("exact", "bootstrap", "independent"):
         raise ValueError(f"errors must be 'exact', 'bootstrap' or 'independent', got {errors!r}")
+    as_int(reps, "reps", minimum=10, maximum=100_000)
+    as_int(seed, "seed", minimum=0, maximum=2**64 - 1)
     if curve is None or curve.tau is None:
         return "independent"
     return errors
@@ -501,7 +504,7 @@ def fit_variance_model(T: VarianceCurve | ArrayLike, variance: ArrayLike | None 
         T, variance, segments = curve.T, curve.variance, curve.segments
     elif variance is None:
         raise TypeError("fit_variance_model needs T and variance, or a VarianceCurve")
-    how = _errors_arg(errors, curve)
+    how = _errors_arg(errors, curve, reps, seed)
     T, v, k = _check_points(T, variance, segments)
     # T at unit scale (a power of two, exact) so that 1/T^2 cannot overflow
     e = int(np.frexp(T.max())[1])
@@ -567,7 +570,7 @@ def fit_noise(curve: VarianceCurve, *, errors: Literal["exact", "bootstrap", "in
         raise TypeError(f"curve must be a VarianceCurve, got {type(curve).__name__}")
     if len(curve) < 3:
         raise ValueError(f"variance: {len(curve)} point(s) cannot determine 3 coefficients")
-    how = _errors_arg(errors, curve)
+    how = _errors_arg(errors, curve, reps, seed)
     if how == "exact" and len(curve) > EXACT_MAX_POINTS:
         how = "bootstrap"
     design = np.column_stack([np.ones(len(curve)), curve.design_a, curve.design_b])
