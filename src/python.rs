@@ -243,8 +243,35 @@ fn estimator_variance(
     bias_corr_time: Option<f64>,
 ) -> PyResult<f64> {
     let noise = noise(b2, sigma_r2, sigma_q2)?;
-    let (w, tau) = (vec1(&w, "w")?, vec1(&tau, "tau")?);
+    check_layout(&w, "w")?;
+    check_layout(&tau, "tau")?;
+    let (w, tau) = (w.as_array(), tau.as_array());
+    let (w, tau) = (
+        w.as_slice()
+            .map_or_else(|| Cow::Owned(w.to_vec()), Cow::Borrowed),
+        tau.as_slice()
+            .map_or_else(|| Cow::Owned(tau.to_vec()), Cow::Borrowed),
+    );
     Ok(py.detach(|| theory::estimator_variance(&w, &tau, &noise, bias_corr_time))?)
+}
+
+/// `(a, b)`: an estimator's design sums (docs/theory.md, "Estimators"), without copies.
+#[pyfunction]
+fn design_sums(
+    py: Python<'_>,
+    w: PyReadonlyArray1<'_, f64>,
+    tau: PyReadonlyArray1<'_, f64>,
+) -> PyResult<(f64, f64)> {
+    check_layout(&w, "w")?;
+    check_layout(&tau, "tau")?;
+    let (w, tau) = (w.as_array(), tau.as_array());
+    let (w, tau) = (
+        w.as_slice()
+            .map_or_else(|| Cow::Owned(w.to_vec()), Cow::Borrowed),
+        tau.as_slice()
+            .map_or_else(|| Cow::Owned(tau.to_vec()), Cow::Borrowed),
+    );
+    Ok(py.detach(|| theory::normalized_design(&w, &tau))?)
 }
 
 /// Eq 5 at every T.
@@ -889,6 +916,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(optimal_m_noise, m)?)?;
     m.add_function(wrap_pyfunction!(optimal_m_exact_many, m)?)?;
     m.add_function(wrap_pyfunction!(estimator_variance, m)?)?;
+    m.add_function(wrap_pyfunction!(design_sums, m)?)?;
     m.add_function(wrap_pyfunction!(noise_variance, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_records, m)?)?;
     m.add_function(wrap_pyfunction!(monte_carlo_blocks, m)?)?;

@@ -166,46 +166,6 @@ pub fn optimal_m_exact(n: u64, period: u64) -> Result<u64> {
         .ok_or_else(|| Error::invalid("period", "no feasible m"))
 }
 
-/// Sums of the moving-average weights against tau, O(1) per `m` after O(n) set-up:
-/// `sum w tau` and `sum w^2 tau` (docs/theory.md, "Estimators").
-struct MaTauSums {
-    /// `front[k][t] = sum_{i<=t} i^k tau_i` (1-based i), k = 0, 1, 2.
-    front: [Vec<f64>; 3],
-    /// The same over the reversed record: `sum_{j<=t} j^k tau_{n+1-j}`.
-    back: [Vec<f64>; 3],
-}
-
-impl MaTauSums {
-    fn new(tau: &[f64]) -> Self {
-        let build = |it: &mut dyn Iterator<Item = &f64>| {
-            let mut out = [vec![0.0], vec![0.0], vec![0.0]];
-            for (i, &t) in it.enumerate() {
-                let x = (i + 1) as f64;
-                for (k, v) in out.iter_mut().enumerate() {
-                    let last = *v.last().unwrap_or(&0.0);
-                    v.push(last + x.powi(k as i32) * t);
-                }
-            }
-            out
-        };
-        MaTauSums {
-            front: build(&mut tau.iter()),
-            back: build(&mut tau.iter().rev()),
-        }
-    }
-
-    /// `(sum w tau, sum w^2 tau)` for the MA weights with short side `s` and long side `l`.
-    /// Rising edge i = 1..s, flat s..l at height s, falling edge of length s - 1 at the end;
-    /// the edges use the index from their own end, so nothing cancels.
-    fn sums(&self, s: usize, l: usize) -> (f64, f64) {
-        let sf = s as f64;
-        let flat = self.front[0][l] - self.front[0][s];
-        let w_tau = self.front[1][s] + sf * flat + self.back[1][s - 1];
-        let w2_tau = self.front[2][s] + sf * sf * flat + self.back[2][s - 1];
-        (w_tau, w2_tau)
-    }
-}
-
 /// The `m` that minimises the whole variance `b2 + (sigma_r2 sum w^2 tau + sigma_q2 2 s) /
 /// (sum w tau)^2` among the feasible `m` (ties to the smaller `m`). O(n).
 pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Result<u64> {
@@ -216,6 +176,7 @@ pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Resul
         ));
     }
     check_positive("tau", tau)?;
+    check_period(n, period)?;
     if noise.sigma_r2 == 0.0 && noise.sigma_q2 == 0.0 {
         // Every MA has the same variance b2: the tie goes to the smallest feasible m.
         return feasible_m(n, period)?
@@ -225,17 +186,42 @@ pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Resul
     // at unit scale: tau' = tau / 2^e and the variances as relative weights (r, q)
     let tau_exp = exponent(max_of(tau));
     let (r, q) = relative_noise(noise, tau_exp);
-    let sums = MaTauSums::new(&scaled(tau, tau_exp));
+    let tau = scaled(tau, tau_exp);
+    // m and n + 1 - m give the same weights (short side s, long side n + 1 - s), so every
+    // short side s is visited once, streaming: the sums over the first s and the last s - 1
+    // samples grow by one term each, and the flat middle is the rest. O(n), no arrays.
+    let len = tau.len();
+    let total: f64 = tau.iter().sum();
+    let (mut f0, mut f1, mut f2) = (0.0f64, 0.0f64, 0.0f64); // sum_{i<=s} i^k tau_i
+    let (mut b0, mut b1, mut b2) = (0.0f64, 0.0f64, 0.0f64); // sum_{j<s} j^k tau_{n+1-j}
     let mut best: Option<(u64, f64)> = None;
-    for m in feasible_m(n, period)? {
-        let (s, l) = short_long(n, m);
-        let (w_tau, w2_tau) = sums.sums(s as usize, l as usize);
-        let var = (r * w2_tau + q * 2.0 * s as f64) / (w_tau * w_tau);
+    for s in 1..=len.div_ceil(2) {
+        let x = s as f64;
+        let t = tau[s - 1];
+        f0 += t;
+        f1 += x * t;
+        f2 += x * x * t;
+        if s >= 2 {
+            let (j, tb) = ((s - 1) as f64, tau[len + 1 - s]);
+            b0 += tb;
+            b1 += j * tb;
+            b2 += j * j * tb;
+        }
+        let flat = total - f0 - b0;
+        let w_tau = f1 + x * flat + b1;
+        let w2_tau = f2 + x * x * flat + b2;
+        let var = (r * w2_tau + q * 2.0 * x) / (w_tau * w_tau);
         if !var.is_finite() {
             return Err(too_wide_tau());
         }
-        if best.is_none_or(|(_, v)| var < v) {
-            best = Some((m, var));
+        let su = s as u64;
+        // the feasible m of this short side: m = s (window n + 1 - s) and m = n + 1 - s
+        for m in [su, n + 1 - su] {
+            if (n + 1 - m).is_multiple_of(period)
+                && best.is_none_or(|(bm, v)| var < v || (var == v && m < bm))
+            {
+                best = Some((m, var));
+            }
         }
     }
     best.map(|(m, _)| m)
@@ -298,6 +284,35 @@ pub fn bias_variance(w: &[f64], tau: &[f64], b2: f64, corr_time: Option<f64>) ->
         prev = Some((u, ti));
     }
     Ok(b2 * total / (sum_u * sum_u))
+}
+
+/// The design sums of an estimator (docs/theory.md, "Estimators"): `a = sum(w^2 tau) /
+/// (sum w tau)^2` and `b = sum (w_{i+1} - w_i)^2 / (sum w tau)^2`, so that its variance is
+/// `b2 + sigma_r2 a + sigma_q2 b`. One pass, with `w` and `tau` brought to unit scale by
+/// powers of two on the fly (exact; no copies), for any unit.
+pub fn normalized_design(w: &[f64], tau: &[f64]) -> Result<(f64, f64)> {
+    crate::estimate::check_weights(w, tau.len())?;
+    check_positive("tau", tau)?;
+    let (ew, et) = (exponent(max_of(w)), exponent(max_of(tau)));
+    let (fw, ft) = (ldexp(1.0, -ew), ldexp(1.0, -et));
+    let (mut arw, mut w_tau, mut steps, mut prev) = (0.0, 0.0, 0.0, 0.0);
+    for (&wi, &ti) in w.iter().zip(tau) {
+        let (wi, ti) = (wi * fw, ti * ft);
+        arw += wi * wi * ti;
+        w_tau += wi * ti;
+        steps += (wi - prev) * (wi - prev);
+        prev = wi;
+    }
+    steps += prev * prev;
+    let a = ldexp(arw / (w_tau * w_tau), -et);
+    let b = ldexp(steps / (w_tau * w_tau), -2 * et);
+    if !(a.is_finite() && b.is_finite()) {
+        return Err(Error::invalid(
+            "tau",
+            "the design sums (1/T, 1/T^2) overflow the float range; the interval times span too many decades",
+        ));
+    }
+    Ok((a, b))
 }
 
 /// `(sum w^2 tau, sum of squared weight steps, sum w tau)` of one weight vector.
@@ -446,15 +461,28 @@ mod tests {
     }
 
     #[test]
-    fn noise_aware_sums_match_direct() {
-        let tau: Vec<f64> = (0..37).map(|i| 1.0 + (i % 4) as f64 * 0.25).collect();
-        let sums = MaTauSums::new(&tau);
-        for m in 1..=37usize {
-            let (s, l) = short_long(37, m as u64);
-            let (a, b) = sums.sums(s as usize, l as usize);
-            let w = moving_average_weights(37, m).unwrap();
-            let (arw, _, wt) = design_sums(&w, &tau);
-            assert!((a - wt).abs() < 1e-9 * wt && (b - arw).abs() < 1e-9 * arw);
+    fn noise_aware_m_is_the_brute_force_minimiser() {
+        // every feasible m's exact variance, and the smallest m among the least
+        for (len, period) in [(37usize, 1u64), (40, 4), (41, 2), (160, 4)] {
+            let tau: Vec<f64> = (0..len).map(|i| 1.0 + (i % 4) as f64 * 0.25).collect();
+            for noise in [
+                Noise::new(0.0, 1.0, 0.3).unwrap(),
+                Noise::new(0.0, 0.01, 1.0).unwrap(),
+                Noise::new(0.0, 1.0, 0.0).unwrap(),
+            ] {
+                let got = optimal_m_noise(len as u64, period, &tau, &noise).unwrap();
+                let mut best: Option<(u64, f64)> = None;
+                for m in feasible_m(len as u64, period).unwrap() {
+                    let w = moving_average_weights(len, m as usize).unwrap();
+                    let v = estimator_variance(&w, &tau, &noise, None).unwrap();
+                    if best.is_none_or(|(bm, bv)| {
+                        v < bv * (1.0 - 1e-12) || (v <= bv * (1.0 + 1e-12) && m < bm)
+                    }) {
+                        best = Some((m, v));
+                    }
+                }
+                assert_eq!(got, best.unwrap().0, "n {len}, period {period}, {noise:?}");
+            }
         }
     }
 

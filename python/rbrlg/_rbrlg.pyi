@@ -7,7 +7,7 @@ _F = npt.NDArray[np.float64]
 
 __all__ = [
     "weighted_rates", "weights", "blue_weights", "check_noise", "ma_variance_ratios", "optimal_m_paper",
-    "optimal_m_exact", "optimal_m_noise", "optimal_m_exact_many", "estimator_variance", "noise_variance",
+    "optimal_m_exact", "optimal_m_noise", "optimal_m_exact_many", "estimator_variance", "design_sums", "noise_variance",
     "simulate_records", "monte_carlo_blocks", "merge_moments", "simulate_rate_table", "variance_curve",
     "fit_variances", "nnls", "oadev", "edf_greenhall", "noise_ids", "deviation_confidence", "chi2_ppf",
     "chi2_sf", "t_ppf", "record_noise", "curve_covariance", "bootstrap_fits", "BLOCK_REPS", "BLOCK_SAMPLES", "__version__",
@@ -25,6 +25,7 @@ def optimal_m_noise(n: int, period: int, tau: _F, b2: float, sigma_r2: float, si
 def estimator_variance(
     w: _F, tau: _F, b2: float, sigma_r2: float, sigma_q2: float, bias_corr_time: float | None = None
 ) -> float: ...
+def design_sums(w: _F, tau: _F) -> tuple[float, float]: ...
 def noise_variance(t: _F, b2: float, sigma_r2: float, sigma_q2: float) -> _F: ...
 
 BLOCK_REPS: int

@@ -217,8 +217,8 @@ def _interval_glitches(t: FloatArray, period: int | None) -> list[Glitch]:
     """Missing zero crossings (an interval close to a sum of 2 or more pattern intervals)
     and breaks of the period pattern."""
     out: list[Glitch] = []
-    typical = np.median(t)
-    longest = np.quantile(t, 0.95)
+    sample = t[:: max(1, t.size // _CENTRE_SAMPLES)]
+    typical, longest = np.quantile(sample, [0.5, 0.95])
     for r in np.flatnonzero(t / 1.5 > longest):  # divided: 1.5 x a huge interval overflows
         out.append(Glitch("missing crossing", int(r) + 1,
                           f"tau = {t[r]:.6g} is {t[r] / typical:.2f} times the typical interval: a mark pass "
@@ -300,6 +300,20 @@ def _esd_limits(n: int, r: int, alpha: float) -> FloatArray:
     return out
 
 
+#: Robust centres and spreads are taken from at most this many evenly spaced samples.
+_CENTRE_SAMPLES = 1 << 16
+
+
+def _centre(x: FloatArray) -> tuple[float, float]:
+    """The median of ``x`` and the standard deviation of its central 96 % (from evenly spaced
+    samples of a long array: a scale, not a test statistic, so 2^16 samples suffice)."""
+    step = max(1, x.size // _CENTRE_SAMPLES)
+    sample = x[::step]
+    lo, mid, hi = np.quantile(sample, [0.02, 0.5, 0.98])
+    core = sample[(sample >= lo) & (sample <= hi)]
+    return float(mid), float(np.std(core))
+
+
 def _spikes(d: FloatArray, t: FloatArray, period: int | None) -> list[Glitch]:
     """Spikes in the rate dtheta/tau by Rosner's generalised ESD test at the overall
     false-alarm probability SPIKE_ALPHA: the rate less its level (the mean, or in a long
@@ -327,35 +341,35 @@ def _spikes(d: FloatArray, t: FloatArray, period: int | None) -> list[Glitch]:
     if n >= 4 * window:
         # a moving mean of the rates clipped at 4 spreads of their central 96 % from the
         # median, so that a spike does not move its neighbours' level
-        lo, hi = np.quantile(x, [0.02, 0.98])
-        core = x[(x >= lo) & (x <= hi)]
-        mid, spread = float(np.median(x)), float(np.std(core))
+        mid, spread = _centre(x)
         clipped = np.clip(x, mid - 4 * spread, mid + 4 * spread) if spread > 0 else x
         c = np.concatenate([[0.0], np.cumsum(clipped)])
         lo = np.clip(np.arange(n) - window // 2, 0, n - window)
         level = (c[lo + window] - c[lo]) / window
+        x = x - level
     else:
-        level = np.full(n, float(np.mean(x)))
-    x = x - level
+        x = x - float(np.mean(x))
     # each interval time (within TAU_TOL) by the spread of its rates' central 96 %: the
     # intervals have different noise; grouped by time, not by phase, so that a pattern shifted
     # by a missed mark pass keeps its groups; the central spread is not inflated by a few
     # spikes and, unlike the MAD, holds for rates on a grid of whole pulses
-    classes = np.round(np.log(t) / TAU_TOL)
-    kinds, which = np.unique(classes, return_inverse=True)
-    if kinds.size > 1:
-        for k in range(kinds.size):
-            members = which == k
+    # (intervals within 25 % of one another differ in noise by less than that: left alone)
+    if float(np.max(t)) > 1.25 * float(np.min(t)):
+        classes = np.round(np.log(t) / TAU_TOL).astype(np.int64)
+        low = int(classes.min())
+        counts = np.bincount(classes - low) if int(classes.max()) - low < 1 << 20 else None
+        kinds = np.flatnonzero(counts) if counts is not None else np.unique(classes - low)
+        for k in kinds:
+            members = classes == k + low
             if np.count_nonzero(members) < 50:
                 continue
-            lo, hi = np.quantile(x[members], [0.02, 0.98])
-            core = x[members][(x[members] >= lo) & (x[members] <= hi)]
-            spread = float(np.std(core))
+            _, spread = _centre(x[members])
             if spread > 0:
                 x[members] = x[members] / spread
     r = int(min(SPIKE_MAX, max(1, SPIKE_SHARE * n)))
     limits = _esd_limits(n, r, SPIKE_ALPHA)
-    cand = np.argpartition(-np.abs(x - np.median(x)), min(2 * r, n - 1))[: min(2 * r + 1, n)]
+    mid, _ = _centre(x)
+    cand = np.argpartition(-np.abs(x - mid), min(2 * r, n - 1))[: min(2 * r + 1, n)]
     total, squares, left = float(x.sum()), float(np.dot(x, x)), n
     removed: list[int] = []
     stats: list[tuple[float, float]] = []

@@ -616,9 +616,11 @@ def design_sums(w: ArrayLike, tau: TauLike) -> tuple[float, float]:
     """``(a, b)``: ``sum(w^2 tau) / (sum w tau)^2`` and ``sum (w_{i+1} - w_i)^2 / (sum w tau)^2``,
     so that an estimator's variance is ``b2 + sigma_r2 a + sigma_q2 b`` (docs/theory.md,
     "Estimators")."""
-    a = estimator_variance(w, tau, NoiseModel(0.0, 1.0, 0.0))
-    b = estimator_variance(w, tau, NoiseModel(0.0, 0.0, 1.0))
-    return a, b
+    w = as_float_array(w, "w")
+    if w.ndim != 1 or w.size == 0:
+        raise ValueError(f"w must be a non-empty 1-D array, got shape {w.shape}")
+    a, b = _rbrlg.design_sums(np.ascontiguousarray(w), as_pattern(tau, w.size))
+    return float(a), float(b)
 
 
 def rate_uncertainty_dof(w: ArrayLike, tau: TauLike, noise: NoiseModel | RecordNoise, *, coverage: float = 0.95
