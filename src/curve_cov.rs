@@ -243,7 +243,13 @@ pub fn curve_covariance(
         crate::scale::ldexp(r2, -a2),
         crate::scale::ldexp(noise.sigma_q2, -a2),
     )?;
-    let tau_s: Vec<f64> = tau.iter().map(|&t| crate::scale::ldexp(t, -b)).collect();
+    // only the reference part is read (the covariance grows from it to the whole record)
+    let n_max = n_values.iter().copied().max().unwrap_or(0);
+    let reference = tau.len().min(REFERENCE_SAMPLES.max(16 * n_max));
+    let tau_s: Vec<f64> = tau[..reference]
+        .iter()
+        .map(|&t| crate::scale::ldexp(t, -b))
+        .collect();
     let method = match method {
         CurveMethod::Blue(nm) => CurveMethod::Blue(Noise::new(
             0.0,
@@ -254,6 +260,7 @@ pub fn curve_covariance(
     };
     let cov = unit_covariance(
         &tau_s,
+        tau.len(),
         n_values,
         &method,
         &unit,
@@ -273,15 +280,17 @@ pub fn curve_covariance(
     Ok(out)
 }
 
+/// `curve_covariance` at unit scale, over the reference part `tau` of a record of `len`
+/// samples.
 fn unit_covariance(
     tau: &[f64],
+    len: usize,
     n_values: &[usize],
     method: &CurveMethod,
     noise: &Noise,
     corr_time: Option<f64>,
     cancel: &Cancel,
 ) -> Result<Vec<f64>> {
-    let len = tau.len();
     let ms: Vec<usize> = match method {
         CurveMethod::MovingAverage(ms) => {
             if ms.len() != n_values.len() {
@@ -291,7 +300,6 @@ fn unit_covariance(
         }
         _ => vec![1; n_values.len()],
     };
-    let n_max = n_values.iter().copied().max().unwrap_or(0);
     for &n in n_values {
         if n == 0 || len / n < 2 {
             return Err(Error::invalid(
@@ -300,8 +308,8 @@ fn unit_covariance(
             ));
         }
     }
-    let reference = len.min(REFERENCE_SAMPLES.max(16 * n_max));
-    let tau_ref = &tau[..reference];
+    let reference = tau.len();
+    let tau_ref = tau;
     let mut cum = Vec::with_capacity(reference + 1);
     cum.push(0.0);
     for &t in tau_ref {

@@ -46,6 +46,7 @@ macro_rules! simd_dispatch {
 
 pub mod allan;
 pub mod bootstrap;
+pub mod csvread;
 pub mod curve;
 pub mod curve_cov;
 pub mod dd;
@@ -53,6 +54,7 @@ pub mod error;
 pub mod estimate;
 pub mod family;
 pub mod fit;
+pub mod health;
 mod lanes;
 pub mod normal;
 pub mod par;

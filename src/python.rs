@@ -608,6 +608,126 @@ fn oadev<'py>(
     Ok((dev.into_pyarray(py), counts.into_pyarray(py)))
 }
 
+/// A read-only view of a contiguous array, else a contiguous copy.
+fn slice<'a>(a: &'a PyReadonlyArray1<'_, f64>, arg: &'static str) -> PyResult<Cow<'a, [f64]>> {
+    check_layout(a, arg)?;
+    Ok(match a.as_slice() {
+        Ok(s) => Cow::Borrowed(s),
+        Err(_) => Cow::Owned(a.as_array().to_vec()),
+    })
+}
+
+/// The health check's interval scan: (rows of missing crossings, rows of pattern breaks).
+#[pyfunction]
+fn interval_scan(
+    py: Python<'_>,
+    tau: PyReadonlyArray1<'_, f64>,
+    period: usize,
+    longest: f64,
+    tol: f64,
+) -> PyResult<(Vec<usize>, Vec<usize>)> {
+    let t = slice(&tau, "tau")?;
+    Ok(py.detach(|| crate::health::interval_scan(&t, period, longest, tol)))
+}
+
+/// Rows equal to the one before (health check).
+#[pyfunction]
+fn repeated_rows(
+    py: Python<'_>,
+    dtheta: PyReadonlyArray1<'_, f64>,
+    tau: PyReadonlyArray1<'_, f64>,
+) -> PyResult<Vec<usize>> {
+    let (d, t) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
+    if d.len() != t.len() {
+        return Err(Error::invalid("tau", "needs one interval per dtheta").into());
+    }
+    Ok(py.detach(|| crate::health::repeated_rows(&d, &t)))
+}
+
+/// The spike test's scan (health check): a dict of rows, x, total, squares, median.
+#[pyfunction]
+fn spike_scan<'py>(
+    py: Python<'py>,
+    dtheta: PyReadonlyArray1<'py, f64>,
+    tau: PyReadonlyArray1<'py, f64>,
+    window: usize,
+    tol: f64,
+    count: usize,
+    sample: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (d, t) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
+    let scan = py.detach(|| crate::health::spike_scan(&d, &t, window, tol, count, sample))?;
+    let out = PyDict::new(py);
+    let (rows, x): (Vec<usize>, Vec<f64>) = scan.candidates.into_iter().unzip();
+    out.set_item("rows", rows)?;
+    out.set_item("x", x)?;
+    out.set_item("total", scan.total)?;
+    out.set_item("squares", scan.squares)?;
+    out.set_item("median", scan.median)?;
+    Ok(out)
+}
+
+/// Numeric columns of a CSV (docs/theory.md, "Files"): a dict of columns (arrays) and lines
+/// (array or None), or of stop: (kind, line) where the fast path cannot read the file.
+#[pyfunction]
+#[pyo3(signature = (path, header_line, delimiter, wanted, max_line))]
+fn read_csv_columns<'py>(
+    py: Python<'py>,
+    path: &str,
+    header_line: u64,
+    delimiter: Option<&str>,
+    wanted: Vec<usize>,
+    max_line: usize,
+) -> PyResult<Bound<'py, PyDict>> {
+    let delim = match delimiter {
+        None => None,
+        Some(d) if d.len() == 1 => Some(d.as_bytes()[0]),
+        Some(d) => {
+            return Err(Error::invalid("delimiter", format!("must be one byte, got {d:?}")).into())
+        }
+    };
+    let got = py.detach(|| {
+        crate::csvread::read_file_columns(path, header_line, delim, &wanted, max_line)
+    })?;
+    let out = PyDict::new(py);
+    match got {
+        Ok(cols) => {
+            let arrays: Vec<Bound<'py, PyArray1<f64>>> = cols
+                .columns
+                .into_iter()
+                .map(|c| c.into_pyarray(py))
+                .collect();
+            out.set_item("columns", arrays)?;
+            match cols.lines {
+                Some(lines) => out.set_item(
+                    "lines",
+                    lines
+                        .into_iter()
+                        .map(|v| v as i64)
+                        .collect::<Vec<i64>>()
+                        .into_pyarray(py),
+                )?,
+                None => out.set_item("lines", py.None())?,
+            }
+        }
+        Err(stop) => {
+            let (kind, line) = match stop {
+                crate::csvread::Stop::LongLine(l) => ("long line", l),
+                crate::csvread::Stop::NotUtf8(l) => ("not utf-8", l),
+                crate::csvread::Stop::Row(l) => ("row", l),
+            };
+            out.set_item("stop", (kind, line))?;
+        }
+    }
+    Ok(out)
+}
+
+/// The EDF of white FM mixed with white PM (docs/theory.md, "Allan variance").
+#[pyfunction]
+fn edf_white_pm_fm(m: usize, n_phase: usize, ratio: f64) -> PyResult<f64> {
+    Ok(crate::stability::edf_white_pm_fm(m, n_phase, ratio)?)
+}
+
 /// Greenhall's equivalent degrees of freedom at each `(alpha, m)` pair.
 #[pyfunction]
 fn edf_greenhall(
@@ -822,7 +942,11 @@ fn curve_covariance<'py>(
     corr_time: Option<f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let method = curve_method(method, m, blue_noise)?;
-    let t = vec1(&tau, "tau")?;
+    check_layout(&tau, "tau")?;
+    let t = tau.as_array();
+    let t = t
+        .as_slice()
+        .map_or_else(|| Cow::Owned(t.to_vec()), Cow::Borrowed);
     let noise = Noise::new(noise.0, noise.1, noise.2)?;
     let p = n_values.len();
     let cov = interruptible(py, t.len().saturating_mul(p * p / 8 + 1), |cancel| {
@@ -927,6 +1051,11 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(nnls, m)?)?;
     m.add_function(wrap_pyfunction!(oadev, m)?)?;
     m.add_function(wrap_pyfunction!(edf_greenhall, m)?)?;
+    m.add_function(wrap_pyfunction!(edf_white_pm_fm, m)?)?;
+    m.add_function(wrap_pyfunction!(interval_scan, m)?)?;
+    m.add_function(wrap_pyfunction!(repeated_rows, m)?)?;
+    m.add_function(wrap_pyfunction!(spike_scan, m)?)?;
+    m.add_function(wrap_pyfunction!(read_csv_columns, m)?)?;
     m.add_function(wrap_pyfunction!(noise_ids, m)?)?;
     m.add_function(wrap_pyfunction!(deviation_confidence, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_ppf, m)?)?;

@@ -509,6 +509,30 @@ pub fn edf_white_fm_overlapping(m: usize, n_phase: usize) -> Result<f64> {
     edf_white_fm_blocks(&[-1.0, 1.0], m, n_phase)
 }
 
+/// The EDF of the overlapping Allan variance of white FM mixed with white PM (docs/theory.md,
+/// "Allan variance"): the second differences' autocovariance at lag `k` is `w_k + ratio p_k`
+/// in units of the white FM's `N^2 tau0` (`w` that of white FM; `p = 6, -4, 1` at
+/// `|k| = 0, m, 2m`; `ratio = Q^2 / (N^2 tau0)`), so the sum over lags is white FM's
+/// (`edf_white_fm_overlapping`) plus two terms at three lags: O(1) beyond white FM's.
+pub fn edf_white_pm_fm(m: usize, n_phase: usize, ratio: f64) -> Result<f64> {
+    if !(ratio.is_finite() && ratio >= 0.0) {
+        return Err(Error::invalid(
+            "ratio",
+            format!("must be finite and >= 0, got {ratio}"),
+        ));
+    }
+    let edf_fm = edf_white_fm_overlapping(m, n_phase)?;
+    let (mf, terms) = (m as f64, (n_phase - 2 * m) as f64);
+    let r0 = 2.0 * mf;
+    let white_fm = terms * terms * r0 * r0 / edf_fm;
+    // the lags 0, +-m, +-2m that exist (|k| < M)
+    let at = |k: f64| if k < terms { terms - k } else { 0.0 };
+    let cross = at(0.0) * r0 * 6.0 + 2.0 * at(mf) * (-mf) * (-4.0);
+    let pm = at(0.0) * 36.0 + 2.0 * at(mf) * 16.0 + 2.0 * at(2.0 * mf);
+    let total = white_fm + 2.0 * ratio * cross + ratio * ratio * pm;
+    Ok(terms * terms * (r0 + 6.0 * ratio).powi(2) / total)
+}
+
 /// The exact white-FM EDF of an overlapping variance whose terms are `sum_b c_b` times the
 /// sum of the rate over block `b` (blocks of `m` samples; `[-1, 1]` for the Allan variance,
 /// `[1, -2, 1]` for the Hadamard variance), with `n_phase - B m` terms. The terms'
@@ -758,6 +782,44 @@ pub fn confidence(
     })
     .into_iter()
     .collect()
+}
+
+#[cfg(test)]
+mod mixture_tests {
+    use super::*;
+
+    #[test]
+    fn white_pm_fm_edf_equals_the_sum_over_lags() {
+        for (m, n_phase) in [(1usize, 50usize), (4, 41), (7, 300), (20, 45), (16, 2000)] {
+            for ratio in [0.0, 0.3, 5.0] {
+                let terms = n_phase - 2 * m;
+                let top = (2 * m).min(terms - 1) as i64;
+                let (mut sum, mi) = (0.0, m as i64);
+                for k in -top..=top {
+                    let a = k.abs();
+                    let w = if a <= mi {
+                        (2 * mi - 3 * a) as f64
+                    } else {
+                        (a - 2 * mi) as f64
+                    };
+                    let p = match a {
+                        0 => 6.0,
+                        x if x == mi => -4.0,
+                        x if x == 2 * mi => 1.0,
+                        _ => 0.0,
+                    };
+                    let r = w + ratio * p;
+                    sum += (terms as f64 - a as f64) * r * r;
+                }
+                let want = (terms * terms) as f64 * (2.0 * m as f64 + 6.0 * ratio).powi(2) / sum;
+                let got = edf_white_pm_fm(m, n_phase, ratio).unwrap();
+                assert!(
+                    (got / want - 1.0).abs() < 1e-10,
+                    "m {m} N {n_phase} r {ratio}: {got} vs {want}"
+                );
+            }
+        }
+    }
 }
 
 #[cfg(test)]

@@ -295,7 +295,9 @@ def test_glitches_are_named_with_their_rows_and_stop_the_analysis(tmp_path):
     dup = tmp_path / "dup.csv"
     tt, dd = np.insert(t, 100, t[99]), np.insert(d, 100, d[99])
     rbrlg.save_record(dup, tt, dd)
-    assert "row 101: duplicate" in cli("analyze", dup).stderr
+    # from a file each glitch names its data row and its line in the file (a units line and
+    # the header come first)
+    assert "row 101 (file line 103): duplicate" in cli("analyze", dup).stderr
 
 
 def test_a_period_that_contradicts_the_data_is_refused():
@@ -440,3 +442,35 @@ def test_a_record_without_noise_is_never_given_a_zero_uncertainty():
     for e in a.estimates:
         assert e.std > 0 and e.U > e.std
     assert "restricted maximum likelihood" in rbrlg.summary(a)
+
+
+@pytest.mark.parametrize("sep, newline, gaps", [(",", "\n", False), (";", "\r\n", True), ("\t", "\n", True),
+                                                (" ", "\n", False), ("  ", "\n", True)])
+def test_the_fast_csv_path_gives_the_numbers_and_lines_of_the_line_by_line_one(tmp_path, sep, newline, gaps):
+    # every way numbers are written (shortest reprs, fixed decimals, exponents, signs, padding),
+    # delimiters, CRLF, comments and blank lines among the rows: the Rust pass gives the same
+    # floats bit for bit as Python's float() line by line, and the same line of every row
+    from rbrlg.io.records import _load_csv, _load_csv_by_line
+
+    rng = np.random.default_rng(7)
+    n = 3000
+    tau = rng.uniform(0.5, 5.0, n)
+    d = rng.normal(size=n) * 10.0 ** rng.integers(-15, 15, n)
+    forms = [repr, lambda v: f"{v:.6f}", lambda v: f"{v:.17e}", lambda v: f"{v:+.3g}", lambda v: f" {v!r} "]
+    lines = ["# units: dtheta=arcsec tau=s", f"tau{sep}note{sep}dtheta"]
+    for i in range(n):
+        if gaps and i % 97 == 5:
+            lines.append("# a comment among the rows")
+        if gaps and i % 89 == 7:
+            lines.append("")
+        lines.append(sep.join([forms[i % 5](float(tau[i])).strip() if sep.strip() == "" else forms[i % 5](float(tau[i])),
+                               "x", forms[(i + 2) % 5](float(d[i])).strip() if sep.strip() == "" else
+                               forms[(i + 2) % 5](float(d[i]))]))
+    path = tmp_path / "r.csv"
+    path.write_bytes(newline.join(lines).encode() + newline.encode())
+    fast, slow = _load_csv(str(path)), _load_csv_by_line(str(path))
+    assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
+    fast_lines = fast[4] if isinstance(fast[4], np.ndarray) else np.arange(fast[4], fast[4] + n)
+    assert np.array_equal(fast_lines, slow[4])
+    rec = rbrlg.load_record(path)
+    assert rec.line_of(1) == int(slow[4][0]) and rec.line_of(n) == int(slow[4][-1])

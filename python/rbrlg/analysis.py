@@ -527,6 +527,7 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
         Bad input (as the functions it calls), a ``period`` that contradicts ``tau``.
     """
     loaded: tuple[str, ...] = ()
+    lines = None
     if tau is None:
         from .io import Record, _is_frame, load_record
 
@@ -536,14 +537,14 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
         if not isinstance(dtheta, Record):
             raise TypeError("tau is required, unless dtheta is a Record or a DataFrame with tau and dtheta columns")
         record = dtheta
-        dtheta, tau = record.dtheta, record.tau
+        dtheta, tau, lines = record.dtheta, record.tau, record.lines
     d = as_float_array(dtheta, "dtheta")
     if d.ndim != 1 or d.size < 2:
         raise ValueError(f"dtheta must be one 1-D record of at least 2 samples, got shape {d.shape}")
     t = as_pattern(tau, d.size)
     if noise is not None and not isinstance(noise, NoiseModel):
         raise TypeError(f"noise must be a NoiseModel, got {type(noise).__name__}")
-    health = check_record(d, t, period=period)
+    health = check_record(d, t, period=period, lines=lines)
     if period is not None:
         period = as_int(period, "period", minimum=1)
     elif health.period is not None and 4 % health.period == 0:

@@ -336,7 +336,7 @@ def _analyze_one(path: str, args: argparse.Namespace, noise: NoiseModel | None, 
 
     rec = load_record(path, angle_unit=args.angle_unit, time_unit=args.time_unit, scale_factor=args.scale_factor)
     step(f"loaded {rec.n} samples from {path}")
-    result = analyze(rec.dtheta, rec.tau, period=args.period, m_curve=args.m, noise=noise, repair=args.repair,
+    result = analyze(rec, period=args.period, m_curve=args.m, noise=noise, repair=args.repair,
                      progress=step.on)
     result = dataclasses.replace(result, warnings=tuple(rec.warnings) + tuple(result.warnings),
                                  extra=_report_extra(path, rec))

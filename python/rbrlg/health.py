@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -125,8 +125,19 @@ class Health(Serial):
 def detect_period(tau: TauLike, max_period: int = 16) -> int | None:
     """The smallest ``p`` such that ``tau[i + p]`` equals ``tau[i]`` (within 2 %) for at
     least 90 % of the record: the bias period (4 on the paper's rate table). None when no
-    period up to ``max_period`` repeats, or the record is too short to tell (< 2 periods)."""
+    period up to ``max_period`` repeats, or the record is too short to tell (< 2 periods).
+    Read off evenly spaced stretches of at most 2^16 samples in all (every interval is
+    still checked against its period by the broken-pattern test)."""
     t = as_float_array(tau, "tau").ravel()
+    if t.size > _CENTRE_SAMPLES:
+        chunk = 4096
+        starts = np.linspace(0, t.size - chunk, _CENTRE_SAMPLES // chunk).astype(np.int64)
+        stretches = [t[a:a + chunk] for a in starts]
+        for p in range(1, max_period + 1):
+            same = [np.abs(s[p:] - s[:-p]) <= TAU_TOL * np.maximum(s[p:], s[:-p]) for s in stretches]
+            if float(np.mean(np.concatenate(same))) >= 0.9:
+                return p
+        return None
     for p in range(1, max_period + 1):
         if t.size < 2 * p:
             return None
@@ -137,7 +148,7 @@ def detect_period(tau: TauLike, max_period: int = 16) -> int | None:
 
 
 def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
-                 lines: ArrayLike | None = None) -> Health:
+                 lines: int | ArrayLike | None = None) -> Health:
     """Run the health check on one record.
 
     Each test's false alarms are stated and measured (docs/theory.md, "Record health and
@@ -164,8 +175,9 @@ def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
     period : int, optional
         The bias period the user expects; one that contradicts the period found in ``tau``
         (not a multiple of it) is a ValueError.
-    lines : array_like of int, shape (n,), optional
-        The file line of each row (:attr:`rbrlg.Record.lines`), named with each glitch.
+    lines : int or array_like of int, shape (n,), optional
+        Where the rows are in their file (:attr:`rbrlg.Record.lines`): the line of each row,
+        or of the first (the others following it); named with each glitch.
 
     Returns
     -------
@@ -184,7 +196,9 @@ def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
     t = np.full(d.size, float(raw_tau)) if raw_tau.ndim == 0 else as_pattern(raw_tau, d.size)
     n = d.size
     line_of = None
-    if lines is not None:
+    if isinstance(lines, (int, np.integer)) and not isinstance(lines, bool):
+        line_of = np.arange(int(lines), int(lines) + n)
+    elif lines is not None:
         line_of = np.asarray(lines).ravel()
         if line_of.size != n:
             raise ValueError(f"lines must have one entry per row ({n}), got {line_of.size}")
@@ -216,10 +230,13 @@ def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
 def _interval_glitches(t: FloatArray, period: int | None) -> list[Glitch]:
     """Missing zero crossings (an interval close to a sum of 2 or more pattern intervals)
     and breaks of the period pattern."""
+    from . import _rbrlg
+
     out: list[Glitch] = []
     sample = t[:: max(1, t.size // _CENTRE_SAMPLES)]
-    typical, longest = np.quantile(sample, [0.5, 0.95])
-    for r in np.flatnonzero(t / 1.5 > longest):  # divided: 1.5 x a huge interval overflows
+    typical, longest = (float(v) for v in np.quantile(sample, [0.5, 0.95]))
+    missing, breaks = _rbrlg.interval_scan(np.ascontiguousarray(t), period or 1, longest, TAU_TOL)
+    for r in missing:
         out.append(Glitch("missing crossing", int(r) + 1,
                           f"tau = {t[r]:.6g} is {t[r] / typical:.2f} times the typical interval: a mark pass "
                           "was probably missed (two intervals merged)"))
@@ -228,10 +245,8 @@ def _interval_glitches(t: FloatArray, period: int | None) -> list[Glitch]:
         # shifts the pattern from there on, so only the first row of each run is a glitch
         flagged = {g.row - 1 for g in out}
         p = period
-        off = np.abs(t[p:] - t[:-p]) > TAU_TOL * np.maximum(t[p:], t[:-p])
         last = -10 * p
-        for j in (np.flatnonzero(off) + p).tolist():
-            i = int(j)
+        for i in breaks:
             if i - last > p and not any(abs(i - f) <= p for f in flagged):
                 out.append(Glitch("broken pattern", i + 1,
                                   f"tau = {t[i]:.6g} where the period-{p} pattern had {t[i - p]:.6g} a period "
@@ -260,8 +275,10 @@ def _duplicates(d: FloatArray, t: FloatArray) -> list[Glitch]:
     a grid of step q, two neighbouring rows of spread s (of their difference) are equal by
     chance with probability about q / (sqrt(2 pi) s), so a record of 6-decimal numbers or
     whole pulses repeats rows now and then; a full-precision record (q = 0) does not."""
-    same = (d[1:] == d[:-1]) & (t[1:] == t[:-1]) & (d[1:] != 0)
-    k = int(np.count_nonzero(same))
+    from . import _rbrlg
+
+    rows = _rbrlg.repeated_rows(np.ascontiguousarray(d), np.ascontiguousarray(t))
+    k = len(rows)
     if k == 0:
         return []
     q = quantum(d)
@@ -275,7 +292,7 @@ def _duplicates(d: FloatArray, t: FloatArray) -> list[Glitch]:
                f"{expected:.2g}: written twice?")
     else:
         why = "the row repeats the one before it exactly (full-precision values do not by chance): written twice?"
-    return [Glitch("duplicate", int(i) + 2, why) for i in np.flatnonzero(same)]
+    return [Glitch("duplicate", int(i) + 1, why) for i in rows]
 
 
 def _poisson_tail(k: int, mean: float) -> float:
@@ -300,18 +317,9 @@ def _esd_limits(n: int, r: int, alpha: float) -> FloatArray:
     return out
 
 
-#: Robust centres and spreads are taken from at most this many evenly spaced samples.
+#: Robust centres and spreads (and the period) are read off at most this many evenly spaced
+#: samples: scales, not test statistics.
 _CENTRE_SAMPLES = 1 << 16
-
-
-def _centre(x: FloatArray) -> tuple[float, float]:
-    """The median of ``x`` and the standard deviation of its central 96 % (from evenly spaced
-    samples of a long array: a scale, not a test statistic, so 2^16 samples suffice)."""
-    step = max(1, x.size // _CENTRE_SAMPLES)
-    sample = x[::step]
-    lo, mid, hi = np.quantile(sample, [0.02, 0.5, 0.98])
-    core = sample[(sample >= lo) & (sample <= hi)]
-    return float(mid), float(np.std(core))
 
 
 def _spikes(d: FloatArray, t: FloatArray, period: int | None) -> list[Glitch]:
@@ -330,50 +338,21 @@ def _spikes(d: FloatArray, t: FloatArray, period: int | None) -> list[Glitch]:
     n = d.size
     if n < 8:
         return out  # too few rates to tell a spike from the noise
-    with np.errstate(over="ignore", invalid="ignore"):
-        rate = d / t
-    if not np.all(np.isfinite(rate)):
-        return out  # rates beyond the float range: no statistics to compare with
-    # at unit scale (a power of two, exact), so that sums of squares cannot overflow
-    top = float(np.max(np.abs(rate)))
-    x = np.ldexp(rate, -int(np.frexp(top)[1])) if top > 0 else rate.copy()
-    window = 2 * SPIKE_HALF_PERIODS * period + 1
-    if n >= 4 * window:
-        # a moving mean of the rates clipped at 4 spreads of their central 96 % from the
-        # median, so that a spike does not move its neighbours' level
-        mid, spread = _centre(x)
-        clipped = np.clip(x, mid - 4 * spread, mid + 4 * spread) if spread > 0 else x
-        c = np.concatenate([[0.0], np.cumsum(clipped)])
-        lo = np.clip(np.arange(n) - window // 2, 0, n - window)
-        level = (c[lo + window] - c[lo]) / window
-        x = x - level
-    else:
-        x = x - float(np.mean(x))
-    # each interval time (within TAU_TOL) by the spread of its rates' central 96 %: the
-    # intervals have different noise; grouped by time, not by phase, so that a pattern shifted
-    # by a missed mark pass keeps its groups; the central spread is not inflated by a few
-    # spikes and, unlike the MAD, holds for rates on a grid of whole pulses
-    # (intervals within 25 % of one another differ in noise by less than that: left alone)
-    if float(np.max(t)) > 1.25 * float(np.min(t)):
-        classes = np.round(np.log(t) / TAU_TOL).astype(np.int64)
-        low = int(classes.min())
-        counts = np.bincount(classes - low) if int(classes.max()) - low < 1 << 20 else None
-        kinds = np.flatnonzero(counts) if counts is not None else np.unique(classes - low)
-        for k in kinds:
-            members = classes == k + low
-            if np.count_nonzero(members) < 50:
-                continue
-            _, spread = _centre(x[members])
-            if spread > 0:
-                x[members] = x[members] / spread
+    from . import _rbrlg
+
     r = int(min(SPIKE_MAX, max(1, SPIKE_SHARE * n)))
     limits = _esd_limits(n, r, SPIKE_ALPHA)
-    mid, _ = _centre(x)
-    cand = np.argpartition(-np.abs(x - mid), min(2 * r, n - 1))[: min(2 * r + 1, n)]
-    total, squares, left = float(x.sum()), float(np.dot(x, x)), n
+    try:
+        scan = _rbrlg.spike_scan(np.ascontiguousarray(d), np.ascontiguousarray(t), 2 * SPIKE_HALF_PERIODS * period + 1,
+                                 TAU_TOL, min(2 * r + 1, n), _CENTRE_SAMPLES)
+    except ValueError:
+        return out  # rates beyond the float range: no statistics to compare with
+    rows = list(map(int, cast("list[int]", scan["rows"])))
+    value = dict(zip(rows, cast("list[float]", scan["x"])))
+    total, squares, left = float(cast(float, scan["total"])), float(cast(float, scan["squares"])), n
     removed: list[int] = []
     stats: list[tuple[float, float]] = []
-    alive = list(map(int, cand))
+    alive = rows
     count = 0
     for i in range(r):
         if left < 3 or not alive:
@@ -383,18 +362,18 @@ def _spikes(d: FloatArray, t: FloatArray, period: int | None) -> list[Glitch]:
         if not var > 0:
             break
         sd = math.sqrt(var)
-        j = max(alive, key=lambda k: abs(x[k] - mean))
-        ratio = abs(x[j] - mean) / sd
+        j = max(alive, key=lambda k: abs(value[k] - mean))
+        ratio = abs(value[j] - mean) / sd
         removed.append(j)
         stats.append((ratio, float(limits[i])))
         if ratio > limits[i]:
             count = i + 1
         alive.remove(j)
-        total -= float(x[j])
-        squares -= float(x[j]) ** 2
+        total -= value[j]
+        squares -= value[j] ** 2
         left -= 1
     for j, (ratio, limit) in zip(removed[:count], stats[:count]):
-        out.append(Glitch("spike", j + 1, f"rate dtheta/tau = {rate[j]:.6g} is {ratio:.3g} standard deviations "
+        out.append(Glitch("spike", j + 1, f"rate dtheta/tau = {d[j] / t[j]:.6g} is {ratio:.3g} standard deviations "
                                           f"from the others (ESD test limit {limit:.3g}, false-alarm rate "
                                           f"{SPIKE_ALPHA:g} a record)"))
     return out

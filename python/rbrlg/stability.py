@@ -727,14 +727,9 @@ def edf_white_pm_fm(m: int, terms: int, ratio: float) -> float:
     "Allan variance"): the second differences' autocovariance at lag ``k`` is
     ``w_k + ratio p_k`` (in units of the white FM's ``N^2 tau0``: ``w_k = 2m - 3|k|`` up to
     ``m``, ``|k| - 2m`` up to ``2m``; ``p = 6, -4, 1`` at ``|k| = 0, m, 2m``, ``ratio =
-    Q^2 / (N^2 tau0)``), and ``edf = M^2 r_0^2 / sum_{|k| < M} (M - |k|) r_k^2``. With
-    ``ratio = 0`` it is the white-FM EDF (``stability::edf_white_fm_overlapping``)."""
-    top = min(2 * m, terms - 1)
-    lag = np.abs(np.arange(-top, top + 1))
-    w = np.where(lag <= m, 2 * m - 3 * lag, lag - 2 * m).astype(float)
-    p = np.select([lag == 0, lag == m, lag == 2 * m], [6.0, -4.0, 1.0], 0.0)
-    r = w + ratio * p
-    return float(terms * terms * (2 * m + 6 * ratio) ** 2 / np.sum((terms - lag) * r * r))
+    Q^2 / (N^2 tau0)``), and ``edf = M^2 r_0^2 / sum_{|k| < M} (M - |k|) r_k^2``, in closed
+    form (Rust). With ``ratio = 0`` it is the white-FM EDF."""
+    return float(_rbrlg.edf_white_pm_fm(int(m), int(terms) + 2 * int(m), float(ratio)))
 
 
 def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None, *, edf: ArrayLike | None = None,

@@ -19,23 +19,23 @@ from typing import IO, TYPE_CHECKING, Any, TypeGuard, cast
 
 import numpy as np
 
-from ._serial import Serial
+from .._serial import Serial
 
-from . import units as _units
-from ._files import write_atomic
-from ._validate import as_float_array, check_alloc, is_dataframe
+from .. import units as _units
+from .._files import write_atomic
+from .._validate import as_float_array, check_alloc, is_dataframe
 
 if TYPE_CHECKING:
     import zipfile
 
     import pandas as pd
 
-    from ._typing import ArrayLike, FloatArray
+    from .._typing import ArrayLike, FloatArray, IntArray
 
     #: ``where(i)``: the place of data row i in the file ("line 12", "element 3")
     Where = Callable[[int], str]
     Units = dict[str, str | None]
-    Loaded = tuple[FloatArray, FloatArray, Units, Where]
+    Loaded = tuple[FloatArray, FloatArray, Units, Where, IntArray | int | None]
 
 __all__ = ["Record", "RecordError", "load_record", "save_record", "ANGLE_UNITS", "TIME_UNITS"]
 
@@ -52,7 +52,10 @@ class Record(Serial):
     """One RBRLG record in the paper's units: ``tau`` in hours, ``dtheta`` in degrees, so
     rates come out in deg/h. ``source`` is the file it came from; ``angle_unit`` and
     ``time_unit`` the units of the file, ``units_from`` where they came from ("file",
-    "argument" or "default"); ``warnings`` what looked wrong (units, plausibility)."""
+    "argument" or "default"); ``warnings`` what looked wrong (units, plausibility);
+    ``lines`` where each row is in a CSV (an array of lines, or the line of the first row
+    when the rest follow it; None for other sources), which the health check names with
+    each glitch (:meth:`line_of`)."""
 
     tau: FloatArray
     dtheta: FloatArray
@@ -61,6 +64,15 @@ class Record(Serial):
     time_unit: str = "h"
     units_from: str = "argument"
     warnings: tuple[str, ...] = field(default=())
+    lines: IntArray | int | None = field(default=None, repr=False)
+
+    def line_of(self, row: int) -> int | None:
+        """The file line of data row ``row`` (1-based), or None for a record not from a CSV."""
+        if self.lines is None:
+            return None
+        if isinstance(self.lines, (int, np.integer)):
+            return int(self.lines) + row - 1
+        return int(self.lines[row - 1])
 
     @property
     def n(self) -> int:
@@ -88,8 +100,7 @@ def _check_rows(path: str, tau: FloatArray, dtheta: FloatArray, where: Where) ->
         raise RecordError(f"{path}: {where(bad[0])}: tau must be > 0, got {tau[bad[0]]}")
 
 
-#: Longest line a CSV record may have (characters): a record line is a few numbers.
-MAX_LINE = 1 << 16
+from .text import MAX_LINE, TextError, read_head, read_numbers
 
 
 def _lines(path: str, f: IO[bytes]) -> Iterator[tuple[int, str]]:
@@ -136,19 +147,81 @@ def _split_delimited(text: str, delimiter: str) -> list[str]:
 _WHITE_COLUMNS = re.compile(r"[^\s\[\(]+(?:\s*[\[\(][^\]\)]*[\]\)])?")
 
 
+def split_fields(text: str, delimiter: str | None) -> list[str]:
+    """The fields of one line: split at ``delimiter``, or at runs of white space (None; a unit
+    in brackets stays with its column name, "tau [s]")."""
+    if delimiter is None:
+        return _WHITE_COLUMNS.findall(text)
+    return _split_delimited(text, delimiter)
+
+
 def _splitter(header_text: str) -> Callable[[str], list[str]]:
-    """The delimiter of a CSV, sniffed from its header line: comma, semicolon, tab or runs
-    of white space."""
-    for delim in (",", ";", "\t"):
-        if delim in header_text:
-            return functools.partial(_split_delimited, delimiter=delim)
-    # white space; a unit in brackets stays with its column name ("tau [s]")
-    return _WHITE_COLUMNS.findall
+    """The line splitter of a CSV, its delimiter sniffed from the header line."""
+    from .text import sniff
+
+    return functools.partial(split_fields, delimiter=sniff(header_text))
+
+
+def _record_header(path: str, header: list[str], line: int) -> tuple[tuple[int, int], str, dict[str, str]]:
+    """The record's columns in a CSV header: ((tau or t column, dtheta or theta column),
+    "increments" or "cumulative", units the header names), or a RecordError naming the line."""
+    parsed = [_units.split_header(h) for h in header]
+    names = [p[0] for p in parsed]
+    col_units = [p[1] for p in parsed]
+    if all(not _not_number(c) for c in header):
+        raise RecordError(f"{path}: line {line}: the file has no header; its first line must name "
+                          "the columns, e.g. tau,dtheta (or t,theta), optionally with units: "
+                          "tau [s],dtheta [arcsec]")
+    if "tau" in names and "dtheta" in names:
+        cols, kind = (names.index("tau"), names.index("dtheta")), "increments"
+    elif "t" in names and "theta" in names:
+        cols, kind = (names.index("t"), names.index("theta")), "cumulative"
+    else:
+        raise RecordError(f"{path}: line {line}: the header must name columns tau,dtheta "
+                          f"(or t,theta); found {','.join(header)[:200]}")
+    declared = {key: col_units[col] for key, col in zip(("tau", "dtheta"), cols) if col_units[col] is not None}
+    return cols, kind, declared
 
 
 def _load_csv(path: str) -> Loaded:
-    """Streams the file: two float64 columns and one line-number column are all that is
-    kept (24 bytes a row), whatever else the rows hold. Returns (tau, dtheta, units, where)."""
+    """A CSV record: the header read here, the two columns and the line of each row in one
+    pass in Rust, or, where that pass cannot read a row, line by line, so that the message
+    names the line. Returns (tau, dtheta, units, where, lines)."""
+    try:
+        with open(path, "rb") as f:
+            head = read_head(path, f, split_fields)
+    except TextError as e:
+        raise RecordError(str(e)) from None
+    declared: dict[str, str] = {}
+    for text in head.comments:
+        declared.update(_units_comment(text))
+    cols, kind, from_header = _record_header(path, list(head.header), head.line)
+    declared.update(from_header)
+    try:
+        data = read_numbers(path, head, list(cols))
+    except TextError as e:
+        raise RecordError(str(e)) from None
+    if data is None:
+        return _load_csv_by_line(path)
+    (tau, dtheta), lines = data
+    units: Units = {"angle": declared.get("dtheta", declared.get("theta")), "time": declared.get("tau", declared.get("t"))}
+    # the rows' lines: their array where comments or blank lines come between them, else the
+    # line of the first row (the rest follow it)
+    first = head.line + 1
+
+    def where(i: int) -> str:
+        return f"line {int(lines[i]) if lines is not None else first + i}"
+
+    if kind == "cumulative":
+        return (*_difference(path, tau, dtheta, where), units, _next_row(where),
+                lines[1:] if lines is not None else first + 1)
+    return tau, dtheta, units, where, lines if lines is not None else first
+
+
+def _load_csv_by_line(path: str) -> Loaded:
+    """Streams the file line by line: two float64 columns and one line-number column are all
+    that is kept (24 bytes a row), whatever else the rows hold; every problem is named by
+    its line. Returns (tau, dtheta, units, where, lines)."""
     from array import array
 
     a, b, line_of = array("d"), array("d"), array("q")
@@ -175,24 +248,8 @@ def _load_csv(path: str) -> Loaded:
                 continue
             if header is None:
                 header, head_line = row, ln
-                parsed = [_units.split_header(h) for h in header]
-                names = [p[0] for p in parsed]
-                col_units = [p[1] for p in parsed]
-                if all(not _not_number(c) for c in row):
-                    raise RecordError(f"{path}: line {ln}: the file has no header; its first line must name "
-                                      "the columns, e.g. tau,dtheta (or t,theta), optionally with units: "
-                                      "tau [s],dtheta [arcsec]")
-                if "tau" in names and "dtheta" in names:
-                    cols, kind = (names.index("tau"), names.index("dtheta")), "increments"
-                elif "t" in names and "theta" in names:
-                    cols, kind = (names.index("t"), names.index("theta")), "cumulative"
-                else:
-                    raise RecordError(f"{path}: line {head_line}: the header must name columns tau,dtheta "
-                                      f"(or t,theta); found {','.join(header)[:200]}")
-                for key, col in zip(("tau", "dtheta"), cols):
-                    unit = col_units[col]
-                    if unit is not None:
-                        declared[key] = unit
+                cols, kind, from_header = _record_header(path, header, ln)
+                declared.update(from_header)
                 continue
             assert cols is not None  # the header came first
             if len(row) <= max(cols):
@@ -208,13 +265,14 @@ def _load_csv(path: str) -> Loaded:
     if header is None:
         raise RecordError(f"{path}: the file is empty")
     tau, dtheta = np.frombuffer(a, dtype=np.float64), np.frombuffer(b, dtype=np.float64)
+    lines = np.frombuffer(line_of, dtype=np.int64)
     units: Units = {"angle": declared.get("dtheta", declared.get("theta")), "time": declared.get("tau", declared.get("t"))}
     def where(i: int) -> str:
         return f"line {line_of[i]}"
 
     if kind == "cumulative":
-        return (*_difference(path, tau, dtheta, where), units, _next_row(where))
-    return tau, dtheta, units, where
+        return (*_difference(path, tau, dtheta, where), units, _next_row(where), lines[1:])
+    return tau, dtheta, units, where, lines
 
 
 def _next_row(where: Where) -> Where:
@@ -283,7 +341,7 @@ def _load_npy(path: str) -> Loaded:
         raise RecordError(f"{path}: a .npy record must have two columns (tau, dtheta), got shape {arr.shape}")
     arr = arr if arr.shape[1] == 2 else arr.T
     return (np.array(arr[:, 0], dtype=float), np.array(arr[:, 1], dtype=float), {"angle": None, "time": None},
-            lambda i: f"row {i + 1}")
+            lambda i: f"row {i + 1}", None)
 
 
 def _npz_member(path: str, z: zipfile.ZipFile, name: str, text: bool = False) -> np.ndarray[Any, Any]:
@@ -337,8 +395,8 @@ def _load_npz(path: str) -> Loaded:
 
     t, d = tau.astype(np.float64), dtheta.astype(np.float64)
     if kind == "cumulative":
-        return (*_difference(path, t, d, where), units, _next_row(where))
-    return t, d, units, where
+        return (*_difference(path, t, d, where), units, _next_row(where), None)
+    return t, d, units, where, None
 
 
 def _is_frame(value: object) -> TypeGuard[pd.DataFrame]:
@@ -380,8 +438,8 @@ def _load_frame(frame: Any) -> Loaded:
         return f"row {i} (index {frame.index[i]!r})"
 
     if kind == "cumulative":
-        return (*_difference("DataFrame", tau, dtheta, where), units, _next_row(where))
-    return tau, dtheta, units, where
+        return (*_difference("DataFrame", tau, dtheta, where), units, _next_row(where), None)
+    return tau, dtheta, units, where, None
 
 
 def _resolve(path: str, name: str, declared: str | None, given: str | None, canon: Callable[[str, str], str],
@@ -414,10 +472,13 @@ PLAUSIBLE_MARK_TAU_S = (0.1, 100.0)
 def _noise_dpsh(d_deg: FloatArray, tau_h: FloatArray) -> float:
     """The angle noise of a record as an angle random walk, deg/sqrt(h): the spread of the
     increments about the mean rate over the root of the interval (an upper bound of the
-    random walk, the latch error included; only its order of magnitude is used)."""
-    rate = float(d_deg.sum() / tau_h.sum())
-    resid = d_deg - rate * tau_h
-    return float(np.std(resid) / math.sqrt(float(np.median(tau_h))))
+    random walk, the latch error included; only its order of magnitude is used, so it is
+    read off at most 2^16 evenly spaced increments)."""
+    step = max(1, d_deg.size // (1 << 16))
+    d, t = d_deg[::step], tau_h[::step]
+    rate = float(d.sum() / t.sum())
+    resid = d - rate * t
+    return float(np.std(resid) / math.sqrt(float(np.median(t))))
 
 
 def _plausibility(rate_dph: float, d_deg: FloatArray, tau_h: FloatArray, angle: str, time: str,
@@ -426,10 +487,10 @@ def _plausibility(rate_dph: float, d_deg: FloatArray, tau_h: FloatArray, angle: 
     angle noise or the intervals are implausible for every gyro class, naming the unit that
     makes them all plausible; a plausible rate that is not an Earth rate is said to be one,
     without a unit suggested."""
-    from .health import detect_period
+    from ..health import detect_period
 
     noise = _noise_dpsh(d_deg, tau_h) if d_deg.size > 2 else float("nan")
-    typical_s = _units.convert(float(np.median(tau_h)), "h", "s")
+    typical_s = _units.convert(float(np.median(tau_h[:: max(1, tau_h.size // (1 << 16))])), "h", "s")
     period = detect_period(tau_h) if tau_h.size >= 8 else None
     marks = period is not None and period > 1 and float(np.ptp(tau_h[: 2 * period])) > 0
     tau_range = PLAUSIBLE_MARK_TAU_S if marks else PLAUSIBLE_TAU_S
@@ -543,7 +604,7 @@ def load_record(path: str | os.PathLike[str] | pd.DataFrame, *, angle_unit: str 
         _units.time_unit(time_unit)
     if _is_frame(path):
         ext = ".frame"
-        tau, dtheta, declared, where = _load_frame(path)
+        tau, dtheta, declared, where, lines = _load_frame(path)
         path = "DataFrame"
     else:
         path = os.fspath(cast("str | os.PathLike[str]", path))
@@ -553,7 +614,7 @@ def load_record(path: str | os.PathLike[str] | pd.DataFrame, *, angle_unit: str 
             raise RecordError(f"{path}: not a regular file (a folder, device or pipe cannot hold a record)")
         ext = os.path.splitext(path)[1].lower()
         loader = {".npy": _load_npy, ".npz": _load_npz}.get(ext, _load_csv)
-        tau, dtheta, declared, where = loader(path)
+        tau, dtheta, declared, where, lines = loader(path)
     angle, angle_from = _resolve(path, "angle", declared["angle"], angle_unit, _units.angle_unit, "deg")
     time, time_from = _resolve(path, "time", declared["time"], time_unit, _units.time_unit, "s")
     _check_rows(path, tau, dtheta, where)
@@ -578,8 +639,11 @@ def load_record(path: str | os.PathLike[str] | pd.DataFrame, *, angle_unit: str 
     d.setflags(write=False)
     units_from = "file" if angle_from == time_from == "file" else ("default" if "default" in (angle_from, time_from)
                                                                   else "argument")
+    if isinstance(lines, np.ndarray):
+        lines = np.ascontiguousarray(lines)
+        lines.setflags(write=False)
     return Record(tau=t, dtheta=d, source=str(path), angle_unit=angle, time_unit=time, units_from=units_from,
-                  warnings=tuple(warnings))
+                  warnings=tuple(warnings), lines=lines)
 
 
 def save_record(path: str | os.PathLike[str], tau: ArrayLike, dtheta: ArrayLike, *, angle_unit: str = "deg",

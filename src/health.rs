@@ -1,0 +1,229 @@
+//! The passes of the record health check over every sample (docs/theory.md, "Record health
+//! and repair"), streaming and without temporaries: the interval tests, exact repeats and
+//! the candidates of the spike test. The decisions (the test statistics, the messages) are
+//! made by the caller from what these return.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+use crate::error::{Error, Result};
+use crate::scale::{exponent, ldexp};
+
+/// Rows (0-based) whose interval exceeds `longest * 1.5` (a missed mark pass merges two) and
+/// rows whose interval differs from the one a period before by more than `tol` relatively.
+pub fn interval_scan(
+    tau: &[f64],
+    period: usize,
+    longest: f64,
+    tol: f64,
+) -> (Vec<usize>, Vec<usize>) {
+    let mut missing = Vec::new();
+    let mut breaks = Vec::new();
+    for (i, &t) in tau.iter().enumerate() {
+        // divided: 1.5 x a huge interval overflows
+        if t / 1.5 > longest {
+            missing.push(i);
+        }
+        if period > 1 && i >= period {
+            let prev = tau[i - period];
+            if (t - prev).abs() > tol * t.max(prev) {
+                breaks.push(i);
+            }
+        }
+    }
+    (missing, breaks)
+}
+
+/// Rows (0-based) equal to the row before in both columns, with a non-zero `dtheta`.
+pub fn repeated_rows(dtheta: &[f64], tau: &[f64]) -> Vec<usize> {
+    (1..dtheta.len())
+        .filter(|&i| dtheta[i] == dtheta[i - 1] && tau[i] == tau[i - 1] && dtheta[i] != 0.0)
+        .collect()
+}
+
+/// What the spike test needs of a record: the rates at unit scale less their level,
+/// their totals, and the `count` rates farthest from the median, with their values.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpikeScan {
+    /// `(row, x)`, farthest first.
+    pub candidates: Vec<(usize, f64)>,
+    pub total: f64,
+    pub squares: f64,
+    pub median: f64,
+}
+
+/// The median and the standard deviation of the central 96 % of `sample`.
+fn centre(mut sample: Vec<f64>) -> (f64, f64) {
+    if sample.is_empty() {
+        return (0.0, 0.0);
+    }
+    sample.sort_by(|a, b| a.total_cmp(b));
+    let q = |p: f64| {
+        // numpy's default (linear) quantile
+        let pos = p * (sample.len() - 1) as f64;
+        let (lo, frac) = (pos.floor() as usize, pos - pos.floor());
+        let hi = (lo + 1).min(sample.len() - 1);
+        sample[lo] + frac * (sample[hi] - sample[lo])
+    };
+    let (lo, mid, hi) = (q(0.02), q(0.5), q(0.98));
+    let core: Vec<f64> = sample
+        .iter()
+        .copied()
+        .filter(|&v| v >= lo && v <= hi)
+        .collect();
+    let mean = core.iter().sum::<f64>() / core.len() as f64;
+    let var = core.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / core.len() as f64;
+    (mid, var.sqrt())
+}
+
+/// Every `step`-th value, `step` so that at most `limit` are taken.
+fn every(values: impl ExactSizeIterator<Item = f64>, limit: usize) -> Vec<f64> {
+    let step = (values.len() / limit).max(1);
+    values.step_by(step).collect()
+}
+
+/// The spike test's scan (see `health._spikes` for the test): the rates `dtheta / tau` at
+/// unit scale; less a moving mean over `window` samples (of the rates clipped at 4 central
+/// spreads from the median) when the record holds 4 windows, else less their mean; each
+/// interval time (classes of `tol` in log) scaled by its rates' central spread when the
+/// intervals differ by more than 25 %; then the `count` farthest from the median. Robust
+/// centres and spreads come from at most `sample` evenly spaced values.
+pub fn spike_scan(
+    dtheta: &[f64],
+    tau: &[f64],
+    window: usize,
+    tol: f64,
+    count: usize,
+    sample: usize,
+) -> Result<SpikeScan> {
+    let n = dtheta.len();
+    if tau.len() != n || n == 0 {
+        return Err(Error::invalid("tau", "needs one interval per dtheta"));
+    }
+    // the rates at unit scale, made from dtheta and tau where needed (one array, no others:
+    // at 1e7 samples every array costs its page faults)
+    let top = dtheta
+        .iter()
+        .zip(tau)
+        .fold(0.0f64, |m, (d, t)| m.max((d / t).abs()));
+    if !top.is_finite() {
+        return Err(Error::invalid("dtheta", "rates beyond the float range"));
+    }
+    let unit = if top > 0.0 {
+        ldexp(1.0, -exponent(top))
+    } else {
+        1.0
+    };
+    let rate = |i: usize| dtheta[i] / tau[i] * unit;
+    let mut x: Vec<f64> = Vec::with_capacity(n);
+    if n >= 4 * window {
+        let (mid, spread) = centre(every((0..n).map(rate), sample));
+        let clip = |v: f64| {
+            if spread > 0.0 {
+                v.clamp(mid - 4.0 * spread, mid + 4.0 * spread)
+            } else {
+                v
+            }
+        };
+        // x_i = rate_i less the mean of the clipped rates over [i - h, i + h], the window
+        // held inside the record at its ends: a running sum over a window sliding by one
+        let h = window / 2;
+        let mut sum: f64 = (0..window).map(|j| clip(rate(j))).sum();
+        let mut start = 0usize;
+        for i in 0..n {
+            let want = i.saturating_sub(h).min(n - window);
+            while start < want {
+                sum += clip(rate(start + window)) - clip(rate(start));
+                start += 1;
+            }
+            x.push(rate(i) - sum / window as f64);
+        }
+    } else {
+        x.extend((0..n).map(rate));
+        let mean = x.iter().sum::<f64>() / n as f64;
+        x.iter_mut().for_each(|v| *v -= mean);
+    }
+    let (t_min, t_max) = tau
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &t| (a.min(t), b.max(t)));
+    if t_max > 1.25 * t_min {
+        let class: Vec<i64> = tau.iter().map(|t| (t.ln() / tol).round() as i64).collect();
+        let mut kinds: Vec<i64> = class.clone();
+        kinds.sort_unstable();
+        kinds.dedup();
+        for k in kinds {
+            let members: Vec<usize> = (0..n).filter(|&i| class[i] == k).collect();
+            if members.len() < 50 {
+                continue;
+            }
+            let (_, spread) = centre(every(members.iter().map(|&i| x[i]), sample));
+            if spread > 0.0 {
+                for &i in &members {
+                    x[i] /= spread;
+                }
+            }
+        }
+    }
+    let (median, _) = centre(every(x.iter().copied(), sample));
+    let (mut total, mut squares) = (0.0, 0.0);
+    // the `count` largest |x - median|: a min-heap of the best so far
+    let mut heap: BinaryHeap<Reverse<(u64, usize)>> = BinaryHeap::with_capacity(count + 1);
+    for (i, &v) in x.iter().enumerate() {
+        total += v;
+        squares += v * v;
+        let key = (v - median).abs().to_bits(); // non-negative floats order as their bits
+        if heap.len() < count {
+            heap.push(Reverse((key, i)));
+        } else if heap.peek().is_some_and(|Reverse((k, _))| key > *k) {
+            heap.pop();
+            heap.push(Reverse((key, i)));
+        }
+    }
+    let mut candidates: Vec<(usize, f64)> =
+        heap.into_iter().map(|Reverse((_, i))| (i, x[i])).collect();
+    candidates.sort_by(|a, b| (b.1 - median).abs().total_cmp(&(a.1 - median).abs()));
+    Ok(SpikeScan {
+        candidates,
+        total,
+        squares,
+        median,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_moving_level_is_the_window_mean() {
+        // a ramp: the level at i is the mean of the window held inside the record
+        let n = 50;
+        let d: Vec<f64> = (0..n).map(|i| i as f64).collect();
+        let t = vec![1.0; n];
+        let scan = spike_scan(&d, &t, 5, 0.02, n, 1 << 16).unwrap();
+        // x_i = rate - level: 0 in the interior of a ramp, and (i - 2) - i at the first two
+        let e = exponent(49.0);
+        for &(i, v) in &scan.candidates {
+            let want = if i < 2 {
+                ldexp(i as f64 - 2.0, -e)
+            } else if i > n - 3 {
+                ldexp(i as f64 - (n - 3) as f64, -e)
+            } else {
+                0.0
+            };
+            assert!((v - want).abs() < 1e-12, "row {i}: {v} vs {want}");
+        }
+    }
+
+    #[test]
+    fn scans_find_what_they_are_for() {
+        let t = vec![2.0, 2.5, 2.0, 2.5, 5.0, 2.0, 2.5, 2.5, 2.0];
+        let (missing, breaks) = interval_scan(&t, 2, 2.5, 0.02);
+        assert_eq!(missing, vec![4]);
+        assert!(breaks.contains(&4) && breaks.contains(&7));
+        assert_eq!(
+            repeated_rows(&[1.0, 1.0, 0.0, 0.0, 2.0], &[1.0; 5]),
+            vec![1]
+        );
+    }
+}
