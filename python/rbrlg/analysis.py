@@ -529,7 +529,8 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
     loaded: tuple[str, ...] = ()
     lines = None
     if tau is None:
-        from .io import Record, _is_frame, load_record
+        from .io import Record, load_record
+        from .io.records import _is_frame
 
         if _is_frame(dtheta):
             dtheta = load_record(dtheta)

@@ -134,8 +134,8 @@ def detect_period(tau: TauLike, max_period: int = 16) -> int | None:
         starts = np.linspace(0, t.size - chunk, _CENTRE_SAMPLES // chunk).astype(np.int64)
         stretches = [t[a:a + chunk] for a in starts]
         for p in range(1, max_period + 1):
-            same = [np.abs(s[p:] - s[:-p]) <= TAU_TOL * np.maximum(s[p:], s[:-p]) for s in stretches]
-            if float(np.mean(np.concatenate(same))) >= 0.9:
+            agree = [np.abs(s[p:] - s[:-p]) <= TAU_TOL * np.maximum(s[p:], s[:-p]) for s in stretches]
+            if float(np.mean(np.concatenate(agree))) >= 0.9:
                 return p
         return None
     for p in range(1, max_period + 1):

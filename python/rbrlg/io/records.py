@@ -179,7 +179,11 @@ def _record_header(path: str, header: list[str], line: int) -> tuple[tuple[int, 
     else:
         raise RecordError(f"{path}: line {line}: the header must name columns tau,dtheta "
                           f"(or t,theta); found {','.join(header)[:200]}")
-    declared = {key: col_units[col] for key, col in zip(("tau", "dtheta"), cols) if col_units[col] is not None}
+    declared: dict[str, str] = {}
+    for key, col in zip(("tau", "dtheta"), cols):
+        unit = col_units[col]
+        if unit is not None:
+            declared[key] = unit
     return cols, kind, declared
 
 
