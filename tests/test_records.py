@@ -474,3 +474,26 @@ def test_the_fast_csv_path_gives_the_numbers_and_lines_of_the_line_by_line_one(t
     assert np.array_equal(fast_lines, slow[4])
     rec = rbrlg.load_record(path)
     assert rec.line_of(1) == int(slow[4][0]) and rec.line_of(n) == int(slow[4][-1])
+
+
+def test_progress_bars_when_asked_and_only_then(tmp_path, capsys):
+    # analyze, monte_carlo and the batch analysis draw a bar on stderr when asked (tqdm);
+    # not asked, nothing; the command line is quiet off a terminal and with --quiet
+    rec = rbrlg.simulate_rate_table(4000, seed=1)
+    rbrlg.analyze(rec.dtheta, rec.tau)
+    assert capsys.readouterr().err == ""
+    rbrlg.analyze(rec.dtheta, rec.tau, progress=True)
+    err = capsys.readouterr().err
+    assert "analyze" in err and "Allan deviation" in err
+    rbrlg.monte_carlo(40, tau=1.0, noise=NOISE, reps=20000, seed=1, progress=True)
+    assert "monte_carlo" in capsys.readouterr().err
+    paths = []
+    for i in range(3):
+        paths.append(tmp_path / f"r{i}.csv")
+        rbrlg.save_record(paths[-1], rec.tau, rec.dtheta)
+    (tmp_path / "bad.csv").write_text("tau,dtheta\n1,x\n")
+    items = rbrlg.analyze_batch([*paths, tmp_path / "bad.csv"], progress=True)
+    assert "record" in capsys.readouterr().err
+    assert [i.ok for i in items] == [True, True, True, False] and "line 2" in items[-1].error
+    p = cli("analyze", tmp_path, "--quiet")
+    assert "analyze" not in p.stderr and "%" not in p.stderr

@@ -30,7 +30,7 @@ _LAZY = {
                   "modified_allan_deviation", "time_deviation", "total_deviation"),
     "noise": ("VarianceCurve", "fit_noise", "fit_variance_model", "rate_series", "record_noise", "variance_curve"),
     "io": ("Record", "RecordError", "load_record", "save_record"),
-    "analysis": ("Analysis", "GlitchError", "RateEstimate", "Repair", "analyze", "summary"),
+    "analysis": ("Analysis", "BatchItem", "GlitchError", "RateEstimate", "Repair", "analyze", "analyze_batch", "summary"),
     "health": ("Glitch", "Health", "check_record"),
     "plan": ("Plan", "PlanRow", "plan"),
     "online": ("OnlineRate",),
@@ -73,7 +73,7 @@ _sys.modules[__name__].__class__ = _Package
 
 if TYPE_CHECKING:  # what a type checker sees; at run time the names load on first use
     from . import units
-    from .analysis import Analysis, GlitchError, RateEstimate, Repair, analyze, summary
+    from .analysis import Analysis, BatchItem, GlitchError, RateEstimate, Repair, analyze, analyze_batch, summary
     from .estimators import mean_rate, moving_average_rate, weighted_rate, weights
     from .health import Glitch, Health, check_record
     from .io import Record, RecordError, load_record, save_record
@@ -131,6 +131,8 @@ __all__ = [
     "save_record",
     "Analysis",
     "analyze",
+    "analyze_batch",
+    "BatchItem",
     "summary",
     "GlitchError",
     "RateEstimate",

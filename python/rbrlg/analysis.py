@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 
-import sys
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
@@ -15,7 +14,7 @@ import numpy as np
 
 from ._serial import Serial
 
-from ._validate import as_float_array, as_int, as_pattern
+from ._validate import as_float_array, as_int, as_pattern, is_dataframe
 from .estimators import weighted_rate, weights
 from .health import Health, check_record, split_at_glitches
 from .stability import AllanNoise, Deviation, allan_deviation, allan_noise
@@ -35,7 +34,8 @@ if TYPE_CHECKING:
     from ._typing import ArrayLike, FloatArray, IntArray, TauLike
     from .io import Record
 
-__all__ = ["Analysis", "GlitchError", "RateEstimate", "Repair", "analyze", "default_n_values", "static_rates"]
+__all__ = ["Analysis", "BatchItem", "GlitchError", "RateEstimate", "Repair", "analyze", "analyze_batch",
+           "default_n_values", "static_rates"]
 
 
 @dataclass(frozen=True)
@@ -313,11 +313,6 @@ def default_n_values(length: int, period: int = 4) -> IntArray | None:
     return ns
 
 
-def _step(progress: bool, text: str) -> None:
-    if progress:
-        print(f"  {text}", file=sys.stderr, flush=True)
-
-
 def _ma_m(n: int, period: int) -> int:
     """The exact optimum of eq 14 with windows of whole periods (any m if n < period)."""
     try:
@@ -470,7 +465,7 @@ class GlitchError(ValueError):
 
 def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = None, *, period: int | None = None, n_values: Iterable[int] | ArrayLike | None = None,
             m_curve: int = 13, noise: NoiseModel | None = None, truth: NoiseModel | None = None, repair: bool = False,
-            coverage: float = 0.95, progress: bool = False) -> Analysis:
+            coverage: float = 0.95, progress: bool | float = False) -> Analysis:
     """Analyse one RBRLG record of any length (n >= 2) the way the paper does, and beyond.
 
     0. The health check (:func:`rbrlg.health.check_record`): the bias period from ``tau``
@@ -511,8 +506,10 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
         Analyse the clean segments between glitches instead of stopping.
     coverage : float, default 0.95
         Coverage of the expanded uncertainties ``U``.
-    progress : bool
-        Print each step to stderr.
+    progress : bool or float
+        Show the steps as a progress bar on stderr (tqdm; in a notebook, a widget); a number
+        is the seconds to wait before showing it (the command line waits 2 s, so quick work
+        shows none).
 
     Returns
     -------
@@ -526,6 +523,16 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
     ValueError
         Bad input (as the functions it calls), a ``period`` that contradicts ``tau``.
     """
+    from ._progress import Progress
+
+    delay = 0.0 if progress is True else float(progress or 0.0)
+    with Progress(5, "analyze", progress is not False and progress is not None, delay=delay) as bar:
+        return _analyze(dtheta, tau, period, n_values, m_curve, noise, truth, repair, coverage, bar)
+
+
+def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: int, noise: NoiseModel | None,
+             truth: NoiseModel | None, repair: bool, coverage: float, bar: Any) -> Analysis:
+    """:func:`analyze`, its steps shown on ``bar``."""
     loaded: tuple[str, ...] = ()
     lines = None
     if tau is None:
@@ -545,6 +552,7 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
     t = as_pattern(tau, d.size)
     if noise is not None and not isinstance(noise, NoiseModel):
         raise TypeError(f"noise must be a NoiseModel, got {type(noise).__name__}")
+    bar.stage("health check")
     health = check_record(d, t, period=period, lines=lines)
     if period is not None:
         period = as_int(period, "period", minimum=1)
@@ -583,10 +591,10 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
             m_arg = [_ma_m(int(n), period) for n in ns]
             warnings.append(f"moving-average curve: m = {m_curve} does not fit n = {int(np.min(ns))}; "
                             "used the exact optimal m of each n instead")
-        _step(progress, f"variance curves: mean and moving average (m = {m_used or 'per n'}), n = {ns[0]}..{ns[-1]}")
+        bar.stage(f"variance curves, n = {ns[0]}..{ns[-1]}")
         mean_curve = variance_curve(dl, tl, ns)
         ma_curve = variance_curve(dl, tl, ns, method="moving_average", m=m_arg)
-        _step(progress, "fits: eq 5 (Tables 1-2) and the exact design")
+        bar.stage("fits: eq 5 (Tables 1-2) and the exact design")
         try:
             # the covariance of each curve's points once, for both of its fits
             from .noise import _physical, points_covariance
@@ -600,11 +608,11 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
         except ValueError as e:  # e.g. a noise-free record: variances of 0
             table1 = table2 = exact_mean = exact_ma = None
             warnings.append(f"noise fit skipped: {e}")
-    _step(progress, "static rate: the record's own noise and every estimator that applies")
+    bar.stage("the record's own noise and the static rates")
     estimates, own, noise_used, source, notes = static_rates(d, t, period, noise, coverage,
                                                              None if repaired is None else segments)
     warnings += notes
-    _step(progress, "Allan deviation of the period-averaged rate")
+    bar.stage("Allan deviation")
     allan_fit = allan_dev = None
     taus, adev, tau0 = np.array([]), np.array([]), float("nan")
     try:
@@ -629,6 +637,66 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
         noise_used=noise_used, noise_source=source, health=health, repair=repaired, warnings=tuple(warnings),
         record_noise=own,
     )
+
+
+@dataclass(frozen=True, eq=False)
+class BatchItem(Serial):
+    """One record of :func:`analyze_batch`: where it came from, its analysis, or the reason
+    it has none (the first line of the error: a glitch's row, a bad file's line)."""
+
+    source: str
+    analysis: Analysis | None
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.analysis is not None
+
+
+def analyze_batch(sources: Iterable[Any], *, progress: bool | float = False, **kwargs: Any) -> list[BatchItem]:
+    """:func:`analyze` of many records, one :class:`BatchItem` each; a record that fails is
+    reported in its item and the others go on (a Ctrl-C stops them all).
+
+    Parameters
+    ----------
+    sources : iterable of path, Record or DataFrame
+        Record files (read by :func:`rbrlg.load_record`), records or frames.
+    progress : bool or float
+        A progress bar over the records on stderr (a number: seconds before it shows).
+    **kwargs
+        For :func:`analyze` (``noise=``, ``repair=``, ...).
+
+    Returns
+    -------
+    list of BatchItem
+
+    Examples
+    --------
+    >>> items = rbrlg.analyze_batch(["a.csv", "b.csv"], noise=noise)   # doctest: +SKIP
+    >>> [i.analysis.estimate("BLUE").rate for i in items if i.ok]      # doctest: +SKIP
+    """
+    import os
+
+    from ._progress import Progress
+    from .io import Record, load_record
+
+    items = list(sources)
+    delay = 0.0 if progress is True else float(progress or 0.0)
+    out: list[BatchItem] = []
+    with Progress(len(items), "analyze", progress is not False and progress is not None, unit="record",
+                  delay=delay) as bar:
+        for source in items:
+            name = source.source if isinstance(source, Record) else (
+                "DataFrame" if is_dataframe(source) else os.fspath(source))
+            try:
+                record = source if isinstance(source, Record) or is_dataframe(source) else load_record(source)
+                out.append(BatchItem(str(name), analyze(record, **kwargs)))
+            except KeyboardInterrupt:
+                raise
+            except (ValueError, TypeError, OSError, MemoryError) as e:
+                out.append(BatchItem(str(name), None, str(e).splitlines()[0] if str(e) else type(e).__name__))
+            bar.advance(1)
+    return out
 
 
 def summary(analysis: Analysis) -> str:

@@ -68,9 +68,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--version", action="version", version=f"rbrlg {_version()}")
     common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS,
+                        help="no progress bar (shown on a terminal for work past about 2 s)")
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                         help="show the full traceback on errors")
     p.add_argument("--debug", action="store_true", default=False, help="show the full traceback on errors")
+    p.add_argument("--quiet", action="store_true", default=False,
+                   help="no progress bar (shown on a terminal for work past about 2 s)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     d = sub.add_parser("demo", parents=[common], help="simulate a record like the paper's, analyse it and write a report",
@@ -202,15 +206,19 @@ def _noise(text: str) -> NoiseModel:
 
 
 class _Steps:
-    """Progress lines on a terminal's stderr."""
+    """Whether the work shows progress (a bar on a terminal's stderr for work past ~2 s; never
+    with --quiet): the analysis draws it; step texts are for the --debug trace."""
 
     def __init__(self, quiet: bool = False) -> None:
-        self.on = sys.stderr.isatty() and not quiet
+        from ._progress import terminal
+
+        from ._progress import DELAY
+
+        self.on: bool | float = DELAY if terminal(quiet) else False
         self.t0 = time.perf_counter()
 
     def __call__(self, text: str) -> None:
-        if self.on:
-            print(f"[{time.perf_counter() - self.t0:5.1f} s] {text}", file=sys.stderr, flush=True)
+        pass
 
 
 def _figures(analysis: Analysis, out: str, comparison: EstimatorComparison | None, force: bool) -> dict[str, str]:
@@ -255,7 +263,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     as_count(args.n, "--n")
     _check_out_dir(args.out, args.force)
-    step = _Steps()
+    step = _Steps(quiet=args.quiet)
     step(f"simulating {args.n} mark passes of the rate-table instrument (seed {args.seed})")
     rec = simulate_rate_table(args.n, bias_corr_time=1.0, seed=args.seed)
     paper = PAPER_TABLE1[1, 1]
@@ -362,7 +370,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         return _analyze_batch(files, args, noise)
     if args.out:
         _check_out_dir(args.out, args.force)
-    step = _Steps(quiet=args.json)
+    step = _Steps(quiet=args.json or args.quiet)
     rec, result = _analyze_one(files[0], args, noise, step)
     text = json.dumps(result.to_dict()) if args.json else format_analysis(result)
     lines = [text]
@@ -404,10 +412,14 @@ def _analyze_batch(files: list[str], args: argparse.Namespace, noise: NoiseModel
     out = OutputDir(args.out, force=args.force) if args.out else None
     if out is not None:
         out.check(["summary.json", "summary.csv"])
-    step = _Steps(quiet=True)
+    from ._progress import Progress, terminal
+
+    step = _Steps(quiet=True)  # one bar over the files, none per file
     rows = []
     used = set()
+    bar = Progress(len(files), "analyze", terminal(args.quiet or args.json), unit="file")
     for path in files:
+        bar.advance(0)
         try:
             rec, result = _analyze_one(path, args, noise, step)
             if out is not None:
@@ -425,6 +437,8 @@ def _analyze_batch(files: list[str], args: argparse.Namespace, noise: NoiseModel
             if args.debug:
                 raise
             rows.append(_summary_row(path, error=_message(e).splitlines()[0]))
+        bar.advance(1)
+    bar.close()
     if out is not None:
         out.write("summary.json", json.dumps(rows, indent=2).encode("utf-8"))
         text = io.StringIO(newline="")

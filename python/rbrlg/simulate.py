@@ -6,7 +6,6 @@ from __future__ import annotations
 import importlib
 import math
 import secrets
-import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, NamedTuple, cast, overload
@@ -238,39 +237,6 @@ MAX_MC_SAMPLES = 10**12
 MAX_DASK_TASKS = 100_000
 
 
-class _Progress:
-    """tqdm when it is installed (notebook-aware), else a line on a terminal's stderr."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.done = total, 0
-        self.bar: Any = None
-        self.enabled = enabled
-        if not enabled:
-            return
-        try:
-            from tqdm.auto import tqdm
-
-            self.bar = tqdm(total=total, unit="rep", unit_scale=True, desc="monte_carlo")
-        except ImportError:
-            self.bar = None
-
-    def update(self, k: int) -> None:
-        self.done += k
-        if not self.enabled:
-            return
-        if self.bar is not None:
-            self.bar.update(k)
-        elif sys.stderr.isatty():
-            sys.stderr.write(f"\rmonte_carlo: {100 * self.done / self.total:5.1f}% of {self.total} reps")
-            sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-        elif self.enabled and sys.stderr.isatty():
-            sys.stderr.write("\n")
-
-
 def monte_carlo(n: int, *, tau: TauLike, noise: NoiseModel, methods: str | Iterable[str] = ("mean", "moving_average", "blue"),
                 reps: int, seed: Seed = None, m: int | None = None, bias_corr_time: float | None = None,
                 quantization: Quantization = "gauss", progress: bool | None = None) -> MonteCarloResult:
@@ -329,14 +295,17 @@ def monte_carlo(n: int, *, tau: TauLike, noise: NoiseModel, methods: str | Itera
     total_blocks = -(-reps // block)
     chunk = max(1, int(2e7 // (block * n)))
     show = callable(progress) or bool(progress) or (progress is None and reps * n > 2e8)
-    bar = _Progress(reps, show and not callable(progress))
+    from ._progress import Progress
+
+    bar = Progress(reps, "monte_carlo", show and not callable(progress), unit="rep", delay=0.0)
     parts = []
     try:
         for first in range(0, total_blocks, chunk):
             k = min(chunk, total_blocks - first)
             parts.append(_rbrlg.monte_carlo_blocks(*args, w, reps, seed, first, k))
+            before = min(reps, first * block)
             done = min(reps, (first + k) * block)
-            bar.update(done - bar.done)
+            bar.advance(done - before)
             if callable(progress):
                 progress(done, reps)
     finally:
