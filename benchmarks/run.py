@@ -95,7 +95,8 @@ def same(rtol=1e-10):
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="small sizes, one repetition")
-    groups = ("batch", "curve", "simulate", "monte_carlo", "allan", "family", "family_ci")
+    groups = ("batch", "curve", "simulate", "monte_carlo", "allan", "family", "family_ci", "analyze", "pipeline",
+              "load", "limit")
     p.add_argument("--only", nargs="+", choices=groups, default=groups, help="run only these groups")
     p.add_argument("--back-to-back", action="store_true",
                    help="no pause between timed calls (the loop regime) instead of each call from rest")
@@ -130,6 +131,14 @@ def main():
         family(q, rep, rng)
     if "family_ci" in args.only:
         family_ci(q, rep, rng)
+    if "analyze" in args.only:
+        analyze_parts(q)
+    if "pipeline" in args.only:
+        pipeline(q)
+    if "load" in args.only:
+        load(q)
+    if "limit" in args.only:
+        simulation_limit(q)
     return 0
 
 
@@ -364,6 +373,170 @@ def family_ci(q, rep, rng):
             case(f"{kind} octave + intervals, {size} samples", lambda fn=fn, y=y: ours(fn, y),
                  [(f"allantools.{kind} + CI per tau", lambda kind=kind, peer=peer, y=y: theirs(kind, peer, y), 1)],
                  1 if size > 2 * 10**6 else rep, close)
+
+
+def _record(n, seed=5):
+    """An RBRLG record of n intervals: the paper's interval pattern and noise (eq 1)."""
+    t = np.resize(PATTERN, n)
+    return rbrlg.simulate(n, tau=t, omega0=7.1, noise=NOISE, seed=seed), t
+
+
+def _parts(d, t):
+    """What analyze computes, without any uncertainty: its two variance curves, the rates of
+    the estimators that need no noise model, and the Allan deviation with its intervals."""
+    from rbrlg.analysis import _ma_m, default_n_values
+
+    ns = default_n_values(d.size, 4)
+    mean_curve = rbrlg.variance_curve(d, t, ns)
+    ma_curve = rbrlg.variance_curve(d, t, ns, method="moving_average", m=13)
+    m = _ma_m(d.size, 4)
+    rates = [rbrlg.mean_rate(d, t), rbrlg.moving_average_rate(d, t, m),
+             rbrlg.weighted_rate(d, t, rbrlg.weights(d.size, "parabolic"))]
+    y, tau0 = rbrlg.rate_series(d, t, 4)
+    dev = rbrlg.allan_deviation(y, tau0, "octave")
+    return mean_curve, ma_curve, rates, dev
+
+
+def analyze_parts(q):
+    """analyze end to end against its own parts without the uncertainty (target: at most 3x),
+    and its peak memory a sample (target at 1.2e7: at most 64 B a sample above the record)."""
+    print("\nanalyze against its parts (curves, rates, Allan with intervals), one call each from rest")
+    print(f"{'samples':>10} {'analyze ms':>11} {'parts ms':>10} {'analyze/parts':>14} {'peak B/sample':>14}")
+    for n in ((12_000, 120_000) if q else (12_000, 120_000, 1_200_000, 12_000_000)):
+        d, t = _record(n)
+        repeat = 1 if q or n >= 10**7 else (3 if n >= 10**6 else 5)
+        t_an, m_an, a = measure(lambda: rbrlg.analyze(d, t), repeat)
+        t_pa, _, p = measure(lambda: _parts(d, t), repeat)
+        # the same numbers where both compute them
+        same(1e-12)(a.mean_curve.variance, p[0].variance)
+        same(1e-12)(a.allan_deviation.dev, p[3].dev)
+        same(1e-12)(a.estimates[0].rate, p[2][0])
+        per = m_an * 2**20 / n
+        ROWS.append((f"analyze, {n} samples", "its parts", t_an, t_pa, t_pa / t_an, m_an, 0.0))
+        print(f"{n:>10} {t_an * 1e3:>11.1f} {t_pa * 1e3:>10.1f} {t_an / t_pa:>13.2f}x {per:>14.1f}", flush=True)
+
+
+def pipeline(q):
+    """analyze against the pipeline a user would otherwise write for the same report:
+    numpy segment variances for the two curves, scipy curve_fit for eq 5 with its covariance,
+    numpy rates, allantools' oadev of the period-averaged rate with its noise identification,
+    EDF and confidence interval per tau. The numbers both compute are checked equal."""
+    import allantools as at
+    from scipy.optimize import curve_fit
+
+    from rbrlg.analysis import default_n_values
+
+    n = 120_000 if q else 1_200_000
+    d, t = _record(n, seed=6)
+    ns = default_n_values(n, 4)
+
+    def ma_w(k, m=13):
+        i = np.arange(1, k + 1)
+        return np.minimum(np.minimum(i, m), np.minimum(k - m + 1, k + 1 - i)).astype(float)
+
+    def eq5(T, b2, r2, q2):
+        return b2 + r2 / T + 2 * q2 / T**2
+
+    def theirs():
+        curves = []
+        for weights_of in (lambda k: np.ones(k), ma_w):
+            v, T, seg = [], [], []
+            for k in ns:
+                s = n // k
+                w = weights_of(int(k))
+                X, TT = d[: s * k].reshape(s, k), t[: s * k].reshape(s, k)
+                v.append(np.var(X @ w / (TT @ w), ddof=1))
+                T.append(TT.sum(axis=1).mean())
+                seg.append(s)
+            v, T, seg = map(np.array, (v, T, seg))
+            fit = curve_fit(eq5, T, v, p0=(v[-1] / 2, v[0] * T[0] / 2, 0.0), sigma=v * np.sqrt(2 / (seg - 1)),
+                            bounds=(0, np.inf))
+            curves.append((v, fit))
+        rates = [d.sum() / t.sum()]
+        y = d[: n // 4 * 4].reshape(-1, 4).sum(axis=1) / t[: n // 4 * 4].reshape(-1, 4).sum(axis=1)
+        tau0 = t[: n // 4 * 4].reshape(-1, 4).sum(axis=1).mean()
+        x = at.frequency2phase(y, 1 / tau0)
+        taus, dev, _, _ = at.oadev(y, rate=1 / tau0, data_type="freq", taus="octave")
+        bounds, alpha = [], 0
+        for tau, dv in zip(taus, dev):
+            m = int(round(tau / tau0))
+            try:
+                alpha = at.autocorr_noise_id(x, m, data_type="phase")[0]
+            except NotImplementedError:
+                pass
+            try:
+                edf = at.edf_greenhall(alpha=alpha, d=2, m=m, N=len(x), overlapping=True, modified=False)
+            except NotImplementedError:  # a case allantools lacks
+                edf = at.edf_greenhall(alpha=0, d=2, m=m, N=len(x), overlapping=True, modified=False)
+            bounds.append(at.confidence_interval(dv, edf))
+        return curves, rates, dev, bounds
+
+    def check(a, b):
+        curves, rates, dev, _ = b
+        same(1e-6)(a.mean_curve.variance, curves[0][0])
+        same(1e-6)(a.ma_curve.variance, curves[1][0])
+        same(1e-9)(a.estimates[0].rate, rates[0])
+        same(1e-9)(a.allan_deviation.dev, dev)
+
+    case(f"pipeline: analyze, {n} samples", lambda: rbrlg.analyze(d, t),
+         [("numpy curves + curve_fit + allantools CI", theirs, 1)], 1 if q else 3, check)
+
+
+def load(q):
+    """load_record of a CSV against pandas.read_csv of the same file (its correctly rounded
+    parser, so the numbers can be compared bit for bit); peak memory against the two arrays."""
+    import tempfile
+
+    import pandas as pd
+
+    n = 200_000 if q else 2_000_000
+    rng = np.random.default_rng(7)
+    tau = np.resize(PATTERN * 3600, n) * (1 + 1e-7 * rng.normal(size=n))
+    dtheta = rng.normal(7.1, 1.0, n) * tau / 3600
+    with tempfile.TemporaryDirectory() as folder:
+        path = os.path.join(folder, "record.csv")
+        with open(path, "w") as f:
+            f.write("tau [s],dtheta [deg]\n")
+            np.savetxt(f, np.column_stack([tau, dtheta]), fmt="%.17g", delimiter=",")
+
+        def check(rec, df):
+            if not (np.array_equal(rec.tau, df["tau [s]"].to_numpy() / 3600)
+                    and np.array_equal(rec.dtheta, df["dtheta [deg]"].to_numpy())):
+                raise AssertionError("load_record and pandas read different numbers")
+
+        case(f"load_record, CSV of {n} rows", lambda: rbrlg.load_record(path),
+             [("pandas.read_csv (round_trip)", lambda: pd.read_csv(path, float_precision="round_trip"), 1)],
+             1 if q else 5, check)
+        _, peak, _ = measure(lambda: rbrlg.load_record(path), 1)
+        print(f"   load_record peak: {peak * 2**20 / (16 * n):.2f}x the two arrays")
+
+
+def simulation_limit(q):
+    """The simulation against its limit: the generator alone (standard normals of one
+    stream, per core) and the store bandwidth of the output (a new array written once)."""
+    from rbrlg import _rbrlg
+
+    cores = os.cpu_count() or 1
+    k = 4_000_000 if q else 32_000_000
+    t_gen, _, _ = measure(lambda: _rbrlg.standard_normals(k, 1), 1 if q else 5)
+    t_store, _, _ = measure(lambda: np.full(k, 1.0), 1 if q else 5)
+    per_core = k / t_gen
+    print(f"\nsimulation limit: the generator {per_core / 1e6:.0f}e6 normals/s a core ({cores} cores), "
+          f"store {8 * k / t_store / 1e9:.1f} GB/s")
+    reps, n = (10_000, 160) if q else (100_000, 160)
+    tau160 = np.resize(PATTERN, n)
+    for label, call, normals, samples, threads in (
+            (f"simulate({n}, reps={reps})", lambda: rbrlg.simulate(n, tau=tau160, omega0=7.1, noise=NOISE, reps=reps, seed=3),
+             2 * reps * n + reps, reps * n, cores),
+            (f"simulate({16_000_000 // (8 if q else 1)}), one record",
+             lambda: rbrlg.simulate(16_000_000 // (8 if q else 1), tau=np.resize(PATTERN, 16_000_000 // (8 if q else 1)),
+                                    omega0=7.1, noise=NOISE, seed=3),
+             2 * 16_000_000 // (8 if q else 1), 16_000_000 // (8 if q else 1), cores)):
+        t_sim, _, _ = measure(call, 1 if q else 5)
+        limit = normals / (per_core * threads) + 8 * samples / (8 * k / t_store)
+        ROWS.append((label, "generator + store limit", t_sim, limit, limit / t_sim, 0.0, 0.0))
+        print(f"{label:<44} {t_sim * 1e3:>10.1f} ms, limit {limit * 1e3:.1f} ms: {t_sim / limit:.2f}x the limit",
+              flush=True)
 
 
 if __name__ == "__main__":

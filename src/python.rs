@@ -358,6 +358,17 @@ fn simulate_records<'py>(
         .into_pyarray(py))
 }
 
+/// `n` standard normals of one stream: the generator alone (the benchmark's limit).
+#[pyfunction]
+fn standard_normals<'py>(
+    py: Python<'py>,
+    n: usize,
+    seed: u64,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let data = py.detach(|| simulate::standard_normals(n, seed))?;
+    Ok(data.into_pyarray(py))
+}
+
 /// Per-block (count, mean, m2) of every method: shape (n_blocks, methods, 3).
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
@@ -728,6 +739,13 @@ fn edf_white_pm_fm(m: usize, n_phase: usize, ratio: f64) -> PyResult<f64> {
     Ok(crate::stability::edf_white_pm_fm(m, n_phase, ratio)?)
 }
 
+/// The white-FM skewness factor of an overlapping block variance (docs/theory.md,
+/// "Confidence of a deviation").
+#[pyfunction]
+fn skew_white_fm_blocks(coeffs: Vec<f64>, m: usize, n_phase: usize) -> PyResult<f64> {
+    Ok(crate::stability::skew_white_fm_blocks(&coeffs, m, n_phase)?)
+}
+
 /// Greenhall's equivalent degrees of freedom at each `(alpha, m)` pair.
 #[pyfunction]
 fn edf_greenhall(
@@ -1052,6 +1070,8 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(oadev, m)?)?;
     m.add_function(wrap_pyfunction!(edf_greenhall, m)?)?;
     m.add_function(wrap_pyfunction!(edf_white_pm_fm, m)?)?;
+    m.add_function(wrap_pyfunction!(skew_white_fm_blocks, m)?)?;
+    m.add_function(wrap_pyfunction!(standard_normals, m)?)?;
     m.add_function(wrap_pyfunction!(interval_scan, m)?)?;
     m.add_function(wrap_pyfunction!(repeated_rows, m)?)?;
     m.add_function(wrap_pyfunction!(spike_scan, m)?)?;

@@ -174,6 +174,17 @@ pub fn block_rng(seed: u64, block: u64) -> Xoshiro256PlusPlus {
     Xoshiro256PlusPlus::seed_from_u64(z ^ (z >> 31))
 }
 
+/// `n` standard normals of one stream (`block_rng(seed, 0)`): the generator alone, the
+/// limit a simulation is measured against (benchmarks/run.py).
+pub fn standard_normals(n: usize, seed: u64) -> Result<Vec<f64>> {
+    let mut out = zeros("n", n)?;
+    let mut rng = block_rng(seed, 0);
+    for slot in out.iter_mut() {
+        *slot = standard_normal(&mut rng);
+    }
+    Ok(out)
+}
+
 fn check_reps(reps: usize) -> Result<()> {
     if reps == 0 {
         return Err(Error::invalid("reps", "must be >= 1"));

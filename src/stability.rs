@@ -680,15 +680,116 @@ pub struct Confidence {
 /// `sqrt(edf / chi2_{(1+level)/2})` and `sqrt(edf / chi2_{(1-level)/2})` (NIST SP 1065
 /// eq 45).
 pub fn interval_factors(edf: f64, level: f64) -> Result<(f64, f64)> {
+    interval_factors_skewed(edf, 1.0, level)
+}
+
+/// Largest averaging factor at which `skew_white_fm_blocks` sums exactly; beyond it the
+/// factor is computed at this `m` with the terms scaled to the same span ratio (the
+/// autocovariance is piecewise linear in `k / m`, so the sums are Riemann sums that have
+/// converged: 0.3 % between m = 64 and 256 at equal span ratio).
+const SKEW_EXACT_M: usize = 64;
+
+/// The skewness factor `g = skewness / sqrt(8 / edf)` of an overlapping variance of
+/// discrete white FM (blocks `coeffs`, as `edf_white_fm_blocks`): 1 for a chi-square,
+/// 1.1-1.36 for these sums of correlated squares. With the terms' autocovariance `r_k` and
+/// `T` terms, `kappa_2 = 2 sum_a (T - |a|) r_a^2` and `kappa_3 = 8 sum_{a,b} r_a r_b
+/// r_{a+b} (T - span(0, a, a + b))` (docs/theory.md, "Confidence of a deviation"): O((B m)^2)
+/// up to `SKEW_EXACT_M`.
+pub fn skew_white_fm_blocks(coeffs: &[f64], m: usize, n_phase: usize) -> Result<f64> {
+    let blocks = coeffs.len();
+    if m == 0 || n_phase < blocks * m + 2 {
+        return Err(Error::invalid(
+            "m",
+            format!(
+                "averaging factor {m} needs at least {} phase points, got {n_phase}",
+                blocks * m + 2
+            ),
+        ));
+    }
+    let terms = n_phase - blocks * m;
+    let (m, terms) = if m > SKEW_EXACT_M {
+        let t = (terms as f64 * SKEW_EXACT_M as f64 / m as f64).round() as usize;
+        (SKEW_EXACT_M, t.max(1))
+    } else {
+        (m, terms)
+    };
+    let a: Vec<f64> = (0..=blocks)
+        .map(|q| {
+            (0..blocks.saturating_sub(q))
+                .map(|b| coeffs[b] * coeffs[b + q])
+                .sum()
+        })
+        .collect();
+    let lags = blocks * m;
+    // r_k for |k| < lags: (m - t) a_q + t a_{q+1}, k = q m + t
+    let r: Vec<f64> = (0..lags)
+        .map(|k| {
+            let (q, t) = (k / m, (k % m) as f64);
+            (m as f64 - t) * a[q] + t * a[q + 1]
+        })
+        .collect();
+    let rk = |k: i64| -> f64 {
+        let k = k.unsigned_abs() as usize;
+        if k < lags {
+            r[k]
+        } else {
+            0.0
+        }
+    };
+    let tf = terms as f64;
+    let span_count = |s: i64| (tf - s as f64).max(0.0);
+    let l = lags as i64;
+    let mut k2 = 0.0;
+    for d in (1 - l)..l {
+        k2 += span_count(d.abs()) * rk(d).powi(2);
+    }
+    let mut k3 = 0.0;
+    for x in (1 - l)..l {
+        let rx = rk(x);
+        if rx == 0.0 {
+            continue;
+        }
+        let (lo, hi) = ((1 - l - x).max(1 - l), (l - x).min(l));
+        for y in lo..hi {
+            let z = x + y;
+            let span = 0.max(x).max(z) - 0.min(x).min(z);
+            k3 += rx * rk(y) * rk(z) * span_count(span);
+        }
+    }
+    let k1 = tf * r[0];
+    let edf = 2.0 * k1 * k1 / (2.0 * k2);
+    let skew = 8.0 * k3 / (2.0 * k2).powf(1.5);
+    Ok(skew * (edf / 8.0).sqrt())
+}
+
+/// `(lo, hi)` factors of a deviation whose variance estimate has `edf` degrees of freedom
+/// and skewness factor `skew` (`g` of `skew_white_fm_blocks`; 1 gives `interval_factors`):
+/// the three-moment (Pearson) approximation `s^2 / sigma^2 ~ (1 - 1/g) + (g / edf)
+/// chi2_{edf / g^2}`, which holds the level where the chi-square of the same two moments
+/// covers 70-73 % for 68.3 % at EDF 4-10.
+pub fn interval_factors_skewed(edf: f64, skew: f64, level: f64) -> Result<(f64, f64)> {
     if !(level > 0.0 && level < 1.0) {
         return Err(Error::invalid(
             "confidence",
             format!("must be in (0, 1), got {level}"),
         ));
     }
-    let upper = crate::quantile::chi2_ppf(0.5 + level / 2.0, edf)?;
-    let lower = crate::quantile::chi2_ppf(0.5 - level / 2.0, edf)?;
-    Ok(((edf / upper).sqrt(), (edf / lower).sqrt()))
+    if !(skew.is_finite() && skew > 0.0) {
+        return Err(Error::invalid(
+            "skew",
+            format!("must be finite and > 0, got {skew}"),
+        ));
+    }
+    let nu = edf / (skew * skew);
+    let (shift, scale) = (1.0 - 1.0 / skew, skew / edf);
+    let q_hi = shift + scale * crate::quantile::chi2_ppf(0.5 + level / 2.0, nu)?;
+    let q_lo = shift + scale * crate::quantile::chi2_ppf(0.5 - level / 2.0, nu)?;
+    let hi = if q_lo > 0.0 {
+        (1.0 / q_lo).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    Ok(((1.0 / q_hi).sqrt(), hi))
 }
 
 /// The confidence at every averaging factor of `ms` (ascending) of a deviation of the
@@ -771,7 +872,21 @@ pub fn confidence(
                 estimator.modified,
             )?
         };
-        let (lo, hi) = interval_factors(edf, level)?;
+        // white FM outside Greenhall's mode: the exact skewness of the estimate (the
+        // total variance's terms are the Allan variance's on the reflected series, and
+        // share its factor: 1.29 in both at N = 1024, m = 16-256)
+        let skew = match blocks {
+            Some(c)
+                if !estimator.greenhall_only
+                    && alpha == 0
+                    && estimator.overlapping
+                    && n_phase >= c.len() * m + 2 =>
+            {
+                skew_white_fm_blocks(c, m, n_phase)?
+            }
+            _ => 1.0,
+        };
+        let (lo, hi) = interval_factors_skewed(edf, skew, level)?;
         Ok(Confidence {
             alpha,
             identified,
@@ -787,6 +902,69 @@ pub fn confidence(
 #[cfg(test)]
 mod mixture_tests {
     use super::*;
+
+    /// tr(G^3) and tr(G^2) of the terms' Gram matrix by the plain triple sum.
+    fn skew_brute(coeffs: &[f64], m: usize, n_phase: usize) -> f64 {
+        let blocks = coeffs.len();
+        let terms = n_phase - blocks * m;
+        let h: Vec<f64> = coeffs
+            .iter()
+            .flat_map(|&c| std::iter::repeat_n(c, m))
+            .collect();
+        let r = |k: usize| -> f64 {
+            if k >= h.len() {
+                0.0
+            } else {
+                (0..h.len() - k).map(|i| h[i] * h[i + k]).sum()
+            }
+        };
+        let g = |i: usize, j: usize| r(i.abs_diff(j));
+        let (mut t1, mut t2, mut t3) = (0.0, 0.0, 0.0);
+        for i in 0..terms {
+            t1 += g(i, i);
+            for j in 0..terms {
+                t2 += g(i, j) * g(j, i);
+                for k in 0..terms {
+                    t3 += g(i, j) * g(j, k) * g(k, i);
+                }
+            }
+        }
+        let (k2, k3) = (2.0 * t2, 8.0 * t3);
+        let edf = 2.0 * t1 * t1 / k2;
+        k3 / k2.powf(1.5) * (edf / 8.0).sqrt()
+    }
+
+    #[test]
+    fn skew_factor_equals_the_triple_sum() {
+        for coeffs in [&[-1.0, 1.0][..], &[1.0, -2.0, 1.0][..]] {
+            for (m, n_phase) in [(1usize, 30usize), (3, 40), (5, 17), (8, 60), (10, 33)] {
+                if n_phase < coeffs.len() * m + 2 {
+                    continue;
+                }
+                let got = skew_white_fm_blocks(coeffs, m, n_phase).unwrap();
+                let want = skew_brute(coeffs, m, n_phase);
+                assert!(
+                    (got / want - 1.0).abs() < 1e-10,
+                    "{coeffs:?} m {m}: {got} vs {want}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn skewed_factors_reduce_to_chi_square_ones() {
+        for edf in [1.5, 4.0, 30.0, 700.0] {
+            let (a, b) = interval_factors_skewed(edf, 1.0, 0.683).unwrap();
+            let lo = (edf / crate::quantile::chi2_ppf(0.5 + 0.683 / 2.0, edf).unwrap()).sqrt();
+            let hi = (edf / crate::quantile::chi2_ppf(0.5 - 0.683 / 2.0, edf).unwrap()).sqrt();
+            assert!((a / lo - 1.0).abs() < 1e-12 && (b / hi - 1.0).abs() < 1e-12);
+            // the skewed estimate's lower tail is bounded (by 1 - 1/g): the chi-square of
+            // the same two moments is too wide at both ends
+            let (c, d) = interval_factors_skewed(edf, 1.3, 0.683).unwrap();
+            assert!(c > a && d < b, "{edf}: {c} {d} vs {a} {b}");
+        }
+        assert!(interval_factors_skewed(4.0, f64::NAN, 0.683).is_err());
+    }
 
     #[test]
     fn white_pm_fm_edf_equals_the_sum_over_lags() {

@@ -188,3 +188,17 @@ def ieee952_rate(n, tau0, rng, *, Q=0.0, N=0.0, B=0.0, K=0.0):
     if K:
         y += np.cumsum(rng.normal(size=n)) * K * np.sqrt(tau0)
     return y
+
+
+def block_skew_factor(coeffs, m, n_samples):
+    """The skewness factor g = skewness / sqrt(8 / edf) of an overlapping block variance
+    of white FM (``n_samples`` unit rate samples, blocks ``coeffs`` of ``m``), from the
+    eigenvalues of the terms' Gram matrix: the estimate is sum_i lambda_i chi2_1."""
+    h = np.concatenate([np.full(m, float(c)) for c in coeffs])
+    terms = n_samples - len(coeffs) * m + 1
+    r = np.array([h[: h.size - k] @ h[k:] if k < h.size else 0.0 for k in range(terms)])
+    gram = r[np.abs(np.subtract.outer(np.arange(terms), np.arange(terms)))]
+    lam = np.linalg.eigvalsh(gram)
+    k1, k2, k3 = lam.sum(), 2 * (lam**2).sum(), 8 * (lam**3).sum()
+    edf = 2 * k1**2 / k2
+    return k3 / k2**1.5 * np.sqrt(edf / 8)

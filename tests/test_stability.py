@@ -10,6 +10,7 @@ import pytest
 from allantools import ci as at_ci
 
 import rbrlg
+import reference
 from rbrlg import _rbrlg
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
@@ -87,6 +88,38 @@ def test_intervals_cover_white_fm_at_their_level(rng):
     rate = inside / 1000
     assert np.all(np.abs(rate[edf >= 5] - 0.6827) <= 0.03), (rate, edf)
     assert np.all(edf[:-1] >= 5)
+
+
+@pytest.mark.parametrize("coeffs", [[-1.0, 1.0], [1.0, -2.0, 1.0]])
+@pytest.mark.parametrize(("n", "m"), [(1024, 1), (1024, 4), (300, 16), (1024, 64), (1024, 128), (1024, 256),
+                                      (1024, 300), (200, 64), (2000, 500)])
+def test_skew_factor_against_the_eigenvalues(coeffs, n, m):
+    # exact up to m = 64, beyond it computed at m = 64 with the same span ratio
+    if n + 1 < len(coeffs) * m + 2:
+        pytest.skip("too few samples")
+    want = reference.block_skew_factor(coeffs, m, n)
+    got = _rbrlg.skew_white_fm_blocks(coeffs, m, n + 1)
+    assert got == pytest.approx(want, rel=1e-10 if m <= 64 else 2e-3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["hadamard_deviation", "total_deviation", "allan_deviation"])
+def test_family_intervals_cover_white_fm_at_their_level(kind):
+    # 4000 white-FM series of 1024 (seed 24): for white FM the Hadamard and total variances
+    # equal the Allan variance 1/tau, so the truth lies in [lo, hi] in 68.27 % +- 3 % at every
+    # tau with EDF >= 5 (binomial sd 0.74 %: 4 sd, a tolerance that neither flakes nor hides
+    # the 62-73 % of the old EDF)
+    rng = np.random.default_rng(24)
+    series = 4000
+    inside = 0
+    for _ in range(series):
+        dev = getattr(rbrlg, kind)(rng.normal(size=1024), 1.0)
+        truth = 1 / np.sqrt(dev.taus)
+        inside = inside + ((dev.lo <= truth) & (truth <= dev.hi))
+    rate = inside / series
+    judged = dev.edf >= 5
+    assert judged.sum() >= 4, dev.edf
+    assert np.all(np.abs(rate[judged] - 0.6827) <= 0.03), (kind, rate, dev.edf)
 
 
 def test_deviation_fields_and_unpacking(rng):

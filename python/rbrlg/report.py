@@ -77,11 +77,13 @@ def format_analysis(analysis: Analysis, *, rate_unit: str = "°/h", time_unit: s
     rows = _rows(a)
     if rows and a.mean_curve is not None:
         lines += [f"variance curves: n = {a.mean_curve.n[0]}..{a.mean_curve.n[-1]} ({len(a.mean_curve)} points)", "",
-                  f"Noise, B² + σR²/T + 2σQ²/T² in ({rate_unit})², T in {time_unit}:"]
+                  f"Noise, B² + σR²/T + 2σQ²/T² in ({rate_unit})², T in {time_unit} "
+                  "((< x): a term the fit does not resolve, at its one-sided 95 % upper limit; "
+                  "(b2 n/d): B² not determined by curves this short):"]
         width = 48
         lines.append(f"  {'':<{width}} {'paper (RBRLG No. 1, exp. 1)':<34} this record")
         for label, paper, fit in rows:
-            lines.append(f"  {label:<{width}} {paper:<34} {fit.paper_form() if fit else ''}")
+            lines.append(f"  {label:<{width}} {paper:<34} {fit.paper_form(bounds=True) if fit else ''}")
     if a.truth is not None:
         lines.append(f"  {'true noise of the simulation':<48} {'':<34} {a.truth.paper_form(3)}")
     if a.table1 is not None and a.table2 is not None and a.table1.sigma_q2 > 0:

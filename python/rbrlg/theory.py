@@ -155,7 +155,7 @@ class NoiseModel:
         return NoiseModel(kept[0], kept[1], kept[2], stderr=tuple(stderr), covariance=cov, upper=tuple(upper),
                           b2_note=self.b2_note)
 
-    def paper_form(self, digits: int = 2) -> str:
+    def paper_form(self, digits: int = 2, *, bounds: bool = False) -> str:
         """The paper's table form, e.g. ``'2.1e-08 + 1.7e-08/T + 9.1e-10/T²'``.
 
         Parameters
@@ -163,10 +163,29 @@ class NoiseModel:
         digits : int, default 2
             Significant digits of the three coefficients ``b2``, ``sigma_r2`` and
             ``2 sigma_q2``.
+        bounds : bool, default False
+            Write a coefficient the fit does not resolve (see :meth:`resolved`) as its upper
+            limit, ``(< 1.4)``, and a ``b2`` the curve cannot determine as ``(b2 n/d)``, so
+            that no unresolved value reads as a measurement. A model without errors is
+            written as with ``bounds=False``.
+
+        Examples
+        --------
+        >>> NoiseModel(0.6, 3.2e-3, 1e-9, stderr=(0.44, 2e-4, 9e-9)).paper_form(bounds=True)
+        '(< 1.3) + 0.0032/T + (< 3.2e-08)/T²'
         """
         d = as_int(digits, "digits", minimum=1)
-        b2, r2, q2 = (f"{v:.{d}g}" for v in (self.b2, self.sigma_r2, 2 * self.sigma_q2))
-        return f"{b2} + {r2}/T + {q2}/T²"
+        values = (self.b2, self.sigma_r2, 2 * self.sigma_q2)
+        text = [f"{v:.{d}g}" for v in values]
+        if bounds and self.stderr is not None:
+            r = self.resolved()
+            for i, (kept, scale) in enumerate(zip((r.b2, r.sigma_r2, r.sigma_q2), (1.0, 1.0, 2.0))):
+                up = r.upper[i] if r.upper is not None else None
+                if i == 0 and self.b2_note is not None:
+                    text[i] = "(b2 n/d)"
+                elif kept == 0.0 and up is not None:
+                    text[i] = f"(< {scale * up:.{d}g})"
+        return f"{text[0]} + {text[1]}/T + {text[2]}/T²"
 
     def __str__(self) -> str:
         return self.paper_form()

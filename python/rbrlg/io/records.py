@@ -23,7 +23,7 @@ from .._serial import Serial
 
 from .. import units as _units
 from .._files import write_atomic
-from .._validate import as_float_array, check_alloc, is_dataframe
+from .._validate import as_float_array, as_int, check_alloc, is_dataframe
 
 if TYPE_CHECKING:
     import zipfile
@@ -67,9 +67,34 @@ class Record(Serial):
     lines: IntArray | int | None = field(default=None, repr=False)
 
     def line_of(self, row: int) -> int | None:
-        """The file line of data row ``row`` (1-based), or None for a record not from a CSV."""
+        """The file line of a data row.
+
+        Parameters
+        ----------
+        row : int
+            The data row, 1-based (row 1 is the first sample).
+
+        Returns
+        -------
+        int or None
+            Its 1-based line in the file, or None for a record not read from a CSV.
+
+        Raises
+        ------
+        ValueError
+            ``row`` outside ``1..n``.
+
+        Examples
+        --------
+        >>> Record(tau=np.ones(3), dtheta=np.zeros(3), lines=3).line_of(2)
+        4
+        """
+        r = as_int(row, "row", minimum=1)
+        if r > self.n:
+            raise ValueError(f"row must be in 1..{self.n}, got {r}")
         if self.lines is None:
             return None
+        row = r
         if isinstance(self.lines, (int, np.integer)):
             return int(self.lines) + row - 1
         return int(self.lines[row - 1])
