@@ -69,6 +69,23 @@ def measure(fn, repeat):
     return statistics.median(times), peak, out
 
 
+def fresh_peak(setup, call):
+    """Peak resident MB that ``call`` adds, in a fresh interpreter after ``setup`` (Python
+    source; ``run`` is this module): in this process the allocator keeps pages an earlier
+    call freed, which would hide the peak."""
+    import subprocess
+
+    script = (f"import sys; sys.path.insert(0, {os.path.dirname(os.path.abspath(__file__))!r})\n"
+              "import numpy as np, rbrlg, run\n"
+              f"{setup}\n"
+              "base = run._status('VmRSS')\n"
+              "with open('/proc/self/clear_refs', 'w') as f: f.write('5')\n"
+              f"{call}\n"
+              "print(run._status('VmHWM') - base)\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    return float(out.stdout.split()[-1])
+
+
 ROWS = []
 
 
@@ -405,8 +422,10 @@ def analyze_parts(q):
     for n in ((12_000, 120_000) if q else (12_000, 120_000, 1_200_000, 12_000_000)):
         d, t = _record(n)
         repeat = 1 if q or n >= 10**7 else (3 if n >= 10**6 else 5)
-        t_an, m_an, a = measure(lambda: rbrlg.analyze(d, t), repeat)
+        t_an, _, a = measure(lambda: rbrlg.analyze(d, t), repeat)
         t_pa, _, p = measure(lambda: _parts(d, t), repeat)
+        # warm: the modules analyze loads on first use are not the record's memory
+        m_an = fresh_peak(f"rbrlg.analyze(*run._record(12000)); d, t = run._record({n})", "rbrlg.analyze(d, t)")
         # the same numbers where both compute them
         same(1e-12)(a.mean_curve.variance, p[0].variance)
         same(1e-12)(a.allan_deviation.dev, p[3].dev)
@@ -482,6 +501,10 @@ def pipeline(q):
          [("numpy curves + curve_fit + allantools CI", theirs, 1)], 1 if q else 3, check)
 
 
+#: pandas' correctly rounded float parser: the default from pandas 3 (float_precision deprecated)
+_ROUND_TRIP: dict = {}
+
+
 def load(q):
     """load_record of a CSV against pandas.read_csv of the same file (its correctly rounded
     parser, so the numbers can be compared bit for bit); peak memory against the two arrays."""
@@ -489,6 +512,8 @@ def load(q):
 
     import pandas as pd
 
+    if int(pd.__version__.split(".")[0]) < 3:
+        _ROUND_TRIP["float_precision"] = "round_trip"
     n = 200_000 if q else 2_000_000
     rng = np.random.default_rng(7)
     tau = np.resize(PATTERN * 3600, n) * (1 + 1e-7 * rng.normal(size=n))
@@ -500,14 +525,15 @@ def load(q):
             np.savetxt(f, np.column_stack([tau, dtheta]), fmt="%.17g", delimiter=",")
 
         def check(rec, df):
-            if not (np.array_equal(rec.tau, df["tau [s]"].to_numpy() / 3600)
+            # the library's unit conversion: times the factor (rbrlg.units.TIME_UNITS["s"] = 1 / 3600)
+            if not (np.array_equal(rec.tau, df["tau [s]"].to_numpy() * (1.0 / 3600.0))
                     and np.array_equal(rec.dtheta, df["dtheta [deg]"].to_numpy())):
                 raise AssertionError("load_record and pandas read different numbers")
 
         case(f"load_record, CSV of {n} rows", lambda: rbrlg.load_record(path),
-             [("pandas.read_csv (round_trip)", lambda: pd.read_csv(path, float_precision="round_trip"), 1)],
+             [("pandas.read_csv (round_trip)", lambda: pd.read_csv(path, **_ROUND_TRIP), 1)],
              1 if q else 5, check)
-        _, peak, _ = measure(lambda: rbrlg.load_record(path), 1)
+        peak = fresh_peak(f"rbrlg.load_record({path!r})", f"rbrlg.load_record({path!r})")
         print(f"   load_record peak: {peak * 2**20 / (16 * n):.2f}x the two arrays")
 
 

@@ -1046,6 +1046,12 @@ fn chi2_sf(x: f64, df: f64) -> PyResult<f64> {
     Ok(crate::quantile::chi2_sf(x, df)?)
 }
 
+/// The F survival function (p-value of a residual sum on an estimated scale).
+#[pyfunction]
+fn f_sf(x: f64, d1: f64, d2: f64) -> PyResult<f64> {
+    Ok(crate::quantile::f_sf(x, d1, d2)?)
+}
+
 #[pymodule(gil_used = false)]
 fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(weighted_rates, m)?)?;
@@ -1080,6 +1086,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(deviation_confidence, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_ppf, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_sf, m)?)?;
+    m.add_function(wrap_pyfunction!(f_sf, m)?)?;
     m.add_function(wrap_pyfunction!(t_ppf, m)?)?;
     m.add_function(wrap_pyfunction!(curve_covariance, m)?)?;
     m.add_function(wrap_pyfunction!(record_noise, m)?)?;

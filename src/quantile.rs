@@ -115,6 +115,32 @@ pub fn chi2_sf(x: f64, df: f64) -> Result<f64> {
     })
 }
 
+/// The F survival function `P(F > x)` with `(d1, d2)` degrees of freedom (`d2` may be
+/// infinite: then `chi2_sf(d1 x, d1)`): the p-value of a residual sum whose scale was itself
+/// estimated on `d2` degrees of freedom.
+pub fn f_sf(x: f64, d1: f64, d2: f64) -> Result<f64> {
+    if !(d1.is_finite() && d1 > 0.0) {
+        return Err(Error::invalid(
+            "d1",
+            format!("must be finite and > 0, got {d1}"),
+        ));
+    }
+    if d2.is_nan() || d2 <= 0.0 {
+        return Err(Error::invalid("d2", format!("must be > 0, got {d2}")));
+    }
+    if x.is_nan() {
+        return Err(Error::invalid("x", "is NaN"));
+    }
+    if d2.is_infinite() {
+        return chi2_sf(d1 * x, d1);
+    }
+    Ok(if x <= 0.0 {
+        1.0
+    } else {
+        beta_inc(0.5 * d2, 0.5 * d1, d2 / (d2 + d1 * x))
+    })
+}
+
 /// The standard normal quantile (Acklam's rational approximation, relative 1e-9): only the
 /// starting point of the chi-square iteration.
 fn normal_ppf(p: f64) -> f64 {
@@ -362,6 +388,22 @@ pub fn t_ppf(p: f64, nu: f64) -> Result<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn f_survival_at_known_values() {
+        // F_{0.95}(2, 10) = 4.102821015130399, F_{0.99}(3, 20) = 4.938193382310538
+        assert!((f_sf(4.102_821_015_130_399, 2.0, 10.0).unwrap() - 0.05).abs() < 1e-10);
+        assert!((f_sf(4.938_193_382_310_538, 3.0, 20.0).unwrap() - 0.01).abs() < 1e-10);
+        // d2 -> inf: chi2 / d1
+        let chi = chi2_sf(6.0, 2.0).unwrap();
+        assert_eq!(f_sf(3.0, 2.0, f64::INFINITY).unwrap(), chi);
+        assert!((f_sf(3.0, 2.0, 1e9).unwrap() - chi).abs() < 1e-6);
+        assert!(
+            f_sf(1.0, 0.0, 3.0).is_err()
+                && f_sf(1.0, 2.0, -1.0).is_err()
+                && f_sf(f64::NAN, 2.0, 3.0).is_err()
+        );
+    }
 
     #[test]
     fn chi2_quantiles_at_known_values() {

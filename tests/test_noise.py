@@ -1,5 +1,6 @@
 """Variance curves, the eq 5 and exact-design fits, and the Allan deviation."""
 
+import math
 import allantools
 import numpy as np
 import pytest
@@ -281,6 +282,15 @@ def test_chi2_and_t_quantiles_match_scipy():
     assert chi2_sf(0.0, 3) == 1.0
     with pytest.raises(ValueError, match="df"):
         chi2_sf(1.0, 0.0)
+    from rbrlg._stats import f_sf
+
+    for d1 in (1, 2, 3.5, 10):
+        for d2 in (1, 2.5, 7, 40, 1000):
+            for x in (1e-3, 0.3, 1.0, 2.5, 10.0):
+                assert f_sf(x, d1, d2) == pytest.approx(stats.f.sf(x, d1, d2), rel=1e-8, abs=1e-14), (x, d1, d2)
+    assert f_sf(2.0, 3, math.inf) == pytest.approx(stats.chi2.sf(6.0, 3), rel=1e-12)
+    with pytest.raises(ValueError, match="d2"):
+        f_sf(1.0, 2, 0.0)
 
 
 def test_curve_std_intervals_cover_at_their_level():

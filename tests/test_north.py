@@ -156,3 +156,60 @@ def test_north_cli(tmp_path, capsys):
     assert "mirror" in capsys.readouterr().out
     assert main(["north", *files, "--positions", "0,90,180", "--latitude", "28.2"]) == 1
     assert "--positions" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [40, 160, 400])
+def test_own_noise_fix_covers_at_its_level(n):
+    # 1000 fixes at 4 positions, each rate's noise the gyro's own (pooled REML over the four
+    # records): azimuth +- azimuth_U(0.95) holds the truth 95 % +- 2.1 % (3 binomial sd of
+    # 0.69 %) where the fix has >= 10 dof; below, U is wide (>= 92.9 %, never narrow). The
+    # residual test (F on the stds' dof) stops a consistent fix at most 1 % + 3 sd (0.94 %).
+    rng = np.random.default_rng(2025)
+    positions = [0, 90, 180, 270]
+    inside, alarms, dofs = 0, 0, []
+    reps = 1000
+    for k in range(reps):
+        az = rng.uniform(0, 360)
+        recs = rbrlg.simulate_north(az, positions, latitude=LAT, n=n, noise=NOISE, seed=10000 + k,
+                                    bias=rng.normal(0, 0.01))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", NorthWarning)
+            fix = rbrlg.north_from_records(recs, positions, latitude=LAT)
+        inside += _angle_error(fix.azimuth, az) <= fix.azimuth_U(0.95)
+        alarms += fix.p_value is not None and fix.p_value < 0.01
+        dofs.append(fix.azimuth_dof)
+    cover = inside / reps
+    if np.median(dofs) >= 10:
+        assert abs(cover - 0.95) <= 0.021, (n, cover, np.median(dofs))
+    else:
+        assert cover >= 0.929, (n, cover, np.median(dofs))
+    assert alarms / reps <= 0.0194, (n, alarms / reps)
+
+
+def test_own_noise_fix_states_its_dof_and_U(tmp_path, capsys):
+    import json
+
+    from rbrlg.cli import main
+
+    recs = rbrlg.simulate_north(40.0, [0, 90, 180, 270], latitude=LAT, n=160, noise=NOISE, seed=5)
+    fix = rbrlg.north_from_records(recs, [0, 90, 180, 270], latitude=LAT)
+    assert 3 < fix.azimuth_dof < 200
+    stats = pytest.importorskip("scipy.stats")
+    assert fix.azimuth_U(0.9) == pytest.approx(stats.t.ppf(0.95, fix.azimuth_dof) * fix.azimuth_std, rel=1e-8)
+    assert "U = " in str(fix) and "dof" in str(fix)
+    # the residual test is F on the noise's dof: a 0.005 deg/h step on one rate (~15 of its
+    # std) is still caught
+    bad = [rbrlg.Record(r.tau, r.dtheta + 0.005 * r.tau * (i == 1)) for i, r in enumerate(recs)]
+    with pytest.warns(NorthWarning, match="inconsistent"):
+        rbrlg.north_from_records(bad, [0, 90, 180, 270], latitude=LAT)
+    files = []
+    for i, r in enumerate(recs):
+        files.append(str(tmp_path / f"p{i}.csv"))
+        rbrlg.save_record(files[-1], r.tau, r.dtheta)
+    assert main(["north", *files, "--positions", "0,90,180,270", "--latitude", str(LAT), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["azimuth_dof"] == pytest.approx(fix.azimuth_dof, rel=1e-9)
+    assert out["azimuth_U95"] == pytest.approx(fix.azimuth_U(), rel=1e-9)
+    with pytest.raises(ValueError, match="coverage"):
+        fix.azimuth_U(1.0)

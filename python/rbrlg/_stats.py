@@ -24,6 +24,12 @@ def chi2_sf(x: float, df: float) -> float:
     return _rbrlg.chi2_sf(float(x), float(df))
 
 
+def f_sf(x: float, d1: float, d2: float) -> float:
+    """``P(F > x)`` for an F variable on ``(d1, d2)`` degrees of freedom (``d2`` inf: the
+    chi-square ``chi2_sf(d1 x, d1)``; computed in Rust)."""
+    return _rbrlg.f_sf(float(x), float(d1), float(d2))
+
+
 def t_ppf(p: float, nu: float) -> float:
     """Student's t quantile with ``nu > 0`` degrees of freedom (``math.inf``: the normal),
     to relative 1e-9 (the regularised incomplete beta function inverted, in Rust)."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -679,33 +680,26 @@ def cmd_north(args: argparse.Namespace) -> int:
             fix = north_from_records([(r.dtheta, r.tau) for r in records], positions, latitude=args.latitude,
                                      method=args.method, noise=noise, tilt=args.tilt)
         else:
-            # each record's own noise (restricted maximum likelihood on the record, from 3
-            # samples up); a record without noise leaves equal weights with the covariance
-            # scaled by the residuals (needs 3 positions or more)
-            from .noise import record_noise
-
-            fitted: list[NoiseModel | None] = []
-            for r in records:
-                try:
-                    fitted.append(record_noise(r.dtheta, r.tau).model())
-                except ValueError:
-                    fitted.append(None)
-            usable = [nm for nm in fitted if nm is not None and (nm.sigma_r2 > 0 or nm.sigma_q2 > 0)]
-            if len(usable) == len(fitted):
+            # the gyro's own noise, pooled over its records (REML on each, from 3 samples up);
+            # records that show none leave equal weights with the covariance scaled by the
+            # residuals (needs 3 positions or more)
+            try:
                 fix = north_from_records([(r.dtheta, r.tau) for r in records], positions, latitude=args.latitude,
-                                         method=args.method, noise=usable, tilt=args.tilt)
-            else:
+                                         method=args.method, tilt=args.tilt)
+            except ValueError as e:
                 if positions.size < 3:
-                    raise ValueError("a record shows no noise to weigh it by and 2 positions leave no residuals to "
-                                     "scale by: pass --noise")
-                print("rbrlg: note: a record shows no noise: equal weights, the std from the residuals",
-                      file=sys.stderr)
+                    raise ValueError(f"{e}; and 2 positions leave no residuals to scale by: pass --noise") from None
+                print(f"rbrlg: note: {e}: equal weights, the std from the residuals", file=sys.stderr)
                 from .north import _record_rate
 
                 rates = [_record_rate(args.method, r.dtheta, r.tau) for r in records]
                 fix = north_finding(rates, positions, latitude=args.latitude, tilt=args.tilt)
     if args.json:
-        _print(json.dumps({"azimuth": fix.azimuth, "azimuth_std": fix.azimuth_std, "bias": fix.bias,
+        finite = math.isfinite(fix.azimuth_dof)
+        _print(json.dumps({"azimuth": fix.azimuth, "azimuth_std": fix.azimuth_std,
+                           "azimuth_dof": fix.azimuth_dof if finite else None,
+                           "azimuth_U95": fix.azimuth_U(0.95) if math.isfinite(fix.azimuth_std) else None,
+                           "bias": fix.bias,
                            "bias_std": fix.bias_std, "residuals": fix.residuals.tolist(), "chi2": fix.chi2,
                            "dof": fix.dof, "p_value": fix.p_value, "mirror": fix.mirror,
                            "warnings": list(fix.warnings)}, indent=1))

@@ -347,30 +347,30 @@ def _spikes(d: FloatArray, t: FloatArray, period: int | None) -> list[Glitch]:
                                  TAU_TOL, min(2 * r + 1, n), _CENTRE_SAMPLES)
     except ValueError:
         return out  # rates beyond the float range: no statistics to compare with
-    rows = list(map(int, cast("list[int]", scan["rows"])))
-    value = dict(zip(rows, cast("list[float]", scan["x"])))
+    rows = np.asarray(scan["rows"], dtype=np.int64)
+    xs = np.asarray(scan["x"], dtype=float)
+    alive = np.ones(rows.size, dtype=bool)
     total, squares, left = float(cast(float, scan["total"])), float(cast(float, scan["squares"])), n
     removed: list[int] = []
     stats: list[tuple[float, float]] = []
-    alive = rows
     count = 0
-    for i in range(r):
-        if left < 3 or not alive:
+    for i in range(min(r, rows.size)):
+        if left < 3:
             break
         mean = total / left
         var = (squares - total * total / left) / (left - 1)
         if not var > 0:
             break
-        sd = math.sqrt(var)
-        j = max(alive, key=lambda k: abs(value[k] - mean))
-        ratio = abs(value[j] - mean) / sd
-        removed.append(j)
+        k = int(np.argmax(np.where(alive, np.abs(xs - mean), -1.0)))
+        x = float(xs[k])
+        ratio = abs(x - mean) / math.sqrt(var)
+        removed.append(int(rows[k]))
         stats.append((ratio, float(limits[i])))
         if ratio > limits[i]:
             count = i + 1
-        alive.remove(j)
-        total -= value[j]
-        squares -= value[j] ** 2
+        alive[k] = False
+        total -= x
+        squares -= x * x
         left -= 1
     for j, (ratio, limit) in zip(removed[:count], stats[:count]):
         out.append(Glitch("spike", j + 1, f"rate dtheta/tau = {d[j] / t[j]:.6g} is {ratio:.3g} standard deviations "

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -15,7 +15,7 @@ from ._serial import Serial
 
 from ._validate import as_float, as_float_array, as_int
 from .simulate import EARTH_RATE
-from .theory import NoiseModel
+from .theory import NoiseModel, RecordNoise
 
 if TYPE_CHECKING:
     from ._typing import ArrayLike, FloatArray, Seed, TauLike
@@ -41,6 +41,9 @@ class NorthFix(Serial):
     azimuth : azimuth of the position-0 axis, clockwise from north, in [0, 360).
     azimuth_std : its standard deviation (linearised; inf where the positions do not
         resolve the azimuth: two opposite positions with the position-0 axis north or south).
+    azimuth_dof : the effective degrees of freedom of ``azimuth_std`` (Welch-Satterthwaite
+        over the rates' own degrees of freedom; ``K - 2`` when the std comes from the
+        residuals; inf for exactly known stds): :meth:`azimuth_U` uses Student's t on it.
     bias, bias_std : the gyro bias (deg/h) and its standard deviation.
     residuals : (K,) measured minus fitted rates, deg/h.
     chi2, dof : weighted residual sum of squares and its degrees of freedom (K - 2).
@@ -63,9 +66,48 @@ class NorthFix(Serial):
     covariance: FloatArray
     mirror: float | None
     warnings: tuple[str, ...]
+    azimuth_dof: float = math.inf
+
+    def azimuth_U(self, coverage: float = 0.95) -> float:
+        """The azimuth's expanded uncertainty at ``coverage``, deg: Student's t on
+        ``azimuth_dof`` times ``azimuth_std`` (the normal factor for exactly known stds).
+
+        Parameters
+        ----------
+        coverage : float, default 0.95
+            Two-sided coverage probability, in (0, 1).
+
+        Returns
+        -------
+        float
+            ``U``: the truth lies within ``azimuth ± U`` with probability ``coverage``.
+
+        Raises
+        ------
+        ValueError
+            ``coverage`` outside (0, 1).
+
+        Examples
+        --------
+        >>> pos = np.array([0.0, 90.0, 180.0, 270.0])
+        >>> c = rbrlg.EARTH_RATE * np.cos(np.radians(30.0))
+        >>> fix = rbrlg.north_finding(c * np.cos(np.radians(10 + pos)), pos, latitude=30.0, std=0.01)
+        >>> round(fix.azimuth_U() / fix.azimuth_std, 3)
+        1.96
+        """
+        from ._stats import t_ppf
+
+        level = as_float(coverage, "coverage")
+        if not 0.0 < level < 1.0:
+            raise ValueError(f"coverage must be in (0, 1), got {coverage!r}")
+        if not math.isfinite(self.azimuth_std):
+            return math.inf
+        return t_ppf(0.5 + level / 2, self.azimuth_dof) * self.azimuth_std
 
     def __str__(self) -> str:
-        lines = [f"azimuth {self.azimuth:.4f} ± {self.azimuth_std:.4f} deg (1 sigma)",
+        dof = "" if math.isinf(self.azimuth_dof) else f" on {self.azimuth_dof:.3g} dof"
+        lines = [f"azimuth {self.azimuth:.4f} ± {self.azimuth_std:.4f} deg (1 sigma; "
+                 f"U = {self.azimuth_U():.4f} deg at 95 %{dof})",
                  f"bias    {self.bias:.6g} ± {self.bias_std:.3g} deg/h",
                  f"chi2    {self.chi2:.3g} for {self.dof} dof" + (
                      "" if self.p_value is None else f" (p = {self.p_value:.3g})")]
@@ -132,7 +174,8 @@ def _earth_terms(latitude: float, tilt: float) -> tuple[float, float]:
 
 
 def north_finding(rates: ArrayLike, positions: ArrayLike, *, latitude: float, noise: NoiseModel | None = None,
-                  std: float | ArrayLike | None = None, tilt: float = 0.0) -> NorthFix:
+                  std: float | ArrayLike | None = None, tilt: float = 0.0, dof: float | ArrayLike | None = None
+                  ) -> NorthFix:
     """The azimuth and the gyro bias from static rates at several case positions.
 
     A horizontal sensitive axis at azimuth ``psi`` (clockwise from north) and elevation
@@ -160,6 +203,11 @@ def north_finding(rates: ArrayLike, positions: ArrayLike, *, latitude: float, no
         scaled by the residuals (needs K > 2).
     tilt : float, default 0
         Elevation of the sensitive axis above the horizontal, deg.
+    dof : float or array_like, shape (K,), optional
+        Effective degrees of freedom of each ``std`` (one for all or one per rate; > 0, inf
+        for a std known exactly): estimates from :func:`rbrlg.analyze` bring theirs. The
+        azimuth's (``NorthFix.azimuth_dof``) follows by Welch-Satterthwaite, the rates'
+        noise estimates taken as independent (one record each). Default: the stds are exact.
 
     Returns
     -------
@@ -169,7 +217,8 @@ def north_finding(rates: ArrayLike, positions: ArrayLike, *, latitude: float, no
     ------
     ValueError
         Fewer than 2 positions, repeated positions, mismatched lengths, non-finite rates,
-        ``|latitude| >= 90``, a non-positive ``std``, no ``std`` with only 2 positions.
+        ``|latitude| >= 90``, a non-positive ``std`` or ``dof``, no ``std`` with only 2
+        positions.
 
     Examples
     --------
@@ -185,6 +234,8 @@ def north_finding(rates: ArrayLike, positions: ArrayLike, *, latitude: float, no
         # estimates (RateEstimate of rbrlg.analyze): their std unless one is given
         if std is None and all(getattr(e, "std", None) is not None for e in rates):
             std = [e.std for e in rates]
+            if dof is None and all(getattr(e, "dof", None) is not None for e in rates):
+                dof = [e.dof for e in rates]
         rates = [e.rate for e in rates]
     if std is None and noise is not None:
         raise ValueError("noise: a rate's std depends on its record (length, intervals, estimator), which "
@@ -212,6 +263,42 @@ def north_finding(rates: ArrayLike, positions: ArrayLike, *, latitude: float, no
             raise ValueError(f"std must lie in {_SMALLEST:g}..{_LARGEST:g} deg/h (its square weights the fit), got "
                              f"{sigma.min():.3g}..{sigma.max():.3g}")
         scaled = False
+    dof_rates = None
+    if dof is not None:
+        if std is None:
+            raise ValueError("dof: degrees of freedom belong to given stds; pass std= too")
+        dof_rates = as_float_array(dof, "dof").ravel()
+        dof_rates = np.broadcast_to(dof_rates, r.shape) if dof_rates.size == 1 else dof_rates
+        if dof_rates.shape != r.shape or np.any(np.isnan(dof_rates)) or not np.all(dof_rates > 0):
+            raise ValueError(f"dof must be > 0 (inf for an exact std), one per rate or one for all ({r.size})")
+    dof_of = None if dof_rates is None else _independent_dof(sigma, dof_rates)
+    fix = _solve(r, theta, lat, tl, sigma, scaled, dof_of)
+    for w in fix.warnings:
+        warnings.warn(w, NorthWarning, stacklevel=2)
+    return fix
+
+
+#: ``(gain dA/dr_k, weights) -> (azimuth dof, dof of the stds' common scale)``.
+DofOf = Callable[["FloatArray"], tuple[float, float]]
+
+
+def _independent_dof(sigma: FloatArray, dof_rates: FloatArray) -> DofOf:
+    """Stds estimated independently, each on its ``dof_rates``: Welch-Satterthwaite for the
+    azimuth (``Var(A) = sum v_k``, ``v_k = (g_k sigma_k)^2``, on ``Var^2 / sum v_k^2 / nu_k``)
+    and for the residuals' scale (equal shares: ``K^2 / sum 1 / nu_k``)."""
+    def dof_of(gain: FloatArray) -> tuple[float, float]:
+        v = (gain * sigma) ** 2
+        finite = np.isfinite(dof_rates)
+        den = float(np.sum(np.where(finite, v**2 / np.where(finite, dof_rates, 1.0), 0.0)))
+        inv = float(np.sum(np.where(finite, 1.0 / np.where(finite, dof_rates, 1.0), 0.0)))
+        return (math.inf if den == 0.0 else float(np.sum(v)) ** 2 / den,
+                math.inf if inv == 0.0 else dof_rates.size**2 / inv)
+    return dof_of
+
+
+def _solve(r: FloatArray, theta: FloatArray, lat: float, tl: float, sigma: FloatArray, scaled: bool,
+           dof_of: DofOf | None) -> NorthFix:
+    """The weighted least-squares fix of validated inputs; its warnings listed, not issued."""
     c, s0 = _earth_terms(lat, tl)
     y = r - s0
     if (np.abs(y).max() + c) / sigma.min() > _LARGEST:
@@ -246,7 +333,7 @@ def north_finding(rates: ArrayLike, positions: ArrayLike, *, latitude: float, no
             break
     jac = np.column_stack([c * np.sin(a + th), -np.ones_like(th)])  # d(residual)/d(A, b)
     info = jac.T @ (wts[:, None] * jac)
-    dof = r.size - 2
+    resid_dof = r.size - 2
     chi2 = best_cost
     try:
         cov = np.linalg.inv(info)
@@ -256,25 +343,37 @@ def north_finding(rates: ArrayLike, positions: ArrayLike, *, latitude: float, no
         cov = np.full((2, 2), np.inf)
         warn.append("at this azimuth the positions do not resolve it (the rates do not change with A): "
                     "azimuth_std is infinite")
+    scale_dof = math.inf
     if scaled:
-        cov = cov * (chi2 / dof)
+        cov = cov * (chi2 / resid_dof)
+        azimuth_dof = float(resid_dof)
+    elif dof_of is None or not np.all(np.isfinite(cov)):
+        azimuth_dof = math.inf
+    else:
+        azimuth_dof, scale_dof = dof_of(_azimuth_gain(cov, jac, wts))
     cov = cov * np.array([[math.degrees(1) ** 2, math.degrees(1)], [math.degrees(1), 1.0]])
     p_value = None
-    if dof > 0 and not scaled:
-        from ._stats import chi2_sf
+    if resid_dof > 0 and not scaled:
+        from ._stats import f_sf
 
-        p_value = chi2_sf(chi2, dof)
+        # chi2 / dof is F on (dof, scale_dof) when the stds were estimated (chi2 / dof when exact)
+        p_value = f_sf(chi2 / resid_dof, resid_dof, scale_dof)
         if p_value < 0.01:
-            warn.append(f"the residuals are inconsistent with the stated std (chi2 = {chi2:.3g} for {dof} dof, "
-                        f"p = {p_value:.2g}): the noise is larger than stated, or the rates are not static")
-    for w in warn:
-        warnings.warn(w, NorthWarning, stacklevel=2)
+            on = "" if math.isinf(scale_dof) else f", the stds on {scale_dof:.3g} dof"
+            warn.append(f"the residuals are inconsistent with the stated std (chi2 = {chi2:.3g} for {resid_dof} dof"
+                        f"{on}, p = {p_value:.2g}): the noise is larger than stated, or the rates are not static")
     resid = y - c * np.cos(a + th) - b
     resid.setflags(write=False)
     cov.setflags(write=False)
     return NorthFix(azimuth=float(np.mod(math.degrees(a), 360.0)) % 360.0, azimuth_std=float(math.sqrt(cov[0, 0])),
-                    bias=float(b), bias_std=float(math.sqrt(cov[1, 1])), residuals=resid, chi2=float(chi2), dof=dof,
-                    p_value=p_value, covariance=cov, mirror=mirror, warnings=tuple(warn))
+                    bias=float(b), bias_std=float(math.sqrt(cov[1, 1])), residuals=resid, chi2=float(chi2), dof=resid_dof,
+                    p_value=p_value, covariance=cov, mirror=mirror, warnings=tuple(warn), azimuth_dof=azimuth_dof)
+
+
+def _azimuth_gain(cov: FloatArray, jac: FloatArray, wts: FloatArray) -> FloatArray:
+    """``dA / dr_k`` (radians per deg/h) of the weighted least-squares fix: the first row of
+    ``(J^T W J)^-1 J^T W`` (up to sign)."""
+    return np.asarray((cov @ (jac.T * wts))[0], dtype=float)
 
 
 def _refine(a: float, y: FloatArray, th: FloatArray, c: float, wts: FloatArray) -> float:
@@ -340,23 +439,13 @@ def _record_rate(method: str, dtheta: ArrayLike, tau: TauLike, period: int = 4) 
                                                 period)))
 
 
-def _record_std(method: str, dtheta: ArrayLike, tau: TauLike, noise: NoiseModel, period: int) -> tuple[float, float]:
-    """(rate, std without B²) of one record by ``method``."""
-    from .estimators import weighted_rate
-    from .theory import estimator_variance
-
-    d, t, w = _record_weights(method, dtheta, tau, noise, period)
-    model = NoiseModel(0.0, noise.sigma_r2, noise.sigma_q2)  # a bias common to all positions cancels
-    return float(weighted_rate(d, t, w)), math.sqrt(estimator_variance(w, t, model))
-
-
 def north_from_records(records: Sequence[Any], positions: ArrayLike, *, latitude: float,
                        method: Literal["mean", "moving_average", "blue"] = "blue",
-                       noise: NoiseModel | Sequence[NoiseModel],
+                       noise: NoiseModel | Sequence[NoiseModel] | None = None,
                        tilt: float = 0.0, period: int = 4) -> NorthFix:
-    """A fix from one record per position: each rate by ``method`` with its exact standard
-    deviation under ``noise`` (B² left out: a bias common to the positions is solved for),
-    then :func:`north_finding`.
+    """A fix from one record per position: each rate by ``method`` with its standard
+    deviation under the noise (B² left out: a bias common to the positions is solved for),
+    then :func:`north_finding`, the azimuth's degrees of freedom from the noise's.
 
     Parameters
     ----------
@@ -367,9 +456,13 @@ def north_from_records(records: Sequence[Any], positions: ArrayLike, *, latitude
     latitude : float
         deg.
     method : {"blue", "moving_average", "mean"}, default "blue"
-    noise : NoiseModel or sequence of NoiseModel
-        Noise of the records (deg/h, h, deg), one for all or one per record, e.g. fitted by
-        :func:`rbrlg.analyze`; it needs ``sigma_r2`` or ``sigma_q2`` (``b2`` is not used).
+    noise : NoiseModel or sequence of NoiseModel, optional
+        Noise of the records (deg/h, h, deg), one for all or one per record, e.g. from a
+        long record's fit; it needs ``sigma_r2`` or ``sigma_q2`` (``b2`` is not used). Its
+        covariance, when it has one, gives the azimuth's degrees of freedom (one model for
+        all: its error is common to every rate). Default: each record's own noise
+        (:func:`rbrlg.record_noise`), independent between records, so that
+        ``NorthFix.azimuth_U`` covers at its level even from short records.
     tilt : float, default 0
     period : int, default 4
         The moving average keeps windows of whole periods.
@@ -381,26 +474,98 @@ def north_from_records(records: Sequence[Any], positions: ArrayLike, *, latitude
     Raises
     ------
     ValueError
-        As :func:`north_finding`, and a records/positions count mismatch or a bad record.
+        As :func:`north_finding`, and a records/positions count mismatch, a bad record, a
+        record whose own noise cannot be estimated (fewer than 3 samples) or is zero.
+
+    Examples
+    --------
+    >>> recs = rbrlg.simulate_north(40.0, [0, 90, 180, 270], latitude=30.0, n=400,
+    ...                             noise=rbrlg.PAPER_TABLE1[1, 1], seed=1)
+    >>> fix = rbrlg.north_from_records(recs, [0, 90, 180, 270], latitude=30.0)
+    >>> abs(fix.azimuth - 40.0) < 5 * fix.azimuth_std, fix.azimuth_dof > 10
+    (True, True)
     """
+    from .estimators import weighted_rate
+    from .theory import design_sums, interval
+
     records = list(records)
     theta = _positions(positions, len(records))
-    noises: list[Any] = list(noise) if isinstance(noise, (list, tuple)) else [noise] * len(records)
-    if len(noises) != len(records):
-        raise ValueError(f"noise: one NoiseModel for all records or one per record ({len(records)}), got {len(noises)}")
-    for nm in noises:
-        if not isinstance(nm, NoiseModel):
-            raise TypeError(f"noise must be a NoiseModel (or one per record), got {type(nm).__name__}")
-        if not (nm.sigma_r2 > 0 or nm.sigma_q2 > 0):
+    pairs = [(rec.dtheta, rec.tau) if hasattr(rec, "dtheta") else tuple(rec) for rec in records]
+    per = as_int(period, "period", minimum=1)
+    if noise is None:
+        pooled: NoiseModel | RecordNoise = _pooled_noise(pairs)
+        noises: list[Any] = [pooled] * len(records)
+    else:
+        noises = list(noise) if isinstance(noise, (list, tuple)) else [noise] * len(records)
+        if len(noises) != len(records):
+            raise ValueError(f"noise: one NoiseModel for all records or one per record ({len(records)}), "
+                             f"got {len(noises)}")
+        for nm in noises:
+            if not isinstance(nm, NoiseModel):
+                raise TypeError(f"noise must be a NoiseModel (or one per record), got {type(nm).__name__}")
+        pooled = noise if isinstance(noise, NoiseModel) else noises[0]
+    shared = noise is None or isinstance(noise, NoiseModel)
+    rates, variances, sums, dofs = [], [], [], []
+    for (d, t), nm in zip(pairs, noises):
+        # a bias common to all positions cancels: b2 is left out
+        model = nm.model() if isinstance(nm, RecordNoise) else NoiseModel(0.0, nm.sigma_r2, nm.sigma_q2)
+        if not (model.sigma_r2 > 0 or model.sigma_q2 > 0):
             raise ValueError("noise: sigma_r2 = sigma_q2 = 0 gives every rate a zero std; the fix needs the "
                              "records' random-walk or latch noise")
-    rates, stds = [], []
-    for rec, nm in zip(records, noises):
-        d, t = (rec.dtheta, rec.tau) if hasattr(rec, "dtheta") else rec
-        r, s = _record_std(method, d, t, nm, as_int(period, "period", minimum=1))
-        rates.append(r)
-        stds.append(s)
-    return north_finding(np.array(rates), theta, latitude=latitude, std=np.array(stds), tilt=tilt)
+        d, t, w = _record_weights(method, d, t, model, per)
+        a, b = design_sums(w, t)
+        var = nm.variance(a, b) if isinstance(nm, RecordNoise) else model.sigma_r2 * a + model.sigma_q2 * b
+        if not var > 0:
+            raise ValueError("noise: a record's rate has no variance under the noise; pass noise=")
+        rates.append(float(weighted_rate(d, t, w)))
+        variances.append(var)
+        sums.append((a, b))
+        dofs.append(interval(var, (0.0, a, b), nm)[2])
+    std = np.sqrt(variances)
+    if not shared:
+        return north_finding(np.array(rates), theta, latitude=latitude, std=std, tilt=tilt, dof=np.array(dofs))
+    # one noise for every rate: its error is common to them, so the azimuth's dof comes from
+    # its covariance with the gradient of Var(A) = sum_k g_k^2 (sigma_r2 a_k + sigma_q2 b_k),
+    # the residuals' scale's from that of sum_k Var(r_k)
+    a_k, b_k, var_k = np.array([s[0] for s in sums]), np.array([s[1] for s in sums]), np.array(variances)
+
+    def common_dof(gain: FloatArray) -> tuple[float, float]:
+        v = gain**2
+        return (interval(float(v @ var_k), (0.0, float(v @ a_k), float(v @ b_k)), pooled)[2],
+                interval(float(var_k.sum()), (0.0, float(a_k.sum()), float(b_k.sum())), pooled)[2])
+
+    r = np.array(rates)
+    if not (np.all(np.isfinite(r)) and np.all(np.abs(r) <= _LARGEST)):
+        raise ValueError(f"records: their rates must be finite static rates within +-{_LARGEST:g} deg/h")
+    if np.any(std < _SMALLEST) or np.any(std > _LARGEST):
+        raise ValueError(f"noise: the rates' stds must lie in {_SMALLEST:g}..{_LARGEST:g} deg/h, got "
+                         f"{std.min():.3g}..{std.max():.3g}")
+    fix = _solve(r, theta, _latitude(latitude), _tilt(tilt), std, False, common_dof)
+    for text in fix.warnings:
+        warnings.warn(text, NorthWarning, stacklevel=2)
+    return fix
+
+
+def _pooled_noise(pairs: Sequence[tuple[Any, Any]]) -> RecordNoise:
+    """The gyro's white noise from all its records at once: the mean of each record's REML
+    estimate (untruncated, so unbiased), covariance ``sum C_k / K^2`` (independent records).
+    One noise for the gyro rather than one per record: a short record's own estimate is too
+    scattered for the t factor of a fix built on four of them."""
+    from .noise import record_noise
+
+    fits = []
+    for k, (d, t) in enumerate(pairs):
+        try:
+            fits.append(record_noise(d, t))
+        except ValueError as e:
+            raise ValueError(f"records[{k}]: its own noise cannot be estimated ({e}); pass noise=") from None
+    K = len(fits)
+    covs = [f.covariance for f in fits]
+    cov = None if any(c is None for c in covs) else np.sum([np.asarray(c) for c in covs], axis=0) / K**2
+    return RecordNoise(sigma_r2=float(np.mean([f.sigma_r2 for f in fits])),
+                       sigma_q2=float(np.mean([f.sigma_q2 for f in fits])), covariance=cov,
+                       dof=sum(f.dof for f in fits), samples=sum(f.samples for f in fits),
+                       fit_samples=sum(f.fit_samples for f in fits), rho=float(np.mean([f.rho for f in fits])))
 
 
 def simulate_north(azimuth: float, positions: ArrayLike, *, latitude: float, n: int, noise: NoiseModel,
