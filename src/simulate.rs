@@ -78,9 +78,8 @@ impl Model {
 /// The per-sample constants of a model, computed once.
 pub(crate) struct Sampler<'a> {
     model: &'a Model,
-    /// `sigma_R sqrt(tau_i)`.
-    arw_sd: Vec<f64>,
-    /// Gauss-Markov step `b_i = phi_i b_{i-1} + innov_i z`, between interval midpoints.
+    /// Gauss-Markov step `b_i = phi_i b_{i-1} + innov_i z`, between interval midpoints
+    /// (empty for a constant bias: no per-sample tables to allocate and fill).
     phi: Vec<f64>,
     innov: Vec<f64>,
     bias_sd: f64,
@@ -91,11 +90,9 @@ impl<'a> Sampler<'a> {
     pub(crate) fn new(model: &'a Model) -> Self {
         let tau = &model.tau;
         let noise = model.noise;
-        let arw_sd = tau.iter().map(|t| (noise.sigma_r2 * t).sqrt()).collect();
         let bias_sd = noise.b2.sqrt();
         let (phi, innov) = match model.bias_corr_time {
-            None => (vec![1.0; tau.len()], vec![0.0; tau.len()]),
-            Some(tc) => {
+            Some(tc) if bias_sd > 0.0 => {
                 let phi: Vec<f64> = (0..tau.len())
                     .map(|i| {
                         let gap = if i == 0 {
@@ -112,6 +109,7 @@ impl<'a> Sampler<'a> {
                     .collect();
                 (phi, innov)
             }
+            _ => (Vec::new(), Vec::new()),
         };
         let q_scale = match model.quantization {
             Quantization::Gauss => noise.sigma_q2.sqrt(),
@@ -119,7 +117,6 @@ impl<'a> Sampler<'a> {
         };
         Sampler {
             model,
-            arw_sd,
             phi,
             innov,
             bias_sd,
@@ -145,15 +142,18 @@ impl<'a> Sampler<'a> {
         } else {
             0.0
         };
-        let drifting = m.bias_corr_time.is_some() && self.bias_sd > 0.0;
+        let drifting = !self.phi.is_empty();
+        let sigma_r2 = m.noise.sigma_r2;
         let mut q_prev = if has_q { self.latch(rng) } else { 0.0 };
         for (i, slot) in out.iter_mut().enumerate() {
             if drifting && i > 0 {
                 bias = self.phi[i] * bias + self.innov[i] * standard_normal(rng);
             }
-            let mut d = (m.omega0 + bias) * m.tau[i];
+            let t = m.tau[i];
+            let mut d = (m.omega0 + bias) * t;
             if has_arw {
-                d += self.arw_sd[i] * standard_normal(rng);
+                // sigma_R sqrt(tau_i)
+                d += (sigma_r2 * t).sqrt() * standard_normal(rng);
             }
             if has_q {
                 let q = self.latch(rng);
