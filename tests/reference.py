@@ -202,3 +202,29 @@ def block_skew_factor(coeffs, m, n_samples):
     k1, k2, k3 = lam.sum(), 2 * (lam**2).sum(), 8 * (lam**3).sum()
     edf = 2 * k1**2 / k2
     return k3 / k2**1.5 * np.sqrt(edf / 8)
+
+
+def gapped_deviation(y, m, kind):
+    """(variance, terms) of a rate series with NaN gaps by the definitions, term by term:
+    overlapping Allan (second differences of m-averages), Hadamard (third), modified Allan
+    (m consecutive second differences of the phase averaged, then squared); a term counts
+    only when every sample it uses is present."""
+    y = np.asarray(y, float)
+    n = y.size
+    x = np.concatenate(([0.0], np.cumsum(np.nan_to_num(y))))  # phase in tau0 = 1 units
+    bad = np.concatenate(([0], np.cumsum(np.isnan(y))))
+    terms = []
+    if kind == "oadev":
+        for i in range(n - 2 * m + 1):
+            if bad[i + 2 * m] - bad[i] == 0:
+                terms.append(((x[i + 2 * m] - 2 * x[i + m] + x[i]) / m) ** 2 / 2)
+    elif kind == "ohdev":
+        for i in range(n - 3 * m + 1):
+            if bad[i + 3 * m] - bad[i] == 0:
+                terms.append(((x[i + 3 * m] - 3 * x[i + 2 * m] + 3 * x[i + m] - x[i]) / m) ** 2 / 6)
+    else:
+        for j in range(n - 3 * m + 2):
+            if bad[j + 3 * m - 1] - bad[j] == 0:
+                inner = sum(x[i + 2 * m] - 2 * x[i + m] + x[i] for i in range(j, j + m))
+                terms.append(inner**2 / (2 * m**4))
+    return (float(np.mean(terms)) if terms else float("nan")), len(terms)

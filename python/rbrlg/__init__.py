@@ -29,15 +29,17 @@ _LAZY = {
     "stability": ("AllanNoise", "Deviation", "allan_deviation", "allan_noise", "hadamard_deviation",
                   "modified_allan_deviation", "time_deviation", "total_deviation"),
     "noise": ("VarianceCurve", "fit_noise", "fit_variance_model", "rate_series", "record_noise", "variance_curve"),
-    "io": ("Record", "RecordError", "load_record", "save_record"),
+    "io": ("Record", "RecordError", "load_record", "save_record", "RateLog", "load_log"),
     "analysis": ("Analysis", "BatchItem", "GlitchError", "RateEstimate", "Repair", "analyze", "analyze_batch", "summary"),
     "health": ("Glitch", "Health", "check_record"),
     "plan": ("Plan", "PlanRow", "plan"),
     "online": ("OnlineRate",),
     "north": ("NorthFix", "north_finding", "north_from_records", "plan_north", "simulate_north"),
+    "log_analysis": ("LogAnalysis", "AxisResult", "analyze_log"),
+    "preprocess": ("remove_outliers", "remove_drift", "Drift"),
 }
 _WHERE = {name: module for module, names in _LAZY.items() for name in names}
-_SUBMODULES = ("units", "plot", "report", "cli", "health", "north", "online", "plan", "io", "analysis", "noise",
+_SUBMODULES = ("log_analysis", "preprocess", "units", "plot", "report", "cli", "health", "north", "online", "plan", "io", "analysis", "noise",
                "stability", "simulate", "theory", "estimators")
 
 
@@ -76,11 +78,13 @@ if TYPE_CHECKING:  # what a type checker sees; at run time the names load on fir
     from .analysis import Analysis, BatchItem, GlitchError, RateEstimate, Repair, analyze, analyze_batch, summary
     from .estimators import mean_rate, moving_average_rate, weighted_rate, weights
     from .health import Glitch, Health, check_record
-    from .io import Record, RecordError, load_record, save_record
+    from .io import RateLog, Record, RecordError, load_log, load_record, save_record
     from .noise import VarianceCurve, fit_noise, fit_variance_model, rate_series, record_noise, variance_curve
+    from .log_analysis import AxisResult, LogAnalysis, analyze_log
     from .north import NorthFix, north_finding, north_from_records, plan_north, simulate_north
     from .online import OnlineRate
     from .plan import Plan, PlanRow, plan
+    from .preprocess import Drift, remove_drift, remove_outliers
     from .simulate import (EARTH_RATE, PAPER_LATITUDE, PAPER_OMEGA0, PAPER_TABLE1, PAPER_TABLE2, MonteCarloMethod,
                            MonteCarloResult, RateTableRecord, monte_carlo, monte_carlo_dask, simulate,
                            simulate_rate_table)
@@ -129,6 +133,14 @@ __all__ = [
     "Record",
     "load_record",
     "save_record",
+    "load_log",
+    "RateLog",
+    "analyze_log",
+    "LogAnalysis",
+    "AxisResult",
+    "remove_outliers",
+    "remove_drift",
+    "Drift",
     "Analysis",
     "analyze",
     "analyze_batch",

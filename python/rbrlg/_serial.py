@@ -51,7 +51,7 @@ def _namespace() -> dict[str, Any]:
     only), to resolve them at run time."""
     ns: dict[str, Any] = {"np": np, "npt": np.typing, "Any": Any}
     for module in ("_typing", "theory", "noise", "stability", "simulate", "plan", "health", "analysis", "io",
-                   "north"):
+                   "north", "preprocess", "log_analysis"):
         mod = importlib.import_module(f"rbrlg.{module}")
         ns.update({k: v for k, v in vars(mod).items() if not k.startswith("__")})
     return ns
@@ -128,6 +128,11 @@ def from_plain(hint: Any, value: Any, where: str) -> Any:
     if origin in (dict, list):
         if not isinstance(value, origin):
             raise TypeError(f"{where}: a {origin.__name__} is needed, got {type(value).__name__}")
+        args = typing.get_args(hint)
+        inner = args[-1] if args else Any
+        if origin is dict and isinstance(inner, type) and dataclasses.is_dataclass(inner):
+            # a table of results (e.g. one per axis): each rebuilt
+            return {k: from_plain(inner, v, f"{where}[{k!r}]") for k, v in value.items()}
         return value
     if isinstance(hint, type) and dataclasses.is_dataclass(hint):
         if not isinstance(value, dict):

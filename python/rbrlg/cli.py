@@ -111,6 +111,19 @@ def _parser() -> argparse.ArgumentParser:
                    "B², σR², σQ² in the record's rate units ((deg/h)², (deg/h)²·h, deg²)")
     a.add_argument("--repair", action="store_true",
                    help="estimate the clean segments between glitches and combine them, instead of stopping")
+    g = a.add_argument_group("rate logs (any gyro: time_s,gx,gy,gz; recognised by a header without tau,dtheta)")
+    g.add_argument("--log", action="store_true", help="read FILE as a rate log even if its header looks like a record")
+    g.add_argument("--columns", default=None, metavar="GX,GY,...", help="the axes to analyse (default: all but time)")
+    g.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="sample rate, Hz (default: from the time column; needed without one)")
+    g.add_argument("--unit", default=None, metavar="UNIT",
+                   help="the log's rate unit when the header does not say (deg/s, deg/h, rad/s, mrad/s)")
+    g.add_argument("--increments", action="store_true", help="the samples are angle increments (--unit an angle)")
+    g.add_argument("--outliers", type=float, default=None, metavar="K",
+                   help="remove outliers beyond K robust standard deviations first (MAD rule; default: none)")
+    g.add_argument("--drift", choices=["linear", "quadratic"], default=None, help="remove a drift first")
+    g.add_argument("--kalibr", default=None, metavar="IMU.yaml",
+                   help="also write the gyroscope block of a Kalibr imu.yaml (the largest axis's N and K)")
 
     s = sub.add_parser("simulate", parents=[common], help="write a simulated record that analyze reads",
                        description="Simulate the rate-table instrument (default) or eq 1 directly and write the "
@@ -367,6 +380,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     files = _record_files(args.files)
     if not files:
         raise ValueError(f"no record files (.csv, .npy, .npz) in {', '.join(args.files)}")
+    if len(files) == 1 and not os.path.isdir(args.files[0]) and (args.log or _is_rate_log(files[0])):
+        return _analyze_log(files[0], args)
     if len(files) > 1 or os.path.isdir(args.files[0]):
         return _analyze_batch(files, args, noise)
     if args.out:
@@ -383,6 +398,108 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     for w in rec.warnings:
         print(f"rbrlg: warning: {w}", file=sys.stderr)
     return 0
+
+
+def _is_rate_log(path: str) -> bool:
+    """A CSV/TSV whose header names no record columns (tau,dtheta or t,theta) but a time
+    column or several columns: a rate log."""
+    from .io.logs import _time_column
+    from .io.records import split_fields
+    from .io.text import TextError, read_head
+    from .units import split_header
+
+    if not path.lower().endswith((".csv", ".tsv", ".txt")):
+        return False
+    try:
+        with open(path, "rb") as f:
+            head = read_head(path, f, split_fields)
+    except (OSError, TextError):
+        return False
+    names = [split_header(h)[0] for h in head.header]
+    if {"tau", "dtheta"} <= set(names) or {"t", "theta"} <= set(names):
+        return False
+    try:
+        return any(_time_column(n, u)[0] for n, u in (split_header(h) for h in head.header))
+    except ValueError:
+        return True
+
+
+def _analyze_log(path: str, args: argparse.Namespace) -> int:
+    from .io.logs import load_log
+    from .log_analysis import analyze_log
+
+    if args.noise is not None or args.repair:
+        raise ValueError("--noise and --repair are for RBRLG records (tau,dtheta); a rate log takes --outliers, "
+                         "--drift")
+    if args.out:
+        from ._files import OutputDir
+
+        OutputDir(args.out, force=args.force).check(["report.json", "report.txt", "allan.png"])
+    columns = None if args.columns is None else [c for c in args.columns.split(",") if c.strip()]
+    if args.columns is not None and not columns:
+        raise ValueError("--columns: name at least one axis")
+    log = load_log(path, rate=args.rate, columns=columns, unit=args.unit,
+                   kind="increment" if args.increments else "rate")
+    result = analyze_log(log, outliers=args.outliers, drift=args.drift)
+    report = result.to_report()
+    report["file"] = path
+    text = json.dumps(report, allow_nan=False) if args.json else str(result)
+    lines = [text]
+    if args.out:
+        from ._files import OutputDir
+
+        out = OutputDir(args.out, force=args.force)
+        out.write("report.json", json.dumps(report, indent=1, allow_nan=False).encode())
+        out.write("report.txt", (str(result) + "\n").encode())
+        try:
+            from .plot import log_deviations
+
+            fig = log_deviations(result)
+            import io as _io
+
+            buf = _io.BytesIO()
+            fig.savefig(buf, format="png", dpi=110)
+            out.write("allan.png", buf.getvalue())
+        except ImportError:
+            pass
+        if not args.json:
+            lines += ["", f"report: {os.path.join(args.out, 'report.json')}"]
+    if args.kalibr:
+        from ._files import check_new_file, write_atomic
+
+        check_new_file(args.kalibr, args.force)
+        write_atomic(args.kalibr, _kalibr_yaml(result, args.rate or log.rate).encode())
+        if not args.json:
+            lines.append(f"kalibr: {args.kalibr}")
+    _print(*lines)
+    for w in result.warnings:
+        print(f"rbrlg: warning: {w}", file=sys.stderr)
+    return 0
+
+
+def _kalibr_yaml(result: Any, rate: float) -> str:
+    """A Kalibr imu.yaml gyroscope block: the largest axis's N and K (an unresolved K by its
+    95 % upper limit, said in a comment): one number per sensor is what Kalibr takes."""
+    from .units import allan_coefficients
+
+    lines = ["# rbrlg: gyroscope noise of the log's axes, the largest of each (Kalibr takes one per sensor)"]
+    values = {}
+    for key, term, unit in (("gyroscope_noise_density", "N", "rad/s/sqrt(Hz)"),
+                            ("gyroscope_random_walk", "K", "rad/s^2/sqrt(Hz)")):
+        best, note = None, ""
+        for a in result.axes:
+            fit = result[a].noise
+            c = allan_coefficients(fit, rate_unit=fit.rate_unit, time_unit=fit.time_unit, to={term: unit})[term]
+            v, upper = c["value"], c["upper"]
+            if v is None and upper is not None:
+                v, note = upper, f"  # {term} not resolved on some axis: its 95 % upper limit"
+            if v is not None and (best is None or v > best):
+                best = v
+        values[key] = (best, note)
+    for key, (v, note) in values.items():
+        lines.append(f"{key}: {'null' if v is None else repr(float(v))}{note}")
+    lines.append(f"update_rate: {rate!r}")
+    return "\n".join(lines) + "\n"
 
 
 SUMMARY_COLUMNS = ("file", "status", "n", "T_h", "mean_rate", "ma_rate", "ma_m", "best", "best_rate", "best_U",

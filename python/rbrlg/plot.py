@@ -357,6 +357,47 @@ def deviation(*deviations: Deviation, rate_unit: str = "°/h", time_unit: str = 
     return fig
 
 
+def log_deviations(result: Any, *, ax: Axes | None = None) -> Figure:
+    """Every axis of a :func:`rbrlg.analyze_log` result on one log-log plot: the Allan
+    deviation (deg/h against s) with its interval band and, per axis, the fitted IEEE 952
+    model.
+
+    Parameters
+    ----------
+    result : LogAnalysis
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    TypeError
+        ``result`` not a LogAnalysis.
+    """
+    from .log_analysis import LogAnalysis
+
+    if not isinstance(result, LogAnalysis):
+        raise TypeError(f"result must be a LogAnalysis (from rbrlg.analyze_log), got {type(result).__name__}")
+    fig, ax = _axes(ax)
+    for k, a in enumerate(result.axes):
+        r = result[a]
+        d = r.deviation
+        ax.fill_between(d.taus, d.lo, d.hi, color=f"C{k}", alpha=0.2, lw=0)
+        n = r.coefficients["N"]
+        label = a if n["value"] is None else f"{a}: N = {n['value']:.3g} {n['unit']}"
+        ax.loglog(d.taus, d.dev, "o", color=f"C{k}", ms=3.5, label=label)
+        grid = np.geomspace(d.taus.min(), d.taus.max(), 200)
+        ax.loglog(grid, r.noise.adev(grid), "-", color=f"C{k}", lw=1)
+    ax.set(xlabel="averaging time τ (s)", ylabel="Allan deviation (°/h)",
+           title=f"Allan deviation per axis ({result.rate:.6g} Hz, {result.duration:.4g} s)")
+    _log_ticks(ax)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    return fig
+
+
 #: The figures :func:`save_analysis_figures` may write (``<name>.png``) and what each shows.
 FIGURE_CAPTIONS = {
     "fig2_ratios_vs_m": "Paper Fig. 2 (eq 13-14): the moving average's standard deviations relative to the mean "

@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from ._typing import ArrayLike, DataType, FloatArray, IntArray, Taus
 
     EdfRule = Literal["exact", "greenhall"]
+    Missing = Literal["raise", "gap"]
 
 __all__ = ["Deviation", "allan_deviation", "modified_allan_deviation", "time_deviation", "hadamard_deviation",
            "total_deviation", "allan_noise", "AllanNoise"]
@@ -221,9 +222,11 @@ def _sample_interval(y: Any, tau0: float | None, rate: Any) -> tuple[Any, float]
 
 
 def _deviation(kind: str, y: Any, tau0: float | None, taus: Taus, data_type: str, confidence: float,
-               alpha: int | ArrayLike | None, edf: str, rate: Any = None) -> Deviation:
+               alpha: int | ArrayLike | None, edf: str, rate: Any = None, missing: str = "raise") -> Deviation:
     """The one implementation behind the deviation family (docs/theory.md, "Confidence of a
-    deviation", "The deviation family")."""
+    deviation", "The deviation family", "Gaps")."""
+    if missing not in ("raise", "gap"):
+        raise ValueError(f"missing must be 'raise' or 'gap', got {missing!r}")
     y, tau0 = _sample_interval(y, tau0, rate)
     if data_type not in ("freq", "phase"):
         raise ValueError(f"data_type must be 'freq' or 'phase', got {data_type!r}")
@@ -241,18 +244,30 @@ def _deviation(kind: str, y: Any, tau0: float | None, taus: Taus, data_type: str
     level = as_float(confidence, "confidence")
     if not 0 < level < 1:
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    gapped = missing == "gap" and bool(np.isnan(x).any())
+    if gapped and np.isinf(x).any():
+        raise ValueError(f"{name} contains inf (NaN marks a missing sample with missing='gap'; inf is no sample)")
     if data_type == "phase":
-        if not np.all(np.isfinite(x)):
-            raise ValueError(f"{name} contains NaN or inf")
-        with np.errstate(over="ignore"):
+        if not gapped and not np.all(np.isfinite(x)):
+            raise ValueError(f"{name} contains NaN or inf" + ("" if missing == "gap" else
+                             " (missing='gap' takes NaN as a missing sample)"))
+        with np.errstate(over="ignore", invalid="ignore"):
             rate = np.diff(x)
-        if not np.all(np.isfinite(rate)):
+        if not np.all(np.isfinite(rate[~np.isnan(rate)] if gapped else rate)):
             raise ValueError(f"{name}: phase differences overflow the float range")
         rate = np.ascontiguousarray(rate)
     else:
         rate = x
+        if missing == "raise" and np.isnan(x).any():
+            raise ValueError(f"{name} contains NaN at sample {int(np.nonzero(np.isnan(x))[0][0])}; pass "
+                             "missing='gap' if NaN marks a missing sample")
     r = 1.0 / tau0
     m = _allan_m(taus, r, rate.size + 1, kind)
+    if gapped:
+        if kind == "totdev":
+            raise ValueError("missing='gap': the total deviation extends the series by reflection at its ends, "
+                             "which a gap has no counterpart for; use the Allan deviation (or fill the gaps)")
+        return _gap_deviation(kind, rate, m, tau0, data_type == "phase", level, alpha, name)
     if kind in ("mdev", "tdev"):  # the window sums carried at each cache block start, per factor
         check_alloc("taus", -(-rate.size // _rbrlg.BLOCK_SAMPLES) * m.size)
     lowest = -4 if kind == "ohdev" else -2
@@ -276,6 +291,64 @@ def _deviation(kind: str, y: Any, tau0: float | None, taus: Taus, data_type: str
         kind=kind, confidence=level, m=_readonly(m), tau0=tau0,
         alpha_identified=_readonly(conf["identified"] if alpha is None else np.zeros(m.size, bool)),
     )
+
+
+def _gap_deviation(kind: str, rate: FloatArray, m: IntArray, tau0: float, phase: bool, level: float,
+                   alpha: int | ArrayLike | None, name: str) -> Deviation:
+    """The deviation of a series with missing samples (NaN): whole terms only, the EDF of a
+    gap-free series with as many terms (Greenhall), the noise type identified on the longest
+    gap-free stretch (docs/theory.md, "Gaps")."""
+    from . import _gaps
+    from ._stats import chi2_ppf
+
+    s, c = _gaps.gap_sums(rate)
+    got = [_gaps.gap_variance(kind, s, c, int(k)) for k in m]
+    keep = np.array([n > 1 for _, n in got])
+    if not keep.any():
+        raise ValueError(f"{name}: no averaging time has two whole terms between the gaps")
+    m = m[keep]
+    var = np.array([v for (v, n), k in zip(got, keep) if k])
+    counts = np.array([n for (_, n), k in zip(got, keep) if k], dtype=np.int64)
+    lowest = -4 if kind == "ohdev" else -2
+    fixed = _alpha_arg(alpha, m.size, lowest)
+    identified = np.zeros(m.size, bool)
+    if fixed is None:
+        a, b = _gaps.longest_run(rate)
+        run = np.ascontiguousarray(rate[a:b])
+        alphas = np.zeros(m.size, dtype=np.int64)
+        fits = [i for i, k in enumerate(m) if _gaps.span(kind, int(k)) < run.size]
+        if run.size >= 3 and fits:
+            conf = _rbrlg.deviation_confidence(run, "mdev" if kind == "tdev" else kind, [int(m[i]) for i in fits],
+                                               False, None, level, True)
+            for j, i in enumerate(fits):
+                alphas[i] = int(conf["alpha"][j])
+                identified[i] = bool(conf["identified"][j])
+            last = fits[-1]
+            alphas[last + 1:] = alphas[last]  # longer taus carry the longest identified one
+        fixed = [int(v) for v in alphas]
+    d = 3 if kind == "ohdev" else 2
+
+    def edf_at(i: int) -> float:
+        points = _gaps.effective_phase_points(kind, int(m[i]), int(counts[i]))
+        if kind == "oadev" and fixed[i] == 0:  # white FM: the exact EDF of independent samples
+            return float(_rbrlg.edf_white_pm_fm(int(m[i]), points, 0.0))
+        return float(_rbrlg.edf_greenhall([fixed[i]], d, [int(m[i])], points, True, kind in ("mdev", "tdev"))[0])
+
+    edf = np.array([edf_at(i) for i in range(m.size)])
+    dev = np.sqrt(var)
+    with np.errstate(over="ignore"):
+        if phase:
+            dev = dev / tau0
+        if kind == "tdev":
+            dev = dev * (m * tau0) / math.sqrt(3.0)
+    lo = dev * np.sqrt(edf / np.array([chi2_ppf(0.5 + level / 2, e) for e in edf]))
+    hi = dev * np.sqrt(edf / np.array([chi2_ppf(0.5 - level / 2, e) for e in edf]))
+    if not np.all(np.isfinite(dev)) or not np.all(np.isfinite(hi)):
+        raise ValueError(f"{name}: the deviation of these data overflows the float range; express them in a "
+                         "larger unit")
+    return Deviation(taus=_readonly(m * tau0), dev=_readonly(dev), n=_readonly(counts), edf=_readonly(edf),
+                     lo=_readonly(lo), hi=_readonly(hi), alpha=_readonly(np.array(fixed, dtype=np.int64)), kind=kind,
+                     confidence=level, m=_readonly(m), tau0=tau0, alpha_identified=_readonly(identified))
 
 
 _FAMILY_DOC = """
@@ -305,6 +378,12 @@ _FAMILY_DOC = """
         per tau; default: identified from the data (lag-1 autocorrelation).
     edf : {{"exact", "greenhall"}}, default "exact"
         {edf}
+    missing : {{"raise", "gap"}}, default "raise"
+        What a NaN is: an error, or a missing sample (a dropout of :func:`rbrlg.load_log`):
+        a term then counts only when every sample it uses is present, ``n`` counts the terms
+        used, the EDF is that of a gap-free series with as many terms and the noise type is
+        identified on the longest gap-free stretch (docs/theory.md, "Gaps"). Without NaN
+        the result is the gap-free one. Not for the total deviation.
 
     Returns
     -------
@@ -325,7 +404,8 @@ def _family_doc(kind: str, lowest: int = -2, edf: str = "Only the Allan deviatio
 
 def allan_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus: Taus = "octave", *,
                     rate: float | None = None, data_type: DataType = "freq", confidence: float = ONE_SIGMA,
-                    alpha: int | ArrayLike | None = None, edf: EdfRule = "exact") -> Deviation:
+                    alpha: int | ArrayLike | None = None, edf: EdfRule = "exact",
+                    missing: Missing = "raise") -> Deviation:
     """Overlapping Allan deviation of a uniformly sampled rate (or phase) series, with its
     confidence interval.
 
@@ -363,6 +443,12 @@ def allan_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus:
         all ``taus`` or one per tau; default: identified from the data.
     edf : {"exact", "greenhall"}, default "exact"
         The EDF for white FM: exact for independent samples, or Greenhall's.
+    missing : {"raise", "gap"}, default "raise"
+        What a NaN is: an error, or a missing sample (a dropout of :func:`rbrlg.load_log`):
+        a term then counts only when every sample it uses is present, ``n`` counts the terms
+        used, the EDF is that of a gap-free series with as many terms (Greenhall) and the
+        noise type is identified on the longest gap-free stretch (docs/theory.md, "Gaps").
+        Without NaN the result is the gap-free one.
 
     Returns
     -------
@@ -384,12 +470,13 @@ def allan_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus:
     >>> bool(np.all((dev.lo < dev.dev) & (dev.dev < dev.hi)))
     True
     """
-    return _deviation("oadev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
+    return _deviation("oadev", y, tau0, taus, data_type, confidence, alpha, edf, rate, missing)
 
 
 def modified_allan_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus: Taus = "octave", *,
                              rate: float | None = None, data_type: DataType = "freq", confidence: float = ONE_SIGMA,
-                             alpha: int | ArrayLike | None = None, edf: EdfRule = "exact") -> Deviation:
+                             alpha: int | ArrayLike | None = None, edf: EdfRule = "exact",
+                    missing: Missing = "raise") -> Deviation:
     """Modified Allan deviation (MDEV) with its confidence interval: the averages over
     ``m`` samples are themselves averaged before differencing, which separates white from
     flicker phase noise. The numbers of ``allantools.mdev``; the EDF is Greenhall's for the
@@ -401,12 +488,13 @@ def modified_allan_deviation(y: ArrayLike | None = None, tau0: float | None = No
     >>> dev.kind
     'mdev'
     """
-    return _deviation("mdev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
+    return _deviation("mdev", y, tau0, taus, data_type, confidence, alpha, edf, rate, missing)
 
 
 def time_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus: Taus = "octave", *,
                    rate: float | None = None, data_type: DataType = "freq", confidence: float = ONE_SIGMA,
-                   alpha: int | ArrayLike | None = None, edf: EdfRule = "exact") -> Deviation:
+                   alpha: int | ArrayLike | None = None, edf: EdfRule = "exact",
+                    missing: Missing = "raise") -> Deviation:
     """Time deviation (TDEV), ``tau MDEV / sqrt(3)``, in the unit of the phase (rate x time:
     an angle for a gyro), with the confidence of the modified deviation. The numbers of
     ``allantools.tdev``.
@@ -417,12 +505,13 @@ def time_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus: 
     >>> dev.kind
     'tdev'
     """
-    return _deviation("tdev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
+    return _deviation("tdev", y, tau0, taus, data_type, confidence, alpha, edf, rate, missing)
 
 
 def hadamard_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus: Taus = "octave", *,
                        rate: float | None = None, data_type: DataType = "freq", confidence: float = ONE_SIGMA,
-                       alpha: int | ArrayLike | None = None, edf: EdfRule = "exact") -> Deviation:
+                       alpha: int | ArrayLike | None = None, edf: EdfRule = "exact",
+                    missing: Missing = "raise") -> Deviation:
     """Overlapping Hadamard deviation (third differences of the phase): insensitive to a
     linear drift of the rate, and it converges for noise as red as alpha = -4. The numbers of
     ``allantools.ohdev``; the EDF is Greenhall's for d = 3.
@@ -433,12 +522,13 @@ def hadamard_deviation(y: ArrayLike | None = None, tau0: float | None = None, ta
     >>> dev.kind
     'ohdev'
     """
-    return _deviation("ohdev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
+    return _deviation("ohdev", y, tau0, taus, data_type, confidence, alpha, edf, rate, missing)
 
 
 def total_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus: Taus = "octave", *,
                     rate: float | None = None, data_type: DataType = "freq", confidence: float = ONE_SIGMA,
-                    alpha: int | ArrayLike | None = None, edf: EdfRule = "exact") -> Deviation:
+                    alpha: int | ArrayLike | None = None, edf: EdfRule = "exact",
+                    missing: Missing = "raise") -> Deviation:
     """Total deviation (TOTDEV): the overlapping Allan deviation of the phase extended by
     reflection at both ends, with more degrees of freedom at long averaging times (NIST SP
     1065 eq 25). The numbers of ``allantools.totdev``; the EDF is NIST SP 1065 Table 7's
@@ -452,7 +542,7 @@ def total_deviation(y: ArrayLike | None = None, tau0: float | None = None, taus:
     >>> dev.kind
     'totdev'
     """
-    return _deviation("totdev", y, tau0, taus, data_type, confidence, alpha, edf, rate)
+    return _deviation("totdev", y, tau0, taus, data_type, confidence, alpha, edf, rate, missing)
 
 
 # the family shares one signature: each docstring gets the common sections before its example
@@ -537,6 +627,42 @@ class AllanNoise(Serial):
     markov_upper: float | None = field(default=None, compare=False)
     covariance: FloatArray | None = field(default=None, compare=False, repr=False)
     points: int = field(default=0, compare=False)
+    rate_unit: str | None = field(default=None, compare=False)
+    time_unit: str | None = field(default=None, compare=False)
+
+    def to_kalibr(self, *, rate_unit: str | None = None, time_unit: str | None = None) -> dict[str, float | None]:
+        """The gyroscope block of a Kalibr ``imu.yaml`` (docs/theory.md, "Rate logs"):
+        ``gyroscope_noise_density`` = N in rad/s/sqrt(Hz) (= rad/sqrt(s), the continuous-time
+        white rate noise) and ``gyroscope_random_walk`` = K in rad/s^2/sqrt(Hz) (= rad/s/sqrt(s));
+        None for a term the fit did not resolve (Kalibr needs a number: use its upper limit).
+
+        Parameters
+        ----------
+        rate_unit, time_unit : str, optional
+            The units of the deviation the fit was made on; default: the fit's own (set by
+            :func:`rbrlg.analyze_log`), else an error.
+
+        Raises
+        ------
+        ValueError
+            Units unknown (the fit came from a bare deviation: pass them) or of the wrong kind.
+
+        Examples
+        --------
+        >>> y = np.random.default_rng(0).normal(size=2**14)  # deg/h at 1 s
+        >>> fit = rbrlg.allan_noise(rbrlg.allan_deviation(y, 1.0))
+        >>> k = fit.to_kalibr(rate_unit="deg/h", time_unit="s")
+        >>> round(k["gyroscope_noise_density"] / (np.pi / 180 / 3600), 2)  # 1 (deg/h) sqrt(s)
+        1.0
+        """
+        from .units import allan_coefficients
+
+        ru, tu = rate_unit or self.rate_unit, time_unit or self.time_unit
+        if ru is None or tu is None:
+            raise ValueError("to_kalibr: the fit does not know its units; pass rate_unit= and time_unit= (those of "
+                             "the deviation it was fitted to, e.g. 'deg/h' and 's')")
+        c = allan_coefficients(self, rate_unit=ru, time_unit=tu, to={"N": "rad/s/sqrt(Hz)", "K": "rad/s^2/sqrt(Hz)"})
+        return {"gyroscope_noise_density": c["N"]["value"], "gyroscope_random_walk": c["K"]["value"]}
 
     def value(self, name: str) -> float:
         """The term ``name``, 0.0 when unresolved (for drawing the model).
