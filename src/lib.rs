@@ -54,6 +54,7 @@ pub mod error;
 pub mod estimate;
 pub mod family;
 pub mod fit;
+pub mod gaps;
 pub mod health;
 mod lanes;
 pub mod normal;

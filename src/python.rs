@@ -739,6 +739,21 @@ fn edf_white_pm_fm(m: usize, n_phase: usize, ratio: f64) -> PyResult<f64> {
     Ok(crate::stability::edf_white_pm_fm(m, n_phase, ratio)?)
 }
 
+/// `(variances, terms)` of a rate series with missing samples (docs/theory.md, "Gaps").
+#[pyfunction]
+fn gap_variances<'py>(
+    py: Python<'py>,
+    y: PyReadonlyArray1<'py, f64>,
+    kind: &str,
+    ms: Vec<usize>,
+) -> PyResult<(Vec<f64>, Vec<usize>)> {
+    let kind = crate::gaps::GapKind::parse(kind)?;
+    let data = y.as_array();
+    let owned: Vec<f64> = data.iter().copied().collect();
+    let out = py.detach(|| crate::gaps::gap_variances(&owned, kind, &ms))?;
+    Ok(out.into_iter().unzip())
+}
+
 /// The white-FM skewness factor of an overlapping block variance (docs/theory.md,
 /// "Confidence of a deviation").
 #[pyfunction]
@@ -1087,6 +1102,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chi2_ppf, m)?)?;
     m.add_function(wrap_pyfunction!(chi2_sf, m)?)?;
     m.add_function(wrap_pyfunction!(f_sf, m)?)?;
+    m.add_function(wrap_pyfunction!(gap_variances, m)?)?;
     m.add_function(wrap_pyfunction!(t_ppf, m)?)?;
     m.add_function(wrap_pyfunction!(curve_covariance, m)?)?;
     m.add_function(wrap_pyfunction!(record_noise, m)?)?;

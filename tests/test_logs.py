@@ -106,7 +106,7 @@ def test_log_errors_name_the_line_or_the_argument(tmp_path, body, kwargs, match)
 
 
 def test_log_refuses_what_it_cannot_read(tmp_path):
-    with pytest.raises(LogError, match="ROS bags"):
+    with pytest.raises(LogError, match="not a readable ROS bag"):
         (tmp_path / "x.bag").write_bytes(b"#ROSBAG V2.0\n")
         rbrlg.load_log(tmp_path / "x.bag")
     with pytest.raises(LogError, match="not a regular file"):
@@ -290,3 +290,61 @@ def test_log_analysis_table_and_round_trip():
     json.dumps(res.to_report(), allow_nan=False)
     with pytest.raises(TypeError, match="RateLog"):
         rbrlg.analyze_log(df)
+
+
+def _write_bag(path, n=2000, seed=4, version="ros2"):
+    pytest.importorskip("rosbags")
+    from pathlib import Path
+
+    from rosbags.typesys import Stores, get_typestore
+
+    rng = np.random.default_rng(seed)
+    w = rng.normal(0, SD * math.pi / 180, (n, 3))  # rad/s
+    start = 1_700_000_000_123_456_789
+    if version == "ros2":
+        from rosbags.rosbag2 import Writer
+
+        store = get_typestore(Stores.ROS2_HUMBLE)
+        writer, serialize = Writer(Path(path), version=8), store.serialize_cdr
+    else:
+        from rosbags.rosbag1 import Writer
+
+        store = get_typestore(Stores.ROS1_NOETIC)
+        writer, serialize = Writer(Path(path)), store.serialize_ros1
+    T = store.types
+    imu = T["sensor_msgs/msg/Imu"]
+    with writer as bag:
+        conn = bag.add_connection("/imu/data", imu.__msgtype__, typestore=store)
+        for i in range(n):
+            if 700 <= i < 705:
+                continue  # a dropout
+            ns = start + i * 10_000_000
+            stamp = T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+            vec = T["geometry_msgs/msg/Vector3"]
+            header = (T["std_msgs/msg/Header"](stamp=stamp, frame_id="imu") if version == "ros2"
+                      else T["std_msgs/msg/Header"](seq=i, stamp=stamp, frame_id="imu"))
+            msg = imu(header=header,
+                      orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                      orientation_covariance=np.zeros(9), angular_velocity=vec(x=w[i, 0], y=w[i, 1], z=w[i, 2]),
+                      angular_velocity_covariance=np.zeros(9), linear_acceleration=vec(x=0.0, y=0.0, z=9.81),
+                      linear_acceleration_covariance=np.zeros(9))
+            bag.write(conn, ns, serialize(msg, imu.__msgtype__))
+    return w
+
+
+@pytest.mark.parametrize("version, name", [("ros2", "bag2"), ("ros1", "imu.bag")])
+def test_ros_bags_read_with_their_stamps_and_dropouts(tmp_path, capsys, version, name):
+    w = _write_bag(tmp_path / name, version=version)
+    log = rbrlg.load_log(tmp_path / name)
+    assert log.axes == ("gx", "gy", "gz") and log.unit == "rad/s" and log.rate == 100.0
+    assert log.data.shape == (2000, 3) and [(d.index, d.missing) for d in log.dropouts] == [(705, 5)]
+    keep = np.r_[0:700, 705:2000]
+    np.testing.assert_array_equal(log.data[keep], w[keep])
+    assert log.jitter < 1e-6
+    with pytest.raises(LogError, match="no sensor_msgs/Imu topic '/other'"):
+        rbrlg.load_log(tmp_path / name, topic="/other")
+    from rbrlg.cli import main
+
+    assert main(["analyze", str(tmp_path / name), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["source_unit"] == "rad/s" and report["dropouts"] == 1

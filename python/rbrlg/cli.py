@@ -118,6 +118,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="sample rate, Hz (default: from the time column; needed without one)")
     g.add_argument("--unit", default=None, metavar="UNIT",
                    help="the log's rate unit when the header does not say (deg/s, deg/h, rad/s, mrad/s)")
+    g.add_argument("--topic", default=None, help="a ROS bag's sensor_msgs/Imu topic (default: its only one)")
     g.add_argument("--increments", action="store_true", help="the samples are angle increments (--unit an angle)")
     g.add_argument("--outliers", type=float, default=None, metavar="K",
                    help="remove outliers beyond K robust standard deviations first (MAD rule; default: none)")
@@ -377,11 +378,11 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     from .report import format_analysis
 
     noise = _noise_option(args.noise)
+    if len(args.files) == 1 and (args.log or _is_rate_log(args.files[0])):
+        return _analyze_log(args.files[0], args)
     files = _record_files(args.files)
     if not files:
         raise ValueError(f"no record files (.csv, .npy, .npz) in {', '.join(args.files)}")
-    if len(files) == 1 and not os.path.isdir(args.files[0]) and (args.log or _is_rate_log(files[0])):
-        return _analyze_log(files[0], args)
     if len(files) > 1 or os.path.isdir(args.files[0]):
         return _analyze_batch(files, args, noise)
     if args.out:
@@ -408,6 +409,8 @@ def _is_rate_log(path: str) -> bool:
     from .io.text import TextError, read_head
     from .units import split_header
 
+    if path.lower().endswith((".bag", ".db3", ".mcap")) or os.path.isfile(os.path.join(path, "metadata.yaml")):
+        return True  # a ROS bag
     if not path.lower().endswith((".csv", ".tsv", ".txt")):
         return False
     try:
@@ -439,7 +442,7 @@ def _analyze_log(path: str, args: argparse.Namespace) -> int:
     if args.columns is not None and not columns:
         raise ValueError("--columns: name at least one axis")
     log = load_log(path, rate=args.rate, columns=columns, unit=args.unit,
-                   kind="increment" if args.increments else "rate")
+                   kind="increment" if args.increments else "rate", topic=args.topic)
     result = analyze_log(log, outliers=args.outliers, drift=args.drift)
     report = result.to_report()
     report["file"] = path

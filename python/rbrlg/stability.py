@@ -301,14 +301,12 @@ def _gap_deviation(kind: str, rate: FloatArray, m: IntArray, tau0: float, phase:
     from . import _gaps
     from ._stats import chi2_ppf
 
-    s, c = _gaps.gap_sums(rate)
-    got = [_gaps.gap_variance(kind, s, c, int(k)) for k in m]
-    keep = np.array([n > 1 for _, n in got])
+    variances, terms = _rbrlg.gap_variances(np.ascontiguousarray(rate), kind, [int(k) for k in m])
+    counts = np.array(terms, dtype=np.int64)
+    keep = counts > 1
     if not keep.any():
         raise ValueError(f"{name}: no averaging time has two whole terms between the gaps")
-    m = m[keep]
-    var = np.array([v for (v, n), k in zip(got, keep) if k])
-    counts = np.array([n for (_, n), k in zip(got, keep) if k], dtype=np.int64)
+    m, var, counts = m[keep], np.array(variances)[keep], counts[keep]
     lowest = -4 if kind == "ohdev" else -2
     fixed = _alpha_arg(alpha, m.size, lowest)
     identified = np.zeros(m.size, bool)

@@ -308,6 +308,50 @@ def _fields_npz(path: str) -> tuple[list[str], list[str | None], list[FloatArray
     return names, col_units, cols, None
 
 
+def _fields_bag(path: str, topic: str | None) -> tuple[list[str], list[str | None], list[FloatArray], Any]:
+    """The gyro axes and stamps of a bag's sensor_msgs/Imu topic (rosbags' AnyReader)."""
+    try:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError:
+        raise LogError(f"{path}: reading ROS bags needs the rosbags package (pip install rbrlg[ros] or "
+                       "pip install rosbags)") from None
+    from pathlib import Path
+
+    store = get_typestore(Stores.ROS2_HUMBLE)  # for bags without message definitions
+    try:
+        with AnyReader([Path(path)], default_typestore=store) as reader:
+            imu = [c for c in reader.connections if c.msgtype in ("sensor_msgs/msg/Imu", "sensor_msgs/Imu")]
+            if topic is not None:
+                imu = [c for c in imu if c.topic == topic]
+                if not imu:
+                    raise LogError(f"{path}: no sensor_msgs/Imu topic {topic!r} (Imu topics: "
+                                   f"{', '.join(sorted({c.topic for c in reader.connections if 'Imu' in c.msgtype})) or 'none'})")
+            elif len({c.topic for c in imu}) != 1:
+                found = sorted({c.topic for c in imu})
+                raise LogError(f"{path}: " + ("no sensor_msgs/Imu topic" if not found else
+                                              f"several Imu topics ({', '.join(found)}): pass topic= (--topic)"))
+            sec, nsec, gyro = [], [], []
+            for conn, _, raw in reader.messages(connections=imu):
+                msg = reader.deserialize(raw, conn.msgtype)
+                stamp = msg.header.stamp
+                sec.append(int(stamp.sec))
+                nsec.append(int(getattr(stamp, "nanosec", getattr(stamp, "nsec", 0))))
+                w = msg.angular_velocity
+                gyro.append((w.x, w.y, w.z))
+    except LogError:
+        raise
+    except Exception as e:  # rosbags raises its own errors for damaged bags
+        raise LogError(f"{path}: not a readable ROS bag ({type(e).__name__}: {e})") from None
+    if not sec:
+        raise LogError(f"{path}: the Imu topic holds no messages")
+    s0, n0 = sec[0], nsec[0]
+    t = (np.array(sec, dtype=np.int64) - s0) + (np.array(nsec, dtype=np.int64) - n0) * 1e-9
+    g = np.array(gyro, dtype=float)
+    return (["time", "gx", "gy", "gz"], ["s", "rad/s", "rad/s", "rad/s"],
+            [t, g[:, 0].copy(), g[:, 1].copy(), g[:, 2].copy()], None)
+
+
 def load_log(source: str | os.PathLike[str] | pd.DataFrame, *, rate: float | None = None,
              columns: Sequence[str] | None = None, time_column: str | None = None, unit: str | None = None,
              kind: Literal["rate", "increment"] = "rate", topic: str | None = None) -> RateLog:
@@ -318,8 +362,11 @@ def load_log(source: str | os.PathLike[str] | pd.DataFrame, *, rate: float | Non
     source : path or pandas.DataFrame
         A CSV/TSV whose header names the columns (``time_s,gx,gy,gz`` or
         ``time [s],gx [deg/s],...``; comma, semicolon, tab or white space), a DataFrame
-        (its columns likewise; a DatetimeIndex is a time column), or an .npz of 1-D members
-        (one per column, optionally a string member ``unit``).
+        (its columns likewise; a DatetimeIndex is a time column), an .npz of 1-D members
+        (one per column, optionally a string member ``unit``), or a ROS 1 (.bag) or ROS 2
+        (folder with metadata.yaml, .db3, .mcap) bag's sensor_msgs/Imu messages: axes gx,
+        gy, gz from ``angular_velocity`` in rad/s (REP 103; ``unit=`` overrides), time from
+        ``header.stamp`` (needs the ``rosbags`` package: ``pip install rbrlg[ros]``).
     rate : float, optional
         Sample rate, Hz. Default: from the timestamps (their median interval); needed when
         the log has no time column. Given with timestamps, it must agree with them to 1 %.
@@ -336,7 +383,7 @@ def load_log(source: str | os.PathLike[str] | pd.DataFrame, *, rate: float | Non
     kind : {"rate", "increment"}, default "rate"
         Whether the samples are rates or angle increments per sample (stored as rates).
     topic : str, optional
-        ROS bags' topic; bags are not read by this version (say so rather than guess).
+        A ROS bag's sensor_msgs/Imu topic; default: the bag's only one.
 
     Returns
     -------
@@ -374,17 +421,19 @@ def load_log(source: str | os.PathLike[str] | pd.DataFrame, *, rate: float | Non
         where = path
         if not os.path.exists(path):
             raise LogError(f"{path}: no such file")
-        if not os.path.isfile(path):
-            raise LogError(f"{path}: not a regular file (a directory, device or pipe)")
         low = path.lower()
-        if low.endswith((".bag", ".db3", ".mcap")):
-            raise LogError(f"{path}: ROS bags are not read by this version of rbrlg; export the sensor_msgs/Imu "
-                           "topic to CSV (e.g. `rostopic echo -b BAG -p /imu > imu.csv`) and load that")
-        if low.endswith(".npz"):
+        bag = low.endswith((".bag", ".db3", ".mcap")) or (os.path.isdir(path) and os.path.isfile(
+            os.path.join(path, "metadata.yaml")))
+        if not bag and not os.path.isfile(path):
+            raise LogError(f"{path}: not a regular file (a directory, device or pipe)")
+        if bag:
+            names, col_units, cols, lines = _fields_bag(path, topic)
+            if unit is not None:  # a driver that breaks REP 103: the caller's unit wins
+                col_units = [col_units[0]] + [None] * (len(col_units) - 1)
+        elif low.endswith(".npz"):
             names, col_units, cols, lines = _fields_npz(path)
         else:
             names, col_units, cols, lines, _ = _fields_csv(path)
-    del topic
     if not cols or cols[0].size == 0:
         raise LogError(f"{where}: the log holds no samples")
     # the time column
