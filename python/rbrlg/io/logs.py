@@ -333,7 +333,7 @@ def _fields_bag(path: str, topic: str | None) -> tuple[list[str], list[str | Non
                                               f"several Imu topics ({', '.join(found)}): pass topic= (--topic)"))
             sec, nsec, gyro = [], [], []
             for conn, _, raw in reader.messages(connections=imu):
-                msg = reader.deserialize(raw, conn.msgtype)
+                msg: Any = reader.deserialize(raw, conn.msgtype)
                 stamp = msg.header.stamp
                 sec.append(int(stamp.sec))
                 nsec.append(int(getattr(stamp, "nanosec", getattr(stamp, "nsec", 0))))
