@@ -339,6 +339,22 @@ fn check_inputs(dtheta: &[f64], tau: &[f64], n_values: &[usize]) -> Result<()> {
     Ok(())
 }
 
+/// The BLUE's noise in the scaled units (angle by `2^a`, time by `2^b`), divided by a power
+/// of two that brings its larger term to order one: the weights depend only on the ratio
+/// `sigma_q2 / (sigma_r2 tau)`, and a noise given in units far from the data's would
+/// otherwise leave the float range.
+fn unit_blue_noise(noise: &Noise, a: i32, b: i32) -> Result<Noise> {
+    use crate::scale::exponent;
+    let er = (noise.sigma_r2 > 0.0).then(|| exponent(noise.sigma_r2) + b - 2 * a);
+    let eq = (noise.sigma_q2 > 0.0).then(|| exponent(noise.sigma_q2) - 2 * a);
+    let common = er.into_iter().chain(eq).max().unwrap_or(0);
+    Noise::new(
+        0.0,
+        ldexp(noise.sigma_r2, b - 2 * a - common),
+        ldexp(noise.sigma_q2, -2 * a - common),
+    )
+}
+
 /// The variance curve of `dtheta` for each `n` of `n_values` (docs/theory.md, "Variance
 /// curves and fits"): consecutive segments from the first sample, the remainder left out,
 /// ddof = 1, T = mean segment time.
@@ -361,11 +377,7 @@ pub fn variance_curve(
         return check_points(unit_variance_curve(dtheta, tau, n_values, method, cancel)?);
     }
     let method = match method {
-        CurveMethod::Blue(noise) => CurveMethod::Blue(Noise::new(
-            0.0,
-            ldexp(noise.sigma_r2, b - 2 * a),
-            ldexp(noise.sigma_q2, -2 * a),
-        )?),
+        CurveMethod::Blue(noise) => CurveMethod::Blue(unit_blue_noise(noise, a, b)?),
         other => other.clone(),
     };
     let mut points = unit_variance_curve(

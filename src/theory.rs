@@ -247,11 +247,16 @@ pub fn estimator_variance(
     let tau_exp = exponent(max_of(tau));
     let tau = scaled(tau, tau_exp);
     let (arw, steps, w_tau) = design_sums(&w, &tau);
+    if let Some(tc) = bias_corr_time {
+        check_positive("bias_corr_time", std::iter::once(&tc))?;
+    }
+    // at the intervals' scale a correlation time far beyond (or below) the float range is
+    // its limit: a constant bias (or one independent from interval to interval)
     let bias = bias_variance(
         &w,
         &tau,
         noise.b2,
-        bias_corr_time.map(|tc| ldexp(tc, -tau_exp)),
+        bias_corr_time.map(|tc| ldexp(tc, -tau_exp).clamp(f64::MIN_POSITIVE, f64::MAX)),
     )?;
     let arw_part = ldexp(noise.sigma_r2 * (arw / (w_tau * w_tau)), -tau_exp);
     let steps_part = ldexp(noise.sigma_q2 * (steps / (w_tau * w_tau)), -2 * tau_exp);

@@ -38,7 +38,7 @@ ARGUMENTS = re.compile(
     r"\b(dtheta|tau|tau0|w|n|m|method|noise|b2|sigma_r2|sigma_q2|T|variance|segments|n_values|rate|y|"
     r"taus|adev|period|rule|seed|reps|omega0|digits|curve|stderr|covariance|bias_corr_time|"
     r"quantization|methods|blocks_per_task|coverage|noise|rates|positions|latitude|tilt|target_std|"
-    r"total_time|transpose_time|azimuth|bias|std|n_max|d|path|from_unit|to_unit|value)\b"
+    r"total_time|transpose_time|azimuth|bias|std|n_max|d|path|from_unit|to_unit|value|log|threshold|model|missing)\b"
 )
 
 
@@ -304,8 +304,14 @@ def test_junk_is_refused_with_a_named_argument(a, b, c, noise):
         (rbrlg.rate_uncertainty, (a, b, noise)),
         (rbrlg.analyze, (a, b)),
         (check_record, (a, b)),
+        (rbrlg.remove_outliers, (a,)),
+        (rbrlg.remove_drift, (a, c)),
+        (rbrlg.analyze_log, (a,)),
     ]:
         call(fn, *args)
+    for dev in (rbrlg.allan_deviation, rbrlg.modified_allan_deviation, rbrlg.hadamard_deviation,
+                rbrlg.time_deviation, rbrlg.total_deviation):
+        call(dev, a, c, missing="gap")
     call(rbrlg.weights, c if isinstance(c, int) and 0 < c < 50 else 5, "blue", noise=noise, tau=b)
     call(rbrlg.optimal_m, 40, noise=noise, tau=b)
     call(rbrlg.plan, c, noise=noise, tau=b, n_max=4096)
@@ -426,12 +432,47 @@ def test_cli_on_junk_files_answers_or_refuses_in_one_line(tmp_path_factory, data
         assert one or batch, (out.getvalue(), err.getvalue())
 
 
+LOG_BYTES = st.one_of(
+    junk_bytes,
+    st.lists(st.tuples(st.floats(allow_nan=True, allow_infinity=True), st.floats(allow_nan=True)), max_size=30).map(
+        lambda rows: ("time_s,gx [deg/s]\n" + "".join(f"{a},{b}\n" for a, b in rows)).encode()),
+    st.sampled_from([b"time_s,gx,gy\n0,1,2\n0.01,1,2\n", b"time [ms]\tgx [rad/s]\n0\t1\n10\t\n20\t1\n",
+                     b"t,gx [deg/h]\n0,1\n0,1\n", b'{"noise": null}', b"[1, 2]", b"[" * 5000]),
+)
+
+
+@given(LOG_BYTES, st.sampled_from([".csv", ".json", ".npy", ".tsv"]),
+       st.sampled_from([["analyze", "{}", "--log", "--unit", "deg/s"], ["analyze", "{}", "--outliers", "5"],
+                        ["plot", "{}"], ["plan", "--noise", "{}", "--target", "0.001"],
+                        ["watch", "{}", "--timeout", "0", "--interval", "0.01"],
+                        ["north", "{}", "{}", "--positions", "0,180", "--latitude", "30"]]))
+def test_every_command_on_junk_answers_or_refuses_in_one_line(tmp_path_factory, data, ext, argv):
+    import contextlib
+    import io
+
+    from rbrlg import cli
+
+    path = tmp_path_factory.mktemp("junk") / f"f{ext}"
+    path.write_bytes(data)
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = cli.main([str(path) if a == "{}" else a for a in argv])
+        except SystemExit as e:
+            code = e.code
+    assert code in (0, 1, 2), code
+    assert "Traceback" not in err.getvalue()
+    if code == 1:
+        assert err.getvalue().startswith("rbrlg: error: "), err.getvalue()
+
+
 json_values = st.recursive(st.none() | st.booleans() | st.integers(-10, 10**20) | st.floats() | st.text(max_size=8)
                            | st.sampled_from(["nan", "inf", "-inf"]),
                            lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner,
                                                                                        max_size=4), max_leaves=12)
 RESULT_TYPES = ["NoiseModel", "Deviation", "VarianceCurve", "AllanNoise", "MonteCarloResult", "Plan", "PlanRow",
-                "EstimatorComparison", "RateTableRecord", "Health", "NorthFix", "Record", "Analysis"]
+                "EstimatorComparison", "RateTableRecord", "Health", "NorthFix", "Record", "Analysis", "RateLog",
+                "LogAnalysis"]
 
 
 @given(st.sampled_from(RESULT_TYPES), json_values, st.data())

@@ -418,3 +418,148 @@ def test_written_files_get_the_mode_the_umask_gives(tmp_path, umask):
     assert len(files) >= 3
     for p in files:
         assert (p.stat().st_mode & 0o777) == want, (p.name, oct(p.stat().st_mode & 0o777), oct(want))
+
+
+# --- the adversarial reproducers of this round: each the right answer or a named refusal ---
+
+def _cli(argv, capsys):
+    from rbrlg.cli import main
+
+    code = main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_watch_refuses_devices_pipes_long_lines_and_bad_options(tmp_path, capsys):
+    import os
+
+    code, _, err = _cli(["watch", "/dev/zero", "--timeout", "1"], capsys)
+    assert code == 1 and "not a regular file" in err and "/dev/zero" in err
+    fifo = tmp_path / "p"
+    os.mkfifo(fifo)
+    code, _, err = _cli(["watch", str(fifo), "--timeout", "1"], capsys)
+    assert code == 1 and "not a regular file" in err
+    long = tmp_path / "long.csv"
+    long.write_bytes(b"a" * 300_000)
+    code, _, err = _cli(["watch", str(long), "--timeout", "1"], capsys)
+    assert code == 1 and "line 1 is longer than 65536 bytes" in err and "long.csv" in err
+    rec = tmp_path / "rec.csv"
+    rec.write_text("tau,dtheta\n1,1\n1,1\n")
+    for flags, name in ((["--timeout", "nan"], "--timeout"), (["--timeout", "-1"], "--timeout"),
+                        (["--interval", "1e300"], "--interval")):
+        code, _, err = _cli(["watch", str(rec), *flags], capsys)
+        assert code == 1 and name in err, err
+    # a valid .npy record is read whole (not cut at a newline byte)
+    np.save(tmp_path / "ones.npy", np.ones((10, 2)))
+    code, out, err = _cli(["watch", str(tmp_path / "ones.npy"), "--timeout", "0.2", "--interval", "0.1"], capsys)
+    assert code == 0 and "n       10" in out, (out, err)
+
+
+def test_fits_keep_their_errors_at_any_scale():
+    d = np.random.default_rng(0).normal(size=4000)
+    base = rbrlg.fit_variance_model(rbrlg.variance_curve(d, 1.0, range(4, 200, 4)))
+    for scale in (1e80, 1e-100):
+        fit = rbrlg.fit_variance_model(rbrlg.variance_curve(d * scale, 1.0, range(4, 200, 4)))
+        np.testing.assert_allclose(fit.sigma_r2, base.sigma_r2 * scale**2, rtol=1e-9)
+        np.testing.assert_allclose(fit.stderr, np.array(base.stderr) * scale**2, rtol=1e-9)
+        exact = rbrlg.fit_noise(rbrlg.variance_curve(d * scale, 1.0, range(4, 200, 4)))
+        assert all(s > 0 for s in exact.stderr[1:]), exact.stderr
+
+
+def test_extreme_but_valid_numbers_give_their_values():
+    noise = rbrlg.NoiseModel(0, 1, 0)
+    assert rbrlg.estimator_variance(np.ones(3), 1e-10, noise, bias_corr_time=1e300) == pytest.approx(1 / 3e-10)
+    assert rbrlg.estimator_variance(np.ones(3), 1e200, noise, bias_corr_time=1e-200) == pytest.approx(1 / 3e200)
+    u, U = rbrlg.rate_uncertainty(np.ones(40), 1e-300, rbrlg.NoiseModel(0, 1e-300, 1e-300))
+    assert u == pytest.approx(3.5355339e148, rel=1e-6) and U == pytest.approx(1.959964 * u, rel=1e-6)
+    assert rbrlg.OnlineRate("mean").update([1e308, 1e308], 1.0).rate == 1e308
+    live = rbrlg.OnlineRate("mean").update([1.0], 1.0).update([1e308, 1e308], 1.0)
+    assert live.rate == pytest.approx(rbrlg.mean_rate([1.0, 1e308, 1e308], 1.0), rel=1e-15)
+    ma = rbrlg.OnlineRate("moving_average", m=3).update(np.full(20, 1e307 * 9), 1.0)
+    assert ma.rate == pytest.approx(9e307, rel=1e-15)
+    np.testing.assert_array_equal(rbrlg.rate_series(np.full(100, 1e308), 1.0)[0], 1e308)
+    with pytest.raises(ValueError, match="dtheta: the rate"):
+        rbrlg.rate_series(np.full(100, 1e308), 1e-10)
+
+
+def test_one_element_views_are_coerced_like_every_layout():
+    s = np.zeros(1, [("a", "f8"), ("b", "i4")])
+    s["a"] = 0.9
+    np.testing.assert_allclose(rbrlg.mean_rate(np.ones((2, 1)), s["a"]), [1 / 0.9] * 2)
+    np.testing.assert_allclose(rbrlg.mean_rate(np.ones((1, 1)), s["a"]), [1 / 0.9])
+
+
+def test_plan_and_results_refuse_what_they_would_misread(tmp_path, capsys):
+    noise = rbrlg.NoiseModel(2.1e-8, 1.7e-8, 4.55e-10)
+    with pytest.raises(ValueError, match="tau must be one interval time or a 1-D pattern"):
+        rbrlg.plan(1e-3, noise=noise, tau=np.ones((2, 2)))
+    with pytest.raises(ValueError, match="period must be <="):
+        rbrlg.plan(1e-3, noise=noise, tau=np.ones(4) / 3600, period=2**64)
+    code, _, err = _cli(["plan", "--tau", "2.4,,2.4", "--target", "0.001", "--noise", "2.1e-8,1.7e-8,4.55e-10"],
+                        capsys)
+    assert code == 1 and "--tau: an empty item" in err
+    d = rbrlg.allan_deviation(np.random.default_rng(0).normal(size=400), 1.0).to_dict()
+    with pytest.raises(ValueError, match="Deviation: dev has shape"):
+        rbrlg.Deviation.from_dict({**d, "dev": d["dev"][:1]})
+
+
+def test_errors_name_their_argument_or_file(tmp_path, capsys):
+    import dask.array as da
+
+    noise = rbrlg.NoiseModel(2.1e-8, 1.7e-8, 4.55e-10)
+    (tmp_path / "R.json").write_text('{"noise": null}')
+    (tmp_path / "l.json").write_text("[1, 2]")
+    (tmp_path / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    for argv, match in ((["plan", "--noise", str(tmp_path / "R.json"), "--target", "0.001"], '"noise" is null'),
+                        (["watch", "--noise", str(tmp_path / "R.json"), str(tmp_path / "x.csv")], '"noise" is null'),
+                        (["plot", str(tmp_path / "l.json")], "l.json: a JSON list"),
+                        (["plot", str(tmp_path / "deep.json")], "deep.json: the JSON is nested too deeply")):
+        code, _, err = _cli(argv, capsys)
+        assert code == 1 and match in err, err
+    with pytest.raises(ValueError, match="seed"):
+        rbrlg.simulate_north(10, [0, 90], latitude=30, n=10, noise=noise, seed=-1)
+    with pytest.raises(TypeError, match=r"records\[0\]"):
+        rbrlg.north_from_records(["a", "b"], [0, 90], latitude=30, noise=noise)
+    recs = rbrlg.simulate_north(10, [0, 90, 180], latitude=30, n=200, noise=noise, seed=1)
+    bad = [recs[0], rbrlg.Record(recs[1].tau, np.where(np.arange(200) == 199, np.nan, recs[1].dtheta)), recs[2]]
+    with pytest.raises(ValueError, match=r"records\[1\]: dtheta"):
+        rbrlg.north_from_records(bad, [0, 90, 180], latitude=30, noise=noise)
+    for fn in (lambda: rbrlg.monte_carlo(40, tau=np.ones(40), noise=noise, reps=10, methods=None),
+               lambda: rbrlg.plan(1e-3, noise=noise, tau=np.ones(4) / 3600, methods=None)):
+        with pytest.raises(TypeError, match="methods"):
+            fn()
+    with pytest.raises(MemoryError, match="^n:"):
+        rbrlg.simulate(10**12, tau=1.0, omega0=1.0, noise=noise)
+    with pytest.raises(ValueError, match="N = 1e"):
+        rbrlg.units.noise_from_ieee(N=1e200)
+    d = np.random.default_rng(0).normal(size=4000)
+    with pytest.raises(ValueError, match="^dtheta"):
+        rbrlg.variance_curve(d * 1e-150, 1e150, [10, 20], method="blue", noise=rbrlg.NoiseModel(0, 1, 1))
+    huge = np.broadcast_to(1.0, (10**12,))
+    for fn, name in ((lambda: rbrlg.mean_rate(huge, 1.0), "dtheta"), (lambda: rbrlg.check_record(huge, 1.0), "dtheta"),
+                     (lambda: rbrlg.OnlineRate("mean").update(huge, 1.0), "dtheta"),
+                     (lambda: rbrlg.plan(1e-3, noise=noise, tau=huge), "tau")):
+        with pytest.raises(MemoryError, match=f"^{name}:"):
+            fn()
+    X = da.from_array(np.arange(200.0).reshape(4, 50), chunks=(2, 50))
+    np.testing.assert_allclose(rbrlg.mean_rate(X[:, X[0] > 3], 1.0).compute(),
+                               np.arange(200.0).reshape(4, 50)[:, 4:].mean(axis=1))
+
+
+def test_analyze_reports_the_same_terms_at_any_scale():
+    # the Table 1 fit of a record times 1e100, 2^-332 or 1e-150: the same terms resolved, the
+    # same upper limits for the rest, scaled (was: no fit at 1e100; unresolved terms reported
+    # resolved at 2^-332 and 1e-150)
+    import warnings
+
+    rec = rbrlg.simulate_rate_table(12000, seed=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        base = rbrlg.analyze(rec.dtheta, rec.tau).table1
+        for s in (1e100, 2.0**-332, 1e-150):
+            fit = rbrlg.analyze(rec.dtheta * s, rec.tau).table1
+            assert fit is not None, s
+            assert fit.paper_form(bounds=True).count("(<") == base.paper_form(bounds=True).count("(<"), s
+            for k, name in enumerate(("b2", "sigma_r2", "sigma_q2")):
+                assert getattr(fit, name) == pytest.approx(getattr(base, name) * s * s, rel=1e-6), (s, name)
+                assert fit.stderr[k] == pytest.approx(base.stderr[k] * s * s, rel=1e-6), (s, name)

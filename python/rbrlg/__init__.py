@@ -39,7 +39,7 @@ _LAZY = {
     "preprocess": ("remove_outliers", "remove_drift", "Drift"),
 }
 _WHERE = {name: module for module, names in _LAZY.items() for name in names}
-_SUBMODULES = ("log_analysis", "preprocess", "units", "plot", "report", "cli", "health", "north", "online", "plan", "io", "analysis", "noise",
+_SUBMODULES = ("allantools", "log_analysis", "preprocess", "units", "plot", "report", "cli", "health", "north", "online", "plan", "io", "analysis", "noise",
                "stability", "simulate", "theory", "estimators")
 
 

@@ -103,6 +103,22 @@ def as_count(value: Any, name: str, *, minimum: int = 1) -> int:
     return as_int(value, name, minimum=minimum, maximum=MAX_COUNT)
 
 
+def as_names(value: Any, name: str) -> tuple[str, ...]:
+    """Method names: one string or an iterable of strings, as a tuple; anything else (None,
+    a number) a TypeError naming the argument."""
+    if isinstance(value, str):
+        return (value,)
+    try:
+        names = tuple(value)
+    except TypeError:
+        raise TypeError(f"{name} must be a method name or a sequence of them, got {type(value).__name__} "
+                        f"{value!r:.40}") from None
+    bad = [v for v in names if not isinstance(v, str)]
+    if bad:
+        raise TypeError(f"{name} must hold method names (strings), got {type(bad[0]).__name__} {bad[0]!r:.40}")
+    return names
+
+
 def as_float(value: Any, name: str) -> float:
     """A real scalar as a float; a TypeError for other types, a ValueError naming it when
     it does not fit a float (e.g. ``10**400``)."""
@@ -135,7 +151,14 @@ def as_float_array(value: Any, name: str) -> FloatArray:
     if arr.dtype == np.float64 and arr.dtype.isnative and arr.flags.aligned and all(
         s % 8 == 0 for s in arr.strides
     ):
+        if 0 in arr.strides and arr.ndim:
+            # a broadcast view: what is computed from it (weights, masks, copies) has its
+            # full size, refused here by name rather than by numpy's allocator
+            check_alloc(name, arr.size)
         return arr
+    # the copy is the first allocation: refused by name when it cannot fit (a broadcast view
+    # of 10^12 elements holds 8 bytes)
+    check_alloc(name, arr.size)
     with np.errstate(over="ignore"):
         return np.array(arr, dtype=np.float64, order="C")
 

@@ -597,14 +597,15 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
         bar.stage("fits: eq 5 (Tables 1-2) and the exact design")
         try:
             # the covariance of each curve's points once, for both of its fits
-            from .noise import _physical, points_covariance
+            # (at the curve's unit scale, so that records far from order one keep their errors)
+            from .noise import _fit_noise, _fit_variance_model, _physical, _unit_points_cov
 
-            cov_mean = points_covariance(mean_curve, _physical(mean_curve))
-            cov_ma = points_covariance(ma_curve, _physical(ma_curve))
-            table1 = fit_variance_model(mean_curve, points_cov=cov_mean)
-            table2 = fit_variance_model(ma_curve, points_cov=cov_ma)
-            exact_mean = fit_noise(mean_curve, points_cov=cov_mean)
-            exact_ma = fit_noise(ma_curve, points_cov=cov_ma)
+            cov_mean = _unit_points_cov(mean_curve, _physical(mean_curve), mean_curve.variance)
+            cov_ma = _unit_points_cov(ma_curve, _physical(ma_curve), ma_curve.variance)
+            table1 = _fit_variance_model(mean_curve, unit_cov=cov_mean)
+            table2 = _fit_variance_model(ma_curve, unit_cov=cov_ma)
+            exact_mean = _fit_noise(mean_curve, unit_cov=cov_mean)
+            exact_ma = _fit_noise(ma_curve, unit_cov=cov_ma)
         except ValueError as e:  # e.g. a noise-free record: variances of 0
             table1 = table2 = exact_mean = exact_ma = None
             warnings.append(f"noise fit skipped: {e}")

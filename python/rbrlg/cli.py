@@ -287,7 +287,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     result = analyze(rec.dtheta, rec.tau, truth=truth, progress=step.on)
     comparison = _comparison(result, rec.tau)
     step(f"writing figures and the report to {args.out}")
-    figs = _figures(result, args.out, comparison, args.force)
+    try:
+        figs = _figures(result, args.out, comparison, args.force)
+        no_figures = None
+    except RuntimeError as e:  # no matplotlib: the tables and the report all the same
+        figs, no_figures = {}, str(e)
     paths = write_report(result, args.out, figures=figs, title="rbrlg demo: a simulated record like the paper's",
                          omega0=PAPER_OMEGA0, extra={"seed": args.seed, "simulation": "rate-table instrument, "
                                                      "Table 1 No. 1 exp. 1 noise, bias correlation time 1 h"},
@@ -297,8 +301,25 @@ def cmd_demo(args: argparse.Namespace) -> int:
         "", f"Estimators for one measurement of {comparison.n} samples at the fitted noise (B² left out):",
         str(comparison)]
     _print(format_analysis(result, omega0=PAPER_OMEGA0), *table, "", f"report: {paths['html']}",
-           f"numbers: {paths['json']}", "figures: " + ", ".join(figs.values()))
+           f"numbers: {paths['json']}", "figures: " + (", ".join(figs.values()) if figs else f"none ({no_figures})"))
     return 0
+
+
+def _json_object(path: str, what: str) -> dict[str, Any]:
+    """The JSON object in ``path``, or a ValueError naming the file and what is wrong: not
+    readable, not JSON, nested too deeply, not an object."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except OSError as e:
+        raise ValueError(f"{path}: {e.strerror or e}") from None
+    except RecursionError:
+        raise ValueError(f"{path}: the JSON is nested too deeply to be {what}") from None
+    except ValueError as e:
+        raise ValueError(f"{path}: not JSON ({e}); {what} is needed") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: a JSON {type(data).__name__}, not {what} (a JSON object)")
+    return data
 
 
 def _noise_option(text: str | None) -> NoiseModel | None:
@@ -308,10 +329,12 @@ def _noise_option(text: str | None) -> NoiseModel | None:
     if text is None:
         return None
     if os.path.exists(text) or text.lower().endswith(".json"):
+        report = _json_object(text, "a report.json with a noise model")
         try:
-            with open(text, encoding="utf-8") as f:
-                report = json.load(f)
             n = report["noise"]
+            if not isinstance(n, dict):
+                raise ValueError(f'its "noise" is {json.dumps(n)[:40]}, not a noise model (the record\'s noise '
+                                 "was not fitted: use a report of a longer record)")
             stderr = n.get("stderr")
             return NoiseModel(n["b2"], n["sigma_r2"], n["sigma_q2"],
                               stderr=None if stderr is None else (stderr["b2"], stderr["sigma_r2"], stderr["sigma_q2"]))
@@ -522,6 +545,19 @@ def _summary_row(path: str, result: Analysis | None = None, error: str | None = 
             "best": best, "best_rate": b.rate, "best_U": b.U, "warnings": len(result.warnings)}
 
 
+def _first_reason(message: str) -> str:
+    """A message's first line, and when it only announces a list (ends with ':'), the list's
+    first item too: a glitch's row is the reason, not the header above it."""
+    lines = [line.strip() for line in message.splitlines() if line.strip()]
+    if not lines:
+        return message
+    first = lines[0]
+    if first.endswith(":") and len(lines) > 1:
+        detail = next((line for line in lines[1:] if "row" in line or "line" in line), lines[1])
+        first = f"{first} {detail}"
+    return first
+
+
 def _analyze_batch(files: list[str], args: argparse.Namespace, noise: NoiseModel | None) -> int:
     """One row per record; a file that fails is reported and the rest go on. Exit 1 if any
     failed."""
@@ -557,7 +593,7 @@ def _analyze_batch(files: list[str], args: argparse.Namespace, noise: NoiseModel
         except Exception as e:  # reported in its row; the other files go on
             if args.debug:
                 raise
-            rows.append(_summary_row(path, error=_message(e).splitlines()[0]))
+            rows.append(_summary_row(path, error=_first_reason(_message(e))))
         bar.advance(1)
     bar.close()
     if out is not None:
@@ -638,13 +674,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from ._files import OutputDir
     from .stability import AllanNoise
 
-    try:
-        with open(args.report, encoding="utf-8") as f:
-            report = json.load(f)
-        curves = report.get("curves") or {}
-        allan_part = report.get("allan")
-    except (OSError, ValueError) as e:
-        raise ValueError(f"{args.report}: not a report.json ({_message(e)})") from None
+    report = _json_object(args.report, "a report.json of rbrlg analyze")
+    curves = report.get("curves") or {}
+    allan_part = report.get("allan")
+    if not isinstance(curves, dict) or not (allan_part is None or isinstance(allan_part, dict)):
+        raise ValueError(f"{args.report}: not a report.json of rbrlg analyze (its curves or allan part is damaged)")
     out = OutputDir(args.out or os.path.dirname(os.path.abspath(args.report)), force=args.force)
     out.check(["fig4_std_vs_time.png", "allan.png"])
     try:
@@ -719,8 +753,11 @@ def _print(*lines: str) -> None:
 
 
 def _floats(text: str, option: str) -> FloatArray:
+    items = text.split(",")
+    if len(items) > 1 and any(not v.strip() for v in items):
+        raise ValueError(f"{option}: an empty item in {text!r} (a doubled or trailing comma?)")
     try:
-        values = [float(v) for v in text.split(",") if v.strip()]
+        values = [float(v) for v in items if v.strip()]
     except ValueError:
         raise ValueError(f"{option} must be comma-separated numbers, got {text!r}") from None
     if not values:
@@ -837,23 +874,39 @@ def cmd_watch(args: argparse.Namespace) -> int:
     from .io import RecordError, load_record
     from .online import OnlineRate
 
+    import stat
+
+    from .io.text import MAX_LINE
+
     noise = _noise_option(args.noise)
     if args.target is not None and noise is None:
         raise ValueError("--target needs --noise (the std comes from the noise model)")
-    if not (args.interval > 0):
-        raise ValueError(f"--interval must be > 0 s, got {args.interval}")
+    if not (math.isfinite(args.interval) and 0 < args.interval <= 3600):
+        raise ValueError(f"--interval must be a time in (0, 3600] s, got {args.interval}")
+    if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout >= 0):
+        raise ValueError(f"--timeout must be a finite time >= 0 s, got {args.timeout}")
     live = OnlineRate(args.method, m=args.m, noise=noise)
     seen, idle = 0, 0.0
     suffix = os.path.splitext(args.file)[1] or ".csv"
+    binary = suffix.lower() in (".npy", ".npz")
     with tempfile.TemporaryDirectory(prefix="rbrlg-watch-") as scratch:
         copy = os.path.join(scratch, "record" + suffix)
         while True:
             try:
+                info = os.stat(args.file)
+                if not stat.S_ISREG(info.st_mode):
+                    raise ValueError(f"{args.file}: not a regular file (a device, pipe or folder); watch follows a "
+                                     "record file as it grows")
                 with open(args.file, "rb") as f:
                     data = f.read()
             except FileNotFoundError:
                 data = b""
-            complete = data[: data.rfind(b"\n") + 1]  # a last line still being written waits
+            # a last line still being written waits; a binary record is read whole
+            complete = data if binary else data[: data.rfind(b"\n") + 1]
+            if not binary and len(data) - len(complete) > MAX_LINE:
+                lineno = complete.count(b"\n") + 1
+                raise ValueError(f"{args.file}: line {lineno} is longer than {MAX_LINE} bytes without a newline; "
+                                 "not a CSV record (a binary file?)")
             grown = False
             if len(complete) > seen:
                 seen = len(complete)
@@ -863,9 +916,10 @@ def cmd_watch(args: argparse.Namespace) -> int:
                     rec = load_record(copy, angle_unit=args.angle_unit, time_unit=args.time_unit)
                 except RecordError as e:
                     message = str(e).replace(copy, args.file)
-                    if "at least" not in message and "is empty" not in message:
+                    waiting = "at least" in message or "is empty" in message or (binary and "truncated" in message)
+                    if not waiting:
                         raise RecordError(message) from None
-                    rec = None  # too short yet: wait for more lines
+                    rec = None  # too short (or, binary, still being written) yet: wait
                 if rec is not None and rec.n > live.n:
                     live.update(rec.dtheta[live.n:], rec.tau[live.n:])
                     grown, tau = True, rec.tau

@@ -3,6 +3,8 @@ average (eq 7-8), and the general weighted form they are both instances of (docs
 
 from __future__ import annotations
 
+import math
+
 from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
@@ -75,8 +77,10 @@ def weights(n: int, method: Method, *, m: int | None = None, noise: NoiseModel |
 
 
 def _plain(a: Any, ndim: int) -> bool:
+    # numpy calls a one-element view contiguous whatever its stride (a structured field's is
+    # the record size): the kernel reads whole-element strides only
     return (type(a) is np.ndarray and a.ndim == ndim and a.dtype == _F64 and a.flags.c_contiguous
-            and a.flags.aligned)
+            and a.flags.aligned and all(s % 8 == 0 for s in a.strides))
 
 
 _F64 = np.dtype(np.float64)
@@ -100,6 +104,7 @@ def _dask_rates(dtheta: Any, tau: Any, w: ArrayLike) -> Any:
 
     if dtheta.ndim != 2:
         raise ValueError(f"a dask dtheta must be 2-D (one record per row), got {dtheta.ndim}-D")
+    dtheta = _known_chunks(dtheta)
     n = dtheta.shape[1]
     w = as_float_array(w, "w")
     if w.shape != (n,):
@@ -129,10 +134,20 @@ def _dask_rates(dtheta: Any, tau: Any, w: ArrayLike) -> Any:
                          dtype=np.float64)
 
 
+def _known_chunks(dtheta: Any) -> Any:
+    """A dask array with its chunk sizes known: after boolean indexing they are NaN, and the
+    record length is needed to check tau and the weights, so they are computed (dask's own
+    remedy, ``compute_chunk_sizes``, which reads the mask)."""
+    if any(isinstance(k, float) and math.isnan(k) for k in dtheta.shape):
+        dtheta = dtheta.compute_chunk_sizes()
+    return dtheta
+
+
 def _n_samples(dtheta: Any) -> int:
-    """Samples per record of a numpy-like or dask ``dtheta`` (without computing it)."""
+    """Samples per record of a numpy-like or dask ``dtheta`` (without computing it, unless
+    its chunk sizes are unknown)."""
     if _is_dask(dtheta):
-        return int(dtheta.shape[-1])
+        return int(_known_chunks(dtheta).shape[-1])
     records, _ = as_records(dtheta)
     return int(records.shape[1])
 

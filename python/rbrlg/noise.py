@@ -248,16 +248,17 @@ def variance_curve(dtheta: ArrayLike, tau: TauLike, n_values: Iterable[int] | Ar
 
 
 def _unit_fit(design: ArrayLike, v: FloatArray, segments: FloatArray | None = None,
-              extra_powers: tuple[int, int, int] = (0, 0, 0), points_cov: FloatArray | None = None
-              ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+              extra_powers: tuple[int, int, int] = (0, 0, 0), points_cov: FloatArray | None = None,
+              unit_points_cov: bool = False) -> tuple[FloatArray, FloatArray, FloatArray | None]:
     """The weighted non-negative fit of ``v`` on ``design`` at unit scale: every column and
     the values divided by the power of two of their largest magnitude (exact), so the
     result is the same in any unit (docs/theory.md, "Scale"). ``extra_powers`` are binary
     exponents already taken out of the columns by the caller. With ``points_cov`` (the
     covariance of the points) the coefficients' covariance is the sandwich of the weighted
     fit, ``A^-1 X' W C W X A^-1`` (``A = X' W X``, ``W`` the fit's final weights); else that of
-    independent points. Returns (coef, stderr, cov), cov None where it overflows the float
-    range (the standard errors still do not)."""
+    independent points (``unit_points_cov``: ``points_cov`` is already at the values' unit
+    scale, from :func:`_unit_points_cov`). Returns (coef, stderr, cov), cov None where it
+    leaves the float range, over or under (the standard errors still do not)."""
     design = np.asarray(design, dtype=np.float64)
     col_exp = np.frexp(np.abs(design).max(axis=0))[1]
     v_exp = int(np.frexp(np.max(v))[1])
@@ -265,15 +266,30 @@ def _unit_fit(design: ArrayLike, v: FloatArray, segments: FloatArray | None = No
     vs = np.ldexp(v, -v_exp)
     coef, cov, _, _ = _rbrlg.fit_variances(xs, vs, segments)
     if points_cov is not None:
-        cov = _sandwich(xs, vs, segments, np.asarray(coef), np.ldexp(np.asarray(points_cov), -2 * v_exp))
+        unit_cov = np.asarray(points_cov) if unit_points_cov else np.ldexp(np.asarray(points_cov), -2 * v_exp)
+        cov = _sandwich(xs, vs, segments, np.asarray(coef), unit_cov)
     powers = v_exp - col_exp + np.asarray(extra_powers)
-    with np.errstate(over="ignore"):
-        stderr = np.ldexp(np.sqrt(np.maximum(np.diag(cov), 0.0)), powers)
+    unit = np.asarray(cov)
+    with np.errstate(over="ignore", under="ignore"):
+        stderr = np.ldexp(np.sqrt(np.maximum(np.diag(unit), 0.0)), powers)
         coef = np.ldexp(np.maximum(coef, 0.0), powers)
-        cov = np.ldexp(cov, powers[:, None] + powers[None, :])
+        cov = np.ldexp(unit, powers[:, None] + powers[None, :])
     if not (np.all(np.isfinite(coef)) and np.all(np.isfinite(stderr))):
         raise ValueError("variance: a fitted coefficient overflows the float range")
-    return coef, stderr, (cov if np.all(np.isfinite(cov)) else None)
+    # a covariance whose terms underflow to 0 (or below the normal range) would claim exact
+    # coefficients: None instead, the standard errors kept
+    kept = np.all(np.isfinite(cov)) and not np.any((unit != 0) & (np.abs(cov) < np.finfo(float).tiny))
+    return coef, stderr, (cov if kept else None)
+
+
+def _unit_points_cov(curve: VarianceCurve, noise: NoiseModel, v: FloatArray) -> FloatArray:
+    """:func:`points_covariance` at the unit scale of the values ``v`` (the noise divided by
+    their power of two first: the covariance is quadratic in the noise), so that data far
+    from order one (rate^4 beyond the float range) keep their errors."""
+    e = int(np.frexp(np.max(v))[1])
+    scaled = NoiseModel(float(np.ldexp(noise.b2, -e)), float(np.ldexp(noise.sigma_r2, -e)),
+                        float(np.ldexp(noise.sigma_q2, -e)))
+    return points_covariance(curve, scaled)
 
 
 def _sandwich(x: FloatArray, v: FloatArray, segments: FloatArray | None, coef: FloatArray,
@@ -496,6 +512,17 @@ def fit_variance_model(T: VarianceCurve | ArrayLike, variance: ArrayLike | None 
     >>> rbrlg.fit_variance_model(T, rbrlg.PAPER_TABLE1[1, 1].variance(T)).paper_form()
     '2.1e-08 + 1.7e-08/T + 9.1e-10/T²'
     """
+    return _fit_variance_model(T, variance, segments=segments, errors=errors, reps=reps, seed=seed,
+                               points_cov=points_cov)
+
+
+def _fit_variance_model(T: VarianceCurve | ArrayLike, variance: ArrayLike | None = None, *,
+                        segments: ArrayLike | None = None,
+                        errors: Literal["exact", "bootstrap", "independent"] = "exact", reps: int = BOOTSTRAP_REPS,
+                        seed: int = 0, points_cov: ArrayLike | None = None, unit_cov: FloatArray | None = None
+                        ) -> NoiseModel:
+    """:func:`fit_variance_model`, the covariance of the curve's points optionally given at
+    the values' unit scale (``unit_cov``, from :func:`_unit_points_cov`; shared by fits)."""
     curve = None
     if isinstance(T, VarianceCurve):
         if variance is not None or segments is not None:
@@ -516,10 +543,13 @@ def fit_variance_model(T: VarianceCurve | ArrayLike, variance: ArrayLike | None 
     if curve is not None and how == "exact" and len(curve) > EXACT_MAX_POINTS:
         how = "bootstrap"
     if curve is not None and how == "exact":
-        cov_points = points_covariance(curve, _physical(curve)) if points_cov is None else \
-            as_float_array(points_cov, "points_cov")
-        return _with_upper(_noise_from_fit(*_unit_fit(design, v, k, extra_powers=(0, e, 2 * e),
-                                                      points_cov=cov_points)), curve)
+        if points_cov is None:
+            unit = _unit_points_cov(curve, _physical(curve), v) if unit_cov is None else unit_cov
+            fitted = _unit_fit(design, v, k, extra_powers=(0, e, 2 * e), unit_points_cov=True, points_cov=unit)
+        else:
+            fitted = _unit_fit(design, v, k, extra_powers=(0, e, 2 * e),
+                               points_cov=as_float_array(points_cov, "points_cov"))
+        return _with_upper(_noise_from_fit(*fitted), curve)
     fit = _noise_from_fit(*_unit_fit(design, v, k, extra_powers=(0, e, 2 * e)))
     return _bootstrap(curve, fit, "eq5", reps, seed) if how == "bootstrap" and curve is not None else fit
 
@@ -566,6 +596,13 @@ def fit_noise(curve: VarianceCurve, *, errors: Literal["exact", "bootstrap", "in
     >>> ma = rbrlg.variance_curve(d, 2.4 / 3600, range(40, 161, 4), method="moving_average", m=13)
     >>> fit = rbrlg.fit_noise(ma)
     """
+    return _fit_noise(curve, errors=errors, reps=reps, seed=seed, points_cov=points_cov)
+
+
+def _fit_noise(curve: VarianceCurve, *, errors: Literal["exact", "bootstrap", "independent"] = "exact",
+               reps: int = BOOTSTRAP_REPS, seed: int = 0, points_cov: ArrayLike | None = None,
+               unit_cov: FloatArray | None = None) -> NoiseModel:
+    """:func:`fit_noise` with the points' covariance optionally at unit scale (``unit_cov``)."""
     if not isinstance(curve, VarianceCurve):
         raise TypeError(f"curve must be a VarianceCurve, got {type(curve).__name__}")
     if len(curve) < 3:
@@ -578,8 +615,12 @@ def fit_noise(curve: VarianceCurve, *, errors: Literal["exact", "bootstrap", "in
     v = np.ascontiguousarray(curve.variance, dtype=float)
     fit = _noise_from_fit(*_unit_fit(design, v, seg))
     if how == "exact":
-        cov_points = points_covariance(curve, fit) if points_cov is None else as_float_array(points_cov, "points_cov")
-        return _with_upper(_noise_from_fit(*_unit_fit(design, v, seg, points_cov=cov_points)), curve)
+        if points_cov is None:
+            unit = _unit_points_cov(curve, fit, v) if unit_cov is None else unit_cov
+            fitted = _unit_fit(design, v, seg, points_cov=unit, unit_points_cov=True)
+        else:
+            fitted = _unit_fit(design, v, seg, points_cov=as_float_array(points_cov, "points_cov"))
+        return _with_upper(_noise_from_fit(*fitted), curve)
     return _bootstrap(curve, fit, "exact", reps, seed) if how == "bootstrap" else fit
 
 
@@ -684,10 +725,20 @@ def rate_series(dtheta: ArrayLike, tau: TauLike, period: int = 4) -> tuple[Float
         raise ValueError("dtheta contains NaN or inf")
     if not (np.all(np.isfinite(t)) and np.all(t > 0)):
         raise ValueError("tau must be finite and > 0")
-    angle = d[: k * p].reshape(k, p).sum(axis=1)
+    # near the float range's top the period sums are taken at a power of two below (exact)
+    top = float(np.max(np.abs(d))) if d.size else 0.0
+    shift = max(0, int(np.frexp(top)[1]) - 1000 + int(np.ceil(np.log2(p)))) if top > 0 else 0
+    angle = (np.ldexp(d[: k * p], -shift) if shift else d[: k * p]).reshape(k, p).sum(axis=1)
     time = t[: k * p].reshape(k, p).sum(axis=1)
     tau0 = float(time.mean())
+    if not math.isfinite(tau0):
+        raise ValueError("tau: the period times overflow the float range; express tau in a larger unit")
     if np.ptp(time) > 0.01 * tau0:
         raise ValueError(f"tau: the periods of {p} samples differ in time by {np.ptp(time) / tau0:.1%}; "
                          "the series would not be uniformly sampled")
-    return angle / time, tau0
+    with np.errstate(over="ignore"):
+        rate = np.ldexp(angle / time, shift) if shift else angle / time
+    if not np.all(np.isfinite(rate)):
+        raise ValueError("dtheta: the rate (dtheta / tau) leaves the float range; express dtheta and tau in "
+                         "other units")
+    return rate, tau0

@@ -490,7 +490,7 @@ def north_from_records(records: Sequence[Any], positions: ArrayLike, *, latitude
 
     records = list(records)
     theta = _positions(positions, len(records))
-    pairs = [(rec.dtheta, rec.tau) if hasattr(rec, "dtheta") else tuple(rec) for rec in records]
+    pairs = _record_pairs(records)
     per = as_int(period, "period", minimum=1)
     if noise is None:
         pooled: NoiseModel | RecordNoise = _pooled_noise(pairs)
@@ -506,18 +506,22 @@ def north_from_records(records: Sequence[Any], positions: ArrayLike, *, latitude
         pooled = noise if isinstance(noise, NoiseModel) else noises[0]
     shared = noise is None or isinstance(noise, NoiseModel)
     rates, variances, sums, dofs = [], [], [], []
-    for (d, t), nm in zip(pairs, noises):
+    for k, ((d, t), nm) in enumerate(zip(pairs, noises)):
         # a bias common to all positions cancels: b2 is left out
         model = nm.model() if isinstance(nm, RecordNoise) else NoiseModel(0.0, nm.sigma_r2, nm.sigma_q2)
         if not (model.sigma_r2 > 0 or model.sigma_q2 > 0):
             raise ValueError("noise: sigma_r2 = sigma_q2 = 0 gives every rate a zero std; the fix needs the "
                              "records' random-walk or latch noise")
-        d, t, w = _record_weights(method, d, t, model, per)
-        a, b = design_sums(w, t)
+        try:
+            d, t, w = _record_weights(method, d, t, model, per)
+            a, b = design_sums(w, t)
+            rate = float(weighted_rate(d, t, w))
+        except (ValueError, TypeError) as e:
+            raise type(e)(f"records[{k}]: {e}") from None
         var = nm.variance(a, b) if isinstance(nm, RecordNoise) else model.sigma_r2 * a + model.sigma_q2 * b
         if not var > 0:
-            raise ValueError("noise: a record's rate has no variance under the noise; pass noise=")
-        rates.append(float(weighted_rate(d, t, w)))
+            raise ValueError(f"records[{k}]: its rate has no variance under the noise; pass noise=")
+        rates.append(rate)
         variances.append(var)
         sums.append((a, b))
         dofs.append(interval(var, (0.0, a, b), nm)[2])
@@ -544,6 +548,21 @@ def north_from_records(records: Sequence[Any], positions: ArrayLike, *, latitude
     for text in fix.warnings:
         warnings.warn(text, NorthWarning, stacklevel=2)
     return fix
+
+
+def _record_pairs(records: Sequence[Any]) -> list[tuple[Any, Any]]:
+    """``(dtheta, tau)`` of each record (a Record, a RateTableRecord or a pair), or a
+    TypeError naming the one that is none of them."""
+    pairs = []
+    for k, rec in enumerate(records):
+        if hasattr(rec, "dtheta") and hasattr(rec, "tau"):
+            pairs.append((rec.dtheta, rec.tau))
+        elif isinstance(rec, (tuple, list)) and len(rec) == 2:
+            pairs.append((rec[0], rec[1]))
+        else:
+            raise TypeError(f"records[{k}] must be a Record or a (dtheta, tau) pair, got {type(rec).__name__} "
+                            f"{rec!r:.40}")
+    return pairs
 
 
 def _pooled_noise(pairs: Sequence[tuple[Any, Any]]) -> RecordNoise:
@@ -607,7 +626,9 @@ def simulate_north(azimuth: float, positions: ArrayLike, *, latitude: float, n: 
     if not (math.isfinite(az) and math.isfinite(bias)):
         raise ValueError("azimuth and bias must be finite")
     c, s0 = _earth_terms(lat, tl)
-    rng = np.random.default_rng(seed)
+    from .simulate import _seed
+
+    rng = np.random.default_rng(_seed(seed))
     common = bias + (rng.normal(0.0, math.sqrt(noise.b2)) if noise.b2 > 0 else 0.0)
     quiet = NoiseModel(0.0, noise.sigma_r2, noise.sigma_q2)
     seeds = rng.integers(0, 2**63 - 1, size=theta.size)

@@ -120,6 +120,9 @@ class OnlineRate:
         self.m = m
         self._n = 0
         self._c = np.zeros(2)  # prefix sums of (dtheta, tau)
+        # dtheta is held as dtheta 2^-_dexp: sums of increments near the float range's top
+        # (1e308 twice) stay finite; 0 for every record that is not
+        self._dexp = 0
         self._keep_all = method == "blue" or m == "auto"
         self._chunks: list[np.ndarray] = []
         if isinstance(m, int):
@@ -169,7 +172,8 @@ class OnlineRate:
             raise ValueError("tau must be finite and > 0")
         if d.size == 0:
             return self
-        rows = np.column_stack([d, t])
+        self._headroom(d)
+        rows = np.column_stack([np.ldexp(d, -self._dexp) if self._dexp else d, t])
         if self._keep_all:
             self._chunks.append(rows)
         prefix = self._c + np.cumsum(rows, axis=0)  # C_{n+1} .. C_{n+k}
@@ -186,6 +190,23 @@ class OnlineRate:
         self._c = prefix[-1]
         self._n += d.size
         return self
+
+    def _headroom(self, d: FloatArray) -> None:
+        """Scales the held dtheta down by a power of two (exact) when the sums of a chunk of
+        ``d`` could reach the float range's top: 2^-64 of it left for the sums' growth."""
+        top = float(np.max(np.abs(d))) * 2.0**-self._dexp
+        if top < 2.0**900:
+            return
+        k = int(np.frexp(top)[1]) - 900 + 64
+        self._dexp += k
+        scale = 2.0**-k
+        self._c[0] *= scale
+        if isinstance(self.m, int):
+            self._first[0] *= scale
+            self._last.buf[:, 0] *= scale
+            self._last.total[0] *= scale
+        for chunk in self._chunks:
+            chunk[:, 0] *= scale
 
     def _all(self) -> np.ndarray:
         if len(self._chunks) > 1:
@@ -219,6 +240,9 @@ class OnlineRate:
             return None
         else:
             num, den = self._last.total - self._first
+        if self._dexp:
+            with np.errstate(over="ignore"):
+                return _finite(float(np.ldexp(float(num) / float(den), self._dexp)), 1.0, "rate")
         return _finite(float(num), float(den), "rate")
 
     @property

@@ -13,7 +13,7 @@ import numpy as np
 
 from ._serial import Serial
 
-from ._validate import as_float, as_float_array, as_int
+from ._validate import as_float, as_float_array, as_int, as_names
 from ._validate import noise_args as _noise_args
 from .theory import NoiseModel, estimator_variance, optimal_m
 
@@ -111,7 +111,10 @@ class Plan(Serial):
 
 
 def _pattern(tau: TauLike) -> FloatArray:
-    t = as_float_array(tau, "tau").ravel()
+    t = as_float_array(tau, "tau")
+    if t.ndim > 1:
+        raise ValueError(f"tau must be one interval time or a 1-D pattern of them, got shape {t.shape}")
+    t = t.ravel()
     if t.size == 0 or not np.all(np.isfinite(t)) or np.any(t <= 0):
         raise ValueError("tau must be a positive finite interval time or a non-empty pattern of them")
     if t.max() > 1e200 or t.min() < 1e-200:
@@ -213,11 +216,9 @@ def plan(target_std: float | None = None, *, noise: NoiseModel, tau: TauLike,
     if not isinstance(noise, NoiseModel):
         raise TypeError(f"noise must be a NoiseModel, got {type(noise).__name__}")
     pattern = _pattern(tau)
-    period = as_int(period, "period", minimum=1)
     n_max = as_int(n_max, "n_max", minimum=1)
-    if isinstance(methods, str):
-        methods = (methods,)
-    methods = tuple(methods)
+    period = as_int(period, "period", minimum=1, maximum=n_max)
+    methods = as_names(methods, "methods")
     if not methods or len(set(methods)) != len(methods):
         raise ValueError(f"methods must name each estimator once, got {methods!r}")
     for mth in methods:

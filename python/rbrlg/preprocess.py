@@ -167,16 +167,23 @@ def remove_drift(y: ArrayLike, tau0: float, *, model: Literal["linear", "quadrat
     # scaled to unit half-span, so the normal equations stay well conditioned
     half = max(0.5 * (t[-1] - t[0]), step)
     design = np.column_stack([(tt[present] / half) ** k for k in range(order + 1)])
-    coef, *_ = np.linalg.lstsq(design, x[present], rcond=None)
-    resid = x[present] - design @ coef
+    # the values at unit scale (a power of two, exact), so the squared residuals stay in range
+    top = float(np.max(np.abs(x[present])))
+    e = int(np.frexp(top)[1]) if top > 0 else 0
+    coef, *_ = np.linalg.lstsq(design, np.ldexp(x[present], -e), rcond=None)
+    resid = np.ldexp(x[present], -e) - design @ coef
     dof = int(present.sum()) - (order + 1)
     s2 = float(resid @ resid) / dof
     cov = s2 * np.linalg.inv(design.T @ design)
-    scale = half ** -np.arange(order + 1, dtype=float)
-    coefficients = coef * scale
-    stderr = np.sqrt(np.diag(cov)) * scale
+    with np.errstate(over="ignore"):
+        scale = np.ldexp(half ** -np.arange(order + 1, dtype=float), e)
+        coefficients = coef * scale
+        stderr = np.sqrt(np.diag(cov)) * scale
+    if not (np.all(np.isfinite(coefficients)) and np.all(np.isfinite(stderr))):
+        raise ValueError("tau0: the drift's coefficients (rate / time^k) leave the float range at this tau0; "
+                         "express the time in another unit")
     out = np.full(x.size, np.nan)
-    out[present] = resid
+    out[present] = np.ldexp(resid, e)
     coefficients.setflags(write=False)
     stderr.setflags(write=False)
     return out, Drift(model=model, coefficients=coefficients, stderr=stderr, t_mid=float(t_mid))

@@ -15,7 +15,7 @@ import numpy as np
 from ._serial import Serial
 
 from . import _rbrlg
-from ._validate import as_count, as_float, as_int, as_pattern, check_alloc
+from ._validate import as_count, as_float, as_int, as_names, as_pattern, check_alloc
 from .theory import NoiseModel, _noise_args, estimator_variance
 
 if TYPE_CHECKING:
@@ -158,7 +158,7 @@ def simulate(n: int, *, tau: TauLike, omega0: float, noise: NoiseModel, reps: in
     """
     n = _count(n, "n")
     reps = _count(reps, "reps")
-    check_alloc("reps", reps * n)
+    check_alloc("n" if reps == 1 else "reps", reps * n)
     args = _model_args(n, tau, omega0, noise, bias_corr_time, quantization)
     out = _rbrlg.simulate_records(*args, reps, _seed(seed))
     return out[0] if reps == 1 else out
@@ -344,7 +344,7 @@ def _mc_plan(n: int, tau: TauLike, noise: NoiseModel, methods: str | Iterable[st
     seed = _seed(seed)
     args = _model_args(n, tau, 0.0, noise, bias_corr_time, quantization)
     t = args[0]
-    names = (methods,) if isinstance(methods, str) else tuple(methods)
+    names = as_names(methods, "methods")
     if not names:
         raise ValueError("methods must name at least one estimator")
     # the per-block moments kept until the exact merge

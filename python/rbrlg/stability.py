@@ -96,6 +96,17 @@ class Deviation(Serial):
     tau0: float = 1.0
     alpha_identified: npt.NDArray[np.bool_] = field(repr=False, default=None)  # type: ignore[arg-type]
 
+    def __post_init__(self) -> None:
+        # one value per tau in every per-tau field (a damaged dict from JSON is refused here,
+        # not when a table or figure is made of it)
+        k = np.shape(self.taus)
+        if len(k) != 1:
+            raise ValueError(f"Deviation: taus must be 1-D, got shape {k}")
+        for name in ("dev", "n", "edf", "lo", "hi", "alpha", "m", "alpha_identified"):
+            value = getattr(self, name)
+            if value is not None and np.shape(value) != k:
+                raise ValueError(f"Deviation: {name} has shape {np.shape(value)} for {k[0]} taus")
+
     def __iter__(self) -> Iterator[FloatArray]:
         return iter((self.taus, self.dev))
 

@@ -646,6 +646,10 @@ def rate_uncertainty_dof(w: ArrayLike, tau: TauLike, noise: NoiseModel | RecordN
                          ) -> tuple[float, float, float]:
     """:func:`rate_uncertainty` with the effective degrees of freedom: ``(u, U, nu)``
     (``nu`` is ``math.inf`` for a noise known exactly)."""
+    if isinstance(noise, NoiseModel) and noise.covariance is None and noise.stderr is None:
+        # an exact noise needs no gradient: the variance alone, at unit scale in Rust (the
+        # design sums themselves may leave the float range where the variance does not)
+        return interval(estimator_variance(w, tau, noise), (1.0, 0.0, 0.0), noise, coverage)
     a, b = design_sums(w, tau)
     if isinstance(noise, RecordNoise):
         return interval(noise.variance(a, b), (0.0, a, b), noise, coverage)
@@ -686,8 +690,17 @@ def interval(var: float, gradient: Sequence[float], noise: NoiseModel | RecordNo
     u = math.sqrt(var)
     cov = _covariance3(noise)
     nu = math.inf
-    if cov is not None and var > 0:
-        g = np.asarray(gradient, dtype=float)
+    g = np.asarray(gradient, dtype=float)
+    se = getattr(noise, "stderr", None)
+    if noise.covariance is None and se is not None and var > 0:
+        # the errors alone (a covariance beyond the float range is not kept): the products
+        # g_i se_i, whose squares stay in range where se_i^2 would not
+        with np.errstate(over="ignore", under="ignore"):
+            terms = np.asarray([gi * si for gi, si in zip(g[-len(se):], se)], dtype=float)
+            ratio = float(np.sqrt(np.sum((terms / var) ** 2)))
+        if ratio > 0:
+            nu = max(1.0, 2.0 / ratio**2)
+    elif cov is not None and var > 0:
         var_of_var = float(g @ np.asarray(cov) @ g)
         if var_of_var > 0:
             nu = max(1.0, 2.0 * var * var / var_of_var)

@@ -426,9 +426,12 @@ def noise_from_ieee(N: float = 0.0, Q: float = 0.0, *, b2: float = 0.0, N_unit: 
     model = "rate_unit, time_unit"
     n = float(_convert(as_float(N, "N"), N_unit, n_unit, None, "N_unit", model))
     q = float(_convert(as_float(Q, "Q"), Q_unit, q_unit, None, "Q_unit", model))
-    for name, v in (("N", n), ("Q", q)):
+    for name, v, square in (("N", n, "sigma_r2"), ("Q", q, "sigma_q2")):
         if not (math.isfinite(v) and v >= 0):
             raise ValueError(f"{name} must be finite and >= 0, got {v}")
+        if not math.isfinite(v * v):
+            raise ValueError(f"{name} = {v:.3g} (in {rate_unit} and {time_unit}): its square, {square}, "
+                             "overflows the float range; express the record in larger units")
     return NoiseModel(as_float(b2, "b2"), n * n, q * q)
 
 
