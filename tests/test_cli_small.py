@@ -24,11 +24,32 @@ def test_batch_status_keeps_the_glitch_row(tmp_path, capsys):
     rec = rbrlg.simulate_rate_table(2000, seed=1)
     bad = rec.dtheta.copy()
     bad[500] += 1.0
-    rbrlg.save_record(tmp_path / "a.csv", rec.tau, rec.dtheta)
-    rbrlg.save_record(tmp_path / "b.csv", rec.tau, bad)
+    rbrlg.save_record(tmp_path / "a.csv", dtheta=rec.dtheta, tau=rec.tau)
+    rbrlg.save_record(tmp_path / "b.csv", dtheta=bad, tau=rec.tau)
     code = main(["analyze", str(tmp_path), "--out", str(tmp_path / "out")])
     out = capsys.readouterr().out
     assert code == 1 or code == 0
     summary = (tmp_path / "out" / "summary.csv").read_text()
     assert "row 501 (file line 503): spike" in summary and "row 501" in out
     assert np.isfinite(rec.dtheta).all()
+
+
+def test_azimuth_in_the_unit_asked_and_allan_terms_with_units(tmp_path, capsys):
+    from rbrlg.cli import main
+
+    noise = rbrlg.PAPER_TABLE1[1, 1]
+    recs = rbrlg.simulate_north(45.0, [0, 90, 180, 270], latitude=30.0, n=400, noise=noise, seed=2)
+    files = []
+    for i, r in enumerate(recs):
+        files.append(str(tmp_path / f"p{i}.csv"))
+        rbrlg.save_record(files[-1], dtheta=r.dtheta, tau=r.tau)
+    assert main(["north", *files, "--positions", "0,90,180,270", "--latitude", "30", "--azimuth-unit", "mil"]) == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    az, unit = float(line.split()[1]), line.split()[4]
+    fix = rbrlg.north_from_records(recs, [0, 90, 180, 270], latitude=30.0)
+    assert unit == "mil" and abs(az - fix.azimuth * 6400 / 360) < 1e-3
+    assert fix.text("arcmin").split()[1] == f"{fix.azimuth * 60:.4f}"
+    y = np.random.default_rng(0).normal(size=2**14)
+    bare = str(rbrlg.allan_noise(rbrlg.allan_deviation(y, 1.0)))
+    named = str(rbrlg.allan_noise(rbrlg.allan_deviation(y, 1.0), rate_unit="deg/h", time_unit="s"))
+    assert "(rate·√time)" in bare and "deg/sqrt(h)" in named and "arcsec" in named

@@ -38,7 +38,7 @@ def test_every_format_and_unit_round_trips(tmp_path, record, ext, angle_unit, ti
     tau_h = record[0] / 3600
     dtheta_deg = record[1] / 3600
     path = tmp_path / f"rec{ext}"
-    rbrlg.save_record(path, tau_h, dtheta_deg, angle_unit=angle_unit, time_unit=time_unit)
+    rbrlg.save_record(path, dtheta=dtheta_deg, tau=tau_h, angle_unit=angle_unit, time_unit=time_unit)
     rec = rbrlg.load_record(path, angle_unit=angle_unit, time_unit=time_unit)
     np.testing.assert_allclose(rec.tau, tau_h, rtol=1e-14)
     np.testing.assert_allclose(rec.dtheta, dtheta_deg, rtol=1e-14)
@@ -129,7 +129,7 @@ def test_analyze_recovers_the_simulated_truth_from_arcsec_and_seconds(tmp_path):
     noise = rbrlg.PAPER_TABLE1[1, 1]
     rec = rbrlg.simulate_rate_table(12000, noise=noise, bias_corr_time=1.0, seed=77)
     path = tmp_path / "rec.csv"
-    rbrlg.save_record(path, rec.tau, rec.dtheta, angle_unit="arcsec", time_unit="s")
+    rbrlg.save_record(path, dtheta=rec.dtheta, tau=rec.tau, angle_unit="arcsec", time_unit="s")
     text = path.read_text().splitlines()
     assert text[1] == "tau,dtheta" and float(text[2].split(",")[0]) == pytest.approx(2.4)
     out = run("analyze", str(path), "--json", "--angle-unit", "arcsec", "--time-unit", "s")

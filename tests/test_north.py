@@ -140,7 +140,7 @@ def test_north_cli(tmp_path, capsys):
     files = []
     for i, r in enumerate(recs):
         files.append(str(tmp_path / f"p{i}.csv"))
-        rbrlg.save_record(files[-1], r.tau, r.dtheta, angle_unit="arcsec", time_unit="s")
+        rbrlg.save_record(files[-1], dtheta=r.dtheta, tau=r.tau, angle_unit="arcsec", time_unit="s")
     assert main(["north", *files, "--positions", "0,90,180,270", "--latitude", "28.2",
                  "--noise", "2.1e-8,1.7e-8,4.55e-10"]) == 0
     out = capsys.readouterr().out
@@ -206,7 +206,7 @@ def test_own_noise_fix_states_its_dof_and_U(tmp_path, capsys):
     files = []
     for i, r in enumerate(recs):
         files.append(str(tmp_path / f"p{i}.csv"))
-        rbrlg.save_record(files[-1], r.tau, r.dtheta)
+        rbrlg.save_record(files[-1], dtheta=r.dtheta, tau=r.tau)
     assert main(["north", *files, "--positions", "0,90,180,270", "--latitude", str(LAT), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["azimuth_dof"] == pytest.approx(fix.azimuth_dof, rel=1e-9)

@@ -112,7 +112,7 @@ def test_watch_follows_a_growing_file_to_its_target(tmp_path, capsys):
 
     rec = rbrlg.simulate_rate_table(2000, seed=11)
     path = tmp_path / "live.csv"
-    rbrlg.save_record(str(path), rec.tau, rec.dtheta, angle_unit="arcsec", time_unit="s")
+    rbrlg.save_record(str(path), dtheta=rec.dtheta, tau=rec.tau, angle_unit="arcsec", time_unit="s")
     rows = path.read_text().splitlines(keepends=True)
     header, body = rows[:2], rows[2:]
     path.write_text("".join(header) + body[0][: len(body[0]) // 2])  # a half-written line waits
@@ -146,7 +146,7 @@ def test_watch_without_new_data_stops_at_its_timeout(tmp_path, capsys):
 
     rec = rbrlg.simulate_rate_table(100, seed=1)
     path = tmp_path / "done.csv"
-    rbrlg.save_record(str(path), rec.tau, rec.dtheta)
+    rbrlg.save_record(str(path), dtheta=rec.dtheta, tau=rec.tau)
     assert main(["watch", str(path), "--interval", "0.02", "--timeout", "0.1"]) == 0
     out = capsys.readouterr().out
     assert "n      100" in out and "no new data" in out

@@ -121,7 +121,7 @@ def test_records_carry_their_units(tmp_path):
     tau_h = np.resize(PATTERN_S / 3600, 100)
     d_deg = 7.1 * tau_h
     for name in ("r.csv", "r.npz"):
-        rbrlg.save_record(tmp_path / name, tau_h, d_deg, angle_unit="arcsec", time_unit="ms")
+        rbrlg.save_record(tmp_path / name, dtheta=d_deg, tau=tau_h, angle_unit="arcsec", time_unit="ms")
         rec = rbrlg.load_record(tmp_path / name)
         assert rec.angle_unit == "arcsec" and rec.time_unit == "ms" and rec.units_from == "file"
         np.testing.assert_allclose(rec.dtheta, d_deg, rtol=1e-14)
@@ -289,12 +289,12 @@ def test_glitches_are_named_with_their_rows_and_stop_the_analysis(tmp_path):
         rbrlg.analyze(d, t)
     assert e.value.health.rows() == [501, 1201]
     path = tmp_path / "g.csv"
-    rbrlg.save_record(path, t, d, angle_unit="arcsec")
+    rbrlg.save_record(path, dtheta=d, tau=t, angle_unit="arcsec")
     p = cli("analyze", path)
     assert p.returncode == 1 and "row 501" in p.stderr and "row 1201" in p.stderr and p.stdout == ""
     dup = tmp_path / "dup.csv"
     tt, dd = np.insert(t, 100, t[99]), np.insert(d, 100, d[99])
-    rbrlg.save_record(dup, tt, dd)
+    rbrlg.save_record(dup, dtheta=dd, tau=tt)
     # from a file each glitch names its data row and its line in the file (a units line and
     # the header come first)
     assert "row 101 (file line 103): duplicate" in cli("analyze", dup).stderr
@@ -325,7 +325,7 @@ def test_repair_recovers_the_truth_within_its_stated_uncertainty():
 def test_repair_from_the_command_line_states_what_was_cut(tmp_path):
     d, t = _glitchy(7)
     path = tmp_path / "g.csv"
-    rbrlg.save_record(path, t, d, angle_unit="arcsec")
+    rbrlg.save_record(path, dtheta=d, tau=t, angle_unit="arcsec")
     p = cli("analyze", path, "--repair", "--noise", "0,1.7e-8,4.55e-10")
     assert p.returncode == 0, p.stderr
     assert "left out row(s) 501, 1201" in p.stdout and "3 clean segment(s)" in p.stdout
@@ -412,8 +412,8 @@ def test_rate_uncertainty_widens_for_an_uncertain_noise():
 
 def test_batch_reports_of_records_with_the_same_stem_do_not_overwrite_each_other(folder, tmp_path):
     rec = rbrlg.load_record(folder / "short160.csv")
-    rbrlg.save_record(tmp_path / "a.csv", rec.tau, rec.dtheta, angle_unit="arcsec")
-    rbrlg.save_record(tmp_path / "a.npz", rec.tau, rec.dtheta, angle_unit="arcsec")
+    rbrlg.save_record(tmp_path / "a.csv", dtheta=rec.dtheta, tau=rec.tau, angle_unit="arcsec")
+    rbrlg.save_record(tmp_path / "a.npz", dtheta=rec.dtheta, tau=rec.tau, angle_unit="arcsec")
     p = cli("analyze", tmp_path / "a.csv", tmp_path / "a.npz", "--out", tmp_path / "out")
     assert p.returncode == 0, p.stderr
     reports = sorted(d for d in os.listdir(tmp_path / "out") if os.path.isdir(tmp_path / "out" / d))
@@ -490,10 +490,29 @@ def test_progress_bars_when_asked_and_only_then(tmp_path, capsys):
     paths = []
     for i in range(3):
         paths.append(tmp_path / f"r{i}.csv")
-        rbrlg.save_record(paths[-1], rec.tau, rec.dtheta)
+        rbrlg.save_record(paths[-1], dtheta=rec.dtheta, tau=rec.tau)
     (tmp_path / "bad.csv").write_text("tau,dtheta\n1,x\n")
     items = rbrlg.analyze_batch([*paths, tmp_path / "bad.csv"], progress=True)
     assert "record" in capsys.readouterr().err
     assert [i.ok for i in items] == [True, True, True, False] and "line 2" in items[-1].error
     p = cli("analyze", tmp_path, "--quiet")
     assert "analyze" not in p.stderr and "%" not in p.stderr
+
+
+def test_save_record_speaks_dtheta_tau_and_warns_on_the_old_order(tmp_path):
+    rec = rbrlg.simulate_rate_table(200, seed=4)
+    rbrlg.save_record(tmp_path / "k.csv", dtheta=rec.dtheta, tau=rec.tau)
+    rbrlg.save_record(tmp_path / "r.csv", rec)
+    with pytest.warns(FutureWarning, match="positional order"):
+        rbrlg.save_record(tmp_path / "o.csv", rec.tau, rec.dtheta)
+    a, b, c = (rbrlg.load_record(tmp_path / f) for f in ("k.csv", "r.csv", "o.csv"))
+    np.testing.assert_array_equal(a.dtheta, b.dtheta)
+    np.testing.assert_array_equal(a.dtheta, c.dtheta)
+    np.testing.assert_allclose(a.tau, rec.tau, rtol=1e-15)
+    # a swapped call is refused when it would write a non-positive tau
+    with pytest.raises(ValueError, match="swapped"):
+        rbrlg.save_record(tmp_path / "s.csv", dtheta=rec.tau, tau=rec.dtheta - rec.dtheta.max())
+    with pytest.raises(TypeError, match="not both"):
+        rbrlg.save_record(tmp_path / "x.csv", rec, dtheta=rec.dtheta)
+    with pytest.raises(TypeError, match="dtheta= and tau="):
+        rbrlg.save_record(tmp_path / "x.csv")

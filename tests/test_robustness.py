@@ -211,7 +211,7 @@ def test_integer_edges_are_exact_or_refused():
 @pytest.mark.parametrize("name", ["rec.NPY", "rec.NPZ", "rec.Npy", "rec.csv"])
 def test_save_record_writes_exactly_the_path_given(tmp_path, name):
     tau, d = np.full(10, 2.4 / 3600), np.linspace(0, 1, 10)
-    rbrlg.save_record(tmp_path / name, tau, d)
+    rbrlg.save_record(tmp_path / name, dtheta=d, tau=tau)
     assert sorted(os.listdir(tmp_path)) == [name]
     rec = rbrlg.load_record(tmp_path / name)
     np.testing.assert_allclose(rec.dtheta, d)
@@ -232,7 +232,7 @@ def test_save_record_replaces_a_symlink_not_its_target(tmp_path):
     target = tmp_path / "precious.txt"
     target.write_text("keep me")
     (tmp_path / "rec.csv").symlink_to(target)
-    rbrlg.save_record(tmp_path / "rec.csv", np.ones(3), np.ones(3))
+    rbrlg.save_record(tmp_path / "rec.csv", dtheta=np.ones(3), tau=np.ones(3))
     assert target.read_text() == "keep me"
     assert not os.path.islink(tmp_path / "rec.csv")
 
@@ -300,7 +300,7 @@ def test_not_a_zip_and_not_utf8_name_the_file(tmp_path):
 def test_csv_load_peak_memory_is_a_few_times_the_array(tmp_path):
     path = tmp_path / "big.csv"
     n = 500_000
-    rbrlg.save_record(path, np.full(n, 2.4 / 3600), np.linspace(0, 1, n))
+    rbrlg.save_record(path, dtheta=np.linspace(0, 1, n), tau=np.full(n, 2.4 / 3600))
     p = run_code(f"""
         import resource
         before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -407,7 +407,7 @@ def test_written_files_get_the_mode_the_umask_gives(tmp_path, umask):
         f"os.umask({umask})\n"
         "d = sys.argv[1]\n"
         "rec = rbrlg.simulate_rate_table(400, seed=1)\n"
-        "rbrlg.save_record(os.path.join(d, 'r.csv'), rec.tau, rec.dtheta)\n"
+        "rbrlg.save_record(os.path.join(d, 'r.csv'), dtheta=rec.dtheta, tau=rec.tau)\n"
         "from rbrlg.report import write_report\n"
         "write_report(rbrlg.analyze(rec.dtheta, rec.tau), os.path.join(d, 'out'))\n"
     )

@@ -625,7 +625,7 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
     else:
         if taus.size >= 5:
             try:
-                allan_fit = allan_noise(allan_dev)
+                allan_fit = allan_noise(allan_dev, rate_unit="deg/h", time_unit="h")
             except ValueError as e:
                 warnings.append(f"Allan noise fit skipped: {e}")
         else:

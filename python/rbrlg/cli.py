@@ -185,7 +185,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="noise of the records (default: fitted to each record)")
     nf.add_argument("--angle-unit", choices=ANGLE_CHOICES, default=None)
     nf.add_argument("--time-unit", choices=TIME_CHOICES, default=None)
-    nf.add_argument("--json", action="store_true", help="print JSON instead of text")
+    nf.add_argument("--azimuth-unit", choices=["deg", "arcmin", "mil"], default="deg",
+                    help="unit of the printed azimuth (default deg; mil: 6400 to a circle)")
+    nf.add_argument("--json", action="store_true", help="print JSON instead of text (azimuth in deg)")
 
     w = sub.add_parser("watch", parents=[common], help="follow a growing record and print the live rate",
                        description="Follow FILE as it grows (as tail -f), print the live rate, its std and the "
@@ -643,7 +645,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         tau = np.resize(convert(np.array([2.4, 2.55, 2.4, 2.55]), "s", "h"), n)
         dtheta = simulate(n, tau=tau, omega0=PAPER_OMEGA0, noise=noise, seed=args.seed,
                           bias_corr_time=args.bias_corr_time)
-    save_record(args.out, tau, dtheta, angle_unit=args.angle_unit, time_unit=args.time_unit)
+    save_record(args.out, dtheta=dtheta, tau=tau, angle_unit=args.angle_unit, time_unit=args.time_unit)
     _print(f"wrote {n} samples to {args.out} (tau in {args.time_unit}, dtheta in {args.angle_unit})")
     return 0
 
@@ -861,7 +863,7 @@ def cmd_north(args: argparse.Namespace) -> int:
                            "dof": fix.dof, "p_value": fix.p_value, "mirror": fix.mirror,
                            "warnings": list(fix.warnings)}, indent=1))
     else:
-        _print(str(fix))
+        _print(fix.text(args.azimuth_unit))
     for w in caught:
         if str(w.message) not in fix.warnings:
             print(f"rbrlg: warning: {w.message}", file=sys.stderr)

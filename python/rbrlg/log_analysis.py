@@ -277,8 +277,7 @@ def analyze_log(log: RateLog, *, outliers: float | None = None,
             y, fitted = remove_drift(y, tau0, model=drift)
             rate = float(fitted.coefficients[0])
         dev = allan_deviation(y, tau0, taus, missing="gap")
-        fit = allan_noise(dev)
-        fit = _with_units(fit)
+        fit = allan_noise(dev, rate_unit=RATE_UNIT, time_unit=TIME_UNIT)
         coefficients = _units.allan_coefficients(fit, rate_unit=RATE_UNIT, time_unit=TIME_UNIT)
         u, U, dof, reason = _mean_uncertainty(fit, int(present.sum()) * tau0, level)
         results[a] = AxisResult(axis=a, rate=rate, u=u, U=U, dof=dof, coverage=level, deviation=dev, noise=fit,
@@ -287,12 +286,6 @@ def analyze_log(log: RateLog, *, outliers: float | None = None,
     return LogAnalysis(axes=log.axes, results=results, rate=log.rate, duration=log.data.shape[0] / log.rate,
                        unit=log.unit, jitter=log.jitter, dropouts=len(log.dropouts), preprocessing=tuple(steps),
                        warnings=tuple(warn))
-
-
-def _with_units(fit: AllanNoise) -> AllanNoise:
-    from dataclasses import replace
-
-    return replace(fit, rate_unit=RATE_UNIT, time_unit=TIME_UNIT)
 
 
 def _mean_uncertainty(fit: AllanNoise, T: float, level: float

@@ -32,6 +32,10 @@ _SMALLEST, _LARGEST = 1e-100, 1e100
 _MAX_POSITIONS = 3600
 
 
+#: Azimuth units per degree: arcminutes and NATO mils (6400 to a circle).
+AZIMUTH_UNITS = {"deg": 1.0, "arcmin": 60.0, "mil": 6400.0 / 360.0}
+
+
 @dataclass(frozen=True)
 class NorthFix(Serial):
     """An azimuth fix (:func:`north_finding`). Angles in degrees, rates in deg/h.
@@ -105,14 +109,37 @@ class NorthFix(Serial):
         return t_ppf(0.5 + level / 2, self.azimuth_dof) * self.azimuth_std
 
     def __str__(self) -> str:
+        return self.text()
+
+    def text(self, azimuth_unit: Literal["deg", "arcmin", "mil"] = "deg") -> str:
+        """The fix as text, the azimuth in ``azimuth_unit`` (deg; arcmin; mil, the NATO
+        6400 to a circle); the bias in deg/h.
+
+        Raises
+        ------
+        ValueError
+            An unknown unit.
+
+        Examples
+        --------
+        >>> pos = np.array([0.0, 90.0, 180.0, 270.0])
+        >>> c = rbrlg.EARTH_RATE * np.cos(np.radians(30.0))
+        >>> fix = rbrlg.north_finding(c * np.cos(np.radians(45 + pos)), pos, latitude=30.0, std=0.01)
+        >>> fix.text("mil").split()[:2]
+        ['azimuth', '800.0000']
+        """
+        if azimuth_unit not in AZIMUTH_UNITS:
+            raise ValueError(f"azimuth_unit must be one of {', '.join(AZIMUTH_UNITS)}, got {azimuth_unit!r}")
+        f = AZIMUTH_UNITS[azimuth_unit]
         dof = "" if math.isinf(self.azimuth_dof) else f" on {self.azimuth_dof:.3g} dof"
-        lines = [f"azimuth {self.azimuth:.4f} ± {self.azimuth_std:.4f} deg (1 sigma; "
-                 f"U = {self.azimuth_U():.4f} deg at 95 %{dof})",
+        u = azimuth_unit
+        lines = [f"azimuth {self.azimuth * f:.4f} ± {self.azimuth_std * f:.4f} {u} (1 sigma; "
+                 f"U = {self.azimuth_U() * f:.4f} {u} at 95 %{dof})",
                  f"bias    {self.bias:.6g} ± {self.bias_std:.3g} deg/h",
                  f"chi2    {self.chi2:.3g} for {self.dof} dof" + (
                      "" if self.p_value is None else f" (p = {self.p_value:.3g})")]
         if self.mirror is not None:
-            lines.append(f"mirror  {self.mirror:.4f} deg fits equally")
+            lines.append(f"mirror  {self.mirror * f:.4f} {u} fits equally")
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 

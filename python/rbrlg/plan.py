@@ -91,7 +91,8 @@ class Plan(Serial):
     def __str__(self) -> str:
         head = (f"target std {self.target_std:.4g}" if self.target_std is not None else "std at a given n") + (
             "" if self.include_b2 else " (B² left out)")
-        lines = [head, f"{'estimator':<22} {'n':>10} {'T':>12} {'std':>12} {'m':>7}"]
+        # plan is unit-agnostic: T in tau's unit, std in the rate unit (the CLI prints both named)
+        lines = [head, f"{'estimator':<22} {'n':>10} {'T [tau unit]':>12} {'std [rate]':>12} {'m':>7}"]
         for r in self.rows:
             if r.n is None:
                 lines.append(f"{r.method:<22} {'-':>10} {'-':>12} {'-':>12} {'':>7}  {r.floor}")
@@ -248,7 +249,8 @@ def plan(target_std: float | None = None, *, noise: NoiseModel, tau: TauLike,
     for mth in methods:
         if hopeless:
             rows.append(PlanRow(mth, None, None, None, None,
-                                f"needs a measuring time of at least {r2 / excess:.4g} (sigma_r2 / (target² - B²)), "
+                                f"needs a measuring time of at least {r2 / excess:.4g} (in tau's unit; sigma_r2 / "
+                                f"(target² - B²)), "
                                 f"more than n_max = {n_max} samples give"))
             continue
         if include_b2 and target * target <= b2:

@@ -776,17 +776,33 @@ class AllanNoise(Serial):
 
     def __str__(self) -> str:
         parts = []
-        for name, se, up in zip(_NAMES, self.stderr, self.upper):
-            v = getattr(self, name)
-            if v is not None:
-                parts.append(f"{name} = {v:.3g} ± {se:.2g}")
-            elif up is not None:
-                parts.append(f"{name} < {up:.3g} (95 %)")
+        if self.rate_unit is not None and self.time_unit is not None:
+            from .units import allan_coefficients
+
+            sheet = allan_coefficients(self, rate_unit=self.rate_unit, time_unit=self.time_unit)
+            for name in _NAMES:
+                c = sheet[name]
+                if c["value"] is not None:
+                    parts.append(f"{name} = {c['value']:.3g} ± {c['stderr']:.2g} {c['unit']}")
+                elif c["upper"] is not None:
+                    parts.append(f"{name} < {c['upper']:.3g} {c['unit']} (95 %)")
+        else:
+            for name, se, up in zip(_NAMES, self.stderr, self.upper):
+                v = getattr(self, name)
+                unit = _DIMENSION_TEXT[name]
+                if v is not None:
+                    parts.append(f"{name} = {v:.3g} ± {se:.2g} {unit}")
+                elif up is not None:
+                    parts.append(f"{name} < {up:.3g} {unit} (95 %)")
         if self.markov is not None:
             parts.append(f"Markov q_c = {self.markov[0]:.3g} ± {self.markov_stderr:.2g}, T_c = {self.markov[1]:.3g}")
         elif self.markov_upper is not None:
             parts.append(f"Markov q_c < {self.markov_upper:.3g} (95 %)")
         return ", ".join(parts) if parts else "no term resolved"
+
+
+#: The dimension of each term in the deviation's own units, printed where they are not named.
+_DIMENSION_TEXT = {"Q": "(rate·time)", "N": "(rate·√time)", "B": "(rate)", "K": "(rate/√time)", "R": "(rate/time)"}
 
 
 def _ldexp(x: float, e: int) -> float:
@@ -868,7 +884,8 @@ def edf_white_pm_fm(m: int, terms: int, ratio: float) -> float:
 
 
 def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None, *, edf: ArrayLike | None = None,
-                terms: Sequence[str] = _NAMES, markov: bool = False, min_edf: float = 2.0) -> AllanNoise:
+                terms: Sequence[str] = _NAMES, markov: bool = False, min_edf: float = 2.0,
+                rate_unit: str | None = None, time_unit: str | None = None) -> AllanNoise:
     """Fit the IEEE Std 952/647 Allan variance model to an Allan deviation.
 
     ``sigma^2(tau) = 3 Q^2 / tau^2 + N^2 / tau + (2 ln 2 / pi) B^2 + K^2 tau / 3 +
@@ -903,6 +920,10 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
         time found on a grid over the taus (``q_c``'s error is at the found ``T_c``).
     min_edf : float, default 2
         Points with fewer degrees of freedom are left out.
+    rate_unit, time_unit : str, optional
+        The deviation's rate unit and its taus' time unit (e.g. "deg/h" and "s"): the fit
+        then prints each term in its data-sheet unit and :meth:`AllanNoise.to_kalibr` needs
+        no arguments. Without them the terms print with their dimension (rate·√time, ...).
 
     Returns
     -------
@@ -1071,5 +1092,17 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
         values.get("Q"), values.get("N"), values.get("B"), values.get("K"), values.get("R"),
         stderr=tuple(errors.get(n) for n in _NAMES), upper=tuple(uppers.get(n) for n in _NAMES),
         resolved=tuple(names), fitted=fitted, markov=markov_out, markov_stderr=markov_se, markov_upper=markov_up,
-        covariance=cov_out, points=int(t.size),
+        covariance=cov_out, points=int(t.size), rate_unit=_unit_arg(rate_unit, "rate_unit", (1, -1)),
+        time_unit=_unit_arg(time_unit, "time_unit", (0, 1)),
     )
+
+
+def _unit_arg(unit: str | None, name: str, dim: tuple[int, int]) -> str | None:
+    """A unit argument checked for its dimension (angle, time powers)."""
+    if unit is None:
+        return None
+    from .units import dimension
+
+    if tuple(float(x) for x in dimension(unit, name)) != tuple(float(x) for x in dim):
+        raise ValueError(f"{name}: {unit!r} is not a {'rate' if dim == (1, -1) else 'time'} unit")
+    return str(unit)

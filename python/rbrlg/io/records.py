@@ -13,6 +13,7 @@ import math
 import os
 import re
 import stat
+import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import IO, TYPE_CHECKING, Any, TypeGuard, cast
@@ -675,8 +676,9 @@ def load_record(path: str | os.PathLike[str] | pd.DataFrame, *, angle_unit: str 
                   warnings=tuple(warnings), lines=lines)
 
 
-def save_record(path: str | os.PathLike[str], tau: ArrayLike, dtheta: ArrayLike, *, angle_unit: str = "deg",
-                time_unit: str = "s", scale_factor: float | None = None) -> None:
+def save_record(path: str | os.PathLike[str], *arrays: Any, dtheta: ArrayLike | None = None,
+                tau: ArrayLike | None = None, angle_unit: str = "deg", time_unit: str = "s",
+                scale_factor: float | None = None) -> None:
     """Write a record that :func:`load_record` reads back in the same units without flags:
     ``tau`` (hours) and ``dtheta`` (degrees) are converted to ``time_unit`` and
     ``angle_unit``, which are written into the file (a ``# units:`` line in a CSV, entries
@@ -691,8 +693,12 @@ def save_record(path: str | os.PathLike[str], tau: ArrayLike, dtheta: ArrayLike,
     ----------
     path : str or os.PathLike
         The file to write.
-    tau, dtheta : array_like of shape (n,)
-        Interval times in hours and angle increments in degrees (a :class:`Record`'s).
+    *arrays : Record, or (tau, dtheta)
+        A :class:`Record` (or any object with ``dtheta`` and ``tau``), or, as before this
+        version, ``tau, dtheta`` by position: that order is deprecated (a FutureWarning),
+        as every other function takes (dtheta, tau); pass them by name.
+    dtheta, tau : array_like of shape (n,), keyword
+        Angle increments in degrees and interval times in hours (> 0), by name.
     angle_unit, time_unit : str, default "deg", "s"
         The units written to the file (any of :data:`rbrlg.units.ANGLE_UNITS`,
         :data:`rbrlg.units.TIME_UNITS`).
@@ -702,16 +708,37 @@ def save_record(path: str | os.PathLike[str], tau: ArrayLike, dtheta: ArrayLike,
     Raises
     ------
     ValueError
-        An unknown unit, arrays of different lengths.
+        An unknown unit, arrays of different lengths, an interval time that is not
+        positive (the arrays swapped?).
+    TypeError
+        Arrays given twice or not at all.
     IsADirectoryError
         ``path`` is a folder.
     """
+    if arrays:
+        if dtheta is not None or tau is not None:
+            raise TypeError("save_record: give a Record, or dtheta= and tau=, not both")
+        if len(arrays) == 1 and hasattr(arrays[0], "dtheta") and hasattr(arrays[0], "tau"):
+            dtheta, tau = arrays[0].dtheta, arrays[0].tau
+        elif len(arrays) == 2:
+            warnings.warn("save_record(path, tau, dtheta): the positional order (tau, dtheta) is deprecated and "
+                          "will become (dtheta, tau), the order of every other function; pass dtheta= and tau= by "
+                          "name (or a Record)", FutureWarning, stacklevel=2)
+            tau, dtheta = arrays
+        else:
+            raise TypeError(f"save_record: give a Record, or dtheta= and tau=; got {len(arrays)} positional arrays")
+    if dtheta is None or tau is None:
+        raise TypeError("save_record needs dtheta= and tau= (or a Record)")
     angle = _units.angle_unit(angle_unit)
     time = _units.time_unit(time_unit)
     t = as_float_array(tau, "tau") / _units.time_factor(time)
     d = as_float_array(dtheta, "dtheta") / _units.angle_factor(angle, scale_factor)
     if t.shape != d.shape or t.ndim != 1:
         raise ValueError(f"tau and dtheta must be 1-D of one length, got {t.shape} and {d.shape}")
+    if not np.all(t > 0):
+        bad = int(np.nonzero(~(t > 0))[0][0])
+        raise ValueError(f"tau must be > 0 (interval times), got {t[bad]:.6g} at sample {bad}: dtheta and tau "
+                         "swapped? pass them by name")
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     buf = io.BytesIO()
