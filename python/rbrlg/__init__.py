@@ -36,10 +36,11 @@ _LAZY = {
     "online": ("OnlineRate",),
     "north": ("NorthFix", "north_finding", "north_from_records", "plan_north", "simulate_north"),
     "log_analysis": ("LogAnalysis", "AxisResult", "analyze_log"),
+    "alignment": ("Alignment", "static_alignment"),
     "preprocess": ("remove_outliers", "remove_drift", "Drift"),
 }
 _WHERE = {name: module for module, names in _LAZY.items() for name in names}
-_SUBMODULES = ("allantools", "log_analysis", "preprocess", "units", "plot", "report", "cli", "health", "north", "online", "plan", "io", "analysis", "noise",
+_SUBMODULES = ("alignment", "allantools", "log_analysis", "preprocess", "units", "plot", "report", "cli", "health", "north", "online", "plan", "io", "analysis", "noise",
                "stability", "simulate", "theory", "estimators")
 
 
@@ -80,6 +81,7 @@ if TYPE_CHECKING:  # what a type checker sees; at run time the names load on fir
     from .health import Glitch, Health, check_record
     from .io import RateLog, Record, RecordError, load_log, load_record, save_record
     from .noise import VarianceCurve, fit_noise, fit_variance_model, rate_series, record_noise, variance_curve
+    from .alignment import Alignment, static_alignment
     from .log_analysis import AxisResult, LogAnalysis, analyze_log
     from .north import NorthFix, north_finding, north_from_records, plan_north, simulate_north
     from .online import OnlineRate
@@ -136,6 +138,8 @@ __all__ = [
     "load_log",
     "RateLog",
     "analyze_log",
+    "static_alignment",
+    "Alignment",
     "LogAnalysis",
     "AxisResult",
     "remove_outliers",

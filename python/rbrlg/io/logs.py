@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 
     from .._typing import FloatArray
 
-__all__ = ["Dropout", "LogError", "RateLog", "load_log", "TIME_COLUMNS"]
+__all__ = ["Dropout", "LogError", "RateLog", "load_log", "TIME_COLUMNS", "ACCEL_UNITS"]
 
 #: Column names taken as the time column (lower case; a unit suffix or "[unit]" may follow).
 TIME_COLUMNS = ("time", "t", "timestamp", "stamp", "sec", "seconds", "header.stamp")
@@ -85,6 +85,11 @@ class RateLog(Serial):
         What the source held.
     source : str or None
         The file, or None.
+    accel_axes, accel, accel_unit
+        Accelerometer columns the log also held (``ax, ay, az``, ``acc_x``, ... or a header
+        unit m/s^2, g, mg): their names, the (n, k) samples (NaN rows at the same dropouts)
+        and their unit (m/s^2 after conversion from g; None when the log did not say: the
+        alignment needs only their ratios). Empty without any.
     """
 
     axes: tuple[str, ...]
@@ -96,6 +101,9 @@ class RateLog(Serial):
     jitter: float = 0.0
     kind: str = "rate"
     source: str | None = None
+    accel_axes: tuple[str, ...] = ()
+    accel: FloatArray | None = None
+    accel_unit: str | None = None
 
     @property
     def tau0(self) -> float:
@@ -140,6 +148,19 @@ class RateLog(Serial):
     def __repr__(self) -> str:
         return (f"RateLog(axes={self.axes!r}, rate={self.rate:.6g}, samples={self.data.shape[0]}, unit={self.unit!r}, "
                 f"dropouts={len(self.dropouts)})")
+
+
+#: Specific-force units, in m/s^2.
+ACCEL_UNITS = {"m/s^2": 1.0, "m/s2": 1.0, "m/s²": 1.0, "m/s/s": 1.0, "g": 9.80665, "mg": 9.80665e-3}
+_ACCEL_NAME = re.compile(r"^(a[xyz]|acc(el(eration)?)?[_ .]?[xyz]|linear_acceleration[_ .][xyz]|f[xyz])$")
+
+
+def _is_accel(name: str, unit: str | None) -> bool:
+    """An accelerometer column: its unit is a specific force, or, without a unit, its name
+    is one (ax, acc_x, accel.y, fx, ...)."""
+    if unit is not None:
+        return unit.strip().lower() in ACCEL_UNITS
+    return bool(_ACCEL_NAME.match(name.strip().lower()))
 
 
 def _rate_unit(text: str, name: str) -> str:
@@ -337,8 +358,8 @@ def _fields_bag(path: str, topic: str | None) -> tuple[list[str], list[str | Non
                 stamp = msg.header.stamp
                 sec.append(int(stamp.sec))
                 nsec.append(int(getattr(stamp, "nanosec", getattr(stamp, "nsec", 0))))
-                w = msg.angular_velocity
-                gyro.append((w.x, w.y, w.z))
+                w, f = msg.angular_velocity, msg.linear_acceleration
+                gyro.append((w.x, w.y, w.z, f.x, f.y, f.z))
     except LogError:
         raise
     except Exception as e:  # rosbags raises its own errors for damaged bags
@@ -348,8 +369,8 @@ def _fields_bag(path: str, topic: str | None) -> tuple[list[str], list[str | Non
     s0, n0 = sec[0], nsec[0]
     t = (np.array(sec, dtype=np.int64) - s0) + (np.array(nsec, dtype=np.int64) - n0) * 1e-9
     g = np.array(gyro, dtype=float)
-    return (["time", "gx", "gy", "gz"], ["s", "rad/s", "rad/s", "rad/s"],
-            [t, g[:, 0].copy(), g[:, 1].copy(), g[:, 2].copy()], None)
+    return (["time", "gx", "gy", "gz", "ax", "ay", "az"], ["s", "rad/s", "rad/s", "rad/s", "m/s^2", "m/s^2", "m/s^2"],
+            [t, *(g[:, k].copy() for k in range(6))], None)
 
 
 def load_log(source: str | os.PathLike[str] | pd.DataFrame, *, rate: float | None = None,
@@ -429,7 +450,7 @@ def load_log(source: str | os.PathLike[str] | pd.DataFrame, *, rate: float | Non
         if bag:
             names, col_units, cols, lines = _fields_bag(path, topic)
             if unit is not None:  # a driver that breaks REP 103: the caller's unit wins
-                col_units = [col_units[0]] + [None] * (len(col_units) - 1)
+                col_units = [col_units[0], None, None, None, *col_units[4:]]
         elif low.endswith(".npz"):
             names, col_units, cols, lines = _fields_npz(path)
         else:
@@ -458,7 +479,8 @@ def load_log(source: str | os.PathLike[str] | pd.DataFrame, *, rate: float | Non
             if found:
                 t_index, t_scale = k, scale
                 break
-    axis_index = [k for k in range(len(names)) if k != t_index]
+    accel_index = [k for k in range(len(names)) if k != t_index and _is_accel(names[k], col_units[k])]
+    axis_index = [k for k in range(len(names)) if k != t_index and k not in accel_index]
     if columns is not None:
         wanted = [str(c).strip().lower() for c in ([columns] if isinstance(columns, str) else columns)]
         if not wanted:
@@ -490,7 +512,12 @@ def load_log(source: str | os.PathLike[str] | pd.DataFrame, *, rate: float | Non
         raise LogError(f"{where}: the log does not say its unit; pass unit= (--unit), e.g. unit={example!r}, "
                        f"or write it in the header: {axes[0]} [{example}]. (A wrong guess would scale every "
                        "number: deg/s and rad/s differ 57x.)")
-    data = np.column_stack([cols[k] for k in axis_index]).astype(float, copy=False)
+    accel_units = {(col_units[k] or "").strip().lower() for k in accel_index}
+    if len(accel_units) > 1:
+        raise LogError(f"{where}: the accelerometer columns declare different units {sorted(accel_units)}")
+    accel_unit = accel_units.pop() if accel_units else None
+    # gyro and accelerometer columns through the timestamps together (the same dropout rows)
+    data = np.column_stack([cols[k] for k in axis_index + accel_index]).astype(float, copy=False)
     if np.any(np.isinf(data)):
         row = int(np.nonzero(np.isinf(data).any(axis=1))[0][0])
         raise LogError(f"{where}: {_line(lines, row)}: an infinite sample")
@@ -554,6 +581,16 @@ def load_log(source: str | os.PathLike[str] | pd.DataFrame, *, rate: float | Non
         else:
             time = t
         time = time - time[0]
+    accel = None
+    if accel_index:
+        accel = np.ascontiguousarray(data[:, len(axis_index):])
+        if accel_unit:
+            accel = accel * ACCEL_UNITS[accel_unit]
+            accel_unit = "m/s^2"
+        else:
+            accel_unit = None
+        accel.setflags(write=False)
+        data = data[:, :len(axis_index)]
     if kind == "increment":
         data = data * hz
         chosen = f"{chosen}/s"
@@ -562,7 +599,8 @@ def load_log(source: str | os.PathLike[str] | pd.DataFrame, *, rate: float | Non
     time = np.ascontiguousarray(time, dtype=float)
     time.setflags(write=False)
     return RateLog(axes=axes, rate=float(hz), time=time, data=data, unit=chosen, dropouts=tuple(dropouts),
-                   jitter=jitter, kind=kind, source=path)
+                   jitter=jitter, kind=kind, source=path, accel_axes=tuple(names[k] for k in accel_index),
+                   accel=accel, accel_unit=accel_unit)
 
 
 def _line_number(lines: Any, row: int) -> int | None:
