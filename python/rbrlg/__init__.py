@@ -37,10 +37,11 @@ _LAZY = {
     "north": ("NorthFix", "north_finding", "north_from_records", "plan_north", "simulate_north"),
     "log_analysis": ("LogAnalysis", "AxisResult", "analyze_log"),
     "alignment": ("Alignment", "static_alignment"),
+    "calibration": ("ScaleFactor", "scale_factor", "Repeatability", "bias_repeatability"),
     "preprocess": ("remove_outliers", "remove_drift", "Drift"),
 }
 _WHERE = {name: module for module, names in _LAZY.items() for name in names}
-_SUBMODULES = ("alignment", "allantools", "log_analysis", "preprocess", "units", "plot", "report", "cli", "health", "north", "online", "plan", "io", "analysis", "noise",
+_SUBMODULES = ("calibration", "alignment", "allantools", "log_analysis", "preprocess", "units", "plot", "report", "cli", "health", "north", "online", "plan", "io", "analysis", "noise",
                "stability", "simulate", "theory", "estimators")
 
 
@@ -82,6 +83,7 @@ if TYPE_CHECKING:  # what a type checker sees; at run time the names load on fir
     from .io import RateLog, Record, RecordError, load_log, load_record, save_record
     from .noise import VarianceCurve, fit_noise, fit_variance_model, rate_series, record_noise, variance_curve
     from .alignment import Alignment, static_alignment
+    from .calibration import Repeatability, ScaleFactor, bias_repeatability, scale_factor
     from .log_analysis import AxisResult, LogAnalysis, analyze_log
     from .north import NorthFix, north_finding, north_from_records, plan_north, simulate_north
     from .online import OnlineRate
@@ -140,6 +142,10 @@ __all__ = [
     "analyze_log",
     "static_alignment",
     "Alignment",
+    "scale_factor",
+    "ScaleFactor",
+    "bias_repeatability",
+    "Repeatability",
     "LogAnalysis",
     "AxisResult",
     "remove_outliers",

@@ -51,7 +51,7 @@ def _namespace() -> dict[str, Any]:
     only), to resolve them at run time."""
     ns: dict[str, Any] = {"np": np, "npt": np.typing, "Any": Any}
     for module in ("_typing", "theory", "noise", "stability", "simulate", "plan", "health", "analysis", "io",
-                   "north", "preprocess", "log_analysis", "alignment"):
+                   "north", "preprocess", "log_analysis", "alignment", "calibration"):
         mod = importlib.import_module(f"rbrlg.{module}")
         ns.update({k: v for k, v in vars(mod).items() if not k.startswith("__")})
     return ns

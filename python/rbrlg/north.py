@@ -115,6 +115,14 @@ class NorthFix(Serial):
         """The fix as text, the azimuth in ``azimuth_unit`` (deg; arcmin; mil, the NATO
         6400 to a circle); the bias in deg/h.
 
+        Parameters
+        ----------
+        azimuth_unit : {"deg", "arcmin", "mil"}, default "deg"
+
+        Returns
+        -------
+        str
+
         Raises
         ------
         ValueError
