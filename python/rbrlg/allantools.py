@@ -66,19 +66,9 @@ def _factors(phase: FloatArray, rate: float, taus: Any) -> FloatArray:
     if taus is None or (isinstance(taus, list) and not taus):
         taus = "octave"
     if isinstance(taus, str):
-        if taus == "all":
-            t = (1.0 / rate) * np.linspace(1.0, n, n)
-        elif taus == "octave":
-            maxn = np.floor(np.log2(n))
-            t = (1.0 / rate) * np.logspace(0, int(maxn), int(maxn + 1), base=2.0)
-        elif taus == "log10":
-            maxn = np.log10(n)
-            t = (1.0 / rate) * np.logspace(0, maxn, int(10 * maxn), base=10.0)
-        elif taus == "decade":
-            maxn = np.floor(np.log10(n))
-            t = np.array([c * (1.0 / rate) * 10.0**k for k in range(int(maxn + 1)) for c in (1.0, 2.0, 4.0)])
-        else:
-            raise ValueError(f"taus must be None, 'all', 'octave', 'log10', 'decade' or an array, got {taus!r}")
+        from .stability import named_taus
+
+        t = named_taus(taus, rate, n)
     else:
         t = as_float_array(taus, "taus").ravel()
     m = np.round(t * rate)

@@ -152,20 +152,28 @@ _LONGEST: dict[str, Callable[[int], int]] = {
 }
 
 
+def named_taus(name: str, rate: float, length: int) -> FloatArray:
+    """allantools' named tau grids for a phase series of ``length`` points: "all",
+    "octave", "decade" (1, 2, 4 x 10^k) and "log10" (10 a decade), in the unit of 1 / rate."""
+    if name == "all":
+        return (1.0 / rate) * np.linspace(1.0, length, length)
+    if name == "octave":
+        maxn = np.floor(np.log2(length))
+        return (1.0 / rate) * np.logspace(0, int(maxn), int(maxn + 1), base=2.0)
+    if name == "decade":
+        maxn = np.floor(np.log10(length))
+        return np.array([c * (1.0 / rate) * pow(10.0, k) for k in range(int(maxn + 1)) for c in (1.0, 2.0, 4.0)])
+    if name == "log10":
+        maxn = np.log10(length)
+        return (1.0 / rate) * np.logspace(0, maxn, int(10 * maxn), base=10.0)
+    raise ValueError(f"taus must be 'octave', 'decade', 'log10', 'all' or an array, got {name!r}")
+
+
 def _allan_m(taus: Taus, rate: float, length: int, kind: str = "oadev") -> IntArray:
     """allantools' tau_generator for a phase series of ``length`` points (so that the
     averaging factors are exactly those of allantools' functions), then its n > 1 rule."""
     if isinstance(taus, str):
-        if taus == "all":
-            t = (1.0 / rate) * np.linspace(1.0, length, length)
-        elif taus == "octave":
-            maxn = np.floor(np.log2(length))
-            t = (1.0 / rate) * np.logspace(0, int(maxn), int(maxn + 1), base=2.0)
-        elif taus == "decade":
-            maxn = np.floor(np.log10(length))
-            t = np.array([c * (1.0 / rate) * pow(10.0, k) for k in range(int(maxn + 1)) for c in (1.0, 2.0, 4.0)])
-        else:
-            raise ValueError(f"taus must be 'octave', 'decade', 'all' or an array, got {taus!r}")
+        t = named_taus(taus, rate, length)
     else:
         t = as_float_array(taus, "taus").ravel()
         if t.size == 0 or not np.all(np.isfinite(t)):
