@@ -161,8 +161,12 @@ def remove_drift(y: ArrayLike, tau0: float, *, model: Literal["linear", "quadrat
     present = ~np.isnan(x)
     if present.sum() < order + 2:
         raise ValueError(f"y needs at least {order + 2} present samples for a {model} drift")
-    t = np.arange(x.size) * step
-    t_mid = 0.5 * (t[0] + t[-1])
+    with np.errstate(over="ignore"):
+        t = np.arange(x.size) * step
+    if not np.isfinite(t[-1]):
+        raise ValueError(f"tau0: the series spans {x.size - 1} x {step:g}, beyond the float range; express the time "
+                         "in a larger unit")
+    t_mid = 0.5 * t[0] + 0.5 * t[-1]
     tt = t - t_mid
     # scaled to unit half-span, so the normal equations stay well conditioned
     half = max(0.5 * (t[-1] - t[0]), step)
@@ -170,7 +174,10 @@ def remove_drift(y: ArrayLike, tau0: float, *, model: Literal["linear", "quadrat
     # the values at unit scale (a power of two, exact), so the squared residuals stay in range
     top = float(np.max(np.abs(x[present])))
     e = int(np.frexp(top)[1]) if top > 0 else 0
-    coef, *_ = np.linalg.lstsq(design, np.ldexp(x[present], -e), rcond=None)
+    try:
+        coef, *_ = np.linalg.lstsq(design, np.ldexp(x[present], -e), rcond=None)
+    except np.linalg.LinAlgError as err:
+        raise ValueError(f"y: the drift fit does not converge ({err})") from None
     resid = np.ldexp(x[present], -e) - design @ coef
     dof = int(present.sum()) - (order + 1)
     s2 = float(resid @ resid) / dof
