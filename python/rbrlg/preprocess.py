@@ -107,6 +107,16 @@ class Drift(Serial):
     stderr: FloatArray
     t_mid: float
 
+    # it reads as the coefficients too: ``residual, coefficients = remove_drift(...)``
+    def __getitem__(self, index: int) -> float:
+        return float(self.coefficients[index])
+
+    def __len__(self) -> int:
+        return int(self.coefficients.size)
+
+    def __array__(self, dtype: object = None, copy: object = None) -> FloatArray:
+        return np.asarray(self.coefficients, dtype=dtype)  # type: ignore[call-overload, no-any-return]
+
     def __call__(self, t: ArrayLike) -> FloatArray:
         """The fitted drift at times ``t`` (the unit of ``tau0``)."""
         tt = as_float_array(t, "t") - self.t_mid
@@ -135,7 +145,8 @@ def remove_drift(y: ArrayLike, tau0: float, *, model: Literal["linear", "quadrat
     residual : (N,) float array
         ``y`` less the fitted drift, its offset included (so it scatters about 0).
     drift : Drift
-        The coefficients with their standard errors.
+        The coefficients with their standard errors (it indexes and converts as the
+        coefficients array: ``drift[1]`` is the slope).
 
     Raises
     ------
