@@ -321,13 +321,10 @@ def _independent_dof(sigma: FloatArray, dof_rates: FloatArray) -> DofOf:
     """Stds estimated independently, each on its ``dof_rates``: Welch-Satterthwaite for the
     azimuth (``Var(A) = sum v_k``, ``v_k = (g_k sigma_k)^2``, on ``Var^2 / sum v_k^2 / nu_k``)
     and for the residuals' scale (equal shares: ``K^2 / sum 1 / nu_k``)."""
+    from .theory import welch_satterthwaite
+
     def dof_of(gain: FloatArray) -> tuple[float, float]:
-        v = (gain * sigma) ** 2
-        finite = np.isfinite(dof_rates)
-        den = float(np.sum(np.where(finite, v**2 / np.where(finite, dof_rates, 1.0), 0.0)))
-        inv = float(np.sum(np.where(finite, 1.0 / np.where(finite, dof_rates, 1.0), 0.0)))
-        return (math.inf if den == 0.0 else float(np.sum(v)) ** 2 / den,
-                math.inf if inv == 0.0 else dof_rates.size**2 / inv)
+        return welch_satterthwaite((gain * sigma) ** 2, dof_rates)
     return dof_of
 
 

@@ -673,6 +673,20 @@ def _covariance3(noise: NoiseModel | RecordNoise) -> FloatArray | None:
     return None
 
 
+def welch_satterthwaite(v: ArrayLike, nu: ArrayLike) -> tuple[float, float]:
+    """``(nu_sum, nu_scale)`` of independent variance contributions ``v_k``, each estimated
+    on ``nu_k`` degrees of freedom (inf: exact): Welch-Satterthwaite for their sum,
+    ``(sum v)^2 / sum v^2 / nu``, and for a common scale shared equally, ``K^2 / sum 1 / nu``
+    (inf where every ``nu_k`` is)."""
+    v, nu = np.asarray(v, dtype=float), np.asarray(nu, dtype=float)
+    finite = np.isfinite(nu)
+    safe = np.where(finite, nu, 1.0)
+    den = float(np.sum(np.where(finite, v**2 / safe, 0.0)))
+    inv = float(np.sum(np.where(finite, 1.0 / safe, 0.0)))
+    return (float("inf") if den == 0.0 else float(np.sum(v)) ** 2 / den,
+            float("inf") if inv == 0.0 else v.size**2 / inv)
+
+
 def interval(var: float, gradient: Sequence[float], noise: NoiseModel | RecordNoise, coverage: float = 0.95
              ) -> tuple[float, float, float]:
     """``(u, U, nu)`` of an estimate whose variance ``var`` was computed from ``noise``,

@@ -150,6 +150,7 @@ def scale_factor(records: Sequence[Any], table_rates: ArrayLike, *, period: int 
     True
     """
     from .._stats import t_ppf
+    from ..theory import welch_satterthwaite
 
     records = list(records)
     x = as_float_array(table_rates, "table_rates").ravel()
@@ -180,18 +181,13 @@ def scale_factor(records: Sequence[Any], table_rates: ArrayLike, *, period: int 
     resid = y - design @ coef
     # Welch-Satterthwaite for k: Var(k) = sum g_i^2 u_i^2, g the first row of (X'WX)^-1 X'W
     g = (cov @ (design.T * w))[0]
-    v = (g * u) ** 2
-    finite = np.isfinite(nu)
-    den = float(np.sum(np.where(finite, v**2 / np.where(finite, nu, 1.0), 0.0)))
-    k_dof = math.inf if den == 0 else float(np.sum(v)) ** 2 / den
+    k_dof, scale_dof = welch_satterthwaite((g * u) ** 2, nu)
     k_u = math.sqrt(cov[0, 0])
     # the residuals against the records' own noise: F on (K - 2, the stds' dof)
     from .._stats import f_sf
 
     dof_r = x.size - 2
     chi2 = float(np.sum(w * resid**2))
-    inv = float(np.sum(np.where(finite, 1.0 / np.where(finite, nu, 1.0), 0.0)))
-    scale_dof = math.inf if inv == 0 else x.size**2 / inv
     p_value = f_sf(chi2 / dof_r, dof_r, scale_dof)
     scaled = p_value < 0.05
     if scaled:
