@@ -348,3 +348,20 @@ def test_ros_bags_read_with_their_stamps_and_dropouts(tmp_path, capsys, version,
     assert main(["analyze", str(tmp_path / name), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["source_unit"] == "rad/s" and report["dropouts"] == 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [16, 40, 160])
+def test_short_logs_get_an_analysis_and_a_U_that_is_never_narrow(n):
+    # a user's first log is short: 400 white-noise logs of n samples each get an analysis
+    # (the white term alone where the Allan points cannot carry five, said in a warning);
+    # where U is stated the true rate 0 lies within it in at least 95 % - 3.3 % (3 binomial sd)
+    rng = np.random.default_rng(31)
+    inside = stated = 0
+    for _ in range(400):
+        res = rbrlg.analyze_log(rbrlg.load_log(pd.DataFrame({"gx [deg/s]": rng.normal(0, SD, n)}), rate=HZ))
+        r = res["gx"]
+        if r.U is not None:
+            stated += 1
+            inside += abs(r.rate) <= r.U
+    assert stated >= 380 and inside / stated >= 0.95 - 0.033, (stated, inside / stated)

@@ -277,7 +277,14 @@ def analyze_log(log: RateLog, *, outliers: float | None = None,
             y, fitted = remove_drift(y, tau0, model=drift)
             rate = float(fitted.coefficients[0])
         dev = allan_deviation(y, tau0, taus, missing="gap")
-        fit = allan_noise(dev, rate_unit=RATE_UNIT, time_unit=TIME_UNIT)
+        try:
+            fit = allan_noise(dev, rate_unit=RATE_UNIT, time_unit=TIME_UNIT)
+        except ValueError:
+            # a short log has fewer deviation points than the five terms: the white rate
+            # noise alone (said in the warnings), rather than no analysis
+            fit = allan_noise(dev, terms=("N",), rate_unit=RATE_UNIT, time_unit=TIME_UNIT)
+            warn.append(f"axis {a!r}: {dev.taus.size} Allan points cannot resolve five terms; only the angle "
+                        "random walk N was fitted (other noise, if present, is then in N)")
         coefficients = _units.allan_coefficients(fit, rate_unit=RATE_UNIT, time_unit=TIME_UNIT)
         u, U, dof, reason = _mean_uncertainty(fit, int(present.sum()) * tau0, level)
         results[a] = AxisResult(axis=a, rate=rate, u=u, U=U, dof=dof, coverage=level, deviation=dev, noise=fit,
