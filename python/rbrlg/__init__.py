@@ -37,7 +37,9 @@ _LAZY = {
     "north": ("NorthFix", "north_finding", "north_from_records", "plan_north", "simulate_north"),
     "log_analysis": ("LogAnalysis", "AxisResult", "analyze_log"),
     "alignment": ("Alignment", "static_alignment"),
-    "calibration": ("ScaleFactor", "scale_factor", "Repeatability", "bias_repeatability"),
+    "calibration": ("ScaleFactor", "scale_factor", "Repeatability", "bias_repeatability", "TemperatureModel",
+                    "TemperatureSegments", "temperature_model", "temperature_segments", "Calibration",
+                    "UncertaintyBudget", "BudgetRow", "uncertainty_budget", "GyroModel", "simulate_test"),
     "preprocess": ("remove_outliers", "remove_drift", "Drift"),
 }
 _WHERE = {name: module for module, names in _LAZY.items() for name in names}
@@ -83,7 +85,10 @@ if TYPE_CHECKING:  # what a type checker sees; at run time the names load on fir
     from .io import RateLog, Record, RecordError, load_log, load_record, save_record
     from .noise import VarianceCurve, fit_noise, fit_variance_model, rate_series, record_noise, variance_curve
     from .alignment import Alignment, static_alignment
-    from .calibration import Repeatability, ScaleFactor, bias_repeatability, scale_factor
+    from .calibration import (BudgetRow, Calibration, Repeatability, ScaleFactor, TemperatureModel,
+                              TemperatureSegments, UncertaintyBudget, bias_repeatability, scale_factor,
+                              temperature_model, temperature_segments, uncertainty_budget, GyroModel,
+                              simulate_test)
     from .log_analysis import AxisResult, LogAnalysis, analyze_log
     from .north import NorthFix, north_finding, north_from_records, plan_north, simulate_north
     from .online import OnlineRate
@@ -146,6 +151,16 @@ __all__ = [
     "ScaleFactor",
     "bias_repeatability",
     "Repeatability",
+    "temperature_model",
+    "TemperatureModel",
+    "temperature_segments",
+    "TemperatureSegments",
+    "Calibration",
+    "UncertaintyBudget",
+    "BudgetRow",
+    "uncertainty_budget",
+    "GyroModel",
+    "simulate_test",
     "LogAnalysis",
     "AxisResult",
     "remove_outliers",

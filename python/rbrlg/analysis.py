@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
     from ._typing import ArrayLike, FloatArray, IntArray, TauLike
+    from .calibration import Calibration, UncertaintyBudget
     from .io import Record
 
 __all__ = ["Analysis", "BatchItem", "GlitchError", "RateEstimate", "Repair", "analyze", "analyze_batch",
@@ -141,6 +142,7 @@ class Analysis(Serial):
     repair: Repair | None = None
     warnings: tuple[str, ...] = ()
     record_noise: RecordNoise | None = None
+    budget: UncertaintyBudget | None = None  # the corrected rate's GUM budget (analyze(calibration=))
 
     def to_frame(self) -> Any:
         """A pandas DataFrame of the estimates: estimator, m, window, rate, u, U."""
@@ -251,6 +253,7 @@ class Analysis(Serial):
                 "cut_rows": list(self.repair.cut_rows), "segments": [list(s) for s in self.repair.segments],
                 "samples_used": self.repair.samples_used},
             "warnings": list(self.warnings),
+            "budget": None if self.budget is None else self.budget.to_dict(),
         }
         if self.truth is not None:
             out["truth"] = model(self.truth)
@@ -465,7 +468,8 @@ class GlitchError(ValueError):
 
 def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = None, *, period: int | None = None, n_values: Iterable[int] | ArrayLike | None = None,
             m_curve: int = 13, noise: NoiseModel | None = None, truth: NoiseModel | None = None, repair: bool = False,
-            coverage: float = 0.95, progress: bool | float = False) -> Analysis:
+            coverage: float = 0.95, progress: bool | float = False, calibration: Calibration | None = None,
+            temperature: float | None = None, temperature_rate: float | None = None) -> Analysis:
     """Analyse one RBRLG record of any length (n >= 2) the way the paper does, and beyond.
 
     0. The health check (:func:`rbrlg.health.check_record`): the bias period from ``tau``
@@ -510,6 +514,12 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
         Show the steps as a progress bar on stderr (tqdm; in a notebook, a widget); a number
         is the seconds to wait before showing it (the command line waits 2 s, so quick work
         shows none).
+    calibration : Calibration, optional
+        Correct the rate (the BLUE, else the best estimate with an uncertainty) for the
+        calibrated scale factor and bias, and give its GUM budget as ``Analysis.budget``
+        (:func:`rbrlg.uncertainty_budget`; docs/theory.md, "Calibration").
+    temperature, temperature_rate : float, optional
+        The record's temperature (and ``dT/dt``), for the calibration's temperature model.
 
     Returns
     -------
@@ -521,13 +531,39 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
     GlitchError (a ValueError)
         The record has glitches and ``repair`` is False.
     ValueError
-        Bad input (as the functions it calls), a ``period`` that contradicts ``tau``.
+        Bad input (as the functions it calls), a ``period`` that contradicts ``tau``, a
+        calibration with a temperature model but no ``temperature``.
     """
+    import dataclasses
+
     from ._progress import Progress
 
+    if calibration is not None:
+        from .calibration import Calibration
+
+        if not isinstance(calibration, Calibration):
+            raise TypeError(f"calibration must be a Calibration, got {type(calibration).__name__}")
+        if calibration.temperature is not None and temperature is None:
+            raise ValueError("temperature: the calibration has a temperature model; give the record's temperature "
+                             f"({calibration.temperature.temperature_unit})")
     delay = 0.0 if progress is True else float(progress or 0.0)
     with Progress(5, "analyze", progress is not False and progress is not None, delay=delay) as bar:
-        return _analyze(dtheta, tau, period, n_values, m_curve, noise, truth, repair, coverage, bar)
+        result = _analyze(dtheta, tau, period, n_values, m_curve, noise, truth, repair, coverage, bar)
+    if calibration is None:
+        return result
+    from .calibration import uncertainty_budget
+
+    best = next((e for e in result.estimates if e.name == "BLUE" and e.std is not None),
+                next((e for e in result.estimates if e.std is not None), None))
+    if best is None:
+        return dataclasses.replace(result, warnings=(*result.warnings, "calibrated rate and its budget skipped: no "
+                                                      "estimate has an uncertainty (no noise estimate)"))
+    budget = uncertainty_budget(best, calibration, temperature=temperature, temperature_rate=temperature_rate,
+                                coverage=coverage)
+    notes = () if budget.linear else (
+        f"uncertainty budget: the linear U ({budget.U:.3g}) does not agree with the Monte Carlo interval "
+        f"[{budget.monte_carlo[0]:.9g}, {budget.monte_carlo[1]:.9g}] within 5 %; report the Monte Carlo interval",)
+    return dataclasses.replace(result, budget=budget, warnings=(*result.warnings, *notes))
 
 
 def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: int, noise: NoiseModel | None,

@@ -56,6 +56,8 @@ class ScaleFactor(Serial):
         chi-square and ``k_dof`` is ``K - 2``, so that ``k_U`` still covers.
     scaled : bool
         Whether that happened.
+    bias_dof : float
+        Welch-Satterthwaite degrees of freedom of ``bias_u`` (as ``k_dof``).
     """
 
     k: float
@@ -75,6 +77,7 @@ class ScaleFactor(Serial):
     coverage: float = 0.95
     p_value: float | None = None
     scaled: bool = False
+    bias_dof: float = math.inf
 
     def __str__(self) -> str:
         asym = "n/a (one sign of input)" if self.asymmetry_ppm is None else f"{self.asymmetry_ppm:.3g} ppm"
@@ -180,8 +183,9 @@ def scale_factor(records: Sequence[Any], table_rates: ArrayLike, *, period: int 
     k, bias = float(coef[0]), float(coef[1])
     resid = y - design @ coef
     # Welch-Satterthwaite for k: Var(k) = sum g_i^2 u_i^2, g the first row of (X'WX)^-1 X'W
-    g = (cov @ (design.T * w))[0]
-    k_dof, scale_dof = welch_satterthwaite((g * u) ** 2, nu)
+    gain = cov @ (design.T * w)
+    k_dof, scale_dof = welch_satterthwaite((gain[0] * u) ** 2, nu)
+    bias_dof, _ = welch_satterthwaite((gain[1] * u) ** 2, nu)
     k_u = math.sqrt(cov[0, 0])
     # the residuals against the records' own noise: F on (K - 2, the stds' dof)
     from .._stats import f_sf
@@ -192,7 +196,7 @@ def scale_factor(records: Sequence[Any], table_rates: ArrayLike, *, period: int 
     scaled = p_value < 0.05
     if scaled:
         cov = cov * (chi2 / dof_r)
-        k_u, k_dof = math.sqrt(cov[0, 0]), float(dof_r)
+        k_u, k_dof, bias_dof = math.sqrt(cov[0, 0]), float(dof_r), float(dof_r)
     full_scale = abs(k) * float(np.max(np.abs(x)))
     nonlin = 1e6 * float(np.max(np.abs(resid))) / full_scale
     nonlin_rms = 1e6 * float(np.sqrt(np.mean(resid**2))) / full_scale
@@ -209,4 +213,5 @@ def scale_factor(records: Sequence[Any], table_rates: ArrayLike, *, period: int 
     return ScaleFactor(k=k, k_u=k_u, k_U=t_ppf(0.5 + level / 2, k_dof) * k_u, k_dof=k_dof, bias=bias,
                        bias_u=math.sqrt(covariance[1, 1]), covariance=covariance, nonlinearity_ppm=nonlin,
                        nonlinearity_rms_ppm=nonlin_rms, asymmetry_ppm=asym, inputs=arrays[0], outputs=arrays[1],
-                       output_u=arrays[2], residuals=arrays[3], coverage=level, p_value=p_value, scaled=scaled)
+                       output_u=arrays[2], residuals=arrays[3], coverage=level, p_value=p_value, scaled=scaled,
+                       bias_dof=bias_dof)

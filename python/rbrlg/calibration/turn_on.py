@@ -37,6 +37,10 @@ class Repeatability(Serial):
     dof_within : int
         ``estimates - runs``.
     confidence : float
+    between_dof : float
+        Satterthwaite degrees of freedom of ``between**2 = (MSB - MSW) / n0``,
+        ``(MSB - MSW)^2 / (MSB^2 / (runs - 1) + MSW^2 / dof_within)`` (``runs - 1`` where the
+        estimate is 0): the dof an uncertainty budget gives the run-to-run term.
     """
 
     within: float
@@ -48,6 +52,7 @@ class Repeatability(Serial):
     estimates: int
     dof_within: int
     confidence: float = 0.95
+    between_dof: float = math.inf
 
     def __str__(self) -> str:
         lo_w, hi_w = self.within_interval
@@ -152,5 +157,8 @@ def bias_repeatability(runs: Sequence[Any], *, confidence: float = 0.95) -> Repe
     lower = (msb - msw - math.sqrt(max(0.0, g1**2 * msb**2 + h2**2 * msw**2 + g12 * msb * msw))) / n0
     upper = (msb - msw + math.sqrt(max(0.0, h1**2 * msb**2 + g2**2 * msw**2 + h12 * msb * msw))) / n0
     b_lo, b_hi = math.sqrt(max(0.0, lower)), math.sqrt(max(0.0, upper))
+    between_dof = (float(n1) if msb <= msw
+                   else (msb - msw) ** 2 / (msb**2 / n1 + msw**2 / n2))
     return Repeatability(within=within, between=between, within_interval=(w_lo, w_hi), between_interval=(b_lo, b_hi),
-                         mean=grand, runs=a, estimates=int(total), dof_within=dof_w, confidence=level)
+                         mean=grand, runs=a, estimates=int(total), dof_within=dof_w, confidence=level,
+                         between_dof=between_dof)
