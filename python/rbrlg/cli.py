@@ -111,6 +111,13 @@ def _parser() -> argparse.ArgumentParser:
                    "B², σR², σQ² in the record's rate units ((deg/h)², (deg/h)²·h, deg²)")
     a.add_argument("--repair", action="store_true",
                    help="estimate the clean segments between glitches and combine them, instead of stopping")
+    a.add_argument("--calibration", default=None, metavar="FILE",
+                   help="correct the rate with this calibration file (rbrlg calibrate) and print its uncertainty "
+                   "budget")
+    a.add_argument("--temperature", type=float, default=None, metavar="T",
+                   help="the record's temperature (degC), for the calibration's temperature model")
+    a.add_argument("--temperature-rate", type=float, default=None, metavar="DT",
+                   help="its rate of change, degC/h, for a temperature model with a gradient term")
     g = a.add_argument_group("rate logs (any gyro: time_s,gx,gy,gz; recognised by a header without tau,dtheta)")
     g.add_argument("--log", action="store_true", help="read FILE as a rate log even if its header looks like a record")
     g.add_argument("--columns", default=None, metavar="GX,GY,...", help="the axes to analyse (default: all but time)")
@@ -188,6 +195,16 @@ def _parser() -> argparse.ArgumentParser:
     nf.add_argument("--azimuth-unit", choices=["deg", "arcmin", "mil"], default="deg",
                     help="unit of the printed azimuth (default deg; mil: 6400 to a circle)")
     nf.add_argument("--json", action="store_true", help="print JSON instead of text (azimuth in deg)")
+
+    from .calibration.commands import add_parser as add_calibrate
+
+    def record_options(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--angle-unit", choices=ANGLE_CHOICES, default=None,
+                            help="unit of dtheta (default: the file's, else deg)")
+        parser.add_argument("--time-unit", choices=TIME_CHOICES, default=None,
+                            help="unit of tau (default: the file's, else s)")
+
+    add_calibrate(sub, common, record_options)
 
     w = sub.add_parser("watch", parents=[common], help="follow a growing record and print the live rate",
                        description="Follow FILE as it grows (as tail -f), print the live rate, its std and the "
@@ -384,8 +401,14 @@ def _analyze_one(path: str, args: argparse.Namespace, noise: NoiseModel | None, 
 
     rec = load_record(path, angle_unit=args.angle_unit, time_unit=args.time_unit, scale_factor=args.scale_factor)
     step(f"loaded {rec.n} samples from {path}")
+    calibration = None
+    if getattr(args, "calibration", None):
+        from .calibration import Calibration
+
+        calibration = Calibration.load(args.calibration)
     result = analyze(rec, period=args.period, m_curve=args.m, noise=noise, repair=args.repair,
-                     progress=step.on)
+                     progress=step.on, calibration=calibration, temperature=getattr(args, "temperature", None),
+                     temperature_rate=getattr(args, "temperature_rate", None))
     result = dataclasses.replace(result, warnings=tuple(rec.warnings) + tuple(result.warnings),
                                  extra=_report_extra(path, rec))
     return rec, result
@@ -456,9 +479,9 @@ def _analyze_log(path: str, args: argparse.Namespace) -> int:
     from .io.logs import load_log
     from .log_analysis import analyze_log
 
-    if args.noise is not None or args.repair:
-        raise ValueError("--noise and --repair are for RBRLG records (tau,dtheta); a rate log takes --outliers, "
-                         "--drift")
+    if args.noise is not None or args.repair or args.calibration is not None:
+        raise ValueError("--noise, --repair and --calibration are for RBRLG records (tau,dtheta); a rate log takes "
+                         "--outliers, --drift")
     if args.out:
         from ._files import OutputDir
 
@@ -967,6 +990,12 @@ def _message(e: BaseException) -> str:
     return text or type(e).__name__
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from .calibration.commands import cmd_calibrate
+
+    return cmd_calibrate(args)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
@@ -974,7 +1003,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     handler = {"demo": cmd_demo, "analyze": cmd_analyze, "simulate": cmd_simulate, "choose-m": cmd_choose_m,
-               "plot": cmd_plot, "plan": cmd_plan, "north": cmd_north, "watch": cmd_watch}[args.command]
+               "plot": cmd_plot, "plan": cmd_plan, "north": cmd_north, "watch": cmd_watch,
+               "calibrate": _cmd_calibrate}[args.command]
     try:
         return handler(args)
     except KeyboardInterrupt:

@@ -21,13 +21,14 @@ if TYPE_CHECKING:
 
     from ._typing import ArrayLike, FloatArray
     from .analysis import Analysis
+    from .calibration import ScaleFactor, TemperatureModel
     from .noise import VarianceCurve
     from .plan import Plan
     from .stability import AllanNoise, Deviation
     from .theory import EstimatorComparison, NoiseModel
 
 __all__ = ["fig2_ratios_vs_m", "fig3_ratios_vs_n", "fig4_std_vs_time", "estimator_comparison", "allan", "deviation",
-           "save_analysis_figures"]
+           "save_analysis_figures", "scale_factor_residuals", "temperature_model"]
 
 
 def _log_ticks(ax: Axes, axis: str = "both") -> None:
@@ -458,6 +459,70 @@ def plan(p: Plan, *, tau: ArrayLike, points: int = 40, time_unit: str = "s", tim
     ax.set_ylabel(f"rate std ({rate_unit})")
     ax.legend(fontsize=8)
     _log_ticks(ax)
+    return fig
+
+
+def scale_factor_residuals(sf: ScaleFactor, *, rate_unit: str = "°/h", ax: Axes | None = None) -> Figure:
+    """The rate-table residuals from the fitted line against the input rate, with each
+    rate's expanded uncertainty (``coverage``, normal k) as error bars, in ppm of the full-scale
+    output (IEEE Std 647's nonlinearity).
+
+    Parameters
+    ----------
+    sf : ScaleFactor
+        From :func:`rbrlg.scale_factor`.
+    rate_unit : str
+        Label of the input axis.
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib Figure
+    """
+    from ._stats import t_ppf
+
+    fig, ax = _axes(ax)
+    full = abs(sf.k) * float(np.max(np.abs(sf.inputs)))
+    k = t_ppf(0.5 + sf.coverage / 2, float("inf"))
+    ax.errorbar(sf.inputs, 1e6 * sf.residuals / full, yerr=1e6 * k * sf.output_u / full, fmt="o", capsize=3,
+                label=f"measured - fitted, ± {sf.coverage:.0%} U")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel(f"table rate ({rate_unit})")
+    ax.set_ylabel("residual (ppm of full scale)")
+    ax.set_title(f"k = {sf.k:.9g}, nonlinearity {sf.nonlinearity_ppm:.3g} ppm", fontsize=10)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def temperature_model(model: TemperatureModel, *, ax: Axes | None = None) -> Figure:
+    """The measured biases against temperature with their ``coverage`` error bars, the
+    fitted curve and its prediction band (the interval of a new measurement of the median
+    uncertainty).
+
+    Parameters
+    ----------
+    model : TemperatureModel
+        From :func:`rbrlg.temperature_model`.
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    matplotlib Figure
+    """
+    from ._stats import t_ppf
+
+    fig, ax = _axes(ax)
+    k = t_ppf(0.5 + model.coverage / 2, float("inf"))
+    ax.errorbar(model.temperature, model.bias, yerr=k * model.bias_u, fmt="o", capsize=3, label="measured")
+    grid = np.linspace(float(np.min(model.temperature)), float(np.max(model.temperature)), 101)
+    rate = None if not model.gradient else np.zeros_like(grid)
+    value, _ = model.predict(grid, rate)
+    lo, hi = model.prediction_interval(grid, rate, bias_u=float(np.median(model.bias_u)))
+    ax.plot(grid, value, label=f"order {model.order} fit" + (" (dT/dt = 0)" if model.gradient else ""))
+    ax.fill_between(grid, lo, hi, alpha=0.25, label=f"{model.coverage:.0%} prediction band")
+    ax.set_xlabel(f"temperature ({model.temperature_unit})")
+    ax.set_ylabel(f"bias ({model.bias_unit})")
+    ax.legend(fontsize=8)
     return fig
 
 

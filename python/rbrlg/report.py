@@ -116,6 +116,9 @@ def format_analysis(analysis: Analysis, *, rate_unit: str = "°/h", time_unit: s
         sheet = _data_sheet(q, rate_unit, time_unit)
         if sheet:
             lines.append(f"  in data-sheet units: {sheet}")
+    if a.budget is not None:
+        lines += ["", "Calibrated rate and its uncertainty budget (GUM; the model (y - b - turn-on) / k):",
+                  *("  " + line for line in a.budget.text().splitlines())]
     if a.warnings:
         lines += [""] + [f"note: {w}" for w in a.warnings]
     return "\n".join(lines)

@@ -268,12 +268,14 @@ class UncertaintyBudget(Serial):
 
 
 def _t_draws(rng: np.random.Generator, value: float, u: float, dof: float, size: int) -> Any:
-    """GUM S1 6.4.9: a scaled and shifted t on ``dof`` (Gaussian for infinite dof)."""
+    """GUM S1 6.4.9: a scaled and shifted t on ``dof`` (Gaussian for infinite dof). S1 uses
+    it for ``n`` observations, so ``dof >= 1``; a Satterthwaite dof below 1 (a run-to-run
+    spread the runs barely resolve) is drawn on 1 (Cauchy), as heavy a tail as S1 knows."""
     if u == 0:
         return np.full(size, value)
     if math.isinf(dof):
         return value + u * rng.standard_normal(size)
-    return value + u * rng.standard_t(dof, size)
+    return value + u * rng.standard_t(max(dof, 1.0), size)
 
 
 def uncertainty_budget(measured: RateEstimate, calibration: Calibration, *, temperature: float | None = None,

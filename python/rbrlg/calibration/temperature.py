@@ -201,7 +201,8 @@ class TemperatureModel(Serial):
 def _fit(x: FloatArray, y: FloatArray, w: FloatArray) -> tuple[FloatArray, FloatArray, float]:
     """Weighted least squares: coefficients, (X'WX)^-1 and the weighted residual sum."""
     normal = x.T @ (w[:, None] * x)
-    cov = np.linalg.pinv(normal) if np.linalg.cond(normal) > 1e14 else np.linalg.inv(normal)
+    cov: FloatArray = np.asarray(np.linalg.pinv(normal) if np.linalg.cond(normal) > 1e14 else np.linalg.inv(normal),
+                                 dtype=np.float64)
     coef = cov @ (x.T @ (w * y))
     r = y - x @ coef
     return coef, cov, float(np.sum(w * r**2))
@@ -455,16 +456,16 @@ def temperature_segments(dtheta: ArrayLike, tau: ArrayLike, temperature: ArrayLi
     for i, (a, b) in enumerate(zip(starts, stops)):
         est, _, _, _, notes = static_rates(np.ascontiguousarray(d[a:b]), np.ascontiguousarray(t[a:b]), per, None)
         best = next((e for e in est if e.name == "BLUE" and e.std is not None), None)
-        if best is None:
+        if best is None or best.std is None:
             why = next((n for n in notes if "skipped" in n), "no BLUE with an uncertainty")
             raise ValueError(f"segment {i} (rows {a}-{b - 1}): its own noise could not be estimated ({why})")
         time = np.cumsum(t[a:b]) - t[a:b] / 2
         out["bias"].append(best.rate - offset)
-        out["bias_u"].append(float(best.std))
+        out["bias_u"].append(float(best.std))  # not None: selected above
         out["bias_dof"].append(math.inf if best.dof is None else float(best.dof))
         out["temperature"].append(float(np.mean(temp[a:b])))
         out["temperature_rate"].append(float(np.polyfit(time, temp[a:b], 1)[0]))
     arrays = {k: np.array(v, dtype=np.float64) for k, v in out.items()}
-    for a in arrays.values():
-        a.setflags(write=False)
+    for array in arrays.values():
+        array.setflags(write=False)
     return TemperatureSegments(start=starts.astype(np.int64), stop=stops.astype(np.int64), **arrays)
