@@ -1,4 +1,4 @@
-"""Writes the four notebooks (run from the repository root: python notebooks/make_notebooks.py).
+"""Writes the five notebooks (run from the repository root: python notebooks/make_notebooks.py).
 The committed .ipynb files are its output; CI executes them (tests/test_notebooks.py)."""
 
 import nbformat as nbf
@@ -240,7 +240,130 @@ for r in p.rows:
 """,
 ]
 
+CALIBRATE = [
+    """md:# Calibrating the gyro: scale factor, temperature model, turn-on repeatability, budget
+
+The paper names three error sources of a static rate: the constant bias (from a position change
+or a temperature model), the scale-factor error, and the random drift it treats. Here a gyro of
+known truth (`rbrlg.GyroModel`) is calibrated the way a lab does it (IEEE Std 647): a rate-table
+test, a temperature soak and repeated turn-ons. The calibration then corrects a new measurement,
+with its GUM uncertainty budget.""",
+    """
+import numpy as np
+import matplotlib.pyplot as plt
+import rbrlg
+from rbrlg import plot
+from rbrlg.calibration import simulate_test
+
+gyro = rbrlg.GyroModel(k=1.00002, bias=0.3, asymmetry_ppm=0.0, temperature_coefficients=(2e-3, 1e-5),
+                       turn_on_std=2e-4, noise=rbrlg.NoiseModel(0, 1.7e-8, 4.55e-10), seed=7)
+pattern = np.array([2.4, 2.55, 2.4, 2.55]) / 3600          # h: the rate table's mark passes
+tau = np.resize(pattern, 2000)                                # 2000 intervals, 83 min a record
+gyro
+""",
+    """md:## 1. Scale factor from a rate-table test
+
+One static record per table rate; each record's rate is the BLUE on its own noise, with its U.
+The line `output = k input + bias` is weighted by those uncertainties; nonlinearity and
+asymmetry are in ppm of the full-scale output.""",
+    """
+rates = np.array([-300.0, -100.0, -30.0, 30.0, 100.0, 300.0])         # deg/h
+records = [(simulate_test(gyro, 2000, tau=tau, input_rate=w, seed=i), tau) for i, w in enumerate(rates)]
+sf = rbrlg.scale_factor(records, rates)
+print(sf)
+plot.scale_factor_residuals(sf);
+""",
+    """md:## 2. The bias against temperature
+
+A soak: the temperature steps from -10 to 50 degC, one 600-interval record per step (the gyro
+static, no input). `temperature_model` picks the polynomial order by an F test.""",
+    """
+temps = np.linspace(-10.0, 50.0, 7)
+ts = np.resize(pattern, 600)
+est = [rbrlg.analyze(simulate_test(gyro, 600, tau=ts, temperature=T, seed=100 + j), ts).estimate("BLUE")
+       for j, T in enumerate(temps)]
+tm = rbrlg.temperature_model([e.rate for e in est], [e.u for e in est], temps, bias_dof=[e.dof for e in est])
+print(tm)
+print("true coefficients about 20 degC (this turn-on's bias included):",
+      round(0.3 + gyro.turn_on(0) + 2e-3 * (20 - 25) + 1e-5 * 25, 6), 2e-3 + 2e-5 * (20 - 25), 1e-5)
+plot.temperature_model(tm);
+""",
+    """md:A long record with a temperature column is cut into segments by
+`rbrlg.temperature_segments`, which gives each segment's bias, its uncertainty and its dT/dt:""",
+    """
+ramp = np.linspace(0.0, 50.0, 8000)
+long = simulate_test(gyro, 8000, tau=np.resize(pattern, 8000), temperature=ramp, seed=5)
+seg = rbrlg.temperature_segments(long, np.resize(pattern, 8000), ramp, segments=8)
+print(np.round(seg.temperature, 2), np.round(seg.bias, 5))
+print(seg.model())
+""",
+    """md:## 3. Turn-on repeatability
+
+Five turn-ons, three bias estimates each: the run-to-run spread is the B² one record never sees.""",
+    """
+ts = np.resize(pattern, 800)
+runs = [[rbrlg.analyze(simulate_test(gyro, 800, tau=ts, run=r, seed=1000 * r + j), ts).estimate("BLUE").rate
+         for j in range(3)] for r in range(1, 6)]
+rep = rbrlg.bias_repeatability(runs)
+print(rep)
+print("true run-to-run sd:", gyro.turn_on_std)
+""",
+    """md:## 4. The calibration file, and a corrected rate with its budget
+
+The measurement: a new turn-on, 150 deg/h on the table, at 33 degC.""",
+    """
+cal = rbrlg.Calibration(scale_factor=sf, temperature=tm, repeatability=rep, serial="SN-0007")
+import os, tempfile
+path = os.path.join(tempfile.mkdtemp(), "calibration.json")   # your lab's folder, in practice
+cal.save(path)
+cal = rbrlg.Calibration.load(path)
+d = simulate_test(gyro, 2000, tau=tau, input_rate=150.0, temperature=33.0, run=42, seed=99)
+a = rbrlg.analyze(d, tau, calibration=cal, temperature=33.0)
+print(a.budget)
+print(f"error {a.budget.value - 150.0:+.2e} deg/h against U {a.budget.U:.2e} deg/h")
+""",
+    """
+a.budget   # the same table as HTML
+""",
+    """md:## 5. Does the budget's U cover?
+
+Forty more calibrations of gyros of this kind, each with its own turn-ons and noise (the test
+suite does 1000: 95.2 %). Each point is a corrected rate's error with its U.""",
+    """
+errors, Us = [], []
+for i in range(40):
+    g = rbrlg.GyroModel(k=1.00002, bias=0.3, temperature_coefficients=(2e-3, 1e-5), turn_on_std=2e-4,
+                        noise=gyro.noise, seed=500 + i)
+    sf_i = rbrlg.scale_factor([(simulate_test(g, 2000, tau=tau, input_rate=w, seed=10 * i + j), tau)
+                               for j, w in enumerate(rates)], rates)
+    ts = np.resize(pattern, 600)
+    e = [rbrlg.analyze(simulate_test(g, 600, tau=ts, temperature=T, seed=7000 + 10 * i + j), ts).estimate("BLUE")
+         for j, T in enumerate(temps)]
+    tm_i = rbrlg.temperature_model([x.rate for x in e], [x.u for x in e], temps, bias_dof=[x.dof for x in e])
+    rng = np.random.default_rng(i)
+    rep_i = rbrlg.bias_repeatability([rng.normal(g.bias + g.turn_on(r), e[4].u, 3) for r in range(1, 6)])
+    cal_i = rbrlg.Calibration(scale_factor=sf_i, temperature=tm_i, repeatability=rep_i)
+    m = simulate_test(g, 2000, tau=tau, input_rate=150.0, temperature=20.0, run=99, seed=9000 + i)
+    b = rbrlg.analyze(m, tau, calibration=cal_i, temperature=20.0).budget
+    errors.append(b.value - 150.0)
+    Us.append(b.U)
+errors, Us = np.array(errors), np.array(Us)
+fig, ax = plt.subplots(figsize=(7, 3.6), layout="constrained")
+ax.errorbar(np.arange(40), errors * 1e3, yerr=Us * 1e3, fmt="o", capsize=2)
+ax.axhline(0, color="k", lw=0.8)
+ax.set_xlabel("calibration")
+ax.set_ylabel("corrected rate - truth (mdeg/h), ± U")
+print(f"inside U: {np.mean(np.abs(errors) <= Us):.0%} of 40")
+""",
+]
+
 if __name__ == "__main__":
+    import sys
+
+    wanted = sys.argv[1:]  # names to write (default all; nbformat gives new cell ids each time)
     for name, cells in (("01_reproduce_the_paper", REPRODUCE), ("02_choosing_m_and_the_estimator", CHOOSING),
-                        ("03_analyse_your_record", ANALYSE), ("04_north_finding", NORTH)):
+                        ("03_analyse_your_record", ANALYSE), ("04_north_finding", NORTH),
+                        ("05_calibration", CALIBRATE)):
+        if wanted and name not in wanted:
+            continue
         nbf.write(notebook(cells), f"notebooks/{name}.ipynb")

@@ -10,12 +10,13 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((pathlib.Path(__file__).parent.parent / "notebooks").glob("*.ipynb"))
 
 
-def test_there_are_four_notebooks():
+def test_there_are_five_notebooks():
     assert [p.name for p in NOTEBOOKS] == [
         "01_reproduce_the_paper.ipynb",
         "02_choosing_m_and_the_estimator.ipynb",
         "03_analyse_your_record.ipynb",
         "04_north_finding.ipynb",
+        "05_calibration.ipynb",
     ]
 
 
