@@ -359,3 +359,17 @@ def test_calibration_intervals_cover_with_every_error_source():
         hits = np.array(list(pool.map(_one_calibration, range(1000), chunksize=25)))
     cover = hits.mean(axis=0)
     assert np.all(np.abs(cover - 0.95) <= 0.0207), cover
+
+
+def test_budget_agrees_with_monte_carlo_where_near_linear():
+    # every input known on many dof, a well-known k: GUM S1's interval and the linear U agree
+    # within 5 % (the stated rule), at infinite and at 200 and 30 dof of the measured rate
+    from rbrlg.analysis import RateEstimate
+
+    sf = _calibration().scale_factor
+    cal = rbrlg.Calibration(scale_factor=sf)
+    for dof in (math.inf, 200.0, 30.0):
+        b = rbrlg.uncertainty_budget(RateEstimate("BLUE", None, 150.0, 1e-4, dof=dof), cal)
+        lo, hi = b.monte_carlo
+        assert b.linear and abs((hi - lo) / 2 / b.U - 1) <= 0.05, (dof, (hi - lo) / 2 / b.U)
+        assert b.interval == (b.value - b.U, b.value + b.U)
