@@ -28,6 +28,7 @@ EARTH_RATE_DPH = 15.041067
 ANGLE_UNITS = {
     "deg": 1.0,
     "arcsec": 1.0 / 3600.0,
+    "arcmin": 1.0 / 60.0,
     "rad": 180.0 / math.pi,
     "mrad": 0.18 / math.pi,
     "urad": 1.8e-4 / math.pi,
@@ -39,6 +40,7 @@ TIME_UNITS = {"s": 1.0 / 3600.0, "ms": 1.0 / 3.6e6, "min": 1.0 / 60.0, "h": 1.0}
 _ANGLE_SPELLINGS = {
     "deg": "deg", "degree": "deg", "degrees": "deg", "°": "deg",
     "arcsec": "arcsec", "asec": "arcsec", "as": "arcsec", '"': "arcsec", "″": "arcsec", "sec_arc": "arcsec",
+    "arcmin": "arcmin", "amin": "arcmin", "′": "arcmin",
     "rad": "rad", "radian": "rad", "radians": "rad",
     "mrad": "mrad", "urad": "urad", "µrad": "urad", "μrad": "urad",
     "pulse": "pulse", "pulses": "pulse", "count": "pulse", "counts": "pulse",
@@ -52,7 +54,7 @@ _TIME_SPELLINGS = {
 
 
 def angle_unit(text: str, name: str = "angle_unit") -> str:
-    """The canonical name of an angle unit spelling (deg, arcsec, rad, mrad, urad, pulse)."""
+    """The canonical name of an angle unit spelling (deg, arcmin, arcsec, rad, mrad, urad, pulse)."""
     key = str(text).strip().lower()
     if key not in _ANGLE_SPELLINGS:
         raise ValueError(f"{name}: unknown angle unit {text!r}; use one of {', '.join(ANGLE_UNITS)}")
@@ -107,7 +109,7 @@ def split_header(cell: str) -> tuple[str, str | None]:
 # "arcsec", "pulse". Its dimension is (angle power, time power) and its factor converts it
 # to deg^a h^b, from ANGLE_UNITS and TIME_UNITS.
 
-_NAME = re.compile(r"[A-Za-zµμ°″\"]+")
+_NAME = re.compile(r"[A-Za-zµμ°″′\"]+")
 _POWER = re.compile(r"[-+]?\d{1,3}(?:\.\d{1,3})?(?:/\d{1,3})?(?![\d.])")
 #: The largest power a unit may carry (a physical quantity needs a few).
 _MAX_POWER = 8
@@ -251,8 +253,9 @@ def _parse(text: str, name: str, scale_factor: float | None) -> _Unit:
         if key in _ANGLE_SPELLINGS:
             pos = m.end()
             unit = _ANGLE_SPELLINGS[key]
-            if unit in ("deg", "arcsec"):
-                return _Unit(Fraction(1), Fraction(0), Fraction(1, 3600) if unit == "arcsec" else Fraction(1))
+            if unit in ("deg", "arcsec", "arcmin"):
+                return _Unit(Fraction(1), Fraction(0), {"deg": Fraction(1), "arcsec": Fraction(1, 3600),
+                                                        "arcmin": Fraction(1, 60)}[unit])
             return _Unit(Fraction(1), Fraction(0), Fraction(1), angle_factor(unit, scale_factor))
         raise fail(f"unknown unit {word!r}")
 
@@ -275,7 +278,7 @@ def convert(value: float, from_unit: str, to_unit: str, *, scale_factor: float |
 def convert(value: ArrayLike, from_unit: str, to_unit: str, *, scale_factor: float | None = None) -> Any: ...
 def convert(value: ArrayLike, from_unit: str, to_unit: str, *, scale_factor: float | None = None) -> Any:
     """``value`` in ``from_unit`` expressed in ``to_unit``: any product of the angle units
-    (deg, arcsec, rad, mrad, urad, pulse) and time units (ms, s, min, h, and Hz = 1/s) with
+    (deg, arcmin, arcsec, rad, mrad, urad, pulse) and time units (ms, s, min, h, and Hz = 1/s) with
     integer or fractional powers, such as rates, angle random walks and power spectral
     densities (docs/theory.md, "Units").
 
