@@ -8,7 +8,7 @@ import pytest
 
 import rbrlg
 
-MODULES = ["estimators", "theory", "simulate", "stability", "noise", "io.records", "io.text", "io.logs", "preprocess", "log_analysis", "allantools", "alignment", "calibration.rate_table", "calibration.turn_on", "calibration.temperature", "calibration.budget", "calibration.simulation", "analysis", "health", "plan", "online",
+MODULES = ["estimators", "theory", "simulate", "stability", "noise", "io.records", "io.text", "io.logs", "preprocess", "log_analysis", "allantools", "alignment", "calibration.rate_table", "calibration.turn_on", "calibration.temperature", "calibration.budget", "calibration.simulation", "campaign.manifest", "analysis", "health", "plan", "online",
            "north", "units", "plot", "report", "_stats", "_validate"]
 
 

@@ -41,9 +41,10 @@ _LAZY = {
                     "TemperatureSegments", "temperature_model", "temperature_segments", "Calibration",
                     "UncertaintyBudget", "BudgetRow", "uncertainty_budget", "GyroModel", "simulate_test"),
     "preprocess": ("remove_outliers", "remove_drift", "Drift"),
+    "campaign": ("Campaign", "CampaignResult", "simulate_campaign"),
 }
 _WHERE = {name: module for module, names in _LAZY.items() for name in names}
-_SUBMODULES = ("calibration", "alignment", "allantools", "log_analysis", "preprocess", "units", "plot", "report", "cli", "health", "north", "online", "plan", "io", "analysis", "noise",
+_SUBMODULES = ("campaign", "calibration", "alignment", "allantools", "log_analysis", "preprocess", "units", "plot", "report", "cli", "health", "north", "online", "plan", "io", "analysis", "noise",
                "stability", "simulate", "theory", "estimators")
 
 
@@ -89,6 +90,7 @@ if TYPE_CHECKING:  # what a type checker sees; at run time the names load on fir
                               TemperatureSegments, UncertaintyBudget, bias_repeatability, scale_factor,
                               temperature_model, temperature_segments, uncertainty_budget, GyroModel,
                               simulate_test)
+    from .campaign import Campaign, CampaignResult, simulate_campaign
     from .log_analysis import AxisResult, LogAnalysis, analyze_log
     from .north import NorthFix, north_finding, north_from_records, plan_north, simulate_north
     from .online import OnlineRate
@@ -161,6 +163,9 @@ __all__ = [
     "uncertainty_budget",
     "GyroModel",
     "simulate_test",
+    "Campaign",
+    "CampaignResult",
+    "simulate_campaign",
     "LogAnalysis",
     "AxisResult",
     "remove_outliers",

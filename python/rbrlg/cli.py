@@ -206,6 +206,10 @@ def _parser() -> argparse.ArgumentParser:
 
     add_calibrate(sub, common, record_options)
 
+    from .campaign.commands import add_parser as add_campaign
+
+    add_campaign(sub, common)
+
     w = sub.add_parser("watch", parents=[common], help="follow a growing record and print the live rate",
                        description="Follow FILE as it grows (as tail -f), print the live rate, its std and the "
                                    "time left to --target.")
@@ -996,6 +1000,12 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     return cmd_calibrate(args)
 
 
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from .campaign.commands import cmd_campaign
+
+    return cmd_campaign(args)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
@@ -1004,7 +1014,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     handler = {"demo": cmd_demo, "analyze": cmd_analyze, "simulate": cmd_simulate, "choose-m": cmd_choose_m,
                "plot": cmd_plot, "plan": cmd_plan, "north": cmd_north, "watch": cmd_watch,
-               "calibrate": _cmd_calibrate}[args.command]
+               "calibrate": _cmd_calibrate, "campaign": _cmd_campaign}[args.command]
     try:
         return handler(args)
     except KeyboardInterrupt:

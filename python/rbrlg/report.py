@@ -140,12 +140,86 @@ def _data_sheet(fit: AllanNoise, rate_unit: str, time_unit: str) -> str | None:
 
 def _img(path: str) -> str:
     with open(path, "rb") as f:
-        data = base64.b64encode(f.read()).decode("ascii")
-    return f'<img alt="{html.escape(os.path.basename(path))}" src="data:image/png;base64,{data}">'
+        raw = f.read()
+    data = base64.b64encode(raw).decode("ascii")
+    # a PNG's IHDR holds its width: drawn at that width, scaled down on narrow screens
+    width = int.from_bytes(raw[16:20], "big") if raw[:8] == b"\x89PNG\r\n\x1a\n" else 0
+    size = f' width="{width}"' if width else ""
+    return f'<img alt="{html.escape(os.path.basename(path))}"{size} src="data:image/png;base64,{data}">'
 
 
 #: The report files :func:`write_report` writes.
 REPORT_NAMES = ("report.json", "report.html")
+
+
+def _report_page(a: Analysis, title: str, figures: Mapping[str, str], comparison: EstimatorComparison | None,
+                 omega0: float | None) -> str:
+    """The report as an HTML page: its numbers as tables, the figures at their drawn width
+    (scaled down to narrow screens), the full numbers linked (report.json), the terminal's
+    text folded away."""
+    from ._html import page, table
+    from .plot import FIGURE_CAPTIONS
+
+    def g(v: float | None, digits: int = 3) -> str | None:
+        return None if v is None else f"{v:.{digits}g}"
+
+    parts = [f"<h1>{html.escape(title)}</h1>",
+             "<p>Static rate and noise of a rate-biased ring laser gyro record (Zhan et al., Acta Optica Sinica "
+             "29(11):3197, 2009, and beyond). Rates in °/h, times in hours unless a figure says otherwise. "
+             "Full numbers: <a href=\"report.json\">report.json</a>.</p>",
+             "<h2>Record</h2>",
+             table(["samples", "T (h)", "bias period (samples)", "health", "noise used"],
+                   [[a.n, f"{a.T:.6g}", a.period, "ok" if a.health is None or a.health.ok else "glitches (see notes)",
+                     a.noise_source or "none"]])]
+    est = a.estimates
+    parts += ["<h2>Static rate</h2>",
+              table(["estimator", "m", "samples per window", "rate (°/h)", f"U (°/h, {est[0].coverage:.0%})",
+                     "u (°/h)", "k", "dof"],
+                    [[e.name, e.m, e.window, f"{e.rate:.7f}", g(e.U, 2), g(e.std, 2),
+                      None if e.k is None else f"{e.k:.2f}",
+                      None if e.dof is None else ("inf" if math.isinf(e.dof) else f"{e.dof:.1f}")] for e in est])]
+    if omega0 is not None:
+        parts.append(f"<p>True rate of the simulation: {omega0:.7f} °/h.</p>")
+    rows = _rows(a)
+    if rows:
+        parts += ["<h2>Noise: B² + σR²/T + 2σQ²/T² ((°/h)², T in h)</h2>",
+                  table(["fit", "paper (RBRLG No. 1, exp. 1)", "this record"],
+                        [[label, paper, fit.paper_form(bounds=True) if fit else None] for label, paper, fit in rows]
+                        + ([["true noise of the simulation", "", a.truth.paper_form(3)]] if a.truth is not None
+                           else []))]
+    if a.allan is not None:
+        from .units import allan_coefficients
+
+        try:
+            terms = allan_coefficients(a.allan, rate_unit="deg/h", time_unit="h")
+        except (TypeError, ValueError):
+            terms = {}
+        if terms:
+            parts += ["<h2>Allan deviation terms (IEEE Std 952, data-sheet units)</h2>",
+                      table(["term", "value", "standard error", "unit"],
+                            [[k, g(v["value"]) if v["value"] is not None else f"< {g(v['upper'])}",
+                              g(v["stderr"], 2), v["unit"]] for k, v in terms.items()])]
+    if a.budget is not None:
+        b = a.budget
+        parts += [f"<h2>Calibrated rate {b.value:.9g} °/h: uncertainty budget (GUM)</h2>",
+                  table(["quantity", "estimate", "u", "unit", "sensitivity", "contribution (°/h)", "dof"],
+                        [[r.quantity, f"{r.value:.9g}", g(r.u), r.unit, f"{r.sensitivity:.6g}", g(r.contribution),
+                          "inf" if math.isinf(r.dof) else f"{r.dof:.1f}"] for r in b.rows]),
+                  f"<p>Combined u = {b.u:.3g} °/h, effective dof {b.dof:.1f}, k = {b.k:.3f}, U = {b.U:.3g} °/h "
+                  f"({b.coverage:.0%}); Monte Carlo (GUM S1) [{b.monte_carlo[0]:.9g}, {b.monte_carlo[1]:.9g}] °/h"
+                  f"{'' if b.linear else ': the model is not near-linear here, report the Monte Carlo interval'}.</p>"]
+    if comparison is not None:
+        parts += [f"<h2>Estimators for one measurement of {comparison.n} samples</h2>",
+                  f"<pre>{html.escape(str(comparison))}</pre>"]
+    if figures:
+        parts.append("<h2>Figures</h2>")
+        parts += [f"<figure>{_img(p)}<figcaption><b>{html.escape(name)}</b>: "
+                  f"{html.escape(FIGURE_CAPTIONS.get(name, ''))}</figcaption></figure>" for name, p in figures.items()]
+    if a.warnings or (a.health is not None and not a.health.ok):
+        parts += ["<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(w)}</li>" for w in a.warnings) + "</ul>"]
+    parts.append("<details><summary>The terminal's text</summary><pre>"
+                 f"{html.escape(format_analysis(a, omega0=omega0))}</pre></details>")
+    return page(title, "\n".join(parts))
 
 
 def write_report(analysis: Analysis, outdir: str | os.PathLike[str], *, figures: Mapping[str, str] | None = None,
@@ -164,27 +238,7 @@ def write_report(analysis: Analysis, outdir: str | os.PathLike[str], *, figures:
     if extra:
         summary.update(extra)
     json_text = json.dumps(summary, indent=2)
-    text = html.escape(format_analysis(analysis, omega0=omega0))
-    from .plot import FIGURE_CAPTIONS
-
-    figs = "".join(f"<figure>{_img(p)}<figcaption><b>{html.escape(name)}</b>: "
-                   f"{html.escape(FIGURE_CAPTIONS.get(name, ''))}</figcaption></figure>"
-                   for name, p in (figures or {}).items())
-    table = "" if comparison is None else (
-        f"<h2>Estimators for one measurement of {comparison.n} samples</h2><pre>{html.escape(str(comparison))}</pre>")
-    page = f"""<!DOCTYPE html>
-<html><head><meta charset="utf-8"><title>{html.escape(title)}</title>
-<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;}} pre{{background:#f6f6f6;padding:1em;
-overflow-x:auto;}} figure{{display:inline-block;margin:0.5em;}} img{{max-width:520px;}}</style></head>
-<body><h1>{html.escape(title)}</h1>
-<p>Static rate and noise of a rate-biased ring laser gyro record (Zhan et al., Acta Optica Sinica
-29(11):3197, 2009, and beyond). Rates in °/h, times in hours unless a figure says otherwise.</p>
-<pre>{text}</pre>
-{table}
-<h2>Figures</h2>{figs}
-<h2>Numbers</h2><pre>{html.escape(json_text)}</pre>
-</body></html>
-"""
+    page = _report_page(analysis, title, figures or {}, comparison, omega0)
     json_path = out.write("report.json", json_text.encode("utf-8"))
     html_path = out.write("report.html", page.encode("utf-8"))
     return {"json": json_path, "html": html_path}

@@ -58,6 +58,10 @@ class ScaleFactor(Serial):
         Whether that happened.
     bias_dof : float
         Welch-Satterthwaite degrees of freedom of ``bias_u`` (as ``k_dof``).
+    nonlinearity_u_ppm : float
+        Standard uncertainty of the largest residual (that rate's own, over the full scale).
+    asymmetry_u_ppm : float or None
+        Standard uncertainty of ``asymmetry_ppm`` (from the split fit's covariance).
     """
 
     k: float
@@ -78,6 +82,8 @@ class ScaleFactor(Serial):
     p_value: float | None = None
     scaled: bool = False
     bias_dof: float = math.inf
+    nonlinearity_u_ppm: float = 0.0
+    asymmetry_u_ppm: float | None = None
 
     def __str__(self) -> str:
         asym = "n/a (one sign of input)" if self.asymmetry_ppm is None else f"{self.asymmetry_ppm:.3g} ppm"
@@ -200,11 +206,14 @@ def scale_factor(records: Sequence[Any], table_rates: ArrayLike, *, period: int 
     full_scale = abs(k) * float(np.max(np.abs(x)))
     nonlin = 1e6 * float(np.max(np.abs(resid))) / full_scale
     nonlin_rms = 1e6 * float(np.sqrt(np.mean(resid**2))) / full_scale
-    asym = None
+    nonlin_u = 1e6 * float(u[int(np.argmax(np.abs(resid)))]) / full_scale
+    asym = asym_u = None
     if np.any(x > 0) and np.any(x < 0):
         split = np.column_stack([np.where(x > 0, x, 0.0), np.where(x < 0, x, 0.0), np.ones_like(x)])
         c2 = np.linalg.lstsq(split * np.sqrt(w)[:, None], y * np.sqrt(w), rcond=None)[0]
         asym = 1e6 * float(c2[0] - c2[1]) / k
+        cov2 = np.linalg.pinv(split.T @ (w[:, None] * split)) * (chi2 / dof_r if scaled else 1.0)
+        asym_u = 1e6 * math.sqrt(max(0.0, float(cov2[0, 0] + cov2[1, 1] - 2 * cov2[0, 1]))) / abs(k)
     arrays = [np.ascontiguousarray(a, dtype=float) for a in (x, y, u, resid)]
     for a in arrays:
         a.setflags(write=False)
@@ -214,4 +223,4 @@ def scale_factor(records: Sequence[Any], table_rates: ArrayLike, *, period: int 
                        bias_u=math.sqrt(covariance[1, 1]), covariance=covariance, nonlinearity_ppm=nonlin,
                        nonlinearity_rms_ppm=nonlin_rms, asymmetry_ppm=asym, inputs=arrays[0], outputs=arrays[1],
                        output_u=arrays[2], residuals=arrays[3], coverage=level, p_value=p_value, scaled=scaled,
-                       bias_dof=bias_dof)
+                       bias_dof=bias_dof, nonlinearity_u_ppm=nonlin_u, asymmetry_u_ppm=asym_u)
