@@ -143,7 +143,7 @@ from rbrlg.report import format_analysis
 
 PATH = os.path.join(tempfile.mkdtemp(), "my_record.csv")
 sim = rbrlg.simulate_rate_table(12000, bias_corr_time=1.0, seed=7)
-rbrlg.save_record(PATH, sim.tau, sim.dtheta, angle_unit="arcsec", time_unit="s")
+rbrlg.save_record(PATH, dtheta=sim.dtheta, tau=sim.tau, angle_unit="arcsec", time_unit="s")
 print(open(PATH).read()[:200])
 """,
     """

@@ -55,7 +55,8 @@ def test_inverse_table_and_methods():
     assert "blue" in str(p) and "<table>" in p._repr_html_()
     # the moving average's m is the exact rule's at the plan's n
     ma = p.row("moving_average")
-    assert ma.m == min(rbrlg.optimal_m(ma.n, period=4), ma.n + 1 - rbrlg.optimal_m(ma.n, period=4))
+    assert ma.m == rbrlg.optimal_m(ma.n, period=4)  # the paper's M: windows of whole periods
+    assert (ma.n + 1 - ma.m) % 4 == 0
 
 
 def test_bias_floor_and_limits():

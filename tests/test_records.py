@@ -356,7 +356,9 @@ def test_report_json_and_html_hold_everything(folder):
     for c in ("mean", "moving_average"):
         assert set(report["curves"][c]) >= {"n", "T", "variance", "segments"}
     ma = next(e for e in report["estimates"] if e["name"] == "moving average")
-    assert ma["m"] <= (report["n"] + 1) // 2 and ma["window"] == report["n"] + 1 - ma["m"]
+    # m is the paper's M as optimal_m gives it; its windows hold whole bias periods
+    assert ma["m"] == rbrlg.optimal_m(report["n"], period=report["period"])
+    assert ma["window"] == report["n"] + 1 - ma["m"] and ma["window"] % report["period"] == 0
     page = _Tags()
     page.feed((folder / "long" / "report.html").read_text())
     images = [a for tag, a in page.tags if tag == "img"]

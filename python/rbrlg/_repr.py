@@ -20,6 +20,20 @@ def span(a: Any, fmt: str = ".4g") -> str:
     return f"({a.size},) {a.min():{fmt}}..{a.max():{fmt}}"
 
 
+def sig(value: float | None, err: float | None = None, digits: int = 4) -> str:
+    """``value`` to its significant digits: those its uncertainty ``err`` leaves (two of
+    the uncertainty), else ``digits``; ``"None"`` for None."""
+    if value is None:
+        return "None"
+    v = float(value)
+    if not np.isfinite(v) or v == 0:
+        return f"{v:g}"
+    if err is not None and np.isfinite(err) and err > 0:
+        digits = int(np.floor(np.log10(abs(v)))) - int(np.floor(np.log10(err))) + 2
+        digits = min(max(digits, 1), 17)
+    return f"{v:.{digits}g}"
+
+
 def _cell(v: object) -> str:
     if v is None:
         return ""
@@ -63,8 +77,16 @@ def frame(columns: Mapping[str, Any]) -> Any:
         import pandas as pd
     except ImportError:  # pragma: no cover - pandas is optional
         raise ImportError("to_frame needs pandas: pip install pandas") from None
-    return pd.DataFrame({k: np.asarray(v) if not isinstance(v, (list, tuple)) else list(v)
-                         for k, v in columns.items()})
+    out = pd.DataFrame({k: np.asarray(v) if not isinstance(v, (list, tuple)) else list(v)
+                        for k, v in columns.items()})
+    for k, v in columns.items():
+        # a column of ints with gaps (None) stays ints: pandas' nullable Int64, not 4000.0
+        if isinstance(v, (list, tuple)) and any(isinstance(x, (int, np.integer)) and not isinstance(x, bool)
+                                                for x in v) and all(x is None or (isinstance(x, (int, np.integer))
+                                                                                  and not isinstance(x, bool))
+                                                                    for x in v):
+            out[k] = pd.array(list(v), dtype="Int64")
+    return out
 
 
 def plain(value: Any) -> Any:

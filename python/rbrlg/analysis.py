@@ -48,8 +48,10 @@ class RateEstimate(Serial):
     ``includes_b2``: whether ``U`` holds the bias across records (``b2`` of a given noise
     model), so that it covers the bias-free rate; without it ``U`` covers the rate over the
     record, the gyro's own bias during it included (docs/theory.md, "Uncertainty of a
-    rate"). For a moving average ``m`` is the smaller of the equivalent pair ``m``,
-    ``n + 1 - m`` and ``window`` the samples per window, ``n + 1 - m``."""
+    rate"). For a moving average ``m`` is the paper's M, the number of windows, as
+    :func:`optimal_m` gives it (each window then holds whole bias periods), and ``window``
+    the samples per window, ``n + 1 - m`` (the pair ``m``, ``n + 1 - m`` gives the same
+    weights; rbrlg names it by its window count)."""
 
     name: str
     m: int | None
@@ -60,6 +62,27 @@ class RateEstimate(Serial):
     coverage: float = 0.95
     dof: float | None = None
     includes_b2: bool = False
+
+    def __repr__(self) -> str:
+        from ._repr import sig
+
+        m = "" if self.m is None else f", m={self.m} (windows of {self.window})"
+        if self.std is None:
+            return f"RateEstimate({self.name!r}{m}, rate={sig(self.rate, None, 10)}, no uncertainty)"
+        dof = "" if self.dof is None else (", known noise" if math.isinf(self.dof) else f", {self.dof:.1f} dof")
+        return (f"RateEstimate({self.name!r}{m}, rate={sig(self.rate, self.std)}, u={self.std:.2g}"
+                + ("" if self.U is None else f", U={self.U:.2g} ({self.coverage:.0%})") + f"{dof})")
+
+    @property
+    def method(self) -> str:
+        """The method id of this estimate (``rbrlg.estimators.METHOD_NAMES``): the name
+        ``plan`` and the CLI use for it."""
+        from .estimators import method_id
+
+        try:
+            return method_id(self.name)
+        except ValueError:
+            return self.name
 
     @property
     def k(self) -> float | None:
@@ -176,8 +199,34 @@ class Analysis(Serial):
         return "".join(parts)
 
     def estimate(self, name: str) -> RateEstimate:
+        """The estimate of a method, by its label (``"BLUE"``, ``"moving average"``) or its
+        id (``"blue"``, ``"moving_average"``: the names of ``plan`` and the CLI).
+
+        Parameters
+        ----------
+        name : str
+            The label or the id.
+
+        Returns
+        -------
+        RateEstimate
+
+        Raises
+        ------
+        KeyError
+            No estimate of that method (e.g. the BLUE of a record without a noise estimate).
+        """
+        from .estimators import method_id
+
         for e in self.estimates:
             if e.name == name:
+                return e
+        try:
+            wanted = method_id(name)
+        except ValueError:
+            raise KeyError(name) from None
+        for e in self.estimates:
+            if e.method == wanted:
                 return e
         raise KeyError(name)
 
@@ -346,13 +395,12 @@ def _candidates(n: int, t: FloatArray, period: int, noise: NoiseModel | None
 def _estimate(name: str, m: int | None, w: FloatArray, d: FloatArray, t: FloatArray,
               noise: NoiseModel | RecordNoise | None, coverage: float) -> RateEstimate:
     n = d.size
-    small = None if m is None else min(m, n + 1 - m)
-    window = None if small is None else n + 1 - small
+    window = None if m is None else n + 1 - m
     rate = float(weighted_rate(d, t, w))
     if noise is None:
-        return RateEstimate(name, small, rate, None, None, window, coverage)
+        return RateEstimate(name, m, rate, None, None, window, coverage)
     u, U, nu = rate_uncertainty_dof(w, t, noise, coverage=coverage)
-    return RateEstimate(name, small, rate, u, U, window, coverage, nu, _includes_b2(noise))
+    return RateEstimate(name, m, rate, u, U, window, coverage, nu, _includes_b2(noise))
 
 
 def _includes_b2(noise: NoiseModel | RecordNoise) -> bool:
@@ -596,6 +644,11 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
         period = 4  # the paper's rate table: tau may repeat every 2, the motion every 4
     else:
         period = health.period or 1
+    if health.period is not None and health.period != period:
+        # one bias period per record: the health check reports the analysis's
+        import dataclasses
+
+        health = dataclasses.replace(health, period=period, pattern=health.period)
     warnings: list[str] = list(loaded)
     repaired = None
     segments = [(0, d.size)]

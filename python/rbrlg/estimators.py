@@ -16,7 +16,29 @@ if TYPE_CHECKING:
     from ._typing import ArrayLike, FloatArray, Matrix, Method, TauLike, UnknownShape, Vector
     from .theory import NoiseModel
 
-__all__ = ["mean_rate", "moving_average_rate", "weighted_rate", "weights"]
+__all__ = ["mean_rate", "moving_average_rate", "weighted_rate", "weights", "METHOD_NAMES", "method_id"]
+
+#: The one set of method names: the id (``plan``, the CLI's ``--method(s)``, ``weights``)
+#: and the label reports and ``analyze`` print. ``Analysis.estimate`` takes either.
+METHOD_NAMES = {"mean": "mean", "moving_average": "moving average", "moving_average_paper": "moving average, paper m",
+                "moving_average_noise": "moving average, noise-aware m", "parabolic": "parabolic", "blue": "BLUE"}
+
+
+def method_id(name: str) -> str:
+    """The method id of an id or a label of :data:`METHOD_NAMES` (``"BLUE"`` -> ``"blue"``).
+
+    Raises
+    ------
+    ValueError
+        Neither an id nor a label.
+    """
+    if name in METHOD_NAMES:
+        return name
+    for key, label in METHOD_NAMES.items():
+        if name == label:
+            return key
+    raise ValueError(f"unknown method {name!r}; the methods are {', '.join(METHOD_NAMES)} "
+                     f"(or their labels: {', '.join(repr(v) for v in METHOD_NAMES.values())})")
 
 _METHODS = ("mean", "moving_average", "triangle", "parabolic", "blue")
 

@@ -58,11 +58,15 @@ class Glitch(Serial):
 @dataclass(frozen=True)
 class Health(Serial):
     """The health check of one record: the period found (None: no repeating pattern), the
-    glitches in row order, and whether the record is clean."""
+    glitches in row order, and whether the record is clean. In an :class:`Analysis`,
+    ``period`` is the analysis's bias period (one per record) and ``pattern`` the period
+    the interval times repeat with, when that is shorter (2 on the paper's rate table,
+    whose bias period is 4)."""
 
     n: int
     period: int | None
     glitches: tuple[Glitch, ...]
+    pattern: int | None = None
 
     @property
     def ok(self) -> bool:
@@ -73,6 +77,8 @@ class Health(Serial):
 
     def __str__(self) -> str:
         head = f"record health: n = {self.n}, bias period " + (f"{self.period}" if self.period else "not found")
+        if self.pattern is not None and self.pattern != self.period:
+            head += f" (interval times repeat every {self.pattern})"
         if self.ok:
             return head + ", no glitches"
         lines = [head + f", {len(self.glitches)} glitch(es):"]

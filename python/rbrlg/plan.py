@@ -13,6 +13,7 @@ import numpy as np
 
 from ._serial import Serial
 
+from .estimators import METHOD_NAMES
 from ._validate import as_float, as_float_array, as_int, as_names
 from ._validate import noise_args as _noise_args
 from .theory import NoiseModel, estimator_variance, optimal_m
@@ -23,7 +24,7 @@ if TYPE_CHECKING:
 #: Estimators a plan can hold: the mean (eq 3), the moving average with the exact
 #: (eq 14, whole periods), the paper's and the noise-aware ``m``, the parabolic weights and
 #: the BLUE.
-PLAN_METHODS = ("mean", "moving_average", "moving_average_paper", "moving_average_noise", "parabolic", "blue")
+PLAN_METHODS = tuple(METHOD_NAMES)  # the one set of method ids (rbrlg.estimators.METHOD_NAMES)
 
 #: The longest record a plan searches (about 3 years of 2.5 s intervals).
 N_MAX = 1 << 25
@@ -89,8 +90,8 @@ class Plan(Serial):
         return f"Plan(target_std={self.target_std!r}, include_b2={self.include_b2}, {rows})"
 
     def __str__(self) -> str:
-        head = (f"target std {self.target_std:.4g}" if self.target_std is not None else "std at a given n") + (
-            "" if self.include_b2 else " (B² left out)")
+        head = (f"target std {self.target_std:.4g} (the noise's rate unit)" if self.target_std is not None
+                else "std at a given n") + ("" if self.include_b2 else " (B² left out)")
         # plan is unit-agnostic: T in tau's unit, std in the rate unit (the CLI prints both named)
         lines = [head, f"{'estimator':<22} {'n':>10} {'T [tau unit]':>12} {'std [rate]':>12} {'m':>7}"]
         for r in self.rows:
@@ -152,14 +153,13 @@ def method_std(method: str, n: int, pattern: np.ndarray, noise: NoiseModel, *, p
         w = weights(n, "blue", noise=noise, tau=tau) if (r2 > 0 or q2 > 0) else weights(n, "mean")
     else:
         raise ValueError(f"methods: unknown method {method!r}; choose from {PLAN_METHODS}")
-    if m is not None:
-        m = min(m, n + 1 - m)  # m and n + 1 - m give the same weights
+    if m is not None:  # the paper's M, as optimal_m gives it (windows of whole periods)
         w = weights(n, "moving_average", m=m)
     return math.sqrt(estimator_variance(w, tau, model)), m
 
 
 def plan(target_std: float | None = None, *, noise: NoiseModel, tau: TauLike,
-         methods: str | Iterable[str] = ("mean", "moving_average", "blue"), period: int = 4, include_b2: bool = True,
+         methods: str | Iterable[str] = PLAN_METHODS, period: int = 4, include_b2: bool = True,
          n: int | None = None, n_max: int = N_MAX) -> Plan:
     """The least number of samples, and the measuring time, at which each estimator's
     standard deviation is at most ``target_std`` (docs/theory.md, "Planning a measurement").
@@ -179,7 +179,7 @@ def plan(target_std: float | None = None, *, noise: NoiseModel, tau: TauLike,
     tau : float or array_like
         The interval time, or a pattern of interval times repeated through the record
         (e.g. ``np.array([2.4, 2.55, 2.4, 2.55]) / 3600`` h), in the time unit of ``noise``.
-    methods : sequence of str, default ("mean", "moving_average", "blue")
+    methods : sequence of str, default all six
         From ``"mean"``, ``"moving_average"`` (the exact ``m`` of eq 14 with windows of
         whole periods), ``"moving_average_paper"`` (``net[(n+1)/3]``),
         ``"moving_average_noise"`` (the ``m`` of least whole variance), ``"parabolic"``,
@@ -255,7 +255,7 @@ def plan(target_std: float | None = None, *, noise: NoiseModel, tau: TauLike,
             continue
         if include_b2 and target * target <= b2:
             rows.append(PlanRow(mth, None, None, None, None,
-                                f"bias floor: sqrt(B²) = {math.sqrt(b2):.4g} >= target {target:.4g}"))
+                                f"bias floor: sqrt(B²) = {math.sqrt(b2):.4g} >= target {target:.4g} (rate unit)"))
             continue
         rows.append(_least_n(functools.partial(at, mth), target, n_max)
                     or PlanRow(mth, None, None, None, None, f"needs more than n_max = {n_max} samples"))

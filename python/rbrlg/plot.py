@@ -170,8 +170,9 @@ def fig4_std_vs_time(mean_curve: VarianceCurve, ma_curve: VarianceCurve, *, mean
                     color=color, elinewidth=0.7, capsize=0, label=f"{lab}: measured (68 % interval)")
         grid = np.geomspace(curve.T.min(), curve.T.max(), 200)
         if fit is not None:
+            model_time = "h" if time_scale == _H_TO_S else time_unit  # the fit's T, not the axis's
             ax.plot(grid * time_scale, np.sqrt(fit.variance(grid)), "-", color=color, lw=1.5, alpha=0.8,
-                    label=f"{lab}: eq 5 fit {fit.paper_form()}")
+                    label=f"{lab}: eq 5 fit {fit.paper_form()} (({rate_unit})², T in {model_time})")
             band = _model_band(fit, np.column_stack([np.ones_like(grid), 1 / grid, 2 / grid**2]))
             if band is not None:
                 ax.fill_between(grid * time_scale, *band, color=color, alpha=0.15, lw=0)
@@ -275,9 +276,20 @@ def allan(taus: Deviation | ArrayLike, adev: ArrayLike | None = None, fit: Allan
         grid = np.geomspace(t.min(), t.max(), 200)
         labels = {"Q": "quantization Q", "N": "angle random walk N", "B": "bias instability B",
                   "K": "rate random walk K", "R": "rate ramp R", "Markov": "correlated (Markov)"}
+        sheet: dict[str, Any] = {}
+        if fit.rate_unit is not None and fit.time_unit is not None:
+            from .units import allan_coefficients
+
+            try:
+                sheet = allan_coefficients(fit, rate_unit=fit.rate_unit, time_unit=fit.time_unit)
+            except (TypeError, ValueError):
+                sheet = {}
         for k, (name, line) in enumerate(fit.lines(grid).items()):
             value = fit.markov[0] if name == "Markov" and fit.markov else getattr(fit, name)
-            ax.loglog(grid * time_scale, line, "--", color=f"C{k}", lw=1, label=f"{labels[name]} = {value:.3g}")
+            term = sheet.get(name)
+            text = (f"{term['value']:.3g} {term['unit']}" if term is not None and term["value"] is not None
+                    else f"{value:.3g} (the fit's units)")
+            ax.loglog(grid * time_scale, line, "--", color=f"C{k}", lw=1, label=f"{labels[name]} = {text}")
         band_lo, band_hi = fit.band(grid)
         ax.fill_between(grid * time_scale, band_lo, band_hi, color="0.3", alpha=0.2, lw=0, label="model, 68 % band")
         ax.loglog(grid * time_scale, fit.adev(grid), "-", color="0.3", lw=1.2, label="fitted model")

@@ -54,12 +54,13 @@ def format_estimates(analysis: Analysis, *, rate_unit: str = "°/h") -> list[str
     else:
         head = f"Static rate ({rate_unit}) (no noise model: no uncertainty; see the warnings):"
     lines = [head]
+    width = max(len(_estimate_label(e)) for e in a.estimates)  # aligned, whatever the labels
     for e in a.estimates:
         if e.U is not None:
             k = e.U / e.std if e.std else float("nan")
-            lines.append(f"  {_estimate_label(e):<52} {e.rate:.7f} ± {e.U:.2g}  (u = {e.std:.2g}, k = {k:.2f})")
+            lines.append(f"  {_estimate_label(e):<{width}}  {e.rate:.7f} ± {e.U:.2g}  (u = {e.std:.2g}, k = {k:.2f})")
         else:
-            lines.append(f"  {_estimate_label(e):<52} {e.rate:.7f}")
+            lines.append(f"  {_estimate_label(e):<{width}}  {e.rate:.7f}")
     return lines
 
 
@@ -106,12 +107,16 @@ def format_analysis(analysis: Analysis, *, rate_unit: str = "°/h", time_unit: s
         lines += ["  noise used below (given): " + ", ".join(terms), ""]
     lines += format_estimates(a, rate_unit=rate_unit)
     if omega0 is not None:
-        lines.append(f"  {'true rate of the simulation':<52} {omega0:.7f}")
+        width = max(len(_estimate_label(e)) for e in a.estimates)
+        lines.append(f"  {'true rate of the simulation':<{width}}  {omega0:.7f}")
     if a.allan is not None:
         q = a.allan
         lines += ["", f"Allan deviation of the rate averaged over each bias period (τ0 = {convert(a.allan_tau0, 'h', 's'):.4g} s; "
-                      f"Q in deg, N in {rate_unit}·√{time_unit}, B in {rate_unit}, K in {rate_unit}/√{time_unit}, "
-                      f"R in {rate_unit}/{time_unit}; ± one standard error, < a one-sided 95 % upper limit "
+                      + ("Q in deg, N in °/√h, B in °/h, K in °/h/√h, R in °/h²" if rate_unit in ("°/h", "deg/h")
+                         and time_unit == "h" else
+                         f"Q in deg, N in ({rate_unit})·√{time_unit}, B in {rate_unit}, K in ({rate_unit})/√{time_unit}, "
+                         f"R in ({rate_unit})/{time_unit}")
+                      + "; ± one standard error, < a one-sided 95 % upper limit "
                       "for a term the data do not resolve):", f"  {q}"]
         sheet = _data_sheet(q, rate_unit, time_unit)
         if sheet:

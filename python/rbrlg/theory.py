@@ -190,6 +190,15 @@ class NoiseModel:
     def __str__(self) -> str:
         return self.paper_form()
 
+    def __repr__(self) -> str:
+        from ._repr import sig
+
+        se = self.stderr or (None, None, None)
+        terms = ", ".join(f"{name}={sig(v, e)}" + ("" if e is None else f" ± {e:.2g}")
+                          for name, v, e in zip(("b2", "sigma_r2", "sigma_q2"), (self.b2, self.sigma_r2, self.sigma_q2),
+                                                se))
+        return f"NoiseModel({terms})"
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe: ``{"b2", "sigma_r2", "sigma_q2", "stderr", "upper", "covariance"}``
         (lists and None); :meth:`from_dict` gives the model back."""
@@ -429,6 +438,9 @@ def optimal_m(n: int, *, period: int = 1, rule: Literal["exact", "paper", "noise
     Returns
     -------
     int
+        The paper's M: the number of windows, each of ``n + 1 - m`` samples (whole bias
+        periods under ``period``). ``m`` and ``n + 1 - m`` give the same variance; rbrlg
+        names the pair by its window count everywhere (``analyze``, ``plan``, the CLI).
 
     Raises
     ------
@@ -569,11 +581,11 @@ def compare_estimators(n: int, tau: TauLike, noise: NoiseModel, period: int = 1,
     ]
     for label, m in (
         ("moving average, paper m", optimal_m(n, rule="paper")),
-        ("moving average, exact m", optimal_m(n, period=period)),
+        ("moving average", optimal_m(n, period=period)),
         ("moving average, noise-aware m", optimal_m(n, period=period, noise=noise, tau=t)),
     ):
-        # m and n + 1 - m give the same weights: report the smaller of the pair
-        candidates.append((label, min(m, n + 1 - m), weights(n, "moving_average", m=m)))
+        # the paper's M as optimal_m gives it (m and n + 1 - m give the same weights)
+        candidates.append((label, m, weights(n, "moving_average", m=m)))
     candidates.append(("parabolic", None, weights(n, "parabolic")))
     # with only a bias every unbiased estimator has the same variance b2: the mean is a BLUE
     blue = weights(n, "blue", noise=noise, tau=t) if (r2 > 0 or q2 > 0) else weights(n, "mean")

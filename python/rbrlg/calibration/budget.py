@@ -114,7 +114,12 @@ class Calibration(Serial):
         return out
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the calibration as JSON (atomically: a temporary file, then renamed)."""
+        """Write the calibration as JSON (atomically: a temporary file, then renamed).
+
+        Parameters
+        ----------
+        path : str or path-like
+        """
         from .._files import write_atomic
 
         write_atomic(path, (json.dumps(self.to_dict(), indent=1, allow_nan=False) + "\n").encode())
@@ -122,6 +127,14 @@ class Calibration(Serial):
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Calibration:
         """A calibration saved by :meth:`save` (or ``rbrlg calibrate``).
+
+        Parameters
+        ----------
+        path : str or path-like
+
+        Returns
+        -------
+        Calibration
 
         Raises
         ------
@@ -139,7 +152,17 @@ class Calibration(Serial):
             raise ValueError(f"{os.fspath(path)}: {e}") from None
 
     def replace(self, **changes: Any) -> Calibration:
-        """A copy with some parts replaced (e.g. a new scale factor)."""
+        """A copy with some parts replaced (e.g. a new scale factor).
+
+        Parameters
+        ----------
+        **changes
+            Fields and their new values (``scale_factor=``, ``temperature=``, ...).
+
+        Returns
+        -------
+        Calibration
+        """
         import dataclasses
 
         return dataclasses.replace(self, **changes)

@@ -62,12 +62,32 @@ class GyroModel(Serial):
     seed: int = 0
 
     def turn_on(self, run: int) -> float:
-        """The turn-on bias of ``run`` (the same on every call)."""
+        """The turn-on bias of ``run`` (the same on every call).
+
+        Parameters
+        ----------
+        run : int
+            The turn-on, >= 0.
+
+        Returns
+        -------
+        float
+        """
         r = as_int(run, "run", minimum=0)
         return float(self.turn_on_std * np.random.default_rng([self.seed, r]).standard_normal())
 
     def thermal(self, temperature: ArrayLike, temperature_rate: ArrayLike = 0.0) -> Any:
-        """The temperature part of the bias, ``sum_j c_j (T - reference)^j + gradient dT/dt``."""
+        """The temperature part of the bias, ``sum_j c_j (T - reference)^j + gradient dT/dt``.
+
+        Parameters
+        ----------
+        temperature : float or array_like
+        temperature_rate : float or array_like, default 0
+
+        Returns
+        -------
+        float or array
+        """
         x = np.asarray(temperature, dtype=float) - self.reference
         out = self.gradient * np.asarray(temperature_rate, dtype=float) + 0.0 * x
         for j, c in enumerate(self.temperature_coefficients, start=1):
@@ -76,7 +96,20 @@ class GyroModel(Serial):
 
     def output(self, input_rate: ArrayLike, temperature: ArrayLike | None = None, temperature_rate: ArrayLike = 0.0,
                run: int = 0) -> Any:
-        """The true output rate at ``input_rate`` (and temperature, its rate, the run)."""
+        """The true output rate at ``input_rate`` (and temperature, its rate, the run).
+
+        Parameters
+        ----------
+        input_rate : float or array_like
+        temperature : float or array_like, optional
+            Default ``reference``.
+        temperature_rate : float or array_like, default 0
+        run : int, default 0
+
+        Returns
+        -------
+        float or array
+        """
         w = np.asarray(input_rate, dtype=float)
         slope = self.k * (1.0 + np.sign(w) * self.asymmetry_ppm / 2e6)
         t = self.reference if temperature is None else temperature

@@ -392,8 +392,19 @@ class TemperatureSegments(Serial):
     stop: Any
 
     def model(self, *, gradient: bool = False, **kwargs: Any) -> TemperatureModel:
-        """:func:`temperature_model` of these segments (``gradient``: with their
-        ``temperature_rate``); other keywords pass on."""
+        """:func:`temperature_model` of these segments.
+
+        Parameters
+        ----------
+        gradient : bool, default False
+            With the segments' ``temperature_rate`` (the ``dT/dt`` term).
+        **kwargs
+            Passed on (``order``, ``coverage``, ...).
+
+        Returns
+        -------
+        TemperatureModel
+        """
         return temperature_model(self.bias, self.bias_u, self.temperature, bias_dof=self.bias_dof,
                                  temperature_rate=self.temperature_rate if gradient else None, **kwargs)
 

@@ -29,6 +29,18 @@ def simulate_campaign(folder: str | os.PathLike[str], *, units: int = 20, seed: 
     ``"arw"`` (a random walk 25 times the others' in variance) or ``"sf_nonlinearity"`` (a
     quadratic scale-factor term of 2e-7 per deg/h, about 20 ppm).
 
+    Parameters
+    ----------
+    folder : str or path-like
+        Where the records (``folder/records/SERIAL/``) and the manifest go.
+    units : int, default 20
+    seed : int, default 0
+        Of every unit's truth and noise (the same files each time).
+    faults : dict of int to str, optional
+        Unit index -> ``"arw"`` or ``"sf_nonlinearity"``.
+    latitude : float, default 28.2
+        Deg, of the static positions.
+
     Returns
     -------
     str

@@ -67,6 +67,13 @@ class Record(Serial):
     warnings: tuple[str, ...] = field(default=())
     lines: IntArray | int | None = field(default=None, repr=False)
 
+    def __repr__(self) -> str:
+        n = int(np.asarray(self.tau).size)
+        total = float(np.sum(self.tau)) if n else 0.0
+        src = f", source={self.source!r}" if self.source else ""
+        return (f"Record(n={n}, T={total:.6g} h{src}, file units {self.angle_unit} and {self.time_unit} "
+                f"({self.units_from}), {len(self.warnings)} warning(s))")
+
     def line_of(self, row: int) -> int | None:
         """The file line of a data row.
 
