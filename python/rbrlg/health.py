@@ -88,7 +88,7 @@ class Health(Serial):
         return "\n".join(lines)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"n": self.n, "period": self.period, "ok": self.ok,
+        return {"n": self.n, "period": self.period, "pattern": self.pattern, "ok": self.ok,
                 "glitches": [{"kind": g.kind, "row": g.row, "line": g.line, "message": g.message}
                              for g in self.glitches]}
 
