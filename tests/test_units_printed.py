@@ -127,3 +127,60 @@ def test_one_vocabulary_of_methods_m_and_period():
         rbrlg.analyze(rec.dtheta, rec.tau, period=3)
     with pytest.raises(KeyError):
         a.estimate("triangle")
+
+
+def html_lines(page):
+    """A page as the scan reads text: each table's head row a header line, its rows indented
+    under it; other text a line per block."""
+    from html.parser import HTMLParser
+
+    class Lines(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.out, self.cell, self.row, self.head, self.skip = [], [], [], False, 0
+
+        def handle_starttag(self, tag, attrs):
+            if tag in ("style", "script", "pre"):
+                self.skip += 1
+            if tag == "tr":
+                self.row, self.head = [], False
+            if tag == "th":
+                self.head = True
+
+        def handle_endtag(self, tag):
+            if tag in ("style", "script", "pre"):
+                self.skip -= 1
+            elif tag in ("td", "th"):
+                self.row.append(" ".join(self.cell).strip())
+                self.cell = []
+            elif tag == "tr":
+                self.out.append(("" if self.head else "  ") + "  ".join(self.row))
+            elif tag in ("p", "h1", "h2", "h3", "li", "figcaption", "table"):
+                text = " ".join(self.cell).strip()
+                if text:
+                    self.out.append(text)
+                self.cell = []
+
+        def handle_data(self, data):
+            if not self.skip and data.strip():
+                self.cell.append(data.strip())
+
+    parser = Lines()
+    parser.feed(page)
+    return "\n".join(parser.out)
+
+
+def test_html_reports_carry_units(tmp_path):
+    from rbrlg.cli import main
+
+    rec = rbrlg.simulate_rate_table(4000, seed=5)
+    path = tmp_path / "rec.csv"
+    rbrlg.save_record(path, dtheta=rec.dtheta, tau=rec.tau)
+    assert main(["analyze", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    text = html_lines((tmp_path / "out" / "report.html").read_text())
+    assert "Static rate" in text and bare_numbers(text) == []
+    manifest = rbrlg.simulate_campaign(tmp_path / "c", units=3, seed=1)
+    rbrlg.Campaign.from_toml(manifest).run(tmp_path / "c" / "out")
+    for page in ("index.html", "unit-SN-0001.html"):
+        text = html_lines((tmp_path / "c" / "out" / page).read_text())
+        assert bare_numbers(text) == [], page

@@ -188,7 +188,7 @@ def _report_page(a: Analysis, title: str, figures: Mapping[str, str], comparison
     rows = _rows(a)
     if rows:
         parts += ["<h2>Noise: B² + σR²/T + 2σQ²/T² ((°/h)², T in h)</h2>",
-                  table(["fit", "paper (RBRLG No. 1, exp. 1)", "this record"],
+                  table(["fit", "paper, RBRLG No. 1, exp. 1 ((°/h)², T in h)", "this record ((°/h)², T in h)"],
                         [[label, paper, fit.paper_form(bounds=True) if fit else None] for label, paper, fit in rows]
                         + ([["true noise of the simulation", "", a.truth.paper_form(3)]] if a.truth is not None
                            else []))]
