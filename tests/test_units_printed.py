@@ -13,7 +13,7 @@ from rbrlg.analysis import RateEstimate
 from rbrlg.report import format_analysis
 
 UNIT = re.compile(r"deg|°|arcsec|arcmin|/h\b|/s\b|\(h\)|\bh\b|\bs\b|ppm|%|degC|rad|Hz|\bmin\b|rate unit|"
-                  r"tau unit|bias's unit|time unit|\(1\)")
+                  r"tau unit|bias's unit|time unit|\(1\)|angle²")
 # dimensionless by what they are: removed before the check
 DIMENSIONLESS = [r"\bk = [\d.]+", r"[\d.]+ dof", r"dof [\d.]+", r"\bp = [\d.e+-]+", r"σQ'/σQ = [\d.]+",
                  r"ratio: [\d.]+", r"Table 2 / Table 1: [\d.]+", r"paper: [\d.]+", r"M = \d+", r"N = \d+",
@@ -93,6 +93,7 @@ def test_reprs_are_one_line_with_significant_digits(tmp_path):
     for obj in objects:
         text = repr(obj)
         assert "\n" not in text and len(text) < 400, text
+        assert bare_numbers(text) == [], text  # a unit, or the record's unit named
         # no 16-digit floats: a fitted number is shown to its uncertainty's digits
         assert not re.search(r"\d\.\d{9,}", text), text
     est = a.estimate("moving_average")

@@ -68,10 +68,12 @@ class RateEstimate(Serial):
 
         m = "" if self.m is None else f", m={self.m} (windows of {self.window})"
         if self.std is None:
-            return f"RateEstimate({self.name!r}{m}, rate={sig(self.rate, None, 10)}, no uncertainty)"
+            return (f"RateEstimate({self.name!r}{m}, rate={sig(self.rate, None, 10)} (the record's rate unit), "
+                    "no uncertainty)")
         dof = "" if self.dof is None else (", known noise" if math.isinf(self.dof) else f", {self.dof:.1f} dof")
         return (f"RateEstimate({self.name!r}{m}, rate={sig(self.rate, self.std)}, u={self.std:.2g}"
-                + ("" if self.U is None else f", U={self.U:.2g} ({self.coverage:.0%})") + f"{dof})")
+                + ("" if self.U is None else f", U={self.U:.2g} ({self.coverage:.0%})")
+                + f" (the record's rate unit){dof})")
 
     @property
     def method(self) -> str:

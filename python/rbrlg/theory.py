@@ -197,7 +197,7 @@ class NoiseModel:
         terms = ", ".join(f"{name}={sig(v, e)}" + ("" if e is None else f" ± {e:.2g}")
                           for name, v, e in zip(("b2", "sigma_r2", "sigma_q2"), (self.b2, self.sigma_r2, self.sigma_q2),
                                                 se))
-        return f"NoiseModel({terms})"
+        return f"NoiseModel({terms}; in rate unit², rate unit²·time unit, angle²)"
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe: ``{"b2", "sigma_r2", "sigma_q2", "stderr", "upper", "covariance"}``
@@ -321,8 +321,8 @@ class RecordNoise(Serial):
                 f"(REML, {self.samples} samples)")
 
     def __repr__(self) -> str:
-        return (f"RecordNoise(sigma_r2={self.sigma_r2:.4g}, sigma_q2={self.sigma_q2:.4g}, samples={self.samples}, "
-                f"dof={self.dof})")
+        return (f"RecordNoise(sigma_r2={self.sigma_r2:.4g}, sigma_q2={self.sigma_q2:.4g} (rate unit²·time unit, "
+                f"angle²), samples={self.samples}, dof={self.dof})")
 
 
 #: The one coercion of a noise model (kept under this name for the modules that import it).
