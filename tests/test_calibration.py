@@ -353,9 +353,11 @@ def test_calibration_intervals_cover_with_every_error_source():
     # a turn-on spread and the rate-table noise; each 95 % interval covers in 95 % +- 2 %
     # (3 binomial sd 2.07 %): k's U, the held-out segment's prediction interval, and the
     # corrected rate's budget U (all four error sources together)
+    import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(2) as pool:
+    # spawned workers: a fork of this process (its rayon and BLAS threads running) can deadlock
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
         hits = np.array(list(pool.map(_one_calibration, range(1000), chunksize=25)))
     cover = hits.mean(axis=0)
     assert np.all(np.abs(cover - 0.95) <= 0.0207), cover
