@@ -59,7 +59,8 @@ def test_each_misuse_is_rejected(tmp_path):
         lines = f.read().splitlines()
     marked = {i + 1 for i, line in enumerate(lines) if IGNORE.search(line)}
     assert len(marked) >= 10
-    path = os.path.join(ROOT, "tests", "typing", "_probe_misuse.py")
+    # one file per process: two suites may run side by side in one checkout (CI's wheel runs)
+    path = os.path.join(ROOT, "tests", "typing", f"_probe_misuse_{os.getpid()}.py")
     with open(path, "w", encoding="utf-8") as f:
         f.write("\n".join(IGNORE.sub("", line) for line in lines) + "\n")
     try:
@@ -68,7 +69,7 @@ def test_each_misuse_is_rejected(tmp_path):
         flagged = {int(m) for m in re.findall(rf"^{re.escape(rel)}:(\d+): error", out, re.M)}
         assert rc == 1 and flagged == marked, out
         rc, out = _run([_pyright(), "-p", ROOT, rel], tmp_path, PYRIGHT_PYTHON_IGNORE_WARNINGS="1")
-        flagged = {int(m) for m in re.findall(r"_probe_misuse\.py:(\d+):\d+ - error", out)}
+        flagged = {int(m) for m in re.findall(rf"{re.escape(os.path.basename(path))}:(\d+):\d+ - error", out)}
         assert rc == 1 and flagged == marked, out
     finally:
         os.unlink(path)
