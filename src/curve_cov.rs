@@ -38,6 +38,64 @@ struct Point {
     inv_w: Vec<f64>,
     /// The middle time of each segment.
     mid: Vec<f64>,
+    /// `exp(-a |mid - mid'|)` by products for the bias's two decay rates (`1 / corr_time`
+    /// and twice it), when the bias is modelled.
+    decay: Option<[Decay; 2]>,
+}
+
+/// `exp(-a (x - y))` for `x >= y` as `ep(x) em(y) F(blk(x) - blk(y))`: time cut in blocks of
+/// `span = 100 / rate`, `ep = exp(-a u)`, `em = exp(a u)` of the offset `u` in the block
+/// (`a u <= 200`, inside the float range) and `F(k) = exp(-a span k)`; no exponential per
+/// pair of segments.
+struct Decay {
+    ep: Vec<f64>,
+    em: Vec<f64>,
+    blk: Vec<i64>,
+    /// `F(k)` for k = 0..8 (with `a span >= 100`, 0 beyond in floats).
+    far: [f64; 8],
+    a_span: f64,
+}
+
+impl Decay {
+    fn new(mid: &[f64], a: f64, span: f64) -> Decay {
+        let mut ep = Vec::with_capacity(mid.len());
+        let mut em = Vec::with_capacity(mid.len());
+        let mut blk = Vec::with_capacity(mid.len());
+        for &t in mid {
+            let b = (t / span).floor();
+            let u = a * (t - b * span);
+            ep.push((-u).exp());
+            em.push(u.exp());
+            blk.push(b as i64);
+        }
+        let mut far = [0.0; 8];
+        for (k, f) in far.iter_mut().enumerate() {
+            *f = (-a * span * k as f64).exp();
+        }
+        Decay {
+            ep,
+            em,
+            blk,
+            far,
+            a_span: a * span,
+        }
+    }
+
+    fn far(&self, k: i64) -> f64 {
+        match self.far.get(k as usize) {
+            Some(&f) => f,
+            None => (-self.a_span * k as f64).exp(),
+        }
+    }
+
+    /// `exp(-a |x_j - y_l|)`, `x` this point's middles, `y` the other's (same `a`, `span`).
+    fn between(&self, j: usize, other: &Decay, l: usize, x: f64, y: f64) -> f64 {
+        if x >= y {
+            self.ep[j] * other.em[l] * self.far(self.blk[j] - other.blk[l])
+        } else {
+            self.em[j] * other.ep[l] * self.far(other.blk[l] - self.blk[j])
+        }
+    }
 }
 
 impl Point {
@@ -101,46 +159,74 @@ fn point(
         steps,
         inv_w,
         mid,
+        decay: None,
     })
 }
 
 /// `sum_j' exp(-a |x_j - y_j'|)` for each `j` (both sorted increasing), by decayed running
-/// sums from the left and the right: O(len x + len y), no overflow.
-fn exp_sums(x: &[f64], y: &[f64], a: f64) -> Vec<f64> {
+/// sums from the left and the right in the blocks of `Decay`: O(len x + len y), products
+/// only, no overflow.
+fn exp_sums(x: &[f64], dx: &Decay, y: &[f64], dy: &Decay) -> Vec<f64> {
     let mut out = vec![0.0; x.len()];
-    // left: sum over y_j' <= x_j of exp(-a (x_j - y_j'))
-    let (mut acc, mut at, mut k) = (0.0f64, f64::NEG_INFINITY, 0usize);
+    // left: sum over y_k <= x_j of ep(x_j) em(y_k) F(blk(x_j) - blk(y_k)), the running sum
+    // kept in the block of the current x
+    let (mut acc, mut at, mut k) = (0.0f64, i64::MIN, 0usize);
     for (j, &xj) in x.iter().enumerate() {
+        let bx = dx.blk[j];
+        if at != i64::MIN {
+            acc *= dx.far(bx - at);
+        }
+        at = bx;
         while k < y.len() && y[k] <= xj {
-            acc = if at.is_finite() {
-                acc * (-a * (y[k] - at)).exp()
-            } else {
-                0.0
-            } + 1.0;
-            at = y[k];
+            acc += dy.em[k] * dx.far(bx - dy.blk[k]);
             k += 1;
         }
-        if at.is_finite() {
-            out[j] += acc * (-a * (xj - at)).exp();
-        }
+        out[j] += dx.ep[j] * acc;
     }
-    // right: sum over y_j' > x_j of exp(-a (y_j' - x_j))
-    let (mut acc, mut at, mut k) = (0.0f64, f64::INFINITY, y.len());
+    // right: sum over y_k > x_j of em(x_j) ep(y_k) F(blk(y_k) - blk(x_j))
+    let (mut acc, mut at, mut k) = (0.0f64, i64::MIN, y.len());
     for (j, &xj) in x.iter().enumerate().rev() {
+        let bx = dx.blk[j];
+        if at != i64::MIN {
+            acc *= dx.far(at - bx);
+        }
+        at = bx;
         while k > 0 && y[k - 1] > xj {
-            acc = if at.is_finite() {
-                acc * (-a * (at - y[k - 1])).exp()
-            } else {
-                0.0
-            } + 1.0;
-            at = y[k - 1];
+            acc += dy.ep[k - 1] * dx.far(dy.blk[k - 1] - bx);
             k -= 1;
         }
-        if at.is_finite() {
-            out[j] += acc * (-a * (at - xj)).exp();
-        }
+        out[j] += dx.em[j] * acc;
     }
     out
+}
+
+/// `sum a_i b_i` with four running sums (the loop vectorises; the order differs from a
+/// plain sum by rounding only).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// `sum a_i b_i c_i`, as `dot`.
+fn dot3(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb, cc) = (a.chunks_exact(4), b.chunks_exact(4), c.chunks_exact(4));
+    let (ra, rb, rc) = (ca.remainder(), cb.remainder(), cc.remainder());
+    for ((x, y), z) in ca.zip(cb).zip(cc) {
+        for i in 0..4 {
+            acc[i] += x[i] * y[i] * z[i];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).zip(rc).map(|((x, y), z)| x * y * z).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// `tr(M_k S M_l S')` of one pair of points.
@@ -166,23 +252,16 @@ fn pair_trace(p: &Point, q: &Point, tau: &[f64], noise: &Noise, corr_time: Optio
             let (i0, i1) = (a.max(c), b.min(d));
             if i0 < i1 && noise.sigma_r2 > 0.0 {
                 let (wp, wq) = (&p.w(j)[i0 - a..i1 - a], &q.w(jl)[i0 - c..i1 - c]);
-                let acc: f64 = wp
-                    .iter()
-                    .zip(wq)
-                    .zip(&tau[i0..i1])
-                    .map(|((x, y), t)| x * y * t)
-                    .sum();
-                s += noise.sigma_r2 * acc * p.inv_w[j] * q.inv_w[jl];
+                s += noise.sigma_r2 * dot3(wp, wq, &tau[i0..i1]) * p.inv_w[j] * q.inv_w[jl];
             }
             // latch errors at the shared latches p = max(a, c) ..= min(b, d)
             let (l0, l1) = (a.max(c), b.min(d));
             if l0 <= l1 && noise.sigma_q2 > 0.0 {
                 let (sp, sq) = (&p.steps(j)[l0 - a..=l1 - a], &q.steps(jl)[l0 - c..=l1 - c]);
-                let acc: f64 = sp.iter().zip(sq).map(|(x, y)| x * y).sum();
-                s += noise.sigma_q2 * acc * p.inv_w[j] * q.inv_w[jl];
+                s += noise.sigma_q2 * dot(sp, sq) * p.inv_w[j] * q.inv_w[jl];
             }
-            if let Some((b2, rate)) = bias {
-                let sb = b2 * (-rate * (p.mid[j] - q.mid[jl]).abs()).exp();
+            if let (Some((b2, _)), Some([dp, _]), Some([dq, _])) = (bias, &p.decay, &q.decay) {
+                let sb = b2 * dp.between(j, dq, jl, p.mid[j], q.mid[jl]);
                 // the white part's cross term with the bias; the bias's own square below
                 frob += s * s + 2.0 * s * sb;
             } else {
@@ -193,12 +272,12 @@ fn pair_trace(p: &Point, q: &Point, tau: &[f64], noise: &Noise, corr_time: Optio
             total += s;
         }
     }
-    if let Some((b2, rate)) = bias {
+    if let (Some((b2, _)), Some([p1, p2]), Some([q1, q2])) = (bias, &p.decay, &q.decay) {
         // the bias couples every pair: its sums over all of them in closed form
-        let sq = exp_sums(&p.mid, &q.mid, 2.0 * rate);
+        let sq = exp_sums(&p.mid, p2, &q.mid, q2);
         frob += b2 * b2 * sq.iter().sum::<f64>();
-        let rb = exp_sums(&p.mid, &q.mid, rate);
-        let cb = exp_sums(&q.mid, &p.mid, rate);
+        let rb = exp_sums(&p.mid, p1, &q.mid, q1);
+        let cb = exp_sums(&q.mid, q1, &p.mid, p1);
         for (r, x) in rows.iter_mut().zip(&rb) {
             *r += b2 * x;
         }
@@ -315,11 +394,20 @@ fn unit_covariance(
     for &t in tau_ref {
         cum.push(cum[cum.len() - 1] + t);
     }
-    let points: Vec<Point> = n_values
+    let mut points: Vec<Point> = n_values
         .iter()
         .zip(&ms)
         .map(|(&n, &m)| point(tau_ref, &cum, n, reference / n, method, m))
         .collect::<Result<_>>()?;
+    if let Some(tc) = corr_time.filter(|_| noise.b2 > 0.0) {
+        let (rate, span) = (1.0 / tc, 100.0 * tc);
+        for p in &mut points {
+            p.decay = Some([
+                Decay::new(&p.mid, rate, span),
+                Decay::new(&p.mid, 2.0 * rate, span),
+            ]);
+        }
+    }
     let count = points.len();
     let pairs: Vec<(usize, usize)> = (0..count)
         .flat_map(|k| (k..count).map(move |l| (k, l)))
@@ -479,9 +567,26 @@ mod tests {
     fn exp_sums_equal_direct_sums() {
         let x = [0.5, 1.5, 4.0, 9.0];
         let y = [0.0, 1.0, 1.5, 7.0, 20.0];
-        for (j, got) in exp_sums(&x, &y, 0.7).iter().enumerate() {
-            let want: f64 = y.iter().map(|v| (-0.7 * (x[j] - v).abs()).exp()).sum();
-            assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+        // blocks shorter than, about and longer than the gaps; one far beyond the float range
+        for span in [0.3, 2.0, 100.0 / 0.7] {
+            let (dx, dy) = (Decay::new(&x, 0.7, span), Decay::new(&y, 0.7, span));
+            for (j, got) in exp_sums(&x, &dx, &y, &dy).iter().enumerate() {
+                let want: f64 = y.iter().map(|v| (-0.7 * (x[j] - v).abs()).exp()).sum();
+                assert!((got - want).abs() < 1e-12 * want, "{got} vs {want}");
+            }
+            for (j, &xj) in x.iter().enumerate() {
+                for (l, &yl) in y.iter().enumerate() {
+                    let want = (-0.7 * (xj - yl).abs()).exp();
+                    let got = dx.between(j, &dy, l, xj, yl);
+                    assert!((got - want).abs() <= 1e-13 * want, "{got} vs {want}");
+                }
+            }
+        }
+        let (x, y) = ([0.0, 5000.0], [1.0, 4999.0]);
+        let (dx, dy) = (Decay::new(&x, 1.0, 100.0), Decay::new(&y, 1.0, 100.0));
+        let got = exp_sums(&x, &dx, &y, &dy);
+        for (g, w) in got.iter().zip([(-1.0f64).exp(), (-1.0f64).exp()]) {
+            assert!((g - w).abs() < 1e-13, "{g} vs {w}");
         }
     }
 }

@@ -79,53 +79,84 @@ impl Pass {
     }
 }
 
+/// Values of `rho` one pass evaluates together: independent division chains side by side
+/// (the pass is bound by the latency of its one division a sample, not by throughput).
+const LANES: usize = 4;
+
 /// One forward pass of the LDL' factorisation of `V0(rho)` over every block (blocks are
 /// independent: a left-out row between them means they share no latch), or None where
 /// `V0` is not positive definite.
 fn pass(blocks: &[Block<'_>], tbar: f64, rho: f64, cancel: &Cancel) -> Result<Option<Pass>> {
-    let (off, keep) = (-0.5 * rho, 1.0 - rho);
-    let (mut ttv, mut tdv, mut ddv) = (0.0, 0.0, 0.0);
-    let mut log_det = 0.0;
+    let [out, ..] = passes(blocks, tbar, [rho; LANES], cancel)?;
+    Ok(out)
+}
+
+/// `pass` at `LANES` values of `rho` at once (each lane's numbers exactly those of its own
+/// pass).
+fn passes(
+    blocks: &[Block<'_>],
+    tbar: f64,
+    rho: [f64; LANES],
+    cancel: &Cancel,
+) -> Result<[Option<Pass>; LANES]> {
+    let off = rho.map(|r| -0.5 * r);
+    let scale = rho.map(|r| (1.0 - r) / tbar);
+    let (mut ttv, mut tdv, mut ddv) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+    let mut log_det = [0.0; LANES];
+    let mut ok = [true; LANES];
     let mut n = 0;
-    let scale = keep / tbar;
     for b in blocks {
         cancel.check()?;
         // pivots p_i = diag_i - off^2 / p_{i-1}, multipliers l_i = off / p_{i-1}: one
         // division a sample (1 / p_i), the latency chain of the pass
-        let (mut inv_prev, mut zt, mut zd) = (0.0f64, 0.0f64, 0.0f64);
+        let (mut inv_prev, mut zt, mut zd) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
         // ln|V0| as the exponent sums of a running product (a log per sample would cost more
         // than the pass)
-        let mut product = 1.0f64;
+        let mut product = [1.0f64; LANES];
         for (i, (&d, &t)) in b.d.iter().zip(b.t).enumerate() {
-            let l = off * inv_prev;
-            let p = scale * t + rho - off * l;
-            if p.is_nan() || p <= 0.0 {
-                return Ok(None);
+            for k in 0..LANES {
+                let l = off[k] * inv_prev[k];
+                let p = scale[k] * t + rho[k] - off[k] * l;
+                // a pivot <= 0 (or NaN) ends the lane: not positive definite
+                ok[k] &= p > 0.0;
+                let inv = 1.0 / p;
+                zt[k] = t - l * zt[k];
+                zd[k] = d - l * zd[k];
+                ttv[k] += zt[k] * zt[k] * inv;
+                tdv[k] += zt[k] * zd[k] * inv;
+                ddv[k] += zd[k] * zd[k] * inv;
+                product[k] *= p;
+                inv_prev[k] = inv;
             }
-            let inv = 1.0 / p;
-            zt = t - l * zt;
-            zd = d - l * zd;
-            ttv += zt * zt * inv;
-            tdv += zt * zd * inv;
-            ddv += zd * zd * inv;
-            product *= p;
             if i % 32 == 31 {
-                let e = exponent(product);
-                log_det += e as f64 * std::f64::consts::LN_2;
-                product = ldexp(product, -e);
+                for k in 0..LANES {
+                    let e = exponent(product[k]);
+                    log_det[k] += e as f64 * std::f64::consts::LN_2;
+                    product[k] = ldexp(product[k], -e);
+                }
+                if !ok.iter().any(|&x| x) {
+                    return Ok([None; LANES]);
+                }
             }
-            inv_prev = inv;
         }
-        log_det += product.ln();
+        for k in 0..LANES {
+            log_det[k] += product[k].ln();
+        }
         n += b.d.len();
     }
-    Ok(Some(Pass {
-        log_det,
-        ttv,
-        tdv,
-        ddv,
-        n,
-    }))
+    let mut out = [None; LANES];
+    for k in 0..LANES {
+        if ok[k] {
+            out[k] = Some(Pass {
+                log_det: log_det[k],
+                ttv: ttv[k],
+                tdv: tdv[k],
+                ddv: ddv[k],
+                n,
+            });
+        }
+    }
+    Ok(out)
 }
 
 fn rho_of(lambda: f64) -> f64 {
@@ -136,12 +167,41 @@ fn rho_of(lambda: f64) -> f64 {
     }
 }
 
-/// The `rho` of the largest restricted likelihood: a grid in `lambda`, then golden section
-/// between the best point's neighbours.
+/// The restricted log likelihood at each `lambda`, `LANES` to a pass, the passes spread
+/// over the threads (the same numbers on any number of them).
+fn profile(blocks: &[Block<'_>], tbar: f64, lambdas: &[f64], cancel: &Cancel) -> Result<Vec<f64>> {
+    let chunks = lambdas.len().div_ceil(LANES);
+    let per: Vec<[Option<Pass>; LANES]> = crate::par::map(chunks, |c| {
+        let mut rho = [1.0; LANES];
+        for (k, r) in rho.iter_mut().enumerate() {
+            // short last chunk: its spare lanes repeat the chunk's first value
+            *r = rho_of(
+                lambdas
+                    .get(c * LANES + k)
+                    .copied()
+                    .unwrap_or(lambdas[c * LANES]),
+            );
+        }
+        passes(blocks, tbar, rho, cancel)
+    })
+    .into_iter()
+    .collect::<Result<_>>()?;
+    Ok(per
+        .iter()
+        .flatten()
+        .take(lambdas.len())
+        .map(|p| p.map_or(f64::NEG_INFINITY, |p| p.loglik()))
+        .collect())
+}
+
+/// Interior points of each step of the section search: two passes of `LANES`, so that the
+/// bracket shrinks to 2 / 9 a step.
+const SECTION_POINTS: usize = 2 * LANES;
+
+/// The `rho` of the largest restricted likelihood: a grid in `lambda`, then a section
+/// search between the best point's neighbours (`SECTION_POINTS` evenly spaced points a
+/// step, the bracket kept around the best).
 fn search(blocks: &[Block<'_>], tbar: f64, lambda_max: f64, cancel: &Cancel) -> Result<f64> {
-    let value = |lambda: f64| -> Result<f64> {
-        Ok(pass(blocks, tbar, rho_of(lambda), cancel)?.map_or(f64::NEG_INFINITY, |p| p.loglik()))
-    };
     let mut grid: Vec<f64> = vec![f64::NEG_INFINITY];
     let mut l = LAMBDA_MIN;
     while l < lambda_max {
@@ -149,9 +209,7 @@ fn search(blocks: &[Block<'_>], tbar: f64, lambda_max: f64, cancel: &Cancel) -> 
         l += LAMBDA_STEP;
     }
     grid.push(lambda_max);
-    let values: Vec<f64> = crate::par::map(grid.len(), |k| value(grid[k]))
-        .into_iter()
-        .collect::<Result<_>>()?;
+    let values = profile(blocks, tbar, &grid, cancel)?;
     let best = values
         .iter()
         .enumerate()
@@ -171,36 +229,27 @@ fn search(blocks: &[Block<'_>], tbar: f64, lambda_max: f64, cancel: &Cancel) -> 
             rho_of(grid[1])
         });
     }
-    let lo = grid[best - 1].max(LAMBDA_MIN - LAMBDA_STEP);
-    let hi = grid[(best + 1).min(grid.len() - 1)];
-    let (mut a, mut b) = (lo, hi);
-    let g = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut x1, mut x2) = (b - g * (b - a), a + g * (b - a));
-    let (mut f1, mut f2) = (value(x1)?, value(x2)?);
-    for _ in 0..60 {
-        if (b - a).abs() < 1e-5 {
-            break;
+    let (mut a, mut b) = (
+        grid[best - 1].max(LAMBDA_MIN - LAMBDA_STEP),
+        grid[(best + 1).min(grid.len() - 1)],
+    );
+    let (mut l_best, mut f_best) = (grid[best], values[best]);
+    while (b - a).abs() >= 1e-5 {
+        let h = (b - a) / (SECTION_POINTS + 1) as f64;
+        let xs: Vec<f64> = (1..=SECTION_POINTS).map(|i| a + h * i as f64).collect();
+        let fs = profile(blocks, tbar, &xs, cancel)?;
+        let i = fs
+            .iter()
+            .enumerate()
+            .fold(0, |b, (i, &v)| if v > fs[b] { i } else { b });
+        if fs[i] > f_best {
+            (l_best, f_best) = (xs[i], fs[i]);
         }
-        if f1 >= f2 {
-            b = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = b - g * (b - a);
-            f1 = value(x1)?;
-        } else {
-            a = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = a + g * (b - a);
-            f2 = value(x2)?;
-        }
+        // the best point seen and a step either side (a unimodal profile's maximum lies
+        // between the best point's neighbours)
+        (a, b) = ((l_best - h).max(a), (l_best + h).min(b));
     }
-    let (l_best, f_best) = if f1 >= f2 { (x1, f1) } else { (x2, f2) };
-    Ok(if f_best >= values[best] {
-        rho_of(l_best)
-    } else {
-        rho_of(grid[best])
-    })
+    Ok(rho_of(l_best))
 }
 
 /// Evenly spaced chunks of at most `FIT_SAMPLES` samples in all (the blocks themselves when
@@ -265,7 +314,80 @@ impl Factor {
     }
 }
 
-/// The inverse expected restricted Fisher information of `(alpha, beta)` in
+/// The inverse of the restricted Fisher information of `(alpha, beta)` over `blocks`, as
+/// `[C_aa, C_ab, C_bb]`, or None where it is singular. In O(m) (docs/theory.md, "The noise
+/// of one record"): `P V P = P` gives `tr(PAPB)` and `tr(PBPB)` from `x = tr(PAPA)`,
+/// `y = tr(PA)` and `r = tr(PV) = m - 1`, so that
+/// `C = 2 / (x r - y^2) [r - 2 alpha y + alpha^2 x, -beta (y - alpha x), beta^2 x]`, and `x`,
+/// `y` come from the LDL' factors (`G = V^-1` is `G_ij = G_jj prod_{i<k<=j} (-l_k)`
+/// above its diagonal). Where `x r - y^2` or the first entry cancel to below 1e-4 of their
+/// terms (`beta` near 0: `A` nearly proportional to `V`), the exact O(m^2) sums instead.
+fn inverse_information(blocks: &[Block<'_>], tbar: f64, alpha: f64, beta: f64) -> Option<[f64; 3]> {
+    let fast = fast_traces(blocks, tbar, alpha, beta).and_then(|(x, y, r)| {
+        let det = x * r - y * y;
+        let first = r - 2.0 * alpha * y + alpha * alpha * x;
+        let well =
+            det > 1e-4 * x * r && first > 1e-4 * (r + 2.0 * (alpha * y).abs() + alpha * alpha * x);
+        well.then(|| {
+            [
+                2.0 * first / det,
+                -2.0 * beta * (y - alpha * x) / det,
+                2.0 * beta * beta * x / det,
+            ]
+        })
+    });
+    let out = fast.or_else(|| {
+        let [iaa, iab, ibb] = information(blocks, tbar, alpha, beta);
+        let det = iaa * ibb - iab * iab;
+        (det > 0.0 && det.is_finite()).then(|| [ibb / det, -iab / det, iaa / det])
+    })?;
+    out.iter().all(|v| v.is_finite()).then_some(out)
+}
+
+/// `(tr(PAPA), tr(PA), m - 1)` in O(m), `P = G - g g' / c`, `g = G t`, `c = t' g`; None
+/// where a pivot is not positive.
+fn fast_traces(blocks: &[Block<'_>], tbar: f64, alpha: f64, beta: f64) -> Option<(f64, f64, f64)> {
+    let (mut gaga, mut ga, mut c, mut gag, mut gagag) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut m = 0;
+    for b in blocks {
+        let a: Vec<f64> = b.t.iter().map(|t| t / tbar).collect();
+        let f = Factor::new(0, &a, alpha, beta);
+        if f.piv.iter().any(|&p| p.is_nan() || p <= 0.0) {
+            return None;
+        }
+        let len = a.len();
+        // the diagonal of G, backwards: G_jj = 1 / D_j + l_{j+1}^2 G_{j+1,j+1}
+        let mut diag = vec![0.0; len];
+        let mut next = 0.0;
+        for j in (0..len).rev() {
+            let l_next = if j + 1 < len { f.l[j + 1] } else { 0.0 };
+            next = f.inv[j] + l_next * l_next * next;
+            diag[j] = next;
+        }
+        // tr(GAGA) = 2 sum_j a_j G_jj^2 S_j - sum_j a_j^2 G_jj^2, S_j = l_j^2 S_{j-1} + a_j
+        let mut s_j = 0.0;
+        for j in 0..len {
+            s_j = f.l[j] * f.l[j] * s_j + a[j];
+            let g2 = diag[j] * diag[j];
+            gaga += 2.0 * a[j] * g2 * s_j - a[j] * a[j] * g2;
+            ga += a[j] * diag[j];
+        }
+        let mut g = b.t.to_vec();
+        f.solve(&mut g);
+        let mut z: Vec<f64> = g.iter().zip(&a).map(|(g, a)| g * a).collect();
+        c += g.iter().zip(b.t).map(|(g, t)| g * t).sum::<f64>();
+        gag += z.iter().zip(&g).map(|(z, g)| z * g).sum::<f64>();
+        let az = z.clone();
+        f.solve(&mut z);
+        gagag += az.iter().zip(&z).map(|(x, y)| x * y).sum::<f64>();
+        m += len;
+    }
+    let x = gaga - 2.0 * gagag / c + gag * gag / (c * c);
+    let y = ga - gag / c;
+    Some((x, y, (m - 1) as f64))
+}
+
+/// The restricted Fisher information of `(alpha, beta)` in
 /// `V = alpha A + beta B` (A = diag(tau / mean tau), B = D / 2), exactly over `blocks`
 /// (at most `INFO_SAMPLES` samples), as `[I_aa, I_ab, I_bb]`. O(m^2) time and O(m) memory:
 /// the rows of `P = G - (G t)(G t)' / (t' G t)` (G = V^-1, block-diagonal) are made one at
@@ -476,16 +598,15 @@ pub fn record_noise(
     let (alpha, beta) = (s * (1.0 - rho), s * rho);
     let info_blocks = info_subset(&fit);
     let m: usize = info_blocks.iter().map(|b| b.d.len()).sum();
-    let [iaa, iab, ibb] = information(&info_blocks, tbar, alpha, beta);
-    // the information grows with the residual degrees of freedom
+    // the information grows with the residual degrees of freedom, its inverse shrinks
     let grow = dof as f64 / (m - 1) as f64;
-    let det = (iaa * ibb - iab * iab) * grow * grow;
+    let inverse = inverse_information(&info_blocks, tbar, alpha, beta);
     // unit-scale sigma_r2 = alpha / tbar (time unit 2^sb), sigma_q2 = beta / 2; angle 2^sa
     let (er, eq) = (2 * sa - sb, 2 * sa);
     let sigma_r2 = ldexp(alpha / tbar, er);
     let sigma_q2 = ldexp(beta / 2.0, eq);
-    let cov = if det > 0.0 && det.is_finite() {
-        let (caa, cab, cbb) = (ibb * grow / det, -iab * grow / det, iaa * grow / det);
+    let cov = if let Some([caa, cab, cbb]) = inverse {
+        let (caa, cab, cbb) = (caa / grow, cab / grow, cbb / grow);
         let c = [
             ldexp(caa / (tbar * tbar), 2 * er),
             ldexp(cab / (2.0 * tbar), er + eq),
@@ -595,5 +716,58 @@ mod tests {
             record_noise(&d, &t, &[(0, 10)], &c).unwrap_err().arg(),
             "dtheta"
         );
+    }
+
+    #[test]
+    fn the_fast_inverse_information_equals_the_exact_one() {
+        let t: Vec<f64> = (0..300)
+            .map(|i| [2.4, 2.55, 2.4, 2.55][i % 4] * (1.0 + 0.01 * ((i * 7) % 5) as f64))
+            .collect();
+        let d = vec![0.0; t.len()];
+        let tbar = t.iter().sum::<f64>() / t.len() as f64;
+        let one = [Block { d: &d, t: &t }];
+        let two = [
+            Block {
+                d: &d[..120],
+                t: &t[..120],
+            },
+            Block {
+                d: &d[121..],
+                t: &t[121..],
+            },
+        ];
+        for blocks in [&one[..], &two[..]] {
+            for rho in [1.0, 0.999, 0.98, 0.7, 0.5, 0.2, 0.05, 0.01, -0.1] {
+                let (alpha, beta) = (1.3 * (1.0 - rho), 1.3 * rho);
+                let (x, y, r) = fast_traces(blocks, tbar, alpha, beta).unwrap();
+                let fast = [
+                    2.0 * (r - 2.0 * alpha * y + alpha * alpha * x) / (x * r - y * y),
+                    -2.0 * beta * (y - alpha * x) / (x * r - y * y),
+                    2.0 * beta * beta * x / (x * r - y * y),
+                ];
+                let [iaa, iab, ibb] = information(blocks, tbar, alpha, beta);
+                let det = iaa * ibb - iab * iab;
+                let exact = [ibb / det, -iab / det, iaa / det];
+                for (f, e) in fast.iter().zip(&exact) {
+                    let scale = (exact[0] * exact[2]).sqrt();
+                    assert!(
+                        (f - e).abs() <= 1e-8 * scale,
+                        "rho {rho}: {fast:?} vs {exact:?}"
+                    );
+                }
+                let got = inverse_information(blocks, tbar, alpha, beta).unwrap();
+                for (g, e) in got.iter().zip(&exact) {
+                    assert!(
+                        (g - e).abs() <= 1e-8 * (exact[0] * exact[2]).sqrt(),
+                        "rho {rho}"
+                    );
+                }
+            }
+        }
+        // beta 0: A proportional to V, the fast sums cancel; the exact ones are used
+        let got = inverse_information(&one, tbar, 1.0, 0.0).unwrap();
+        let [iaa, iab, ibb] = information(&one, tbar, 1.0, 0.0);
+        let det = iaa * ibb - iab * iab;
+        assert_eq!(got, [ibb / det, -iab / det, iaa / det]);
     }
 }
