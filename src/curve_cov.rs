@@ -229,10 +229,36 @@ fn dot3(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
+/// The shortest period (at most 64 samples) with which `tau` repeats exactly, if any.
+fn repeat_period(tau: &[f64]) -> Option<usize> {
+    (1..=64.min(tau.len())).find(|&k| tau[k..].iter().zip(tau).all(|(x, y)| x == y))
+}
+
 /// `tr(M_k S M_l S')` of one pair of points.
 #[allow(clippy::needless_range_loop)] // j and jl index both points' segments and the sums
-fn pair_trace(p: &Point, q: &Point, tau: &[f64], noise: &Noise, corr_time: Option<f64>) -> f64 {
+fn pair_trace(
+    p: &Point,
+    q: &Point,
+    tau: &[f64],
+    period: Option<usize>,
+    noise: &Noise,
+    corr_time: Option<f64>,
+) -> f64 {
     let (kk, kl) = (p.segments, q.segments);
+    // With weights shared by every segment, an entry's latch sum depends only on the offset
+    // `a - c` of the two segments (the steps do not involve tau), and so does its sample sum
+    // when tau repeats with a period that divides both lengths: computed once per offset.
+    let shared = p.weights.len() == 1 && q.weights.len() == 1;
+    let tau_aligned = period.is_some_and(|k| p.n.is_multiple_of(k) && q.n.is_multiple_of(k));
+    let mut arw_at = vec![
+        f64::NAN;
+        if shared && tau_aligned {
+            p.n + q.n + 1
+        } else {
+            0
+        }
+    ];
+    let mut latch_at = vec![f64::NAN; if shared { p.n + q.n + 1 } else { 0 }];
     let mut rows = vec![0.0; kk];
     let mut cols = vec![0.0; kl];
     let (mut frob, mut total) = (0.0, 0.0);
@@ -240,26 +266,54 @@ fn pair_trace(p: &Point, q: &Point, tau: &[f64], noise: &Noise, corr_time: Optio
         Some(tc) if noise.b2 > 0.0 => Some((noise.b2, 1.0 / tc)),
         _ => None,
     };
+    // l-segments sharing a sample or a latch (latches a..=b) with segment j: from
+    // lo = (a - 1) / n_q to hi = b / n_q, kept by steps (no division per segment)
+    let (mut lo, mut hi) = (0usize, 0usize);
     for j in 0..kk {
         let (a, b) = (j * p.n, (j + 1) * p.n);
-        // l-segments sharing a sample or a latch (latches a..=b) with segment j
-        let lo = a.saturating_sub(1) / q.n;
-        let hi = (b / q.n).min(kl - 1);
-        for jl in lo..=hi {
+        while (lo + 1) * q.n < a {
+            lo += 1;
+        }
+        while (hi + 1) * q.n <= b {
+            hi += 1;
+        }
+        for jl in lo..=hi.min(kl - 1) {
             let (c, d) = (jl * q.n, (jl + 1) * q.n);
-            let mut s = 0.0;
+            let offset = a + p.n - c; // (a - c) + n_p, in 0..=n_p + n_q
+            let mut white = 0.0;
             // angle random walk over the shared samples
             let (i0, i1) = (a.max(c), b.min(d));
             if i0 < i1 && noise.sigma_r2 > 0.0 {
-                let (wp, wq) = (&p.w(j)[i0 - a..i1 - a], &q.w(jl)[i0 - c..i1 - c]);
-                s += noise.sigma_r2 * dot3(wp, wq, &tau[i0..i1]) * p.inv_w[j] * q.inv_w[jl];
+                let sum = || {
+                    let (wp, wq) = (&p.w(j)[i0 - a..i1 - a], &q.w(jl)[i0 - c..i1 - c]);
+                    noise.sigma_r2 * dot3(wp, wq, &tau[i0..i1])
+                };
+                white += match arw_at.get_mut(offset) {
+                    Some(v) if v.is_nan() => {
+                        *v = sum();
+                        *v
+                    }
+                    Some(v) => *v,
+                    None => sum(),
+                };
             }
             // latch errors at the shared latches p = max(a, c) ..= min(b, d)
             let (l0, l1) = (a.max(c), b.min(d));
             if l0 <= l1 && noise.sigma_q2 > 0.0 {
-                let (sp, sq) = (&p.steps(j)[l0 - a..=l1 - a], &q.steps(jl)[l0 - c..=l1 - c]);
-                s += noise.sigma_q2 * dot(sp, sq) * p.inv_w[j] * q.inv_w[jl];
+                let sum = || {
+                    let (sp, sq) = (&p.steps(j)[l0 - a..=l1 - a], &q.steps(jl)[l0 - c..=l1 - c]);
+                    noise.sigma_q2 * dot(sp, sq)
+                };
+                white += match latch_at.get_mut(offset) {
+                    Some(v) if v.is_nan() => {
+                        *v = sum();
+                        *v
+                    }
+                    Some(v) => *v,
+                    None => sum(),
+                };
             }
+            let s = white * p.inv_w[j] * q.inv_w[jl];
             if let (Some((b2, _)), Some([dp, _]), Some([dq, _])) = (bias, &p.decay, &q.decay) {
                 let sb = b2 * dp.between(j, dq, jl, p.mid[j], q.mid[jl]);
                 // the white part's cross term with the bias; the bias's own square below
@@ -408,6 +462,7 @@ fn unit_covariance(
             ]);
         }
     }
+    let period = repeat_period(tau_ref);
     let count = points.len();
     let pairs: Vec<(usize, usize)> = (0..count)
         .flat_map(|k| (k..count).map(move |l| (k, l)))
@@ -417,7 +472,7 @@ fn unit_covariance(
         .map(|&(k, l)| {
             cancel.check()?;
             Ok(pair_trace(
-                &points[k], &points[l], tau_ref, noise, corr_time,
+                &points[k], &points[l], tau_ref, period, noise, corr_time,
             ))
         })
         .collect::<Result<_>>()?;
@@ -534,8 +589,12 @@ mod tests {
                 .map(|i| 1.0 + ((i * 31) % 17) as f64 * 0.05)
                 .collect(),
         ] {
-            let ns = [3usize, 4, 7, 10, 24];
-            for tc in [None, Some(9.0)] {
+            // (the second set: lengths of whole periods of the first tau, so that its sample
+            // sums are cached by offset; the second tau repeats every 17, none is)
+            for (ns, tc) in [&[3usize, 4, 7, 10, 24][..], &[4, 8, 12, 20][..]]
+                .into_iter()
+                .flat_map(|ns| [(ns, None), (ns, Some(9.0))])
+            {
                 let noise = Noise::new(if tc.is_some() { 0.7 } else { 0.0 }, 0.3, 1.9).unwrap();
                 let cases: Vec<(CurveMethod, Weights)> = vec![
                     (CurveMethod::Mean, Box::new(|n| vec![1.0; n])),
@@ -550,8 +609,8 @@ mod tests {
                 ];
                 for (method, w) in cases {
                     let got =
-                        curve_covariance(&tau, &ns, &method, &noise, tc, &Cancel::new()).unwrap();
-                    let want = dense(&tau, &ns, w, &noise, tc);
+                        curve_covariance(&tau, ns, &method, &noise, tc, &Cancel::new()).unwrap();
+                    let want = dense(&tau, ns, w, &noise, tc);
                     for (g, x) in got.iter().zip(&want) {
                         assert!(
                             (g - x).abs() <= 1e-10 * x.abs().max(1e-300),
