@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -376,22 +376,22 @@ def _ma_m(n: int, period: int) -> int:
 
 
 def _candidates(n: int, t: FloatArray, period: int, noise: NoiseModel | None
-                ) -> list[tuple[str, int | None, FloatArray]]:
-    """(name, m, weights) of every estimator that applies to ``n`` samples."""
+                ) -> Iterator[tuple[str, int | None, FloatArray]]:
+    """(name, m, weights) of every estimator that applies to ``n`` samples, one at a time
+    (each weight vector is n floats: a caller that uses them in turn holds one)."""
     m_exact = _ma_m(n, period)
-    out: list[tuple[str, int | None, FloatArray]] = [("mean", None, weights(n, "mean")),
-           ("moving average", m_exact, weights(n, "moving_average", m=m_exact))]
+    yield "mean", None, weights(n, "mean")
+    yield "moving average", m_exact, weights(n, "moving_average", m=m_exact)
     resolved = noise is not None and (noise.sigma_r2 > 0 or noise.sigma_q2 > 0)
     if resolved:
         try:
             m_noise = optimal_m(n, period=period, noise=noise, tau=t)
         except ValueError:
             m_noise = optimal_m(n, noise=noise, tau=t)
-        out.append(("moving average, noise-aware m", m_noise, weights(n, "moving_average", m=m_noise)))
-    out.append(("parabolic", None, weights(n, "parabolic")))
+        yield "moving average, noise-aware m", m_noise, weights(n, "moving_average", m=m_noise)
+    yield "parabolic", None, weights(n, "parabolic")
     if resolved:
-        out.append(("BLUE", None, weights(n, "blue", noise=noise, tau=t)))
-    return out
+        yield "BLUE", None, weights(n, "blue", noise=noise, tau=t)
 
 
 def _estimate(name: str, m: int | None, w: FloatArray, d: FloatArray, t: FloatArray,
