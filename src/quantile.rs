@@ -353,19 +353,26 @@ pub fn t_ppf(p: f64, nu: f64) -> Result<f64> {
         }
         return Ok(x);
     }
-    // the t quantile lies above the normal one; double until the bracket holds it
-    let (mut lo, mut hi) = (z.max(0.0) * 0.999, z.max(1.0));
-    while t_cdf(hi, nu) < p {
-        lo = hi;
-        hi *= 2.0;
-        if hi > 1e300 {
-            return Ok(f64::INFINITY);
-        }
-    }
     let ln_norm =
         ln_gamma(0.5 * (nu + 1.0)) - ln_gamma(0.5 * nu) - 0.5 * (nu * std::f64::consts::PI).ln();
-    let mut x = 0.5 * (lo + hi);
-    for _ in 0..200 {
+    // Newton from the Cornish-Fisher expansion (Abramowitz & Stegun 26.7.5; within 1e-6 of
+    // the quantile for large nu, so one or two steps), safeguarded by the bracket the steps
+    // leave: the t quantile lies above the normal one
+    let (mut lo, mut hi) = (z.max(0.0) * 0.999, f64::INFINITY);
+    let z2 = z * z;
+    let g = [
+        z * (z2 + 1.0) / 4.0,
+        z * ((5.0 * z2 + 16.0) * z2 + 3.0) / 96.0,
+        z * (((3.0 * z2 + 19.0) * z2 + 17.0) * z2 - 15.0) / 384.0,
+        z * ((((79.0 * z2 + 776.0) * z2 + 1482.0) * z2 - 1920.0) * z2 - 945.0) / 92160.0,
+    ];
+    let expansion = z + g[0] / nu + g[1] / (nu * nu) + g[2] / nu.powi(3) + g[3] / nu.powi(4);
+    let mut x = if expansion.is_finite() && expansion > lo {
+        expansion
+    } else {
+        z.max(1.0)
+    };
+    for _ in 0..400 {
         let f = t_cdf(x, nu) - p;
         if f > 0.0 {
             hi = x;
@@ -375,7 +382,15 @@ pub fn t_ppf(p: f64, nu: f64) -> Result<f64> {
         let dens = (ln_norm - 0.5 * (nu + 1.0) * (x * x / nu).ln_1p()).exp();
         let mut next = x - f / dens;
         if !(next > lo && next < hi) {
-            next = 0.5 * (lo + hi);
+            // outside the bracket: halve it, or while it has no upper end, double
+            next = if hi.is_finite() {
+                0.5 * (lo + hi)
+            } else {
+                2.0 * x.max(1.0)
+            };
+            if next > 1e300 {
+                return Ok(f64::INFINITY);
+            }
         }
         if (next - x).abs() <= 1e-13 * x.abs().max(1e-300) {
             return Ok(next);

@@ -353,28 +353,33 @@ def _spikes(d: FloatArray, t: FloatArray, period: int | None) -> list[Glitch]:
                                  TAU_TOL, min(2 * r + 1, n), _CENTRE_SAMPLES)
     except ValueError:
         return out  # rates beyond the float range: no statistics to compare with
-    rows = np.asarray(scan["rows"], dtype=np.int64)
-    xs = np.asarray(scan["x"], dtype=float)
-    alive = np.ones(rows.size, dtype=bool)
+    # the point farthest from the mean of the rest is always the least or the greatest of
+    # the rest: the candidates in order, taken from either end (O(r) after one sort)
+    xs_all = np.asarray(scan["x"], dtype=float)
+    order = np.argsort(xs_all, kind="stable")
+    rows = np.asarray(scan["rows"], dtype=np.int64)[order].tolist()
+    xs = xs_all[order].tolist()
+    lo, hi = 0, len(xs) - 1
     total, squares, left = float(cast(float, scan["total"])), float(cast(float, scan["squares"])), n
     removed: list[int] = []
     stats: list[tuple[float, float]] = []
     count = 0
-    for i in range(min(r, rows.size)):
+    for i in range(min(r, len(xs))):
         if left < 3:
             break
         mean = total / left
         var = (squares - total * total / left) / (left - 1)
         if not var > 0:
             break
-        k = int(np.argmax(np.where(alive, np.abs(xs - mean), -1.0)))
-        x = float(xs[k])
+        if abs(xs[hi] - mean) >= abs(xs[lo] - mean):
+            x, row, hi = xs[hi], rows[hi], hi - 1
+        else:
+            x, row, lo = xs[lo], rows[lo], lo + 1
         ratio = abs(x - mean) / math.sqrt(var)
-        removed.append(int(rows[k]))
+        removed.append(int(row))
         stats.append((ratio, float(limits[i])))
         if ratio > limits[i]:
             count = i + 1
-        alive[k] = False
         total -= x
         squares -= x * x
         left -= 1
