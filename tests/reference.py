@@ -228,3 +228,24 @@ def gapped_deviation(y, m, kind):
                 inner = sum(x[i + 2 * m] - 2 * x[i + m] + x[i] for i in range(j, j + m))
                 terms.append(inner**2 / (2 * m**4))
     return (float(np.mean(terms)) if terms else float("nan")), len(terms)
+
+
+def point_correlation(taus, alphas, table):
+    """The Allan points' correlation matrix, pair by pair: the geometric mean of the two
+    points' noise types' correlation at their distance in octaves, each type's table of
+    correlations at 1..5 octaves interpolated linearly, geometric beyond 5."""
+    import math
+
+    def corr(alpha, delta):
+        row = np.array((1.0,) + table[int(alpha)])
+        if delta <= 5:
+            return float(np.interp(delta, np.arange(6), row))
+        return float(row[5] * (row[5] / row[4]) ** (delta - 5))
+
+    k = len(taus)
+    out = np.eye(k)
+    for i in range(k):
+        for j in range(i + 1, k):
+            d = abs(math.log2(taus[i]) - math.log2(taus[j]))
+            out[i, j] = out[j, i] = math.sqrt(corr(alphas[i], d) * corr(alphas[j], d))
+    return out

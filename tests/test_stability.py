@@ -264,3 +264,14 @@ def test_allan_noise_of_ieee952_synthetic_data():
     limits = [f.upper[3] for f in fits if f.K is None]
     assert np.mean(np.array(limits) >= k) >= 0.90
     assert sum(f.R is not None for f in fits) <= 6
+
+
+def test_point_correlation_equals_the_pairwise_reference(rng):
+    from rbrlg.stability import _OCTAVE_CORRELATION, _point_correlation
+
+    for _ in range(40):
+        k = int(rng.integers(1, 20))
+        taus = np.sort(rng.uniform(0.1, 1e4, k))
+        alphas = rng.choice([2, 1, 0, -1, -2], k)
+        want = reference.point_correlation(taus, alphas, _OCTAVE_CORRELATION)
+        np.testing.assert_allclose(_point_correlation(taus, alphas), want, rtol=1e-14, atol=0)

@@ -832,23 +832,21 @@ _OCTAVE_CORRELATION = {
 }
 
 
-def _correlation(alpha: int, delta: float) -> float:
-    table = np.array((1.0,) + _OCTAVE_CORRELATION[int(alpha)])
-    if delta <= 5:
-        return float(np.interp(delta, np.arange(6), table))
-    return float(table[5] * (table[5] / table[4]) ** (delta - 5))
-
-
 def _point_correlation(taus: FloatArray, alphas: IntArray) -> FloatArray:
     """The correlation matrix of the Allan variances at ``taus``: the geometric mean of the
     two points' noise types' correlation at their distance in octaves."""
-    k = len(taus)
-    corr = np.eye(k)
     octaves = np.log2(taus)
-    for i in range(k):
-        for j in range(i + 1, k):
-            d = abs(octaves[i] - octaves[j])
-            corr[i, j] = corr[j, i] = math.sqrt(_correlation(alphas[i], d) * _correlation(alphas[j], d))
+    delta = np.abs(octaves[:, None] - octaves[None, :])
+    by_type = np.empty(delta.shape)  # row i: the correlation for point i's noise type
+    for alpha in np.unique(alphas):
+        table = np.array((1.0,) + _OCTAVE_CORRELATION[int(alpha)])
+        rows = np.asarray(alphas) == alpha
+        d = delta[rows]
+        with np.errstate(over="ignore", under="ignore"):
+            far = table[5] * (table[5] / table[4]) ** (d - 5)
+        by_type[rows] = np.where(d <= 5, np.interp(d, np.arange(6), table), far)
+    corr: FloatArray = np.sqrt(by_type * by_type.T)
+    np.fill_diagonal(corr, 1.0)
     return corr
 
 
