@@ -92,7 +92,7 @@ fn pass(blocks: &[Block<'_>], tbar: f64, rho: f64, cancel: &Cancel) -> Result<Op
 }
 
 /// `pass` at `LANES` values of `rho` at once (each lane's numbers exactly those of its own
-/// pass).
+/// pass). (An AVX2 build of it measured slower here: the loop is bound by the divisions.)
 fn passes(
     blocks: &[Block<'_>],
     tbar: f64,
@@ -103,40 +103,42 @@ fn passes(
     let scale = rho.map(|r| (1.0 - r) / tbar);
     let (mut ttv, mut tdv, mut ddv) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
     let mut log_det = [0.0; LANES];
-    let mut ok = [true; LANES];
+    // 1 while every pivot of the lane was > 0 (a select, not a branch: the lanes stay one
+    // vector)
+    let mut ok = [1.0f64; LANES];
     let mut n = 0;
     for b in blocks {
         cancel.check()?;
         // pivots p_i = diag_i - off^2 / p_{i-1}, multipliers l_i = off / p_{i-1}: one
         // division a sample (1 / p_i), the latency chain of the pass
         let (mut inv_prev, mut zt, mut zd) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
-        // ln|V0| as the exponent sums of a running product (a log per sample would cost more
-        // than the pass)
+        // ln|V0| as the exponent sums of a running product, its exponent taken out every 32
+        // pivots (a log per sample would cost more than the pass)
         let mut product = [1.0f64; LANES];
-        for (i, (&d, &t)) in b.d.iter().zip(b.t).enumerate() {
-            for k in 0..LANES {
-                let l = off[k] * inv_prev[k];
-                let p = scale[k] * t + rho[k] - off[k] * l;
-                // a pivot <= 0 (or NaN) ends the lane: not positive definite
-                ok[k] &= p > 0.0;
-                let inv = 1.0 / p;
-                zt[k] = t - l * zt[k];
-                zd[k] = d - l * zd[k];
-                ttv[k] += zt[k] * zt[k] * inv;
-                tdv[k] += zt[k] * zd[k] * inv;
-                ddv[k] += zd[k] * zd[k] * inv;
-                product[k] *= p;
-                inv_prev[k] = inv;
-            }
-            if i % 32 == 31 {
+        for (d32, t32) in b.d.chunks(32).zip(b.t.chunks(32)) {
+            for (&d, &t) in d32.iter().zip(t32) {
                 for k in 0..LANES {
-                    let e = exponent(product[k]);
-                    log_det[k] += e as f64 * std::f64::consts::LN_2;
-                    product[k] = ldexp(product[k], -e);
+                    let l = off[k] * inv_prev[k];
+                    let p = scale[k] * t + rho[k] - off[k] * l;
+                    // a pivot <= 0 (or NaN) ends the lane: not positive definite
+                    ok[k] = if p > 0.0 { ok[k] } else { 0.0 };
+                    let inv = 1.0 / p;
+                    zt[k] = t - l * zt[k];
+                    zd[k] = d - l * zd[k];
+                    ttv[k] += zt[k] * zt[k] * inv;
+                    tdv[k] += zt[k] * zd[k] * inv;
+                    ddv[k] += zd[k] * zd[k] * inv;
+                    product[k] *= p;
+                    inv_prev[k] = inv;
                 }
-                if !ok.iter().any(|&x| x) {
-                    return Ok([None; LANES]);
-                }
+            }
+            for k in 0..LANES {
+                let e = exponent(product[k]);
+                log_det[k] += e as f64 * std::f64::consts::LN_2;
+                product[k] = ldexp(product[k], -e);
+            }
+            if ok.iter().all(|&x| x == 0.0) {
+                return Ok([None; LANES]);
             }
         }
         for k in 0..LANES {
@@ -146,7 +148,7 @@ fn passes(
     }
     let mut out = [None; LANES];
     for k in 0..LANES {
-        if ok[k] {
+        if ok[k] == 1.0 {
             out[k] = Some(Pass {
                 log_det: log_det[k],
                 ttv: ttv[k],
