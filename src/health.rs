@@ -52,27 +52,38 @@ pub struct SpikeScan {
     pub median: f64,
 }
 
-/// The median and the standard deviation of the central 96 % of `sample`.
+/// The median and the standard deviation of the central 96 % of `sample` (the quantiles
+/// numpy's default, linear; found by selection, O(len), not by a sort).
 fn centre(mut sample: Vec<f64>) -> (f64, f64) {
     if sample.is_empty() {
         return (0.0, 0.0);
     }
-    sample.sort_by(|a, b| a.total_cmp(b));
-    let q = |p: f64| {
-        // numpy's default (linear) quantile
-        let pos = p * (sample.len() - 1) as f64;
+    let last = sample.len() - 1;
+    let mut q = |p: f64| {
+        let pos = p * last as f64;
         let (lo, frac) = (pos.floor() as usize, pos - pos.floor());
-        let hi = (lo + 1).min(sample.len() - 1);
-        sample[lo] + frac * (sample[hi] - sample[lo])
+        let (_, &mut at, right) = sample.select_nth_unstable_by(lo, |a, b| a.total_cmp(b));
+        // the next order statistic: the least of those above
+        let next = right.iter().copied().fold(f64::INFINITY, f64::min);
+        if lo < last {
+            at + frac * (next - at)
+        } else {
+            at
+        }
     };
     let (lo, mid, hi) = (q(0.02), q(0.5), q(0.98));
-    let core: Vec<f64> = sample
+    let (mut count, mut sum) = (0usize, 0.0);
+    for &v in sample.iter().filter(|&&v| v >= lo && v <= hi) {
+        count += 1;
+        sum += v;
+    }
+    let mean = sum / count as f64;
+    let var = sample
         .iter()
-        .copied()
-        .filter(|&v| v >= lo && v <= hi)
-        .collect();
-    let mean = core.iter().sum::<f64>() / core.len() as f64;
-    let var = core.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / core.len() as f64;
+        .filter(|&&v| v >= lo && v <= hi)
+        .map(|v| (v - mean) * (v - mean))
+        .sum::<f64>()
+        / count as f64;
     (mid, var.sqrt())
 }
 
