@@ -551,13 +551,14 @@ def simulation_limit(q):
           f"store {8 * k / t_store / 1e9:.1f} GB/s")
     reps, n = (10_000, 160) if q else (100_000, 160)
     tau160 = np.resize(PATTERN, n)
+    long_n = 16_000_000 // (8 if q else 1)
+    tau_long = np.tile(PATTERN, long_n // PATTERN.size)  # made once, outside the timed call
     for label, call, normals, samples, threads in (
             (f"simulate({n}, reps={reps})", lambda: rbrlg.simulate(n, tau=tau160, omega0=7.1, noise=NOISE, reps=reps, seed=3),
              2 * reps * n + reps, reps * n, cores),
-            (f"simulate({16_000_000 // (8 if q else 1)}), one record",
-             lambda: rbrlg.simulate(16_000_000 // (8 if q else 1), tau=np.resize(PATTERN, 16_000_000 // (8 if q else 1)),
-                                    omega0=7.1, noise=NOISE, seed=3),
-             2 * 16_000_000 // (8 if q else 1), 16_000_000 // (8 if q else 1), cores)):
+            (f"simulate({long_n}), one record (in chunks of 2^20 on all cores)",
+             lambda: rbrlg.simulate(long_n, tau=tau_long, omega0=7.1, noise=NOISE, seed=3),
+             2 * long_n, long_n, cores)):
         t_sim, _, _ = measure(call, 1 if q else 5)
         limit = normals / (per_core * threads) + 8 * samples / (8 * k / t_store)
         ROWS.append((label, "generator + store limit", t_sim, limit, limit / t_sim, 0.0, 0.0))

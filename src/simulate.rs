@@ -18,6 +18,10 @@ use crate::theory::Noise;
 /// Repetitions per random stream.
 pub const BLOCK_REPS: usize = 256;
 
+/// Records longer than this are drawn in chunks of it, in parallel (`Sampler::record_long`);
+/// shorter ones sample by sample from their block's stream.
+pub const LONG_CHUNK: usize = 1 << 20;
+
 /// How the latch error `Q_i` is distributed (both with variance `sigma_q2`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Quantization {
@@ -132,8 +136,107 @@ impl<'a> Sampler<'a> {
         }
     }
 
-    /// Fills `out` (length n) with one record of eq 1.
+    /// Fills `out` (length n) with one record of eq 1. A record longer than `LONG_CHUNK`
+    /// takes one number from `rng` as its key and is drawn in chunks on all cores
+    /// (`record_long`).
     pub(crate) fn record(&self, rng: &mut Xoshiro256PlusPlus, out: &mut [f64]) {
+        if out.len() > LONG_CHUNK {
+            return self.record_long(rng.random::<u64>(), out);
+        }
+        self.record_from(rng, out);
+    }
+
+    /// A long record in chunks of `LONG_CHUNK` samples, chunk `c` from the stream
+    /// `block_rng(key, c)` and the record's start (its bias, its first latch) from
+    /// `block_rng(key, u64::MAX)`, so the same numbers on any number of threads. Each chunk
+    /// is drawn from a bias and a previous latch of 0; then the latches are joined (the
+    /// chunk's first difference less the previous chunk's last latch) and the Gauss-Markov
+    /// bias, linear in its start, gets each chunk's true start carried in:
+    /// `b_i = b_local_i + prod_{s<=k<=i} phi_k b_{s-1}`.
+    fn record_long(&self, key: u64, out: &mut [f64]) {
+        let m = self.model;
+        let n = out.len();
+        let mut head = block_rng(key, u64::MAX);
+        let bias0 = if self.bias_sd > 0.0 {
+            self.bias_sd * standard_normal(&mut head)
+        } else {
+            0.0
+        };
+        let q_init = if self.q_scale > 0.0 {
+            self.latch(&mut head)
+        } else {
+            0.0
+        };
+        let drifting = !self.phi.is_empty();
+        let chunks = n.div_ceil(LONG_CHUNK);
+        // per chunk: (local bias at its end, product of its phi, its last latch)
+        let ends = std::sync::Mutex::new(vec![(0.0f64, 1.0f64, 0.0f64); chunks]);
+        crate::par::for_each_chunk(out, LONG_CHUNK, |c, slot| {
+            let mut rng = block_rng(key, c as u64);
+            let start = c * LONG_CHUNK;
+            let end = self.chunk(&mut rng, start, slot, if drifting { 0.0 } else { bias0 });
+            ends.lock().unwrap_or_else(|e| e.into_inner())[c] = end;
+        });
+        let ends = ends.into_inner().unwrap_or_else(|e| e.into_inner());
+        let (mut carry, mut q_prev) = (bias0, q_init);
+        let mut starts = Vec::with_capacity(chunks);
+        for (c, &(b_end, prod, q_last)) in ends.iter().enumerate() {
+            starts.push(carry);
+            out[c * LONG_CHUNK] -= q_prev;
+            q_prev = q_last;
+            carry = b_end + prod * carry;
+        }
+        if drifting {
+            crate::par::for_each_chunk(out, LONG_CHUNK, |c, slot| {
+                let start = c * LONG_CHUNK;
+                let mut prod = 1.0;
+                for (j, d) in slot.iter_mut().enumerate() {
+                    prod *= self.phi[start + j];
+                    *d += m.tau[start + j] * prod * starts[c];
+                }
+            });
+        }
+    }
+
+    /// Samples `start..start + out.len()` of a record whose bias before them is 0 (drifting)
+    /// or the constant `bias`, and whose latch before them is 0. Returns (the local bias at
+    /// the end, the product of phi over the chunk, the last latch).
+    fn chunk(
+        &self,
+        rng: &mut Xoshiro256PlusPlus,
+        start: usize,
+        out: &mut [f64],
+        bias: f64,
+    ) -> (f64, f64, f64) {
+        let m = self.model;
+        let has_q = self.q_scale > 0.0;
+        let has_arw = m.noise.sigma_r2 > 0.0;
+        let drifting = !self.phi.is_empty();
+        let sigma_r2 = m.noise.sigma_r2;
+        let (mut bias, mut prod, mut q_prev) = (bias, 1.0, 0.0);
+        for (j, slot) in out.iter_mut().enumerate() {
+            let i = start + j;
+            if drifting && i > 0 {
+                bias = self.phi[i] * bias + self.innov[i] * standard_normal(rng);
+                prod *= self.phi[i];
+            }
+            let t = m.tau[i];
+            let mut d = (m.omega0 + bias) * t;
+            if has_arw {
+                d += (sigma_r2 * t).sqrt() * standard_normal(rng);
+            }
+            if has_q {
+                let q = self.latch(rng);
+                d += q - q_prev;
+                q_prev = q;
+            }
+            *slot = d;
+        }
+        (bias, prod, q_prev)
+    }
+
+    /// `record` drawn sample by sample from `rng`.
+    fn record_from(&self, rng: &mut Xoshiro256PlusPlus, out: &mut [f64]) {
         let m = self.model;
         let has_q = self.q_scale > 0.0;
         let has_arw = m.noise.sigma_r2 > 0.0;
@@ -548,5 +651,72 @@ mod tests {
             slow.run(1, &Cancel::new()).unwrap_err().arg(),
             "acceleration"
         );
+    }
+
+    /// A record of more than one `LONG_CHUNK`, drawn on all threads and on one.
+    fn long(noise: Noise, tc: Option<f64>, q: Quantization) -> (Model, Vec<f64>) {
+        let n = 2 * LONG_CHUNK + 12345;
+        let tau: Vec<f64> = (0..n)
+            .map(|i| [2.4, 2.55, 2.4, 2.55][i % 4] / 3600.0)
+            .collect();
+        let model = Model::new(tau, 7.1, noise, tc, q).unwrap();
+        let many = simulate(&model, 1, 11, &Cancel::new()).unwrap();
+        let one = crate::par::on_one_thread(|| simulate(&model, 1, 11, &Cancel::new()).unwrap());
+        assert_eq!(many, one, "a long record depends on the thread count");
+        (model, many)
+    }
+
+    #[test]
+    fn long_records_join_their_chunks_latch_to_latch() {
+        // latch error alone: the running sum less omega tau telescopes to q_i - q_init, which
+        // stays within one uniform latch's width (2 sqrt 3 sigma_q) unless a join is wrong
+        let (model, d) = long(
+            Noise::new(0.0, 0.0, 1e-8).unwrap(),
+            None,
+            Quantization::Uniform,
+        );
+        let (mut acc, mut lo, mut hi) = (0.0f64, 0.0f64, 0.0f64);
+        for (x, t) in d.iter().zip(&model.tau) {
+            acc += x - model.omega0 * t;
+            lo = lo.min(acc);
+            hi = hi.max(acc);
+        }
+        let width = 2.0 * (3.0f64 * 1e-8).sqrt();
+        assert!(hi - lo <= width * (1.0 + 1e-6), "{} > {width}", hi - lo);
+        assert!(hi - lo > 0.9 * width);
+    }
+
+    #[test]
+    fn long_records_carry_the_drifting_bias_across_chunks() {
+        // the bias alone, correlated over far longer than a sample: every step's innovation
+        // b_i - phi_i b_(i-1), the chunks' first samples included, has its own sd; at
+        // tc = 1000 h a chunk (688 h) keeps half its start, so the carry spans chunks
+        for tc in [0.5, 1000.0] {
+            let (model, d) = long(
+                Noise::new(1e-2, 0.0, 0.0).unwrap(),
+                Some(tc),
+                Quantization::Gauss,
+            );
+            let sampler = Sampler::new(&model);
+            let b: Vec<f64> = d
+                .iter()
+                .zip(&model.tau)
+                .map(|(x, t)| x / t - model.omega0)
+                .collect();
+            let mut worst = 0.0f64;
+            for i in 1..b.len() {
+                let z = (b[i] - sampler.phi[i] * b[i - 1]) / sampler.innov[i];
+                worst = worst.max(z.abs());
+            }
+            assert!(
+                worst < 6.5,
+                "tc {tc}: an innovation of {worst} sd: a chunk's bias was not carried"
+            );
+            if tc < 1.0 {
+                // over 1400 correlation times the bias keeps its stationary spread
+                let var = b.iter().map(|x| x * x).sum::<f64>() / b.len() as f64;
+                assert!(var > 0.7e-2 && var < 1.3e-2, "{var}");
+            }
+        }
     }
 }

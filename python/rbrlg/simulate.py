@@ -133,6 +133,8 @@ def simulate(n: int, *, tau: TauLike, omega0: float, noise: NoiseModel, reps: in
         Number of independent records.
     seed : int in [0, 2**64), optional
         The same seed gives the same numbers on any number of threads; None draws one.
+        A record longer than 2**20 samples is drawn in chunks of 2**20 on all cores, each
+        from its own stream (docs/theory.md, "Simulation").
     bias_corr_time : float, optional
         Correlation time of the bias, in the unit of ``tau``; None: constant per record.
     quantization : {"gauss", "uniform"}, default "gauss"
