@@ -103,10 +103,53 @@ fn parse_part<R: BufRead>(
                 if memchr::memchr(b'"', body).is_some() {
                     return Err(Stop::Row(line)); // quoting: the csv module's job
                 }
-                for (i, f) in body.split(|&b| b == d).enumerate() {
-                    if !field(i, f)? {
+                // a wanted field is parsed where it starts (the parser finds its end, which
+                // must be the delimiter, white space before it aside); an unwanted one is
+                // skipped to the next delimiter: one pass over the line
+                let mut pos = 0usize;
+                for i in 0..=top {
+                    let k = slot[i];
+                    if k == usize::MAX {
+                        match memchr::memchr(d, &body[pos..]) {
+                            Some(j) => pos += j + 1,
+                            None => break, // the line ends before a wanted field: counted below
+                        }
+                        continue;
+                    }
+                    while pos < body.len() && body[pos] != d && body[pos].is_ascii_whitespace() {
+                        pos += 1;
+                    }
+                    let rest = &body[pos..];
+                    let (value, used) = match fast_float2::parse_partial::<f64, _>(rest) {
+                        Ok(parsed) => parsed,
+                        Err(_) => {
+                            let end = memchr::memchr(d, rest).unwrap_or(rest.len());
+                            return Err(if std::str::from_utf8(&rest[..end]).is_err() {
+                                Stop::NotUtf8(line)
+                            } else {
+                                Stop::Row(line)
+                            });
+                        }
+                    };
+                    pos += used;
+                    while pos < body.len() && body[pos] != d && body[pos].is_ascii_whitespace() {
+                        pos += 1;
+                    }
+                    if pos < body.len() && body[pos] != d {
+                        // more than a number in the field
+                        let end = memchr::memchr(d, &body[pos..]).map_or(body.len(), |j| pos + j);
+                        return Err(if std::str::from_utf8(&body[pos..end]).is_err() {
+                            Stop::NotUtf8(line)
+                        } else {
+                            Stop::Row(line)
+                        });
+                    }
+                    values[k] = value;
+                    got += 1;
+                    if pos >= body.len() {
                         break;
                     }
+                    pos += 1; // the delimiter
                 }
             }
             None => {
