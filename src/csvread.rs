@@ -107,8 +107,7 @@ fn parse_part<R: BufRead>(
                 // must be the delimiter, white space before it aside); an unwanted one is
                 // skipped to the next delimiter: one pass over the line
                 let mut pos = 0usize;
-                for i in 0..=top {
-                    let k = slot[i];
+                for &k in &slot {
                     if k == usize::MAX {
                         match memchr::memchr(d, &body[pos..]) {
                             Some(j) => pos += j + 1,
