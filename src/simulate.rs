@@ -174,7 +174,13 @@ impl<'a> Sampler<'a> {
         crate::par::for_each_chunk(out, LONG_CHUNK, |c, slot| {
             let mut rng = block_rng(key, c as u64);
             let start = c * LONG_CHUNK;
-            let end = self.chunk(&mut rng, start, slot, if drifting { 0.0 } else { bias0 });
+            let end = self.chunk(
+                &mut rng,
+                start,
+                slot,
+                if drifting { 0.0 } else { bias0 },
+                0.0,
+            );
             ends.lock().unwrap_or_else(|e| e.into_inner())[c] = end;
         });
         let ends = ends.into_inner().unwrap_or_else(|e| e.into_inner());
@@ -198,59 +204,28 @@ impl<'a> Sampler<'a> {
         }
     }
 
-    /// Samples `start..start + out.len()` of a record whose bias before them is 0 (drifting)
-    /// or the constant `bias`, and whose latch before them is 0. Returns (the local bias at
-    /// the end, the product of phi over the chunk, the last latch).
+    /// Samples `start..start + out.len()` of a record whose bias at sample `start - 1` is
+    /// `bias` (sample 0: its own bias) and whose latch before them is `q_prev`. Returns (the
+    /// bias at the end, the product of phi over the chunk, the last latch).
     fn chunk(
         &self,
         rng: &mut Xoshiro256PlusPlus,
         start: usize,
         out: &mut [f64],
         bias: f64,
+        q_prev: f64,
     ) -> (f64, f64, f64) {
         let m = self.model;
         let has_q = self.q_scale > 0.0;
         let has_arw = m.noise.sigma_r2 > 0.0;
         let drifting = !self.phi.is_empty();
         let sigma_r2 = m.noise.sigma_r2;
-        let (mut bias, mut prod, mut q_prev) = (bias, 1.0, 0.0);
+        let (mut bias, mut prod, mut q_prev) = (bias, 1.0, q_prev);
         for (j, slot) in out.iter_mut().enumerate() {
             let i = start + j;
             if drifting && i > 0 {
                 bias = self.phi[i] * bias + self.innov[i] * standard_normal(rng);
                 prod *= self.phi[i];
-            }
-            let t = m.tau[i];
-            let mut d = (m.omega0 + bias) * t;
-            if has_arw {
-                d += (sigma_r2 * t).sqrt() * standard_normal(rng);
-            }
-            if has_q {
-                let q = self.latch(rng);
-                d += q - q_prev;
-                q_prev = q;
-            }
-            *slot = d;
-        }
-        (bias, prod, q_prev)
-    }
-
-    /// `record` drawn sample by sample from `rng`.
-    fn record_from(&self, rng: &mut Xoshiro256PlusPlus, out: &mut [f64]) {
-        let m = self.model;
-        let has_q = self.q_scale > 0.0;
-        let has_arw = m.noise.sigma_r2 > 0.0;
-        let mut bias = if self.bias_sd > 0.0 {
-            self.bias_sd * standard_normal(rng)
-        } else {
-            0.0
-        };
-        let drifting = !self.phi.is_empty();
-        let sigma_r2 = m.noise.sigma_r2;
-        let mut q_prev = if has_q { self.latch(rng) } else { 0.0 };
-        for (i, slot) in out.iter_mut().enumerate() {
-            if drifting && i > 0 {
-                bias = self.phi[i] * bias + self.innov[i] * standard_normal(rng);
             }
             let t = m.tau[i];
             let mut d = (m.omega0 + bias) * t;
@@ -265,6 +240,23 @@ impl<'a> Sampler<'a> {
             }
             *slot = d;
         }
+        (bias, prod, q_prev)
+    }
+
+    /// `record` drawn sample by sample from `rng`: the bias, the first latch, then the
+    /// samples.
+    fn record_from(&self, rng: &mut Xoshiro256PlusPlus, out: &mut [f64]) {
+        let bias = if self.bias_sd > 0.0 {
+            self.bias_sd * standard_normal(rng)
+        } else {
+            0.0
+        };
+        let q_prev = if self.q_scale > 0.0 {
+            self.latch(rng)
+        } else {
+            0.0
+        };
+        self.chunk(rng, 0, out, bias, q_prev);
     }
 }
 

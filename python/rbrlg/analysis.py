@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from .io import Record
 
 __all__ = ["Analysis", "BatchItem", "GlitchError", "RateEstimate", "Repair", "analyze", "analyze_batch",
-           "default_n_values", "static_rates"]
+           "best_estimate", "default_n_values", "own_noise_rate", "static_rates"]
 
 
 @dataclass(frozen=True)
@@ -506,6 +506,58 @@ def static_rates(d: FloatArray, t: FloatArray, period: int, noise: NoiseModel | 
     return estimates, own, noise_used, source, warnings
 
 
+def best_estimate(estimates: Iterable[RateEstimate]) -> RateEstimate | None:
+    """The BLUE if it has an uncertainty, else the first estimate that has one: the rate a
+    calibration, a budget or a campaign takes from a record.
+
+    Parameters
+    ----------
+    estimates : iterable of RateEstimate
+        E.g. :attr:`Analysis.estimates`.
+
+    Returns
+    -------
+    RateEstimate or None
+        None when no estimate has an uncertainty.
+    """
+    estimates = tuple(estimates)
+    return next((e for e in estimates if e.name == "BLUE" and e.std is not None),
+                next((e for e in estimates if e.std is not None), None))
+
+
+def own_noise_rate(dtheta: ArrayLike, tau: ArrayLike, period: int) -> RateEstimate:
+    """The BLUE of one clean record on the record's own noise (REML), with its ``u`` and
+    effective degrees of freedom: :func:`static_rates` without a noise model.
+
+    Parameters
+    ----------
+    dtheta, tau : array_like
+        The record (1-D, one interval time per sample, or one for all).
+    period : int
+        Samples per bias period.
+
+    Returns
+    -------
+    RateEstimate
+        Its ``std`` is never None.
+
+    Raises
+    ------
+    ValueError
+        The record's own noise cannot be estimated (the reason given), or bad input.
+    """
+    d = np.ascontiguousarray(as_float_array(dtheta, "dtheta"))
+    if d.ndim != 1:
+        raise ValueError(f"dtheta must be one 1-D record, got shape {d.shape}")
+    t = np.ascontiguousarray(np.broadcast_to(as_float_array(tau, "tau"), d.shape), dtype=np.float64)
+    estimates, _, _, _, notes = static_rates(d, t, as_int(period, "period", minimum=1), None)
+    best = next((e for e in estimates if e.name == "BLUE" and e.std is not None), None)
+    if best is None:
+        why = next((n for n in notes if "skipped" in n), "no BLUE with an uncertainty")
+        raise ValueError(f"the record's own noise could not be estimated ({why})")
+    return best
+
+
 class GlitchError(ValueError):
     """The health check found glitches; ``health`` lists them. ``analyze(..., repair=True)``
     analyses the clean segments instead."""
@@ -603,8 +655,7 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
         return result
     from .calibration import uncertainty_budget
 
-    best = next((e for e in result.estimates if e.name == "BLUE" and e.std is not None),
-                next((e for e in result.estimates if e.std is not None), None))
+    best = best_estimate(result.estimates)
     if best is None:
         return dataclasses.replace(result, warnings=(*result.warnings, "calibrated rate and its budget skipped: no "
                                                       "estimate has an uncertainty (no noise estimate)"))

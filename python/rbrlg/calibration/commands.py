@@ -66,19 +66,16 @@ def add_parser(sub: Any, common: argparse.ArgumentParser, record_options: Any) -
 
 def _rates(files: list[str], args: argparse.Namespace) -> list[Any]:
     """Each record's BLUE on its own noise (RateEstimate), the file named on failure."""
-    from ..analysis import static_rates
+    from ..analysis import own_noise_rate
     from ..io import load_record
 
     out = []
     for path in files:
         rec = load_record(path, angle_unit=args.angle_unit, time_unit=args.time_unit)
-        est, _, _, _, notes = static_rates(np.ascontiguousarray(rec.dtheta), np.ascontiguousarray(rec.tau),
-                                           args.period, None)
-        best = next((e for e in est if e.name == "BLUE" and e.std is not None), None)
-        if best is None:
-            why = next((n for n in notes if "skipped" in n), "no BLUE with an uncertainty")
-            raise ValueError(f"{path}: the record's own noise could not be estimated ({why})")
-        out.append(best)
+        try:
+            out.append(own_noise_rate(rec.dtheta, rec.tau, args.period))
+        except ValueError as e:
+            raise ValueError(f"{path}: {e}") from None
     return out
 
 

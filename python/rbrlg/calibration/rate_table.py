@@ -97,7 +97,7 @@ class ScaleFactor(Serial):
 
 def _record_rate(record: Any, period: int) -> tuple[float, float, float]:
     """(rate, u, dof) of one record: the BLUE on the record's own noise."""
-    from ..analysis import static_rates
+    from ..analysis import own_noise_rate
 
     if hasattr(record, "rate") and hasattr(record, "std") and not hasattr(record, "dtheta"):
         # an estimate already made (RateEstimate of rbrlg.analyze): its rate, std and dof
@@ -111,14 +111,8 @@ def _record_rate(record: Any, period: int) -> tuple[float, float, float]:
         d, t = record
     else:
         raise TypeError(f"a record must be a Record or a (dtheta, tau) pair, got {type(record).__name__}")
-    d = as_float_array(d, "dtheta")
-    t = np.ascontiguousarray(np.broadcast_to(as_float_array(t, "tau"), d.shape), dtype=float)
-    estimates, _, _, _, notes = static_rates(np.ascontiguousarray(d), t, period, None)
-    best = next((e for e in estimates if e.name == "BLUE"), None)
-    if best is None or best.std is None:
-        why = next((n for n in notes if "skipped" in n), "no BLUE with an uncertainty")
-        raise ValueError(f"the record's own noise could not be estimated ({why})")
-    return best.rate, best.std, best.dof if best.dof is not None else math.inf
+    best = own_noise_rate(d, t, period)
+    return best.rate, float(best.std or 0.0), best.dof if best.dof is not None else math.inf
 
 
 def scale_factor(records: Sequence[Any], table_rates: ArrayLike, *, period: int = 4,

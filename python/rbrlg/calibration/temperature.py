@@ -445,7 +445,7 @@ def temperature_segments(dtheta: ArrayLike, tau: ArrayLike, temperature: ArrayLi
     >>> seg.bias.size
     5
     """
-    from ..analysis import static_rates
+    from ..analysis import own_noise_rate
 
     d = as_float_array(dtheta, "dtheta").ravel()
     t = np.ascontiguousarray(np.broadcast_to(as_float_array(tau, "tau"), d.shape), dtype=float)
@@ -465,14 +465,13 @@ def temperature_segments(dtheta: ArrayLike, tau: ArrayLike, temperature: ArrayLi
     stops = np.append(starts[1:], d.size)
     out: dict[str, list[float]] = {k: [] for k in ("bias", "bias_u", "bias_dof", "temperature", "temperature_rate")}
     for i, (a, b) in enumerate(zip(starts, stops)):
-        est, _, _, _, notes = static_rates(np.ascontiguousarray(d[a:b]), np.ascontiguousarray(t[a:b]), per, None)
-        best = next((e for e in est if e.name == "BLUE" and e.std is not None), None)
-        if best is None or best.std is None:
-            why = next((n for n in notes if "skipped" in n), "no BLUE with an uncertainty")
-            raise ValueError(f"segment {i} (rows {a}-{b - 1}): its own noise could not be estimated ({why})")
+        try:
+            best = own_noise_rate(d[a:b], t[a:b], per)
+        except ValueError as e:
+            raise ValueError(f"segment {i} (rows {a}-{b - 1}): {e}") from None
         time = np.cumsum(t[a:b]) - t[a:b] / 2
         out["bias"].append(best.rate - offset)
-        out["bias_u"].append(float(best.std))  # not None: selected above
+        out["bias_u"].append(float(best.std or 0.0))  # never None (own_noise_rate)
         out["bias_dof"].append(math.inf if best.dof is None else float(best.dof))
         out["temperature"].append(float(np.mean(temp[a:b])))
         out["temperature_rate"].append(float(np.polyfit(time, temp[a:b], 1)[0]))

@@ -39,7 +39,7 @@ def record_result(path: str, test: str, settings: dict[str, Any]) -> dict[str, A
     that any worker gives the same numbers): its BLUE on its own noise (rate, u, dof, n) and,
     for a ``noise`` record, the Allan terms N and B in data-sheet units with their stderr.
     A record that cannot be analysed gives ``{"error": reason}``."""
-    from ..analysis import analyze, static_rates
+    from ..analysis import analyze, best_estimate, own_noise_rate
     from ..io import load_record
 
     try:
@@ -51,17 +51,16 @@ def record_result(path: str, test: str, settings: dict[str, Any]) -> dict[str, A
             from ..units import allan_coefficients
 
             a = analyze(rec, period=period)
-            best = next((e for e in a.estimates if e.name == "BLUE" and e.std is not None), None)
+            best = best_estimate(e for e in a.estimates if e.name == "BLUE")
             if a.allan is None:
                 why = next((w for w in a.warnings if "Allan" in w), "no Allan noise fit")
                 return {"error": f"the noise record gives no Allan terms ({why})"}
             terms = allan_coefficients(a.allan, rate_unit="deg/h", time_unit="h")
             out["allan"] = {k: terms[k] for k in ("N", "B")}
         else:
-            est, _, _, _, notes = static_rates(d, t, period, None)
-            best = next((e for e in est if e.name == "BLUE" and e.std is not None), None)
+            best = own_noise_rate(d, t, period)  # its ValueError is the record's error below
         if best is None or best.std is None:
-            return {"error": "the record's own noise could not be estimated (too short?)"}
+            return {"error": "the noise record's own noise could not be estimated (no BLUE with an uncertainty)"}
         out.update(rate=best.rate, u=best.std, dof=None if best.dof is None or math.isinf(best.dof) else best.dof)
         return out
     except (OSError, ValueError) as e:
