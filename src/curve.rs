@@ -296,7 +296,7 @@ fn shifted_exact(c: &[f64], offset: f64) -> Option<[f64; 3]> {
 }
 
 /// The shortest period `p <= 64` with `tau[i] == tau[i + p]` for all i, if any.
-fn exact_period(tau: &[f64]) -> Option<usize> {
+pub(crate) fn exact_period(tau: &[f64]) -> Option<usize> {
     (1..=64.min(tau.len())).find(|&p| tau.iter().zip(&tau[p..]).all(|(a, b)| a == b))
 }
 

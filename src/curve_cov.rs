@@ -20,7 +20,7 @@ use rayon::prelude::*;
 
 use crate::curve::CurveMethod;
 use crate::error::{check_positive, Cancel, Error, Result};
-use crate::estimate::ma_weight;
+use crate::estimate::{dot, ma_weight};
 use crate::theory::{blue_weights, Noise};
 
 /// Reference length: the covariance is computed over at most this many samples, or 16 of
@@ -200,22 +200,8 @@ fn exp_sums(x: &[f64], dx: &Decay, y: &[f64], dy: &Decay) -> Vec<f64> {
     out
 }
 
-/// `sum a_i b_i` with four running sums (the loop vectorises; the order differs from a
-/// plain sum by rounding only).
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for i in 0..4 {
-            acc[i] += x[i] * y[i];
-        }
-    }
-    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
-}
-
-/// `sum a_i b_i c_i`, as `dot`.
+/// `sum a_i b_i c_i` with four running sums (the loop vectorises; the order differs from
+/// a plain sum by rounding only).
 fn dot3(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
     let mut acc = [0.0f64; 4];
     let (ca, cb, cc) = (a.chunks_exact(4), b.chunks_exact(4), c.chunks_exact(4));
@@ -227,11 +213,6 @@ fn dot3(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
     }
     let tail: f64 = ra.iter().zip(rb).zip(rc).map(|((x, y), z)| x * y * z).sum();
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
-}
-
-/// The shortest period (at most 64 samples) with which `tau` repeats exactly, if any.
-fn repeat_period(tau: &[f64]) -> Option<usize> {
-    (1..=64.min(tau.len())).find(|&k| tau[k..].iter().zip(tau).all(|(x, y)| x == y))
 }
 
 /// `tr(M_k S M_l S')` of one pair of points.
@@ -462,7 +443,7 @@ fn unit_covariance(
             ]);
         }
     }
-    let period = repeat_period(tau_ref);
+    let period = crate::curve::exact_period(tau_ref);
     let count = points.len();
     let pairs: Vec<(usize, usize)> = (0..count)
         .flat_map(|k| (k..count).map(move |l| (k, l)))
