@@ -81,6 +81,18 @@ impl Decay {
         }
     }
 
+    /// The same middles at twice the rate: every factor squared (no exponential).
+    fn doubled(&self) -> Decay {
+        let sq = |v: &[f64]| v.iter().map(|x| x * x).collect();
+        Decay {
+            ep: sq(&self.ep),
+            em: sq(&self.em),
+            blk: self.blk.clone(),
+            far: self.far.map(|f| f * f),
+            a_span: 2.0 * self.a_span,
+        }
+    }
+
     fn far(&self, k: i64) -> f64 {
         match self.far.get(k as usize) {
             Some(&f) => f,
@@ -163,41 +175,80 @@ fn point(
     })
 }
 
-/// `sum_j' exp(-a |x_j - y_j'|)` for each `j` (both sorted increasing), by decayed running
-/// sums from the left and the right in the blocks of `Decay`: O(len x + len y), products
-/// only, no overflow.
-fn exp_sums(x: &[f64], dx: &Decay, y: &[f64], dy: &Decay) -> Vec<f64> {
-    let mut out = vec![0.0; x.len()];
-    // left: sum over y_k <= x_j of ep(x_j) em(y_k) F(blk(x_j) - blk(y_k)), the running sum
-    // kept in the block of the current x
-    let (mut acc, mut at, mut k) = (0.0f64, i64::MIN, 0usize);
-    for (j, &xj) in x.iter().enumerate() {
-        let bx = dx.blk[j];
-        if at != i64::MIN {
-            acc *= dx.far(bx - at);
+/// The bias's sums over every pair of segments `(x_j, y_l)` (middles sorted increasing,
+/// `dx`, `dy` their `Decay`s at the rate `a`, `dx2`, `dy2` at `2 a`): adds
+/// `b2 sum_l exp(-a |x_j - y_l|)` to `rows[j]` and `b2 sum_j exp(-a |x_j - y_l|)` to
+/// `cols[l]`, and returns `sum_jl exp(-2 a |x_j - y_l|)`. One pass from the left and one
+/// from the right over the merged middles, with decayed running sums kept in the block of
+/// the last middle: O(len x + len y), products only, no overflow.
+#[allow(clippy::too_many_arguments)] // the two points' middles at the two rates
+fn bias_sums(
+    x: &[f64],
+    dx: &Decay,
+    dx2: &Decay,
+    y: &[f64],
+    dy: &Decay,
+    dy2: &Decay,
+    b2: f64,
+    rows: &mut [f64],
+    cols: &mut [f64],
+) -> f64 {
+    let mut square = 0.0;
+    // left: the y at or before each x (ties: y first), the x strictly before each y
+    let (mut ay, mut ax, mut ay2, mut at) = (0.0f64, 0.0f64, 0.0f64, i64::MIN);
+    let (mut j, mut l) = (0usize, 0usize);
+    while j < x.len() || l < y.len() {
+        let take_y = l < y.len() && (j == x.len() || y[l] <= x[j]);
+        let blk = if take_y { dy.blk[l] } else { dx.blk[j] };
+        if blk != at {
+            if at != i64::MIN {
+                let (f, f2) = (dx.far(blk - at), dx2.far(blk - at));
+                ay *= f;
+                ax *= f;
+                ay2 *= f2;
+            }
+            at = blk;
         }
-        at = bx;
-        while k < y.len() && y[k] <= xj {
-            acc += dy.em[k] * dx.far(bx - dy.blk[k]);
-            k += 1;
+        if take_y {
+            cols[l] += b2 * dy.ep[l] * ax;
+            ay += dy.em[l];
+            ay2 += dy2.em[l];
+            l += 1;
+        } else {
+            rows[j] += b2 * dx.ep[j] * ay;
+            square += dx2.ep[j] * ay2;
+            ax += dx.em[j];
+            j += 1;
         }
-        out[j] += dx.ep[j] * acc;
     }
-    // right: sum over y_k > x_j of em(x_j) ep(y_k) F(blk(y_k) - blk(x_j))
-    let (mut acc, mut at, mut k) = (0.0f64, i64::MIN, y.len());
-    for (j, &xj) in x.iter().enumerate().rev() {
-        let bx = dx.blk[j];
-        if at != i64::MIN {
-            acc *= dx.far(at - bx);
+    // right: the y strictly after each x, the x at or after each y (the reverse order)
+    let (mut by, mut bx, mut by2, mut at) = (0.0f64, 0.0f64, 0.0f64, i64::MIN);
+    let (mut j, mut l) = (x.len(), y.len());
+    while j > 0 || l > 0 {
+        let take_x = j > 0 && (l == 0 || x[j - 1] >= y[l - 1]);
+        let blk = if take_x { dx.blk[j - 1] } else { dy.blk[l - 1] };
+        if blk != at {
+            if at != i64::MIN {
+                let (f, f2) = (dx.far(at - blk), dx2.far(at - blk));
+                by *= f;
+                bx *= f;
+                by2 *= f2;
+            }
+            at = blk;
         }
-        at = bx;
-        while k > 0 && y[k - 1] > xj {
-            acc += dy.ep[k - 1] * dx.far(dy.blk[k - 1] - bx);
-            k -= 1;
+        if take_x {
+            j -= 1;
+            rows[j] += b2 * dx.em[j] * by;
+            square += dx2.em[j] * by2;
+            bx += dx.ep[j];
+        } else {
+            l -= 1;
+            cols[l] += b2 * dy.em[l] * bx;
+            by += dy.ep[l];
+            by2 += dy2.ep[l];
         }
-        out[j] += dx.em[j] * acc;
     }
-    out
+    square
 }
 
 /// `sum a_i b_i c_i` with four running sums (the loop vectorises; the order differs from
@@ -215,8 +266,102 @@ fn dot3(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
+/// One pair of points' entries `S_jl` (the white part, which couples only segments that
+/// share a sample or a latch), each sum cached by the segments' offset where it depends on
+/// nothing else.
+struct Entries<'a> {
+    p: &'a Point,
+    q: &'a Point,
+    tau: &'a [f64],
+    noise: &'a Noise,
+    bias: Option<f64>,
+    arw_at: Vec<f64>,
+    latch_at: Vec<f64>,
+}
+
+impl Entries<'_> {
+    /// The white entry `s = S_w(j, jl)` and its share of `F`: `s^2 + 2 s S_b(j, jl)` (the
+    /// bias's own square is summed in closed form).
+    fn at(&mut self, j: usize, jl: usize) -> (f64, f64) {
+        let (p, q, noise) = (self.p, self.q, self.noise);
+        let (a, b) = (j * p.n, (j + 1) * p.n);
+        let (c, d) = (jl * q.n, (jl + 1) * q.n);
+        let offset = a + p.n - c; // (a - c) + n_p, in 0..=n_p + n_q
+        let mut white = 0.0;
+        // angle random walk over the shared samples
+        let (i0, i1) = (a.max(c), b.min(d));
+        if i0 < i1 && noise.sigma_r2 > 0.0 {
+            let tau = self.tau;
+            let sum = || {
+                let (wp, wq) = (&p.w(j)[i0 - a..i1 - a], &q.w(jl)[i0 - c..i1 - c]);
+                noise.sigma_r2 * dot3(wp, wq, &tau[i0..i1])
+            };
+            white += match self.arw_at.get_mut(offset) {
+                Some(v) if v.is_nan() => {
+                    *v = sum();
+                    *v
+                }
+                Some(v) => *v,
+                None => sum(),
+            };
+        }
+        // latch errors at the shared latches max(a, c) ..= min(b, d)
+        let (l0, l1) = (a.max(c), b.min(d));
+        if l0 <= l1 && noise.sigma_q2 > 0.0 {
+            let sum = || {
+                let (sp, sq) = (&p.steps(j)[l0 - a..=l1 - a], &q.steps(jl)[l0 - c..=l1 - c]);
+                noise.sigma_q2 * dot(sp, sq)
+            };
+            white += match self.latch_at.get_mut(offset) {
+                Some(v) if v.is_nan() => {
+                    *v = sum();
+                    *v
+                }
+                Some(v) => *v,
+                None => sum(),
+            };
+        }
+        let s = white * p.inv_w[j] * q.inv_w[jl];
+        match (self.bias, &p.decay, &q.decay) {
+            (Some(b2), Some([dp, _]), Some([dq, _])) => {
+                let sb = b2 * dp.between(j, dq, jl, p.mid[j], q.mid[jl]);
+                (s, s * s + 2.0 * s * sb)
+            }
+            _ => (s, s * s),
+        }
+    }
+}
+
+/// For each segment `j` of a point (length `n_p`, `k_p` segments): the segments `lo..=hi`
+/// of the other (`n_q`, `k_q`) that share a sample or a latch with `[j n_p, (j + 1) n_p]`,
+/// whether none of them falls outside `0..k_q` (an interior one), and `j n_p mod n_q`, by
+/// steps (no division per segment).
+fn touching(
+    n_p: usize,
+    k_p: usize,
+    n_q: usize,
+    k_q: usize,
+) -> impl Iterator<Item = (usize, usize, bool, usize)> {
+    let (mut lo, mut hi, mut r) = (0usize, 0usize, 0usize);
+    (0..k_p).map(move |j| {
+        let (a, b) = (j * n_p, (j + 1) * n_p);
+        if j > 0 {
+            r += n_p;
+            while r >= n_q {
+                r -= n_q;
+            }
+        }
+        while (lo + 1) * n_q < a {
+            lo += 1;
+        }
+        while (hi + 1) * n_q <= b {
+            hi += 1;
+        }
+        (lo, hi.min(k_q - 1), a > 0 && hi < k_q, r)
+    })
+}
+
 /// `tr(M_k S M_l S')` of one pair of points.
-#[allow(clippy::needless_range_loop)] // j and jl index both points' segments and the sums
 fn pair_trace(
     p: &Point,
     q: &Point,
@@ -228,103 +373,86 @@ fn pair_trace(
     let (kk, kl) = (p.segments, q.segments);
     // With weights shared by every segment, an entry's latch sum depends only on the offset
     // `a - c` of the two segments (the steps do not involve tau), and so does its sample sum
-    // when tau repeats with a period that divides both lengths: computed once per offset.
+    // when tau repeats with a period that divides both lengths.
     let shared = p.weights.len() == 1 && q.weights.len() == 1;
     let tau_aligned = period.is_some_and(|k| p.n.is_multiple_of(k) && q.n.is_multiple_of(k));
-    let mut arw_at = vec![
-        f64::NAN;
-        if shared && tau_aligned {
-            p.n + q.n + 1
-        } else {
-            0
-        }
-    ];
-    let mut latch_at = vec![f64::NAN; if shared { p.n + q.n + 1 } else { 0 }];
-    let mut rows = vec![0.0; kk];
-    let mut cols = vec![0.0; kl];
-    let (mut frob, mut total) = (0.0, 0.0);
     let bias = match corr_time {
-        Some(tc) if noise.b2 > 0.0 => Some((noise.b2, 1.0 / tc)),
+        Some(_) if noise.b2 > 0.0 => Some(noise.b2),
         _ => None,
     };
-    // l-segments sharing a sample or a latch (latches a..=b) with segment j: from
-    // lo = (a - 1) / n_q to hi = b / n_q, kept by steps (no division per segment)
-    let (mut lo, mut hi) = (0usize, 0usize);
-    for j in 0..kk {
-        let (a, b) = (j * p.n, (j + 1) * p.n);
-        while (lo + 1) * q.n < a {
-            lo += 1;
-        }
-        while (hi + 1) * q.n <= b {
-            hi += 1;
-        }
-        for jl in lo..=hi.min(kl - 1) {
-            let (c, d) = (jl * q.n, (jl + 1) * q.n);
-            let offset = a + p.n - c; // (a - c) + n_p, in 0..=n_p + n_q
-            let mut white = 0.0;
-            // angle random walk over the shared samples
-            let (i0, i1) = (a.max(c), b.min(d));
-            if i0 < i1 && noise.sigma_r2 > 0.0 {
-                let sum = || {
-                    let (wp, wq) = (&p.w(j)[i0 - a..i1 - a], &q.w(jl)[i0 - c..i1 - c]);
-                    noise.sigma_r2 * dot3(wp, wq, &tau[i0..i1])
-                };
-                white += match arw_at.get_mut(offset) {
-                    Some(v) if v.is_nan() => {
-                        *v = sum();
-                        *v
-                    }
-                    Some(v) => *v,
-                    None => sum(),
-                };
-            }
-            // latch errors at the shared latches p = max(a, c) ..= min(b, d)
-            let (l0, l1) = (a.max(c), b.min(d));
-            if l0 <= l1 && noise.sigma_q2 > 0.0 {
-                let sum = || {
-                    let (sp, sq) = (&p.steps(j)[l0 - a..=l1 - a], &q.steps(jl)[l0 - c..=l1 - c]);
-                    noise.sigma_q2 * dot(sp, sq)
-                };
-                white += match latch_at.get_mut(offset) {
-                    Some(v) if v.is_nan() => {
-                        *v = sum();
-                        *v
-                    }
-                    Some(v) => *v,
-                    None => sum(),
-                };
-            }
-            let s = white * p.inv_w[j] * q.inv_w[jl];
-            if let (Some((b2, _)), Some([dp, _]), Some([dq, _])) = (bias, &p.decay, &q.decay) {
-                let sb = b2 * dp.between(j, dq, jl, p.mid[j], q.mid[jl]);
-                // the white part's cross term with the bias; the bias's own square below
-                frob += s * s + 2.0 * s * sb;
+    let mut entries = Entries {
+        p,
+        q,
+        tau,
+        noise,
+        bias,
+        arw_at: vec![
+            f64::NAN;
+            if shared && tau_aligned {
+                p.n + q.n + 1
             } else {
-                frob += s * s;
+                0
             }
-            rows[j] += s;
-            cols[jl] += s;
-            total += s;
+        ],
+        latch_at: vec![f64::NAN; if shared { p.n + q.n + 1 } else { 0 }],
+    };
+    let mut rows = vec![0.0; kk];
+    let mut cols = vec![0.0; kl];
+    let mut frob = 0.0;
+    // Then every segment's estimator and middle repeat too, so that a whole entry (with the
+    // bias) depends on the offset alone, and an interior segment's row of entries only on
+    // where it starts in the other point's segments, `a mod n_q`: each such class is summed
+    // once; the columns likewise, by `c mod n_p`.
+    let same = |v: &[f64]| v.iter().all(|&x| x == v[0]);
+    if shared && tau_aligned && same(&p.inv_w) && same(&q.inv_w) {
+        let mut by_offset: Vec<Option<(f64, f64)>> = vec![None; p.n + q.n + 1];
+        let mut at = |j: usize, jl: usize| {
+            *by_offset[j * p.n + p.n - jl * q.n].get_or_insert_with(|| entries.at(j, jl))
+        };
+        let mut row_class: Vec<Option<(f64, f64)>> = vec![None; q.n];
+        for (j, (lo, hi, interior, r)) in touching(p.n, kk, q.n, kl).enumerate() {
+            let mut sum = || {
+                (lo..=hi).fold((0.0, 0.0), |(f, rs), jl| {
+                    let (s, fs) = at(j, jl);
+                    (f + fs, rs + s)
+                })
+            };
+            let (f, rs) = if interior {
+                *row_class[r].get_or_insert_with(sum)
+            } else {
+                sum()
+            };
+            frob += f;
+            rows[j] = rs;
+        }
+        let mut col_class: Vec<Option<f64>> = vec![None; p.n];
+        for (jl, (lo, hi, interior, r)) in touching(q.n, kl, p.n, kk).enumerate() {
+            let mut sum = || (lo..=hi).map(|j| at(j, jl).0).sum::<f64>();
+            cols[jl] = if interior {
+                *col_class[r].get_or_insert_with(sum)
+            } else {
+                sum()
+            };
+        }
+    } else {
+        for (j, (lo, hi, _, _)) in touching(p.n, kk, q.n, kl).enumerate() {
+            for (i, col) in cols[lo..=hi].iter_mut().enumerate() {
+                let (s, fs) = entries.at(j, lo + i);
+                frob += fs;
+                rows[j] += s;
+                *col += s;
+            }
         }
     }
-    if let (Some((b2, _)), Some([p1, p2]), Some([q1, q2])) = (bias, &p.decay, &q.decay) {
+    if let (Some(b2), Some([p1, p2]), Some([q1, q2])) = (bias, &p.decay, &q.decay) {
         // the bias couples every pair: its sums over all of them in closed form
-        let sq = exp_sums(&p.mid, p2, &q.mid, q2);
-        frob += b2 * b2 * sq.iter().sum::<f64>();
-        let rb = exp_sums(&p.mid, p1, &q.mid, q1);
-        let cb = exp_sums(&q.mid, q1, &p.mid, p1);
-        for (r, x) in rows.iter_mut().zip(&rb) {
-            *r += b2 * x;
-        }
-        for (c, x) in cols.iter_mut().zip(&cb) {
-            *c += b2 * x;
-        }
-        total += b2 * rb.iter().sum::<f64>();
+        let square = bias_sums(&p.mid, p1, p2, &q.mid, q1, q2, b2, &mut rows, &mut cols);
+        frob += b2 * b2 * square;
     }
+    let (row_squares, total) = rows.iter().fold((0.0, 0.0), |(q, t), r| (q + r * r, t + r));
+    let col_squares: f64 = cols.iter().map(|c| c * c).sum();
     let (kkf, klf) = (kk as f64, kl as f64);
-    frob - rows.iter().map(|r| r * r).sum::<f64>() / klf
-        - cols.iter().map(|c| c * c).sum::<f64>() / kkf
-        + total * total / (kkf * klf)
+    frob - row_squares / klf - col_squares / kkf + total * total / (kkf * klf)
 }
 
 /// The covariance (row-major `P x P`) of the points of the variance curve of a record with
@@ -437,10 +565,9 @@ fn unit_covariance(
     if let Some(tc) = corr_time.filter(|_| noise.b2 > 0.0) {
         let (rate, span) = (1.0 / tc, 100.0 * tc);
         for p in &mut points {
-            p.decay = Some([
-                Decay::new(&p.mid, rate, span),
-                Decay::new(&p.mid, 2.0 * rate, span),
-            ]);
+            let decay = Decay::new(&p.mid, rate, span);
+            let doubled = decay.doubled();
+            p.decay = Some([decay, doubled]);
         }
     }
     let period = crate::curve::exact_period(tau_ref);
@@ -603,20 +730,77 @@ mod tests {
         }
     }
 
+    /// Summing an aligned record's rows and columns by class (a long record, so that most
+    /// segments are interior) gives the entry by entry sums.
     #[test]
-    fn exp_sums_equal_direct_sums() {
+    fn classes_equal_entry_sums() {
+        let tau: Vec<f64> = (0..3001).map(|i| [2.4, 2.55, 2.4, 2.55][i % 4]).collect();
+        let mut cum = vec![0.0];
+        for t in &tau {
+            cum.push(cum[cum.len() - 1] + t);
+        }
+        let noise = Noise::new(0.7, 0.3, 1.9).unwrap();
+        let ns = [6usize, 10, 14, 40, 44];
+        for method in [
+            CurveMethod::Mean,
+            CurveMethod::MovingAverage(vec![3; ns.len()]),
+        ] {
+            for tc in [None, Some(300.0)] {
+                let mut points: Vec<Point> = ns
+                    .iter()
+                    .map(|&n| point(&tau, &cum, n, tau.len() / n, &method, 3).unwrap())
+                    .collect();
+                if let Some(tc) = tc {
+                    for p in &mut points {
+                        let decay = Decay::new(&p.mid, 1.0 / tc, 100.0 * tc);
+                        let doubled = decay.doubled();
+                        p.decay = Some([decay, doubled]);
+                    }
+                }
+                for p in &points {
+                    for q in &points {
+                        let fast = pair_trace(p, q, &tau, Some(2), &noise, tc);
+                        let slow = pair_trace(p, q, &tau, None, &noise, tc);
+                        assert!(
+                            (fast - slow).abs() <= 1e-11 * slow.abs(),
+                            "{method:?} {} {}: {fast} vs {slow}",
+                            p.n,
+                            q.n
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bias_sums_equal_direct_sums() {
         let x = [0.5, 1.5, 4.0, 9.0];
-        let y = [0.0, 1.0, 1.5, 7.0, 20.0];
+        let y = [0.0, 1.0, 1.5, 7.0, 20.0]; // one tie with x
+        let b2 = 0.3;
         // blocks shorter than, about and longer than the gaps; one far beyond the float range
         for span in [0.3, 2.0, 100.0 / 0.7] {
             let (dx, dy) = (Decay::new(&x, 0.7, span), Decay::new(&y, 0.7, span));
-            for (j, got) in exp_sums(&x, &dx, &y, &dy).iter().enumerate() {
-                let want: f64 = y.iter().map(|v| (-0.7 * (x[j] - v).abs()).exp()).sum();
+            let (dx2, dy2) = (dx.doubled(), dy.doubled());
+            let (mut rows, mut cols) = (vec![1.0; x.len()], vec![2.0; y.len()]);
+            let square = bias_sums(&x, &dx, &dx2, &y, &dy, &dy2, b2, &mut rows, &mut cols);
+            let e = |a: f64, u: f64, v: f64| (-a * (u - v).abs()).exp();
+            for (j, got) in rows.iter().enumerate() {
+                let want = 1.0 + b2 * y.iter().map(|&v| e(0.7, x[j], v)).sum::<f64>();
                 assert!((got - want).abs() < 1e-12 * want, "{got} vs {want}");
             }
+            for (l, got) in cols.iter().enumerate() {
+                let want = 2.0 + b2 * x.iter().map(|&u| e(0.7, u, y[l])).sum::<f64>();
+                assert!((got - want).abs() < 1e-12 * want, "{got} vs {want}");
+            }
+            let want: f64 = x
+                .iter()
+                .flat_map(|&u| y.iter().map(move |&v| e(1.4, u, v)))
+                .sum();
+            assert!((square - want).abs() < 1e-12 * want, "{square} vs {want}");
             for (j, &xj) in x.iter().enumerate() {
                 for (l, &yl) in y.iter().enumerate() {
-                    let want = (-0.7 * (xj - yl).abs()).exp();
+                    let want = e(0.7, xj, yl);
                     let got = dx.between(j, &dy, l, xj, yl);
                     assert!((got - want).abs() <= 1e-13 * want, "{got} vs {want}");
                 }
@@ -624,9 +808,12 @@ mod tests {
         }
         let (x, y) = ([0.0, 5000.0], [1.0, 4999.0]);
         let (dx, dy) = (Decay::new(&x, 1.0, 100.0), Decay::new(&y, 1.0, 100.0));
-        let got = exp_sums(&x, &dx, &y, &dy);
-        for (g, w) in got.iter().zip([(-1.0f64).exp(), (-1.0f64).exp()]) {
-            assert!((g - w).abs() < 1e-13, "{g} vs {w}");
+        let (dx2, dy2) = (Decay::new(&x, 2.0, 100.0), Decay::new(&y, 2.0, 100.0));
+        let (mut rows, mut cols) = (vec![0.0; 2], vec![0.0; 2]);
+        let square = bias_sums(&x, &dx, &dx2, &y, &dy, &dy2, 1.0, &mut rows, &mut cols);
+        for g in rows.iter().chain(&cols) {
+            assert!((g - (-1.0f64).exp()).abs() < 1e-13, "{g}");
         }
+        assert!((square - 2.0 * (-2.0f64).exp()).abs() < 1e-13, "{square}");
     }
 }
