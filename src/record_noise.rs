@@ -81,7 +81,7 @@ impl Pass {
 
 /// Values of `rho` one pass evaluates together: independent division chains side by side
 /// (the pass is bound by the latency of its one division a sample, not by throughput).
-const LANES: usize = 4;
+const LANES: usize = 8;
 
 /// One forward pass of the LDL' factorisation of `V0(rho)` over every block (blocks are
 /// independent: a left-out row between them means they share no latch), or None where
@@ -91,15 +91,21 @@ fn pass(blocks: &[Block<'_>], tbar: f64, rho: f64, cancel: &Cancel) -> Result<Op
     Ok(out)
 }
 
-/// `pass` at `LANES` values of `rho` at once (each lane's numbers exactly those of its own
-/// pass). (An AVX2 build of it measured slower here: the loop is bound by the divisions.)
-fn passes(
+simd_dispatch! {
+    /// `pass` at `LANES` values of `rho` at once (each lane's numbers exactly those of its
+    /// own pass), on the widest vectors the CPU has.
+    fn passes(blocks: &[Block<'_>], tbar: f64, rho: [f64; LANES], cancel: &Cancel) -> Result<[Option<Pass>; LANES]> = passes_generic
+}
+
+#[inline(always)]
+fn passes_generic(
     blocks: &[Block<'_>],
     tbar: f64,
     rho: [f64; LANES],
     cancel: &Cancel,
 ) -> Result<[Option<Pass>; LANES]> {
     let off = rho.map(|r| -0.5 * r);
+    let off2 = off.map(|o| o * o);
     let scale = rho.map(|r| (1.0 - r) / tbar);
     let (mut ttv, mut tdv, mut ddv) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
     let mut log_det = [0.0; LANES];
@@ -109,40 +115,42 @@ fn passes(
     let mut n = 0;
     for b in blocks {
         cancel.check()?;
-        // pivots p_i = diag_i - off^2 / p_{i-1}, multipliers l_i = off / p_{i-1}: one
-        // division a sample (1 / p_i), the latency chain of the pass
+        // The pivots p_i = diag_i - off^2 / p_(i-1) as ratios D_i / D_(i-1) of the leading
+        // minors, D_i = diag_i D_(i-1) - off^2 D_(i-2): the minors' recursion has no
+        // division in its latency chain (the pivots' had one a sample), and ln|V0| is
+        // ln D_n, its exponent taken out every 32 samples. Multipliers l_i = off / p_(i-1).
         let (mut inv_prev, mut zt, mut zd) = ([0.0f64; LANES], [0.0f64; LANES], [0.0f64; LANES]);
-        // ln|V0| as the exponent sums of a running product, its exponent taken out every 32
-        // pivots (a log per sample would cost more than the pass)
-        let mut product = [1.0f64; LANES];
+        let (mut minor, mut minor_prev) = ([1.0f64; LANES], [0.0f64; LANES]);
         for (d32, t32) in b.d.chunks(32).zip(b.t.chunks(32)) {
             for (&d, &t) in d32.iter().zip(t32) {
                 for k in 0..LANES {
                     let l = off[k] * inv_prev[k];
-                    let p = scale[k] * t + rho[k] - off[k] * l;
-                    // a pivot <= 0 (or NaN) ends the lane: not positive definite
-                    ok[k] = if p > 0.0 { ok[k] } else { 0.0 };
-                    let inv = 1.0 / p;
+                    let next = (scale[k] * t + rho[k]) * minor[k] - off2[k] * minor_prev[k];
+                    // a minor <= 0 (or NaN) ends the lane: not positive definite
+                    ok[k] = if next > 0.0 { ok[k] } else { 0.0 };
+                    let inv = minor[k] / next;
                     zt[k] = t - l * zt[k];
                     zd[k] = d - l * zd[k];
                     ttv[k] += zt[k] * zt[k] * inv;
                     tdv[k] += zt[k] * zd[k] * inv;
                     ddv[k] += zd[k] * zd[k] * inv;
-                    product[k] *= p;
+                    minor_prev[k] = minor[k];
+                    minor[k] = next;
                     inv_prev[k] = inv;
                 }
             }
             for k in 0..LANES {
-                let e = exponent(product[k]);
+                let e = exponent(minor[k]);
                 log_det[k] += e as f64 * std::f64::consts::LN_2;
-                product[k] = ldexp(product[k], -e);
+                minor[k] = ldexp(minor[k], -e);
+                minor_prev[k] = ldexp(minor_prev[k], -e);
             }
             if ok.iter().all(|&x| x == 0.0) {
                 return Ok([None; LANES]);
             }
         }
         for k in 0..LANES {
-            log_det[k] += product[k].ln();
+            log_det[k] += minor[k].ln();
         }
         n += b.d.len();
     }
@@ -197,7 +205,7 @@ fn profile(blocks: &[Block<'_>], tbar: f64, lambdas: &[f64], cancel: &Cancel) ->
 }
 
 /// Interior points of each step of the section search: two passes of `LANES`, so that the
-/// bracket shrinks to 2 / 9 a step.
+/// bracket shrinks to 2 / 17 a step.
 const SECTION_POINTS: usize = 2 * LANES;
 
 /// The `rho` of the largest restricted likelihood: a grid in `lambda`, then a section
@@ -566,8 +574,22 @@ pub fn record_noise(
         exponent(d_max).max(-1000),
         shift_for(t_max).max(exponent(t_max)),
     );
-    let d: Vec<f64> = dtheta.iter().map(|&v| ldexp(v, -sa)).collect();
     let t: Vec<f64> = tau.iter().map(|&v| ldexp(v, -sb)).collect();
+    // less the mean rate of the segments (the restricted likelihood does not change: `P tau
+    // = 0`), so that `Q = d' P d` is not the small difference of two large sums (in a
+    // record whose rate dwarfs its noise, their rounding made the profile jitter)
+    let (sum_d, sum_t) = segments.iter().fold((0.0, 0.0), |(sd, st), &(a, b)| {
+        (
+            sd + dtheta[a..b].iter().map(|&v| ldexp(v, -sa)).sum::<f64>(),
+            st + t[a..b].iter().sum::<f64>(),
+        )
+    });
+    let level = sum_d / sum_t;
+    let d: Vec<f64> = dtheta
+        .iter()
+        .zip(&t)
+        .map(|(&v, &ts)| ldexp(v, -sa) - level * ts)
+        .collect();
     let blocks: Vec<Block<'_>> = segments
         .iter()
         .map(|&(a, b)| Block {
@@ -589,7 +611,9 @@ pub fn record_noise(
     })?;
     let dof = n - 1;
     let q = whole.q();
-    if q.is_nan() || q <= 1e-26 * whole.ddv {
+    // against `d' V0^-1 d` of the increments before the mean rate came off
+    let ddv_raw = whole.ddv + level * (2.0 * whole.tdv + level * whole.ttv);
+    if q.is_nan() || q <= 1e-26 * ddv_raw {
         return Err(Error::invalid(
             "dtheta",
             "the record has no noise: its increments are exactly proportional to tau, so no \
@@ -631,7 +655,7 @@ pub fn record_noise(
         cov,
         dof,
         fit_samples: fit.iter().map(|b| b.d.len()).sum(),
-        rate: ldexp(whole.tdv / whole.ttv, sa - sb),
+        rate: ldexp(level + whole.tdv / whole.ttv, sa - sb),
         rho,
     })
 }
