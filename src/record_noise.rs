@@ -718,6 +718,44 @@ mod tests {
         }
     }
 
+    /// A rate that dwarfs the noise changes neither the noise nor anything but the rate (the
+    /// pass runs on the increments less their mean rate; before, the rounding of the large
+    /// sums moved sigma_r2 by 0.3 % in the paper's record).
+    #[test]
+    fn a_large_rate_leaves_the_noise_unchanged() {
+        let n = 6000;
+        let t: Vec<f64> = (0..n).map(|i| [2.4, 2.55][i % 2]).collect();
+        // a fixed pseudo-random walk: white rate noise and latch errors that telescope
+        let mut state = 12345u64;
+        let mut u = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let latch: Vec<f64> = (0..=n).map(|_| 0.02 * u()).collect();
+        let e: Vec<f64> = (0..n)
+            .map(|i| 0.01 * u() * t[i].sqrt() + latch[i + 1] - latch[i])
+            .collect();
+        let c = Cancel::new();
+        let fit = |rate: f64| {
+            let d: Vec<f64> = e.iter().zip(&t).map(|(e, t)| rate * t + e).collect();
+            record_noise(&d, &t, &[(0, n)], &c).unwrap()
+        };
+        let (small, large) = (fit(0.0), fit(1e4));
+        for (a, b) in [
+            (small.sigma_r2, large.sigma_r2),
+            (small.sigma_q2, large.sigma_q2),
+        ] {
+            assert!((a - b).abs() <= 1e-6 * a.abs(), "{a} vs {b}");
+        }
+        assert!(
+            (large.rate - 1e4 - small.rate).abs() <= 1e-9,
+            "{}",
+            large.rate
+        );
+    }
+
     #[test]
     fn bad_input_is_refused() {
         let d = vec![1.0; 10];
