@@ -178,8 +178,7 @@ fn blue_weights<'py>(
     let tau = tau.as_array();
     let tau = tau
         .as_slice()
-        .map(<[f64]>::to_vec)
-        .unwrap_or_else(|| tau.to_vec());
+        .map_or_else(|| Cow::Owned(tau.to_vec()), Cow::Borrowed);
     let w = py.detach(|| theory::blue_weights(&tau, &noise))?;
     Ok(w.into_pyarray(py))
 }

@@ -357,23 +357,33 @@ pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
     let tau_exp = exponent(max_of(tau));
     let (r, q) = relative_noise(noise, tau_exp);
     let tau = &scaled(tau, tau_exp)[..];
-    let mut pivot = Vec::with_capacity(n); // u_i
-    let mut y = Vec::with_capacity(n);
-    let mut excess = r * tau[0] + q;
-    for (i, &t) in tau.iter().enumerate() {
-        if i > 0 {
-            excess = r * t + q * excess / (q + excess);
+    // The pivots u_i = q + excess_i, excess_i = r tau_i + q excess_(i-1) / (q + excess_(i-1)),
+    // i.e. u_i = r tau_i + 2 q - q^2 / u_(i-1), as ratios D_i / D_(i-1) of the leading minors
+    // D_i = (r tau_i + 2 q) D_(i-1) - q^2 D_(i-2): no division in the recursion's latency
+    // chain (the pivots' own had two a sample); the minors rescaled by a power of two every
+    // 8 samples (pivots of 1e-30 stay inside the float range). y_i = (tau_i + q y_(i-1)) / u_i, then back, w_i = y_i + q w_(i+1) / u_i.
+    let (mut inv_pivot, mut y) = (vec![0.0; n], vec![0.0; n]);
+    let (mut minor, mut minor_prev, mut prev) = (1.0f64, 0.0f64, 0.0f64);
+    let q2 = q * q;
+    for (i, ((&t, yi), inv_i)) in tau.iter().zip(&mut y).zip(&mut inv_pivot).enumerate() {
+        let next = (r * t + 2.0 * q) * minor - q2 * minor_prev;
+        let inv = minor / next;
+        prev = (t + q * prev) * inv;
+        *yi = prev;
+        *inv_i = inv;
+        minor_prev = minor;
+        minor = next;
+        if i % 8 == 7 {
+            let e = exponent(minor);
+            minor = ldexp(minor, -e);
+            minor_prev = ldexp(minor_prev, -e);
         }
-        let u = q + excess;
-        let prev = if i > 0 { y[i - 1] } else { 0.0 };
-        y.push((t + q * prev) / u);
-        pivot.push(u);
     }
     let mut w = y;
     for i in (0..n - 1).rev() {
-        w[i] += q / pivot[i] * w[i + 1];
+        w[i] += q * inv_pivot[i] * w[i + 1];
     }
-    let mean = w.iter().sum::<f64>() / n as f64;
+    let mean = crate::estimate::lane_sum(&w) / n as f64;
     for v in w.iter_mut() {
         *v /= mean;
     }
