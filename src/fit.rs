@@ -34,7 +34,7 @@ pub fn nnls(design: &[Vec<f64>], y: &[f64], sigma: &[f64], absolute_sigma: bool)
     check_positive("sigma", sigma)?;
     let unit = UnitScale::of(design, y);
     let sigma: Vec<f64> = sigma.iter().map(|&s| ldexp(s, -unit.y_exp)).collect();
-    let fit = nnls_unit(&unit.design, &unit.y, &sigma, absolute_sigma)?;
+    let fit = nnls_unit(&unit.design, &unit.y, &sigma, absolute_sigma, None)?;
     unit.restore(fit)
 }
 
@@ -122,7 +122,13 @@ fn check_shapes(design: &[Vec<f64>], y: &[f64], sigma: &[f64]) -> Result<()> {
 }
 
 /// `nnls` on a problem already at unit scale.
-fn nnls_unit(design: &[Vec<f64>], y: &[f64], sigma: &[f64], absolute_sigma: bool) -> Result<Fit> {
+fn nnls_unit(
+    design: &[Vec<f64>],
+    y: &[f64],
+    sigma: &[f64],
+    absolute_sigma: bool,
+    support: Option<&[bool]>,
+) -> Result<Fit> {
     let (rows, p) = (design.len(), design.first().map_or(0, Vec::len));
     let a = DMatrix::from_fn(rows, p, |i, j| design[i][j] / sigma[i]);
     let b = DVector::from_fn(rows, |i, _| y[i] / sigma[i]);
@@ -134,7 +140,38 @@ fn nnls_unit(design: &[Vec<f64>], y: &[f64], sigma: &[f64], absolute_sigma: bool
     }
     let norms: Vec<f64> = (0..p).map(|j| a.column(j).norm()).collect();
     let mut best: Option<(Vec<f64>, f64)> = None;
-    for mask in 0u32..(1 << p) {
+    // A support to try first (the previous step's of a reweighted fit): when its
+    // least-squares solution is non-negative and no left-out coefficient could lower the
+    // residual (the Karush-Kuhn-Tucker conditions, with the columns at unit norm), it is the
+    // convex problem's minimum, which the search over every support below would find.
+    if let Some(support) = support.filter(|s| s.len() == p) {
+        let free: Vec<usize> = (0..p).filter(|&j| support[j] && norms[j] > 0.0).collect();
+        let mut c = vec![0.0; p];
+        let solved = free.is_empty() || {
+            let sub = DMatrix::from_fn(rows, free.len(), |i, k| a[(i, free[k])] / norms[free[k]]);
+            match sub.svd(true, true).solve(&b, 1e-13) {
+                Ok(x) if x.iter().all(|v| v.is_finite() && *v > 0.0) => {
+                    for (k, &j) in free.iter().enumerate() {
+                        c[j] = x[k] / norms[j];
+                    }
+                    true
+                }
+                _ => false,
+            }
+        };
+        if solved {
+            let r = &b - &a * DVector::from_column_slice(&c);
+            let tol = 1e-12 * b.norm();
+            let optimal = (0..p).all(|j| {
+                free.contains(&j) || norms[j] == 0.0 || a.column(j).dot(&r) / norms[j] <= tol
+            });
+            if optimal {
+                best = Some((c, r.norm_squared()));
+            }
+        }
+    }
+    let masks = if best.is_some() { 0 } else { 1u32 << p };
+    for mask in 0..masks {
         let free: Vec<usize> = (0..p)
             .filter(|&j| mask & (1 << j) != 0 && norms[j] > 0.0)
             .collect();
@@ -245,7 +282,16 @@ fn fit_variances_unit(
         let sigma: Vec<f64> = (0..variance.len())
             .map(|i| model[i].max(1e-3 * variance[i]) * rel(i))
             .collect();
-        let next = nnls_unit(design, variance, &sigma, segments.is_some())?;
+        let support: Option<Vec<bool>> = fit
+            .as_ref()
+            .map(|f: &Fit| f.coef.iter().map(|&c| c > 0.0).collect());
+        let next = nnls_unit(
+            design,
+            variance,
+            &sigma,
+            segments.is_some(),
+            support.as_deref(),
+        )?;
         let new_model: Vec<f64> = design
             .iter()
             .map(|row| row.iter().zip(&next.coef).map(|(x, c)| x * c).sum())
@@ -276,6 +322,50 @@ pub fn eq5_design(t: &[f64]) -> Result<Vec<Vec<f64>>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A support tried first, right or wrong, gives the minimum the search over every
+    /// support gives (a wrong one fails its optimality check and the search runs).
+    #[test]
+    fn a_hinted_support_gives_the_full_search_minimum() {
+        let mut state = 3u64;
+        let mut u = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for case in 0..200 {
+            let (rows, p) = (6 + case % 9, 1 + case % 5);
+            let design: Vec<Vec<f64>> = (0..rows)
+                .map(|i| {
+                    (0..p)
+                        .map(|j| (1.0 + i as f64).powi(-j) * (0.5 + u()))
+                        .collect()
+                })
+                .collect();
+            // some true coefficients zero, so that supports differ
+            let truth: Vec<f64> = (0..p).map(|_| if u() < 0.4 { 0.0 } else { u() }).collect();
+            let y: Vec<f64> = design
+                .iter()
+                .map(|r| {
+                    r.iter().zip(&truth).map(|(a, c)| a * c).sum::<f64>() * (0.8 + 0.4 * u()) + 1e-3
+                })
+                .collect();
+            let sigma: Vec<f64> = y.iter().map(|v| v * (0.5 + u())).collect();
+            let full = nnls_unit(&design, &y, &sigma, true, None).unwrap();
+            for mask in 0u32..(1 << p) {
+                let hint: Vec<bool> = (0..p).map(|j| mask & (1 << j) != 0).collect();
+                let got = nnls_unit(&design, &y, &sigma, true, Some(&hint)).unwrap();
+                for (a, b) in got.coef.iter().zip(&full.coef) {
+                    assert!(
+                        (a - b).abs() <= 1e-9 * b.abs().max(1e-12),
+                        "case {case}: {a} vs {b}"
+                    );
+                }
+                assert!((got.chi2 - full.chi2).abs() <= 1e-9 * full.chi2.max(1e-300));
+            }
+        }
+    }
 
     #[test]
     fn recovers_an_exact_curve() {

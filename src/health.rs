@@ -52,26 +52,58 @@ pub struct SpikeScan {
     pub median: f64,
 }
 
+/// The order key of a float: integers that order as `f64::total_cmp` orders the floats (an
+/// integer compare a step of the selection instead of two conversions).
+fn order_key(v: f64) -> i64 {
+    let bits = v.to_bits() as i64;
+    bits ^ ((((bits >> 63) as u64) >> 1) as i64)
+}
+
+fn from_key(k: i64) -> f64 {
+    f64::from_bits((k ^ ((((k >> 63) as u64) >> 1) as i64)) as u64)
+}
+
+/// The 2 %, 50 % and 98 % quantiles (linear between order statistics) of a non-empty
+/// sample: the median selected first, then each tail quantile within its own side of it.
+fn quantiles(sample: &[f64]) -> (f64, f64, f64) {
+    let mut keys: Vec<i64> = sample.iter().map(|&v| order_key(v)).collect();
+    let last = keys.len() - 1;
+    let rank = |p: f64| {
+        let pos = p * last as f64;
+        (pos.floor() as usize, pos - pos.floor())
+    };
+    // order statistic `r` of the whole, selected within `keys[from..to]`, which holds ranks
+    // from..to (those above `to` all at or above them), interpolated by `frac` to the next
+    let at = |keys: &mut [i64], from: usize, to: usize, (r, frac): (usize, f64)| -> f64 {
+        let (part, beyond) = keys.split_at_mut(to);
+        let (_, &mut k, right) = part[from..].select_nth_unstable(r - from);
+        let v = from_key(k);
+        if r == last {
+            return v;
+        }
+        let next = right
+            .iter()
+            .copied()
+            .min()
+            .or_else(|| beyond.iter().copied().min())
+            .map_or(v, from_key);
+        v + frac * (next - v)
+    };
+    let m = rank(0.5);
+    let mid = at(&mut keys, 0, last + 1, m);
+    // after the median's selection the ranks below it sit left of it, those above right
+    let lo = at(&mut keys, 0, m.0 + 1, rank(0.02));
+    let hi = at(&mut keys, m.0, last + 1, rank(0.98));
+    (lo, mid, hi)
+}
+
 /// The median and the standard deviation of the central 96 % of `sample` (the quantiles
 /// numpy's default, linear; found by selection, O(len), not by a sort).
-fn centre(mut sample: Vec<f64>) -> (f64, f64) {
+fn centre(sample: Vec<f64>) -> (f64, f64) {
     if sample.is_empty() {
         return (0.0, 0.0);
     }
-    let last = sample.len() - 1;
-    let mut q = |p: f64| {
-        let pos = p * last as f64;
-        let (lo, frac) = (pos.floor() as usize, pos - pos.floor());
-        let (_, &mut at, right) = sample.select_nth_unstable_by(lo, |a, b| a.total_cmp(b));
-        // the next order statistic: the least of those above
-        let next = right.iter().copied().fold(f64::INFINITY, f64::min);
-        if lo < last {
-            at + frac * (next - at)
-        } else {
-            at
-        }
-    };
-    let (lo, mid, hi) = (q(0.02), q(0.5), q(0.98));
+    let (lo, mid, hi) = quantiles(&sample);
     let (mut count, mut sum) = (0usize, 0.0);
     for &v in sample.iter().filter(|&&v| v >= lo && v <= hi) {
         count += 1;
@@ -204,6 +236,36 @@ pub fn spike_scan(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The quantiles by selection equal those of a sort (numpy's linear rule), ties and
+    /// signed zeros included, at every small size.
+    #[test]
+    fn quantiles_equal_the_sorted_ones() {
+        let mut state = 7u64;
+        for n in 1..200usize {
+            let v: Vec<f64> = (0..n)
+                .map(|_| {
+                    state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+                    match state >> 61 {
+                        0 => 0.0,
+                        1 => -0.0,
+                        2 => 1.5,
+                        _ => (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5,
+                    }
+                })
+                .collect();
+            let mut sorted = v.clone();
+            sorted.sort_by(|a, b| a.total_cmp(b));
+            let q = |p: f64| {
+                let pos = p * (n - 1) as f64;
+                let lo = pos.floor() as usize;
+                let hi = (lo + 1).min(n - 1);
+                sorted[lo] + (pos - pos.floor()) * (sorted[hi] - sorted[lo])
+            };
+            let (lo, mid, hi) = quantiles(&v);
+            assert_eq!((lo, mid, hi), (q(0.02), q(0.5), q(0.98)), "n = {n}");
+        }
+    }
 
     #[test]
     fn the_moving_level_is_the_window_mean() {
