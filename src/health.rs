@@ -99,11 +99,11 @@ fn quantiles(sample: &[f64]) -> (f64, f64, f64) {
 
 /// The median and the standard deviation of the central 96 % of `sample` (the quantiles
 /// numpy's default, linear; found by selection, O(len), not by a sort).
-fn centre(sample: Vec<f64>) -> (f64, f64) {
+fn centre(sample: &[f64]) -> (f64, f64) {
     if sample.is_empty() {
         return (0.0, 0.0);
     }
-    let (lo, mid, hi) = quantiles(&sample);
+    let (lo, mid, hi) = quantiles(sample);
     let (mut count, mut sum) = (0usize, 0.0);
     for &v in sample.iter().filter(|&&v| v >= lo && v <= hi) {
         count += 1;
@@ -119,10 +119,13 @@ fn centre(sample: Vec<f64>) -> (f64, f64) {
     (mid, var.sqrt())
 }
 
-/// Every `step`-th value, `step` so that at most `limit` are taken.
-fn every(values: impl ExactSizeIterator<Item = f64>, limit: usize) -> Vec<f64> {
-    let step = (values.len() / limit).max(1);
-    values.step_by(step).collect()
+/// Every `step`-th value, `step = max(1, len / limit)` (so fewer than `2 limit` are taken),
+/// borrowed when that is every value.
+fn every(values: &[f64], limit: usize) -> std::borrow::Cow<'_, [f64]> {
+    match (values.len() / limit).max(1) {
+        1 => std::borrow::Cow::Borrowed(values),
+        step => values.iter().step_by(step).copied().collect(),
+    }
 }
 
 /// The spike test's scan (see `health._spikes` for the test): the rates `dtheta / tau` at
@@ -143,24 +146,19 @@ pub fn spike_scan(
     if tau.len() != n || n == 0 {
         return Err(Error::invalid("tau", "needs one interval per dtheta"));
     }
-    // the rates at unit scale, made from dtheta and tau where needed (one array, no others:
-    // at 1e7 samples every array costs its page faults)
-    let top = dtheta
-        .iter()
-        .zip(tau)
-        .fold(0.0f64, |m, (d, t)| m.max((d / t).abs()));
+    // the rates at unit scale, one division a sample, in the one array that becomes x (no
+    // others: at 1e7 samples every array costs its page faults)
+    let mut x: Vec<f64> = dtheta.iter().zip(tau).map(|(d, t)| d / t).collect();
+    let top = x.iter().fold(0.0f64, |m, r| m.max(r.abs()));
     if !top.is_finite() {
         return Err(Error::invalid("dtheta", "rates beyond the float range"));
     }
-    let unit = if top > 0.0 {
-        ldexp(1.0, -exponent(top))
-    } else {
-        1.0
-    };
-    let rate = |i: usize| dtheta[i] / tau[i] * unit;
-    let mut x: Vec<f64> = Vec::with_capacity(n);
+    if top > 0.0 {
+        let unit = ldexp(1.0, -exponent(top));
+        x.iter_mut().for_each(|r| *r *= unit);
+    }
     if n >= 4 * window {
-        let (mid, spread) = centre(every((0..n).map(rate), sample));
+        let (mid, spread) = centre(&every(&x, sample));
         let clip = |v: f64| {
             if spread > 0.0 {
                 v.clamp(mid - 4.0 * spread, mid + 4.0 * spread)
@@ -169,20 +167,24 @@ pub fn spike_scan(
             }
         };
         // x_i = rate_i less the mean of the clipped rates over [i - h, i + h], the window
-        // held inside the record at its ends: a running sum over a window sliding by one
+        // held inside the record at its ends: a running sum over a window sliding by one,
+        // its clipped rates kept in a ring (x is overwritten behind the window)
         let h = window / 2;
-        let mut sum: f64 = (0..window).map(|j| clip(rate(j))).sum();
+        let mut ring: Vec<f64> = x[..window].iter().map(|&v| clip(v)).collect();
+        let mut sum: f64 = ring.iter().sum();
         let mut start = 0usize;
         for i in 0..n {
             let want = i.saturating_sub(h).min(n - window);
             while start < want {
-                sum += clip(rate(start + window)) - clip(rate(start));
+                let entering = clip(x[start + window]);
+                let slot = &mut ring[start % window];
+                sum += entering - *slot;
+                *slot = entering;
                 start += 1;
             }
-            x.push(rate(i) - sum / window as f64);
+            x[i] -= sum / window as f64;
         }
     } else {
-        x.extend((0..n).map(rate));
         let mean = x.iter().sum::<f64>() / n as f64;
         x.iter_mut().for_each(|v| *v -= mean);
     }
@@ -199,7 +201,8 @@ pub fn spike_scan(
             if members.len() < 50 {
                 continue;
             }
-            let (_, spread) = centre(every(members.iter().map(|&i| x[i]), sample));
+            let values: Vec<f64> = members.iter().map(|&i| x[i]).collect();
+            let (_, spread) = centre(&every(&values, sample));
             if spread > 0.0 {
                 for &i in &members {
                     x[i] /= spread;
@@ -207,7 +210,7 @@ pub fn spike_scan(
             }
         }
     }
-    let (median, _) = centre(every(x.iter().copied(), sample));
+    let (median, _) = centre(&every(&x, sample));
     let (mut total, mut squares) = (0.0, 0.0);
     // the `count` largest |x - median|: a min-heap of the best so far
     let mut heap: BinaryHeap<Reverse<(u64, usize)>> = BinaryHeap::with_capacity(count + 1);

@@ -323,8 +323,8 @@ def _esd_limits(n: int, r: int, alpha: float) -> FloatArray:
     return out
 
 
-#: Robust centres and spreads (and the period) are read off at most this many evenly spaced
-#: samples: scales, not test statistics.
+#: Robust centres and spreads (and the period) are read off about this many evenly spaced
+#: samples (every k-th, k = max(1, n // this): fewer than twice it): scales, not test statistics.
 _CENTRE_SAMPLES = 1 << 16
 
 
