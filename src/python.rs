@@ -1014,6 +1014,17 @@ fn t_ppf(p: f64, nu: f64) -> PyResult<f64> {
     Ok(crate::quantile::t_ppf(p, nu)?)
 }
 
+/// Student's t quantiles of pairs `(p_i, nu_i)`, spread over the threads (each the number
+/// `t_ppf` gives).
+#[pyfunction]
+fn t_ppf_many(py: Python<'_>, p: Vec<f64>, nu: Vec<f64>) -> PyResult<Vec<f64>> {
+    if p.len() != nu.len() {
+        return Err(Error::invalid("nu", "needs one value per p").into());
+    }
+    let out = py.detach(|| crate::par::map(p.len(), |i| crate::quantile::t_ppf(p[i], nu[i])));
+    Ok(out.into_iter().collect::<crate::error::Result<_>>()?)
+}
+
 /// The REML noise of a record made of clean `segments` (docs/theory.md, "The noise of one
 /// record"): a dict of sigma_r2, sigma_q2, cov (2 x 2 or None), dof, fit_samples, rate, rho.
 #[pyfunction]
@@ -1103,6 +1114,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(f_sf, m)?)?;
     m.add_function(wrap_pyfunction!(gap_variances, m)?)?;
     m.add_function(wrap_pyfunction!(t_ppf, m)?)?;
+    m.add_function(wrap_pyfunction!(t_ppf_many, m)?)?;
     m.add_function(wrap_pyfunction!(curve_covariance, m)?)?;
     m.add_function(wrap_pyfunction!(record_noise, m)?)?;
     m.add_function(wrap_pyfunction!(bootstrap_fits, m)?)?;

@@ -260,6 +260,21 @@ def test_noise_bad_input(call, word):
         rbrlg.fit_noise((1, 2, 3))
 
 
+def test_t_quantiles_in_parallel_are_the_single_ones():
+    from rbrlg._stats import t_ppf, t_ppf_many
+
+    # the spike test's critical values: far tails at many degrees of freedom, and ordinary ones
+    m = np.arange(12000, 11900, -1.0)
+    p = np.concatenate([1 - 1e-5 / (2 * m), [0.025, 0.5, 0.975]])
+    nu = np.concatenate([m - 2, [1.0, 3.0, math.inf]])
+    got = t_ppf_many(p, nu)
+    assert got.tolist() == [t_ppf(a, b) for a, b in zip(p, nu)]
+    with pytest.raises(ValueError, match="nu"):
+        t_ppf_many([0.5, 0.6], [3.0])
+    with pytest.raises(ValueError, match="p"):
+        t_ppf_many([0.5, 1.5], [3.0, 3.0])
+
+
 def test_chi2_and_t_quantiles_match_scipy():
     stats = pytest.importorskip("scipy.stats")
     from rbrlg._stats import chi2_ppf, t_ppf

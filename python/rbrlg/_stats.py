@@ -5,8 +5,14 @@ from __future__ import annotations
 
 import math
 from statistics import NormalDist
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from . import _rbrlg
+
+if TYPE_CHECKING:
+    from ._typing import ArrayLike, FloatArray
 
 
 #: One-sided 95 % normal quantile, for the upper limit of an unresolved coefficient.
@@ -34,3 +40,9 @@ def t_ppf(p: float, nu: float) -> float:
     """Student's t quantile with ``nu > 0`` degrees of freedom (``math.inf``: the normal),
     to relative 1e-9 (the regularised incomplete beta function inverted, in Rust)."""
     return float(_rbrlg.t_ppf(float(p), float(nu)))
+
+
+def t_ppf_many(p: ArrayLike, nu: ArrayLike) -> FloatArray:
+    """:func:`t_ppf` of each pair ``(p_i, nu_i)`` (the same numbers), computed in parallel."""
+    pv, nv = np.asarray(p, dtype=float).ravel(), np.asarray(nu, dtype=float).ravel()
+    return np.asarray(_rbrlg.t_ppf_many(pv.tolist(), nv.tolist()), dtype=float)

@@ -312,14 +312,11 @@ def _poisson_tail(k: int, mean: float) -> float:
 
 def _esd_limits(n: int, r: int, alpha: float) -> FloatArray:
     """Rosner's (1983) critical values lambda_i, i = 1..r, of the generalised ESD test."""
-    from ._stats import t_ppf
+    from ._stats import t_ppf_many
 
-    out = np.empty(r)
-    for i in range(1, r + 1):
-        m = n - i + 1  # points left before the i-th removal
-        p = 1.0 - alpha / (2.0 * m)
-        tq = t_ppf(p, m - 2)
-        out[i - 1] = (m - 1) * tq / math.sqrt((m - 2 + tq * tq) * m)
+    m = n - np.arange(1, r + 1) + 1.0  # points left before the i-th removal
+    tq = t_ppf_many(1.0 - alpha / (2.0 * m), m - 2)
+    out: FloatArray = (m - 1) * tq / np.sqrt((m - 2 + tq * tq) * m)
     return out
 
 
