@@ -338,9 +338,9 @@ pub fn design_sums(w: &[f64], tau: &[f64]) -> (f64, f64, f64) {
 
 /// The best linear unbiased estimator's weights `w = Sigma^-1 tau`, with
 /// `Sigma = sigma_r2 diag(tau) + sigma_q2 D`, D = tridiag(-1, 2, -1) (docs/theory.md,
-/// "Estimators"), scaled to mean 1. The tridiagonal elimination is written in the excess `e_i = u_i - q` of each
-/// pivot, so every step adds positive numbers: no cancellation, for any n and for
-/// `sigma_r2 = 0` (parabolic weights) or `sigma_q2 = 0` (mean weights).
+/// "Estimators"), scaled to mean 1. The tridiagonal elimination's pivots are ratios of
+/// leading minors (below); at `sigma_r2 = 0` (parabolic weights) and `sigma_q2 = 0` (mean
+/// weights) it gives them to the last bit at 10^6 samples (`tests/test_theory.py`).
 pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
     let n = tau.len();
     if n == 0 {
