@@ -300,15 +300,7 @@ pub fn normalized_design(w: &[f64], tau: &[f64]) -> Result<(f64, f64)> {
     check_positive("tau", tau)?;
     let (ew, et) = (exponent(max_of(w)), exponent(max_of(tau)));
     let (fw, ft) = (ldexp(1.0, -ew), ldexp(1.0, -et));
-    let (mut arw, mut w_tau, mut steps, mut prev) = (0.0, 0.0, 0.0, 0.0);
-    for (&wi, &ti) in w.iter().zip(tau) {
-        let (wi, ti) = (wi * fw, ti * ft);
-        arw += wi * wi * ti;
-        w_tau += wi * ti;
-        steps += (wi - prev) * (wi - prev);
-        prev = wi;
-    }
-    steps += prev * prev;
+    let (arw, steps, w_tau) = scaled_design_sums(w, tau, fw, ft);
     let a = ldexp(arw / (w_tau * w_tau), -et);
     let b = ldexp(steps / (w_tau * w_tau), -2 * et);
     if !(a.is_finite() && b.is_finite()) {
@@ -322,17 +314,46 @@ pub fn normalized_design(w: &[f64], tau: &[f64]) -> Result<(f64, f64)> {
 
 /// `(sum w^2 tau, sum of squared weight steps, sum w tau)` of one weight vector.
 pub fn design_sums(w: &[f64], tau: &[f64]) -> (f64, f64, f64) {
-    let mut arw = 0.0;
-    let mut w_tau = 0.0;
-    let mut steps = 0.0;
-    let mut prev = 0.0;
-    for (&wi, &ti) in w.iter().zip(tau) {
-        arw += wi * wi * ti;
-        w_tau += wi * ti;
-        steps += (wi - prev) * (wi - prev);
-        prev = wi;
+    scaled_design_sums(w, tau, 1.0, 1.0)
+}
+
+/// `design_sums` of `w fw` and `tau ft` (powers of two: the unit scale), in one pass.
+fn scaled_design_sums(w: &[f64], tau: &[f64], fw: f64, ft: f64) -> (f64, f64, f64) {
+    let n = w.len().min(tau.len());
+    let (w, tau) = (&w[..n], &tau[..n]);
+    if n == 0 {
+        return (0.0, 0.0, 0.0);
     }
-    steps += prev * prev;
+    // four lanes a sum (one pass; the order differs from a plain sum by rounding only)
+    let (mut arw, mut w_tau, mut steps) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
+    let (wc, tc) = (w.chunks_exact(4), tau.chunks_exact(4));
+    let (wr, tr) = (wc.remainder(), tc.remainder());
+    for (w4, t4) in wc.zip(tc) {
+        for k in 0..4 {
+            let (x, t) = (w4[k] * fw, t4[k] * ft);
+            arw[k] += x * x * t;
+            w_tau[k] += x * t;
+        }
+    }
+    // the steps w_i - w_(i-1) inside, and w_0, w_(n-1) at the ends (w is 0 outside)
+    let (hi, lo) = (w[1..].chunks_exact(4), w[..n - 1].chunks_exact(4));
+    let (hr, lr) = (hi.remainder(), lo.remainder());
+    for (h4, l4) in hi.zip(lo) {
+        for k in 0..4 {
+            let d = (h4[k] - l4[k]) * fw;
+            steps[k] += d * d;
+        }
+    }
+    let tail = |a: &[f64], b: &[f64], f: &dyn Fn(f64, f64) -> f64| -> f64 {
+        a.iter().zip(b).map(|(&x, &y)| f(x, y)).sum()
+    };
+    let arw = crate::lanes::total4(arw) + tail(wr, tr, &|x, t| (x * fw) * (x * fw) * (t * ft));
+    let w_tau = crate::lanes::total4(w_tau) + tail(wr, tr, &|x, t| (x * fw) * (t * ft));
+    let (first, last) = (w[0] * fw, w[n - 1] * fw);
+    let steps = crate::lanes::total4(steps)
+        + tail(hr, lr, &|h, l| ((h - l) * fw) * ((h - l) * fw))
+        + first * first
+        + last * last;
     (arw, steps, w_tau)
 }
 
