@@ -174,11 +174,7 @@ fn blue_weights<'py>(
     sigma_q2: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let noise = noise(b2, sigma_r2, sigma_q2)?;
-    check_layout(&tau, "tau")?;
-    let tau = tau.as_array();
-    let tau = tau
-        .as_slice()
-        .map_or_else(|| Cow::Owned(tau.to_vec()), Cow::Borrowed);
+    let tau = slice(&tau, "tau")?;
     let w = py.detach(|| theory::blue_weights(&tau, &noise))?;
     Ok(w.into_pyarray(py))
 }
@@ -226,7 +222,7 @@ fn optimal_m_noise(
     sigma_q2: f64,
 ) -> PyResult<u64> {
     let noise = noise(b2, sigma_r2, sigma_q2)?;
-    let tau = vec1(&tau, "tau")?;
+    let tau = slice(&tau, "tau")?;
     Ok(py.detach(|| theory::optimal_m_noise(n, period, &tau, &noise))?)
 }
 
@@ -242,15 +238,7 @@ fn estimator_variance(
     bias_corr_time: Option<f64>,
 ) -> PyResult<f64> {
     let noise = noise(b2, sigma_r2, sigma_q2)?;
-    check_layout(&w, "w")?;
-    check_layout(&tau, "tau")?;
-    let (w, tau) = (w.as_array(), tau.as_array());
-    let (w, tau) = (
-        w.as_slice()
-            .map_or_else(|| Cow::Owned(w.to_vec()), Cow::Borrowed),
-        tau.as_slice()
-            .map_or_else(|| Cow::Owned(tau.to_vec()), Cow::Borrowed),
-    );
+    let (w, tau) = (slice(&w, "w")?, slice(&tau, "tau")?);
     Ok(py.detach(|| theory::estimator_variance(&w, &tau, &noise, bias_corr_time))?)
 }
 
@@ -261,15 +249,7 @@ fn design_sums(
     w: PyReadonlyArray1<'_, f64>,
     tau: PyReadonlyArray1<'_, f64>,
 ) -> PyResult<(f64, f64)> {
-    check_layout(&w, "w")?;
-    check_layout(&tau, "tau")?;
-    let (w, tau) = (w.as_array(), tau.as_array());
-    let (w, tau) = (
-        w.as_slice()
-            .map_or_else(|| Cow::Owned(w.to_vec()), Cow::Borrowed),
-        tau.as_slice()
-            .map_or_else(|| Cow::Owned(tau.to_vec()), Cow::Borrowed),
-    );
+    let (w, tau) = (slice(&w, "w")?, slice(&tau, "tau")?);
     Ok(py.detach(|| theory::normalized_design(&w, &tau))?)
 }
 
@@ -283,7 +263,7 @@ fn noise_variance<'py>(
     sigma_q2: f64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let noise = noise(b2, sigma_r2, sigma_q2)?;
-    let v = vec1(&t, "T")?
+    let v = slice(&t, "T")?
         .iter()
         .map(|&t| noise.variance(t))
         .collect::<Result<Vec<f64>, Error>>()?;
@@ -316,7 +296,7 @@ fn model(
         }
     };
     Ok(Model::new(
-        vec1(&tau, "tau")?,
+        slice(&tau, "tau")?.into_owned(),
         omega0,
         noise(b2, sigma_r2, sigma_q2)?,
         bias_corr_time,
@@ -488,11 +468,6 @@ type FitOut<'py> = (
 /// Allan deviations and the number of terms behind each.
 type DevOut<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<i64>>);
 
-fn vec1(a: &PyReadonlyArray1<'_, f64>, arg: &'static str) -> PyResult<Vec<f64>> {
-    check_layout(a, arg)?;
-    Ok(a.as_array().to_vec())
-}
-
 /// The variance curve (docs/theory.md, "Variance curves and fits"): a dict of equal-length arrays.
 #[pyfunction]
 #[pyo3(signature = (dtheta, tau, n_values, method, m=None, noise=None))]
@@ -506,7 +481,7 @@ fn variance_curve<'py>(
     noise: Option<(f64, f64, f64)>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let method = curve_method(method, m, noise)?;
-    let (d, t) = (vec1(&dtheta, "dtheta")?, vec1(&tau, "tau")?);
+    let (d, t) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
     let points = interruptible(py, d.len(), |cancel| {
         curve::variance_curve(&d, &t, &n_values, &method, cancel)
     })?;
@@ -568,9 +543,9 @@ fn fit_variances<'py>(
     segments: Option<PyReadonlyArray1<'py, f64>>,
 ) -> PyResult<FitOut<'py>> {
     let (x, p) = design_rows(&design, "design")?;
-    let v = vec1(&variance, "variance")?;
+    let v = slice(&variance, "variance")?;
     let k = match &segments {
-        Some(k) => Some(vec1(k, "segments")?),
+        Some(k) => Some(slice(k, "segments")?),
         None => None,
     };
     let fit = py.detach(|| crate::fit::fit_variances(&x, &v, k.as_deref()))?;
@@ -587,7 +562,7 @@ fn nnls<'py>(
     absolute_sigma: bool,
 ) -> PyResult<FitOut<'py>> {
     let (x, p) = design_rows(&design, "design")?;
-    let (y, s) = (vec1(&y, "adev")?, vec1(&sigma, "sigma")?);
+    let (y, s) = (slice(&y, "adev")?, slice(&sigma, "sigma")?);
     let fit = py.detach(|| crate::fit::nnls(&x, &y, &s, absolute_sigma))?;
     fit_out(py, fit, p)
 }
@@ -974,11 +949,7 @@ fn curve_covariance<'py>(
     corr_time: Option<f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let method = curve_method(method, m, blue_noise)?;
-    check_layout(&tau, "tau")?;
-    let t = tau.as_array();
-    let t = t
-        .as_slice()
-        .map_or_else(|| Cow::Owned(t.to_vec()), Cow::Borrowed);
+    let t = slice(&tau, "tau")?;
     let noise = Noise::new(noise.0, noise.1, noise.2)?;
     let p = n_values.len();
     let cov = interruptible(py, t.len().saturating_mul(p * p / 8 + 1), |cancel| {
@@ -1034,15 +1005,7 @@ fn record_noise<'py>(
     tau: PyReadonlyArray1<'py, f64>,
     segments: Vec<(usize, usize)>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    check_layout(&dtheta, "dtheta")?;
-    check_layout(&tau, "tau")?;
-    let (d, t) = (dtheta.as_array(), tau.as_array());
-    let (d, t) = (
-        d.as_slice()
-            .map_or_else(|| Cow::Owned(d.to_vec()), Cow::Borrowed),
-        t.as_slice()
-            .map_or_else(|| Cow::Owned(t.to_vec()), Cow::Borrowed),
-    );
+    let (d, t) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
     let fit = interruptible(py, d.len(), |cancel| {
         crate::record_noise::record_noise(&d, &t, &segments, cancel)
     })?;

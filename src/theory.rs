@@ -195,6 +195,9 @@ pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Resul
     let (mut f0, mut f1, mut f2) = (0.0f64, 0.0f64, 0.0f64); // sum_{i<=s} i^k tau_i
     let (mut b0, mut b1, mut b2) = (0.0f64, 0.0f64, 0.0f64); // sum_{j<s} j^k tau_{n+1-j}
     let mut best: Option<(u64, f64)> = None;
+    // m is feasible when period divides n + 1 - m: for m = s that is n + 1 - s, for
+    // m = n + 1 - s it is s, both kept mod period by steps (no integer division a step)
+    let (mut long_rest, mut short_rest) = (n % period, 0u64); // (n + 1 - s), s mod period
     for s in 1..=len.div_ceil(2) {
         let x = s as f64;
         let t = tau[s - 1];
@@ -207,6 +210,21 @@ pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Resul
             b1 += j * tb;
             b2 += j * j * tb;
         }
+        short_rest = if short_rest + 1 == period {
+            0
+        } else {
+            short_rest + 1
+        };
+        let su = s as u64;
+        let feasible = [(su, long_rest == 0), (n + 1 - su, short_rest == 0)];
+        long_rest = if long_rest == 0 {
+            period - 1
+        } else {
+            long_rest - 1
+        };
+        if !feasible.iter().any(|&(_, f)| f) {
+            continue;
+        }
         let flat = total - f0 - b0;
         let w_tau = f1 + x * flat + b1;
         let w2_tau = f2 + x * x * flat + b2;
@@ -214,12 +232,9 @@ pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Resul
         if !var.is_finite() {
             return Err(too_wide_tau());
         }
-        let su = s as u64;
         // the feasible m of this short side: m = s (window n + 1 - s) and m = n + 1 - s
-        for m in [su, n + 1 - su] {
-            if (n + 1 - m).is_multiple_of(period)
-                && best.is_none_or(|(bm, v)| var < v || (var == v && m < bm))
-            {
+        for (m, ok) in feasible {
+            if ok && best.is_none_or(|(bm, v)| var < v || (var == v && m < bm)) {
                 best = Some((m, var));
             }
         }
