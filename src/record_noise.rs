@@ -79,8 +79,9 @@ impl Pass {
     }
 }
 
-/// Values of `rho` one pass evaluates together: independent division chains side by side
-/// (the pass is bound by the latency of its one division a sample, not by throughput).
+/// Values of `rho` one pass evaluates together, side by side in two AVX2 vectors (with no
+/// division in the minors' chain the pass is bound by throughput: 1.2e5 samples, 4 lanes
+/// 11 ms, 8 lanes 9.7 ms).
 const LANES: usize = 8;
 
 /// One forward pass of the LDL' factorisation of `V0(rho)` over every block (blocks are
