@@ -579,18 +579,15 @@ pub fn record_noise(
     // less the mean rate of the segments (the restricted likelihood does not change: `P tau
     // = 0`), so that `Q = d' P d` is not the small difference of two large sums (in a
     // record whose rate dwarfs its noise, their rounding made the profile jitter)
+    let mut d: Vec<f64> = dtheta.iter().map(|&v| ldexp(v, -sa)).collect();
     let (sum_d, sum_t) = segments.iter().fold((0.0, 0.0), |(sd, st), &(a, b)| {
         (
-            sd + dtheta[a..b].iter().map(|&v| ldexp(v, -sa)).sum::<f64>(),
+            sd + d[a..b].iter().sum::<f64>(),
             st + t[a..b].iter().sum::<f64>(),
         )
     });
     let level = sum_d / sum_t;
-    let d: Vec<f64> = dtheta
-        .iter()
-        .zip(&t)
-        .map(|(&v, &ts)| ldexp(v, -sa) - level * ts)
-        .collect();
+    d.iter_mut().zip(&t).for_each(|(v, &ts)| *v -= level * ts);
     let blocks: Vec<Block<'_>> = segments
         .iter()
         .map(|&(a, b)| Block {
