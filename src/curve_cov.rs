@@ -29,13 +29,21 @@ pub const REFERENCE_SAMPLES: usize = 1 << 15;
 
 /// One curve point's estimator over the reference part: the weights of each segment
 /// (shared when every segment has the same) and `1 / sum(w tau)` per segment.
+#[derive(Clone)]
 struct Point {
     n: usize,
     segments: usize,
     weights: Vec<Vec<f64>>,
     /// The weight steps at the segment's latches 0..=n: `w(i - 1) - w(i)`, `w` 0 outside.
     steps: Vec<Vec<f64>>,
+    /// Per weight vector, its plateau `[f0, f1)` of one value `c` (the mean's whole
+    /// segment, the moving average's middle; empty when none), over which the sample sums
+    /// are `c` times sums of tau and the steps are 0 (`[f0 + 1, f1)`).
+    plateaus: Vec<(usize, usize, f64)>,
     inv_w: Vec<f64>,
+    /// Every segment has the same `inv_w` (shared weights over a tau whose exact period
+    /// divides `n`: the same sums in the same order).
+    uniform: bool,
     /// The middle time of each segment.
     mid: Vec<f64>,
     /// `exp(-a |mid - mid'|)` by products for the bias's two decay rates (`1 / corr_time`
@@ -47,6 +55,7 @@ struct Point {
 /// `span = 100 / rate`, `ep = exp(-a u)`, `em = exp(a u)` of the offset `u` in the block
 /// (`a u <= 200`, inside the float range) and `F(k) = exp(-a span k)`; no exponential per
 /// pair of segments.
+#[derive(Clone)]
 struct Decay {
     ep: Vec<f64>,
     em: Vec<f64>,
@@ -118,11 +127,16 @@ impl Point {
     fn steps(&self, j: usize) -> &[f64] {
         &self.steps[if self.steps.len() == 1 { 0 } else { j }]
     }
+
+    fn plateau(&self, j: usize) -> (usize, usize, f64) {
+        self.plateaus[if self.plateaus.len() == 1 { 0 } else { j }]
+    }
 }
 
 fn point(
     tau: &[f64],
     cum: &[f64],
+    period: Option<usize>,
     n: usize,
     segments: usize,
     method: &CurveMethod,
@@ -144,18 +158,20 @@ fn point(
             .collect::<Result<_>>()?,
         _ => vec![one(n)],
     };
-    let mut inv_w = Vec::with_capacity(segments);
-    let mut mid = Vec::with_capacity(segments);
-    for j in 0..segments {
-        let w = &weights[if weights.len() == 1 { 0 } else { j }];
-        let wt: f64 = w
-            .iter()
-            .zip(&tau[j * n..(j + 1) * n])
-            .map(|(a, b)| a * b)
-            .sum();
-        inv_w.push(1.0 / wt);
-        mid.push(0.5 * (cum[j * n] + cum[(j + 1) * n]));
-    }
+    let uniform = weights.len() == 1 && period.is_some_and(|k| n.is_multiple_of(k));
+    let inv_w: Vec<f64> = if uniform {
+        vec![1.0 / dot(&weights[0], &tau[..n]); segments]
+    } else {
+        (0..segments)
+            .map(|j| {
+                let w = &weights[if weights.len() == 1 { 0 } else { j }];
+                1.0 / dot(w, &tau[j * n..(j + 1) * n])
+            })
+            .collect()
+    };
+    let mid = (0..segments)
+        .map(|j| 0.5 * (cum[j * n] + cum[(j + 1) * n]))
+        .collect();
     let steps = weights
         .iter()
         .map(|w| {
@@ -164,15 +180,39 @@ fn point(
                 .collect()
         })
         .collect();
+    let plateaus = weights.iter().map(|w| plateau(w)).collect();
     Ok(Point {
         n,
         segments,
         weights,
         steps,
+        plateaus,
         inv_w,
+        uniform,
         mid,
         decay: None,
     })
+}
+
+/// The longest run `[f0, f1)` of equal weights around the middle and its value (`(0, 0, 0)`
+/// when shorter than 2: no saving).
+fn plateau(w: &[f64]) -> (usize, usize, f64) {
+    let Some(&c) = w.get(w.len() / 2) else {
+        return (0, 0, 0.0);
+    };
+    let f0 = w[..w.len() / 2]
+        .iter()
+        .rposition(|&x| x != c)
+        .map_or(0, |i| i + 1);
+    let f1 = w[w.len() / 2..]
+        .iter()
+        .position(|&x| x != c)
+        .map_or(w.len(), |i| w.len() / 2 + i);
+    if f1 - f0 < 2 {
+        (0, 0, 0.0)
+    } else {
+        (f0, f1, c)
+    }
 }
 
 /// The bias's sums over every pair of segments `(x_j, y_l)` (middles sorted increasing,
@@ -273,6 +313,8 @@ struct Entries<'a> {
     p: &'a Point,
     q: &'a Point,
     tau: &'a [f64],
+    /// Prefix sums of `tau` (`cum[i] = sum tau[..i]`).
+    cum: &'a [f64],
     noise: &'a Noise,
     bias: Option<f64>,
     arw_at: Vec<f64>,
@@ -291,10 +333,22 @@ impl Entries<'_> {
         // angle random walk over the shared samples
         let (i0, i1) = (a.max(c), b.min(d));
         if i0 < i1 && noise.sigma_r2 > 0.0 {
-            let tau = self.tau;
+            let (tau, cum) = (self.tau, self.cum);
             let sum = || {
-                let (wp, wq) = (&p.w(j)[i0 - a..i1 - a], &q.w(jl)[i0 - c..i1 - c]);
-                noise.sigma_r2 * dot3(wp, wq, &tau[i0..i1])
+                let (wp, wq) = (p.w(j), q.w(jl));
+                let part = |lo: usize, hi: usize| {
+                    dot3(&wp[lo - a..hi - a], &wq[lo - c..hi - c], &tau[lo..hi])
+                };
+                // where both weights are on their plateaus: c_p c_q times a sum of tau
+                let ((fp0, fp1, cp), (fq0, fq1, cq)) = (p.plateau(j), q.plateau(jl));
+                let lo = i0.max(a + fp0).max(c + fq0);
+                let hi = i1.min(a + fp1).min(c + fq1);
+                let total = if lo < hi {
+                    part(i0, lo) + cp * cq * (cum[hi] - cum[lo]) + part(hi, i1)
+                } else {
+                    part(i0, i1)
+                };
+                noise.sigma_r2 * total
             };
             white += match self.arw_at.get_mut(offset) {
                 Some(v) if v.is_nan() => {
@@ -309,8 +363,22 @@ impl Entries<'_> {
         let (l0, l1) = (a.max(c), b.min(d));
         if l0 <= l1 && noise.sigma_q2 > 0.0 {
             let sum = || {
-                let (sp, sq) = (&p.steps(j)[l0 - a..=l1 - a], &q.steps(jl)[l0 - c..=l1 - c]);
-                noise.sigma_q2 * dot(sp, sq)
+                let (sp, sq) = (p.steps(j), q.steps(jl));
+                let part = |lo: usize, hi: usize| {
+                    if lo < hi {
+                        dot(&sp[lo - a..hi - a], &sq[lo - c..hi - c])
+                    } else {
+                        0.0
+                    }
+                };
+                // the longer of the two zero runs of steps inside the shared latches is skipped
+                let zero = |start: usize, (f0, f1, _): (usize, usize, f64)| {
+                    let z0 = (start + f0 + 1).clamp(l0, l1 + 1);
+                    (z0, (start + f1).clamp(z0, l1 + 1))
+                };
+                let (zp, zq) = (zero(a, p.plateau(j)), zero(c, q.plateau(jl)));
+                let (z0, z1) = if zp.1 - zp.0 >= zq.1 - zq.0 { zp } else { zq };
+                noise.sigma_q2 * (part(l0, z0) + part(z1, l1 + 1))
             };
             white += match self.latch_at.get_mut(offset) {
                 Some(v) if v.is_nan() => {
@@ -366,6 +434,7 @@ fn pair_trace(
     p: &Point,
     q: &Point,
     tau: &[f64],
+    cum: &[f64],
     period: Option<usize>,
     noise: &Noise,
     corr_time: Option<f64>,
@@ -384,6 +453,7 @@ fn pair_trace(
         p,
         q,
         tau,
+        cum,
         noise,
         bias,
         arw_at: vec![
@@ -403,8 +473,7 @@ fn pair_trace(
     // bias) depends on the offset alone, and an interior segment's row of entries only on
     // where it starts in the other point's segments, `a mod n_q`: each such class is summed
     // once; the columns likewise, by `c mod n_p`.
-    let same = |v: &[f64]| v.iter().all(|&x| x == v[0]);
-    if shared && tau_aligned && same(&p.inv_w) && same(&q.inv_w) {
+    if shared && tau_aligned && p.uniform && q.uniform {
         let mut by_offset: Vec<Option<(f64, f64)>> = vec![None; p.n + q.n + 1];
         let mut at = |j: usize, jl: usize| {
             *by_offset[j * p.n + p.n - jl * q.n].get_or_insert_with(|| entries.at(j, jl))
@@ -557,10 +626,11 @@ fn unit_covariance(
     for &t in tau_ref {
         cum.push(cum[cum.len() - 1] + t);
     }
+    let period = crate::curve::exact_period(tau_ref);
     let mut points: Vec<Point> = n_values
         .iter()
         .zip(&ms)
-        .map(|(&n, &m)| point(tau_ref, &cum, n, reference / n, method, m))
+        .map(|(&n, &m)| point(tau_ref, &cum, period, n, reference / n, method, m))
         .collect::<Result<_>>()?;
     if let Some(tc) = corr_time.filter(|_| noise.b2 > 0.0) {
         let (rate, span) = (1.0 / tc, 100.0 * tc);
@@ -570,7 +640,6 @@ fn unit_covariance(
             p.decay = Some([decay, doubled]);
         }
     }
-    let period = crate::curve::exact_period(tau_ref);
     let count = points.len();
     let pairs: Vec<(usize, usize)> = (0..count)
         .flat_map(|k| (k..count).map(move |l| (k, l)))
@@ -580,7 +649,7 @@ fn unit_covariance(
         .map(|&(k, l)| {
             cancel.check()?;
             Ok(pair_trace(
-                &points[k], &points[l], tau_ref, period, noise, corr_time,
+                &points[k], &points[l], tau_ref, &cum, period, noise, corr_time,
             ))
         })
         .collect::<Result<_>>()?;
@@ -748,7 +817,7 @@ mod tests {
             for tc in [None, Some(300.0)] {
                 let mut points: Vec<Point> = ns
                     .iter()
-                    .map(|&n| point(&tau, &cum, n, tau.len() / n, &method, 3).unwrap())
+                    .map(|&n| point(&tau, &cum, Some(2), n, tau.len() / n, &method, 3).unwrap())
                     .collect();
                 if let Some(tc) = tc {
                     for p in &mut points {
@@ -759,11 +828,24 @@ mod tests {
                 }
                 for p in &points {
                     for q in &points {
-                        let fast = pair_trace(p, q, &tau, Some(2), &noise, tc);
-                        let slow = pair_trace(p, q, &tau, None, &noise, tc);
+                        let fast = pair_trace(p, q, &tau, &cum, Some(2), &noise, tc);
+                        let slow = pair_trace(p, q, &tau, &cum, None, &noise, tc);
                         assert!(
                             (fast - slow).abs() <= 1e-11 * slow.abs(),
                             "{method:?} {} {}: {fast} vs {slow}",
+                            p.n,
+                            q.n
+                        );
+                        // without plateaus: every sum over the weights themselves
+                        let flat = |p: &Point| {
+                            let mut f = p.clone();
+                            f.plateaus = vec![(0, 0, 0.0); p.plateaus.len()];
+                            f
+                        };
+                        let plain = pair_trace(&flat(p), &flat(q), &tau, &cum, None, &noise, tc);
+                        assert!(
+                            (plain - slow).abs() <= 1e-11 * plain.abs(),
+                            "{method:?} {} {}: {slow} vs {plain} without plateaus",
                             p.n,
                             q.n
                         );
