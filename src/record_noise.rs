@@ -209,9 +209,15 @@ fn profile(blocks: &[Block<'_>], tbar: f64, lambdas: &[f64], cancel: &Cancel) ->
 /// bracket shrinks to 2 / 17 a step.
 const SECTION_POINTS: usize = 2 * LANES;
 
+/// Point spacing (in `lambda`) below which the section search ends on the vertex of the
+/// parabola through its best point and their neighbours: the profile is smooth there, so
+/// that the vertex is within about `h^2` of the maximum (below the 1e-5 the search itself
+/// would narrow to, four steps later).
+const PARABOLA_STEP: f64 = 4e-3;
+
 /// The `rho` of the largest restricted likelihood: a grid in `lambda`, then a section
 /// search between the best point's neighbours (`SECTION_POINTS` evenly spaced points a
-/// step, the bracket kept around the best).
+/// step, the bracket kept around the best), finished on a parabola (`PARABOLA_STEP`).
 fn search(blocks: &[Block<'_>], tbar: f64, lambda_max: f64, cancel: &Cancel) -> Result<f64> {
     let mut grid: Vec<f64> = vec![f64::NEG_INFINITY];
     let mut l = LAMBDA_MIN;
@@ -255,6 +261,15 @@ fn search(blocks: &[Block<'_>], tbar: f64, lambda_max: f64, cancel: &Cancel) -> 
             .fold(0, |b, (i, &v)| if v > fs[b] { i } else { b });
         if fs[i] > f_best {
             (l_best, f_best) = (xs[i], fs[i]);
+            if h < PARABOLA_STEP && i > 0 && i + 1 < fs.len() {
+                // the vertex of the parabola through the best point and its neighbours
+                let (fl, fr) = (fs[i - 1], fs[i + 1]);
+                let curvature = fl - 2.0 * fs[i] + fr;
+                if curvature < 0.0 && fl.is_finite() && fr.is_finite() {
+                    let shift = (0.5 * (fl - fr) / curvature).clamp(-1.0, 1.0);
+                    return Ok(rho_of(xs[i] + h * shift));
+                }
+            }
         }
         // the best point seen and a step either side (a unimodal profile's maximum lies
         // between the best point's neighbours)
@@ -713,6 +728,43 @@ mod tests {
                     "rho {rho}: {a} vs {b}"
                 );
             }
+        }
+    }
+
+    /// The search (ended on a parabola) lands on the profile's maximum: no `lambda` within
+    /// 2e-3 of it, in steps of 1e-5, is more likely by more than a miss of 2e-5 would lose
+    /// (`|curvature| (2e-5)^2 / 2`); the best grid point alone fails this.
+    #[test]
+    fn the_search_ends_at_the_profiles_maximum() {
+        let mut state = 99u64;
+        let mut u = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for (n, white, latch) in [(400, 0.01, 0.02), (3000, 0.03, 0.005), (20000, 0.01, 0.01)] {
+            let t: Vec<f64> = (0..n).map(|i| [2.4, 2.55][i % 2]).collect();
+            let q: Vec<f64> = (0..=n).map(|_| latch * u()).collect();
+            let d: Vec<f64> = (0..n)
+                .map(|i| white * u() * t[i].sqrt() + q[i + 1] - q[i])
+                .collect();
+            let blocks = [Block { d: &d, t: &t }];
+            let tbar = t.iter().sum::<f64>() / n as f64;
+            let c = Cancel::new();
+            let rho = search(&blocks, tbar, 0.5, &c).unwrap();
+            let lambda = (1.0 - rho).ln();
+            let around: Vec<f64> = (-200..=200).map(|k| lambda + 1e-5 * k as f64).collect();
+            let f = profile(&blocks, tbar, &around, &c).unwrap();
+            let at = f[200];
+            let curvature = (f[0] - 2.0 * at + f[400]) / (2e-3f64).powi(2);
+            let best = f.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            assert!(curvature < 0.0, "{n}: not a maximum");
+            // a maximum missed by dl loses |curvature| dl^2 / 2: within 2e-5 of it
+            assert!(
+                best - at <= -curvature * 2e-10,
+                "{n}: {at} vs {best} ({curvature})"
+            );
         }
     }
 
