@@ -64,8 +64,9 @@ fn from_key(k: i64) -> f64 {
 }
 
 /// The 2 %, 50 % and 98 % quantiles (linear between order statistics) of a non-empty
-/// sample: the median selected first, then each tail quantile within its own side of it.
-fn quantiles(sample: &[f64]) -> (f64, f64, f64) {
+/// sample: the median selected first, then each tail quantile within its own side of it
+/// (`tails` false: the median alone, the others NaN).
+fn quantiles(sample: &[f64], tails: bool) -> (f64, f64, f64) {
     let mut keys: Vec<i64> = sample.iter().map(|&v| order_key(v)).collect();
     let last = keys.len() - 1;
     let rank = |p: f64| {
@@ -91,6 +92,9 @@ fn quantiles(sample: &[f64]) -> (f64, f64, f64) {
     };
     let m = rank(0.5);
     let mid = at(&mut keys, 0, last + 1, m);
+    if !tails {
+        return (f64::NAN, mid, f64::NAN);
+    }
     // after the median's selection the ranks below it sit left of it, those above right
     let lo = at(&mut keys, 0, m.0 + 1, rank(0.02));
     let hi = at(&mut keys, m.0, last + 1, rank(0.98));
@@ -103,7 +107,7 @@ fn centre(sample: &[f64]) -> (f64, f64) {
     if sample.is_empty() {
         return (0.0, 0.0);
     }
-    let (lo, mid, hi) = quantiles(sample);
+    let (lo, mid, hi) = quantiles(sample, true);
     let (mut count, mut sum) = (0usize, 0.0);
     for &v in sample.iter().filter(|&&v| v >= lo && v <= hi) {
         count += 1;
@@ -210,7 +214,7 @@ pub fn spike_scan(
             }
         }
     }
-    let (median, _) = centre(&every(&x, sample));
+    let (_, median, _) = quantiles(&every(&x, sample), false);
     let (mut total, mut squares) = (0.0, 0.0);
     // the `count` largest |x - median|: a min-heap of the best so far
     let mut heap: BinaryHeap<Reverse<(u64, usize)>> = BinaryHeap::with_capacity(count + 1);
@@ -265,8 +269,13 @@ mod tests {
                 let hi = (lo + 1).min(n - 1);
                 sorted[lo] + (pos - pos.floor()) * (sorted[hi] - sorted[lo])
             };
-            let (lo, mid, hi) = quantiles(&v);
+            let (lo, mid, hi) = quantiles(&v, true);
             assert_eq!((lo, mid, hi), (q(0.02), q(0.5), q(0.98)), "n = {n}");
+            assert_eq!(
+                quantiles(&v, false).1.to_bits(),
+                q(0.5).to_bits(),
+                "n = {n}"
+            );
         }
     }
 
