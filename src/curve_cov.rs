@@ -429,6 +429,197 @@ fn touching(
     })
 }
 
+/// `touching`'s values for one segment `j`, by quotients.
+fn touch_at(j: usize, n_p: usize, n_q: usize, k_q: usize) -> (usize, usize, bool, usize) {
+    let (a, b) = (j * n_p, (j + 1) * n_p);
+    let lo = if a == 0 { 0 } else { (a - 1) / n_q };
+    let hi = b / n_q;
+    (lo, hi.min(k_q - 1), a > 0 && hi < k_q, a % n_q)
+}
+
+fn gcd(mut a: usize, mut b: usize) -> usize {
+    while b != 0 {
+        (a, b) = (b, a % b);
+    }
+    a
+}
+
+/// `(1 - e^(-z T)) / (1 - e^(-z))`, the sum of `e^(-z k)` over k = 0..T, without the
+/// cancellation of small `z`.
+fn geometric(z: f64, count: usize) -> f64 {
+    (-z * count as f64).exp_m1() / (-z).exp_m1()
+}
+
+/// A side's sums for `pair_trace`: of the row (or column) sums `v_j` of `S`, of their
+/// squares, of the white entries' share of `F` (rows only) and of
+/// `sum_l exp(-2 a |x_j - y_l|)` (the bias's own square, rows only).
+#[derive(Debug, Default, PartialEq)]
+struct SideSums {
+    sum: f64,
+    squares: f64,
+    frob: f64,
+    square: f64,
+}
+
+/// Below this `a L` (the bias's decay over the shorter point's segments) the bias is nearly
+/// constant over the record, and its closed-form sums become small differences of large
+/// terms (measured: 5e-13 of the trace at `a L = 0.7`, 2e-9 at 0.07).
+const GRID_MIN_DECAY: f64 = 1.0;
+
+/// The sums of one side (segments `j` of length `n`, `k` of them, against the other
+/// point's `n_o`, `k_o`) of a pair of points whose segments all have the same estimator
+/// over a tau of one period (`tbar` its mean): the middles are then `x_j = (j + 1/2) n
+/// tbar`, and an interior segment's white row and its bias depend on `j` only through its
+/// class `j mod n_o / gcd(n, n_o)`, so that the sums over the interior come from one
+/// segment a class and geometric series (docs/theory.md, "Errors of the noise fits"): O(n_o
+/// / gcd), not O(k). `white(j, lo, hi)`: `(share of F, white row sum)` of segment `j`, which
+/// touches the other's `lo..=hi`; `bias`: `(b2, a)` of the Gauss-Markov bias.
+fn grid_side(
+    (n, k): (usize, usize),
+    (n_o, k_o): (usize, usize),
+    tbar: f64,
+    bias: Option<(f64, f64)>,
+    white: &mut dyn FnMut(usize, usize, usize) -> (f64, f64),
+) -> SideSums {
+    // y_l <= x_j: (2 l + 1) n_o <= (2 j + 1) n
+    let count = |j: usize| (((2 * j + 1) * n + n_o) / (2 * n_o)).min(k_o);
+    let regular = |j: usize| {
+        let c = count(j);
+        touch_at(j, n, n_o, k_o).2 && c >= 1 && c < k_o
+    };
+    let mut lo = 0;
+    while lo < k && !regular(lo) {
+        lo += 1;
+    }
+    let mut hi = k;
+    while hi > lo && !regular(hi - 1) {
+        hi -= 1;
+    }
+    let (d, d_o) = (n as f64 * tbar, n_o as f64 * tbar);
+    // x_j - y_(c-1) and y_c - x_j, in tbar / 2, exact in integers
+    let gaps = |j: usize| {
+        let c = count(j) as i64;
+        let x2 = ((2 * j + 1) * n) as i64;
+        (x2 - (2 * c - 1) * n_o as i64, (2 * c + 1) * n_o as i64 - x2)
+    };
+    let half = 0.5 * tbar;
+    // sum_l exp(-rate |x_j - y_l|) by the two finite geometric series
+    let direct = |j: usize, rate: f64| {
+        let (c, (left, right)) = (count(j), gaps(j));
+        let z = rate * d_o;
+        let mut total = 0.0;
+        if c > 0 {
+            total += (-rate * half * left as f64).exp() * geometric(z, c);
+        }
+        if c < k_o {
+            total += (-rate * half * right as f64).exp() * geometric(z, k_o - c);
+        }
+        total
+    };
+    let mut out = SideSums::default();
+    for j in (0..lo).chain(hi..k) {
+        let (l0, l1, _, _) = touch_at(j, n, n_o, k_o);
+        let (f, w) = white(j, l0, l1);
+        let v = w + bias.map_or(0.0, |(b2, a)| b2 * direct(j, a));
+        out.sum += v;
+        out.squares += v * v;
+        out.frob += f;
+        out.square += bias.map_or(0.0, |(_, a)| direct(j, 2.0 * a));
+    }
+    let regulars = hi - lo;
+    if regulars == 0 {
+        return out;
+    }
+    // the bias at a regular x_j: G(class) - (u_j + v_j) / (1 - rho), with
+    // u_j = exp(-a (x_j - y_-1)) = u_lo mu^(j - lo), v_j = exp(-a (y_K - x_j)) = v_hi
+    // mu^(hi - 1 - j), mu = exp(-a d), rho = exp(-a d_o)
+    let period = n_o / gcd(n, n_o);
+    let ends = |rate: f64| {
+        let x = |j: usize| ((2 * j + 1) * n) as i64;
+        let u = (-rate * half * (x(lo) + n_o as i64) as f64).exp();
+        let v = (-rate * half * (((2 * k_o + 1) * n_o) as i64 - x(hi - 1)) as f64).exp();
+        (u, v, 1.0 / -(-rate * d_o).exp_m1())
+    };
+    let terms = bias.map(|(b2, a)| (b2, a, ends(a), ends(2.0 * a)));
+    // exp(-a m tbar / 2) for m = 0..=2 n_o (the gaps of a regular middle), and mu^m for
+    // m = 0..period, by products: no exponential a class
+    let powers = |base: f64, count: usize| {
+        let mut out = Vec::with_capacity(count + 1);
+        let mut v = 1.0;
+        for _ in 0..=count {
+            out.push(v);
+            v *= base;
+        }
+        out
+    };
+    let tables = terms.map(|(_, a, _, _)| {
+        (
+            powers((-a * half).exp(), 2 * n_o),
+            powers((-a * d).exp(), period),
+        )
+    });
+    let (mut class_sum, mut class_squares, mut edge_terms) = (0.0, 0.0, 0.0);
+    let (mut ends_sum, mut square) = (0.0, 0.0);
+    // the two class sizes' geometric series, each computed once
+    let mut series_of: [Option<(usize, f64)>; 2] = [None; 2];
+    // the classes' first segments in turn, their touching ranges and counts by steps
+    let mut c = count(lo);
+    let mut beyond = ((2 * lo + 1) * n + n_o) % (2 * n_o);
+    let classes = touching(n, k, n_o, k_o).enumerate().skip(lo);
+    for (first, (l0, l1, _, _)) in classes.take(period.min(hi - lo)) {
+        if first > lo {
+            beyond += 2 * n;
+            while beyond >= 2 * n_o {
+                beyond -= 2 * n_o;
+                c += 1;
+            }
+        }
+        let members = (hi - 1 - first) / period + 1;
+        let (f, w) = white(first, l0, l1);
+        out.frob += members as f64 * f;
+        let (Some((b2, a, (u, v, inv), (_, _, inv2))), Some((gap, mu))) = (terms, &tables) else {
+            class_sum += members as f64 * w;
+            class_squares += members as f64 * w * w;
+            continue;
+        };
+        // x_j - y_(c-1) and y_c - x_j in tbar / 2 (the regular c < k_o)
+        let x2 = (2 * first + 1) * n;
+        let (left, right) = (x2 + n_o - 2 * c * n_o, (2 * c + 1) * n_o - x2);
+        let (el, er) = (gap[left], gap[right]);
+        let c = w + b2 * inv * (el + er);
+        // the class's sums of u_j and v_j
+        let last = first + (members - 1) * period;
+        let slot = usize::from(members != (hi - 1 - lo) / period + 1);
+        let series = match series_of[slot] {
+            Some((m, value)) if m == members => value,
+            _ => {
+                let value = geometric(a * d * period as f64, members);
+                series_of[slot] = Some((members, value));
+                value
+            }
+        };
+        let cu = u * mu[first - lo] * series;
+        let cv = v * mu[hi - 1 - last] * series;
+        class_sum += members as f64 * c;
+        class_squares += members as f64 * c * c;
+        edge_terms += c * (cu + cv);
+        ends_sum += cu + cv;
+        square += members as f64 * inv2 * (el * el + er * er);
+    }
+    out.sum += class_sum;
+    out.squares += class_squares;
+    if let Some((b2, a, (u, v, inv), (u2, v2, inv2))) = terms {
+        let z = a * d;
+        // sum (u_j + v_j)^2: u_j v_j = u v mu^(regulars - 1) for every j
+        let squares_uv = (u * u + v * v) * geometric(2.0 * z, regulars)
+            + 2.0 * regulars as f64 * u * v * (-z * (regulars - 1) as f64).exp();
+        out.sum -= b2 * inv * ends_sum;
+        out.squares += b2 * inv * (b2 * inv * squares_uv - 2.0 * edge_terms);
+        out.square += square - inv2 * (u2 + v2) * geometric(2.0 * z, regulars);
+    }
+    out
+}
+
 /// `tr(M_k S M_l S')` of one pair of points.
 fn pair_trace(
     p: &Point,
@@ -473,6 +664,31 @@ fn pair_trace(
     // bias) depends on the offset alone, and an interior segment's row of entries only on
     // where it starts in the other point's segments, `a mod n_q`: each such class is summed
     // once; the columns likewise, by `c mod n_p`.
+    let bias_rate = bias.zip(corr_time.map(|tc| 1.0 / tc));
+    let (kkf, klf) = (kk as f64, kl as f64);
+    if let (true, Some(k)) = (shared && tau_aligned && p.uniform && q.uniform, period) {
+        let tbar = cum[k] / k as f64;
+        let span = (kk * p.n).min(kl * q.n) as f64 * tbar;
+        let slow_decay = |(_, a): (f64, f64)| a * span < GRID_MIN_DECAY;
+        if !bias_rate.is_some_and(slow_decay) {
+            let mut by_offset: Vec<Option<(f64, f64)>> = vec![None; p.n + q.n + 1];
+            let mut at = |j: usize, jl: usize| {
+                *by_offset[j * p.n + p.n - jl * q.n].get_or_insert_with(|| entries.at(j, jl))
+            };
+            let rows = grid_side((p.n, kk), (q.n, kl), tbar, bias_rate, &mut |j, lo, hi| {
+                (lo..=hi).fold((0.0, 0.0), |(f, rs), jl| {
+                    let (s, fs) = at(j, jl);
+                    (f + fs, rs + s)
+                })
+            });
+            let cols = grid_side((q.n, kl), (p.n, kk), tbar, bias_rate, &mut |l, lo, hi| {
+                (0.0, (lo..=hi).map(|j| at(j, l).0).sum())
+            });
+            let frob = rows.frob + bias_rate.map_or(0.0, |(b2, _)| b2 * b2 * rows.square);
+            return frob - rows.squares / klf - cols.squares / kkf
+                + rows.sum * rows.sum / (kkf * klf);
+        }
+    }
     if shared && tau_aligned && p.uniform && q.uniform {
         let mut by_offset: Vec<Option<(f64, f64)>> = vec![None; p.n + q.n + 1];
         let mut at = |j: usize, jl: usize| {
@@ -520,7 +736,6 @@ fn pair_trace(
     }
     let (row_squares, total) = rows.iter().fold((0.0, 0.0), |(q, t), r| (q + r * r, t + r));
     let col_squares: f64 = cols.iter().map(|c| c * c).sum();
-    let (kkf, klf) = (kk as f64, kl as f64);
     frob - row_squares / klf - col_squares / kkf + total * total / (kkf * klf)
 }
 
@@ -799,8 +1014,18 @@ mod tests {
         }
     }
 
+    #[test]
+    fn touch_at_equals_the_stepping() {
+        for (n_p, n_q) in [(6usize, 10usize), (10, 6), (4, 4), (7, 3), (3, 7), (40, 44)] {
+            let (k_p, k_q) = (300 / n_p, 300 / n_q);
+            for (j, got) in touching(n_p, k_p, n_q, k_q).enumerate() {
+                assert_eq!(touch_at(j, n_p, n_q, k_q), got, "{n_p} {n_q} {j}");
+            }
+        }
+    }
+
     /// Summing an aligned record's rows and columns by class (a long record, so that most
-    /// segments are interior) gives the entry by entry sums.
+    /// segments are interior), or in closed form, gives the entry by entry sums.
     #[test]
     fn classes_equal_entry_sums() {
         let tau: Vec<f64> = (0..3001).map(|i| [2.4, 2.55, 2.4, 2.55][i % 4]).collect();
@@ -809,12 +1034,14 @@ mod tests {
             cum.push(cum[cum.len() - 1] + t);
         }
         let noise = Noise::new(0.7, 0.3, 1.9).unwrap();
-        let ns = [6usize, 10, 14, 40, 44];
+        let ns = [6usize, 10, 14, 40, 44, 62, 200];
         for method in [
             CurveMethod::Mean,
             CurveMethod::MovingAverage(vec![3; ns.len()]),
         ] {
-            for tc in [None, Some(300.0)] {
+            // no bias, a bias decaying within a segment, over many, over about the record
+            // and over none (the last by classes, the others in closed form)
+            for tc in [None, Some(3.0), Some(300.0), Some(5000.0), Some(1e5)] {
                 let mut points: Vec<Point> = ns
                     .iter()
                     .map(|&n| point(&tau, &cum, Some(2), n, tau.len() / n, &method, 3).unwrap())
