@@ -372,8 +372,11 @@ pub fn t_ppf(p: f64, nu: f64) -> Result<f64> {
     } else {
         z.max(1.0)
     };
+    // P(T <= x) - p as q - P(T > x), q = 1 - p exact: no cancellation of two numbers near 1
+    // (for p near 1 that left the Newton steps wandering in the rounding of t_cdf)
+    let q = 1.0 - p;
     for _ in 0..400 {
-        let f = t_cdf(x, nu) - p;
+        let f = q - 0.5 * beta_inc(0.5 * nu, 0.5, nu / (nu + x * x));
         if f > 0.0 {
             hi = x;
         } else {
