@@ -541,8 +541,11 @@ fn grid_side(
         (u, v, 1.0 / -(-rate * d_o).exp_m1())
     };
     let terms = bias.map(|(b2, a)| (b2, a, ends(a), ends(2.0 * a)));
-    // exp(-a m tbar / 2) for m = 0..=2 n_o (the gaps of a regular middle), and mu^m for
-    // m = 0..period, by products: no exponential a class
+    // exp(-a m tbar / 2) for the gaps m of a regular middle, which are r0 + 2 g i (i =
+    // 0..=n_o / g, g = gcd: x2 = (2 j + 1) n runs through r0 mod 2 g), and mu^m for m =
+    // 0..period, by products: no exponential a class
+    let g = n_o / period;
+    let r0 = (n + n_o) % (2 * g);
     let powers = |base: f64, count: usize| {
         let mut out = Vec::with_capacity(count + 1);
         let mut v = 1.0;
@@ -553,8 +556,10 @@ fn grid_side(
         out
     };
     let tables = terms.map(|(_, a, _, _)| {
+        let gaps = powers((-a * g as f64 * tbar).exp(), n_o / g);
+        let first = (-a * half * r0 as f64).exp();
         (
-            powers((-a * half).exp(), 2 * n_o),
+            gaps.iter().map(|v| v * first).collect::<Vec<f64>>(),
             powers((-a * d).exp(), period),
         )
     });
@@ -585,7 +590,7 @@ fn grid_side(
         // x_j - y_(c-1) and y_c - x_j in tbar / 2 (the regular c < k_o)
         let x2 = (2 * first + 1) * n;
         let (left, right) = (x2 + n_o - 2 * c * n_o, (2 * c + 1) * n_o - x2);
-        let (el, er) = (gap[left], gap[right]);
+        let (el, er) = (gap[(left - r0) / (2 * g)], gap[(right - r0) / (2 * g)]);
         let c = w + b2 * inv * (el + er);
         // the class's sums of u_j and v_j
         let last = first + (members - 1) * period;
@@ -842,19 +847,21 @@ fn unit_covariance(
         cum.push(cum[cum.len() - 1] + t);
     }
     let period = crate::curve::exact_period(tau_ref);
-    let mut points: Vec<Point> = n_values
-        .iter()
+    // the points (and their bias factors, two exponentials a segment) spread over the threads
+    let bias_time = corr_time.filter(|_| noise.b2 > 0.0);
+    let points: Vec<Point> = n_values
+        .par_iter()
         .zip(&ms)
-        .map(|(&n, &m)| point(tau_ref, &cum, period, n, reference / n, method, m))
+        .map(|(&n, &m)| {
+            let mut p = point(tau_ref, &cum, period, n, reference / n, method, m)?;
+            if let Some(tc) = bias_time {
+                let decay = Decay::new(&p.mid, 1.0 / tc, 100.0 * tc);
+                let doubled = decay.doubled();
+                p.decay = Some([decay, doubled]);
+            }
+            Ok(p)
+        })
         .collect::<Result<_>>()?;
-    if let Some(tc) = corr_time.filter(|_| noise.b2 > 0.0) {
-        let (rate, span) = (1.0 / tc, 100.0 * tc);
-        for p in &mut points {
-            let decay = Decay::new(&p.mid, rate, span);
-            let doubled = decay.doubled();
-            p.decay = Some([decay, doubled]);
-        }
-    }
     let count = points.len();
     let pairs: Vec<(usize, usize)> = (0..count)
         .flat_map(|k| (k..count).map(move |l| (k, l)))
