@@ -100,6 +100,15 @@ pub fn check_positive<'a>(
     Ok(())
 }
 
+/// `check_positive` of a slice, its common case (every value finite and > 0) in one
+/// vectorised pass.
+pub fn check_positive_slice(arg: &'static str, values: &[f64]) -> Result<()> {
+    if all_finite_from(values, 0.0, true) {
+        return Ok(());
+    }
+    check_positive(arg, values)
+}
+
 /// Fails unless `value` is finite and >= 0 (a variance).
 pub fn check_variance(arg: &'static str, value: f64) -> Result<()> {
     if !value.is_finite() {

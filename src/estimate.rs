@@ -350,7 +350,7 @@ pub fn weighted_rates(dtheta: ArrayView2<f64>, tau: Tau, w: &[f64]) -> Result<Ve
     tau.validate(rows, n)?;
     // Weights far from order one are brought to it first (they cancel in the ratio).
     let w_scaled;
-    let w = match crate::scale::shift_for(w.iter().fold(0.0, |m: f64, &v| m.max(v))) {
+    let w = match crate::scale::shift_for(crate::lanes::max_of(w)) {
         0 => w,
         shift => {
             w_scaled = crate::scale::scaled(w, shift).into_owned();

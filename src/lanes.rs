@@ -1,4 +1,4 @@
-//! The fixed-order totals of the kernels' lane accumulators.
+//! The fixed-order totals of the kernels' lane accumulators, and the lane-wise maximum.
 //!
 //! The lanes pass through `std::hint::black_box` before they are added: it changes no value,
 //! but without it LLVM's SLP vectoriser fits the whole loop to this reduction's pairs
@@ -18,4 +18,30 @@ pub(crate) fn total4(lanes: [f64; 4]) -> f64 {
 pub(crate) fn total8(lanes: [f64; 8]) -> f64 {
     let l = std::hint::black_box(lanes);
     ((l[0] + l[1]) + (l[2] + l[3])) + ((l[4] + l[5]) + (l[6] + l[7]))
+}
+
+/// The largest value, or 0 (in four running maxima: one chain of compares would bound the
+/// pass; the maximum of finite values does not depend on the order).
+pub(crate) fn max_of(values: &[f64]) -> f64 {
+    let mut top = [0.0f64; 4];
+    let chunks = values.chunks_exact(4);
+    let rest = chunks.remainder().iter().fold(0.0, |m: f64, &v| m.max(v));
+    for c in chunks {
+        for k in 0..4 {
+            top[k] = top[k].max(c[k]);
+        }
+    }
+    top.iter().fold(rest, |m, &v| m.max(v))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn max_of_equals_the_fold() {
+        for len in 0..23usize {
+            let v: Vec<f64> = (0..len).map(|i| ((i * 7919) % 31) as f64 * 0.25).collect();
+            let want = v.iter().fold(0.0, |m: f64, &x| m.max(x));
+            assert_eq!(super::max_of(&v).to_bits(), want.to_bits(), "{len}");
+        }
+    }
 }

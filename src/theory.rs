@@ -1,8 +1,9 @@
 //! Exact variances of the estimators under the measurement model of eq 1, the optimal
 //! number of windows, and the best linear unbiased estimator (docs/theory.md, "Estimators").
 
-use crate::error::{check_positive, check_variance, Error, Result};
+use crate::error::{check_positive, check_positive_slice, check_variance, Error, Result};
 use crate::estimate::check_m;
+use crate::lanes::max_of;
 use crate::scale::{exponent, frexp, ldexp, scaled};
 
 /// Largest record length the closed forms accept: `s l^2 <= n^3` stays exact in u128.
@@ -39,9 +40,6 @@ fn relative_noise(noise: &Noise, tau_exp: i32) -> (f64, f64) {
 }
 
 /// The largest value of a slice of non-negative numbers.
-fn max_of(values: &[f64]) -> f64 {
-    values.iter().fold(0.0, |m: f64, &v| m.max(v))
-}
 
 /// The noise of eq 5: `sigma^2(T) = b2 + sigma_r2 / T + 2 sigma_q2 / T^2`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -175,7 +173,7 @@ pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Resul
             format!("has length {} but n is {n}", tau.len()),
         ));
     }
-    check_positive("tau", tau)?;
+    check_positive_slice("tau", tau)?;
     check_period(n, period)?;
     if noise.sigma_r2 == 0.0 && noise.sigma_q2 == 0.0 {
         // Every MA has the same variance b2: the tie goes to the smallest feasible m.
@@ -255,7 +253,7 @@ pub fn estimator_variance(
     bias_corr_time: Option<f64>,
 ) -> Result<f64> {
     crate::estimate::check_weights(w, tau.len())?;
-    check_positive("tau", tau)?;
+    check_positive_slice("tau", tau)?;
     // weights and times at unit scale (powers of two): the ratios below do not change,
     // and nothing overflows or underflows for any unit (docs/theory.md, "Scale")
     let w = scaled(w, exponent(max_of(w)));
@@ -312,7 +310,7 @@ pub fn bias_variance(w: &[f64], tau: &[f64], b2: f64, corr_time: Option<f64>) ->
 /// powers of two on the fly (exact; no copies), for any unit.
 pub fn normalized_design(w: &[f64], tau: &[f64]) -> Result<(f64, f64)> {
     crate::estimate::check_weights(w, tau.len())?;
-    check_positive("tau", tau)?;
+    check_positive_slice("tau", tau)?;
     let (ew, et) = (exponent(max_of(w)), exponent(max_of(tau)));
     let (fw, ft) = (ldexp(1.0, -ew), ldexp(1.0, -et));
     let (arw, steps, w_tau) = scaled_design_sums(w, tau, fw, ft);
@@ -382,7 +380,7 @@ pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
     if n == 0 {
         return Err(Error::invalid("n", "must be >= 1"));
     }
-    check_positive("tau", tau)?;
+    check_positive_slice("tau", tau)?;
     if noise.sigma_r2 == 0.0 && noise.sigma_q2 == 0.0 {
         return Err(Error::invalid(
             "noise",
@@ -392,7 +390,6 @@ pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
     // tau at unit scale and the variances as relative weights: exact for any unit
     let tau_exp = exponent(max_of(tau));
     let (r, q) = relative_noise(noise, tau_exp);
-    let tau = &scaled(tau, tau_exp)[..];
     // The pivots u_i = q + excess_i, excess_i = r tau_i + q excess_(i-1) / (q + excess_(i-1)),
     // i.e. u_i = r tau_i + 2 q - q^2 / u_(i-1), as ratios D_i / D_(i-1) of the leading minors
     // D_i = (r tau_i + 2 q) D_(i-1) - q^2 D_(i-2): no division in the recursion's latency
@@ -401,7 +398,9 @@ pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
     let (mut inv_pivot, mut y) = (vec![0.0; n], vec![0.0; n]);
     let (mut minor, mut minor_prev, mut prev) = (1.0f64, 0.0f64, 0.0f64);
     let q2 = q * q;
+    // tau taken at unit scale as it is read (no scaled copy: one array fewer to fault in)
     for (i, ((&t, yi), inv_i)) in tau.iter().zip(&mut y).zip(&mut inv_pivot).enumerate() {
+        let t = ldexp(t, -tau_exp);
         let next = (r * t + 2.0 * q) * minor - q2 * minor_prev;
         let inv = minor / next;
         prev = (t + q * prev) * inv;
