@@ -39,8 +39,6 @@ fn relative_noise(noise: &Noise, tau_exp: i32) -> (f64, f64) {
     (ldexp(fr, er - top), ldexp(fq, eq - top))
 }
 
-/// The largest value of a slice of non-negative numbers.
-
 /// The noise of eq 5: `sigma^2(T) = b2 + sigma_r2 / T + 2 sigma_q2 / T^2`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Noise {
