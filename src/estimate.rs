@@ -100,7 +100,15 @@ pub fn mean_weights(n: usize) -> Result<Vec<f64>> {
 pub fn moving_average_weights(n: usize, m: usize) -> Result<Vec<f64>> {
     check_m(n, m)?;
     check_alloc("n", n as u128, 8)?;
-    Ok((1..=n).map(|i| ma_weight(i, n, m)).collect())
+    // min(i, n + 1 - i, top): the plateau filled at once, then the two ramps (they cannot
+    // meet, top <= (n + 1) / 2)
+    let top = m.min(n + 1 - m);
+    let mut w = vec![top as f64; n];
+    for i in 1..top {
+        w[i - 1] = i as f64;
+        w[n - i] = i as f64;
+    }
+    Ok(w)
 }
 
 /// The triangle ("Lambda") weights `min(i, n+1-i)`: the moving average with `M = net[(n+1)/2]`.
@@ -484,6 +492,8 @@ mod tests {
         for n in 1..30 {
             for m in 1..=n {
                 let w = moving_average_weights(n, m).unwrap();
+                let counts: Vec<f64> = (1..=n).map(|i| ma_weight(i, n, m)).collect();
+                assert_eq!(w, counts, "n = {n}, m = {m}");
                 let total: f64 = w.iter().sum();
                 assert_eq!(total, (m * (n + 1 - m)) as f64);
                 assert_eq!(w, moving_average_weights(n, n + 1 - m).unwrap());
