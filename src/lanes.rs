@@ -1,4 +1,4 @@
-//! The fixed-order totals of the kernels' lane accumulators, and the lane-wise maximum.
+//! The fixed-order totals of the kernels' lane accumulators, and lane-wise extremes.
 //!
 //! The lanes pass through `std::hint::black_box` before they are added: it changes no value,
 //! but without it LLVM's SLP vectoriser fits the whole loop to this reduction's pairs
@@ -34,14 +34,32 @@ pub(crate) fn max_of(values: &[f64]) -> f64 {
     top.iter().fold(rest, |m, &v| m.max(v))
 }
 
+/// The least value, or infinity (as `max_of`, in four running minima).
+pub(crate) fn min_of(values: &[f64]) -> f64 {
+    let mut low = [f64::INFINITY; 4];
+    let chunks = values.chunks_exact(4);
+    let rest = chunks
+        .remainder()
+        .iter()
+        .fold(f64::INFINITY, |m: f64, &v| m.min(v));
+    for c in chunks {
+        for k in 0..4 {
+            low[k] = low[k].min(c[k]);
+        }
+    }
+    low.iter().fold(rest, |m, &v| m.min(v))
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
-    fn max_of_equals_the_fold() {
+    fn max_of_and_min_of_equal_the_folds() {
         for len in 0..23usize {
             let v: Vec<f64> = (0..len).map(|i| ((i * 7919) % 31) as f64 * 0.25).collect();
             let want = v.iter().fold(0.0, |m: f64, &x| m.max(x));
             assert_eq!(super::max_of(&v).to_bits(), want.to_bits(), "{len}");
+            let low = v.iter().fold(f64::INFINITY, |m: f64, &x| m.min(x));
+            assert_eq!(super::min_of(&v).to_bits(), low.to_bits(), "{len}");
         }
     }
 }

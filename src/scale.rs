@@ -87,7 +87,18 @@ pub fn scaled(values: &[f64], shift: i32) -> std::borrow::Cow<'_, [f64]> {
     if shift == 0 {
         std::borrow::Cow::Borrowed(values)
     } else {
-        std::borrow::Cow::Owned(values.iter().map(|&v| ldexp(v, -shift)).collect())
+        std::borrow::Cow::Owned(scale_all(values, -shift))
+    }
+}
+
+/// `ldexp(v, k)` of every value: one multiplication by `2^k` when that is a normal number
+/// (then the same as `ldexp`, and the loop vectorises), else `ldexp`'s steps.
+pub fn scale_all(values: &[f64], k: i32) -> Vec<f64> {
+    if (-1000..=1000).contains(&k) {
+        let f = pow2(k);
+        values.iter().map(|&v| v * f).collect()
+    } else {
+        values.iter().map(|&v| ldexp(v, k)).collect()
     }
 }
 
