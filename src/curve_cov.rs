@@ -777,10 +777,7 @@ pub fn curve_covariance(
     // only the reference part is read (the covariance grows from it to the whole record)
     let n_max = n_values.iter().copied().max().unwrap_or(0);
     let reference = tau.len().min(REFERENCE_SAMPLES.max(16 * n_max));
-    let tau_s: Vec<f64> = tau[..reference]
-        .iter()
-        .map(|&t| crate::scale::ldexp(t, -b))
-        .collect();
+    let tau_s = crate::scale::scale_all(&tau[..reference], -b);
     let method = match method {
         CurveMethod::Blue(nm) => CurveMethod::Blue(Noise::new(
             0.0,
@@ -841,10 +838,12 @@ fn unit_covariance(
     }
     let reference = tau.len();
     let tau_ref = tau;
-    let mut cum = Vec::with_capacity(reference + 1);
-    cum.push(0.0);
-    for &t in tau_ref {
-        cum.push(cum[cum.len() - 1] + t);
+    // prefix sums in a register (a push a sample kept the running sum in memory)
+    let mut cum = vec![0.0; reference + 1];
+    let mut total = 0.0;
+    for (c, &t) in cum[1..].iter_mut().zip(tau_ref) {
+        total += t;
+        *c = total;
     }
     let period = crate::curve::exact_period(tau_ref);
     // the points (and their bias factors, two exponentials a segment) spread over the threads
