@@ -28,9 +28,11 @@ const FIT_CHUNK: usize = 4096;
 /// Samples the exact Fisher information is computed over (then scaled to the record).
 pub const INFO_SAMPLES: usize = 512;
 /// The search grid in `lambda = ln(1 - rho)`: pure latch error is `rho = 1`, reached as
-/// its own end point; `e^-36 = 2e-16` (below it `rho` is 1 in floats).
+/// its own end point; `e^-36 = 2e-16` (below it `rho` is 1 in floats). The step makes the
+/// grid (with its two ends, `lambda_max <= ln 2`) 16 points: one pass of `LANES` on each of
+/// two threads.
 const LAMBDA_MIN: f64 = -36.0;
-const LAMBDA_STEP: f64 = 2.0;
+const LAMBDA_STEP: f64 = 2.75;
 
 /// The REML noise of one record, in the record's units.
 #[derive(Debug, Clone, PartialEq)]
@@ -227,8 +229,9 @@ const SECTION_POINTS: usize = 2 * LANES;
 /// Point spacing (in `lambda`) below which the section search ends on the vertex of the
 /// parabola through its best point and their neighbours: the profile is smooth there, so
 /// that the vertex is within about `h^2` of the maximum (below the 1e-5 the search itself
-/// would narrow to, four steps later).
-const PARABOLA_STEP: f64 = 4e-3;
+/// would narrow to, four steps later). From the grid's bracket of 5.5 the third step's
+/// points are 4.5e-3 apart.
+const PARABOLA_STEP: f64 = 5e-3;
 
 /// The `rho` of the largest restricted likelihood: a grid in `lambda`, then a section
 /// search between the best point's neighbours (`SECTION_POINTS` evenly spaced points a
