@@ -556,10 +556,10 @@ fn grid_side(
         out
     };
     let tables = terms.map(|(_, a, _, _)| {
-        let gaps = powers((-a * g as f64 * tbar).exp(), n_o / g);
+        let steps = powers((-a * g as f64 * tbar).exp(), n_o / g);
         let first = (-a * half * r0 as f64).exp();
         (
-            gaps.iter().map(|v| v * first).collect::<Vec<f64>>(),
+            steps.iter().map(|v| v * first).collect::<Vec<f64>>(),
             powers((-a * d).exp(), period),
         )
     });
@@ -591,7 +591,8 @@ fn grid_side(
         let x2 = (2 * first + 1) * n;
         let (left, right) = (x2 + n_o - 2 * c * n_o, (2 * c + 1) * n_o - x2);
         let (el, er) = (gap[(left - r0) / (2 * g)], gap[(right - r0) / (2 * g)]);
-        let c = w + b2 * inv * (el + er);
+        // the class's row: its white sum and b2 G (the bias less its edge terms)
+        let row = w + b2 * inv * (el + er);
         // the class's sums of u_j and v_j
         let last = first + (members - 1) * period;
         let slot = usize::from(members != (hi - 1 - lo) / period + 1);
@@ -605,9 +606,9 @@ fn grid_side(
         };
         let cu = u * mu[first - lo] * series;
         let cv = v * mu[hi - 1 - last] * series;
-        class_sum += members as f64 * c;
-        class_squares += members as f64 * c * c;
-        edge_terms += c * (cu + cv);
+        class_sum += members as f64 * row;
+        class_squares += members as f64 * row * row;
+        edge_terms += row * (cu + cv);
         ends_sum += cu + cv;
         square += members as f64 * inv2 * (el * el + er * er);
     }

@@ -748,18 +748,23 @@ mod tests {
         }
     }
 
+    /// A fixed pseudo-random stream of uniforms on [-1/2, 1/2) (a 64-bit LCG's top bits).
+    fn uniforms(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        }
+    }
+
     /// The search (ended on a parabola) lands on the profile's maximum: no `lambda` within
     /// 2e-3 of it, in steps of 1e-5, is more likely by more than a miss of 2e-5 would lose
     /// (`|curvature| (2e-5)^2 / 2`); the best grid point alone fails this.
     #[test]
     fn the_search_ends_at_the_profiles_maximum() {
-        let mut state = 99u64;
-        let mut u = || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut u = uniforms(99);
         for (n, white, latch) in [(400, 0.01, 0.02), (3000, 0.03, 0.005), (20000, 0.01, 0.01)] {
             let t: Vec<f64> = (0..n).map(|i| [2.4, 2.55][i % 2]).collect();
             let q: Vec<f64> = (0..=n).map(|_| latch * u()).collect();
@@ -793,13 +798,7 @@ mod tests {
         let n = 6000;
         let t: Vec<f64> = (0..n).map(|i| [2.4, 2.55][i % 2]).collect();
         // a fixed pseudo-random walk: white rate noise and latch errors that telescope
-        let mut state = 12345u64;
-        let mut u = || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut u = uniforms(12345);
         let latch: Vec<f64> = (0..=n).map(|_| 0.02 * u()).collect();
         let e: Vec<f64> = (0..n)
             .map(|i| 0.01 * u() * t[i].sqrt() + latch[i + 1] - latch[i])
