@@ -222,16 +222,16 @@ fn profile(blocks: &[Block<'_>], tbar: f64, lambdas: &[f64], cancel: &Cancel) ->
         .collect())
 }
 
-/// Interior points of each step of the section search: two passes of `LANES`, so that the
-/// bracket shrinks to 2 / 17 a step.
-const SECTION_POINTS: usize = 2 * LANES;
+/// Interior points of each step of the section search: one pass of `LANES`, so that the
+/// bracket shrinks to 2 / 9 a step (the passes are bound by their divisions, which the two
+/// vCPUs here do not run side by side: passes, not rounds, are the cost).
+const SECTION_POINTS: usize = LANES;
 
 /// Point spacing (in `lambda`) below which the section search ends on the vertex of the
 /// parabola through its best point and their neighbours: the profile is smooth there, so
-/// that the vertex is within about `h^2` of the maximum (below the 1e-5 the search itself
-/// would narrow to, four steps later). From the grid's bracket of 5.5 the third step's
-/// points are 4.5e-3 apart.
-const PARABOLA_STEP: f64 = 5e-3;
+/// that the vertex is within about `h^2` of the maximum. From the grid's bracket of 5.5 the
+/// fourth step's points are 6.7e-3 apart: 2 + 4 passes.
+const PARABOLA_STEP: f64 = 7e-3;
 
 /// The `rho` of the largest restricted likelihood: a grid in `lambda`, then a section
 /// search between the best point's neighbours (`SECTION_POINTS` evenly spaced points a
