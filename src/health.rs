@@ -215,12 +215,16 @@ pub fn spike_scan(
         }
     }
     let (_, median, _) = quantiles(&every(&x, sample), false);
+    // the totals in their own pass (in the same order: the same sums), so that the two
+    // running sums stay in registers instead of beside the heap's state in memory
     let (mut total, mut squares) = (0.0, 0.0);
+    for &v in &x {
+        total += v;
+        squares += v * v;
+    }
     // the `count` largest |x - median|: a min-heap of the best so far
     let mut heap: BinaryHeap<Reverse<(u64, usize)>> = BinaryHeap::with_capacity(count + 1);
     for (i, &v) in x.iter().enumerate() {
-        total += v;
-        squares += v * v;
         let key = (v - median).abs().to_bits(); // non-negative floats order as their bits
         if heap.len() < count {
             heap.push(Reverse((key, i)));
