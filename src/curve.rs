@@ -7,7 +7,7 @@
 use rayon::prelude::*;
 
 use crate::dd::{int_pow, Dd};
-use crate::error::{check_finite, check_positive, Cancel, Error, Result};
+use crate::error::{check_finite, check_positive_slice, Cancel, Error, Result};
 use crate::estimate::check_m;
 use crate::scale::{ldexp, scaled, shift_for};
 use crate::theory::{blue_weights, design_sums, Noise};
@@ -317,7 +317,7 @@ fn check_inputs(dtheta: &[f64], tau: &[f64], n_values: &[usize]) -> Result<()> {
         ));
     }
     check_finite("dtheta", dtheta)?;
-    check_positive("tau", tau)?;
+    check_positive_slice("tau", tau)?;
     if n_values.is_empty() {
         return Err(Error::invalid("n_values", "is empty"));
     }

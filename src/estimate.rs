@@ -5,7 +5,8 @@
 use ndarray::{ArrayView1, ArrayView2};
 
 use crate::error::{
-    all_finite_from, check_alloc, check_finite, check_positive, filled, Error, Result,
+    all_finite_from, check_alloc, check_finite, check_positive, check_positive_slice, filled,
+    Error, Result,
 };
 use crate::scale::{exponent, finite_max_abs, ldexp};
 
@@ -65,8 +66,8 @@ fn check_tau_values(
     located: impl FnOnce() -> Result<()>,
 ) -> Result<()> {
     match contiguous {
-        Some(s) if all_finite_from(s, 0.0, true) => Ok(()),
-        _ => located(),
+        Some(s) => check_positive_slice("tau", s),
+        None => located(),
     }
 }
 

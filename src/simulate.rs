@@ -10,7 +10,9 @@
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
-use crate::error::{check_alloc, check_positive, zeros, Cancel, Error, Result};
+use crate::error::{
+    check_alloc, check_positive, check_positive_slice, zeros, Cancel, Error, Result,
+};
 use crate::estimate::{check_weights, dot};
 use crate::normal::standard_normal;
 use crate::theory::Noise;
@@ -55,7 +57,7 @@ impl Model {
         if tau.is_empty() {
             return Err(Error::invalid("n", "must be >= 1"));
         }
-        check_positive("tau", &tau)?;
+        check_positive_slice("tau", &tau)?;
         if !omega0.is_finite() {
             return Err(Error::NonFinite {
                 arg: "omega0",
