@@ -101,6 +101,11 @@ fn quantiles(sample: &[f64], tails: bool) -> (f64, f64, f64) {
     (lo, mid, hi)
 }
 
+/// The median alone (`quantiles` without its tails).
+fn median(sample: &[f64]) -> f64 {
+    quantiles(sample, false).1
+}
+
 /// The median and the standard deviation of the central 96 % of `sample` (the quantiles
 /// numpy's default, linear; found by selection, O(len), not by a sort).
 fn centre(sample: &[f64]) -> (f64, f64) {
@@ -214,7 +219,7 @@ pub fn spike_scan(
             }
         }
     }
-    let (_, median, _) = quantiles(&every(&x, sample), false);
+    let median = median(&every(&x, sample));
     // the totals in their own pass (in the same order: the same sums), so that the two
     // running sums stay in registers instead of beside the heap's state in memory
     let (mut total, mut squares) = (0.0, 0.0);
@@ -275,11 +280,7 @@ mod tests {
             };
             let (lo, mid, hi) = quantiles(&v, true);
             assert_eq!((lo, mid, hi), (q(0.02), q(0.5), q(0.98)), "n = {n}");
-            assert_eq!(
-                quantiles(&v, false).1.to_bits(),
-                q(0.5).to_bits(),
-                "n = {n}"
-            );
+            assert_eq!(median(&v).to_bits(), q(0.5).to_bits(), "n = {n}");
         }
     }
 
