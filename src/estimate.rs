@@ -159,7 +159,7 @@ pub fn check_weights(w: &[f64], n: usize) -> Result<()> {
 const LANES: usize = 4;
 
 #[inline]
-fn combine(acc: [f64; LANES], tail: f64) -> f64 {
+pub(crate) fn combine(acc: [f64; LANES], tail: f64) -> f64 {
     ((acc[0] + acc[2]) + (acc[1] + acc[3])) + tail
 }
 
@@ -423,7 +423,7 @@ const SUM_TINY: f64 = 1e-90;
 /// Branch-free (`&`, not `contains`'s `&&`) so that the counting passes vectorise.
 #[inline(always)]
 #[allow(clippy::manual_range_contains)]
-fn is_safe_sum(x: f64) -> bool {
+pub(crate) fn is_safe_sum(x: f64) -> bool {
     let a = x.abs();
     (a >= SUM_TINY) & (a < f64::INFINITY)
 }

@@ -253,6 +253,22 @@ fn design_sums(
     Ok(py.detach(|| theory::normalized_design(&w, &tau))?)
 }
 
+/// `(rate, a, b)`: one record's weighted rate and its estimator's design sums in one pass.
+#[pyfunction]
+fn rate_and_design(
+    py: Python<'_>,
+    dtheta: PyReadonlyArray1<'_, f64>,
+    tau: PyReadonlyArray1<'_, f64>,
+    w: PyReadonlyArray1<'_, f64>,
+) -> PyResult<(f64, f64, f64)> {
+    let (d, tau, w) = (
+        slice(&dtheta, "dtheta")?,
+        slice(&tau, "tau")?,
+        slice(&w, "w")?,
+    );
+    Ok(py.detach(|| theory::rate_and_design(&d, &tau, &w))?)
+}
+
 /// Eq 5 at every T.
 #[pyfunction]
 fn noise_variance<'py>(
@@ -1053,6 +1069,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(optimal_m_exact_many, m)?)?;
     m.add_function(wrap_pyfunction!(estimator_variance, m)?)?;
     m.add_function(wrap_pyfunction!(design_sums, m)?)?;
+    m.add_function(wrap_pyfunction!(rate_and_design, m)?)?;
     m.add_function(wrap_pyfunction!(noise_variance, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_records, m)?)?;
     m.add_function(wrap_pyfunction!(monte_carlo_blocks, m)?)?;

@@ -330,34 +330,63 @@ pub fn design_sums(w: &[f64], tau: &[f64]) -> (f64, f64, f64) {
 
 /// `design_sums` of `w fw` and `tau ft` (powers of two: the unit scale), in one pass.
 fn scaled_design_sums(w: &[f64], tau: &[f64], fw: f64, ft: f64) -> (f64, f64, f64) {
-    let n = w.len().min(tau.len());
+    design_pass(w, tau, fw, ft, None).0
+}
+
+/// One pass over an estimator's weights `w` (times `fw`) and `tau` (times `ft`): the
+/// design sums `(sum w^2 tau, sum of squared weight steps, sum w tau)`, and with `dtheta`
+/// the rate's `(sum w dtheta, sum w tau)` of the unscaled weights, summed and combined as
+/// `estimate::dot` sums them (so the rate is `weighted_rate`'s to the bit). Four lanes a
+/// sum (sample i in lane i mod 4, the last n mod 4 in order after them; the steps
+/// `w_i - w_(i-1)` likewise from i = 1, with `w_0` and `w_(n-1)` at the ends, w 0 outside).
+fn design_pass(
+    w: &[f64],
+    tau: &[f64],
+    fw: f64,
+    ft: f64,
+    dtheta: Option<&[f64]>,
+) -> ((f64, f64, f64), Option<(f64, f64)>) {
+    let n = w
+        .len()
+        .min(tau.len())
+        .min(dtheta.map_or(usize::MAX, <[f64]>::len));
     let (w, tau) = (&w[..n], &tau[..n]);
     if n == 0 {
-        return (0.0, 0.0, 0.0);
+        return ((0.0, 0.0, 0.0), dtheta.map(|_| (0.0, 0.0)));
     }
-    // four lanes a sum (one pass; the order differs from a plain sum by rounding only)
     let (mut arw, mut w_tau, mut steps) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
-    let (wc, tc) = (w.chunks_exact(4), tau.chunks_exact(4));
-    let (wr, tr) = (wc.remainder(), tc.remainder());
-    for (w4, t4) in wc.zip(tc) {
+    let (mut wd, mut wt) = ([0.0f64; 4], [0.0f64; 4]);
+    let chunks = n / 4;
+    // the steps' chunks: of w[1..] against w[..n - 1], one fewer when 4 divides n
+    let step_chunks = (n - 1) / 4;
+    for c in 0..chunks {
+        let base = 4 * c;
+        let (w4, t4) = (&w[base..base + 4], &tau[base..base + 4]);
         for k in 0..4 {
             let (x, t) = (w4[k] * fw, t4[k] * ft);
             arw[k] += x * x * t;
             w_tau[k] += x * t;
         }
-    }
-    // the steps w_i - w_(i-1) inside, and w_0, w_(n-1) at the ends (w is 0 outside)
-    let (hi, lo) = (w[1..].chunks_exact(4), w[..n - 1].chunks_exact(4));
-    let (hr, lr) = (hi.remainder(), lo.remainder());
-    for (h4, l4) in hi.zip(lo) {
-        for k in 0..4 {
-            let d = (h4[k] - l4[k]) * fw;
-            steps[k] += d * d;
+        if let Some(d) = dtheta {
+            let d4 = &d[base..base + 4];
+            for k in 0..4 {
+                wd[k] += w4[k] * d4[k];
+                wt[k] += w4[k] * t4[k];
+            }
+        }
+        if c < step_chunks {
+            let h4 = &w[base + 1..base + 5];
+            for k in 0..4 {
+                let s = (h4[k] - w4[k]) * fw;
+                steps[k] += s * s;
+            }
         }
     }
     let tail = |a: &[f64], b: &[f64], f: &dyn Fn(f64, f64) -> f64| -> f64 {
         a.iter().zip(b).map(|(&x, &y)| f(x, y)).sum()
     };
+    let (wr, tr) = (&w[4 * chunks..], &tau[4 * chunks..]);
+    let (hr, lr) = (&w[1 + 4 * step_chunks..], &w[4 * step_chunks..n - 1]);
     let arw = crate::lanes::total4(arw) + tail(wr, tr, &|x, t| (x * fw) * (x * fw) * (t * ft));
     let w_tau = crate::lanes::total4(w_tau) + tail(wr, tr, &|x, t| (x * fw) * (t * ft));
     let (first, last) = (w[0] * fw, w[n - 1] * fw);
@@ -365,7 +394,67 @@ fn scaled_design_sums(w: &[f64], tau: &[f64], fw: f64, ft: f64) -> (f64, f64, f6
         + tail(hr, lr, &|h, l| ((h - l) * fw) * ((h - l) * fw))
         + first * first
         + last * last;
-    (arw, steps, w_tau)
+    // the rate's sums: each tail one running sum from 0, as `dot` adds it
+    let rate = dtheta.map(|d| {
+        let dot_tail = |x: &[f64]| {
+            let mut s = 0.0;
+            for (a, b) in wr.iter().zip(x) {
+                s += a * b;
+            }
+            s
+        };
+        (
+            crate::estimate::combine(wd, dot_tail(&d[4 * chunks..n])),
+            crate::estimate::combine(wt, dot_tail(tr)),
+        )
+    });
+    ((arw, steps, w_tau), rate)
+}
+
+/// The rate `sum w dtheta / sum w tau` and the design sums `(a, b)` of one record and one
+/// estimator's weights in one pass (`weighted_rate` and `normalized_design` to the bit, the
+/// record read once): `analyze`'s estimates. The rate falls back to `weighted_rates` where
+/// the pass's sums are not safe (a NaN, weights far from order one, sums near the ends of
+/// the float range).
+pub fn rate_and_design(dtheta: &[f64], tau: &[f64], w: &[f64]) -> Result<(f64, f64, f64)> {
+    if dtheta.len() != tau.len() {
+        return Err(Error::invalid(
+            "tau",
+            format!("has length {} but dtheta has {}", tau.len(), dtheta.len()),
+        ));
+    }
+    crate::estimate::check_weights(w, tau.len())?;
+    check_positive_slice("tau", tau)?;
+    let (ew, et) = (exponent(max_of(w)), exponent(max_of(tau)));
+    let (fw, ft) = (ldexp(1.0, -ew), ldexp(1.0, -et));
+    let ((arw, steps, w_tau), rate_sums) = design_pass(w, tau, fw, ft, Some(dtheta));
+    let a = ldexp(arw / (w_tau * w_tau), -et);
+    let b = ldexp(steps / (w_tau * w_tau), -2 * et);
+    let fast = rate_sums.and_then(|(num, den)| {
+        let unscaled = crate::scale::shift_for(max_of(w)) == 0;
+        let rate = num / den;
+        (unscaled
+            && crate::estimate::is_safe_sum(num)
+            && crate::estimate::is_safe_sum(den)
+            && rate.is_finite())
+        .then_some(rate)
+    });
+    let rate = match fast {
+        Some(rate) => rate,
+        None => {
+            let view = ndarray::ArrayView2::from_shape((1, dtheta.len()), dtheta)
+                .map_err(|e| Error::invalid("dtheta", e.to_string()))?;
+            let tau_view = ndarray::ArrayView1::from(tau);
+            crate::estimate::weighted_rates(view, crate::estimate::Tau::Pattern(tau_view), w)?[0]
+        }
+    };
+    if !(a.is_finite() && b.is_finite()) {
+        return Err(Error::invalid(
+            "tau",
+            "the design sums (1/T, 1/T^2) overflow the float range; the interval times span too many decades",
+        ));
+    }
+    Ok((rate, a, b))
 }
 
 /// The best linear unbiased estimator's weights `w = Sigma^-1 tau`, with

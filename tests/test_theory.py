@@ -228,3 +228,42 @@ def test_monte_carlo_variance_matches_theory(n, noise):
         theory = rbrlg.estimator_variance(w, tau, model)
         assert est.var(ddof=1) == pytest.approx(theory, rel=tol), name
         assert abs(est.mean() - 7.1) < 4.5 * np.sqrt(theory / reps), name
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 40), scale_w=st.sampled_from([1.0, 1e-200, 1e200, 3.0]), seed=st.integers(0, 2**32 - 1))
+def test_rate_and_design_is_the_rate_and_the_design_sums_to_the_bit(n, scale_w, seed):
+    """analyze's one-pass estimate: the weighted rate and the design sums, each equal to the
+    separate functions' bit for bit (any length mod 4, weights far from order one), and the
+    design sums equal to their definition."""
+    from rbrlg import _rbrlg
+    from rbrlg.theory import design_sums
+
+    rng = np.random.default_rng(seed)
+    t = rng.uniform(0.5, 2.0, n)
+    d = 7.1 * t + rng.normal(0, 1e-3, n)
+    w = rng.uniform(0.0, 1.0, n) * scale_w
+    w[rng.integers(n)] = scale_w  # not all zero
+    rate, a, b = _rbrlg.rate_and_design(d, t, w)
+    assert rate == rbrlg.weighted_rate(d, t, w)
+    assert (a, b) == design_sums(w, t)
+    wd = w / scale_w
+    steps = np.diff(np.concatenate([[0.0], wd, [0.0]]))
+    assert a == pytest.approx(np.sum(wd**2 * t) / np.sum(wd * t) ** 2, rel=1e-13)
+    assert b == pytest.approx(np.sum(steps**2) / np.sum(wd * t) ** 2, rel=1e-13)
+
+
+def test_rate_and_design_errors():
+    from rbrlg import _rbrlg
+
+    d, t, w = np.ones(8), np.ones(8), np.ones(8)
+    bad = d.copy()
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match="dtheta.*NaN"):
+        _rbrlg.rate_and_design(bad, t, w)
+    with pytest.raises(ValueError, match="tau"):
+        _rbrlg.rate_and_design(d, -t, w)
+    with pytest.raises(ValueError, match="w"):
+        _rbrlg.rate_and_design(d, t, -w)
+    with pytest.raises(ValueError, match="length"):
+        _rbrlg.rate_and_design(d, t[:7], w)

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from . import _rbrlg
 from ._serial import Serial
 
 from ._validate import as_float_array, as_int, as_pattern, is_dataframe
@@ -398,6 +399,11 @@ def _estimate(name: str, m: int | None, w: FloatArray, d: FloatArray, t: FloatAr
               noise: NoiseModel | RecordNoise | None, coverage: float) -> RateEstimate:
     n = d.size
     window = None if m is None else n + 1 - m
+    if isinstance(noise, RecordNoise) and d.dtype == np.float64 and d.flags.c_contiguous and t.flags.c_contiguous:
+        # the record's own noise needs the design sums alone: rate and sums in one pass
+        rate, a, b = _rbrlg.rate_and_design(d, t, w)
+        u, U, nu = interval(noise.variance(a, b), (0.0, a, b), noise, coverage)
+        return RateEstimate(name, m, rate, u, U, window, coverage, nu, False)
     rate = float(weighted_rate(d, t, w))
     if noise is None:
         return RateEstimate(name, m, rate, None, None, window, coverage)
