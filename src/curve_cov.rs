@@ -568,18 +568,35 @@ fn grid_side(
     // the two class sizes' geometric series, each computed once
     let mut series_of: [Option<(usize, f64)>; 2] = [None; 2];
     // the classes' first segments in turn, their touching ranges and counts by steps
-    let mut c = count(lo);
+    let c = count(lo);
     let mut beyond = ((2 * lo + 1) * n + n_o) % (2 * n_o);
+    // no division a class: a class's members are q or q + 1 (the first r classes), and
+    // the gaps' table indices (x_j - y_(c-1) - r0) / 2g and (y_c - x_j - r0) / 2g move by
+    // n / g a class and by n_o / g where c moves on
+    let (q, r) = ((hi - lo) / period, (hi - lo) % period);
+    let lo_members = q + usize::from(r > 0);
+    let (step, wrap) = ((n / g) as isize, (n_o / g) as isize);
+    let (mut gap_left, mut gap_right) = {
+        let x2 = (2 * lo + 1) * n;
+        let (left, right) = (x2 + n_o - 2 * c * n_o, (2 * c + 1) * n_o - x2);
+        (
+            ((left - r0) / (2 * g)) as isize,
+            ((right - r0) / (2 * g)) as isize,
+        )
+    };
     let classes = touching(n, k, n_o, k_o).enumerate().skip(lo);
     for (first, (l0, l1, _, _)) in classes.take(period.min(hi - lo)) {
         if first > lo {
             beyond += 2 * n;
+            gap_left += step;
+            gap_right -= step;
             while beyond >= 2 * n_o {
                 beyond -= 2 * n_o;
-                c += 1;
+                gap_left -= wrap;
+                gap_right += wrap;
             }
         }
-        let members = (hi - 1 - first) / period + 1;
+        let members = q + usize::from(first - lo < r);
         let (f, w) = white(first, l0, l1);
         out.frob += members as f64 * f;
         let (Some((b2, a, (u, v, inv), (_, _, inv2))), Some((gap, mu))) = (terms, &tables) else {
@@ -587,15 +604,13 @@ fn grid_side(
             class_squares += members as f64 * w * w;
             continue;
         };
-        // x_j - y_(c-1) and y_c - x_j in tbar / 2 (the regular c < k_o)
-        let x2 = (2 * first + 1) * n;
-        let (left, right) = (x2 + n_o - 2 * c * n_o, (2 * c + 1) * n_o - x2);
-        let (el, er) = (gap[(left - r0) / (2 * g)], gap[(right - r0) / (2 * g)]);
+        // exp(-a (x_j - y_(c-1))) and exp(-a (y_c - x_j)) (the regular c < k_o)
+        let (el, er) = (gap[gap_left as usize], gap[gap_right as usize]);
         // the class's row: its white sum and b2 G (the bias less its edge terms)
         let row = w + b2 * inv * (el + er);
         // the class's sums of u_j and v_j
         let last = first + (members - 1) * period;
-        let slot = usize::from(members != (hi - 1 - lo) / period + 1);
+        let slot = usize::from(members != lo_members);
         let series = match series_of[slot] {
             Some((m, value)) if m == members => value,
             _ => {
