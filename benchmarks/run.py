@@ -10,8 +10,9 @@ Each timed call starts from rest: a pause of REST seconds first lets every threa
 (OpenBLAS's threads spin ~0.1 s after a call and would otherwise take the cores of whichever
 side runs next), as a call from a notebook does; --back-to-back times the calls in a loop
 without the pause instead (pools warm, as inside a user's own loop); in both, each side starts
-after the same pause, so that neither runs while the other's threads still spin. Use --only to
-run some groups.
+after the same pause, so that neither runs while the other's threads still spin, and the two
+sides alternate in rounds, so that a drift of the machine's speed (tens of per cent within
+minutes on a shared VM) does not bias their ratio. Use --only to run some groups.
 For a fair numpy, run it without OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE if they are set:
     env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE python benchmarks/run.py
 """
@@ -46,6 +47,21 @@ def _status(key):
     return float("nan")
 
 
+def _timed(fn):
+    """(seconds, peak MB above the resident size before, result) of one call of ``fn``."""
+    gc.collect()
+    time.sleep(REST)  # 0 with --back-to-back
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")  # reset VmHWM to the current resident size
+    except OSError:
+        pass
+    base = _status("VmRSS")
+    t0 = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t0, _status("VmHWM") - base, out
+
+
 def measure(fn, repeat):
     """(median seconds, peak MB above the resident size before), the result of the last run."""
     gc.collect()
@@ -54,19 +70,31 @@ def measure(fn, repeat):
     times = []
     peak = 0.0
     for _ in range(repeat):
-        gc.collect()
-        time.sleep(REST)  # 0 with --back-to-back
-        try:
-            with open("/proc/self/clear_refs", "w") as f:
-                f.write("5")  # reset VmHWM to the current resident size
-        except OSError:
-            pass
-        base = _status("VmRSS")
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-        peak = max(peak, _status("VmHWM") - base)
+        dt, mb, out = _timed(fn)
+        times.append(dt)
+        peak = max(peak, mb)
     return statistics.median(times), peak, out
+
+
+def measure_pair(first, second, repeat, rounds=3):
+    """``measure`` of two functions in alternating rounds (each round: either side after a
+    pause, a warm-up and its share of the timed calls, in the regime's own rhythm), so that
+    both meet the same state of the machine: on a shared VM its speed drifts by tens of per
+    cent within minutes, which would bias the ratio of two sides timed one after the other."""
+    rounds = max(1, min(rounds, repeat))
+    times: list[list[float]] = [[], []]
+    peaks = [0.0, 0.0]
+    outs: list = [None, None]
+    for r in range(rounds):
+        for k, fn in enumerate((first, second)):
+            gc.collect()
+            time.sleep(SETTLE)  # the other side's threads have gone quiet
+            outs[k] = fn()  # warm-up (and the result to check)
+            for _ in range(repeat * (r + 1) // rounds - repeat * r // rounds):
+                dt, mb, outs[k] = _timed(fn)
+                times[k].append(dt)
+                peaks[k] = max(peaks[k], mb)
+    return tuple((statistics.median(times[k]), peaks[k], outs[k]) for k in range(2))
 
 
 def fresh_peak(setup, call):
@@ -90,9 +118,8 @@ ROWS = []
 
 
 def case(name, ours, peers, repeat, check):
-    t_ours, m_ours, r_ours = measure(ours, repeat)
     for peer_name, peer, scale in peers:
-        t_peer, m_peer, r_peer = measure(peer, repeat)
+        (t_ours, m_ours, r_ours), (t_peer, m_peer, r_peer) = measure_pair(ours, peer, repeat)
         check(r_ours, r_peer)
         t_peer *= scale
         label = peer_name + (f" (x{scale:.4g}, extrapolated)" if scale != 1 else "")
@@ -417,13 +444,12 @@ def _parts(d, t):
 def analyze_parts(q):
     """analyze end to end against its own parts without the uncertainty (target: at most 3x),
     and its peak memory a sample (target at 1.2e7: at most 64 B a sample above the record)."""
-    print("\nanalyze against its parts (curves, rates, Allan with intervals), one call each from rest")
+    print("\nanalyze against its parts (curves, rates, Allan with intervals), in alternating rounds")
     print(f"{'samples':>10} {'analyze ms':>11} {'parts ms':>10} {'analyze/parts':>14} {'peak B/sample':>14}")
     for n in ((12_000, 120_000) if q else (12_000, 120_000, 1_200_000, 12_000_000)):
         d, t = _record(n)
-        repeat = 1 if q or n >= 10**7 else (3 if n >= 10**6 else 5)
-        t_an, _, a = measure(lambda: rbrlg.analyze(d, t), repeat)
-        t_pa, _, p = measure(lambda: _parts(d, t), repeat)
+        repeat = 1 if q or n >= 10**7 else (3 if n >= 10**6 else 9)
+        (t_an, _, a), (t_pa, _, p) = measure_pair(lambda: rbrlg.analyze(d, t), lambda: _parts(d, t), repeat)
         # warm: the modules analyze loads on first use are not the record's memory
         m_an = fresh_peak(f"rbrlg.analyze(*run._record(12000)); d, t = run._record({n})", "rbrlg.analyze(d, t)")
         # the same numbers where both compute them
