@@ -145,3 +145,25 @@ def test_ieee_N_and_Q_are_what_an_allan_fit_of_the_record_measures():
     assert fit.resolved == ("Q", "N")
     for name, se in zip(("Q", "N"), (fit.stderr[0], fit.stderr[1])):
         assert abs(getattr(fit, name) - expected[name]) < 3 * se, (name, getattr(fit, name), expected[name], se)
+
+
+def test_a_unit_is_read_once_and_an_error_names_its_argument_every_time():
+    """The parsed-unit cache returns what a fresh parse gives, keyed by the scale factor too,
+    and keeps no failure: a bad unit is refused with the name of each argument it is given as."""
+    units._PARSED.clear()
+    first = units.convert(1.0, "deg/sqrt(h)", "rad/sqrt(s)")
+    assert any(k[0] == "deg/sqrt(h)" for k in units._PARSED)
+    assert units.convert(1.0, "deg/sqrt(h)", "rad/sqrt(s)") == first
+    assert units.dimension("deg/sqrt(h)") == (1, -0.5)
+    assert units.convert(2.0, "pulse/s", "arcsec/s", scale_factor=2.0) != units.convert(
+        2.0, "pulse/s", "arcsec/s", scale_factor=4.0)
+    for name in ("rate_unit", "time_unit"):
+        with pytest.raises(ValueError, match=name):
+            units.dimension("furlong/fortnight", name)
+    assert not any(k[0] == "furlong/fortnight" for k in units._PARSED)
+
+
+def test_pulses_without_a_scale_factor_are_refused_by_the_argument_that_names_them():
+    for source, target, name in (("PULSE", "deg", "from_unit"), ("deg/s", "pulse/s", "to_unit")):
+        with pytest.raises(ValueError, match=f"{name}: .*pulses, which need scale_factor"):
+            units.convert(1.5, source, target)

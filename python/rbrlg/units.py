@@ -176,7 +176,24 @@ def dimension(unit: str, name: str = "unit") -> tuple[Fraction, Fraction]:
     return u.angle, u.time
 
 
+#: Parsed units by (text, scale_factor): a unit is read once, not at every call (analyze
+#: checks the same few units every time). Only successes are kept; failures name the argument.
+_PARSED: dict[tuple[str, float | None], _Unit] = {}
+
+
 def _parse(text: str, name: str, scale_factor: float | None) -> _Unit:
+    key = (text, scale_factor) if isinstance(text, str) else None
+    if key is not None and (hit := _PARSED.get(key)) is not None:
+        return hit
+    out = _parse_text(text, name, scale_factor)
+    if key is not None:
+        if len(_PARSED) >= 512:
+            _PARSED.clear()
+        _PARSED[key] = out
+    return out
+
+
+def _parse_text(text: str, name: str, scale_factor: float | None) -> _Unit:
     if not isinstance(text, str):
         raise TypeError(f"{name} must be a unit string such as 'deg/h', got {type(text).__name__}")
     s = text.replace(" ", "").replace("·", "*").replace("**", "^")
@@ -256,6 +273,9 @@ def _parse(text: str, name: str, scale_factor: float | None) -> _Unit:
             if unit in ("deg", "arcsec", "arcmin"):
                 return _Unit(Fraction(1), Fraction(0), {"deg": Fraction(1), "arcsec": Fraction(1, 3600),
                                                         "arcmin": Fraction(1, 60)}[unit])
+            if unit == "pulse" and scale_factor is None:
+                raise ValueError(f"{name}: {text!r} counts pulses, which need scale_factor (arcsec/pulse; "
+                                 "--scale-factor)")
             return _Unit(Fraction(1), Fraction(0), Fraction(1), angle_factor(unit, scale_factor))
         raise fail(f"unknown unit {word!r}")
 
