@@ -715,4 +715,37 @@ mod tests {
             "T"
         );
     }
+
+    #[test]
+    fn rate_and_design_is_one_pass_of_the_two() {
+        // every length mod 4, weights with steps everywhere
+        for n in 1..=13usize {
+            let tau: Vec<f64> = (0..n).map(|i| 1.0 + 0.25 * (i % 3) as f64).collect();
+            let d: Vec<f64> = tau
+                .iter()
+                .enumerate()
+                .map(|(i, t)| 7.1 * t + 1e-3 * (i as f64).sin())
+                .collect();
+            let w: Vec<f64> = (0..n).map(|i| 1.0 + ((i * 7) % 5) as f64).collect();
+            let (rate, a, b) = rate_and_design(&d, &tau, &w).unwrap();
+            let view = ndarray::ArrayView2::from_shape((1, n), &d[..]).unwrap();
+            let pattern = crate::estimate::Tau::Pattern(ndarray::ArrayView1::from(&tau[..]));
+            assert_eq!(
+                rate,
+                crate::estimate::weighted_rates(view, pattern, &w).unwrap()[0]
+            );
+            assert_eq!((a, b), normalized_design(&w, &tau).unwrap());
+            // against the definitions
+            let wt: f64 = w.iter().zip(&tau).map(|(x, t)| x * t).sum();
+            let arw: f64 = w.iter().zip(&tau).map(|(x, t)| x * x * t).sum();
+            let mut steps = w[0] * w[0] + w[n - 1] * w[n - 1];
+            for i in 1..n {
+                steps += (w[i] - w[i - 1]) * (w[i] - w[i - 1]);
+            }
+            assert!((a / (arw / (wt * wt)) - 1.0).abs() < 1e-14, "n = {n}");
+            assert!((b / (steps / (wt * wt)) - 1.0).abs() < 1e-14, "n = {n}");
+        }
+        assert!(rate_and_design(&[1.0, f64::NAN], &[1.0, 1.0], &[1.0, 1.0]).is_err());
+        assert!(rate_and_design(&[1.0], &[1.0, 1.0], &[1.0, 1.0]).is_err());
+    }
 }
