@@ -148,6 +148,37 @@ def test_a_second_run_uses_the_cache_and_a_changed_record_is_redone(simulated, t
     assert Campaign.from_toml(manifest).run(root / "serial").data == result.data
 
 
+def test_a_rerun_draws_only_the_figures_whose_inputs_changed(simulated, tmp_path, monkeypatch):
+    """An unchanged campaign's rerun draws no figure (the report is the same bytes); a figure
+    deleted, or one whose values changed, is drawn again, and only it."""
+    import shutil
+
+    from rbrlg.campaign import report
+
+    root, manifest, result = simulated
+    out = tmp_path / "out"
+    shutil.copytree(root / "serial", out)
+    drawn = []
+    real = report._figure
+    monkeypatch.setattr(report, "_figure", lambda *a: (drawn.append(a[0]), real(*a))[1])
+    pngs = sorted(p.name for p in out.glob("fleet-*.png"))
+    assert len(pngs) >= 5
+    before = {p: (out / p).read_bytes() for p in pngs}
+    Campaign.from_toml(manifest).run(out)
+    assert drawn == [] and (out / "index.html").read_bytes() == (root / "serial" / "index.html").read_bytes()
+    (out / pngs[0]).unlink()
+    Campaign.from_toml(manifest).run(out)
+    assert drawn == [pngs[0][len("fleet-"):-len(".png")]]
+    assert (out / pngs[0]).read_bytes() == before[pngs[0]]
+    # one unit's value changed: the figures of that quantity drawn again
+    data = json.loads(_json(out))
+    q = drawn[0]
+    data["units"]["SN-0001"]["quantities"][q]["value"] *= 1.5
+    drawn.clear()
+    report.write_reports(data, str(out))
+    assert drawn == [q]
+
+
 @pytest.mark.slow
 def test_a_run_killed_with_sigkill_loses_nothing_finished(simulated):
     root, manifest, result = simulated

@@ -2,10 +2,13 @@
 ``index.html`` (every unit and quantity, decisions coloured, a histogram and a control chart
 per quantity across the units in test order, units beyond 3 robust sigma flagged) and one
 ``unit-SERIAL.html`` per unit. Pages are plain HTML tables with figures scaled to the page:
-no horizontal scrolling at 390 px, figures drawn 1100 px wide."""
+no horizontal scrolling at 390 px, figures drawn 1100 px wide. A figure is drawn again only
+when what it shows changed (its inputs' hash kept in ``cache/figures/index.json``): a rerun of an
+unchanged campaign draws none."""
 
 from __future__ import annotations
 
+import hashlib
 import html
 import json
 import os
@@ -20,6 +23,22 @@ __all__ = ["write_reports", "outliers"]
 NOT_FLAGGED = ("azimuth",)
 #: Significant digits shown per quantity (the scale factor's ppm are in its 7th digit).
 DIGITS = {"scale_factor": 9}
+#: Raised whenever ``_figure`` draws differently, so that every cached figure is drawn again.
+FIGURE_VERSION = 1
+
+
+def _figure_key(*inputs: Any) -> str:
+    """The hash of a figure's inputs, the drawing code's version and matplotlib's."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    from .. import __version__
+
+    try:
+        mpl = version("matplotlib")
+    except PackageNotFoundError:
+        mpl = None
+    text = json.dumps([FIGURE_VERSION, __version__, mpl, *inputs], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _page(title: str, body: str) -> str:
@@ -134,13 +153,28 @@ def write_reports(data: dict[str, Any], folder: str) -> None:
     spec = "".join(f"<tr><td>{html.escape(k)}</td><td>{_num(v['value'])}</td><td>{html.escape(v['unit'])}</td>"
                    f"<td>{html.escape(v['text'])}</td></tr>" for k, v in data["spec"].items())
     figs = []
+    index_path = os.path.join(folder, "cache", "figures", "index.json")
+    try:
+        with open(index_path, encoding="utf-8") as f:
+            drawn = dict(json.load(f))
+    except (OSError, ValueError, TypeError):
+        drawn = {}
+    index: dict[str, list[Any]] = {}  # png -> [its inputs' key, whether there was a figure to draw]
     for q in names:
         lim = next((dict(v["limit"]) for v in (data["units"][s]["quantities"].get(q, {}) for s in serials)
                     if v.get("limit")), None)
         png = f"fleet-{q}.png"
-        if _figure(q, data["quantities"].get(q, {}).get("unit", ""), serials,
-                   [data["units"][s]["quantities"].get(q, {}).get("value") for s in serials], flags[q], lim,
-                   os.path.join(folder, png)):
+        inputs = (q, data["quantities"].get(q, {}).get("unit", ""), serials,
+                  [data["units"][s]["quantities"].get(q, {}).get("value") for s in serials], flags[q], lim)
+        key = _figure_key(*inputs)
+        known = drawn.get(png)
+        if isinstance(known, list) and len(known) == 2 and known[0] == key and (
+                not known[1] or os.path.exists(os.path.join(folder, png))):
+            made = bool(known[1])
+        else:
+            made = _figure(*inputs, os.path.join(folder, png))
+        index[png] = [key, made]
+        if made:
             figs.append(f"<h3>{html.escape(q)}</h3><img src=\"{png}\" width=\"1100\" "
                         f"alt=\"histogram and control chart of {html.escape(q)} across the units\">")
     flagged = [(s, q) for q in names for i, s in enumerate(serials) if flags[q][i]]
@@ -157,6 +191,8 @@ def write_reports(data: dict[str, Any], folder: str) -> None:
             + (f"<p>Flagged: {html.escape(', '.join(f'{s} ({q})' for s, q in flagged))}.</p>" if flagged else "")
             + "<h2>Each quantity across the units</h2>" + "".join(figs))
     write_atomic(os.path.join(folder, "index.html"), _page(f"{data['name']}: test campaign", body).encode())
+    os.makedirs(os.path.dirname(index_path), exist_ok=True)
+    write_atomic(index_path, json.dumps(index, sort_keys=True).encode())
     for i, s in enumerate(serials):
         u = data["units"][s]
         trs = []
