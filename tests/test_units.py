@@ -167,3 +167,6 @@ def test_pulses_without_a_scale_factor_are_refused_by_the_argument_that_names_th
     for source, target, name in (("PULSE", "deg", "from_unit"), ("deg/s", "pulse/s", "to_unit")):
         with pytest.raises(ValueError, match=f"{name}: .*pulses, which need scale_factor"):
             units.convert(1.5, source, target)
+    for bad in ([1.0], "x", 0.0, float("nan")):
+        with pytest.raises(ValueError, match="scale_factor must be"):
+            units.convert(1.5, "pulse", "deg", scale_factor=bad)

@@ -76,7 +76,10 @@ def angle_factor(unit: str, scale_factor: float | None = None) -> float:
         if scale_factor is None:
             raise ValueError("scale_factor: dtheta in pulses needs the scale factor in arcsec/pulse "
                              "(--scale-factor)")
-        sf = float(scale_factor)
+        try:
+            sf = float(scale_factor)
+        except (TypeError, ValueError):
+            raise ValueError(f"scale_factor must be a number (arcsec/pulse), got {scale_factor!r}") from None
         if not (math.isfinite(sf) and sf > 0):
             raise ValueError(f"scale_factor must be finite and > 0 (arcsec/pulse), got {scale_factor}")
         return sf / 3600.0
@@ -182,7 +185,8 @@ _PARSED: dict[tuple[str, float | None], _Unit] = {}
 
 
 def _parse(text: str, name: str, scale_factor: float | None) -> _Unit:
-    key = (text, scale_factor) if isinstance(text, str) else None
+    plain = scale_factor is None or isinstance(scale_factor, (int, float))  # hashable; others checked below
+    key = (text, scale_factor) if isinstance(text, str) and plain else None
     if key is not None and (hit := _PARSED.get(key)) is not None:
         return hit
     out = _parse_text(text, name, scale_factor)
