@@ -230,7 +230,7 @@ impl Cumsums {
         for chunk in y.chunks(CANCEL_EVERY) {
             cancel.check()?;
             for &v in chunk {
-                a1 = a1 + Dd::from(v);
+                a1 = a1.add_f64(v);
                 push(a1, &mut at, &mut au);
             }
         }
@@ -257,22 +257,200 @@ impl Cumsums {
     /// `sum w y` over the segment after `o` samples, O(1).
     #[inline]
     fn weighted(&self, method: &CurveMethod, o: usize, n: usize, m: usize) -> f64 {
-        match method {
-            CurveMethod::Mean => (self.s1_at(o + n) - self.s1_at(o)).to_f64(),
-            CurveMethod::MovingAverage(_) => {
-                // sum of the m window sums s1[o+k+P-1] - s1[o+k-1], k = 1..m
-                let p = n + 1 - m;
-                ((self.t[o + n + 1] - self.t[o + p]) - (self.t[o + m] - self.t[o])).to_f64()
-            }
-            CurveMethod::Parabolic => {
-                // sum_{k=0}^{n} (2k - n) s1[o+k]
-                let nf = n as f64;
-                ((self.t[o + n + 1] + self.t[o]) * nf - (self.u[o + n + 1] - self.u[o + 1]) * 2.0)
-                    .to_f64()
-            }
-            CurveMethod::Blue(_) => f64::NAN,
+        weighted_from(
+            method,
+            o,
+            n,
+            m,
+            |g| self.s1_at(g),
+            |g| self.t[g],
+            |g| self.u[g],
+        )
+    }
+}
+
+/// `sum w y` over the segment after `o` samples from the running sums `s1`, `t`, `u` (as
+/// `Cumsums` defines them) at the segment's ends: the one formula of every polynomial
+/// method, whether the sums are held for the whole record or for the last positions only.
+#[inline(always)]
+fn weighted_from(
+    method: &CurveMethod,
+    o: usize,
+    n: usize,
+    m: usize,
+    s1: impl Fn(usize) -> Dd,
+    t: impl Fn(usize) -> Dd,
+    u: impl Fn(usize) -> Dd,
+) -> f64 {
+    match method {
+        CurveMethod::Mean => (s1(o + n) - s1(o)).to_f64(),
+        CurveMethod::MovingAverage(_) => {
+            // sum of the m window sums s1[o+k+P-1] - s1[o+k-1], k = 1..m
+            let p = n + 1 - m;
+            ((t(o + n + 1) - t(o + p)) - (t(o + m) - t(o))).to_f64()
+        }
+        CurveMethod::Parabolic => {
+            // sum_{k=0}^{n} (2k - n) s1[o+k]
+            let nf = n as f64;
+            ((t(o + n + 1) + t(o)) * nf - (u(o + n + 1) - u(o + 1)) * 2.0).to_f64()
+        }
+        CurveMethod::Blue(_) => f64::NAN,
+    }
+}
+
+/// The highest running-sum level a polynomial method reads (1: `s1`, 2: `t`, 3: `u`) and
+/// how far past a segment's start its last read lies.
+fn reach(method: &CurveMethod, n: usize) -> (usize, usize) {
+    match method {
+        CurveMethod::Mean => (1, n),
+        CurveMethod::MovingAverage(_) => (2, n + 1),
+        _ => (3, n + 1),
+    }
+}
+
+/// Positions a chunk of the numerators' pass sums before it takes the segments that end in
+/// it (three levels of double-double: 96 KiB, in L2).
+const CHUNK: usize = 2048;
+
+/// Segment starts a part of the numerators' pass covers: the parts run on the threads, each
+/// from running sums of zero at its first position, so that a segment's numerator depends
+/// on the record's length alone, never on the number of threads.
+const PART: usize = 1 << 16;
+
+/// The numerators `sum w y` of every segment of every point (`ms`: each point's `m`), by
+/// parts of the record (`PART` segment starts each, on the threads). The numerator of a
+/// segment is a sum over its own samples, so the running sums may start anywhere before it.
+fn numerators(
+    y: &[f64],
+    method: &CurveMethod,
+    n_values: &[usize],
+    ms: &[usize],
+    cancel: &Cancel,
+) -> Result<Vec<Vec<f64>>> {
+    let starts: Vec<usize> = (0..y.len()).step_by(PART).collect();
+    let parts: Vec<Vec<Vec<f64>>> = starts
+        .par_iter()
+        .map(|&lo| numerators_part(y, method, n_values, ms, lo, lo + PART, cancel))
+        .collect::<Result<_>>()?;
+    Ok((0..n_values.len())
+        .map(|idx| parts.iter().flat_map(|p| p[idx].iter().copied()).collect())
+        .collect())
+}
+
+/// The numerators of the segments that start in `lo..hi`, in one pass of the running sums
+/// from position `lo` that holds only the last `CHUNK + max(n) + 2` positions: a segment is
+/// taken once its last position is summed, by `weighted_from`, without arrays of the
+/// record's length and their strided reads (measured on 1.2e6 samples: half the curve).
+fn numerators_part(
+    y: &[f64],
+    method: &CurveMethod,
+    n_values: &[usize],
+    ms: &[usize],
+    lo: usize,
+    hi: usize,
+    cancel: &Cancel,
+) -> Result<Vec<Vec<f64>>> {
+    let len = y.len();
+    let levels = reach(method, 1).0;
+    let lasts: Vec<usize> = n_values.iter().map(|&n| reach(method, n).1).collect();
+    // each point's segments seg0..seg1 start in lo..hi
+    let ranges: Vec<(usize, usize)> = n_values
+        .iter()
+        .map(|&n| {
+            let seg1 = (len / n).min(hi.div_ceil(n));
+            (lo.div_ceil(n).min(seg1), seg1)
+        })
+        .collect();
+    let final_pos = n_values
+        .iter()
+        .zip(&lasts)
+        .zip(&ranges)
+        .filter(|(_, &(seg0, seg1))| seg1 > seg0)
+        .map(|((&n, &last), &(_, seg1))| (seg1 - 1) * n + last)
+        .max();
+    let mut out: Vec<Vec<f64>> = ranges
+        .iter()
+        .map(|&(a, b)| Vec::with_capacity(b - a))
+        .collect();
+    let Some(final_pos) = final_pos else {
+        return Ok(out);
+    };
+    // a segment not yet taken starts at most max(n) + 1 before the first unsummed position
+    let keep = n_values.iter().copied().max().unwrap_or(0) + 2;
+    let chunk = CHUNK.max(keep);
+    let (mut s1b, mut tb, mut ub) = (Vec::new(), Vec::new(), Vec::new());
+    for (level, buf) in [(1, &mut s1b), (2, &mut tb), (3, &mut ub)] {
+        if level == levels || (level == 2 && levels == 3) {
+            buf.reserve_exact(chunk + keep);
         }
     }
+    let (mut a1, mut at, mut au) = (Dd::default(), Dd::default(), Dd::default());
+    let (mut base, mut g) = (lo, lo);
+    while g <= final_pos {
+        cancel.check()?;
+        let drop = (g - base).saturating_sub(keep);
+        if drop > 0 {
+            for buf in [&mut s1b, &mut tb, &mut ub] {
+                if !buf.is_empty() {
+                    buf.drain(..drop);
+                }
+            }
+            base += drop;
+        }
+        let stop = (g + chunk).min(final_pos + 1);
+        // s1[g] = sum of y_h over lo < h <= g, t[g+1] = t[g] + s1[g], u[g+1] = u[g] + t[g]
+        // (h 1-based; past the record's end, whose sums only the last reads take, zeros)
+        let samples = y[g.min(len)..stop.min(len)]
+            .iter()
+            .copied()
+            .chain(std::iter::repeat(0.0))
+            .take(stop - g);
+        match levels {
+            1 => {
+                for v in samples {
+                    s1b.push(a1);
+                    a1 = a1.add_f64(v);
+                }
+            }
+            2 => {
+                for v in samples {
+                    tb.push(at);
+                    at = at + a1;
+                    a1 = a1.add_f64(v);
+                }
+            }
+            _ => {
+                for v in samples {
+                    tb.push(at);
+                    ub.push(au);
+                    au = au + at;
+                    at = at + a1;
+                    a1 = a1.add_f64(v);
+                }
+            }
+        }
+        g = stop;
+        for (idx, est) in out.iter_mut().enumerate() {
+            let (n, m, last, (seg0, seg1)) = (n_values[idx], ms[idx], lasts[idx], ranges[idx]);
+            loop {
+                let seg = seg0 + est.len();
+                if seg >= seg1 || seg * n + last >= stop {
+                    break;
+                }
+                let o = seg * n - base;
+                est.push(weighted_from(
+                    method,
+                    o,
+                    n,
+                    m,
+                    |p| s1b[p],
+                    |p| tb[p],
+                    |p| ub[p],
+                ));
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// The coefficients in `g` of `p(g - offset)` when they are exact in f64 (degree <= 2 and
@@ -462,7 +640,11 @@ fn unit_variance_curve(
         CurveMethod::MovingAverage(_) => 1,
         _ => 2,
     };
-    let x = Cumsums::new(dtheta, degree + 1, cancel)?;
+    let ms: Vec<usize> = match method {
+        CurveMethod::MovingAverage(ms) => ms.clone(),
+        _ => vec![1; n_values.len()],
+    };
+    let numerators = numerators(dtheta, method, n_values, &ms, cancel)?;
     // tau: cumulative sums for sum(w tau) and the segment time, moments for sum(w^2 tau).
     // With an exact period p every segment's sums are those of the segment at its offset
     // modulo p, so they are built over the first p + max(n) intervals only.
@@ -481,16 +663,13 @@ fn unit_variance_curve(
     };
     let points = n_values
         .par_iter()
-        .enumerate()
-        .map(|(idx, &n)| {
+        .zip(&ms)
+        .zip(&numerators)
+        .map(|((&n, &m), numerator)| {
             if cancel.is_set() {
                 // a placeholder: the whole result is discarded below
                 return CurvePoint::default();
             }
-            let m = match method {
-                CurveMethod::MovingAverage(ms) => ms[idx],
-                _ => 1,
-            };
             let (w, steps) = pieces(method, n, m);
             let w2: Vec<Piece> = w
                 .iter()
@@ -510,31 +689,47 @@ fn unit_variance_curve(
                     .map_or(time, |t| t.weighted(offset, &w2, &tau_cs));
                 (w_tau, w2_tau, time)
             };
-            let cache: Option<Vec<(f64, f64, f64)>> =
-                // only phases that start a whole segment are ever read (offset % p <= offset)
-                period.map(|p| {
-                    (0..p)
-                        .map(|o| {
-                            if o + n <= dtheta.len() {
-                                tau_sums(o)
-                            } else {
-                                (f64::NAN, f64::NAN, f64::NAN)
-                            }
-                        })
-                        .collect()
-                });
+            // a segment's terms: (sum w tau, sum w^2 tau / (sum w tau)^2, steps / (sum w tau)^2,
+            // sum tau)
+            let terms = |offset: usize| {
+                let (w_tau, w2_tau, seg_time) = tau_sums(offset);
+                let square = w_tau * w_tau;
+                (w_tau, w2_tau / square, steps / square, seg_time)
+            };
+            // with a period, once per phase (only phases that start a whole segment are read)
+            let cache: Vec<(f64, f64, f64, f64)> = period.map_or_else(Vec::new, |p| {
+                (0..p)
+                    .map(|o| {
+                        if o + n <= dtheta.len() {
+                            terms(o)
+                        } else {
+                            (f64::NAN, f64::NAN, f64::NAN, f64::NAN)
+                        }
+                    })
+                    .collect()
+            });
+            // the phase `offset mod p` by steps, no division a segment
+            let (step, p) = period.map_or((0, 1), |p| (n % p, p));
+            let mut phase = 0;
             let (mut time, mut a, mut b) = (0.0, 0.0, 0.0);
-            let estimates: Vec<f64> = (0..k)
-                .map(|seg| {
-                    let offset = seg * n;
-                    let (w_tau, w2_tau, seg_time) = match (&cache, period) {
-                        (Some(c), Some(p)) => c[offset % p],
-                        _ => tau_sums(offset),
+            let estimates: Vec<f64> = numerator
+                .iter()
+                .enumerate()
+                .map(|(seg, &x)| {
+                    let (w_tau, a_term, b_term, seg_time) = if cache.is_empty() {
+                        terms(seg * n)
+                    } else {
+                        let t = cache[phase];
+                        phase += step;
+                        if phase >= p {
+                            phase -= p;
+                        }
+                        t
                     };
                     time += seg_time;
-                    a += w2_tau / (w_tau * w_tau);
-                    b += steps / (w_tau * w_tau);
-                    x.weighted(method, offset, n, m) / w_tau
+                    a += a_term;
+                    b += b_term;
+                    x / w_tau
                 })
                 .collect();
             let kf = k as f64;
@@ -668,6 +863,35 @@ mod tests {
                         p.variance
                     );
                     assert!((p.design_a - a).abs() <= 1e-9 * a);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn numerators_by_parts_equal_the_whole_record_sums() {
+        // a record over two parts, segments straddling the part boundary, data far from zero
+        let len = PART + 3001;
+        let y: Vec<f64> = (0..len)
+            .map(|i| 1e3 + ((i * 7919) % 1013) as f64 * 1e-3)
+            .collect();
+        let n_values = [1usize, 7, 41, 1000, len / 2];
+        for method in [
+            CurveMethod::Mean,
+            CurveMethod::MovingAverage(vec![]),
+            CurveMethod::Parabolic,
+        ] {
+            let ms: Vec<usize> = n_values.iter().map(|&n| n.div_ceil(3)).collect();
+            let whole = Cumsums::new(&y, reach(&method, 1).0, &Cancel::new()).unwrap();
+            let parts = numerators(&y, &method, &n_values, &ms, &Cancel::new()).unwrap();
+            for ((&n, &m), got) in n_values.iter().zip(&ms).zip(&parts) {
+                assert_eq!(got.len(), len / n);
+                for (seg, &x) in got.iter().enumerate() {
+                    let want = whole.weighted(&method, seg * n, n, m);
+                    assert!(
+                        (x - want).abs() <= 1e-15 * want.abs(),
+                        "{method:?} n={n} seg={seg}: {x} vs {want}"
+                    );
                 }
             }
         }

@@ -39,6 +39,15 @@ impl Dd {
     pub fn to_f64(self) -> f64 {
         self.hi + self.lo
     }
+
+    /// `self + Dd::from(x)` with the steps of a zero low part left out (the same value: the
+    /// low parts' two-sum is `(lo, 0)` and the second renormalisation a no-op), so that a
+    /// running sum's chain is one two-sum and one renormalisation long, not two of each.
+    #[inline]
+    pub fn add_f64(self, x: f64) -> Dd {
+        let (s, e) = two_sum(self.hi, x);
+        Dd::renorm(s, e + self.lo)
+    }
 }
 
 impl std::ops::Add for Dd {
@@ -110,5 +119,27 @@ mod tests {
         let p = int_pow(123_456_789.0, 3); // 1.88e24, not exact in f64
         let q = p - int_pow(123_456_789.0, 2) * 123_456_788.0;
         assert_eq!(q.to_f64(), 123_456_789.0f64 * 123_456_789.0);
+    }
+
+    #[test]
+    fn add_f64_is_the_full_add_of_a_zero_low_part() {
+        // running sums through cancellation, large and tiny terms, both signs
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let mantissa = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            let scale = [1.0, 1e-9, 1e9, 1e16, 3e-300][(state % 5) as usize];
+            mantissa * scale
+        };
+        let (mut fast, mut full) = (Dd::default(), Dd::default());
+        for i in 0..200_000 {
+            let x = if i % 1000 == 0 { -full.hi } else { next() };
+            fast = fast.add_f64(x);
+            full = full + Dd::from(x);
+            assert_eq!(fast.hi, full.hi, "{i}");
+            assert!(fast.lo == full.lo, "{i}: {} vs {}", fast.lo, full.lo);
+        }
     }
 }
