@@ -269,6 +269,33 @@ fn rate_and_design(
     Ok(py.detach(|| theory::rate_and_design(&d, &tau, &w))?)
 }
 
+/// `rate_and_design` of the mean, moving-average (`m`) or parabolic weights over the record,
+/// made as they are read.
+#[pyfunction]
+#[pyo3(signature = (dtheta, tau, method, m=None))]
+fn rate_and_design_polynomial(
+    py: Python<'_>,
+    dtheta: PyReadonlyArray1<'_, f64>,
+    tau: PyReadonlyArray1<'_, f64>,
+    method: &str,
+    m: Option<usize>,
+) -> PyResult<(f64, f64, f64)> {
+    let (d, tau) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
+    let n = d.len();
+    let w = match (method, m) {
+        ("mean", _) => theory::Polynomial::Mean { n },
+        ("moving_average", Some(m)) => theory::Polynomial::MovingAverage { n, m },
+        ("moving_average", None) => {
+            return Err(Error::invalid("m", "is required for method='moving_average'").into())
+        }
+        ("parabolic", _) => theory::Polynomial::Parabolic { n },
+        (other, _) => {
+            return Err(Error::invalid("method", format!("unknown method {other:?}")).into())
+        }
+    };
+    Ok(py.detach(|| theory::rate_and_design_polynomial(&d, &tau, w))?)
+}
+
 /// Eq 5 at every T.
 #[pyfunction]
 fn noise_variance<'py>(
@@ -1070,6 +1097,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(estimator_variance, m)?)?;
     m.add_function(wrap_pyfunction!(design_sums, m)?)?;
     m.add_function(wrap_pyfunction!(rate_and_design, m)?)?;
+    m.add_function(wrap_pyfunction!(rate_and_design_polynomial, m)?)?;
     m.add_function(wrap_pyfunction!(noise_variance, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_records, m)?)?;
     m.add_function(wrap_pyfunction!(monte_carlo_blocks, m)?)?;

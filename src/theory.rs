@@ -5,6 +5,7 @@ use crate::error::{check_positive, check_positive_slice, check_variance, Error, 
 use crate::estimate::check_m;
 use crate::lanes::max_of;
 use crate::scale::{exponent, frexp, ldexp, scaled};
+use std::borrow::Cow;
 
 /// Largest record length the closed forms accept: `s l^2 <= n^3` stays exact in u128.
 pub const MAX_N: u64 = 1 << 42;
@@ -339,8 +340,8 @@ fn scaled_design_sums(w: &[f64], tau: &[f64], fw: f64, ft: f64) -> (f64, f64, f6
 /// `estimate::dot` sums them (so the rate is `weighted_rate`'s to the bit). Four lanes a
 /// sum (sample i in lane i mod 4, the last n mod 4 in order after them; the steps
 /// `w_i - w_(i-1)` likewise from i = 1, with `w_0` and `w_(n-1)` at the ends, w 0 outside).
-fn design_pass(
-    w: &[f64],
+fn design_pass<W: Weights + ?Sized>(
+    w: &W,
     tau: &[f64],
     fw: f64,
     ft: f64,
@@ -350,7 +351,7 @@ fn design_pass(
         .len()
         .min(tau.len())
         .min(dtheta.map_or(usize::MAX, <[f64]>::len));
-    let (w, tau) = (&w[..n], &tau[..n]);
+    let tau = &tau[..n];
     if n == 0 {
         return ((0.0, 0.0, 0.0), dtheta.map(|_| (0.0, 0.0)));
     }
@@ -361,7 +362,7 @@ fn design_pass(
     let step_chunks = (n - 1) / 4;
     for c in 0..chunks {
         let base = 4 * c;
-        let (w4, t4) = (&w[base..base + 4], &tau[base..base + 4]);
+        let (w4, t4) = (w.four(base), &tau[base..base + 4]);
         for k in 0..4 {
             let (x, t) = (w4[k] * fw, t4[k] * ft);
             arw[k] += x * x * t;
@@ -375,40 +376,151 @@ fn design_pass(
             }
         }
         if c < step_chunks {
-            let h4 = &w[base + 1..base + 5];
+            let h4 = w.four(base + 1);
             for k in 0..4 {
                 let s = (h4[k] - w4[k]) * fw;
                 steps[k] += s * s;
             }
         }
     }
-    let tail = |a: &[f64], b: &[f64], f: &dyn Fn(f64, f64) -> f64| -> f64 {
-        a.iter().zip(b).map(|(&x, &y)| f(x, y)).sum()
-    };
-    let (wr, tr) = (&w[4 * chunks..], &tau[4 * chunks..]);
-    let (hr, lr) = (&w[1 + 4 * step_chunks..], &w[4 * step_chunks..n - 1]);
-    let arw = crate::lanes::total4(arw) + tail(wr, tr, &|x, t| (x * fw) * (x * fw) * (t * ft));
-    let w_tau = crate::lanes::total4(w_tau) + tail(wr, tr, &|x, t| (x * fw) * (t * ft));
-    let (first, last) = (w[0] * fw, w[n - 1] * fw);
+    let rest = 4 * chunks..n;
+    let tail =
+        |f: &dyn Fn(f64, f64) -> f64| -> f64 { rest.clone().map(|i| f(w.at(i), tau[i])).sum() };
+    let arw = crate::lanes::total4(arw) + tail(&|x, t| (x * fw) * (x * fw) * (t * ft));
+    let w_tau = crate::lanes::total4(w_tau) + tail(&|x, t| (x * fw) * (t * ft));
+    let (first, last) = (w.at(0) * fw, w.at(n - 1) * fw);
     let steps = crate::lanes::total4(steps)
-        + tail(hr, lr, &|h, l| ((h - l) * fw) * ((h - l) * fw))
+        + (4 * step_chunks..n - 1)
+            .map(|i| ((w.at(i + 1) - w.at(i)) * fw) * ((w.at(i + 1) - w.at(i)) * fw))
+            .sum::<f64>()
         + first * first
         + last * last;
     // the rate's sums: each tail one running sum from 0, as `dot` adds it
     let rate = dtheta.map(|d| {
         let dot_tail = |x: &[f64]| {
             let mut s = 0.0;
-            for (a, b) in wr.iter().zip(x) {
-                s += a * b;
+            for i in rest.clone() {
+                s += w.at(i) * x[i];
             }
             s
         };
         (
-            crate::estimate::combine(wd, dot_tail(&d[4 * chunks..n])),
-            crate::estimate::combine(wt, dot_tail(tr)),
+            crate::estimate::combine(wd, dot_tail(d)),
+            crate::estimate::combine(wt, dot_tail(tau)),
         )
     });
     ((arw, steps, w_tau), rate)
+}
+
+/// Where `design_pass` reads its weights: a slice, or a polynomial estimator's weights made
+/// as they are read.
+pub(crate) trait Weights {
+    fn len(&self) -> usize;
+    /// `w[i]`.
+    fn at(&self, i: usize) -> f64;
+    /// `w[i..i + 4]`.
+    fn four(&self, i: usize) -> [f64; 4];
+    /// The largest weight.
+    fn max(&self) -> f64;
+}
+
+impl Weights for [f64] {
+    #[inline(always)]
+    fn len(&self) -> usize {
+        <[f64]>::len(self)
+    }
+    #[inline(always)]
+    fn at(&self, i: usize) -> f64 {
+        self[i]
+    }
+    #[inline(always)]
+    fn four(&self, i: usize) -> [f64; 4] {
+        [self[i], self[i + 1], self[i + 2], self[i + 3]]
+    }
+    fn max(&self) -> f64 {
+        max_of(self)
+    }
+}
+
+/// The weights of `estimate::{mean, moving_average, parabolic}_weights(n, ..)` to the bit
+/// (integers below 2^53, so every step exact), made from the index as they are read: the
+/// estimates of a long record without a weight vector of its length to write and read.
+#[derive(Debug, Clone, Copy)]
+pub enum Polynomial {
+    Mean {
+        n: usize,
+    },
+    /// `min(i, n + 1 - i, top)`, `top = min(m, n + 1 - m)`.
+    MovingAverage {
+        n: usize,
+        m: usize,
+    },
+    /// `i (n + 1 - i)`.
+    Parabolic {
+        n: usize,
+    },
+}
+
+impl Polynomial {
+    /// The weight of sample `j` (1-based, as an exact float).
+    #[inline(always)]
+    fn of(&self, j: f64) -> f64 {
+        match *self {
+            Polynomial::Mean { .. } => 1.0,
+            Polynomial::MovingAverage { n, m } => {
+                // compares, not f64::min (its NaN rule costs a blend a lane; no NaN here)
+                let lesser = |a: f64, b: f64| if a < b { a } else { b };
+                let top = m.min(n + 1 - m) as f64;
+                lesser(lesser(j, (n + 1) as f64 - j), top)
+            }
+            Polynomial::Parabolic { n } => j * ((n + 1) as f64 - j),
+        }
+    }
+
+    /// The weights as a vector (the fallback of the rate's sums).
+    pub fn to_vec(&self) -> Vec<f64> {
+        (0..Weights::len(self)).map(|i| self.at(i)).collect()
+    }
+
+    /// Checks `n` (and `m` against it) as the weight functions do.
+    pub fn check(&self) -> Result<()> {
+        match *self {
+            Polynomial::Mean { n } | Polynomial::Parabolic { n } if n == 0 => {
+                Err(Error::invalid("n", "must be >= 1"))
+            }
+            Polynomial::MovingAverage { n, m } => crate::estimate::check_m(n, m),
+            _ => Ok(()),
+        }
+    }
+}
+
+impl Weights for Polynomial {
+    fn len(&self) -> usize {
+        match *self {
+            Polynomial::Mean { n }
+            | Polynomial::MovingAverage { n, .. }
+            | Polynomial::Parabolic { n } => n,
+        }
+    }
+    #[inline(always)]
+    fn at(&self, i: usize) -> f64 {
+        self.of((i + 1) as f64)
+    }
+    #[inline(always)]
+    fn four(&self, i: usize) -> [f64; 4] {
+        let j = (i + 1) as f64;
+        [
+            self.of(j),
+            self.of(j + 1.0),
+            self.of(j + 2.0),
+            self.of(j + 3.0),
+        ]
+    }
+    fn max(&self) -> f64 {
+        // the weights rise to the middle and fall after it
+        let n = Weights::len(self);
+        self.at((n - 1) / 2).max(self.at(n / 2))
+    }
 }
 
 /// The rate `sum w dtheta / sum w tau` and the design sums `(a, b)` of one record and one
@@ -417,21 +529,60 @@ fn design_pass(
 /// the pass's sums are not safe (a NaN, weights far from order one, sums near the ends of
 /// the float range).
 pub fn rate_and_design(dtheta: &[f64], tau: &[f64], w: &[f64]) -> Result<(f64, f64, f64)> {
+    check_lengths(dtheta, tau)?;
+    crate::estimate::check_weights(w, tau.len())?;
+    rate_and_design_of(dtheta, tau, w, || Cow::Borrowed(w))
+}
+
+fn check_lengths(dtheta: &[f64], tau: &[f64]) -> Result<()> {
     if dtheta.len() != tau.len() {
         return Err(Error::invalid(
             "tau",
             format!("has length {} but dtheta has {}", tau.len(), dtheta.len()),
         ));
     }
-    crate::estimate::check_weights(w, tau.len())?;
+    Ok(())
+}
+
+/// `rate_and_design` of a polynomial estimator's weights, made as they are read (the same
+/// numbers as of the weight vector: `analyze`'s estimates of a long record without one).
+pub fn rate_and_design_polynomial(
+    dtheta: &[f64],
+    tau: &[f64],
+    w: Polynomial,
+) -> Result<(f64, f64, f64)> {
+    check_lengths(dtheta, tau)?;
+    w.check()?;
+    if Weights::len(&w) != tau.len() {
+        return Err(Error::invalid(
+            "n",
+            format!(
+                "is {} but dtheta has {} samples",
+                Weights::len(&w),
+                tau.len()
+            ),
+        ));
+    }
+    rate_and_design_of(dtheta, tau, &w, || Cow::Owned(w.to_vec()))
+}
+
+/// `rate_and_design` of checked weights of the record's length; `vector` gives them as a
+/// slice for the fallback.
+fn rate_and_design_of<'a, W: Weights + ?Sized>(
+    dtheta: &[f64],
+    tau: &[f64],
+    w: &W,
+    vector: impl Fn() -> Cow<'a, [f64]>,
+) -> Result<(f64, f64, f64)> {
     check_positive_slice("tau", tau)?;
-    let (ew, et) = (exponent(max_of(w)), exponent(max_of(tau)));
+    let w_max = w.max();
+    let (ew, et) = (exponent(w_max), exponent(max_of(tau)));
     let (fw, ft) = (ldexp(1.0, -ew), ldexp(1.0, -et));
     let ((arw, steps, w_tau), rate_sums) = design_pass(w, tau, fw, ft, Some(dtheta));
     let a = ldexp(arw / (w_tau * w_tau), -et);
     let b = ldexp(steps / (w_tau * w_tau), -2 * et);
     let fast = rate_sums.and_then(|(num, den)| {
-        let unscaled = crate::scale::shift_for(max_of(w)) == 0;
+        let unscaled = crate::scale::shift_for(w_max) == 0;
         let rate = num / den;
         (unscaled
             && crate::estimate::is_safe_sum(num)
@@ -445,7 +596,11 @@ pub fn rate_and_design(dtheta: &[f64], tau: &[f64], w: &[f64]) -> Result<(f64, f
             let view = ndarray::ArrayView2::from_shape((1, dtheta.len()), dtheta)
                 .map_err(|e| Error::invalid("dtheta", e.to_string()))?;
             let tau_view = ndarray::ArrayView1::from(tau);
-            crate::estimate::weighted_rates(view, crate::estimate::Tau::Pattern(tau_view), w)?[0]
+            crate::estimate::weighted_rates(
+                view,
+                crate::estimate::Tau::Pattern(tau_view),
+                &vector(),
+            )?[0]
         }
     };
     if !(a.is_finite() && b.is_finite()) {
@@ -528,6 +683,29 @@ fn too_wide_tau() -> Error {
 mod tests {
     use super::*;
     use crate::estimate::{mean_weights, moving_average_weights, parabolic_weights};
+
+    #[test]
+    fn polynomial_weights_are_the_weight_vectors() {
+        for n in 1..=41usize {
+            let mut cases = vec![
+                (Polynomial::Mean { n }, mean_weights(n).unwrap()),
+                (Polynomial::Parabolic { n }, parabolic_weights(n).unwrap()),
+            ];
+            for m in 1..=n {
+                cases.push((
+                    Polynomial::MovingAverage { n, m },
+                    moving_average_weights(n, m).unwrap(),
+                ));
+            }
+            for (p, w) in cases {
+                assert_eq!(p.to_vec(), w, "{p:?}");
+                for i in 0..n.saturating_sub(3) {
+                    assert_eq!(p.four(i), w.as_slice().four(i), "{p:?} at {i}");
+                }
+                assert_eq!(Weights::max(&p), max_of(&w), "{p:?}");
+            }
+        }
+    }
 
     fn brute_ratios(n: usize, m: usize) -> (f64, f64) {
         let w = moving_average_weights(n, m).unwrap();

@@ -376,34 +376,59 @@ def _ma_m(n: int, period: int) -> int:
         return optimal_m(n)
 
 
+@dataclass(frozen=True)
+class _Weights:
+    """One estimator's weights over ``n`` samples, made when asked (``n`` floats): the
+    polynomial ones never need to be, where their sums are made from the index as they are
+    read."""
+    n: int
+    method: Literal["mean", "moving_average", "parabolic", "blue"]
+    m: int | None = None
+    noise: NoiseModel | None = None
+    tau: FloatArray | None = None
+
+    def array(self) -> FloatArray:
+        if self.method == "blue":
+            return weights(self.n, "blue", noise=self.noise, tau=self.tau)
+        if self.method == "moving_average":
+            return weights(self.n, "moving_average", m=self.m)
+        return weights(self.n, self.method)
+
+
 def _candidates(n: int, t: FloatArray, period: int, noise: NoiseModel | None
-                ) -> Iterator[tuple[str, int | None, FloatArray]]:
-    """(name, m, weights) of every estimator that applies to ``n`` samples, one at a time
-    (each weight vector is n floats: a caller that uses them in turn holds one)."""
+                ) -> Iterator[tuple[str, int | None, _Weights]]:
+    """(name, m, weights) of every estimator that applies to ``n`` samples, the weights
+    made when a caller asks (each weight vector is n floats: a caller that uses them in turn
+    holds one)."""
     m_exact = _ma_m(n, period)
-    yield "mean", None, weights(n, "mean")
-    yield "moving average", m_exact, weights(n, "moving_average", m=m_exact)
+    yield "mean", None, _Weights(n, "mean")
+    yield "moving average", m_exact, _Weights(n, "moving_average", m_exact)
     resolved = noise is not None and (noise.sigma_r2 > 0 or noise.sigma_q2 > 0)
     if resolved:
         try:
             m_noise = optimal_m(n, period=period, noise=noise, tau=t)
         except ValueError:
             m_noise = optimal_m(n, noise=noise, tau=t)
-        yield "moving average, noise-aware m", m_noise, weights(n, "moving_average", m=m_noise)
-    yield "parabolic", None, weights(n, "parabolic")
+        yield "moving average, noise-aware m", m_noise, _Weights(n, "moving_average", m_noise)
+    yield "parabolic", None, _Weights(n, "parabolic")
     if resolved:
-        yield "BLUE", None, weights(n, "blue", noise=noise, tau=t)
+        yield "BLUE", None, _Weights(n, "blue", noise=noise, tau=t)
 
 
-def _estimate(name: str, m: int | None, w: FloatArray, d: FloatArray, t: FloatArray,
+def _estimate(name: str, m: int | None, spec: _Weights, d: FloatArray, t: FloatArray,
               noise: NoiseModel | RecordNoise | None, coverage: float) -> RateEstimate:
     n = d.size
     window = None if m is None else n + 1 - m
     if isinstance(noise, RecordNoise) and d.dtype == np.float64 and d.flags.c_contiguous and t.flags.c_contiguous:
-        # the record's own noise needs the design sums alone: rate and sums in one pass
-        rate, a, b = _rbrlg.rate_and_design(d, t, w)
+        # the record's own noise needs the design sums alone: rate and sums in one pass,
+        # the polynomial weights made as they are read
+        if spec.method == "blue":
+            rate, a, b = _rbrlg.rate_and_design(d, t, spec.array())
+        else:
+            rate, a, b = _rbrlg.rate_and_design_polynomial(d, t, spec.method, spec.m)
         u, U, nu = interval(noise.variance(a, b), (0.0, a, b), noise, coverage)
         return RateEstimate(name, m, rate, u, U, window, coverage, nu, False)
+    w = spec.array()
     rate = float(weighted_rate(d, t, w))
     if noise is None:
         return RateEstimate(name, m, rate, None, None, window, coverage)
@@ -431,7 +456,7 @@ def _combined(d: FloatArray, t: FloatArray, segments: list[tuple[int, int]], per
         u = U = nu = None
         if isinstance(noise, NoiseModel) and noise.b2 > 0:
             u, U, nu = interval(noise.b2, (1.0, 0.0, 0.0), noise, coverage)
-        weights_of = [{c[0]: c[2] for c in _candidates(b - a, t[a:b], period, None)} for a, b in segments]
+        weights_of = [{c[0]: c[2].array() for c in _candidates(b - a, t[a:b], period, None)} for a, b in segments]
         out = []
         for name in ("mean", "moving average", "parabolic"):
             num = den = 0.0
@@ -445,7 +470,8 @@ def _combined(d: FloatArray, t: FloatArray, segments: list[tuple[int, int]], per
     b2 = noise.b2 if isinstance(noise, NoiseModel) else 0.0
     a0, b0 = max(segments, key=lambda s: s[1] - s[0])
     names = [c[0] for c in _candidates(b0 - a0, t[a0:b0], period, weights_noise)]
-    weights_of = [{c[0]: c[2] for c in _candidates(b - a, t[a:b], period, weights_noise)} for a, b in segments]
+    weights_of = [{c[0]: c[2].array() for c in _candidates(b - a, t[a:b], period, weights_noise)}
+                  for a, b in segments]
     out = []
     for name in names:
         parts = []  # (rate, v, a, b) per segment: v = sigma_r2 a + sigma_q2 b
