@@ -5,6 +5,111 @@
 
 use crate::error::{check_finite, check_positive, Cancel, Error, Result};
 
+/// numpy's pairwise sum (`np.add.reduce` of a contiguous float64 run, the order its rows
+/// and means are summed in): below 8 terms one running sum from -0, to 128 eight running
+/// sums combined in pairs and the rest after them, above that halves at a multiple of 8.
+pub(crate) fn numpy_sum(a: &[f64]) -> f64 {
+    let n = a.len();
+    if n < 8 {
+        return a.iter().fold(-0.0, |r, &v| r + v);
+    }
+    if n <= 128 {
+        let mut r = [0.0f64; 8];
+        r.copy_from_slice(&a[..8]);
+        let whole = n - n % 8;
+        for c in a[8..whole].chunks_exact(8) {
+            for j in 0..8 {
+                r[j] += c[j];
+            }
+        }
+        let res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        return a[whole..].iter().fold(res, |r, &v| r + v);
+    }
+    let half = n / 2 - (n / 2) % 8;
+    numpy_sum(&a[..half]) + numpy_sum(&a[half..])
+}
+
+/// The rate over each whole period of `period` samples, `sum dtheta / sum tau` (the
+/// remainder left out), and `tau0`, the mean period time (docs/theory.md, "Allan
+/// variance"): the numbers of the numpy reshape-and-sum to the bit, in one pass. Near the
+/// float range's top the angle sums are taken at a power of two below (exact).
+pub fn rate_series(dtheta: &[f64], tau: &[f64], period: usize) -> Result<(Vec<f64>, f64)> {
+    if tau.len() != dtheta.len() {
+        return Err(Error::invalid(
+            "tau",
+            format!("has length {} but dtheta has {}", tau.len(), dtheta.len()),
+        ));
+    }
+    if period == 0 {
+        return Err(Error::invalid("period", "must be >= 1"));
+    }
+    let k = dtheta.len() / period;
+    if k < 3 {
+        return Err(Error::invalid(
+            "dtheta",
+            format!(
+                "{} samples hold {k} period(s) of {period}; at least 3 are needed",
+                dtheta.len()
+            ),
+        ));
+    }
+    let top = crate::scale::finite_max_abs(dtheta);
+    let Some(top) = top else {
+        return Err(check_finite("dtheta", dtheta)
+            .err()
+            .unwrap_or(Error::invalid("dtheta", "contains NaN or inf")));
+    };
+    crate::error::check_positive_slice("tau", tau)?;
+    let shift = if top > 0.0 {
+        let bits = usize::BITS - (period - 1).leading_zeros(); // ceil(log2 period)
+        (crate::scale::exponent(top) - 1000 + bits as i32).max(0)
+    } else {
+        0
+    };
+    let used = k * period;
+    let time: Vec<f64> = tau[..used].chunks_exact(period).map(numpy_sum).collect();
+    let tau0 = numpy_sum(&time) / k as f64;
+    if !tau0.is_finite() {
+        return Err(Error::invalid(
+            "tau",
+            "the period times overflow the float range; express tau in a larger unit",
+        ));
+    }
+    let (low, high) = (crate::lanes::min_of(&time), crate::lanes::max_of(&time));
+    if high - low > 0.01 * tau0 {
+        return Err(Error::invalid(
+            "tau",
+            format!(
+                "the periods of {period} samples differ in time by {:.1}%; the series would not \
+                 be uniformly sampled",
+                100.0 * (high - low) / tau0
+            ),
+        ));
+    }
+    let rate: Vec<f64> = dtheta[..used]
+        .chunks_exact(period)
+        .zip(&time)
+        .map(|(angle, &t)| {
+            if shift == 0 {
+                numpy_sum(angle) / t
+            } else {
+                let scaled: Vec<f64> = angle
+                    .iter()
+                    .map(|&v| crate::scale::ldexp(v, -shift))
+                    .collect();
+                crate::scale::ldexp(numpy_sum(&scaled) / t, shift)
+            }
+        })
+        .collect();
+    if rate.iter().any(|v| !v.is_finite()) {
+        return Err(Error::invalid(
+            "dtheta",
+            "the rate (dtheta / tau) leaves the float range; express dtheta and tau in other units",
+        ));
+    }
+    Ok((rate, tau0))
+}
+
 /// One deviation point: `(adev, number of terms)`.
 pub type Point = (f64, usize);
 

@@ -296,6 +296,19 @@ fn rate_and_design_polynomial(
     Ok(py.detach(|| theory::rate_and_design_polynomial(&d, &tau, w))?)
 }
 
+/// The rate over each whole period and the mean period time.
+#[pyfunction]
+fn rate_series<'py>(
+    py: Python<'py>,
+    dtheta: PyReadonlyArray1<'py, f64>,
+    tau: PyReadonlyArray1<'py, f64>,
+    period: usize,
+) -> PyResult<(Bound<'py, PyArray1<f64>>, f64)> {
+    let (d, tau) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
+    let (rate, tau0) = py.detach(|| crate::allan::rate_series(&d, &tau, period))?;
+    Ok((rate.into_pyarray(py), tau0))
+}
+
 /// Eq 5 at every T.
 #[pyfunction]
 fn noise_variance<'py>(
@@ -1098,6 +1111,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(design_sums, m)?)?;
     m.add_function(wrap_pyfunction!(rate_and_design, m)?)?;
     m.add_function(wrap_pyfunction!(rate_and_design_polynomial, m)?)?;
+    m.add_function(wrap_pyfunction!(rate_series, m)?)?;
     m.add_function(wrap_pyfunction!(noise_variance, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_records, m)?)?;
     m.add_function(wrap_pyfunction!(monte_carlo_blocks, m)?)?;

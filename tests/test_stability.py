@@ -7,6 +7,7 @@ import os
 import allantools
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 from allantools import ci as at_ci
 
 import rbrlg
@@ -275,3 +276,32 @@ def test_point_correlation_equals_the_pairwise_reference(rng):
         alphas = rng.choice([2, 1, 0, -1, -2], k)
         want = reference.point_correlation(taus, alphas, _OCTAVE_CORRELATION)
         np.testing.assert_allclose(_point_correlation(taus, alphas), want, rtol=1e-14, atol=0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(period=st.integers(1, 140), periods=st.integers(3, 300), decades=st.integers(0, 12),
+       seed=st.integers(0, 2**32 - 1))
+def test_rate_series_is_the_numpy_reshape_and_sum_to_the_bit(period, periods, decades, seed):
+    """The period rates and tau0 in one pass (Rust) are numpy's ``reshape(k, p).sum(axis=1)``
+    and ``mean`` of the same numbers bit for bit: the same pairwise order at every period
+    length (below 8, to 128, above), a remainder left out, values spanning decades."""
+    rng = np.random.default_rng(seed)
+    n = period * periods + int(rng.integers(0, period))
+    d = rng.normal(size=n) * 10.0 ** rng.integers(-decades, decades + 1, size=n)
+    t = 0.25 * (1 + 1e-4 * rng.random(n))
+    y, t0 = rbrlg.rate_series(d, t, period)
+    k = n // period
+    time = t[: k * period].reshape(k, period).sum(axis=1)
+    want = d[: k * period].reshape(k, period).sum(axis=1) / time
+    assert np.array_equal(y, want)
+    assert t0 == time.mean()
+
+
+def test_rate_series_near_the_float_range_top_is_the_scaled_numpy_sum():
+    d = np.full(400, 1e308) * (0.5 + 0.5 * np.random.default_rng(1).random(400))
+    y, t0 = rbrlg.rate_series(d, np.ones(400))
+    shift = int(np.frexp(d.max())[1]) - 1000 + 2  # the sums at 2^-shift: no overflow
+    with np.errstate(over="ignore"):
+        assert np.all(np.isinf(d.reshape(100, 4).sum(axis=1)))  # where numpy's own sums overflow
+    want = np.ldexp(np.ldexp(d, -shift).reshape(100, 4).sum(axis=1) / 4.0, shift)
+    assert np.array_equal(y, want) and t0 == 4.0

@@ -718,27 +718,7 @@ def rate_series(dtheta: ArrayLike, tau: TauLike, period: int = 4) -> tuple[Float
         raise ValueError(f"dtheta must be 1-D, got {d.ndim}-D")
     t = as_pattern(tau, d.size)
     p = as_int(period, "period", minimum=1)
-    k = d.size // p
-    if k < 3:
-        raise ValueError(f"dtheta: {d.size} samples hold {k} period(s) of {p}; at least 3 are needed")
-    if not np.all(np.isfinite(d)):
-        raise ValueError("dtheta contains NaN or inf")
-    if not (np.all(np.isfinite(t)) and np.all(t > 0)):
-        raise ValueError("tau must be finite and > 0")
-    # near the float range's top the period sums are taken at a power of two below (exact)
-    top = float(np.max(np.abs(d))) if d.size else 0.0
-    shift = max(0, int(np.frexp(top)[1]) - 1000 + int(np.ceil(np.log2(p)))) if top > 0 else 0
-    angle = (np.ldexp(d[: k * p], -shift) if shift else d[: k * p]).reshape(k, p).sum(axis=1)
-    time = t[: k * p].reshape(k, p).sum(axis=1)
-    tau0 = float(time.mean())
-    if not math.isfinite(tau0):
-        raise ValueError("tau: the period times overflow the float range; express tau in a larger unit")
-    if np.ptp(time) > 0.01 * tau0:
-        raise ValueError(f"tau: the periods of {p} samples differ in time by {np.ptp(time) / tau0:.1%}; "
-                         "the series would not be uniformly sampled")
-    with np.errstate(over="ignore"):
-        rate = np.ldexp(angle / time, shift) if shift else angle / time
-    if not np.all(np.isfinite(rate)):
-        raise ValueError("dtheta: the rate (dtheta / tau) leaves the float range; express dtheta and tau in "
-                         "other units")
+    # one pass in Rust: the period sums in numpy's order (the same numbers as its
+    # reshape-and-sum), the checks of the values, the spread of the period times
+    rate, tau0 = _rbrlg.rate_series(d, np.ascontiguousarray(t), p)
     return rate, tau0
