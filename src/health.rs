@@ -158,10 +158,10 @@ pub fn spike_scan(
     // the rates at unit scale, one division a sample, in the one array that becomes x (no
     // others: at 1e7 samples every array costs its page faults)
     let mut x: Vec<f64> = dtheta.iter().zip(tau).map(|(d, t)| d / t).collect();
-    let top = x.iter().fold(0.0f64, |m, r| m.max(r.abs()));
-    if !top.is_finite() {
+    // (block-wise, vectorised: a fold of f64::max is one chain of dependent compares)
+    let Some(top) = crate::scale::finite_max_abs(&x) else {
         return Err(Error::invalid("dtheta", "rates beyond the float range"));
-    }
+    };
     if top > 0.0 {
         let unit = ldexp(1.0, -exponent(top));
         x.iter_mut().for_each(|r| *r *= unit);
@@ -181,15 +181,19 @@ pub fn spike_scan(
         let h = window / 2;
         let mut ring: Vec<f64> = x[..window].iter().map(|&v| clip(v)).collect();
         let mut sum: f64 = ring.iter().sum();
-        let mut start = 0usize;
+        // `slot` is `start mod window`, by steps (a division a sample cost more than the rest)
+        let (mut start, mut slot) = (0usize, 0usize);
         for i in 0..n {
             let want = i.saturating_sub(h).min(n - window);
             while start < want {
                 let entering = clip(x[start + window]);
-                let slot = &mut ring[start % window];
-                sum += entering - *slot;
-                *slot = entering;
+                sum += entering - ring[slot];
+                ring[slot] = entering;
                 start += 1;
+                slot += 1;
+                if slot == window {
+                    slot = 0;
+                }
             }
             x[i] -= sum / window as f64;
         }
@@ -197,9 +201,7 @@ pub fn spike_scan(
         let mean = x.iter().sum::<f64>() / n as f64;
         x.iter_mut().for_each(|v| *v -= mean);
     }
-    let (t_min, t_max) = tau
-        .iter()
-        .fold((f64::INFINITY, 0.0f64), |(a, b), &t| (a.min(t), b.max(t)));
+    let (t_min, t_max) = (crate::lanes::min_of(tau), crate::lanes::max_of(tau));
     if t_max > 1.25 * t_min {
         let class: Vec<i64> = tau.iter().map(|t| (t.ln() / tol).round() as i64).collect();
         let mut kinds: Vec<i64> = class.clone();
