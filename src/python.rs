@@ -270,30 +270,33 @@ fn rate_and_design(
 }
 
 /// `rate_and_design` of the mean, moving-average (`m`) or parabolic weights over the record,
-/// made as they are read.
+/// made as they are read: `(method, m)` each, one read of the record for all.
 #[pyfunction]
-#[pyo3(signature = (dtheta, tau, method, m=None))]
-fn rate_and_design_polynomial(
+fn rates_and_designs_polynomial(
     py: Python<'_>,
     dtheta: PyReadonlyArray1<'_, f64>,
     tau: PyReadonlyArray1<'_, f64>,
-    method: &str,
-    m: Option<usize>,
-) -> PyResult<(f64, f64, f64)> {
+    methods: Vec<(String, Option<usize>)>,
+) -> PyResult<Vec<(f64, f64, f64)>> {
     let (d, tau) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
     let n = d.len();
-    let w = match (method, m) {
-        ("mean", _) => theory::Polynomial::Mean { n },
-        ("moving_average", Some(m)) => theory::Polynomial::MovingAverage { n, m },
-        ("moving_average", None) => {
-            return Err(Error::invalid("m", "is required for method='moving_average'").into())
-        }
-        ("parabolic", _) => theory::Polynomial::Parabolic { n },
-        (other, _) => {
-            return Err(Error::invalid("method", format!("unknown method {other:?}")).into())
-        }
-    };
-    Ok(py.detach(|| theory::rate_and_design_polynomial(&d, &tau, w))?)
+    let ws = methods
+        .iter()
+        .map(|(method, m)| match (method.as_str(), *m) {
+            ("mean", _) => Ok(theory::Polynomial::Mean { n }),
+            ("moving_average", Some(m)) => Ok(theory::Polynomial::MovingAverage { n, m }),
+            ("moving_average", None) => Err(Error::invalid(
+                "m",
+                "is required for method='moving_average'",
+            )),
+            ("parabolic", _) => Ok(theory::Polynomial::Parabolic { n }),
+            (other, _) => Err(Error::invalid(
+                "method",
+                format!("unknown method {other:?}"),
+            )),
+        })
+        .collect::<Result<Vec<_>, Error>>()?;
+    Ok(py.detach(|| theory::rates_and_designs_polynomial(&d, &tau, &ws))?)
 }
 
 /// The rate over each whole period and the mean period time.
@@ -1110,7 +1113,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(estimator_variance, m)?)?;
     m.add_function(wrap_pyfunction!(design_sums, m)?)?;
     m.add_function(wrap_pyfunction!(rate_and_design, m)?)?;
-    m.add_function(wrap_pyfunction!(rate_and_design_polynomial, m)?)?;
+    m.add_function(wrap_pyfunction!(rates_and_designs_polynomial, m)?)?;
     m.add_function(wrap_pyfunction!(rate_series, m)?)?;
     m.add_function(wrap_pyfunction!(noise_variance, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_records, m)?)?;

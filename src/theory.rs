@@ -347,69 +347,121 @@ fn design_pass<W: Weights + ?Sized>(
     ft: f64,
     dtheta: Option<&[f64]>,
 ) -> ((f64, f64, f64), Option<(f64, f64)>) {
-    let n = w
-        .len()
-        .min(tau.len())
-        .min(dtheta.map_or(usize::MAX, <[f64]>::len));
-    let tau = &tau[..n];
-    if n == 0 {
-        return ((0.0, 0.0, 0.0), dtheta.map(|_| (0.0, 0.0)));
+    let mut lanes = Lanes::default();
+    let n = lanes.common(w, tau, dtheta);
+    lanes.add_chunks(w, tau, fw, ft, dtheta, 0..n / 4, n);
+    lanes.total(w, tau, fw, ft, dtheta, n)
+}
+
+/// `design_pass`'s lane sums, added chunk by chunk (the chunks in any runs, in order: the
+/// same sums), so that several estimators can share one read of the record.
+#[derive(Default, Clone, Copy)]
+struct Lanes {
+    arw: [f64; 4],
+    w_tau: [f64; 4],
+    steps: [f64; 4],
+    wd: [f64; 4],
+    wt: [f64; 4],
+}
+
+impl Lanes {
+    /// The samples the pass reads: the common length.
+    fn common<W: Weights + ?Sized>(&self, w: &W, tau: &[f64], dtheta: Option<&[f64]>) -> usize {
+        w.len()
+            .min(tau.len())
+            .min(dtheta.map_or(usize::MAX, <[f64]>::len))
     }
-    let (mut arw, mut w_tau, mut steps) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
-    let (mut wd, mut wt) = ([0.0f64; 4], [0.0f64; 4]);
-    let chunks = n / 4;
-    // the steps' chunks: of w[1..] against w[..n - 1], one fewer when 4 divides n
-    let step_chunks = (n - 1) / 4;
-    for c in 0..chunks {
-        let base = 4 * c;
-        let (w4, t4) = (w.four(base), &tau[base..base + 4]);
-        for k in 0..4 {
-            let (x, t) = (w4[k] * fw, t4[k] * ft);
-            arw[k] += x * x * t;
-            w_tau[k] += x * t;
-        }
-        if let Some(d) = dtheta {
-            let d4 = &d[base..base + 4];
+
+    /// The chunks `chunks` of four samples (of `n`).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn add_chunks<W: Weights + ?Sized>(
+        &mut self,
+        w: &W,
+        tau: &[f64],
+        fw: f64,
+        ft: f64,
+        dtheta: Option<&[f64]>,
+        chunks: std::ops::Range<usize>,
+        n: usize,
+    ) {
+        let Lanes {
+            arw,
+            w_tau,
+            steps,
+            wd,
+            wt,
+        } = self;
+        // the steps' chunks: of w[1..] against w[..n - 1], one fewer when 4 divides n
+        let step_chunks = n.saturating_sub(1) / 4;
+        for c in chunks {
+            let base = 4 * c;
+            let (w4, t4) = (w.four(base), &tau[base..base + 4]);
             for k in 0..4 {
-                wd[k] += w4[k] * d4[k];
-                wt[k] += w4[k] * t4[k];
+                let (x, t) = (w4[k] * fw, t4[k] * ft);
+                arw[k] += x * x * t;
+                w_tau[k] += x * t;
             }
-        }
-        if c < step_chunks {
-            let h4 = w.four(base + 1);
-            for k in 0..4 {
-                let s = (h4[k] - w4[k]) * fw;
-                steps[k] += s * s;
+            if let Some(d) = dtheta {
+                let d4 = &d[base..base + 4];
+                for k in 0..4 {
+                    wd[k] += w4[k] * d4[k];
+                    wt[k] += w4[k] * t4[k];
+                }
+            }
+            if c < step_chunks {
+                let h4 = w.four(base + 1);
+                for k in 0..4 {
+                    let s = (h4[k] - w4[k]) * fw;
+                    steps[k] += s * s;
+                }
             }
         }
     }
-    let rest = 4 * chunks..n;
-    let tail =
-        |f: &dyn Fn(f64, f64) -> f64| -> f64 { rest.clone().map(|i| f(w.at(i), tau[i])).sum() };
-    let arw = crate::lanes::total4(arw) + tail(&|x, t| (x * fw) * (x * fw) * (t * ft));
-    let w_tau = crate::lanes::total4(w_tau) + tail(&|x, t| (x * fw) * (t * ft));
-    let (first, last) = (w.at(0) * fw, w.at(n - 1) * fw);
-    let steps = crate::lanes::total4(steps)
-        + (4 * step_chunks..n - 1)
-            .map(|i| ((w.at(i + 1) - w.at(i)) * fw) * ((w.at(i + 1) - w.at(i)) * fw))
-            .sum::<f64>()
-        + first * first
-        + last * last;
-    // the rate's sums: each tail one running sum from 0, as `dot` adds it
-    let rate = dtheta.map(|d| {
-        let dot_tail = |x: &[f64]| {
-            let mut s = 0.0;
-            for i in rest.clone() {
-                s += w.at(i) * x[i];
-            }
-            s
-        };
-        (
-            crate::estimate::combine(wd, dot_tail(d)),
-            crate::estimate::combine(wt, dot_tail(tau)),
-        )
-    });
-    ((arw, steps, w_tau), rate)
+
+    /// The totals, with the last `n mod 4` samples (once every chunk is added).
+    fn total<W: Weights + ?Sized>(
+        &self,
+        w: &W,
+        tau: &[f64],
+        fw: f64,
+        ft: f64,
+        dtheta: Option<&[f64]>,
+        n: usize,
+    ) -> ((f64, f64, f64), Option<(f64, f64)>) {
+        if n == 0 {
+            return ((0.0, 0.0, 0.0), dtheta.map(|_| (0.0, 0.0)));
+        }
+        let chunks = n / 4;
+        let step_chunks = (n - 1) / 4;
+        let rest = 4 * chunks..n;
+        let tail =
+            |f: &dyn Fn(f64, f64) -> f64| -> f64 { rest.clone().map(|i| f(w.at(i), tau[i])).sum() };
+        let arw = crate::lanes::total4(self.arw) + tail(&|x, t| (x * fw) * (x * fw) * (t * ft));
+        let w_tau = crate::lanes::total4(self.w_tau) + tail(&|x, t| (x * fw) * (t * ft));
+        let (first, last) = (w.at(0) * fw, w.at(n - 1) * fw);
+        let steps = crate::lanes::total4(self.steps)
+            + (4 * step_chunks..n - 1)
+                .map(|i| ((w.at(i + 1) - w.at(i)) * fw) * ((w.at(i + 1) - w.at(i)) * fw))
+                .sum::<f64>()
+            + first * first
+            + last * last;
+        // the rate's sums: each tail one running sum from 0, as `dot` adds it
+        let rate = dtheta.map(|d| {
+            let dot_tail = |x: &[f64]| {
+                let mut s = 0.0;
+                for i in rest.clone() {
+                    s += w.at(i) * x[i];
+                }
+                s
+            };
+            (
+                crate::estimate::combine(self.wd, dot_tail(d)),
+                crate::estimate::combine(self.wt, dot_tail(tau)),
+            )
+        });
+        ((arw, steps, w_tau), rate)
+    }
 }
 
 /// Where `design_pass` reads its weights: a slice, or a polynomial estimator's weights made
@@ -544,28 +596,6 @@ fn check_lengths(dtheta: &[f64], tau: &[f64]) -> Result<()> {
     Ok(())
 }
 
-/// `rate_and_design` of a polynomial estimator's weights, made as they are read (the same
-/// numbers as of the weight vector: `analyze`'s estimates of a long record without one).
-pub fn rate_and_design_polynomial(
-    dtheta: &[f64],
-    tau: &[f64],
-    w: Polynomial,
-) -> Result<(f64, f64, f64)> {
-    check_lengths(dtheta, tau)?;
-    w.check()?;
-    if Weights::len(&w) != tau.len() {
-        return Err(Error::invalid(
-            "n",
-            format!(
-                "is {} but dtheta has {} samples",
-                Weights::len(&w),
-                tau.len()
-            ),
-        ));
-    }
-    rate_and_design_of(dtheta, tau, &w, || Cow::Owned(w.to_vec()))
-}
-
 /// `rate_and_design` of checked weights of the record's length; `vector` gives them as a
 /// slice for the fallback.
 fn rate_and_design_of<'a, W: Weights + ?Sized>(
@@ -575,10 +605,86 @@ fn rate_and_design_of<'a, W: Weights + ?Sized>(
     vector: impl Fn() -> Cow<'a, [f64]>,
 ) -> Result<(f64, f64, f64)> {
     check_positive_slice("tau", tau)?;
+    let et = exponent(max_of(tau));
     let w_max = w.max();
-    let (ew, et) = (exponent(w_max), exponent(max_of(tau)));
-    let (fw, ft) = (ldexp(1.0, -ew), ldexp(1.0, -et));
-    let ((arw, steps, w_tau), rate_sums) = design_pass(w, tau, fw, ft, Some(dtheta));
+    let (fw, ft) = (ldexp(1.0, -exponent(w_max)), ldexp(1.0, -et));
+    let pass = design_pass(w, tau, fw, ft, Some(dtheta));
+    rate_from_pass(dtheta, tau, w_max, et, pass, vector)
+}
+
+/// `rate_and_design` of polynomial estimators' weights, made as they are read, several of
+/// one record in one read of it: the record in blocks that stay in cache while each
+/// estimator adds its chunks (the same numbers as `rate_and_design` of each weight vector:
+/// `analyze`'s estimates of a long record without a weight vector or a pass each).
+pub fn rates_and_designs_polynomial(
+    dtheta: &[f64],
+    tau: &[f64],
+    ws: &[Polynomial],
+) -> Result<Vec<(f64, f64, f64)>> {
+    check_lengths(dtheta, tau)?;
+    for w in ws {
+        w.check()?;
+        if Weights::len(w) != tau.len() {
+            return Err(Error::invalid(
+                "n",
+                format!(
+                    "is {} but dtheta has {} samples",
+                    Weights::len(w),
+                    tau.len()
+                ),
+            ));
+        }
+    }
+    check_positive_slice("tau", tau)?;
+    let et = exponent(max_of(tau));
+    let ft = ldexp(1.0, -et);
+    let fws: Vec<f64> = ws.iter().map(|w| ldexp(1.0, -exponent(w.max()))).collect();
+    let n = tau.len();
+    let mut lanes = vec![Lanes::default(); ws.len()];
+    add_polynomial_chunks(ws, &fws, &mut lanes, tau, ft, dtheta);
+    ws.iter()
+        .zip(&fws)
+        .zip(&lanes)
+        .map(|((w, &fw), l)| {
+            let pass = l.total(w, tau, fw, ft, Some(dtheta), n);
+            rate_from_pass(dtheta, tau, w.max(), et, pass, || Cow::Owned(w.to_vec()))
+        })
+        .collect()
+}
+
+/// Every chunk of four samples of every estimator `ws` (scales `fws`) into its `lanes`, by
+/// blocks of the record that stay in cache (1024 chunks: 32 KiB of dtheta and tau).
+fn add_polynomial_chunks(
+    ws: &[Polynomial],
+    fws: &[f64],
+    lanes: &mut [Lanes],
+    tau: &[f64],
+    ft: f64,
+    dtheta: &[f64],
+) {
+    const BLOCK: usize = 1024;
+    let n = tau.len();
+    let chunks = n / 4;
+    for start in (0..chunks).step_by(BLOCK) {
+        let block = start..(start + BLOCK).min(chunks);
+        for ((w, &fw), l) in ws.iter().zip(fws).zip(lanes.iter_mut()) {
+            l.add_chunks(w, tau, fw, ft, Some(dtheta), block.clone(), n);
+        }
+    }
+}
+
+/// The rate and the normalised design sums from a design pass (`w_max` the largest weight,
+/// `et` tau's binary exponent); the rate from `weighted_rates` where the pass's sums are not
+/// safe.
+fn rate_from_pass<'a>(
+    dtheta: &[f64],
+    tau: &[f64],
+    w_max: f64,
+    et: i32,
+    pass: ((f64, f64, f64), Option<(f64, f64)>),
+    vector: impl Fn() -> Cow<'a, [f64]>,
+) -> Result<(f64, f64, f64)> {
+    let ((arw, steps, w_tau), rate_sums) = pass;
     let a = ldexp(arw / (w_tau * w_tau), -et);
     let b = ldexp(steps / (w_tau * w_tau), -2 * et);
     let fast = rate_sums.and_then(|(num, den)| {

@@ -256,7 +256,7 @@ def test_rate_and_design_is_the_rate_and_the_design_sums_to_the_bit(n, scale_w, 
 @settings(max_examples=80, deadline=None)
 @given(n=st.integers(1, 70), m_frac=st.floats(0.0, 1.0), scale_d=st.sampled_from([1.0, 1e-200, 1e200]),
        method=st.sampled_from(["mean", "moving_average", "parabolic"]), seed=st.integers(0, 2**32 - 1))
-def test_rate_and_design_polynomial_is_that_of_the_weight_vector(n, m_frac, scale_d, method, seed):
+def test_rates_and_designs_polynomial_are_those_of_the_weight_vector(n, m_frac, scale_d, method, seed):
     """analyze's estimates of the polynomial methods, the weights made from the index as
     they are read: bit for bit those of the weight vector (every length mod 4, every m
     from the plateau's absence to a plateau of one sample, data far from order one)."""
@@ -267,10 +267,10 @@ def test_rate_and_design_polynomial_is_that_of_the_weight_vector(n, m_frac, scal
     d = (7.1 * t + rng.normal(0, 1e-3, n)) * scale_d
     m = 1 + int(m_frac * (n - 1)) if method == "moving_average" else None
     w = rbrlg.weights(n, method, m=m) if m is not None else rbrlg.weights(n, method)
-    assert _rbrlg.rate_and_design_polynomial(d, t, method, m) == _rbrlg.rate_and_design(d, t, w)
+    assert _rbrlg.rates_and_designs_polynomial(d, t, [(method, m)]) == [_rbrlg.rate_and_design(d, t, w)]
 
 
-def test_rate_and_design_polynomial_of_a_long_record_and_errors():
+def test_rates_and_designs_polynomial_of_a_long_record_and_errors():
     from rbrlg import _rbrlg
 
     rng = np.random.default_rng(4)
@@ -279,22 +279,22 @@ def test_rate_and_design_polynomial_of_a_long_record_and_errors():
     d = 7.1 * t + rng.normal(0, 1e-6, n)
     for method, m in (("mean", None), ("moving_average", 13), ("moving_average", 40_000), ("parabolic", None)):
         w = rbrlg.weights(n, method, m=m) if m is not None else rbrlg.weights(n, method)
-        assert _rbrlg.rate_and_design_polynomial(d, t, method, m) == _rbrlg.rate_and_design(d, t, w)
+        assert _rbrlg.rates_and_designs_polynomial(d, t, [(method, m)]) == [_rbrlg.rate_and_design(d, t, w)]
     d8, t8 = np.ones(8), np.ones(8)
     with pytest.raises(ValueError, match="m"):
-        _rbrlg.rate_and_design_polynomial(d8, t8, "moving_average", None)
+        _rbrlg.rates_and_designs_polynomial(d8, t8, [("mean", None), ("moving_average", None)])
     with pytest.raises(ValueError, match="m"):
-        _rbrlg.rate_and_design_polynomial(d8, t8, "moving_average", 9)
+        _rbrlg.rates_and_designs_polynomial(d8, t8, [("moving_average", 9)])
     with pytest.raises(ValueError, match="method"):
-        _rbrlg.rate_and_design_polynomial(d8, t8, "blue")
+        _rbrlg.rates_and_designs_polynomial(d8, t8, [("blue", None)])
     with pytest.raises(ValueError, match="length"):
-        _rbrlg.rate_and_design_polynomial(d8, t8[:7], "mean")
+        _rbrlg.rates_and_designs_polynomial(d8, t8[:7], [("mean", None)])
     with pytest.raises(ValueError, match="tau"):
-        _rbrlg.rate_and_design_polynomial(d8, -t8, "parabolic")
+        _rbrlg.rates_and_designs_polynomial(d8, -t8, [("parabolic", None)])
     bad = d8.copy()
     bad[2] = np.inf
     with pytest.raises(ValueError, match="dtheta"):
-        _rbrlg.rate_and_design_polynomial(bad, t8, "mean")
+        _rbrlg.rates_and_designs_polynomial(bad, t8, [("mean", None)])
 
 
 def test_rate_and_design_errors():

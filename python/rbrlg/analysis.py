@@ -415,17 +415,36 @@ def _candidates(n: int, t: FloatArray, period: int, noise: NoiseModel | None
         yield "BLUE", None, _Weights(n, "blue", noise=noise, tau=t)
 
 
+def _one_pass(d: FloatArray, t: FloatArray, noise: NoiseModel | RecordNoise | None) -> bool:
+    """Whether the estimates need the design sums alone (the record's own noise) and the
+    record can be read as it is: then rate and sums come from one pass."""
+    return (isinstance(noise, RecordNoise) and d.dtype == np.float64 and d.flags.c_contiguous
+            and t.flags.c_contiguous)
+
+
+def _polynomial_sums(candidates: list[tuple[str, int | None, _Weights]], d: FloatArray, t: FloatArray
+                     ) -> dict[str, tuple[float, float, float]]:
+    """(rate, a, b) of every polynomial candidate, all from one read of the record, the
+    weights made as they are read."""
+    specs = [(name, spec) for name, _, spec in candidates if spec.method != "blue"]
+    sums = _rbrlg.rates_and_designs_polynomial(d, t, [(spec.method, spec.m) for _, spec in specs])
+    return {name: s for (name, _), s in zip(specs, sums)}
+
+
 def _estimate(name: str, m: int | None, spec: _Weights, d: FloatArray, t: FloatArray,
-              noise: NoiseModel | RecordNoise | None, coverage: float) -> RateEstimate:
+              noise: NoiseModel | RecordNoise | None, coverage: float,
+              sums: tuple[float, float, float] | None = None) -> RateEstimate:
+    """One estimate with its interval; ``sums`` its (rate, a, b) when already made."""
     n = d.size
     window = None if m is None else n + 1 - m
-    if isinstance(noise, RecordNoise) and d.dtype == np.float64 and d.flags.c_contiguous and t.flags.c_contiguous:
-        # the record's own noise needs the design sums alone: rate and sums in one pass,
-        # the polynomial weights made as they are read
-        if spec.method == "blue":
+    if isinstance(noise, RecordNoise) and _one_pass(d, t, noise):
+        # the record's own noise needs the design sums alone: rate and sums in one pass
+        if sums is not None:
+            rate, a, b = sums
+        elif spec.method == "blue":
             rate, a, b = _rbrlg.rate_and_design(d, t, spec.array())
         else:
-            rate, a, b = _rbrlg.rate_and_design_polynomial(d, t, spec.method, spec.m)
+            rate, a, b = _rbrlg.rates_and_designs_polynomial(d, t, [(spec.method, spec.m)])[0]
         u, U, nu = interval(noise.variance(a, b), (0.0, a, b), noise, coverage)
         return RateEstimate(name, m, rate, u, U, window, coverage, nu, False)
     w = spec.array()
@@ -521,8 +540,10 @@ def static_rates(d: FloatArray, t: FloatArray, period: int, noise: NoiseModel | 
         warnings.append("the noise model has no random-walk or latch noise: the BLUE and the noise-aware m "
                         "are not defined (every estimator has the same variance)")
     if segments is None:
-        estimates = tuple(_estimate(name, m, w, d, t, noise_for_u, coverage)
-                          for name, m, w in _candidates(d.size, t, period, noise_used))
+        candidates = list(_candidates(d.size, t, period, noise_used))
+        sums = _polynomial_sums(candidates, d, t) if _one_pass(d, t, noise_for_u) else {}
+        estimates = tuple(_estimate(name, m, w, d, t, noise_for_u, coverage, sums.get(name))
+                          for name, m, w in candidates)
     else:
         estimates = _combined(d, t, segments, period, noise_for_u, noise_used, coverage)
     if own is not None:
