@@ -608,7 +608,8 @@ pub fn record_noise(
         exponent(d_max).max(-1000),
         shift_for(t_max).max(exponent(t_max)),
     );
-    let t = scale_all(tau, -sb);
+    // (read as it is when already at unit scale: no copy of the record's length to fault in)
+    let t = crate::scale::scaled(tau, sb);
     // less the mean rate of the segments (the restricted likelihood does not change: `P tau
     // = 0`), so that `Q = d' P d` is not the small difference of two large sums (in a
     // record whose rate dwarfs its noise, their rounding made the profile jitter)
@@ -617,7 +618,7 @@ pub fn record_noise(
         (sd + lane_sum(&d[a..b]), st + lane_sum(&t[a..b]))
     });
     let level = sum_d / sum_t;
-    d.iter_mut().zip(&t).for_each(|(v, &ts)| *v -= level * ts);
+    d.iter_mut().zip(t.iter()).for_each(|(v, &ts)| *v -= level * ts);
     let blocks: Vec<Block<'_>> = segments
         .iter()
         .map(|&(a, b)| Block {
