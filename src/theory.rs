@@ -183,12 +183,18 @@ pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Resul
     // at unit scale: tau' = tau / 2^e and the variances as relative weights (r, q)
     let tau_exp = exponent(max_of(tau));
     let (r, q) = relative_noise(noise, tau_exp);
-    let tau = scaled(tau, tau_exp);
+    // tau at unit scale as it is read, one multiplication by 2^-e (`scale_all`'s values),
+    // without a scaled copy of the record's length; a copy only beyond that range
+    let (tau, unit) = if (-1000..=1000).contains(&tau_exp) {
+        (Cow::Borrowed(tau), ldexp(1.0, -tau_exp))
+    } else {
+        (scaled(tau, tau_exp), 1.0)
+    };
     // m and n + 1 - m give the same weights (short side s, long side n + 1 - s), so every
     // short side s is visited once, streaming: the sums over the first s and the last s - 1
     // samples grow by one term each, and the flat middle is the rest. O(n), no arrays.
     let len = tau.len();
-    let total: f64 = tau.iter().sum();
+    let total: f64 = tau.iter().map(|&t| t * unit).sum();
     let (mut f0, mut f1, mut f2) = (0.0f64, 0.0f64, 0.0f64); // sum_{i<=s} i^k tau_i
     let (mut b0, mut b1, mut b2) = (0.0f64, 0.0f64, 0.0f64); // sum_{j<s} j^k tau_{n+1-j}
     let mut best: Option<(u64, f64)> = None;
@@ -197,12 +203,12 @@ pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Resul
     let (mut long_rest, mut short_rest) = (n % period, 0u64); // (n + 1 - s), s mod period
     for s in 1..=len.div_ceil(2) {
         let x = s as f64;
-        let t = tau[s - 1];
+        let t = tau[s - 1] * unit;
         f0 += t;
         f1 += x * t;
         f2 += x * x * t;
         if s >= 2 {
-            let (j, tb) = ((s - 1) as f64, tau[len + 1 - s]);
+            let (j, tb) = ((s - 1) as f64, tau[len + 1 - s] * unit);
             b0 += tb;
             b1 += j * tb;
             b2 += j * j * tb;
