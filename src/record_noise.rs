@@ -618,7 +618,9 @@ pub fn record_noise(
         (sd + lane_sum(&d[a..b]), st + lane_sum(&t[a..b]))
     });
     let level = sum_d / sum_t;
-    d.iter_mut().zip(t.iter()).for_each(|(v, &ts)| *v -= level * ts);
+    d.iter_mut()
+        .zip(t.iter())
+        .for_each(|(v, &ts)| *v -= level * ts);
     let blocks: Vec<Block<'_>> = segments
         .iter()
         .map(|&(a, b)| Block {
