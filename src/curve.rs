@@ -312,14 +312,19 @@ fn reach(method: &CurveMethod, n: usize) -> (usize, usize) {
 /// it (three levels of double-double: 96 KiB, in L2).
 const CHUNK: usize = 2048;
 
-/// Segment starts a part of the numerators' pass covers: the parts run on the threads, each
-/// from running sums of zero at its first position, so that a segment's numerator depends
-/// on the record's length alone, never on the number of threads.
+/// Segment starts a part of the numerators' pass covers (at least; 4 times the longest
+/// segment when that is more, so that what a part sums past its end stays below a quarter):
+/// the parts run on the threads, each from running sums of zero at its first position, so
+/// that a segment's numerator depends on the record and the segment lengths alone, never on
+/// the number of threads.
 const PART: usize = 1 << 16;
 
 /// The numerators `sum w y` of every segment of every point (`ms`: each point's `m`), by
-/// parts of the record (`PART` segment starts each, on the threads). The numerator of a
-/// segment is a sum over its own samples, so the running sums may start anywhere before it.
+/// parts of the record, on the threads. The numerator of a segment is a sum over its own
+/// samples, so the running sums may start anywhere before it. Where the segments outnumber
+/// the samples (a curve at every `n`), the reads of the long segments, far apart, cost more
+/// than the sums: there the record-long sums are made once and read by the points on the
+/// threads (the same numbers to 1e-15).
 fn numerators(
     y: &[f64],
     method: &CurveMethod,
@@ -327,10 +332,31 @@ fn numerators(
     ms: &[usize],
     cancel: &Cancel,
 ) -> Result<Vec<Vec<f64>>> {
-    let starts: Vec<usize> = (0..y.len()).step_by(PART).collect();
+    let len = y.len();
+    let segments: usize = n_values.iter().map(|&n| len / n).sum();
+    if segments > len {
+        let x = Cumsums::new(y, reach(method, 1).0, cancel)?;
+        let out = n_values
+            .par_iter()
+            .zip(ms)
+            .map(|(&n, &m)| {
+                if cancel.is_set() {
+                    // a placeholder: the whole result is discarded below
+                    return Vec::new();
+                }
+                (0..len / n)
+                    .map(|seg| x.weighted(method, seg * n, n, m))
+                    .collect()
+            })
+            .collect();
+        cancel.check()?;
+        return Ok(out);
+    }
+    let part = PART.max(4 * n_values.iter().copied().max().unwrap_or(0));
+    let starts: Vec<usize> = (0..len).step_by(part).collect();
     let parts: Vec<Vec<Vec<f64>>> = starts
         .par_iter()
-        .map(|&lo| numerators_part(y, method, n_values, ms, lo, lo + PART, cancel))
+        .map(|&lo| numerators_part(y, method, n_values, ms, lo, lo + part, cancel))
         .collect::<Result<_>>()?;
     Ok((0..n_values.len())
         .map(|idx| parts.iter().flat_map(|p| p[idx].iter().copied()).collect())
@@ -870,20 +896,23 @@ mod tests {
 
     #[test]
     fn numerators_by_parts_equal_the_whole_record_sums() {
-        // a record over two parts, segments straddling the part boundary, data far from zero
-        let len = PART + 3001;
+        // a record over three parts, segments straddling the part boundaries, data far from
+        // zero; and a set of n whose segments outnumber the samples (the record-long sums)
+        let len = 2 * PART + 3001;
         let y: Vec<f64> = (0..len)
             .map(|i| 1e3 + ((i * 7919) % 1013) as f64 * 1e-3)
             .collect();
-        let n_values = [1usize, 7, 41, 1000, len / 2];
-        for method in [
-            CurveMethod::Mean,
-            CurveMethod::MovingAverage(vec![]),
-            CurveMethod::Parabolic,
+        for (method, n_values) in [
+            (CurveMethod::Mean, vec![7usize, 41, 1000, 5000]),
+            (CurveMethod::MovingAverage(vec![]), vec![7, 41, 1000, 5000]),
+            (CurveMethod::Parabolic, vec![7, 41, 1000, 5000]),
+            (CurveMethod::MovingAverage(vec![]), vec![1, 2, 3, len / 2]),
         ] {
             let ms: Vec<usize> = n_values.iter().map(|&n| n.div_ceil(3)).collect();
             let whole = Cumsums::new(&y, reach(&method, 1).0, &Cancel::new()).unwrap();
             let parts = numerators(&y, &method, &n_values, &ms, &Cancel::new()).unwrap();
+            let segments: usize = n_values.iter().map(|&n| len / n).sum();
+            assert_eq!(segments > len, n_values[0] == 1);
             for ((&n, &m), got) in n_values.iter().zip(&ms).zip(&parts) {
                 assert_eq!(got.len(), len / n);
                 for (seg, &x) in got.iter().enumerate() {
