@@ -150,19 +150,32 @@ fn weights<'py>(
     method: &str,
     m: Option<usize>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let w = match (method, m) {
-        ("mean", _) => estimate::mean_weights(n)?,
-        ("moving_average", Some(m)) => estimate::moving_average_weights(n, m)?,
-        ("moving_average", None) => {
-            return Err(Error::invalid("m", "is required for method='moving_average'").into())
-        }
-        ("triangle", _) => estimate::triangle_weights(n)?,
-        ("parabolic", _) => estimate::parabolic_weights(n)?,
-        (other, _) => {
-            return Err(Error::invalid("method", format!("unknown method {other:?}")).into())
-        }
+    let w = match method {
+        "triangle" => estimate::triangle_weights(n)?,
+        _ => match polynomial(method, n, m)? {
+            theory::Polynomial::Mean { n } => estimate::mean_weights(n)?,
+            theory::Polynomial::MovingAverage { n, m } => estimate::moving_average_weights(n, m)?,
+            theory::Polynomial::Parabolic { n } => estimate::parabolic_weights(n)?,
+        },
     };
     Ok(w.into_pyarray(py))
+}
+
+/// The polynomial estimator a method name (and `m`) names over `n` samples.
+fn polynomial(method: &str, n: usize, m: Option<usize>) -> Result<theory::Polynomial, Error> {
+    match (method, m) {
+        ("mean", _) => Ok(theory::Polynomial::Mean { n }),
+        ("moving_average", Some(m)) => Ok(theory::Polynomial::MovingAverage { n, m }),
+        ("moving_average", None) => Err(Error::invalid(
+            "m",
+            "is required for method='moving_average'",
+        )),
+        ("parabolic", _) => Ok(theory::Polynomial::Parabolic { n }),
+        (other, _) => Err(Error::invalid(
+            "method",
+            format!("unknown method {other:?}"),
+        )),
+    }
 }
 
 #[pyfunction]
@@ -282,19 +295,7 @@ fn rates_and_designs_polynomial(
     let n = d.len();
     let ws = methods
         .iter()
-        .map(|(method, m)| match (method.as_str(), *m) {
-            ("mean", _) => Ok(theory::Polynomial::Mean { n }),
-            ("moving_average", Some(m)) => Ok(theory::Polynomial::MovingAverage { n, m }),
-            ("moving_average", None) => Err(Error::invalid(
-                "m",
-                "is required for method='moving_average'",
-            )),
-            ("parabolic", _) => Ok(theory::Polynomial::Parabolic { n }),
-            (other, _) => Err(Error::invalid(
-                "method",
-                format!("unknown method {other:?}"),
-            )),
-        })
+        .map(|(method, m)| polynomial(method, n, *m))
         .collect::<Result<Vec<_>, Error>>()?;
     Ok(py.detach(|| theory::rates_and_designs_polynomial(&d, &tau, &ws))?)
 }

@@ -354,7 +354,11 @@ fn design_pass<W: Weights + ?Sized>(
     dtheta: Option<&[f64]>,
 ) -> ((f64, f64, f64), Option<(f64, f64)>) {
     let mut lanes = Lanes::default();
-    let n = lanes.common(w, tau, dtheta);
+    // the samples the pass reads: the common length
+    let n = w
+        .len()
+        .min(tau.len())
+        .min(dtheta.map_or(usize::MAX, <[f64]>::len));
     lanes.add_chunks(w, tau, fw, ft, dtheta, 0..n / 4, n);
     lanes.total(w, tau, fw, ft, dtheta, n)
 }
@@ -371,13 +375,6 @@ struct Lanes {
 }
 
 impl Lanes {
-    /// The samples the pass reads: the common length.
-    fn common<W: Weights + ?Sized>(&self, w: &W, tau: &[f64], dtheta: Option<&[f64]>) -> usize {
-        w.len()
-            .min(tau.len())
-            .min(dtheta.map_or(usize::MAX, <[f64]>::len))
-    }
-
     /// The chunks `chunks` of four samples (of `n`).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
@@ -644,16 +641,17 @@ pub fn rates_and_designs_polynomial(
     check_positive_slice("tau", tau)?;
     let et = exponent(max_of(tau));
     let ft = ldexp(1.0, -et);
-    let fws: Vec<f64> = ws.iter().map(|w| ldexp(1.0, -exponent(w.max()))).collect();
+    let maxima: Vec<f64> = ws.iter().map(Weights::max).collect();
+    let fws: Vec<f64> = maxima.iter().map(|&m| ldexp(1.0, -exponent(m))).collect();
     let n = tau.len();
     let mut lanes = vec![Lanes::default(); ws.len()];
     add_polynomial_chunks(ws, &fws, &mut lanes, tau, ft, dtheta);
     ws.iter()
-        .zip(&fws)
+        .zip(fws.iter().zip(&maxima))
         .zip(&lanes)
-        .map(|((w, &fw), l)| {
+        .map(|((w, (&fw, &w_max)), l)| {
             let pass = l.total(w, tau, fw, ft, Some(dtheta), n);
-            rate_from_pass(dtheta, tau, w.max(), et, pass, || Cow::Owned(w.to_vec()))
+            rate_from_pass(dtheta, tau, w_max, et, pass, || Cow::Owned(w.to_vec()))
         })
         .collect()
 }
