@@ -793,14 +793,16 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
         try:
             # the covariance of each curve's points once, for both of its fits
             # (at the curve's unit scale, so that records far from order one keep their errors)
-            from .noise import _fit_noise, _fit_variance_model, _physical, _unit_points_cov
+            # (and the exact design's solve once, for the physical noise and its fit)
+            from .noise import _exact_solve, _fit_noise, _fit_variance_model, _physical, _unit_points_cov
 
-            cov_mean = _unit_points_cov(mean_curve, _physical(mean_curve), mean_curve.variance)
-            cov_ma = _unit_points_cov(ma_curve, _physical(ma_curve), ma_curve.variance)
+            solved_mean, solved_ma = _exact_solve(mean_curve), _exact_solve(ma_curve)
+            cov_mean = _unit_points_cov(mean_curve, _physical(mean_curve, solved_mean), mean_curve.variance)
+            cov_ma = _unit_points_cov(ma_curve, _physical(ma_curve, solved_ma), ma_curve.variance)
             table1 = _fit_variance_model(mean_curve, unit_cov=cov_mean)
             table2 = _fit_variance_model(ma_curve, unit_cov=cov_ma)
-            exact_mean = _fit_noise(mean_curve, unit_cov=cov_mean)
-            exact_ma = _fit_noise(ma_curve, unit_cov=cov_ma)
+            exact_mean = _fit_noise(mean_curve, unit_cov=cov_mean, solved=solved_mean)
+            exact_ma = _fit_noise(ma_curve, unit_cov=cov_ma, solved=solved_ma)
         except ValueError as e:  # e.g. a noise-free record: variances of 0
             table1 = table2 = exact_mean = exact_ma = None
             warnings.append(f"noise fit skipped: {e}")

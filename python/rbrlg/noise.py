@@ -247,9 +247,28 @@ def variance_curve(dtheta: ArrayLike, tau: TauLike, n_values: Iterable[int] | Ar
     )
 
 
+if TYPE_CHECKING:
+    #: One weighted non-negative solve at unit scale: (xs, vs, column exponents, value
+    #: exponent, coef, cov), the columns and values divided by their powers of two.
+    _Solved = tuple[FloatArray, FloatArray, npt.NDArray[np.intc], int, FloatArray, FloatArray]
+
+
+def _unit_solve(design: ArrayLike, v: FloatArray, segments: FloatArray | None) -> _Solved:
+    """The solve of :func:`_unit_fit`: every column and the values at unit scale (exact
+    powers of two), then ``fit_variances``."""
+    design = np.asarray(design, dtype=np.float64)
+    col_exp = np.frexp(np.abs(design).max(axis=0))[1]
+    v_exp = int(np.frexp(np.max(v))[1])
+    xs = np.ascontiguousarray(np.ldexp(design, -col_exp))
+    vs = np.ldexp(v, -v_exp)
+    coef, cov, _, _ = _rbrlg.fit_variances(xs, vs, segments)
+    return xs, vs, col_exp, v_exp, np.asarray(coef), np.asarray(cov)
+
+
 def _unit_fit(design: ArrayLike, v: FloatArray, segments: FloatArray | None = None,
               extra_powers: tuple[int, int, int] = (0, 0, 0), points_cov: FloatArray | None = None,
-              unit_points_cov: bool = False) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+              unit_points_cov: bool = False, solved: _Solved | None = None
+              ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
     """The weighted non-negative fit of ``v`` on ``design`` at unit scale: every column and
     the values divided by the power of two of their largest magnitude (exact), so the
     result is the same in any unit (docs/theory.md, "Scale"). ``extra_powers`` are binary
@@ -257,14 +276,11 @@ def _unit_fit(design: ArrayLike, v: FloatArray, segments: FloatArray | None = No
     covariance of the points) the coefficients' covariance is the sandwich of the weighted
     fit, ``A^-1 X' W C W X A^-1`` (``A = X' W X``, ``W`` the fit's final weights); else that of
     independent points (``unit_points_cov``: ``points_cov`` is already at the values' unit
-    scale, from :func:`_unit_points_cov`). Returns (coef, stderr, cov), cov None where it
-    leaves the float range, over or under (the standard errors still do not)."""
-    design = np.asarray(design, dtype=np.float64)
-    col_exp = np.frexp(np.abs(design).max(axis=0))[1]
-    v_exp = int(np.frexp(np.max(v))[1])
-    xs = np.ascontiguousarray(np.ldexp(design, -col_exp))
-    vs = np.ldexp(v, -v_exp)
-    coef, cov, _, _ = _rbrlg.fit_variances(xs, vs, segments)
+    scale, from :func:`_unit_points_cov`). ``solved``: the solve of these same points,
+    already done (:func:`_unit_solve`), so that a fit and its sandwich share one. Returns
+    (coef, stderr, cov), cov None where it leaves the float range, over or under (the
+    standard errors still do not)."""
+    xs, vs, col_exp, v_exp, coef, cov = _unit_solve(design, v, segments) if solved is None else solved
     if points_cov is not None:
         unit_cov = np.asarray(points_cov) if unit_points_cov else np.ldexp(np.asarray(points_cov), -2 * v_exp)
         cov = _sandwich(xs, vs, segments, np.asarray(coef), unit_cov)
@@ -419,11 +435,22 @@ def _errors_arg(errors: str, curve: VarianceCurve | None, reps: int = BOOTSTRAP_
 EXACT_MAX_POINTS = 200
 
 
-def _physical(curve: VarianceCurve) -> NoiseModel:
-    """The exact-design fit of a curve (its physical noise), without errors."""
+def _exact_points(curve: VarianceCurve) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The exact design (columns 1, a(n), b(n)), the variances and the segments of a curve."""
     design = np.column_stack([np.ones(len(curve)), curve.design_a, curve.design_b])
-    seg = np.asarray(curve.segments, dtype=np.float64)
-    return _noise_from_fit(*_unit_fit(design, np.ascontiguousarray(curve.variance, dtype=float), seg))
+    return design, np.ascontiguousarray(curve.variance, dtype=float), np.asarray(curve.segments, dtype=np.float64)
+
+
+def _physical(curve: VarianceCurve, solved: _Solved | None = None) -> NoiseModel:
+    """The exact-design fit of a curve (its physical noise), without errors; ``solved`` its
+    solve when already done (:func:`_exact_solve`)."""
+    design, v, seg = _exact_points(curve)
+    return _noise_from_fit(*_unit_fit(design, v, seg, solved=solved))
+
+
+def _exact_solve(curve: VarianceCurve) -> _Solved:
+    """The solve behind :func:`_physical`, to be shared with :func:`_fit_noise`."""
+    return _unit_solve(*_exact_points(curve))
 
 
 #: A curve determines b2 (the floor between its segments) only when its longest segment is
@@ -601,8 +628,9 @@ def fit_noise(curve: VarianceCurve, *, errors: Literal["exact", "bootstrap", "in
 
 def _fit_noise(curve: VarianceCurve, *, errors: Literal["exact", "bootstrap", "independent"] = "exact",
                reps: int = BOOTSTRAP_REPS, seed: int = 0, points_cov: ArrayLike | None = None,
-               unit_cov: FloatArray | None = None) -> NoiseModel:
-    """:func:`fit_noise` with the points' covariance optionally at unit scale (``unit_cov``)."""
+               unit_cov: FloatArray | None = None, solved: _Solved | None = None) -> NoiseModel:
+    """:func:`fit_noise` with the points' covariance optionally at unit scale (``unit_cov``)
+    and the exact design's solve optionally done already (``solved``, :func:`_exact_solve`)."""
     if not isinstance(curve, VarianceCurve):
         raise TypeError(f"curve must be a VarianceCurve, got {type(curve).__name__}")
     if len(curve) < 3:
@@ -610,16 +638,15 @@ def _fit_noise(curve: VarianceCurve, *, errors: Literal["exact", "bootstrap", "i
     how = _errors_arg(errors, curve, reps, seed)
     if how == "exact" and len(curve) > EXACT_MAX_POINTS:
         how = "bootstrap"
-    design = np.column_stack([np.ones(len(curve)), curve.design_a, curve.design_b])
-    seg = np.asarray(curve.segments, dtype=np.float64)
-    v = np.ascontiguousarray(curve.variance, dtype=float)
-    fit = _noise_from_fit(*_unit_fit(design, v, seg))
+    design, v, seg = _exact_points(curve)
+    solved = _unit_solve(design, v, seg) if solved is None else solved
+    fit = _noise_from_fit(*_unit_fit(design, v, seg, solved=solved))
     if how == "exact":
         if points_cov is None:
             unit = _unit_points_cov(curve, fit, v) if unit_cov is None else unit_cov
-            fitted = _unit_fit(design, v, seg, points_cov=unit, unit_points_cov=True)
+            fitted = _unit_fit(design, v, seg, points_cov=unit, unit_points_cov=True, solved=solved)
         else:
-            fitted = _unit_fit(design, v, seg, points_cov=as_float_array(points_cov, "points_cov"))
+            fitted = _unit_fit(design, v, seg, points_cov=as_float_array(points_cov, "points_cov"), solved=solved)
         return _with_upper(_noise_from_fit(*fitted), curve)
     return _bootstrap(curve, fit, "exact", reps, seed) if how == "bootstrap" else fit
 
