@@ -503,28 +503,34 @@ fn grid_side(
         (x2 - (2 * c - 1) * n_o as i64, (2 * c + 1) * n_o as i64 - x2)
     };
     let half = 0.5 * tbar;
-    // sum_l exp(-rate |x_j - y_l|) by the two finite geometric series
-    let direct = |j: usize, rate: f64| {
+    // sum_l exp(-rate |x_j - y_l|) by the two finite geometric series (`geometric`, its
+    // denominator `ratio` = expm1(-rate d_o) taken once a rate)
+    let direct = |j: usize, rate: f64, ratio: f64| {
         let (c, (left, right)) = (count(j), gaps(j));
         let z = rate * d_o;
         let mut total = 0.0;
         if c > 0 {
-            total += (-rate * half * left as f64).exp() * geometric(z, c);
+            total += (-rate * half * left as f64).exp() * ((-z * c as f64).exp_m1() / ratio);
         }
         if c < k_o {
-            total += (-rate * half * right as f64).exp() * geometric(z, k_o - c);
+            total +=
+                (-rate * half * right as f64).exp() * ((-z * (k_o - c) as f64).exp_m1() / ratio);
         }
         total
     };
+    let ratios = bias.map(|(_, a)| ((-(a * d_o)).exp_m1(), (-(2.0 * a * d_o)).exp_m1()));
     let mut out = SideSums::default();
     for j in (0..lo).chain(hi..k) {
         let (l0, l1, _, _) = touch_at(j, n, n_o, k_o);
         let (f, w) = white(j, l0, l1);
-        let v = w + bias.map_or(0.0, |(b2, a)| b2 * direct(j, a));
+        let (v, square) = match (bias, ratios) {
+            (Some((b2, a)), Some((r1, r2))) => (w + b2 * direct(j, a, r1), direct(j, 2.0 * a, r2)),
+            _ => (w, 0.0),
+        };
         out.sum += v;
         out.squares += v * v;
         out.frob += f;
-        out.square += bias.map_or(0.0, |(_, a)| direct(j, 2.0 * a));
+        out.square += square;
     }
     let regulars = hi - lo;
     if regulars == 0 {
@@ -661,6 +667,18 @@ fn pair_trace(
         Some(_) if noise.b2 > 0.0 => Some(noise.b2),
         _ => None,
     };
+    // where whole entries are kept by offset (below), the sums' own caches are not needed
+    let by_offset_path = shared && tau_aligned && p.uniform && q.uniform;
+    let cache = |wanted: bool| {
+        vec![
+            f64::NAN;
+            if wanted && !by_offset_path {
+                p.n + q.n + 1
+            } else {
+                0
+            }
+        ]
+    };
     let mut entries = Entries {
         p,
         q,
@@ -668,26 +686,16 @@ fn pair_trace(
         cum,
         noise,
         bias,
-        arw_at: vec![
-            f64::NAN;
-            if shared && tau_aligned {
-                p.n + q.n + 1
-            } else {
-                0
-            }
-        ],
-        latch_at: vec![f64::NAN; if shared { p.n + q.n + 1 } else { 0 }],
+        arw_at: cache(shared && tau_aligned),
+        latch_at: cache(shared),
     };
-    let mut rows = vec![0.0; kk];
-    let mut cols = vec![0.0; kl];
-    let mut frob = 0.0;
     // Then every segment's estimator and middle repeat too, so that a whole entry (with the
     // bias) depends on the offset alone, and an interior segment's row of entries only on
     // where it starts in the other point's segments, `a mod n_q`: each such class is summed
     // once; the columns likewise, by `c mod n_p`.
     let bias_rate = bias.zip(corr_time.map(|tc| 1.0 / tc));
     let (kkf, klf) = (kk as f64, kl as f64);
-    if let (true, Some(k)) = (shared && tau_aligned && p.uniform && q.uniform, period) {
+    if let (true, Some(k)) = (by_offset_path, period) {
         let tbar = cum[k] / k as f64;
         let span = (kk * p.n).min(kl * q.n) as f64 * tbar;
         let slow_decay = |(_, a): (f64, f64)| a * span < GRID_MIN_DECAY;
@@ -710,7 +718,10 @@ fn pair_trace(
                 + rows.sum * rows.sum / (kkf * klf);
         }
     }
-    if shared && tau_aligned && p.uniform && q.uniform {
+    let mut rows = vec![0.0; kk];
+    let mut cols = vec![0.0; kl];
+    let mut frob = 0.0;
+    if by_offset_path {
         let mut by_offset: Vec<Option<(f64, f64)>> = vec![None; p.n + q.n + 1];
         let mut at = |j: usize, jl: usize| {
             *by_offset[j * p.n + p.n - jl * q.n].get_or_insert_with(|| entries.at(j, jl))
