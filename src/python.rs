@@ -282,6 +282,34 @@ fn rate_and_design(
     Ok(py.detach(|| theory::rate_and_design(&d, &tau, &w))?)
 }
 
+/// `rates_and_designs_polynomial` of `methods` and, with `blue` (`(b2, sigma_r2, sigma_q2)`),
+/// the BLUE's `rate_and_design` at that noise without its weight vector, on two threads.
+#[pyfunction]
+#[pyo3(signature = (dtheta, tau, methods, blue=None))]
+fn rates_and_designs(
+    py: Python<'_>,
+    dtheta: PyReadonlyArray1<'_, f64>,
+    tau: PyReadonlyArray1<'_, f64>,
+    methods: Vec<(String, Option<usize>)>,
+    blue: Option<(f64, f64, f64)>,
+) -> PyResult<(Vec<(f64, f64, f64)>, Option<(f64, f64, f64)>)> {
+    let blue = blue.map(|(b2, r2, q2)| noise(b2, r2, q2)).transpose()?;
+    let (d, tau) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
+    let ws = polynomials(&methods, d.len())?;
+    Ok(py.detach(|| theory::rates_and_designs(&d, &tau, &ws, blue.as_ref()))?)
+}
+
+/// The polynomial estimators `(method, m)` name over `n` samples.
+fn polynomials(
+    methods: &[(String, Option<usize>)],
+    n: usize,
+) -> Result<Vec<theory::Polynomial>, Error> {
+    methods
+        .iter()
+        .map(|(method, m)| polynomial(method, n, *m))
+        .collect()
+}
+
 /// `rate_and_design` of the mean, moving-average (`m`) or parabolic weights over the record,
 /// made as they are read: `(method, m)` each, one read of the record for all.
 #[pyfunction]
@@ -292,11 +320,7 @@ fn rates_and_designs_polynomial(
     methods: Vec<(String, Option<usize>)>,
 ) -> PyResult<Vec<(f64, f64, f64)>> {
     let (d, tau) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
-    let n = d.len();
-    let ws = methods
-        .iter()
-        .map(|(method, m)| polynomial(method, n, *m))
-        .collect::<Result<Vec<_>, Error>>()?;
+    let ws = polynomials(&methods, d.len())?;
     Ok(py.detach(|| theory::rates_and_designs_polynomial(&d, &tau, &ws))?)
 }
 
@@ -1114,6 +1138,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(estimator_variance, m)?)?;
     m.add_function(wrap_pyfunction!(design_sums, m)?)?;
     m.add_function(wrap_pyfunction!(rate_and_design, m)?)?;
+    m.add_function(wrap_pyfunction!(rates_and_designs, m)?)?;
     m.add_function(wrap_pyfunction!(rates_and_designs_polynomial, m)?)?;
     m.add_function(wrap_pyfunction!(rate_series, m)?)?;
     m.add_function(wrap_pyfunction!(noise_variance, m)?)?;

@@ -656,6 +656,22 @@ pub fn rates_and_designs_polynomial(
         .collect()
 }
 
+/// `rates_and_designs_polynomial` of `ws` and, with `blue`, `blue_rate_and_design` at that
+/// noise, side by side on two threads (each the same numbers as alone): `analyze`'s
+/// estimates, whose BLUE (a tridiagonal solve, sequential) takes as long as the rest.
+pub fn rates_and_designs(
+    dtheta: &[f64],
+    tau: &[f64],
+    ws: &[Polynomial],
+    blue: Option<&Noise>,
+) -> Result<(Vec<(f64, f64, f64)>, Option<(f64, f64, f64)>)> {
+    let (polynomial, blue) = rayon::join(
+        || rates_and_designs_polynomial(dtheta, tau, ws),
+        || blue.map(|noise| blue_rate_and_design(dtheta, tau, noise)),
+    );
+    Ok((polynomial?, blue.transpose()?))
+}
+
 /// Every chunk of four samples of every estimator `ws` (scales `fws`) into its `lanes`, by
 /// blocks of the record that stay in cache (1024 chunks: 32 KiB of dtheta and tau).
 fn add_polynomial_chunks(
@@ -728,6 +744,18 @@ fn rate_from_pass<'a>(
 /// leading minors (below); at `sigma_r2 = 0` (parabolic weights) and `sigma_q2 = 0` (mean
 /// weights) it gives them to the last bit at 10^6 samples (`tests/test_theory.py`).
 pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
+    let (mut w, mean) = blue_unscaled(tau, noise)?;
+    for v in w.iter_mut() {
+        *v /= mean;
+    }
+    if !w.iter().all(|v| v.is_finite()) {
+        return Err(too_wide_tau());
+    }
+    Ok(w)
+}
+
+/// `blue_weights` before they are scaled to mean 1: the weights and their mean.
+fn blue_unscaled(tau: &[f64], noise: &Noise) -> Result<(Vec<f64>, f64)> {
     let n = tau.len();
     if n == 0 {
         return Err(Error::invalid("n", "must be >= 1"));
@@ -771,13 +799,62 @@ pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
         w[i] += q * inv_pivot[i] * w[i + 1];
     }
     let mean = crate::estimate::lane_sum(&w) / n as f64;
-    for v in w.iter_mut() {
-        *v /= mean;
+    Ok((w, mean))
+}
+
+/// Weights divided by their mean as they are read (each `w_i / mean` the value
+/// `blue_weights` stores): the BLUE's sums without a pass to scale the vector.
+struct Scaled<'a> {
+    w: &'a [f64],
+    mean: f64,
+    /// The largest scaled weight: `max(w) / mean` (division by `mean > 0` keeps the order).
+    max: f64,
+}
+
+impl Weights for Scaled<'_> {
+    #[inline(always)]
+    fn len(&self) -> usize {
+        self.w.len()
     }
-    if !w.iter().all(|v| v.is_finite()) {
-        return Err(too_wide_tau());
+    #[inline(always)]
+    fn at(&self, i: usize) -> f64 {
+        self.w[i] / self.mean
     }
-    Ok(w)
+    #[inline(always)]
+    fn four(&self, i: usize) -> [f64; 4] {
+        let m = self.mean;
+        [
+            self.w[i] / m,
+            self.w[i + 1] / m,
+            self.w[i + 2] / m,
+            self.w[i + 3] / m,
+        ]
+    }
+    fn max(&self) -> f64 {
+        self.max
+    }
+}
+
+/// `rate_and_design` of the BLUE's weights at `noise` (`blue_weights(tau, noise)`, the same
+/// numbers), the weights scaled as they are read: no vector returned, scaled or checked in
+/// passes of its own.
+pub fn blue_rate_and_design(dtheta: &[f64], tau: &[f64], noise: &Noise) -> Result<(f64, f64, f64)> {
+    check_lengths(dtheta, tau)?;
+    let (w, mean) = blue_unscaled(tau, noise)?;
+    // the scaled weights are all finite exactly when the largest is (they are > 0 when finite)
+    let max = match crate::scale::finite_max_abs(&w) {
+        Some(top) if mean.is_finite() && mean > 0.0 && (top / mean).is_finite() => top / mean,
+        _ => return Err(too_wide_tau()),
+    };
+    if crate::lanes::min_of(&w) < 0.0 {
+        // (not the BLUE of a valid noise: its weights are positive) the checked path
+        let scaled: Vec<f64> = w.iter().map(|v| v / mean).collect();
+        return rate_and_design(dtheta, tau, &scaled);
+    }
+    let scaled = Scaled { w: &w, mean, max };
+    rate_and_design_of(dtheta, tau, &scaled, || {
+        Cow::Owned(w.iter().map(|v| v / mean).collect())
+    })
 }
 
 /// Interval times whose spread (with the noise's ratio) exceeds what floats can resolve.
@@ -793,6 +870,30 @@ fn too_wide_tau() -> Error {
 mod tests {
     use super::*;
     use crate::estimate::{mean_weights, moving_average_weights, parabolic_weights};
+
+    /// The BLUE's sums with the weights scaled as they are read are those of its vector.
+    #[test]
+    fn blue_sums_are_those_of_the_weight_vector() {
+        for n in [1usize, 2, 5, 8, 13, 1001] {
+            let tau: Vec<f64> = (0..n)
+                .map(|i| [2.9, 2.4, 2.9, 2.4][i % 4] / 3600.0)
+                .collect();
+            let d: Vec<f64> = tau
+                .iter()
+                .enumerate()
+                .map(|(i, t)| 7.1 * t + 1e-6 * ((i * 7919 % 13) as f64 - 6.0))
+                .collect();
+            for (r2, q2) in [(1.7e-8, 4.55e-10), (1.0, 0.0), (0.0, 1.0)] {
+                let noise = Noise::new(0.0, r2, q2).unwrap();
+                let w = blue_weights(&tau, &noise).unwrap();
+                assert_eq!(
+                    blue_rate_and_design(&d, &tau, &noise).unwrap(),
+                    rate_and_design(&d, &tau, &w).unwrap(),
+                    "n = {n}, noise ({r2}, {q2})"
+                );
+            }
+        }
+    }
 
     #[test]
     fn polynomial_weights_are_the_weight_vectors() {

@@ -1,5 +1,7 @@
 """Eq 13-14, the exact variance, the optimal m, the BLUE and the estimator comparison."""
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -295,6 +297,52 @@ def test_rates_and_designs_polynomial_of_a_long_record_and_errors():
     bad[2] = np.inf
     with pytest.raises(ValueError, match="dtheta"):
         _rbrlg.rates_and_designs_polynomial(bad, t8, [("mean", None)])
+
+
+@settings(max_examples=80, deadline=None)
+@given(n=st.integers(1, 70), ratio=st.sampled_from([0.0, 1e-8, 1e-3, 1.0, 1e3, 1e8, math.inf]),
+       scale_d=st.sampled_from([1.0, 1e-200, 1e200]), scale_t=st.sampled_from([1.0, 1e-3, 1e5]),
+       seed=st.integers(0, 2**32 - 1))
+def test_blue_rate_and_design_is_that_of_the_weight_vector(n, ratio, scale_d, scale_t, seed):
+    """analyze's BLUE estimate, the weights scaled to mean 1 as they are read: bit for bit
+    rate_and_design of blue_weights (every length mod 4, from pure latch error to pure angle
+    random walk, data and intervals far from order one)."""
+    from rbrlg import _rbrlg
+
+    rng = np.random.default_rng(seed)
+    t = rng.uniform(0.5, 2.0, n) * scale_t
+    d = (7.1 * t + rng.normal(0, 1e-3, n)) * scale_d
+    r2, q2 = (1.0, 0.0) if ratio == math.inf else (ratio, 1.0)
+    w = _rbrlg.blue_weights(t, 0.0, r2, q2)
+    assert _rbrlg.rates_and_designs(d, t, [], (0.0, r2, q2)) == ([], _rbrlg.rate_and_design(d, t, w))
+
+
+def test_blue_rate_and_design_of_a_long_record_and_errors():
+    from rbrlg import _rbrlg
+
+    rng = np.random.default_rng(5)
+    n = 100_003
+    t = np.resize([2.9, 2.4, 2.9, 2.4], n) / 3600
+    d = 7.1 * t + rng.normal(0, 1e-6, n)
+    noise = (0.0, 1.7e-8, 4.55e-10)
+    methods = [("mean", None), ("moving_average", 13), ("parabolic", None)]
+    polynomial = _rbrlg.rates_and_designs_polynomial(d, t, methods)
+    assert _rbrlg.rates_and_designs(d, t, methods, noise) == (
+        polynomial, _rbrlg.rate_and_design(d, t, _rbrlg.blue_weights(t, *noise)))
+    assert _rbrlg.rates_and_designs(d, t, methods) == (polynomial, None)
+    d8, t8 = np.ones(8), np.ones(8)
+    with pytest.raises(ValueError, match="sigma_r2 > 0 or sigma_q2 > 0"):
+        _rbrlg.rates_and_designs(d8, t8, [], (1.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="length"):
+        _rbrlg.rates_and_designs(d8, t8[:7], [], noise)
+    with pytest.raises(ValueError, match="tau"):
+        _rbrlg.rates_and_designs(d8, -t8, [], noise)
+    with pytest.raises(ValueError):
+        _rbrlg.rates_and_designs(d8, t8, [], (-1.0, 1.0, 1.0))
+    bad = d8.copy()
+    bad[2] = np.inf
+    with pytest.raises(ValueError, match="dtheta"):
+        _rbrlg.rates_and_designs(bad, t8, [], noise)
 
 
 def test_rate_and_design_errors():

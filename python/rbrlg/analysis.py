@@ -15,7 +15,7 @@ import numpy as np
 from . import _rbrlg
 from ._serial import Serial
 
-from ._validate import as_float_array, as_int, as_pattern, is_dataframe
+from ._validate import as_float_array, as_int, as_pattern, is_dataframe, noise_args
 from .estimators import weighted_rate, weights
 from .health import Health, check_record, split_at_glitches
 from .stability import AllanNoise, Deviation, allan_deviation, allan_noise
@@ -422,13 +422,19 @@ def _one_pass(d: FloatArray, t: FloatArray, noise: NoiseModel | RecordNoise | No
             and t.flags.c_contiguous)
 
 
-def _polynomial_sums(candidates: list[tuple[str, int | None, _Weights]], d: FloatArray, t: FloatArray
-                     ) -> dict[str, tuple[float, float, float]]:
-    """(rate, a, b) of every polynomial candidate, all from one read of the record, the
-    weights made as they are read."""
+def _one_pass_sums(candidates: list[tuple[str, int | None, _Weights]], d: FloatArray, t: FloatArray
+                   ) -> dict[str, tuple[float, float, float]]:
+    """(rate, a, b) of every candidate: the polynomial ones from one read of the record, the
+    weights made as they are read, and beside them on a second thread the BLUE, its weights
+    scaled as they are read (no weight vector in either)."""
     specs = [(name, spec) for name, _, spec in candidates if spec.method != "blue"]
-    sums = _rbrlg.rates_and_designs_polynomial(d, t, [(spec.method, spec.m) for _, spec in specs])
-    return {name: s for (name, _), s in zip(specs, sums)}
+    blue = next(((name, spec.noise) for name, _, spec in candidates if spec.method == "blue" and spec.noise), None)
+    sums, blue_sums = _rbrlg.rates_and_designs(d, t, [(spec.method, spec.m) for _, spec in specs],
+                                               None if blue is None else noise_args(blue[1]))
+    out = {name: s for (name, _), s in zip(specs, sums)}
+    if blue is not None and blue_sums is not None:
+        out[blue[0]] = blue_sums
+    return out
 
 
 def _estimate(name: str, m: int | None, spec: _Weights, d: FloatArray, t: FloatArray,
@@ -441,10 +447,8 @@ def _estimate(name: str, m: int | None, spec: _Weights, d: FloatArray, t: FloatA
         # the record's own noise needs the design sums alone: rate and sums in one pass
         if sums is not None:
             rate, a, b = sums
-        elif spec.method == "blue":
-            rate, a, b = _rbrlg.rate_and_design(d, t, spec.array())
         else:
-            rate, a, b = _rbrlg.rates_and_designs_polynomial(d, t, [(spec.method, spec.m)])[0]
+            rate, a, b = _one_pass_sums([(name, m, spec)], d, t)[name]
         u, U, nu = interval(noise.variance(a, b), (0.0, a, b), noise, coverage)
         return RateEstimate(name, m, rate, u, U, window, coverage, nu, False)
     w = spec.array()
@@ -541,7 +545,7 @@ def static_rates(d: FloatArray, t: FloatArray, period: int, noise: NoiseModel | 
                         "are not defined (every estimator has the same variance)")
     if segments is None:
         candidates = list(_candidates(d.size, t, period, noise_used))
-        sums = _polynomial_sums(candidates, d, t) if _one_pass(d, t, noise_for_u) else {}
+        sums = _one_pass_sums(candidates, d, t) if _one_pass(d, t, noise_for_u) else {}
         estimates = tuple(_estimate(name, m, w, d, t, noise_for_u, coverage, sums.get(name))
                           for name, m, w in candidates)
     else:
