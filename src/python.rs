@@ -292,7 +292,7 @@ fn rates_and_designs(
     tau: PyReadonlyArray1<'_, f64>,
     methods: Vec<(String, Option<usize>)>,
     blue: Option<(f64, f64, f64)>,
-) -> PyResult<(Vec<(f64, f64, f64)>, Option<(f64, f64, f64)>)> {
+) -> PyResult<(Vec<theory::RateDesign>, Option<theory::RateDesign>)> {
     let blue = blue.map(|(b2, r2, q2)| noise(b2, r2, q2)).transpose()?;
     let (d, tau) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
     let ws = polynomials(&methods, d.len())?;

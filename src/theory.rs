@@ -656,6 +656,9 @@ pub fn rates_and_designs_polynomial(
         .collect()
 }
 
+/// One estimate's `(rate, a, b)`: its rate and normalised design sums.
+pub type RateDesign = (f64, f64, f64);
+
 /// `rates_and_designs_polynomial` of `ws` and, with `blue`, `blue_rate_and_design` at that
 /// noise, side by side on two threads (each the same numbers as alone): `analyze`'s
 /// estimates, whose BLUE (a tridiagonal solve, sequential) takes as long as the rest.
@@ -664,7 +667,7 @@ pub fn rates_and_designs(
     tau: &[f64],
     ws: &[Polynomial],
     blue: Option<&Noise>,
-) -> Result<(Vec<(f64, f64, f64)>, Option<(f64, f64, f64)>)> {
+) -> Result<(Vec<RateDesign>, Option<RateDesign>)> {
     let (polynomial, blue) = rayon::join(
         || rates_and_designs_polynomial(dtheta, tau, ws),
         || blue.map(|noise| blue_rate_and_design(dtheta, tau, noise)),
