@@ -30,6 +30,53 @@ impl From<Error> for PyErr {
     }
 }
 
+/// The process the extension was loaded in: rayon's global pool lives there. A child made
+/// by fork() inherits the pool's state but none of its threads, so parallel work handed to
+/// it would wait forever (`multiprocessing`'s default start on Linux): in a child the work
+/// runs in a pool of the child's own instead.
+static LOADED_IN: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
+
+/// The pool of a forked child (made on first use there), with the child's process id.
+static CHILD_POOL: std::sync::Mutex<Option<(u32, std::sync::Arc<rayon::ThreadPool>)>> =
+    std::sync::Mutex::new(None);
+
+/// The child's own pool when this is a forked child (None in the process that loaded us).
+fn child_pool() -> PyResult<Option<std::sync::Arc<rayon::ThreadPool>>> {
+    let pid = std::process::id();
+    if *LOADED_IN.get_or_init(|| pid) == pid {
+        return Ok(None);
+    }
+    let mut slot = CHILD_POOL
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    if let Some((owner, pool)) = slot.as_ref() {
+        if *owner == pid {
+            return Ok(Some(pool.clone()));
+        }
+    }
+    let pool = std::sync::Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .build()
+            .map_err(|e| PyValueError::new_err(format!("a thread pool for this process: {e}")))?,
+    );
+    *slot = Some((pid, pool.clone()));
+    Ok(Some(pool))
+}
+
+/// `work` without the GIL, on rayon's pool (a forked child's own, see `LOADED_IN`).
+fn detach_plain<T: Send>(py: Python<'_>, work: impl FnOnce() -> T + Send) -> PyResult<T> {
+    let pool = child_pool()?;
+    Ok(py.detach(|| match pool {
+        Some(pool) => pool.install(work),
+        None => work(),
+    }))
+}
+
+/// `detach_plain` of fallible work, its error raised.
+fn detach<T: Send>(py: Python<'_>, work: impl FnOnce() -> Result<T, Error> + Send) -> PyResult<T> {
+    Ok(detach_plain(py, work)??)
+}
+
 /// Inputs at least this large (samples) run interruptibly; smaller ones finish in
 /// milliseconds and are not worth a thread.
 const INTERRUPTIBLE_MIN: usize = 1 << 20;
@@ -44,8 +91,9 @@ where
     F: FnOnce(&Cancel) -> Result<T, Error> + Send,
 {
     let cancel = Cancel::new();
-    if size < INTERRUPTIBLE_MIN {
-        return Ok(py.detach(|| work(&cancel))?);
+    if size < INTERRUPTIBLE_MIN || child_pool()?.is_some() {
+        // (a forked child: in its own pool, without the wake-ups for signals)
+        return detach(py, || work(&cancel));
     }
     let (tx, rx) = std::sync::mpsc::channel();
     // a Mutex makes the receiver shareable with the GIL-free closures below
@@ -137,7 +185,7 @@ fn weighted_rates<'py>(
         ),
         k => return Err(Error::invalid("tau", format!("must be 0-, 1- or 2-D, got {k}-D")).into()),
     };
-    let rates = py.detach(|| estimate::weighted_rates(d, tau, &w))?;
+    let rates = detach(py, || estimate::weighted_rates(d, tau, &w))?;
     Ok(rates.into_pyarray(py))
 }
 
@@ -188,7 +236,7 @@ fn blue_weights<'py>(
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let noise = noise(b2, sigma_r2, sigma_q2)?;
     let tau = slice(&tau, "tau")?;
-    let w = py.detach(|| theory::blue_weights(&tau, &noise))?;
+    let w = detach(py, || theory::blue_weights(&tau, &noise))?;
     Ok(w.into_pyarray(py))
 }
 
@@ -211,17 +259,17 @@ fn optimal_m_paper(n: u64) -> PyResult<u64> {
 
 #[pyfunction]
 fn optimal_m_exact(py: Python<'_>, n: u64, period: u64) -> PyResult<u64> {
-    Ok(py.detach(|| theory::optimal_m_exact(n, period))?)
+    detach(py, || theory::optimal_m_exact(n, period))
 }
 
 /// `optimal_m_exact` for many `n` at once.
 #[pyfunction]
 fn optimal_m_exact_many(py: Python<'_>, ns: Vec<u64>, period: u64) -> PyResult<Vec<u64>> {
-    Ok(py.detach(|| {
+    detach(py, || {
         ns.iter()
             .map(|&n| theory::optimal_m_exact(n, period))
             .collect::<Result<Vec<_>, _>>()
-    })?)
+    })
 }
 
 #[pyfunction]
@@ -236,7 +284,7 @@ fn optimal_m_noise(
 ) -> PyResult<u64> {
     let noise = noise(b2, sigma_r2, sigma_q2)?;
     let tau = slice(&tau, "tau")?;
-    Ok(py.detach(|| theory::optimal_m_noise(n, period, &tau, &noise))?)
+    detach(py, || theory::optimal_m_noise(n, period, &tau, &noise))
 }
 
 #[pyfunction]
@@ -252,7 +300,9 @@ fn estimator_variance(
 ) -> PyResult<f64> {
     let noise = noise(b2, sigma_r2, sigma_q2)?;
     let (w, tau) = (slice(&w, "w")?, slice(&tau, "tau")?);
-    Ok(py.detach(|| theory::estimator_variance(&w, &tau, &noise, bias_corr_time))?)
+    detach(py, || {
+        theory::estimator_variance(&w, &tau, &noise, bias_corr_time)
+    })
 }
 
 /// `(a, b)`: an estimator's design sums (docs/theory.md, "Estimators"), without copies.
@@ -263,7 +313,7 @@ fn design_sums(
     tau: PyReadonlyArray1<'_, f64>,
 ) -> PyResult<(f64, f64)> {
     let (w, tau) = (slice(&w, "w")?, slice(&tau, "tau")?);
-    Ok(py.detach(|| theory::normalized_design(&w, &tau))?)
+    detach(py, || theory::normalized_design(&w, &tau))
 }
 
 /// `(rate, a, b)`: one record's weighted rate and its estimator's design sums in one pass.
@@ -279,7 +329,7 @@ fn rate_and_design(
         slice(&tau, "tau")?,
         slice(&w, "w")?,
     );
-    Ok(py.detach(|| theory::rate_and_design(&d, &tau, &w))?)
+    detach(py, || theory::rate_and_design(&d, &tau, &w))
 }
 
 /// `rates_and_designs_polynomial` of `methods` and, with `blue` (`(b2, sigma_r2, sigma_q2)`),
@@ -296,7 +346,9 @@ fn rates_and_designs(
     let blue = blue.map(|(b2, r2, q2)| noise(b2, r2, q2)).transpose()?;
     let (d, tau) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
     let ws = polynomials(&methods, d.len())?;
-    Ok(py.detach(|| theory::rates_and_designs(&d, &tau, &ws, blue.as_ref()))?)
+    detach(py, || {
+        theory::rates_and_designs(&d, &tau, &ws, blue.as_ref())
+    })
 }
 
 /// The polynomial estimators `(method, m)` name over `n` samples.
@@ -321,7 +373,7 @@ fn rates_and_designs_polynomial(
 ) -> PyResult<Vec<(f64, f64, f64)>> {
     let (d, tau) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
     let ws = polynomials(&methods, d.len())?;
-    Ok(py.detach(|| theory::rates_and_designs_polynomial(&d, &tau, &ws))?)
+    detach(py, || theory::rates_and_designs_polynomial(&d, &tau, &ws))
 }
 
 /// The rate over each whole period and the mean period time.
@@ -333,7 +385,7 @@ fn rate_series<'py>(
     period: usize,
 ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64)> {
     let (d, tau) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
-    let (rate, tau0) = py.detach(|| crate::allan::rate_series(&d, &tau, period))?;
+    let (rate, tau0) = detach(py, || crate::allan::rate_series(&d, &tau, period))?;
     Ok((rate.into_pyarray(py), tau0))
 }
 
@@ -428,7 +480,7 @@ fn standard_normals<'py>(
     n: usize,
     seed: u64,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let data = py.detach(|| simulate::standard_normals(n, seed))?;
+    let data = detach(py, || simulate::standard_normals(n, seed))?;
     Ok(data.into_pyarray(py))
 }
 
@@ -461,7 +513,7 @@ fn monte_carlo_blocks<'py>(
     )?;
     let (weights, _) = design_rows(&weights, "weights")?;
     let k = weights.len();
-    let stats = py.detach(|| {
+    let stats = detach(py, || {
         simulate::monte_carlo_blocks(&model, &weights, reps, seed, first_block, n_blocks)
     })?;
     let flat: Vec<f64> = stats
@@ -632,7 +684,7 @@ fn fit_variances<'py>(
         Some(k) => Some(slice(k, "segments")?),
         None => None,
     };
-    let fit = py.detach(|| crate::fit::fit_variances(&x, &v, k.as_deref()))?;
+    let fit = detach(py, || crate::fit::fit_variances(&x, &v, k.as_deref()))?;
     fit_out(py, fit, p)
 }
 
@@ -647,7 +699,7 @@ fn nnls<'py>(
 ) -> PyResult<FitOut<'py>> {
     let (x, p) = design_rows(&design, "design")?;
     let (y, s) = (slice(&y, "adev")?, slice(&sigma, "sigma")?);
-    let fit = py.detach(|| crate::fit::nnls(&x, &y, &s, absolute_sigma))?;
+    let fit = detach(py, || crate::fit::nnls(&x, &y, &s, absolute_sigma))?;
     fit_out(py, fit, p)
 }
 
@@ -696,7 +748,9 @@ fn interval_scan(
     tol: f64,
 ) -> PyResult<(Vec<usize>, Vec<usize>)> {
     let t = slice(&tau, "tau")?;
-    Ok(py.detach(|| crate::health::interval_scan(&t, period, longest, tol)))
+    detach_plain(py, || {
+        crate::health::interval_scan(&t, period, longest, tol)
+    })
 }
 
 /// Rows equal to the one before (health check).
@@ -710,7 +764,7 @@ fn repeated_rows(
     if d.len() != t.len() {
         return Err(Error::invalid("tau", "needs one interval per dtheta").into());
     }
-    Ok(py.detach(|| crate::health::repeated_rows(&d, &t)))
+    detach_plain(py, || crate::health::repeated_rows(&d, &t))
 }
 
 /// The spike test's scan (health check): a dict of rows, x, total, squares, median.
@@ -725,7 +779,9 @@ fn spike_scan<'py>(
     sample: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (d, t) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
-    let scan = py.detach(|| crate::health::spike_scan(&d, &t, window, tol, count, sample))?;
+    let scan = detach(py, || {
+        crate::health::spike_scan(&d, &t, window, tol, count, sample)
+    })?;
     let out = PyDict::new(py);
     let (rows, x): (Vec<usize>, Vec<f64>) = scan.candidates.into_iter().unzip();
     out.set_item("rows", rows)?;
@@ -755,7 +811,7 @@ fn read_csv_columns<'py>(
             return Err(Error::invalid("delimiter", format!("must be one byte, got {d:?}")).into())
         }
     };
-    let got = py.detach(|| {
+    let got = detach(py, || {
         crate::csvread::read_file_columns(path, header_line, delim, &wanted, max_line)
     })?;
     let out = PyDict::new(py);
@@ -808,7 +864,7 @@ fn gap_variances<'py>(
     let kind = crate::gaps::GapKind::parse(kind)?;
     let data = y.as_array();
     let owned: Vec<f64> = data.iter().copied().collect();
-    let out = py.detach(|| crate::gaps::gap_variances(&owned, kind, &ms))?;
+    let out = detach(py, || crate::gaps::gap_variances(&owned, kind, &ms))?;
     Ok(out.into_iter().unzip())
 }
 
@@ -833,7 +889,7 @@ fn edf_greenhall(
     if alphas.len() != ms.len() {
         return Err(Error::invalid("alpha", "needs one value per averaging factor").into());
     }
-    Ok(py.detach(|| {
+    detach(py, || {
         alphas
             .iter()
             .zip(&ms)
@@ -841,7 +897,7 @@ fn edf_greenhall(
                 crate::stability::edf_greenhall(a, d, m, n_phase, overlapping, modified)
             })
             .collect::<Result<Vec<f64>, Error>>()
-    })?)
+    })
 }
 
 /// `(alpha rounded, alpha, differences taken, rho)` of the lag-1 noise identification.
@@ -864,11 +920,11 @@ fn noise_ids(
         Some(s) => Cow::Borrowed(s),
         None => Cow::Owned(view.to_vec()),
     };
-    Ok(py.detach(|| {
+    detach_plain(py, || {
         afs.par_iter()
             .map(|&af| crate::stability::noise_id(&values, af, phase, dmin, dmax))
             .collect()
-    }))
+    })
 }
 
 /// Parametric bootstrap of a curve fit: (reps, 3) coefficients refitted on the curves of
@@ -1076,7 +1132,9 @@ fn t_ppf_many(py: Python<'_>, p: Vec<f64>, nu: Vec<f64>) -> PyResult<Vec<f64>> {
     if p.len() != nu.len() {
         return Err(Error::invalid("nu", "needs one value per p").into());
     }
-    let out = py.detach(|| crate::par::map(p.len(), |i| crate::quantile::t_ppf(p[i], nu[i])));
+    let out = detach_plain(py, || {
+        crate::par::map(p.len(), |i| crate::quantile::t_ppf(p[i], nu[i]))
+    })?;
     Ok(out.into_iter().collect::<crate::error::Result<_>>()?)
 }
 

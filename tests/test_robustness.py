@@ -563,3 +563,65 @@ def test_analyze_reports_the_same_terms_at_any_scale():
             for k, name in enumerate(("b2", "sigma_r2", "sigma_q2")):
                 assert getattr(fit, name) == pytest.approx(getattr(base, name) * s * s, rel=1e-6), (s, name)
                 assert fit.stderr[k] == pytest.approx(base.stderr[k] * s * s, rel=1e-6), (s, name)
+
+
+def _records_for_beside():
+    rec = rbrlg.simulate_rate_table(12000, seed=4)
+    short = rbrlg.simulate_rate_table(60, seed=5)
+    spiked = np.array(rec.dtheta, dtype=float)
+    spiked[5000] += 50 * np.std(spiked)
+    flat = 7.1 * np.asarray(rec.tau)[:3000]  # no noise at all
+    return [
+        dict(dtheta=rec.dtheta, tau=rec.tau),
+        dict(dtheta=short.dtheta, tau=short.tau),
+        dict(dtheta=spiked, tau=rec.tau, repair=True),
+        dict(dtheta=flat, tau=np.asarray(rec.tau)[:3000]),
+        dict(dtheta=rec.dtheta, tau=rec.tau, noise=rbrlg.NoiseModel(1e-9, 1.7e-8, 4.55e-10)),
+    ]
+
+
+@pytest.mark.parametrize("case", range(5))
+def test_analyze_beside_gives_the_numbers_and_warnings_of_analyze_in_turn(monkeypatch, case):
+    """A short record's own noise and Allan analysis run on worker threads beside its
+    curves: every number and warning is that of the analysis in turn (clean, too short for
+    curves, repaired, noise-free, given noise)."""
+    from rbrlg import analysis
+
+    kwargs = _records_for_beside()[case]
+    beside = rbrlg.analyze(**kwargs)
+    monkeypatch.setattr(analysis, "_BESIDE_MAX", 0)
+    in_turn = rbrlg.analyze(**kwargs)
+    assert beside.to_dict() == in_turn.to_dict()
+    assert beside.warnings == in_turn.warnings
+    # the cases that exercise the workers' error paths do reach them
+    expected = {1: "Allan noise fit skipped", 2: "repaired", 3: "the BLUE skipped: dtheta: the record has no noise"}
+    assert case not in expected or any(expected[case] in w for w in beside.warnings), beside.warnings
+
+
+def test_analyze_after_a_fork_runs_in_the_child():
+    """Threads are not inherited by a forked child (``multiprocessing``'s default start on
+    Linux): neither analyze's workers nor rayon's pool. The child makes its own; without
+    them analyze, and any parallel kernel, would wait forever there (as it did before)."""
+    script = textwrap.dedent("""
+        import os, numpy as np, rbrlg
+        rec = rbrlg.simulate_rate_table(4000, seed=1)
+        rbrlg.analyze(rec.dtheta, rec.tau)
+        y = np.random.default_rng(1).normal(size=2**21)  # the interruptible path's size
+        rbrlg.allan_deviation(y, 1.0)
+        pid = os.fork()
+        if pid == 0:
+            a = rbrlg.analyze(rec.dtheta, rec.tau)
+            dev = rbrlg.allan_deviation(y, 1.0)
+            os._exit(0 if a.record_noise is not None and a.allan is not None and dev.dev.size else 3)
+        _, status = os.waitpid(pid, 0)
+        print("child", os.waitstatus_to_exitcode(status))
+    """)
+    p = subprocess.run([*PY, script], capture_output=True, text=True, timeout=120)
+    assert p.stdout.strip() == "child 0", (p.stdout, p.stderr)
+
+
+def test_ctrl_c_stops_a_loop_of_short_analyses():
+    """While analyze waits for its worker threads, Ctrl-C still reaches Python at once."""
+    seconds = _interrupt_after("rec = rbrlg.simulate_rate_table(120000, seed=1)\n"
+                               "while True:\n    rbrlg.analyze(rec.dtheta, rec.tau)")
+    assert seconds < 1.0, f"took {seconds:.2f} s to stop"

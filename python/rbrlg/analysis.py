@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import math
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, TypeVar, cast
 
 import numpy as np
 
@@ -521,19 +521,21 @@ def _combined(d: FloatArray, t: FloatArray, segments: list[tuple[int, int]], per
 
 
 def static_rates(d: FloatArray, t: FloatArray, period: int, noise: NoiseModel | None, coverage: float = 0.95,
-                 segments: list[tuple[int, int]] | None = None
+                 segments: list[tuple[int, int]] | None = None, *,
+                 own_noise: Callable[[], RecordNoise] | None = None
                  ) -> tuple[tuple[RateEstimate, ...], RecordNoise | None, NoiseModel | None, str | None, list[str]]:
     """The static rate by every estimator that applies, with ``u`` and ``U``: the step of
     :func:`analyze` after the health check (the coverage tests run exactly this).
 
     ``noise`` None: the record's own noise (REML on the clean rows, ``segments`` when
-    repaired, which share the rate), so from 3 samples up. Returns ``(estimates, own,
+    repaired, which share the rate), so from 3 samples up; ``own_noise`` gives it (or raises
+    record_noise's ValueError) when it is already being computed. Returns ``(estimates, own,
     noise_used, source, warnings)``."""
     warnings: list[str] = []
     own = None
     if noise is None:
         try:
-            own = record_noise(d, t, segments=segments)
+            own = record_noise(d, t, segments=segments) if own_noise is None else own_noise()
         except ValueError as e:
             warnings.append(f"uncertainties, the noise-aware m and the BLUE skipped: {e}; pass noise= "
                             "(--noise) from a longer record")
@@ -724,6 +726,57 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
     return dataclasses.replace(result, budget=budget, warnings=(*result.warnings, *notes))
 
 
+def _allan(d: FloatArray, t: FloatArray, period: int
+           ) -> tuple[FloatArray, FloatArray, float, Deviation | None, AllanNoise | None, list[str]]:
+    """The Allan step of :func:`analyze`: ``(taus, adev, tau0, deviation, fit, warnings)``
+    of the rate series of the longest clean stretch."""
+    warnings: list[str] = []
+    allan_fit = allan_dev = None
+    taus, adev, tau0 = np.array([]), np.array([]), float("nan")
+    try:
+        y, tau0 = rate_series(d, t, period)
+        allan_dev = allan_deviation(y, tau0, "octave")
+        taus, adev = allan_dev
+    except ValueError as e:
+        warnings.append(f"Allan deviation skipped: {e}")
+    else:
+        if taus.size >= 5:
+            try:
+                allan_fit = allan_noise(allan_dev, rate_unit="deg/h", time_unit="h")
+            except ValueError as e:
+                warnings.append(f"Allan noise fit skipped: {e}")
+        else:
+            warnings.append(f"Allan noise fit skipped: {taus.size} octave averaging time(s), at least 5 are needed "
+                            f"({32 * period} samples)")
+    return taus, adev, float(tau0), allan_dev, allan_fit, warnings
+
+
+#: Records shorter than this (samples) have their own noise and their Allan analysis
+#: computed on worker threads beside the curves and their fits (longer ones in turn, where
+#: each step is interruptible on its own): 0.97x (12000 samples) and 0.78x (1.2e5) the
+#: time of analyze in turn, measured alternately.
+_BESIDE_MAX = 1 << 20
+_POOL: tuple[int, Any] | None = None  # (the process it was made in, the pool)
+
+
+_T = TypeVar("_T")
+
+
+def _beside(f: Callable[..., _T], *args: Any, **kwargs: Any) -> Callable[[], _T]:
+    """``f(*args, **kwargs)`` started on a worker thread (the GIL is released while the
+    extension works); the returned callable waits for its result or raises its error."""
+    global _POOL
+    import os
+
+    if _POOL is None or _POOL[0] != os.getpid():
+        # (a forked child inherits the pool but not its threads: a new one there)
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=2, thread_name_prefix="rbrlg"))
+    future = _POOL[1].submit(f, *args, **kwargs)
+    return lambda: cast(_T, future.result())
+
+
 def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: int, noise: NoiseModel | None,
              truth: NoiseModel | None, repair: bool, coverage: float, bar: Any) -> Analysis:
     """:func:`analyze`, its steps shown on ``bar``."""
@@ -771,9 +824,15 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
         repaired = Repair(tuple(health.rows()), tuple((a + 1, b) for a, b in segments),
                           int(sum(b - a for a, b in segments)))
         warnings.append(str(repaired))
+    # the record's own noise on a second thread while the curves and their fits are made (it
+    # needs only the clean rows; the same numbers): short records, whose Ctrl-C waits little
+    own_noise = None
+    if noise is None and d.size < _BESIDE_MAX:
+        own_noise = _beside(record_noise, d, t, segments=None if repaired is None else segments)
     # the noise characterisation uses the longest clean stretch
     a0, b0 = max(segments, key=lambda s: s[1] - s[0])
     dl, tl = d[a0:b0], t[a0:b0]
+    allan_part = _beside(_allan, dl, tl, period) if d.size < _BESIDE_MAX else lambda: _allan(dl, tl, period)
     ns = default_n_values(dl.size, period) if n_values is None else np.asarray(n_values)
     mean_curve = ma_curve = table1 = table2 = exact_mean = exact_ma = None
     m_used = None
@@ -812,26 +871,12 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
             warnings.append(f"noise fit skipped: {e}")
     bar.stage("the record's own noise and the static rates")
     estimates, own, noise_used, source, notes = static_rates(d, t, period, noise, coverage,
-                                                             None if repaired is None else segments)
+                                                             None if repaired is None else segments,
+                                                             own_noise=own_noise)
     warnings += notes
     bar.stage("Allan deviation")
-    allan_fit = allan_dev = None
-    taus, adev, tau0 = np.array([]), np.array([]), float("nan")
-    try:
-        y, tau0 = rate_series(dl, tl, period)
-        allan_dev = allan_deviation(y, tau0, "octave")
-        taus, adev = allan_dev
-    except ValueError as e:
-        warnings.append(f"Allan deviation skipped: {e}")
-    else:
-        if taus.size >= 5:
-            try:
-                allan_fit = allan_noise(allan_dev, rate_unit="deg/h", time_unit="h")
-            except ValueError as e:
-                warnings.append(f"Allan noise fit skipped: {e}")
-        else:
-            warnings.append(f"Allan noise fit skipped: {taus.size} octave averaging time(s), at least 5 are needed "
-                            f"({32 * period} samples)")
+    taus, adev, tau0, allan_dev, allan_fit, allan_notes = allan_part()
+    warnings += allan_notes
     return Analysis(
         n=int(d.size), T=float(t.sum()), period=period, estimates=estimates, mean_curve=mean_curve,
         ma_curve=ma_curve, table1=table1, table2=table2, exact_mean=exact_mean, exact_ma=exact_ma,
