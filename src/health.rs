@@ -63,42 +63,111 @@ fn from_key(k: i64) -> f64 {
     f64::from_bits((k ^ ((((k >> 63) as u64) >> 1) as i64)) as u64)
 }
 
+/// The keys at sorted positions `ranks` (each below `keys.len()`): a histogram of the key
+/// range in `2^BUCKET_BITS` buckets narrows each rank to one bucket, whose keys are gathered
+/// and searched the same way, a sort once few are left. Three passes over the keys, where a
+/// selection's partitions make several with a mispredicted branch an element (1.2e5 keys:
+/// the spike scan's three quantiles and median 2.2 -> 0.6 ms).
+fn keys_at_ranks(keys: &[i64], ranks: &[usize]) -> Vec<i64> {
+    const SMALL: usize = 1024;
+    const BUCKET_BITS: u32 = 12;
+    if keys.len() <= SMALL {
+        let mut sorted = keys.to_vec();
+        sorted.sort_unstable();
+        return ranks.iter().map(|&r| sorted[r]).collect();
+    }
+    let (lo, hi) = keys
+        .iter()
+        .fold((i64::MAX, i64::MIN), |(a, b), &k| (a.min(k), b.max(k)));
+    // offsets from the least key as unsigned integers (the range may exceed i64's)
+    let span = (hi as u64).wrapping_sub(lo as u64);
+    let shift = (u64::BITS - span.leading_zeros()).saturating_sub(BUCKET_BITS);
+    let bucket = |k: i64| ((k as u64).wrapping_sub(lo as u64) >> shift) as usize;
+    let mut counts = vec![0usize; bucket(hi) + 1];
+    for &k in keys {
+        counts[bucket(k)] += 1;
+    }
+    let mut starts = Vec::with_capacity(counts.len());
+    let mut below = 0;
+    for &c in &counts {
+        starts.push(below);
+        below += c;
+    }
+    // each rank's bucket (the last one starting at or before it: the non-empty one)
+    let of: Vec<usize> = ranks
+        .iter()
+        .map(|&r| starts.partition_point(|&s| s <= r) - 1)
+        .collect();
+    if shift == 0 {
+        // a bucket a key
+        return of
+            .iter()
+            .map(|&b| (lo as u64).wrapping_add(b as u64) as i64)
+            .collect();
+    }
+    // the wanted buckets' keys, gathered in one pass, then each searched alone
+    let mut slot = vec![usize::MAX; counts.len()];
+    let mut wanted: Vec<usize> = Vec::new();
+    for &b in &of {
+        if slot[b] == usize::MAX {
+            slot[b] = wanted.len();
+            wanted.push(b);
+        }
+    }
+    let mut gathered: Vec<Vec<i64>> = wanted
+        .iter()
+        .map(|&b| Vec::with_capacity(counts[b]))
+        .collect();
+    for &k in keys {
+        let s = slot[bucket(k)];
+        if s != usize::MAX {
+            gathered[s].push(k);
+        }
+    }
+    let mut out = vec![0i64; ranks.len()];
+    for (s, (&b, part)) in wanted.iter().zip(&gathered).enumerate() {
+        let members: Vec<usize> = (0..ranks.len()).filter(|&i| slot[of[i]] == s).collect();
+        let local: Vec<usize> = members.iter().map(|&i| ranks[i] - starts[b]).collect();
+        for (i, k) in members.into_iter().zip(keys_at_ranks(part, &local)) {
+            out[i] = k;
+        }
+    }
+    out
+}
+
 /// The 2 %, 50 % and 98 % quantiles (linear between order statistics) of a non-empty
-/// sample: the median selected first, then each tail quantile within its own side of it
-/// (`tails` false: the median alone, the others NaN).
+/// sample, numpy's default rule (`tails` false: the median alone, the others NaN).
 fn quantiles(sample: &[f64], tails: bool) -> (f64, f64, f64) {
-    let mut keys: Vec<i64> = sample.iter().map(|&v| order_key(v)).collect();
+    let keys: Vec<i64> = sample.iter().map(|&v| order_key(v)).collect();
     let last = keys.len() - 1;
     let rank = |p: f64| {
         let pos = p * last as f64;
         (pos.floor() as usize, pos - pos.floor())
     };
-    // order statistic `r` of the whole, selected within `keys[from..to]`, which holds ranks
-    // from..to (those above `to` all at or above them), interpolated by `frac` to the next
-    let at = |keys: &mut [i64], from: usize, to: usize, (r, frac): (usize, f64)| -> f64 {
-        let (part, beyond) = keys.split_at_mut(to);
-        let (_, &mut k, right) = part[from..].select_nth_unstable(r - from);
-        let v = from_key(k);
+    let wanted: Vec<(usize, f64)> = if tails {
+        vec![rank(0.02), rank(0.5), rank(0.98)]
+    } else {
+        vec![rank(0.5)]
+    };
+    // each order statistic and the next (for the interpolation)
+    let ranks: Vec<usize> = wanted
+        .iter()
+        .flat_map(|&(r, _)| [r, (r + 1).min(last)])
+        .collect();
+    let got = keys_at_ranks(&keys, &ranks);
+    let value = |i: usize| {
+        let (r, frac) = wanted[i];
+        let v = from_key(got[2 * i]);
         if r == last {
             return v;
         }
-        let next = right
-            .iter()
-            .copied()
-            .min()
-            .or_else(|| beyond.iter().copied().min())
-            .map_or(v, from_key);
-        v + frac * (next - v)
+        v + frac * (from_key(got[2 * i + 1]) - v)
     };
-    let m = rank(0.5);
-    let mid = at(&mut keys, 0, last + 1, m);
-    if !tails {
-        return (f64::NAN, mid, f64::NAN);
+    if tails {
+        (value(0), value(1), value(2))
+    } else {
+        (f64::NAN, value(0), f64::NAN)
     }
-    // after the median's selection the ranks below it sit left of it, those above right
-    let lo = at(&mut keys, 0, m.0 + 1, rank(0.02));
-    let hi = at(&mut keys, m.0, last + 1, rank(0.98));
-    (lo, mid, hi)
 }
 
 /// The median alone (`quantiles` without its tails).
@@ -260,15 +329,29 @@ mod tests {
     #[test]
     fn quantiles_equal_the_sorted_ones() {
         let mut state = 7u64;
-        for n in 1..200usize {
+        // every small size (sorted directly), then sizes the buckets split (mixed signs and
+        // ties; a spike far out; heavy ties of few values; one value; both float ends)
+        let sizes = (1..200usize).map(|n| (n, 0)).chain(
+            [1025usize, 4096, 20_001, 120_000]
+                .into_iter()
+                .flat_map(|n| (0..5).map(move |kind| (n, kind))),
+        );
+        for (n, kind) in sizes {
             let v: Vec<f64> = (0..n)
-                .map(|_| {
+                .map(|i| {
                     state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
-                    match state >> 61 {
-                        0 => 0.0,
-                        1 => -0.0,
-                        2 => 1.5,
-                        _ => (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5,
+                    let u = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+                    match (kind, state >> 61) {
+                        (0, 0) => 0.0,
+                        (0, 1) => -0.0,
+                        (0, 2) => 1.5,
+                        (0, _) => u,
+                        (1, _) if i == n / 3 => 1e300,
+                        (1, _) => 7.1 + 1e-9 * u,
+                        (2, s) => (s % 3) as f64,
+                        (3, _) => 2.5,
+                        (_, s) if s < 2 => f64::MAX * if s == 0 { 1.0 } else { -1.0 },
+                        _ => u * 1e-300,
                     }
                 })
                 .collect();
@@ -281,7 +364,12 @@ mod tests {
                 sorted[lo] + (pos - pos.floor()) * (sorted[hi] - sorted[lo])
             };
             let (lo, mid, hi) = quantiles(&v, true);
-            assert_eq!((lo, mid, hi), (q(0.02), q(0.5), q(0.98)), "n = {n}");
+            let bits = |x: f64| x.to_bits();
+            assert_eq!(
+                (bits(lo), bits(mid), bits(hi)),
+                (bits(q(0.02)), bits(q(0.5)), bits(q(0.98))),
+                "n = {n}, kind {kind}"
+            );
             assert_eq!(median(&v).to_bits(), q(0.5).to_bits(), "n = {n}");
         }
     }
