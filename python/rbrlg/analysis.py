@@ -751,10 +751,37 @@ def _allan(d: FloatArray, t: FloatArray, period: int
     return taus, adev, float(tau0), allan_dev, allan_fit, warnings
 
 
-#: Records shorter than this (samples) have their own noise and their Allan analysis
-#: computed on worker threads beside the curves and their fits (longer ones in turn, where
-#: each step is interruptible on its own): 0.97x (12000 samples) and 0.78x (1.2e5) the
-#: time of analyze in turn, measured alternately.
+def _curve_fits(d: FloatArray, t: FloatArray, ns: IntArray, m: int | list[int] | None
+                ) -> tuple[VarianceCurve, NoiseModel | None, NoiseModel | None, tuple[int, ValueError] | None]:
+    """One variance curve of :func:`analyze` (the mean's with ``m`` None, else the moving
+    average's) and its two fits, eq 5 (Tables 1-2) and the exact design, both with the
+    errors of the points' covariance, which is computed once (at the curve's unit scale, so
+    that records far from order one keep their errors), as is the exact design's solve.
+    A fit's ValueError (e.g. a noise-free record: variances of 0) is returned with its step
+    (0-3), the fits then None; the curve's own is raised."""
+    from .noise import _exact_solve, _fit_noise, _fit_variance_model, _physical, _unit_points_cov
+
+    curve = variance_curve(d, t, ns) if m is None else variance_curve(d, t, ns, method="moving_average", m=m)
+    step = 0
+    try:
+        solved = _exact_solve(curve)
+        step = 1
+        cov = _unit_points_cov(curve, _physical(curve, solved), curve.variance)
+        step = 2
+        table = _fit_variance_model(curve, unit_cov=cov)
+        step = 3
+        return curve, table, _fit_noise(curve, unit_cov=cov, solved=solved), None
+    except ValueError as e:
+        # (ordered as the two curves' steps were taken in turn: the mean's before the other's)
+        return curve, None, None, (2 * step + (m is not None), e)
+
+
+#: Records shorter than this (samples) have their own noise, their Allan analysis and the
+#: moving-average curve with its fits computed on worker threads beside the mean curve
+#: and its fits (longer ones in turn, where each step is interruptible on its own): the
+#: extension works without the GIL, so one thread's Python runs while another's kernels
+#: do. Measured alternately with the steps in turn: 0.82-0.95x at 12000 samples,
+#: 0.80-0.85x at 1.2e5.
 _BESIDE_MAX = 1 << 20
 _POOL: tuple[int, Any] | None = None  # (the process it was made in, the pool)
 
@@ -772,7 +799,7 @@ def _beside(f: Callable[..., _T], *args: Any, **kwargs: Any) -> Callable[[], _T]
         # (a forked child inherits the pool but not its threads: a new one there)
         from concurrent.futures import ThreadPoolExecutor
 
-        _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=2, thread_name_prefix="rbrlg"))
+        _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=3, thread_name_prefix="rbrlg"))
     future = _POOL[1].submit(f, *args, **kwargs)
     return lambda: cast(_T, future.result())
 
@@ -849,26 +876,17 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
             m_arg = [_ma_m(int(n), period) for n in ns]
             warnings.append(f"moving-average curve: m = {m_curve} does not fit n = {int(np.min(ns))}; "
                             "used the exact optimal m of each n instead")
-        bar.stage(f"variance curves, n = {ns[0]}..{ns[-1]}")
-        mean_curve = variance_curve(dl, tl, ns)
-        ma_curve = variance_curve(dl, tl, ns, method="moving_average", m=m_arg)
-        bar.stage("fits: eq 5 (Tables 1-2) and the exact design")
-        try:
-            # the covariance of each curve's points once, for both of its fits
-            # (at the curve's unit scale, so that records far from order one keep their errors)
-            # (and the exact design's solve once, for the physical noise and its fit)
-            from .noise import _exact_solve, _fit_noise, _fit_variance_model, _physical, _unit_points_cov
-
-            solved_mean, solved_ma = _exact_solve(mean_curve), _exact_solve(ma_curve)
-            cov_mean = _unit_points_cov(mean_curve, _physical(mean_curve, solved_mean), mean_curve.variance)
-            cov_ma = _unit_points_cov(ma_curve, _physical(ma_curve, solved_ma), ma_curve.variance)
-            table1 = _fit_variance_model(mean_curve, unit_cov=cov_mean)
-            table2 = _fit_variance_model(ma_curve, unit_cov=cov_ma)
-            exact_mean = _fit_noise(mean_curve, unit_cov=cov_mean, solved=solved_mean)
-            exact_ma = _fit_noise(ma_curve, unit_cov=cov_ma, solved=solved_ma)
-        except ValueError as e:  # e.g. a noise-free record: variances of 0
+        bar.stage(f"variance curves and their fits (eq 5, Tables 1-2, and the exact design), n = {ns[0]}..{ns[-1]}")
+        # the moving-average curve and its fits on a worker thread beside the mean's
+        ma_part = (_beside(_curve_fits, dl, tl, ns, m_arg) if d.size < _BESIDE_MAX
+                   else lambda: _curve_fits(dl, tl, ns, m_arg))
+        mean_curve, table1, exact_mean, mean_error = _curve_fits(dl, tl, ns, None)
+        ma_curve, table2, exact_ma, ma_error = ma_part()
+        # the error the fits in turn met first: the mean's steps come first in each pair
+        errors = [e for e in (mean_error, ma_error) if e is not None]
+        if errors:
             table1 = table2 = exact_mean = exact_ma = None
-            warnings.append(f"noise fit skipped: {e}")
+            warnings.append(f"noise fit skipped: {min(errors, key=lambda e: e[0])[1]}")
     bar.stage("the record's own noise and the static rates")
     estimates, own, noise_used, source, notes = static_rates(d, t, period, noise, coverage,
                                                              None if repaired is None else segments,
