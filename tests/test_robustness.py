@@ -582,17 +582,18 @@ def _records_for_beside():
 
 @pytest.mark.parametrize("case", range(5))
 def test_analyze_beside_gives_the_numbers_and_warnings_of_analyze_in_turn(monkeypatch, case):
-    """A short record's own noise and Allan analysis run on worker threads beside its
-    curves: every number and warning is that of the analysis in turn (clean, too short for
-    curves, repaired, noise-free, given noise)."""
-    from rbrlg import analysis
+    """A short record's spike scan, own noise, Allan analysis and moving-average curve run
+    on worker threads beside the other steps: every number, glitch and warning is that of
+    the analysis in turn (clean, too short for curves, repaired, noise-free, given noise)."""
+    from rbrlg import _threads
 
     kwargs = _records_for_beside()[case]
     beside = rbrlg.analyze(**kwargs)
-    monkeypatch.setattr(analysis, "_BESIDE_MAX", 0)
+    monkeypatch.setattr(_threads, "BESIDE_MAX", 0)
     in_turn = rbrlg.analyze(**kwargs)
     assert beside.to_dict() == in_turn.to_dict()
     assert beside.warnings == in_turn.warnings
+    assert beside.health.glitches == in_turn.health.glitches
     # the cases that exercise the workers' error paths do reach them
     expected = {1: "Allan noise fit skipped", 2: "repaired", 3: "the BLUE skipped: dtheta: the record has no noise"}
     assert case not in expected or any(expected[case] in w for w in beside.warnings), beside.warnings

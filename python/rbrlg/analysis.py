@@ -8,11 +8,11 @@ import math
 
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Literal, TypeVar, cast
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from . import _rbrlg
+from . import _rbrlg, _threads
 from ._serial import Serial
 
 from ._validate import as_float_array, as_int, as_pattern, is_dataframe, noise_args
@@ -776,34 +776,6 @@ def _curve_fits(d: FloatArray, t: FloatArray, ns: IntArray, m: int | list[int] |
         return curve, None, None, (2 * step + (m is not None), e)
 
 
-#: Records shorter than this (samples) have their own noise, their Allan analysis and the
-#: moving-average curve with its fits computed on worker threads beside the mean curve
-#: and its fits (longer ones in turn, where each step is interruptible on its own): the
-#: extension works without the GIL, so one thread's Python runs while another's kernels
-#: do. Measured alternately with the steps in turn: 0.82-0.95x at 12000 samples,
-#: 0.80-0.85x at 1.2e5.
-_BESIDE_MAX = 1 << 20
-_POOL: tuple[int, Any] | None = None  # (the process it was made in, the pool)
-
-
-_T = TypeVar("_T")
-
-
-def _beside(f: Callable[..., _T], *args: Any, **kwargs: Any) -> Callable[[], _T]:
-    """``f(*args, **kwargs)`` started on a worker thread (the GIL is released while the
-    extension works); the returned callable waits for its result or raises its error."""
-    global _POOL
-    import os
-
-    if _POOL is None or _POOL[0] != os.getpid():
-        # (a forked child inherits the pool but not its threads: a new one there)
-        from concurrent.futures import ThreadPoolExecutor
-
-        _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=3, thread_name_prefix="rbrlg"))
-    future = _POOL[1].submit(f, *args, **kwargs)
-    return lambda: cast(_T, future.result())
-
-
 def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: int, noise: NoiseModel | None,
              truth: NoiseModel | None, repair: bool, coverage: float, bar: Any) -> Analysis:
     """:func:`analyze`, its steps shown on ``bar``."""
@@ -853,13 +825,15 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
         warnings.append(str(repaired))
     # the record's own noise on a second thread while the curves and their fits are made (it
     # needs only the clean rows; the same numbers): short records, whose Ctrl-C waits little
-    own_noise = None
-    if noise is None and d.size < _BESIDE_MAX:
-        own_noise = _beside(record_noise, d, t, segments=None if repaired is None else segments)
+    # (a short record's own noise, Allan analysis and moving-average curve with its fits run
+    # on worker threads beside the mean curve and its fits: 0.82-0.95x the time of the steps
+    # in turn at 12000 samples, 0.80-0.85x at 1.2e5, measured alternately)
+    own_noise = None if noise is not None else _threads.maybe_beside(
+        d.size, record_noise, d, t, segments=None if repaired is None else segments)
     # the noise characterisation uses the longest clean stretch
     a0, b0 = max(segments, key=lambda s: s[1] - s[0])
     dl, tl = d[a0:b0], t[a0:b0]
-    allan_part = _beside(_allan, dl, tl, period) if d.size < _BESIDE_MAX else lambda: _allan(dl, tl, period)
+    allan_part = _threads.maybe_beside(d.size, _allan, dl, tl, period)
     ns = default_n_values(dl.size, period) if n_values is None else np.asarray(n_values)
     mean_curve = ma_curve = table1 = table2 = exact_mean = exact_ma = None
     m_used = None
@@ -878,8 +852,7 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
                             "used the exact optimal m of each n instead")
         bar.stage(f"variance curves and their fits (eq 5, Tables 1-2, and the exact design), n = {ns[0]}..{ns[-1]}")
         # the moving-average curve and its fits on a worker thread beside the mean's
-        ma_part = (_beside(_curve_fits, dl, tl, ns, m_arg) if d.size < _BESIDE_MAX
-                   else lambda: _curve_fits(dl, tl, ns, m_arg))
+        ma_part = _threads.maybe_beside(d.size, _curve_fits, dl, tl, ns, m_arg)
         mean_curve, table1, exact_mean, mean_error = _curve_fits(dl, tl, ns, None)
         ma_curve, table2, exact_ma, ma_error = ma_part()
         # the error the fits in turn met first: the mean's steps come first in each pair

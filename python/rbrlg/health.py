@@ -9,11 +9,13 @@ estimates separately."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
+from . import _threads
 from ._serial import Serial
 
 from ._validate import as_float_array, as_int, as_pattern
@@ -224,9 +226,11 @@ def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
                              f"{found} sample(s)")
     p = found or 1
     if not glitches:
+        # the spike scan (the longest step) beside the interval and duplicate tests
+        scan = _threads.maybe_beside(n, _spike_scan, d, t, p)
         glitches += _interval_glitches(t, found)
         glitches += _duplicates(d, t)
-        glitches += _spikes(d, t, p)
+        glitches += _spikes(d, t, p, scan)
     if line_of is not None:
         glitches = [Glitch(g.kind, g.row, g.message, int(line_of[g.row - 1])) for g in glitches]
     glitches.sort(key=lambda g: g.row)
@@ -325,7 +329,26 @@ def _esd_limits(n: int, r: int, alpha: float) -> FloatArray:
 _CENTRE_SAMPLES = 1 << 16
 
 
-def _spikes(d: FloatArray, t: FloatArray, period: int | None) -> list[Glitch]:
+def _spike_scan(d: FloatArray, t: FloatArray, period: int) -> dict[str, Any] | None:
+    """The Rust scan behind :func:`_spikes` (None for a record too short for the test, or
+    with rates beyond the float range: no statistics to compare with)."""
+    from . import _rbrlg
+
+    n = d.size
+    if n < 8:
+        return None
+    r = int(min(SPIKE_MAX, max(1, SPIKE_SHARE * n)))
+    try:
+        scan: dict[str, Any] = _rbrlg.spike_scan(np.ascontiguousarray(d), np.ascontiguousarray(t),
+                                                 2 * SPIKE_HALF_PERIODS * period + 1, TAU_TOL, min(2 * r + 1, n),
+                                                 _CENTRE_SAMPLES)
+    except ValueError:
+        return None
+    return scan
+
+
+def _spikes(d: FloatArray, t: FloatArray, period: int | None,
+            scan_of: Callable[[], dict[str, Any] | None] | None = None) -> list[Glitch]:
     """Spikes in the rate dtheta/tau by Rosner's generalised ESD test at the overall
     false-alarm probability SPIKE_ALPHA: the rate less its level (the mean, or in a long
     record a moving mean over 2 SPIKE_HALF_PERIODS + 1 periods, so slow drifts do not count),
@@ -334,22 +357,17 @@ def _spikes(d: FloatArray, t: FloatArray, period: int | None) -> list[Glitch]:
     standard deviations of the rest, is tested against lambda_i, removed, and so on up to
     SPIKE_SHARE of the record; the spikes are the points up to the last one beyond its
     limit. Only the points farthest from the median are candidates (two per possible spike),
-    so the test costs O(n)."""
+    so the test costs O(n). ``scan_of`` gives :func:`_spike_scan`'s result when it is
+    already being made."""
     out: list[Glitch] = []
     if period is None:
         period = 1
     n = d.size
-    if n < 8:
-        return out  # too few rates to tell a spike from the noise
-    from . import _rbrlg
-
+    scan = _spike_scan(d, t, period) if scan_of is None else scan_of()
+    if scan is None:
+        return out  # too few rates to tell a spike from the noise, or rates beyond floats
     r = int(min(SPIKE_MAX, max(1, SPIKE_SHARE * n)))
     limits = _esd_limits(n, r, SPIKE_ALPHA)
-    try:
-        scan = _rbrlg.spike_scan(np.ascontiguousarray(d), np.ascontiguousarray(t), 2 * SPIKE_HALF_PERIODS * period + 1,
-                                 TAU_TOL, min(2 * r + 1, n), _CENTRE_SAMPLES)
-    except ValueError:
-        return out  # rates beyond the float range: no statistics to compare with
     # the point farthest from the mean of the rest is always the least or the greatest of
     # the rest: the candidates in order, taken from either end (O(r) after one sort)
     xs_all = np.asarray(scan["x"], dtype=float)
