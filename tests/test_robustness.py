@@ -626,3 +626,22 @@ def test_ctrl_c_stops_a_loop_of_short_analyses():
     seconds = _interrupt_after("rec = rbrlg.simulate_rate_table(120000, seed=1)\n"
                                "while True:\n    rbrlg.analyze(rec.dtheta, rec.tau)")
     assert seconds < 1.0, f"took {seconds:.2f} s to stop"
+
+
+def test_analyses_from_several_threads_give_the_serial_results():
+    """analyze's own worker threads are shared: analyses called from several Python threads
+    at once (each handing steps to the workers) give what they give one at a time."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    records = [rbrlg.simulate_rate_table(n, seed=s) for n, s in ((3000, 1), (12000, 2), (40000, 3), (600, 4))]
+    serial = [rbrlg.analyze(r.dtheta, r.tau).to_dict() for r in records]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        parallel = list(pool.map(lambda r: rbrlg.analyze(r.dtheta, r.tau).to_dict(), records * 2))
+    assert parallel == serial * 2
+
+
+def test_analyze_with_progress_gives_the_same_analysis_with_its_steps_side_by_side():
+    """The progress bar's stages and the worker threads together change no number."""
+    rec = rbrlg.simulate_rate_table(12000, seed=6)
+    a = rbrlg.analyze(rec.dtheta, rec.tau, progress=True)
+    assert a.to_dict() == rbrlg.analyze(rec.dtheta, rec.tau).to_dict()
