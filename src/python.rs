@@ -332,8 +332,10 @@ fn rate_and_design(
     detach(py, || theory::rate_and_design(&d, &tau, &w))
 }
 
-/// `rates_and_designs_polynomial` of `methods` and, with `blue` (`(b2, sigma_r2, sigma_q2)`),
-/// the BLUE's `rate_and_design` at that noise without its weight vector, on two threads.
+/// `rate_and_design` of the mean, moving-average (`m`) or parabolic weights over the record,
+/// made as they are read (`(method, m)` each, one read of the record for all) and, with
+/// `blue` (`(b2, sigma_r2, sigma_q2)`), of the BLUE's at that noise without its weight
+/// vector, on two threads.
 #[pyfunction]
 #[pyo3(signature = (dtheta, tau, methods, blue=None))]
 fn rates_and_designs(
@@ -345,35 +347,13 @@ fn rates_and_designs(
 ) -> PyResult<(Vec<theory::RateDesign>, Option<theory::RateDesign>)> {
     let blue = blue.map(|(b2, r2, q2)| noise(b2, r2, q2)).transpose()?;
     let (d, tau) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
-    let ws = polynomials(&methods, d.len())?;
+    let ws = methods
+        .iter()
+        .map(|(method, m)| polynomial(method, d.len(), *m))
+        .collect::<Result<Vec<_>, Error>>()?;
     detach(py, || {
         theory::rates_and_designs(&d, &tau, &ws, blue.as_ref())
     })
-}
-
-/// The polynomial estimators `(method, m)` name over `n` samples.
-fn polynomials(
-    methods: &[(String, Option<usize>)],
-    n: usize,
-) -> Result<Vec<theory::Polynomial>, Error> {
-    methods
-        .iter()
-        .map(|(method, m)| polynomial(method, n, *m))
-        .collect()
-}
-
-/// `rate_and_design` of the mean, moving-average (`m`) or parabolic weights over the record,
-/// made as they are read: `(method, m)` each, one read of the record for all.
-#[pyfunction]
-fn rates_and_designs_polynomial(
-    py: Python<'_>,
-    dtheta: PyReadonlyArray1<'_, f64>,
-    tau: PyReadonlyArray1<'_, f64>,
-    methods: Vec<(String, Option<usize>)>,
-) -> PyResult<Vec<(f64, f64, f64)>> {
-    let (d, tau) = (slice(&dtheta, "dtheta")?, slice(&tau, "tau")?);
-    let ws = polynomials(&methods, d.len())?;
-    detach(py, || theory::rates_and_designs_polynomial(&d, &tau, &ws))
 }
 
 /// The rate over each whole period and the mean period time.
@@ -1197,7 +1177,6 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(design_sums, m)?)?;
     m.add_function(wrap_pyfunction!(rate_and_design, m)?)?;
     m.add_function(wrap_pyfunction!(rates_and_designs, m)?)?;
-    m.add_function(wrap_pyfunction!(rates_and_designs_polynomial, m)?)?;
     m.add_function(wrap_pyfunction!(rate_series, m)?)?;
     m.add_function(wrap_pyfunction!(noise_variance, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_records, m)?)?;

@@ -825,16 +825,17 @@ impl Weights for Scaled<'_> {
     }
     #[inline(always)]
     fn four(&self, i: usize) -> [f64; 4] {
-        let m = self.mean;
-        [
-            self.w[i] / m,
-            self.w[i + 1] / m,
-            self.w[i + 2] / m,
-            self.w[i + 3] / m,
-        ]
+        [self.at(i), self.at(i + 1), self.at(i + 2), self.at(i + 3)]
     }
     fn max(&self) -> f64 {
         self.max
+    }
+}
+
+impl Scaled<'_> {
+    /// The scaled weights as a vector (`blue_weights`' values), for the checked paths.
+    fn to_vec(&self) -> Vec<f64> {
+        self.w.iter().map(|v| v / self.mean).collect()
     }
 }
 
@@ -849,15 +850,12 @@ pub fn blue_rate_and_design(dtheta: &[f64], tau: &[f64], noise: &Noise) -> Resul
         Some(top) if mean.is_finite() && mean > 0.0 && (top / mean).is_finite() => top / mean,
         _ => return Err(too_wide_tau()),
     };
+    let scaled = Scaled { w: &w, mean, max };
     if crate::lanes::min_of(&w) < 0.0 {
         // (not the BLUE of a valid noise: its weights are positive) the checked path
-        let scaled: Vec<f64> = w.iter().map(|v| v / mean).collect();
-        return rate_and_design(dtheta, tau, &scaled);
+        return rate_and_design(dtheta, tau, &scaled.to_vec());
     }
-    let scaled = Scaled { w: &w, mean, max };
-    rate_and_design_of(dtheta, tau, &scaled, || {
-        Cow::Owned(w.iter().map(|v| v / mean).collect())
-    })
+    rate_and_design_of(dtheta, tau, &scaled, || Cow::Owned(scaled.to_vec()))
 }
 
 /// Interval times whose spread (with the noise's ratio) exceeds what floats can resolve.

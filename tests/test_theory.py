@@ -269,7 +269,7 @@ def test_rates_and_designs_polynomial_are_those_of_the_weight_vector(n, m_frac, 
     d = (7.1 * t + rng.normal(0, 1e-3, n)) * scale_d
     m = 1 + int(m_frac * (n - 1)) if method == "moving_average" else None
     w = rbrlg.weights(n, method, m=m) if m is not None else rbrlg.weights(n, method)
-    assert _rbrlg.rates_and_designs_polynomial(d, t, [(method, m)]) == [_rbrlg.rate_and_design(d, t, w)]
+    assert _rbrlg.rates_and_designs(d, t, [(method, m)])[0] == [_rbrlg.rate_and_design(d, t, w)]
 
 
 def test_rates_and_designs_polynomial_of_a_long_record_and_errors():
@@ -281,22 +281,22 @@ def test_rates_and_designs_polynomial_of_a_long_record_and_errors():
     d = 7.1 * t + rng.normal(0, 1e-6, n)
     for method, m in (("mean", None), ("moving_average", 13), ("moving_average", 40_000), ("parabolic", None)):
         w = rbrlg.weights(n, method, m=m) if m is not None else rbrlg.weights(n, method)
-        assert _rbrlg.rates_and_designs_polynomial(d, t, [(method, m)]) == [_rbrlg.rate_and_design(d, t, w)]
+        assert _rbrlg.rates_and_designs(d, t, [(method, m)])[0] == [_rbrlg.rate_and_design(d, t, w)]
     d8, t8 = np.ones(8), np.ones(8)
     with pytest.raises(ValueError, match="m"):
-        _rbrlg.rates_and_designs_polynomial(d8, t8, [("mean", None), ("moving_average", None)])
+        _rbrlg.rates_and_designs(d8, t8, [("mean", None), ("moving_average", None)])
     with pytest.raises(ValueError, match="m"):
-        _rbrlg.rates_and_designs_polynomial(d8, t8, [("moving_average", 9)])
+        _rbrlg.rates_and_designs(d8, t8, [("moving_average", 9)])
     with pytest.raises(ValueError, match="method"):
-        _rbrlg.rates_and_designs_polynomial(d8, t8, [("blue", None)])
+        _rbrlg.rates_and_designs(d8, t8, [("blue", None)])
     with pytest.raises(ValueError, match="length"):
-        _rbrlg.rates_and_designs_polynomial(d8, t8[:7], [("mean", None)])
+        _rbrlg.rates_and_designs(d8, t8[:7], [("mean", None)])
     with pytest.raises(ValueError, match="tau"):
-        _rbrlg.rates_and_designs_polynomial(d8, -t8, [("parabolic", None)])
+        _rbrlg.rates_and_designs(d8, -t8, [("parabolic", None)])
     bad = d8.copy()
     bad[2] = np.inf
     with pytest.raises(ValueError, match="dtheta"):
-        _rbrlg.rates_and_designs_polynomial(bad, t8, [("mean", None)])
+        _rbrlg.rates_and_designs(bad, t8, [("mean", None)])
 
 
 @settings(max_examples=80, deadline=None)
@@ -326,7 +326,7 @@ def test_blue_rate_and_design_of_a_long_record_and_errors():
     d = 7.1 * t + rng.normal(0, 1e-6, n)
     noise = (0.0, 1.7e-8, 4.55e-10)
     methods = [("mean", None), ("moving_average", 13), ("parabolic", None)]
-    polynomial = _rbrlg.rates_and_designs_polynomial(d, t, methods)
+    polynomial = [_rbrlg.rate_and_design(d, t, rbrlg.weights(n, method, m=m)) for method, m in methods]
     assert _rbrlg.rates_and_designs(d, t, methods, noise) == (
         polynomial, _rbrlg.rate_and_design(d, t, _rbrlg.blue_weights(t, *noise)))
     assert _rbrlg.rates_and_designs(d, t, methods) == (polynomial, None)

@@ -7,7 +7,7 @@ _F = npt.NDArray[np.float64]
 
 __all__ = [
     "weighted_rates", "weights", "blue_weights", "check_noise", "ma_variance_ratios", "optimal_m_paper",
-    "optimal_m_exact", "optimal_m_noise", "optimal_m_exact_many", "estimator_variance", "design_sums", "rate_and_design", "rates_and_designs", "rates_and_designs_polynomial", "rate_series", "noise_variance",
+    "optimal_m_exact", "optimal_m_noise", "optimal_m_exact_many", "estimator_variance", "design_sums", "rate_and_design", "rates_and_designs", "rate_series", "noise_variance",
     "simulate_records", "monte_carlo_blocks", "merge_moments", "simulate_rate_table", "variance_curve",
     "fit_variances", "nnls", "oadev", "edf_greenhall", "edf_white_pm_fm", "skew_white_fm_blocks", "standard_normals", "interval_scan", "repeated_rows", "spike_scan", "read_csv_columns", "noise_ids", "deviation_confidence", "chi2_ppf",
     "chi2_sf", "f_sf", "gap_variances", "t_ppf", "t_ppf_many", "record_noise", "curve_covariance", "bootstrap_fits", "BLOCK_REPS", "BLOCK_SAMPLES", "__version__",
@@ -31,8 +31,6 @@ def rates_and_designs(dtheta: _F, tau: _F, methods: list[tuple[str, int | None]]
                       blue: tuple[float, float, float] | None = None
                       ) -> tuple[list[tuple[float, float, float]], tuple[float, float, float] | None]: ...
 def rate_series(dtheta: _F, tau: _F, period: int) -> tuple[_F, float]: ...
-def rates_and_designs_polynomial(dtheta: _F, tau: _F, methods: list[tuple[str, int | None]]
-                                 ) -> list[tuple[float, float, float]]: ...
 def noise_variance(t: _F, b2: float, sigma_r2: float, sigma_q2: float) -> _F: ...
 
 BLOCK_REPS: int

@@ -329,6 +329,11 @@ def _esd_limits(n: int, r: int, alpha: float) -> FloatArray:
 _CENTRE_SAMPLES = 1 << 16
 
 
+def _spike_count(n: int) -> int:
+    """The most spikes the test looks for in ``n`` rates (SPIKE_SHARE of them, 1 to SPIKE_MAX)."""
+    return int(min(SPIKE_MAX, max(1, SPIKE_SHARE * n)))
+
+
 def _spike_scan(d: FloatArray, t: FloatArray, period: int) -> dict[str, Any] | None:
     """The Rust scan behind :func:`_spikes` (None for a record too short for the test, or
     with rates beyond the float range: no statistics to compare with)."""
@@ -337,7 +342,7 @@ def _spike_scan(d: FloatArray, t: FloatArray, period: int) -> dict[str, Any] | N
     n = d.size
     if n < 8:
         return None
-    r = int(min(SPIKE_MAX, max(1, SPIKE_SHARE * n)))
+    r = _spike_count(n)
     try:
         scan: dict[str, Any] = _rbrlg.spike_scan(np.ascontiguousarray(d), np.ascontiguousarray(t),
                                                  2 * SPIKE_HALF_PERIODS * period + 1, TAU_TOL, min(2 * r + 1, n),
@@ -366,7 +371,7 @@ def _spikes(d: FloatArray, t: FloatArray, period: int | None,
     scan = _spike_scan(d, t, period) if scan_of is None else scan_of()
     if scan is None:
         return out  # too few rates to tell a spike from the noise, or rates beyond floats
-    r = int(min(SPIKE_MAX, max(1, SPIKE_SHARE * n)))
+    r = _spike_count(n)
     limits = _esd_limits(n, r, SPIKE_ALPHA)
     # the point farthest from the mean of the rest is always the least or the greatest of
     # the rest: the candidates in order, taken from either end (O(r) after one sort)
