@@ -81,6 +81,46 @@ fn detach<T: Send>(py: Python<'_>, work: impl FnOnce() -> Result<T, Error> + Sen
 /// milliseconds and are not worth a thread.
 const INTERRUPTIBLE_MIN: usize = 1 << 20;
 
+/// A flag that stops the interruptible work of the threads that watch it (`watch`): the
+/// Python worker threads, where Ctrl-C is not seen (signals reach the main thread only),
+/// run a step of an analysis watching the analysis's flag, which its caller sets when it is
+/// interrupted or gives the step up.
+#[pyclass(frozen, module = "rbrlg._rbrlg")]
+struct Stop(std::sync::Arc<std::sync::atomic::AtomicBool>);
+
+#[pymethods]
+impl Stop {
+    #[new]
+    fn new() -> Self {
+        Stop(Default::default())
+    }
+
+    /// Stop the watching threads' work at its next poll (within 50 ms).
+    fn set(&self) {
+        self.0.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    #[getter]
+    fn is_set(&self) -> bool {
+        self.0.load(std::sync::atomic::Ordering::Relaxed)
+    }
+}
+
+thread_local! {
+    /// The flag this thread's interruptible work watches besides Ctrl-C (`watch`).
+    static WATCHED: std::cell::RefCell<Option<std::sync::Arc<std::sync::atomic::AtomicBool>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// This thread's interruptible work from now on stops when `stop` is set (None: only on
+/// Ctrl-C, which the main thread sees).
+#[pyfunction]
+#[pyo3(signature = (stop))]
+fn watch(stop: Option<&Bound<'_, Stop>>) {
+    let flag = stop.map(|s| s.get().0.clone());
+    WATCHED.with(|w| *w.borrow_mut() = flag);
+}
+
 /// Runs `work` without the GIL. Large work runs on a rayon pool thread (warm, and already
 /// inside the pool for the work's own parallel loops) while this thread wakes every 50 ms
 /// to let Python handle signals: on Ctrl-C the work is cancelled (its loops poll `cancel`)
@@ -104,6 +144,12 @@ where
             .recv_timeout(timeout)
     };
     let cancel = &cancel;
+    let watched = WATCHED.with(|w| w.borrow().clone());
+    let stopped = || {
+        watched
+            .as_ref()
+            .is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
+    };
     rayon::in_place_scope(|scope| {
         scope.spawn(move |_| {
             // the receiver outlives the scope, so send cannot fail
@@ -115,10 +161,15 @@ where
                 Ok(result) => return interrupt.map_or_else(|| Ok(result?), Err),
                 Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
                     if interrupt.is_none() {
+                        // the work stops at its next poll and sends Err(Interrupted)
                         if let Err(e) = py.check_signals() {
-                            // the work stops at its next poll and sends Err(Interrupted)
                             cancel.set();
                             interrupt = Some(e);
+                        } else if stopped() {
+                            cancel.set();
+                            interrupt = Some(PyKeyboardInterrupt::new_err(
+                                "stopped: the work it was part of was interrupted",
+                            ));
                         }
                     }
                 }
@@ -1206,6 +1257,8 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(curve_covariance, m)?)?;
     m.add_function(wrap_pyfunction!(record_noise, m)?)?;
     m.add_function(wrap_pyfunction!(bootstrap_fits, m)?)?;
+    m.add_class::<Stop>()?;
+    m.add_function(wrap_pyfunction!(watch, m)?)?;
     m.add("BLOCK_REPS", simulate::BLOCK_REPS)?;
     m.add("BLOCK_SAMPLES", crate::allan::BLOCK)?;
     // the one source of the version: Cargo.toml (maturin gives it to the wheel's metadata)

@@ -628,6 +628,66 @@ def test_ctrl_c_stops_a_loop_of_short_analyses():
     assert seconds < 1.0, f"took {seconds:.2f} s to stop"
 
 
+def test_ctrl_c_stops_a_long_analysis_and_every_step_on_its_workers():
+    """A long record's steps run on worker threads too, where Ctrl-C is not seen: the
+    interrupted analysis stops them (each watches its own flag), so within half a second
+    of the KeyboardInterrupt no step of it is still running."""
+    script = textwrap.dedent("""
+        import os, signal, threading, time, rbrlg
+        from rbrlg import _threads
+        rec = rbrlg.simulate_rate_table(1 << 23, seed=1)
+        made, init = [], _threads.Task.__init__
+        _threads.Task.__init__ = lambda self, *a, **k: (made.append(self), init(self, *a, **k))[1]
+        threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+        t0 = time.monotonic()
+        try:
+            rbrlg.analyze(rec.dtheta, rec.tau)
+            print("not interrupted")
+        except KeyboardInterrupt:
+            caught = time.monotonic()
+            tasks = [t for t in made if t._future is not None]  # the steps on workers
+            while not all(t._future.done() for t in tasks):
+                time.sleep(0.002)
+            print("caught", round(caught - t0, 3), "stopped", round(time.monotonic() - caught, 3), len(tasks),
+                  sum(t._stop.is_set for t in tasks))
+    """)
+    p = subprocess.run([*PY, script], capture_output=True, text=True, timeout=120)
+    words = p.stdout.split()
+    assert words and words[0] == "caught", (p.stdout, p.stderr)
+    caught, stopped, tasks, flagged = float(words[1]), float(words[3]), int(words[4]), int(words[5])
+    assert caught < 1.3, f"the KeyboardInterrupt came {caught:.2f} s after the start (0.3 s)"
+    assert stopped < 0.5, f"its steps ran on for {stopped:.2f} s"
+    # the steps on workers (own noise, Allan, the moving-average curve, the spike scan)
+    assert tasks >= 3 and flagged == tasks, (tasks, flagged)
+
+
+def test_a_glitch_stops_the_steps_started_before_the_health_check(monkeypatch):
+    """The steps a clean record needs start before its health check; a record the check
+    stops gives them up (their flags set), and a repaired one makes them from its clean
+    rows (the numbers of the analysis in turn: test above)."""
+    from rbrlg import _threads
+
+    tasks = []
+    started = _threads.maybe_beside
+
+    def kept(*args, **kwargs):
+        task = started(*args, **kwargs)
+        tasks.append(task)
+        return task
+
+    monkeypatch.setattr(_threads, "maybe_beside", kept)
+    rec = rbrlg.simulate_rate_table(12000, seed=3)
+    spiked = np.array(rec.dtheta, dtype=float)
+    spiked[5000] += 50 * np.std(spiked)
+    with pytest.raises(rbrlg.GlitchError):
+        rbrlg.analyze(spiked, rec.tau)
+    early = [t for t in tasks if t._future is not None and t._stop.is_set]
+    assert len(early) == 3, "own noise, Allan and the moving-average curve, given up"
+    tasks.clear()
+    rbrlg.analyze(rec.dtheta, rec.tau)
+    assert tasks and not any(t._stop.is_set for t in tasks), "a clean record keeps them"
+
+
 def test_analyses_from_several_threads_give_the_serial_results():
     """analyze's own worker threads are shared: analyses called from several Python threads
     at once (each handing steps to the workers) give what they give one at a time."""

@@ -1,5 +1,7 @@
 """Type stubs of the Rust extension. The public, documented API is the rbrlg package."""
 
+from typing import final
+
 import numpy as np
 import numpy.typing as npt
 
@@ -11,6 +13,7 @@ __all__ = [
     "simulate_records", "monte_carlo_blocks", "merge_moments", "simulate_rate_table", "variance_curve",
     "fit_variances", "nnls", "oadev", "edf_greenhall", "edf_white_pm_fm", "skew_white_fm_blocks", "standard_normals", "interval_scan", "repeated_rows", "spike_scan", "read_csv_columns", "noise_ids", "deviation_confidence", "chi2_ppf",
     "chi2_sf", "f_sf", "gap_variances", "t_ppf", "t_ppf_many", "record_noise", "curve_covariance", "bootstrap_fits", "BLOCK_REPS", "BLOCK_SAMPLES", "__version__",
+    "Stop", "watch",
 ]
 
 def weighted_rates(dtheta: _F, tau: _F, w: _F) -> _F: ...
@@ -90,3 +93,13 @@ def record_noise(dtheta: _F, tau: _F, segments: list[tuple[int, int]]) -> dict[s
 def bootstrap_fits(tau: _F, n_values: list[int], method: str, m: list[int] | None,
                    blue_noise: tuple[float, float, float] | None, noise: tuple[float, float, float],
                    bias_corr_time: float | None, design: str, reps: int, seed: int) -> npt.NDArray[np.float64]: ...
+
+@final
+class Stop:
+    """Stops the interruptible work of the threads that watch it (``watch``)."""
+    def __init__(self) -> None: ...
+    def set(self) -> None: ...
+    @property
+    def is_set(self) -> bool: ...
+
+def watch(stop: Stop | None) -> None: ...

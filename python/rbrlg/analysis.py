@@ -17,7 +17,7 @@ from ._serial import Serial
 
 from ._validate import as_float_array, as_int, as_pattern, is_dataframe, noise_args
 from .estimators import weighted_rate, weights
-from .health import Health, check_record, split_at_glitches
+from .health import Health, _check_record, check_record, detect_period, split_at_glitches
 from .stability import AllanNoise, Deviation, allan_deviation, allan_noise
 from .noise import (
     VarianceCurve,
@@ -708,8 +708,9 @@ def analyze(dtheta: ArrayLike | Record | pd.DataFrame, tau: TauLike | None = Non
             raise ValueError("temperature: the calibration has a temperature model; give the record's temperature "
                              f"({calibration.temperature.temperature_unit})")
     delay = 0.0 if progress is True else float(progress or 0.0)
-    with Progress(5, "analyze", progress is not False and progress is not None, delay=delay) as bar:
-        result = _analyze(dtheta, tau, period, n_values, m_curve, noise, truth, repair, coverage, bar)
+    with Progress(5, "analyze", progress is not False and progress is not None, delay=delay) as bar, \
+            _threads.Steps() as steps:
+        result = _analyze(dtheta, tau, period, n_values, m_curve, noise, truth, repair, coverage, bar, steps)
     if calibration is None:
         return result
     from .calibration import uncertainty_budget
@@ -776,8 +777,68 @@ def _curve_fits(d: FloatArray, t: FloatArray, ns: IntArray, m: int | list[int] |
         return curve, None, None, (2 * step + (m is not None), e)
 
 
+def _analysis_period(period: Any, found: int | None) -> int:
+    """The bias period of :func:`analyze`: the user's, else 4 (the paper's rate table: tau
+    may repeat every 1 or 2, the motion every 4) where the interval times allow it, else
+    the period they show (1 if none)."""
+    if period is not None:
+        return as_int(period, "period", minimum=1)
+    if found is not None and 4 % found == 0:
+        return 4
+    return found or 1
+
+
+def _ma_curve_m(ns: IntArray, m_curve: Any, period: int) -> tuple[int | list[int], int | None, str | None]:
+    """The moving-average curve's ``m`` (one, or the exact optimal one of each ``n``), the
+    one reported (None for the latter) and the warning that says so."""
+    m_curve = as_int(m_curve, "m_curve", minimum=1)
+    if m_curve <= int(np.min(ns)):
+        return m_curve, m_curve, None
+    return ([_ma_m(int(n), period) for n in ns], None,
+            f"moving-average curve: m = {m_curve} does not fit n = {int(np.min(ns))}; used the exact optimal m of each "
+            "n instead")
+
+
+@dataclass(frozen=True)
+class _Early:
+    """The steps of :func:`analyze` started before the health check, for a clean record of
+    bias period ``period`` (``ns``, ``m_arg``: the curve's inputs; None without a curve)."""
+    period: int
+    ns: IntArray | None
+    m_arg: int | list[int] | None
+    allan: _threads.Task[Any]
+    own_noise: _threads.Task[RecordNoise] | None
+    ma_curve: _threads.Task[Any] | None
+
+    def cancel(self) -> None:
+        for task in (self.allan, self.own_noise, self.ma_curve):
+            if task is not None:
+                task.cancel()
+
+
+def _early_steps(steps: _threads.Steps, d: FloatArray, t: FloatArray, period: Any, found: int | None, n_values: Any,
+                 m_curve: Any, noise: NoiseModel | None) -> _Early | None:
+    """Start the steps a clean record will need (:class:`_Early`) on worker threads, for
+    records that run their steps side by side; None when the inputs are not yet known to
+    be valid (their errors are then raised in turn) or the steps run in turn."""
+    if d.size >= _threads.BESIDE_MAX or n_values is not None:
+        return None
+    try:
+        p = _analysis_period(period, found)
+        ns = default_n_values(d.size, p)
+        m_arg = None if ns is None else _ma_curve_m(ns, m_curve, p)[0]
+    except (TypeError, ValueError):
+        return None
+    return _Early(
+        period=p, ns=ns, m_arg=m_arg,
+        ma_curve=None if ns is None or m_arg is None else steps.beside(d.size, _curve_fits, d, t, ns, m_arg),
+        allan=steps.beside(d.size, _allan, d, t, p),
+        own_noise=None if noise is not None else steps.beside(d.size, record_noise, d, t, segments=None),
+    )
+
+
 def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: int, noise: NoiseModel | None,
-             truth: NoiseModel | None, repair: bool, coverage: float, bar: Any) -> Analysis:
+             truth: NoiseModel | None, repair: bool, coverage: float, bar: Any, steps: _threads.Steps) -> Analysis:
     """:func:`analyze`, its steps shown on ``bar``."""
     loaded: tuple[str, ...] = ()
     lines = None
@@ -798,14 +859,15 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
     t = as_pattern(tau, d.size)
     if noise is not None and not isinstance(noise, NoiseModel):
         raise TypeError(f"noise must be a NoiseModel, got {type(noise).__name__}")
+    # A healthy record's Allan analysis, own noise and moving-average curve with its fits
+    # start on worker threads before the health check, from the period its interval times
+    # show: they are kept when the check finds the record clean with that period (the same
+    # calls on the same rows: the same numbers), else dropped and made from the clean rows.
+    found = detect_period(t) if bool(np.all(t > 0)) else None
+    guess = _early_steps(steps, d, t, period, found, n_values, m_curve, noise)
     bar.stage("health check")
-    health = check_record(d, t, period=period, lines=lines)
-    if period is not None:
-        period = as_int(period, "period", minimum=1)
-    elif health.period is not None and 4 % health.period == 0:
-        period = 4  # the paper's rate table: tau may repeat every 2, the motion every 4
-    else:
-        period = health.period or 1
+    health = _check_record(d, t, period=period, lines=lines, found=found)
+    period = _analysis_period(period, health.period)
     if health.period is not None and health.period != period:
         # one bias period per record: the health check reports the analysis's
         import dataclasses
@@ -823,17 +885,20 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
         repaired = Repair(tuple(health.rows()), tuple((a + 1, b) for a, b in segments),
                           int(sum(b - a for a, b in segments)))
         warnings.append(str(repaired))
-    # the record's own noise on a second thread while the curves and their fits are made (it
-    # needs only the clean rows; the same numbers): short records, whose Ctrl-C waits little
-    # (a short record's own noise, Allan analysis and moving-average curve with its fits run
-    # on worker threads beside the mean curve and its fits: 0.82-0.95x the time of the steps
-    # in turn at 12000 samples, 0.80-0.85x at 1.2e5, measured alternately)
-    own_noise = None if noise is not None else _threads.maybe_beside(
+    # the record's own noise (from its clean rows), Allan analysis and moving-average curve
+    # with its fits on worker threads beside the mean curve and its fits (the same numbers):
+    # 0.82-0.95x the time of the steps in turn at 12000 samples, 0.80-0.85x at 1.2e5 and
+    # 0.73-0.74x at 1.2e6-1.2e7; started before the health check, a further 0.91x at 1.2e5
+    # (measured alternately)
+    early = guess if guess is not None and health.ok and guess.period == period else None
+    if guess is not None and early is None:
+        guess.cancel()
+    own_noise = None if noise is not None else early.own_noise if early is not None else steps.beside(
         d.size, record_noise, d, t, segments=None if repaired is None else segments)
     # the noise characterisation uses the longest clean stretch
     a0, b0 = max(segments, key=lambda s: s[1] - s[0])
     dl, tl = d[a0:b0], t[a0:b0]
-    allan_part = _threads.maybe_beside(d.size, _allan, dl, tl, period)
+    allan_part = early.allan if early is not None else steps.beside(d.size, _allan, dl, tl, period)
     ns = default_n_values(dl.size, period) if n_values is None else np.asarray(n_values)
     mean_curve = ma_curve = table1 = table2 = exact_mean = exact_ma = None
     m_used = None
@@ -842,17 +907,16 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
                         f"than {MIN_CURVE_POINTS} variance points of {MIN_SEGMENTS} segments (needs "
                         f"{MIN_CURVE_POINTS * MIN_SEGMENTS * period} samples)")
     else:
-        m_curve = as_int(m_curve, "m_curve", minimum=1)
-        m_arg: int | list[int]
-        if m_curve <= int(np.min(ns)):
-            m_arg, m_used = m_curve, m_curve
-        else:
-            m_arg = [_ma_m(int(n), period) for n in ns]
-            warnings.append(f"moving-average curve: m = {m_curve} does not fit n = {int(np.min(ns))}; "
-                            "used the exact optimal m of each n instead")
+        m_arg, m_used, m_note = _ma_curve_m(ns, m_curve, period)
+        if m_note:
+            warnings.append(m_note)
         bar.stage(f"variance curves and their fits (eq 5, Tables 1-2, and the exact design), n = {ns[0]}..{ns[-1]}")
         # the moving-average curve and its fits on a worker thread beside the mean's
-        ma_part = _threads.maybe_beside(d.size, _curve_fits, dl, tl, ns, m_arg)
+        ma_part = (early.ma_curve if early is not None and early.ma_curve is not None and early.ns is not None
+                   and np.array_equal(early.ns, ns) and early.m_arg == m_arg
+                   else steps.beside(d.size, _curve_fits, dl, tl, ns, m_arg))
+        if early is not None and early.ma_curve is not None and early.ma_curve is not ma_part:
+            early.ma_curve.cancel()
         mean_curve, table1, exact_mean, mean_error = _curve_fits(dl, tl, ns, None)
         ma_curve, table2, exact_ma, ma_error = ma_part()
         # the error the fits in turn met first: the mean's steps come first in each pair

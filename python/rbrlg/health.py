@@ -197,6 +197,17 @@ def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
         NaN or inf (the row named), a ``period`` that contradicts ``tau``, ``lines`` of the
         wrong length.
     """
+    return _check_record(dtheta, tau, period=period, lines=lines)
+
+
+#: ``_check_record``'s ``found`` when the caller has not looked for the period.
+_UNKNOWN: Any = object()
+
+
+def _check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
+                  lines: int | ArrayLike | None = None, found: int | None = _UNKNOWN) -> Health:
+    """:func:`check_record`, with the period of ``tau`` already found by the caller
+    (``found``: :func:`detect_period` of a ``tau`` that is positive throughout)."""
     d = as_float_array(dtheta, "dtheta")
     if d.ndim != 1 or d.size == 0:
         raise ValueError(f"dtheta must be one non-empty 1-D record, got shape {d.shape}")
@@ -218,7 +229,10 @@ def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
     glitches: list[Glitch] = []
     for i in np.flatnonzero(~(t > 0)):
         glitches.append(Glitch("non-positive tau", int(i) + 1, f"tau = {t[i]}"))
-    found = detect_period(np.where(t > 0, t, np.nan)) if not glitches else None
+    if glitches:
+        found = None
+    elif found is _UNKNOWN:
+        found = detect_period(t)
     if period is not None:
         period = as_int(period, "period", minimum=1)
         if found is not None and period % found != 0:
