@@ -577,10 +577,16 @@ def _records_for_beside():
         dict(dtheta=spiked, tau=rec.tau, repair=True),
         dict(dtheta=flat, tau=np.asarray(rec.tau)[:3000]),
         dict(dtheta=rec.dtheta, tau=rec.tau, noise=rbrlg.NoiseModel(1e-9, 1.7e-8, 4.55e-10)),
+        # the steps started before the health check from the period tau shows: a user's
+        # period, an m that does not fit the curve, a given n grid, a zero interval repaired
+        dict(dtheta=rec.dtheta, tau=rec.tau, period=8),
+        dict(dtheta=rec.dtheta, tau=rec.tau, m_curve=50),
+        dict(dtheta=rec.dtheta, tau=rec.tau, n_values=np.arange(40, 121, 8)),
+        dict(dtheta=rec.dtheta, tau=np.where(np.arange(12000) == 7000, 0.0, rec.tau), repair=True),
     ]
 
 
-@pytest.mark.parametrize("case", range(5))
+@pytest.mark.parametrize("case", range(9))
 def test_analyze_beside_gives_the_numbers_and_warnings_of_analyze_in_turn(monkeypatch, case):
     """A short record's spike scan, own noise, Allan analysis and moving-average curve run
     on worker threads beside the other steps: every number, glitch and warning is that of
@@ -595,8 +601,24 @@ def test_analyze_beside_gives_the_numbers_and_warnings_of_analyze_in_turn(monkey
     assert beside.warnings == in_turn.warnings
     assert beside.health.glitches == in_turn.health.glitches
     # the cases that exercise the workers' error paths do reach them
-    expected = {1: "Allan noise fit skipped", 2: "repaired", 3: "the BLUE skipped: dtheta: the record has no noise"}
+    expected = {1: "Allan noise fit skipped", 2: "repaired", 3: "the BLUE skipped: dtheta: the record has no noise",
+                6: "used the exact optimal m of each n", 8: "repaired"}
     assert case not in expected or any(expected[case] in w for w in beside.warnings), beside.warnings
+
+
+@pytest.mark.parametrize("kwargs", [dict(m_curve=0), dict(period=3), dict(period=0), dict(coverage=1.5)])
+def test_analyze_beside_raises_the_errors_of_analyze_in_turn(monkeypatch, kwargs):
+    """Bad arguments give the error, and its message, of the steps in turn, whichever step
+    (started before the health check or after it) meets them first."""
+    from rbrlg import _threads
+
+    rec = rbrlg.simulate_rate_table(12000, seed=4)
+    with pytest.raises(Exception) as beside:
+        rbrlg.analyze(rec.dtheta, rec.tau, **kwargs)
+    monkeypatch.setattr(_threads, "BESIDE_MAX", 0)
+    with pytest.raises(Exception) as in_turn:
+        rbrlg.analyze(rec.dtheta, rec.tau, **kwargs)
+    assert (type(beside.value), str(beside.value)) == (type(in_turn.value), str(in_turn.value))
 
 
 def test_analyze_after_a_fork_runs_in_the_child():
