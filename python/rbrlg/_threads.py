@@ -64,10 +64,11 @@ def beside(f: Callable[..., _T], *args: Any, **kwargs: Any) -> Task[_T]:
     caller, and then stops the step)."""
     global _POOL
     if _POOL is None or _POOL[0] != os.getpid():
-        # (a forked child inherits the pool but not its threads: a new one there)
+        # (a forked child inherits the pool but not its threads: a new one there; six
+        # workers: an analysis's four early steps and its spike scan at once, and one more)
         from concurrent.futures import ThreadPoolExecutor
 
-        _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=4, thread_name_prefix="rbrlg"))
+        _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=6, thread_name_prefix="rbrlg"))
     stop = _rbrlg.Stop()
     return Task(_POOL[1].submit(_watched, stop, f, args, kwargs), stop)
 

@@ -801,17 +801,19 @@ def _ma_curve_m(ns: IntArray, m_curve: Any, period: int) -> tuple[int | list[int
 
 @dataclass(frozen=True)
 class _Early:
-    """The steps of :func:`analyze` started before the health check, for a clean record of
-    bias period ``period`` (``ns``, ``m_arg``: the curve's inputs; None without a curve)."""
+    """The steps of :func:`analyze` started before the health check (all but the rates),
+    for a clean record of bias period ``period`` (``ns``, ``m_arg``: the curves' inputs;
+    None without curves)."""
     period: int
     ns: IntArray | None
     m_arg: int | list[int] | None
     allan: _threads.Task[Any]
     own_noise: _threads.Task[RecordNoise] | None
     ma_curve: _threads.Task[Any] | None
+    mean_curve: _threads.Task[Any] | None
 
     def cancel(self) -> None:
-        for task in (self.allan, self.own_noise, self.ma_curve):
+        for task in (self.allan, self.own_noise, self.ma_curve, self.mean_curve):
             if task is not None:
                 task.cancel()
 
@@ -831,6 +833,7 @@ def _early_steps(steps: _threads.Steps, d: FloatArray, t: FloatArray, period: An
         return None
     return _Early(
         period=p, ns=ns, m_arg=m_arg,
+        mean_curve=None if ns is None or m_arg is None else steps.beside(d.size, _curve_fits, d, t, ns, None),
         ma_curve=None if ns is None or m_arg is None else steps.beside(d.size, _curve_fits, d, t, ns, m_arg),
         allan=steps.beside(d.size, _allan, d, t, p),
         own_noise=None if noise is not None else steps.beside(d.size, record_noise, d, t, segments=None),
@@ -859,8 +862,8 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
     t = as_pattern(tau, d.size)
     if noise is not None and not isinstance(noise, NoiseModel):
         raise TypeError(f"noise must be a NoiseModel, got {type(noise).__name__}")
-    # A healthy record's Allan analysis, own noise and moving-average curve with its fits
-    # start on worker threads before the health check, from the period its interval times
+    # A healthy record's Allan analysis, own noise and two curves with their fits start on
+    # worker threads before the health check, from the period its interval times
     # show: they are kept when the check finds the record clean with that period (the same
     # calls on the same rows: the same numbers), else dropped and made from the clean rows.
     found = detect_period(t) if bool(np.all(t > 0)) else None
@@ -888,8 +891,8 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
     # the record's own noise (from its clean rows), Allan analysis and moving-average curve
     # with its fits on worker threads beside the mean curve and its fits (the same numbers):
     # 0.82-0.95x the time of the steps in turn at 12000 samples, 0.80-0.85x at 1.2e5 and
-    # 0.73-0.74x at 1.2e6-1.2e7; started before the health check, a further 0.91x at 1.2e5
-    # (measured alternately)
+    # 0.73-0.74x at 1.2e6-1.2e7; started before the health check, a further 0.91x at 1.2e5,
+    # and the mean curve with them 0.95-0.98x more at 12000-1.2e6 (measured alternately)
     early = guess if guess is not None and health.ok and guess.period == period else None
     if guess is not None and early is None:
         guess.cancel()
@@ -911,13 +914,19 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
         if m_note:
             warnings.append(m_note)
         bar.stage(f"variance curves and their fits (eq 5, Tables 1-2, and the exact design), n = {ns[0]}..{ns[-1]}")
-        # the moving-average curve and its fits on a worker thread beside the mean's
-        ma_part = (early.ma_curve if early is not None and early.ma_curve is not None and early.ns is not None
-                   and np.array_equal(early.ns, ns) and early.m_arg == m_arg
-                   else steps.beside(d.size, _curve_fits, dl, tl, ns, m_arg))
-        if early is not None and early.ma_curve is not None and early.ma_curve is not ma_part:
-            early.ma_curve.cancel()
-        mean_curve, table1, exact_mean, mean_error = _curve_fits(dl, tl, ns, None)
+        # the two curves with their fits: those started before the health check if they fit
+        # it, else the moving average's on a worker thread beside the mean's
+        ma_early, mean_early = (None, None) if early is None else (early.ma_curve, early.mean_curve)
+        if (ma_early is not None and mean_early is not None and early is not None and early.ns is not None
+                and np.array_equal(early.ns, ns) and early.m_arg == m_arg):
+            ma_part, mean_part = ma_early, mean_early
+        else:
+            for task in (ma_early, mean_early):
+                if task is not None:
+                    task.cancel()
+            ma_part = steps.beside(d.size, _curve_fits, dl, tl, ns, m_arg)
+            mean_part = _threads.in_turn(_curve_fits, dl, tl, ns, None)
+        mean_curve, table1, exact_mean, mean_error = mean_part()
         ma_curve, table2, exact_ma, ma_error = ma_part()
         # the error the fits in turn met first: the mean's steps come first in each pair
         errors = [e for e in (mean_error, ma_error) if e is not None]
