@@ -78,6 +78,21 @@ def in_turn(f: Callable[..., _T], *args: Any, **kwargs: Any) -> Task[_T]:
     return Task(work=lambda: f(*args, **kwargs))
 
 
+def now(f: Callable[..., _T], *args: Any, **kwargs: Any) -> Task[_T]:
+    """``f(*args, **kwargs)`` done at once on this thread, its result (or its error) given
+    when asked for: work done while other steps run, its outcome taken in its turn."""
+    try:
+        value = f(*args, **kwargs)
+    except Exception as e:
+        error = e
+
+        def fail() -> _T:
+            raise error
+
+        return Task(work=fail)
+    return Task(work=lambda: value)
+
+
 def maybe_beside(size: int, f: Callable[..., _T], *args: Any, **kwargs: Any) -> Task[_T]:
     """``beside`` for work on fewer than ``BESIDE_MAX`` samples, else ``in_turn``."""
     return (beside if size < BESIDE_MAX else in_turn)(f, *args, **kwargs)

@@ -902,6 +902,16 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
     a0, b0 = max(segments, key=lambda s: s[1] - s[0])
     dl, tl = d[a0:b0], t[a0:b0]
     allan_part = early.allan if early is not None else steps.beside(d.size, _allan, dl, tl, period)
+    def rates() -> tuple[tuple[RateEstimate, ...], RecordNoise | None, NoiseModel | None, str | None, list[str]]:
+        return static_rates(d, t, period, noise, coverage, None if repaired is None else segments,
+                            own_noise=own_noise)
+
+    # with every other step on a worker, this thread makes the rates while they run (their
+    # warnings and errors taken in their turn, below): 0.94-0.97x at 1.2e5 samples, timed
+    # alternately (0.99-1.01x at 12000 and 1.2e6)
+    if early is not None:
+        bar.stage("the record's own noise and the static rates")
+    rates_part = _threads.now(rates) if early is not None else _threads.in_turn(rates)
     ns = default_n_values(dl.size, period) if n_values is None else np.asarray(n_values)
     mean_curve = ma_curve = table1 = table2 = exact_mean = exact_ma = None
     m_used = None
@@ -933,10 +943,9 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
         if errors:
             table1 = table2 = exact_mean = exact_ma = None
             warnings.append(f"noise fit skipped: {min(errors, key=lambda e: e[0])[1]}")
-    bar.stage("the record's own noise and the static rates")
-    estimates, own, noise_used, source, notes = static_rates(d, t, period, noise, coverage,
-                                                             None if repaired is None else segments,
-                                                             own_noise=own_noise)
+    if early is None:
+        bar.stage("the record's own noise and the static rates")
+    estimates, own, noise_used, source, notes = rates_part()
     warnings += notes
     bar.stage("Allan deviation")
     taus, adev, tau0, allan_dev, allan_fit, allan_notes = allan_part()
