@@ -343,7 +343,11 @@ impl Entries<'_> {
                 let ((fp0, fp1, cp), (fq0, fq1, cq)) = (p.plateau(j), q.plateau(jl));
                 let lo = i0.max(a + fp0).max(c + fq0);
                 let hi = i1.min(a + fp1).min(c + fq1);
-                let total = if lo < hi {
+                let total = if lo == i0 && hi == i1 {
+                    // (the whole overlap on both plateaus, the mean's case: the two empty
+                    // parts add nothing)
+                    cp * cq * (cum[hi] - cum[lo])
+                } else if lo < hi {
                     part(i0, lo) + cp * cq * (cum[hi] - cum[lo]) + part(hi, i1)
                 } else {
                     part(i0, i1)
@@ -473,13 +477,15 @@ const GRID_MIN_DECAY: f64 = 1.0;
 /// class `j mod n_o / gcd(n, n_o)`, so that the sums over the interior come from one
 /// segment a class and geometric series (docs/theory.md, "Errors of the noise fits"): O(n_o
 /// / gcd), not O(k). `white(j, lo, hi)`: `(share of F, white row sum)` of segment `j`, which
-/// touches the other's `lo..=hi`; `bias`: `(b2, a)` of the Gauss-Markov bias.
+/// touches the other's `lo..=hi`; `bias`: `(b2, a)` of the Gauss-Markov bias;
+/// `square_wanted`: whether to sum the bias's own square (the rows' side only; 0 if not).
 fn grid_side(
     (n, k): (usize, usize),
     (n_o, k_o): (usize, usize),
     tbar: f64,
     bias: Option<(f64, f64)>,
-    white: &mut dyn FnMut(usize, usize, usize) -> (f64, f64),
+    square_wanted: bool,
+    white: &mut impl FnMut(usize, usize, usize) -> (f64, f64),
 ) -> SideSums {
     // y_l <= x_j: (2 l + 1) n_o <= (2 j + 1) n
     let count = |j: usize| (((2 * j + 1) * n + n_o) / (2 * n_o)).min(k_o);
@@ -518,13 +524,20 @@ fn grid_side(
         }
         total
     };
-    let ratios = bias.map(|(_, a)| ((-(a * d_o)).exp_m1(), (-(2.0 * a * d_o)).exp_m1()));
+    // (the bias's own square, at twice the rate, only where it is wanted: the rows' side)
+    let ratios = bias.map(|(_, a)| {
+        let doubled = if square_wanted { (-(2.0 * a * d_o)).exp_m1() } else { 0.0 };
+        ((-(a * d_o)).exp_m1(), doubled)
+    });
     let mut out = SideSums::default();
     for j in (0..lo).chain(hi..k) {
         let (l0, l1, _, _) = touch_at(j, n, n_o, k_o);
         let (f, w) = white(j, l0, l1);
         let (v, square) = match (bias, ratios) {
-            (Some((b2, a)), Some((r1, r2))) => (w + b2 * direct(j, a, r1), direct(j, 2.0 * a, r2)),
+            (Some((b2, a)), Some((r1, r2))) => (
+                w + b2 * direct(j, a, r1),
+                if square_wanted { direct(j, 2.0 * a, r2) } else { 0.0 },
+            ),
             _ => (w, 0.0),
         };
         out.sum += v;
@@ -546,7 +559,10 @@ fn grid_side(
         let v = (-rate * half * (((2 * k_o + 1) * n_o) as i64 - x(hi - 1)) as f64).exp();
         (u, v, 1.0 / -(-rate * d_o).exp_m1())
     };
-    let terms = bias.map(|(b2, a)| (b2, a, ends(a), ends(2.0 * a)));
+    let terms = bias.map(|(b2, a)| {
+        let doubled = if square_wanted { ends(2.0 * a) } else { (0.0, 0.0, 0.0) };
+        (b2, a, ends(a), doubled)
+    });
     // exp(-a m tbar / 2) for the gaps m of a regular middle, which are r0 + 2 g i (i =
     // 0..=n_o / g, g = gcd: x2 = (2 j + 1) n runs through r0 mod 2 g), and mu^m for m =
     // 0..period, by products: no exponential a class
@@ -638,11 +654,12 @@ fn grid_side(
     if let Some((b2, a, (u, v, inv), (u2, v2, inv2))) = terms {
         let z = a * d;
         // sum (u_j + v_j)^2: u_j v_j = u v mu^(regulars - 1) for every j
-        let squares_uv = (u * u + v * v) * geometric(2.0 * z, regulars)
+        let doubled = geometric(2.0 * z, regulars);
+        let squares_uv = (u * u + v * v) * doubled
             + 2.0 * regulars as f64 * u * v * (-z * (regulars - 1) as f64).exp();
         out.sum -= b2 * inv * ends_sum;
         out.squares += b2 * inv * (b2 * inv * squares_uv - 2.0 * edge_terms);
-        out.square += square - inv2 * (u2 + v2) * geometric(2.0 * z, regulars);
+        out.square += square - inv2 * (u2 + v2) * doubled;
     }
     out
 }
@@ -704,13 +721,13 @@ fn pair_trace(
             let mut at = |j: usize, jl: usize| {
                 *by_offset[j * p.n + p.n - jl * q.n].get_or_insert_with(|| entries.at(j, jl))
             };
-            let rows = grid_side((p.n, kk), (q.n, kl), tbar, bias_rate, &mut |j, lo, hi| {
+            let rows = grid_side((p.n, kk), (q.n, kl), tbar, bias_rate, true, &mut |j, lo, hi| {
                 (lo..=hi).fold((0.0, 0.0), |(f, rs), jl| {
                     let (s, fs) = at(j, jl);
                     (f + fs, rs + s)
                 })
             });
-            let cols = grid_side((q.n, kl), (p.n, kk), tbar, bias_rate, &mut |l, lo, hi| {
+            let cols = grid_side((q.n, kl), (p.n, kk), tbar, bias_rate, false, &mut |l, lo, hi| {
                 (0.0, (lo..=hi).map(|j| at(j, l).0).sum())
             });
             let frob = rows.frob + bias_rate.map_or(0.0, |(b2, _)| b2 * b2 * rows.square);
