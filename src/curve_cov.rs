@@ -526,7 +526,11 @@ fn grid_side(
     };
     // (the bias's own square, at twice the rate, only where it is wanted: the rows' side)
     let ratios = bias.map(|(_, a)| {
-        let doubled = if square_wanted { (-(2.0 * a * d_o)).exp_m1() } else { 0.0 };
+        let doubled = if square_wanted {
+            (-(2.0 * a * d_o)).exp_m1()
+        } else {
+            0.0
+        };
         ((-(a * d_o)).exp_m1(), doubled)
     });
     let mut out = SideSums::default();
@@ -536,7 +540,11 @@ fn grid_side(
         let (v, square) = match (bias, ratios) {
             (Some((b2, a)), Some((r1, r2))) => (
                 w + b2 * direct(j, a, r1),
-                if square_wanted { direct(j, 2.0 * a, r2) } else { 0.0 },
+                if square_wanted {
+                    direct(j, 2.0 * a, r2)
+                } else {
+                    0.0
+                },
             ),
             _ => (w, 0.0),
         };
@@ -560,7 +568,11 @@ fn grid_side(
         (u, v, 1.0 / -(-rate * d_o).exp_m1())
     };
     let terms = bias.map(|(b2, a)| {
-        let doubled = if square_wanted { ends(2.0 * a) } else { (0.0, 0.0, 0.0) };
+        let doubled = if square_wanted {
+            ends(2.0 * a)
+        } else {
+            (0.0, 0.0, 0.0)
+        };
         (b2, a, ends(a), doubled)
     });
     // exp(-a m tbar / 2) for the gaps m of a regular middle, which are r0 + 2 g i (i =
@@ -721,15 +733,27 @@ fn pair_trace(
             let mut at = |j: usize, jl: usize| {
                 *by_offset[j * p.n + p.n - jl * q.n].get_or_insert_with(|| entries.at(j, jl))
             };
-            let rows = grid_side((p.n, kk), (q.n, kl), tbar, bias_rate, true, &mut |j, lo, hi| {
-                (lo..=hi).fold((0.0, 0.0), |(f, rs), jl| {
-                    let (s, fs) = at(j, jl);
-                    (f + fs, rs + s)
-                })
-            });
-            let cols = grid_side((q.n, kl), (p.n, kk), tbar, bias_rate, false, &mut |l, lo, hi| {
-                (0.0, (lo..=hi).map(|j| at(j, l).0).sum())
-            });
+            let rows = grid_side(
+                (p.n, kk),
+                (q.n, kl),
+                tbar,
+                bias_rate,
+                true,
+                &mut |j, lo, hi| {
+                    (lo..=hi).fold((0.0, 0.0), |(f, rs), jl| {
+                        let (s, fs) = at(j, jl);
+                        (f + fs, rs + s)
+                    })
+                },
+            );
+            let cols = grid_side(
+                (q.n, kl),
+                (p.n, kk),
+                tbar,
+                bias_rate,
+                false,
+                &mut |l, lo, hi| (0.0, (lo..=hi).map(|j| at(j, l).0).sum()),
+            );
             let frob = rows.frob + bias_rate.map_or(0.0, |(b2, _)| b2 * b2 * rows.square);
             return frob - rows.squares / klf - cols.squares / kkf
                 + rows.sum * rows.sum / (kkf * klf);
