@@ -802,11 +802,10 @@ def _ma_curve_m(ns: IntArray, m_curve: Any, period: int) -> tuple[int | list[int
 @dataclass(frozen=True)
 class _Early:
     """The steps of :func:`analyze` started before the health check (all but the rates),
-    for a clean record of bias period ``period`` (``ns``, ``m_arg``: the curves' inputs;
-    None without curves)."""
+    for a clean record of bias period ``period`` (the curves None where the record is too
+    short for them). Kept, they are the steps the analysis would start after the check: the
+    same rows, period, n and m."""
     period: int
-    ns: IntArray | None
-    m_arg: int | list[int] | None
     allan: _threads.Task[Any]
     own_noise: _threads.Task[RecordNoise] | None
     ma_curve: _threads.Task[Any] | None
@@ -832,7 +831,7 @@ def _early_steps(steps: _threads.Steps, d: FloatArray, t: FloatArray, period: An
     except (TypeError, ValueError):
         return None
     return _Early(
-        period=p, ns=ns, m_arg=m_arg,
+        period=p,
         mean_curve=None if ns is None or m_arg is None else steps.beside(d.size, _curve_fits, d, t, ns, None),
         ma_curve=None if ns is None or m_arg is None else steps.beside(d.size, _curve_fits, d, t, ns, m_arg),
         allan=steps.beside(d.size, _allan, d, t, p),
@@ -924,16 +923,12 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
         if m_note:
             warnings.append(m_note)
         bar.stage(f"variance curves and their fits (eq 5, Tables 1-2, and the exact design), n = {ns[0]}..{ns[-1]}")
-        # the two curves with their fits: those started before the health check if they fit
-        # it, else the moving average's on a worker thread beside the mean's
-        ma_early, mean_early = (None, None) if early is None else (early.ma_curve, early.mean_curve)
-        if (ma_early is not None and mean_early is not None and early is not None and early.ns is not None
-                and np.array_equal(early.ns, ns) and early.m_arg == m_arg):
-            ma_part, mean_part = ma_early, mean_early
+        # the two curves with their fits: those started before the health check (a kept
+        # _Early has them whenever the record gives curves), else the moving average's on a
+        # worker thread beside the mean's
+        if early is not None and early.ma_curve is not None and early.mean_curve is not None:
+            ma_part, mean_part = early.ma_curve, early.mean_curve
         else:
-            for task in (ma_early, mean_early):
-                if task is not None:
-                    task.cancel()
             ma_part = steps.beside(d.size, _curve_fits, dl, tl, ns, m_arg)
             mean_part = _threads.in_turn(_curve_fits, dl, tl, ns, None)
         mean_curve, table1, exact_mean, mean_error = mean_part()
