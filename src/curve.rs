@@ -6,7 +6,7 @@
 
 use rayon::prelude::*;
 
-use crate::dd::{int_pow, Dd};
+use crate::dd::{int_pow, running_sums, Dd};
 use crate::error::{check_finite, check_positive_slice, Cancel, Error, Result};
 use crate::estimate::check_m;
 use crate::scale::{ldexp, scaled, shift_for};
@@ -211,29 +211,14 @@ impl Cumsums {
                 u.reserve_exact(len + 2);
             }
         }
-        // s1 at g = 0..=N, t at 0..=N+1, u at 0..=N+2, each carried as a running sum
-        let (mut a1, mut at, mut au) = (Dd::default(), Dd::default(), Dd::default());
-        let mut push = |a1: Dd, at: &mut Dd, au: &mut Dd| match levels {
-            1 => s1.push(a1),
-            2 => {
-                t.push(*at);
-                *at = *at + a1;
-            }
-            _ => {
-                t.push(*at);
-                u.push(*au);
-                *au = *au + *at;
-                *at = *at + a1;
-            }
-        };
-        push(a1, &mut at, &mut au);
-        for chunk in y.chunks(CANCEL_EVERY) {
+        // s1 at g = 0..=N, t at 0..=N+1, u at 0..=N+2, each carried as a running sum (the
+        // state past the last sample pushed as a zero sample's)
+        let mut state = [Dd::default(); 3];
+        for chunk in y.chunks(CANCEL_EVERY).chain([&[0.0][..]]) {
             cancel.check()?;
-            for &v in chunk {
-                a1 = a1.add_f64(v);
-                push(a1, &mut at, &mut au);
-            }
+            running_sums(levels, chunk, &mut state, &mut s1, &mut t, &mut u);
         }
+        let [_, at, au] = state;
         if levels >= 2 {
             t.push(at);
         }
@@ -410,7 +395,7 @@ fn numerators_part(
             buf.reserve_exact(chunk + keep);
         }
     }
-    let (mut a1, mut at, mut au) = (Dd::default(), Dd::default(), Dd::default());
+    let mut state = [Dd::default(); 3];
     let (mut base, mut g) = (lo, lo);
     while g <= final_pos {
         cancel.check()?;
@@ -426,34 +411,12 @@ fn numerators_part(
         let stop = (g + chunk).min(final_pos + 1);
         // s1[g] = sum of y_h over lo < h <= g, t[g+1] = t[g] + s1[g], u[g+1] = u[g] + t[g]
         // (h 1-based; past the record's end, whose sums only the last reads take, zeros)
-        let samples = y[g.min(len)..stop.min(len)]
-            .iter()
-            .copied()
-            .chain(std::iter::repeat(0.0))
-            .take(stop - g);
-        match levels {
-            1 => {
-                for v in samples {
-                    s1b.push(a1);
-                    a1 = a1.add_f64(v);
-                }
-            }
-            2 => {
-                for v in samples {
-                    tb.push(at);
-                    at = at + a1;
-                    a1 = a1.add_f64(v);
-                }
-            }
-            _ => {
-                for v in samples {
-                    tb.push(at);
-                    ub.push(au);
-                    au = au + at;
-                    at = at + a1;
-                    a1 = a1.add_f64(v);
-                }
-            }
+        let inside = &y[g.min(len)..stop.min(len)];
+        running_sums(levels, inside, &mut state, &mut s1b, &mut tb, &mut ub);
+        let beyond = stop - g - inside.len();
+        if beyond > 0 {
+            let zeros = vec![0.0; beyond];
+            running_sums(levels, &zeros, &mut state, &mut s1b, &mut tb, &mut ub);
         }
         g = stop;
         for (idx, est) in out.iter_mut().enumerate() {
