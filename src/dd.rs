@@ -365,4 +365,65 @@ mod tests {
             assert!(fast.lo == full.lo, "{i}: {} vs {}", fast.lo, full.lo);
         }
     }
+
+    #[test]
+    fn running_sums_in_blocks_equal_the_sums_in_turn() {
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            // a large rate under small noise: the running sums' cancellation
+            1e3 + ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 1e-6
+        };
+        for len in [0, 1, 7, 255, 256, 257, 2048, 2053, 5000] {
+            let y: Vec<f64> = (0..len).map(|_| next()).collect();
+            for levels in 1..=3 {
+                // in turn, as `running_sums` defines the steps
+                let (mut a1, mut at, mut au) = (Dd::from(0.25), Dd::from(-3.0), Dd::from(7.5));
+                let (mut s1r, mut tr, mut ur) = (Vec::new(), Vec::new(), Vec::new());
+                for &v in &y {
+                    match levels {
+                        1 => s1r.push(a1),
+                        _ => {
+                            tr.push(at);
+                            if levels == 3 {
+                                ur.push(au);
+                                au = au + at;
+                            }
+                            at = at + a1;
+                        }
+                    }
+                    a1 = a1.add_f64(v);
+                }
+                let mut blocked = [Dd::from(0.25), Dd::from(-3.0), Dd::from(7.5)];
+                let (mut s1b, mut tb, mut ub) = (vec![Dd::from(9.0)], Vec::new(), Vec::new());
+                running_sums(levels, &y, &mut blocked, &mut s1b, &mut tb, &mut ub);
+                let close = |a: Dd, b: Dd| {
+                    let d = (a - b).to_f64().abs();
+                    assert!(
+                        d <= 1e-28 * a.to_f64().abs().max(1.0),
+                        "{len} {levels}: {a:?} {b:?}"
+                    );
+                };
+                if levels == 1 {
+                    assert_eq!(s1b.len(), len + 1, "appended after what the buffer held");
+                    assert_eq!(s1b[0], Dd::from(9.0));
+                    s1r.iter().zip(&s1b[1..]).for_each(|(a, b)| close(*a, *b));
+                } else {
+                    assert_eq!(tb.len(), len);
+                    assert_eq!(ub.len(), if levels == 3 { len } else { 0 });
+                    tr.iter().zip(&tb).for_each(|(a, b)| close(*a, *b));
+                    ur.iter().zip(&ub).for_each(|(a, b)| close(*a, *b));
+                }
+                close(a1, blocked[0]);
+                if levels >= 2 {
+                    close(at, blocked[1]);
+                }
+                if levels == 3 {
+                    close(au, blocked[2]);
+                }
+            }
+        }
+    }
 }
