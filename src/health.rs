@@ -220,6 +220,37 @@ pub fn spike_scan(
     count: usize,
     sample: usize,
 ) -> Result<SpikeScan> {
+    spike_scan_dispatch(dtheta, tau, window, tol, count, sample)
+}
+
+simd_dispatch! {
+    /// `spike_scan` compiled for the CPU's vectors (no operation reassociated: the same
+    /// values).
+    fn spike_scan_dispatch(
+        dtheta: &[f64],
+        tau: &[f64],
+        window: usize,
+        tol: f64,
+        count: usize,
+        sample: usize,
+    ) -> Result<SpikeScan> = spike_scan_generic
+}
+
+/// Positions of `spike_scan`'s moving mean whose window sums are made before their
+/// divisions and subtractions (which then vectorise, off the sum's chain), and of its
+/// search for the farthest values whose largest distance is compared with the kept ones
+/// before any is taken one by one.
+const SCAN_RUN: usize = 256;
+
+#[inline(always)]
+fn spike_scan_generic(
+    dtheta: &[f64],
+    tau: &[f64],
+    window: usize,
+    tol: f64,
+    count: usize,
+    sample: usize,
+) -> Result<SpikeScan> {
     let n = dtheta.len();
     if tau.len() != n || n == 0 {
         return Err(Error::invalid("tau", "needs one interval per dtheta"));
@@ -237,9 +268,17 @@ pub fn spike_scan(
     }
     if n >= 4 * window {
         let (mid, spread) = centre(&every(&x, sample));
+        // (the bounds once, compares in place of clamp's check of them)
+        let (lo, hi) = if spread > 0.0 {
+            (mid - 4.0 * spread, mid + 4.0 * spread)
+        } else {
+            (f64::NEG_INFINITY, f64::INFINITY)
+        };
         let clip = |v: f64| {
-            if spread > 0.0 {
-                v.clamp(mid - 4.0 * spread, mid + 4.0 * spread)
+            if v < lo {
+                lo
+            } else if v > hi {
+                hi
             } else {
                 v
             }
@@ -250,21 +289,31 @@ pub fn spike_scan(
         let h = window / 2;
         let mut ring: Vec<f64> = x[..window].iter().map(|&v| clip(v)).collect();
         let mut sum: f64 = ring.iter().sum();
-        // `slot` is `start mod window`, by steps (a division a sample cost more than the rest)
+        // `slot` is `start mod window`, by steps (a division a sample cost more than the
+        // rest); a run's sums first, then its divisions, which vectorise (every x the sums
+        // read lies past the run)
         let (mut start, mut slot) = (0usize, 0usize);
-        for i in 0..n {
-            let want = i.saturating_sub(h).min(n - window);
-            while start < want {
-                let entering = clip(x[start + window]);
-                sum += entering - ring[slot];
-                ring[slot] = entering;
-                start += 1;
-                slot += 1;
-                if slot == window {
-                    slot = 0;
+        let mut sums = [0.0f64; SCAN_RUN];
+        let wf = window as f64;
+        for run in (0..n).step_by(SCAN_RUN) {
+            let end = (run + SCAN_RUN).min(n);
+            for (i, s) in (run..end).zip(sums.iter_mut()) {
+                let want = i.saturating_sub(h).min(n - window);
+                while start < want {
+                    let entering = clip(x[start + window]);
+                    sum += entering - ring[slot];
+                    ring[slot] = entering;
+                    start += 1;
+                    slot += 1;
+                    if slot == window {
+                        slot = 0;
+                    }
                 }
+                *s = sum;
             }
-            x[i] -= sum / window as f64;
+            for (v, s) in x[run..end].iter_mut().zip(&sums) {
+                *v -= s / wf;
+            }
         }
     } else {
         let mean = x.iter().sum::<f64>() / n as f64;
@@ -300,13 +349,23 @@ pub fn spike_scan(
     }
     // the `count` largest |x - median|: a min-heap of the best so far
     let mut heap: BinaryHeap<Reverse<(u64, usize)>> = BinaryHeap::with_capacity(count + 1);
-    for (i, &v) in x.iter().enumerate() {
-        let key = (v - median).abs().to_bits(); // non-negative floats order as their bits
-        if heap.len() < count {
-            heap.push(Reverse((key, i)));
-        } else if heap.peek().is_some_and(|Reverse((k, _))| key > *k) {
-            heap.pop();
-            heap.push(Reverse((key, i)));
+    let key = |v: f64| (v - median).abs().to_bits(); // non-negative floats order as their bits
+    for (run, values) in x.chunks(SCAN_RUN).enumerate() {
+        // a full heap takes none of a run whose largest key does not pass its least
+        if heap.len() == count {
+            let top = values.iter().fold(0u64, |m, &v| m.max(key(v)));
+            if heap.peek().is_some_and(|Reverse((k, _))| top <= *k) {
+                continue;
+            }
+        }
+        for (j, &v) in values.iter().enumerate() {
+            let (key, i) = (key(v), run * SCAN_RUN + j);
+            if heap.len() < count {
+                heap.push(Reverse((key, i)));
+            } else if heap.peek().is_some_and(|Reverse((k, _))| key > *k) {
+                heap.pop();
+                heap.push(Reverse((key, i)));
+            }
         }
     }
     let mut candidates: Vec<(usize, f64)> =

@@ -675,9 +675,21 @@ pub fn rates_and_designs(
     Ok((polynomial?, blue.transpose()?))
 }
 
-/// Every chunk of four samples of every estimator `ws` (scales `fws`) into its `lanes`, by
-/// blocks of the record that stay in cache (1024 chunks: 32 KiB of dtheta and tau).
-fn add_polynomial_chunks(
+simd_dispatch! {
+    /// Every chunk of four samples of every estimator `ws` (scales `fws`) into its `lanes`,
+    /// by blocks of the record that stay in cache (1024 chunks: 32 KiB of dtheta and tau).
+    fn add_polynomial_chunks(
+        ws: &[Polynomial],
+        fws: &[f64],
+        lanes: &mut [Lanes],
+        tau: &[f64],
+        ft: f64,
+        dtheta: &[f64],
+    ) -> () = add_polynomial_chunks_generic
+}
+
+#[inline(always)]
+fn add_polynomial_chunks_generic(
     ws: &[Polynomial],
     fws: &[f64],
     lanes: &mut [Lanes],
