@@ -522,13 +522,8 @@ impl Polynomial {
     fn of(&self, j: f64) -> f64 {
         match *self {
             Polynomial::Mean { .. } => 1.0,
-            Polynomial::MovingAverage { n, m } => {
-                // compares, not f64::min (its NaN rule costs a blend a lane; no NaN here)
-                let lesser = |a: f64, b: f64| if a < b { a } else { b };
-                let top = m.min(n + 1 - m) as f64;
-                lesser(lesser(j, (n + 1) as f64 - j), top)
-            }
-            Polynomial::Parabolic { n } => j * ((n + 1) as f64 - j),
+            Polynomial::MovingAverage { n, m } => ma_weight_of(j, (n + 1) as f64, ma_top(n, m)),
+            Polynomial::Parabolic { n } => parabolic_weight_of(j, (n + 1) as f64),
         }
     }
 
@@ -546,6 +541,56 @@ impl Polynomial {
             Polynomial::MovingAverage { n, m } => crate::estimate::check_m(n, m),
             _ => Ok(()),
         }
+    }
+}
+
+/// `min(j, n + 1 - j, top)`: the moving average's weight of sample `j` (1-based), by
+/// compares, not f64::min (its NaN rule costs a blend a lane; no NaN here).
+#[inline(always)]
+fn ma_weight_of(j: f64, n1: f64, top: f64) -> f64 {
+    let lesser = |a: f64, b: f64| if a < b { a } else { b };
+    lesser(lesser(j, n1 - j), top)
+}
+
+/// The moving average's plateau, `min(m, n + 1 - m)`.
+#[inline(always)]
+fn ma_top(n: usize, m: usize) -> f64 {
+    m.min(n + 1 - m) as f64
+}
+
+/// `j (n + 1 - j)`: the parabolic weight of sample `j` (1-based).
+#[inline(always)]
+fn parabolic_weight_of(j: f64, n1: f64) -> f64 {
+    j * (n1 - j)
+}
+
+/// A polynomial estimator's weights with its kind fixed, `of(j)` the weight of sample `j`
+/// (1-based): `Polynomial`'s values without a match a sample.
+struct Fixed<F: Fn(f64) -> f64> {
+    n: usize,
+    of: F,
+}
+
+impl<F: Fn(f64) -> f64> Weights for Fixed<F> {
+    fn len(&self) -> usize {
+        self.n
+    }
+    #[inline(always)]
+    fn at(&self, i: usize) -> f64 {
+        (self.of)((i + 1) as f64)
+    }
+    #[inline(always)]
+    fn four(&self, i: usize) -> [f64; 4] {
+        let j = (i + 1) as f64;
+        [
+            (self.of)(j),
+            (self.of)(j + 1.0),
+            (self.of)(j + 2.0),
+            (self.of)(j + 3.0),
+        ]
+    }
+    fn max(&self) -> f64 {
+        self.at((self.n - 1) / 2).max(self.at(self.n / 2))
     }
 }
 
@@ -703,7 +748,32 @@ fn add_polynomial_chunks_generic(
     for start in (0..chunks).step_by(BLOCK) {
         let block = start..(start + BLOCK).min(chunks);
         for ((w, &fw), l) in ws.iter().zip(fws).zip(lanes.iter_mut()) {
-            l.add_chunks(w, tau, fw, ft, Some(dtheta), block.clone(), n);
+            let (d, b) = (Some(dtheta), block.clone());
+            // (the kind fixed for the block: no match a sample)
+            match *w {
+                Polynomial::Mean { n: len } => l.add_chunks(
+                    &Fixed {
+                        n: len,
+                        of: |_| 1.0,
+                    },
+                    tau,
+                    fw,
+                    ft,
+                    d,
+                    b,
+                    n,
+                ),
+                Polynomial::MovingAverage { n: len, m } => {
+                    let (n1, top) = ((len + 1) as f64, ma_top(len, m));
+                    let of = move |j| ma_weight_of(j, n1, top);
+                    l.add_chunks(&Fixed { n: len, of }, tau, fw, ft, d, b, n)
+                }
+                Polynomial::Parabolic { n: len } => {
+                    let n1 = (len + 1) as f64;
+                    let of = move |j| parabolic_weight_of(j, n1);
+                    l.add_chunks(&Fixed { n: len, of }, tau, fw, ft, d, b, n)
+                }
+            }
         }
     }
 }
