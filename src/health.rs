@@ -17,18 +17,43 @@ pub fn interval_scan(
     longest: f64,
     tol: f64,
 ) -> (Vec<usize>, Vec<usize>) {
+    interval_scan_dispatch(tau, period, longest, tol)
+}
+
+/// Rows a block of the health scans takes: a block's flags are counted branch-free (on
+/// vectors) and only a block with one is searched row by row.
+const FLAG_BLOCK: usize = 512;
+
+simd_dispatch! {
+    /// `interval_scan` on the CPU's vectors.
+    fn interval_scan_dispatch(tau: &[f64], period: usize, longest: f64, tol: f64) -> (Vec<usize>, Vec<usize>) = interval_scan_generic
+}
+
+#[inline(always)]
+fn interval_scan_generic(
+    tau: &[f64],
+    period: usize,
+    longest: f64,
+    tol: f64,
+) -> (Vec<usize>, Vec<usize>) {
+    // divided: 1.5 x a huge interval overflows
+    let missed = |t: f64| t / 1.5 > longest;
+    let broken = |t: f64, prev: f64| (t - prev).abs() > tol * t.max(prev);
     let mut missing = Vec::new();
     let mut breaks = Vec::new();
-    for (i, &t) in tau.iter().enumerate() {
-        // divided: 1.5 x a huge interval overflows
-        if t / 1.5 > longest {
-            missing.push(i);
+    let periodic = period > 1;
+    for start in (0..tau.len()).step_by(FLAG_BLOCK) {
+        let end = (start + FLAG_BLOCK).min(tau.len());
+        let misses: usize = tau[start..end].iter().map(|&t| missed(t) as usize).sum();
+        let from = start.max(if periodic { period } else { end });
+        let broke: usize = (from..end)
+            .map(|i| broken(tau[i], tau[i - period]) as usize)
+            .sum();
+        if misses > 0 {
+            missing.extend((start..end).filter(|&i| missed(tau[i])));
         }
-        if period > 1 && i >= period {
-            let prev = tau[i - period];
-            if (t - prev).abs() > tol * t.max(prev) {
-                breaks.push(i);
-            }
+        if broke > 0 {
+            breaks.extend((from..end).filter(|&i| broken(tau[i], tau[i - period])));
         }
     }
     (missing, breaks)
@@ -36,9 +61,31 @@ pub fn interval_scan(
 
 /// Rows (0-based) equal to the row before in both columns, with a non-zero `dtheta`.
 pub fn repeated_rows(dtheta: &[f64], tau: &[f64]) -> Vec<usize> {
-    (1..dtheta.len())
-        .filter(|&i| dtheta[i] == dtheta[i - 1] && tau[i] == tau[i - 1] && dtheta[i] != 0.0)
-        .collect()
+    repeated_rows_dispatch(dtheta, tau)
+}
+
+simd_dispatch! {
+    /// `repeated_rows` on the CPU's vectors.
+    fn repeated_rows_dispatch(dtheta: &[f64], tau: &[f64]) -> Vec<usize> = repeated_rows_generic
+}
+
+#[inline(always)]
+fn repeated_rows_generic(dtheta: &[f64], tau: &[f64]) -> Vec<usize> {
+    let n = dtheta.len().min(tau.len());
+    let repeated =
+        |i: usize| dtheta[i] == dtheta[i - 1] && tau[i] == tau[i - 1] && dtheta[i] != 0.0;
+    // (bitwise ands: no branch a row in the counts)
+    let flag = |i: usize| {
+        ((dtheta[i] == dtheta[i - 1]) & (tau[i] == tau[i - 1]) & (dtheta[i] != 0.0)) as usize
+    };
+    let mut rows = Vec::new();
+    for start in (1..n).step_by(FLAG_BLOCK) {
+        let end = (start + FLAG_BLOCK).min(n);
+        if (start..end).map(flag).sum::<usize>() > 0 {
+            rows.extend((start..end).filter(|&i| repeated(i)));
+        }
+    }
+    rows
 }
 
 /// What the spike test needs of a record: the rates at unit scale less their level,
@@ -464,5 +511,52 @@ mod tests {
             repeated_rows(&[1.0, 1.0, 0.0, 0.0, 2.0], &[1.0; 5]),
             vec![1]
         );
+    }
+
+    /// The scans by blocks find every row the row-by-row rules find, at and across the
+    /// blocks' edges and with periods that reach into the block before.
+    #[test]
+    fn block_scans_equal_the_row_rules() {
+        let n = 3 * FLAG_BLOCK + 7;
+        let mut t: Vec<f64> = (0..n).map(|i| [2.0, 2.5, 2.0, 2.5][i % 4]).collect();
+        let mut d: Vec<f64> = (0..n).map(|i| 1.0 + i as f64).collect();
+        for &i in &[
+            0,
+            1,
+            FLAG_BLOCK - 1,
+            FLAG_BLOCK,
+            FLAG_BLOCK + 1,
+            2 * FLAG_BLOCK + 3,
+            n - 1,
+        ] {
+            t[i] = 9.0;
+            d[i] = d[i - usize::from(i > 0)];
+            if i > 0 {
+                t[i] = t[i - 1];
+            }
+        }
+        t[FLAG_BLOCK + 2] = 9.0;
+        d[5] = 0.0;
+        d[6] = 0.0;
+        t[6] = t[5];
+        for period in [1, 2, 4, 5, FLAG_BLOCK + 3, n + 1] {
+            for longest in [2.5, 5.0, 0.0] {
+                let (missing, breaks) = interval_scan(&t, period, longest, 0.02);
+                let want_missing: Vec<usize> = (0..n).filter(|&i| t[i] / 1.5 > longest).collect();
+                let want_breaks: Vec<usize> = (period.max(1)..n)
+                    .filter(|&i| {
+                        period > 1 && (t[i] - t[i - period]).abs() > 0.02 * t[i].max(t[i - period])
+                    })
+                    .collect();
+                assert_eq!(missing, want_missing, "{period} {longest}");
+                assert_eq!(breaks, want_breaks, "{period} {longest}");
+            }
+        }
+        let want: Vec<usize> = (1..n)
+            .filter(|&i| d[i] == d[i - 1] && t[i] == t[i - 1] && d[i] != 0.0)
+            .collect();
+        assert!(want.len() >= 5);
+        assert_eq!(repeated_rows(&d, &t), want);
+        assert_eq!(repeated_rows(&d[..1], &t[..1]), Vec::<usize>::new());
     }
 }

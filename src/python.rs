@@ -784,6 +784,19 @@ fn interval_scan(
     })
 }
 
+/// Whether every value is finite and `>= min` (`> min` when `strict`): one vectorised pass
+/// (the health check's, before it locates a bad row).
+#[pyfunction]
+fn all_finite_from(
+    py: Python<'_>,
+    values: PyReadonlyArray1<'_, f64>,
+    min: f64,
+    strict: bool,
+) -> PyResult<bool> {
+    let v = slice(&values, "values")?;
+    detach_plain(py, || crate::error::all_finite_from(&v, min, strict))
+}
+
 /// Rows equal to the one before (health check).
 #[pyfunction]
 fn repeated_rows(
@@ -1244,6 +1257,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(standard_normals, m)?)?;
     m.add_function(wrap_pyfunction!(interval_scan, m)?)?;
     m.add_function(wrap_pyfunction!(repeated_rows, m)?)?;
+    m.add_function(wrap_pyfunction!(all_finite_from, m)?)?;
     m.add_function(wrap_pyfunction!(spike_scan, m)?)?;
     m.add_function(wrap_pyfunction!(read_csv_columns, m)?)?;
     m.add_function(wrap_pyfunction!(noise_ids, m)?)?;

@@ -518,3 +518,37 @@ def test_save_record_speaks_dtheta_tau_and_warns_on_the_old_order(tmp_path):
         rbrlg.save_record(tmp_path / "x.csv", rec, dtheta=rec.dtheta)
     with pytest.raises(TypeError, match="dtheta= and tau="):
         rbrlg.save_record(tmp_path / "x.csv")
+
+
+@pytest.mark.parametrize("min_, strict", [(-np.inf, False), (0.0, True), (0.0, False), (2.5, True)])
+def test_the_checks_vectorised_finite_test_equals_numpys(min_, strict):
+    """``_rbrlg.all_finite_from`` (the health check's one pass before it locates a bad row)
+    against numpy, bad values placed at and across its blocks, on strided input."""
+    from rbrlg import _rbrlg
+
+    rng = np.random.default_rng(11)
+    base = rng.uniform(-1.0, 5.0, 4099)
+    for where in (None, 0, 511, 512, 4098):
+        for bad in (np.nan, np.inf, -np.inf, 0.0, 2.5, -1e-300):
+            x = base.copy()
+            if where is not None:
+                x[where] = bad
+            for view in (x, x[::3]):
+                ok = np.isfinite(view) & ((view > min_) if strict else (view >= min_))
+                assert _rbrlg.all_finite_from(view, min_, strict) == bool(ok.all())
+
+
+def test_a_bad_row_is_still_located_by_the_check():
+    """The vectorised pass first: the row of a NaN, an inf and a non-positive tau still named."""
+    tau = np.resize(np.array([2.4, 2.55, 2.4, 2.55]) / 3600, 4000)
+    d = rbrlg.simulate(4000, tau=tau, omega0=7.1, noise=NOISE, seed=2)
+    for name, arr, row in (("dtheta", d, 1234), ("tau", tau, 77)):
+        bad = arr.copy()
+        bad[row - 1] = np.nan
+        args = (bad, tau) if name == "dtheta" else (d, bad)
+        with pytest.raises(ValueError, match=rf"{name}: row {row} is nan"):
+            check_record(*args)
+    t0 = tau.copy()
+    t0[999] = 0.0
+    health = check_record(d, t0)
+    assert any(g.kind == "non-positive tau" and g.row == 1000 for g in health.glitches)

@@ -221,14 +221,19 @@ def _check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
         line_of = np.asarray(lines).ravel()
         if line_of.size != n:
             raise ValueError(f"lines must have one entry per row ({n}), got {line_of.size}")
+    from . import _rbrlg
+
+    # (one vectorised pass each; the rows located only when one is bad)
     for name, x in (("dtheta", d), ("tau", t)):
+        if _rbrlg.all_finite_from(x, -np.inf, False):
+            continue
         bad = np.flatnonzero(~np.isfinite(x))
-        if bad.size:
-            where = f"row {bad[0] + 1}" + ("" if line_of is None else f" (file line {int(line_of[bad[0]])})")
-            raise ValueError(f"{name}: {where} is {x[bad[0]]} (NaN or inf)")
+        where = f"row {bad[0] + 1}" + ("" if line_of is None else f" (file line {int(line_of[bad[0]])})")
+        raise ValueError(f"{name}: {where} is {x[bad[0]]} (NaN or inf)")
     glitches: list[Glitch] = []
-    for i in np.flatnonzero(~(t > 0)):
-        glitches.append(Glitch("non-positive tau", int(i) + 1, f"tau = {t[i]}"))
+    if not _rbrlg.all_finite_from(t, 0.0, True):
+        for i in np.flatnonzero(~(t > 0)):
+            glitches.append(Glitch("non-positive tau", int(i) + 1, f"tau = {t[i]}"))
     if glitches:
         found = None
     elif found is _UNKNOWN:
