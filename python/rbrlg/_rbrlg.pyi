@@ -11,7 +11,7 @@ __all__ = [
     "weighted_rates", "weights", "blue_weights", "check_noise", "ma_variance_ratios", "optimal_m_paper",
     "optimal_m_exact", "optimal_m_noise", "optimal_m_exact_many", "estimator_variance", "design_sums", "rate_and_design", "rates_and_designs", "rate_series", "noise_variance",
     "simulate_records", "monte_carlo_blocks", "merge_moments", "simulate_rate_table", "variance_curve",
-    "fit_variances", "nnls", "oadev", "edf_greenhall", "edf_white_pm_fm", "skew_white_fm_blocks", "standard_normals", "interval_scan", "repeated_rows", "spike_scan", "read_csv_columns", "noise_ids", "deviation_confidence", "chi2_ppf",
+    "fit_variances", "nnls", "oadev", "edf_greenhall", "edf_white_pm_fm", "skew_white_fm_blocks", "standard_normals", "interval_scan", "repeated_rows", "all_finite_from", "spike_scan", "read_csv_columns", "noise_ids", "deviation_confidence", "chi2_ppf",
     "chi2_sf", "f_sf", "gap_variances", "t_ppf", "t_ppf_many", "record_noise", "curve_covariance", "bootstrap_fits", "BLOCK_REPS", "BLOCK_SAMPLES", "__version__",
     "Stop", "watch",
 ]
