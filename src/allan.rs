@@ -186,7 +186,7 @@ fn rate_scale_and_sums(rate: &[f64]) -> Result<(i32, Option<RateSums>)> {
         blocks.iter().fold(0.0f64, |m, b| m.max(b.0))
     } else {
         // a NaN or infinity, or sums of finite values beyond f64 (which need a scale)
-        check_finite("y", rate)?;
+        crate::error::check_finite_slice("y", rate)?;
         crate::scale::finite_max_abs(rate).unwrap_or(f64::MAX)
     };
     let shift = crate::scale::shift_for(max_abs);

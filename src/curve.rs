@@ -7,7 +7,7 @@
 use rayon::prelude::*;
 
 use crate::dd::{int_pow, running_sums, Dd};
-use crate::error::{check_finite, check_positive_slice, Cancel, Error, Result};
+use crate::error::{check_finite_slice, check_positive_slice, Cancel, Error, Result};
 use crate::estimate::check_m;
 use crate::scale::{ldexp, scaled, shift_for};
 use crate::theory::{blue_weights, design_sums, Noise};
@@ -483,7 +483,7 @@ fn check_inputs(dtheta: &[f64], tau: &[f64], n_values: &[usize]) -> Result<()> {
             format!("has length {} but dtheta has {}", tau.len(), dtheta.len()),
         ));
     }
-    check_finite("dtheta", dtheta)?;
+    check_finite_slice("dtheta", dtheta)?;
     check_positive_slice("tau", tau)?;
     if n_values.is_empty() {
         return Err(Error::invalid("n_values", "is empty"));

@@ -54,6 +54,16 @@ pub fn check_finite<'a>(
     }
 }
 
+/// `check_finite` of a slice: one vectorised pass, the bad value located only when there is
+/// one (the iterator's early-exit scan runs at a sample a cycle).
+pub fn check_finite_slice(arg: &'static str, values: &[f64]) -> Result<()> {
+    if all_finite_from(values, f64::NEG_INFINITY, false) {
+        Ok(())
+    } else {
+        check_finite(arg, values)
+    }
+}
+
 simd_dispatch! {
     /// Whether every value is finite and `>= min` (`> min` when `strict`); branch-free within
     /// blocks so that it vectorises (the early-exit `position` scans run at a sample a cycle
