@@ -346,6 +346,7 @@ fn scaled_design_sums(w: &[f64], tau: &[f64], fw: f64, ft: f64) -> (f64, f64, f6
 /// `estimate::dot` sums them (so the rate is `weighted_rate`'s to the bit). Four lanes a
 /// sum (sample i in lane i mod 4, the last n mod 4 in order after them; the steps
 /// `w_i - w_(i-1)` likewise from i = 1, with `w_0` and `w_(n-1)` at the ends, w 0 outside).
+#[inline(always)]
 fn design_pass<W: Weights + ?Sized>(
     w: &W,
     tau: &[f64],
@@ -631,6 +632,7 @@ impl Weights for Polynomial {
 pub fn rate_and_design(dtheta: &[f64], tau: &[f64], w: &[f64]) -> Result<(f64, f64, f64)> {
     check_lengths(dtheta, tau)?;
     crate::estimate::check_weights(w, tau.len())?;
+    check_positive_slice("tau", tau)?;
     rate_and_design_of(dtheta, tau, w, || Cow::Borrowed(w))
 }
 
@@ -644,15 +646,15 @@ fn check_lengths(dtheta: &[f64], tau: &[f64]) -> Result<()> {
     Ok(())
 }
 
-/// `rate_and_design` of checked weights of the record's length; `vector` gives them as a
-/// slice for the fallback.
+/// `rate_and_design` of checked weights of the record's length and a checked `tau`;
+/// `vector` gives the weights as a slice for the fallback.
+#[inline(always)]
 fn rate_and_design_of<'a, W: Weights + ?Sized>(
     dtheta: &[f64],
     tau: &[f64],
     w: &W,
     vector: impl Fn() -> Cow<'a, [f64]>,
 ) -> Result<(f64, f64, f64)> {
-    check_positive_slice("tau", tau)?;
     let et = exponent(max_of(tau));
     let w_max = w.max();
     let (fw, ft) = (ldexp(1.0, -exponent(w_max)), ldexp(1.0, -et));
@@ -937,7 +939,22 @@ pub fn blue_rate_and_design(dtheta: &[f64], tau: &[f64], noise: &Noise) -> Resul
         // (not the BLUE of a valid noise: its weights are positive) the checked path
         return rate_and_design(dtheta, tau, &scaled.to_vec());
     }
-    rate_and_design_of(dtheta, tau, &scaled, || Cow::Owned(scaled.to_vec()))
+    scaled_rate_and_design(dtheta, tau, &scaled)
+}
+
+simd_dispatch! {
+    /// `rate_and_design_of` the BLUE's scaled weights (a division a weight) on the CPU's
+    /// vectors; `tau` checked by `blue_unscaled`.
+    fn scaled_rate_and_design(dtheta: &[f64], tau: &[f64], scaled: &Scaled<'_>) -> Result<(f64, f64, f64)> = scaled_rate_and_design_generic
+}
+
+#[inline(always)]
+fn scaled_rate_and_design_generic(
+    dtheta: &[f64],
+    tau: &[f64],
+    scaled: &Scaled<'_>,
+) -> Result<(f64, f64, f64)> {
+    rate_and_design_of(dtheta, tau, scaled, || Cow::Owned(scaled.to_vec()))
 }
 
 /// Interval times whose spread (with the noise's ratio) exceeds what floats can resolve.
