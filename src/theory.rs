@@ -166,6 +166,16 @@ pub fn optimal_m_exact(n: u64, period: u64) -> Result<u64> {
 /// The `m` that minimises the whole variance `b2 + (sigma_r2 sum w^2 tau + sigma_q2 2 s) /
 /// (sum w tau)^2` among the feasible `m` (ties to the smaller `m`). O(n).
 pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Result<u64> {
+    optimal_m_noise_dispatch(n, period, tau, noise)
+}
+
+simd_dispatch! {
+    /// `optimal_m_noise` on the CPU's vectors.
+    fn optimal_m_noise_dispatch(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Result<u64> = optimal_m_noise_generic
+}
+
+#[inline(always)]
+fn optimal_m_noise_generic(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Result<u64> {
     if tau.len() as u64 != n {
         return Err(Error::invalid(
             "tau",
