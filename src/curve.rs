@@ -7,7 +7,7 @@
 use rayon::prelude::*;
 
 use crate::dd::{int_pow, running_sums, Dd};
-use crate::error::{check_finite_slice, check_positive_slice, Cancel, Error, Result};
+use crate::error::{check_finite, check_positive_max, Cancel, Error, Result};
 use crate::estimate::check_m;
 use crate::scale::{ldexp, scaled, shift_for};
 use crate::theory::{blue_weights, design_sums, Noise};
@@ -473,7 +473,9 @@ fn sample_variance(e: &[f64]) -> f64 {
     e.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (k - 1.0)
 }
 
-fn check_inputs(dtheta: &[f64], tau: &[f64], n_values: &[usize]) -> Result<()> {
+/// The checks of `variance_curve`'s inputs; the largest `|dtheta|` and `tau` (their scales)
+/// from the same passes.
+fn check_inputs(dtheta: &[f64], tau: &[f64], n_values: &[usize]) -> Result<(f64, f64)> {
     if dtheta.is_empty() {
         return Err(Error::invalid("dtheta", "is empty"));
     }
@@ -483,8 +485,12 @@ fn check_inputs(dtheta: &[f64], tau: &[f64], n_values: &[usize]) -> Result<()> {
             format!("has length {} but dtheta has {}", tau.len(), dtheta.len()),
         ));
     }
-    check_finite_slice("dtheta", dtheta)?;
-    check_positive_slice("tau", tau)?;
+    let Some(d_max) = crate::scale::finite_max_abs(dtheta) else {
+        return Err(check_finite("dtheta", dtheta)
+            .err()
+            .unwrap_or_else(|| Error::invalid("dtheta", "contains NaN or inf")));
+    };
+    let t_max = check_positive_max("tau", tau)?;
     if n_values.is_empty() {
         return Err(Error::invalid("n_values", "is empty"));
     }
@@ -503,7 +509,7 @@ fn check_inputs(dtheta: &[f64], tau: &[f64], n_values: &[usize]) -> Result<()> {
             ));
         }
     }
-    Ok(())
+    Ok((d_max, t_max))
 }
 
 /// The BLUE's noise in the scaled units (angle by `2^a`, time by `2^b`), divided by a power
@@ -536,10 +542,9 @@ pub fn variance_curve(
     method: &CurveMethod,
     cancel: &Cancel,
 ) -> Result<Vec<CurvePoint>> {
-    check_inputs(dtheta, tau, n_values)?;
+    let (d_max, t_max) = check_inputs(dtheta, tau, n_values)?;
     // within 2^-400..2^400 rates (angle / time) and the design sums (1/T^2) fit as they are
-    let max_abs = |v: &[f64]| crate::scale::finite_max_abs(v).unwrap_or(f64::INFINITY);
-    let (a, b) = (shift_for(max_abs(dtheta)), shift_for(max_abs(tau)));
+    let (a, b) = (shift_for(d_max), shift_for(t_max));
     if a == 0 && b == 0 {
         return check_points(unit_variance_curve(dtheta, tau, n_values, method, cancel)?);
     }

@@ -19,7 +19,7 @@
 use rayon::prelude::*;
 
 use crate::curve::CurveMethod;
-use crate::error::{check_positive, check_positive_slice, Cancel, Error, Result};
+use crate::error::{check_positive, Cancel, Error, Result};
 use crate::estimate::{dot, ma_weight};
 use crate::theory::{blue_weights, Noise};
 
@@ -823,13 +823,13 @@ pub fn curve_covariance(
     corr_time: Option<f64>,
     cancel: &Cancel,
 ) -> Result<Vec<f64>> {
-    check_positive_slice("tau", tau)?;
+    let tau_max = crate::error::check_positive_max("tau", tau)?;
     if let Some(tc) = corr_time {
         check_positive("corr_time", std::iter::once(&tc))?;
     }
     // at unit scale (powers of two, exact): time by 2^b, angle by 2^a, so that the largest
     // noise term is of order one; the covariance (rate^4) then carries 2^(4a - 4b)
-    let b = crate::scale::exponent(crate::lanes::max_of(tau));
+    let b = crate::scale::exponent(tau_max);
     let r2 = crate::scale::ldexp(noise.sigma_r2, b);
     let b2 = crate::scale::ldexp(noise.b2, 2 * b);
     let top = r2.max(noise.sigma_q2).max(b2);

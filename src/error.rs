@@ -119,6 +119,41 @@ pub fn check_positive_slice(arg: &'static str, values: &[f64]) -> Result<()> {
     check_positive(arg, values)
 }
 
+/// `check_positive_slice` and the largest value in one vectorised pass (`lanes::max_of`'s
+/// value, 0 for none): the interval times' check and their scale.
+pub fn check_positive_max(arg: &'static str, values: &[f64]) -> Result<f64> {
+    match positive_max(values) {
+        Some(top) => Ok(top),
+        None => {
+            check_positive(arg, values)?;
+            // (not reached: a value failed the pass)
+            Err(Error::invalid(arg, "must be finite and > 0"))
+        }
+    }
+}
+
+simd_dispatch! {
+    /// The largest value when every one is finite and > 0 (positive floats order as their
+    /// bits: an integer max, and a count of passing values, which vectorise), else None.
+    fn positive_max(values: &[f64]) -> Option<f64> = positive_max_generic
+}
+
+#[inline(always)]
+fn positive_max_generic(values: &[f64]) -> Option<f64> {
+    let mut top = 0u64;
+    for block in values.chunks(512) {
+        let passing: usize = block
+            .iter()
+            .map(|&v| ((v.abs() < f64::INFINITY) & (v > 0.0)) as usize)
+            .sum();
+        if passing != block.len() {
+            return None;
+        }
+        top = block.iter().fold(top, |m, v| m.max(v.to_bits()));
+    }
+    Some(f64::from_bits(top))
+}
+
 /// Fails unless `value` is finite and >= 0 (a variance).
 pub fn check_variance(arg: &'static str, value: f64) -> Result<()> {
     if !value.is_finite() {
@@ -230,6 +265,39 @@ impl Cancel {
             Err(Error::Interrupted)
         } else {
             Ok(())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fused check gives `max_of` of positive values and the errors of
+    /// `check_positive_slice` otherwise, a bad value anywhere in or across the blocks.
+    #[test]
+    fn positive_max_is_the_check_and_the_largest_value() {
+        for len in [0usize, 1, 3, 511, 512, 513, 1500] {
+            let v: Vec<f64> = (0..len)
+                .map(|i| 1e-3 * (((i * 7919) % 97) as f64 + 0.5))
+                .collect();
+            let got = check_positive_max("tau", &v).expect("positive");
+            assert_eq!(got.to_bits(), crate::lanes::max_of(&v).to_bits(), "{len}");
+            for at in [0, len / 2, len.saturating_sub(1)] {
+                for bad in [0.0, -0.0, -1.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                    if len == 0 {
+                        continue;
+                    }
+                    let mut w = v.clone();
+                    w[at] = bad;
+                    let fused = check_positive_max("tau", &w).map(|_| ());
+                    assert!(fused.is_err(), "{len} {at} {bad}");
+                    assert_eq!(
+                        fused.unwrap_err().to_string(),
+                        check_positive_slice("tau", &w).unwrap_err().to_string()
+                    );
+                }
+            }
         }
     }
 }

@@ -595,14 +595,18 @@ pub fn record_noise(
             ),
         ));
     }
-    let (d_max, t_max) = match (finite_max_abs(dtheta), finite_max_abs(tau)) {
-        (Some(d), Some(t)) => (d, t),
+    // (tau's check and its largest value in one pass; the errors as the two passes gave)
+    let (d_max, t_max) = match (
+        finite_max_abs(dtheta),
+        crate::error::check_positive_max("tau", tau),
+    ) {
+        (Some(d), Ok(t)) => (d, t),
         (None, _) => return Err(Error::invalid("dtheta", "contains NaN or inf")),
-        _ => return Err(Error::invalid("tau", "contains NaN or inf")),
+        _ if finite_max_abs(tau).is_none() => {
+            return Err(Error::invalid("tau", "contains NaN or inf"))
+        }
+        _ => return Err(Error::invalid("tau", "must be > 0")),
     };
-    if !crate::error::all_finite_from(tau, 0.0, true) {
-        return Err(Error::invalid("tau", "must be > 0"));
-    }
     // everything at unit scale (powers of two, exact): the forms below are sums of squares
     let (sa, sb) = (
         exponent(d_max).max(-1000),

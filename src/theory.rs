@@ -1,7 +1,9 @@
 //! Exact variances of the estimators under the measurement model of eq 1, the optimal
 //! number of windows, and the best linear unbiased estimator (docs/theory.md, "Estimators").
 
-use crate::error::{check_positive, check_positive_slice, check_variance, Error, Result};
+use crate::error::{
+    check_positive, check_positive_max, check_positive_slice, check_variance, Error, Result,
+};
 use crate::estimate::check_m;
 use crate::lanes::max_of;
 use crate::scale::{exponent, frexp, ldexp, scaled};
@@ -182,7 +184,7 @@ fn optimal_m_noise_generic(n: u64, period: u64, tau: &[f64], noise: &Noise) -> R
             format!("has length {} but n is {n}", tau.len()),
         ));
     }
-    check_positive_slice("tau", tau)?;
+    let tau_max = check_positive_max("tau", tau)?;
     check_period(n, period)?;
     if noise.sigma_r2 == 0.0 && noise.sigma_q2 == 0.0 {
         // Every MA has the same variance b2: the tie goes to the smallest feasible m.
@@ -191,7 +193,7 @@ fn optimal_m_noise_generic(n: u64, period: u64, tau: &[f64], noise: &Noise) -> R
             .ok_or_else(|| Error::invalid("period", "no feasible m"));
     }
     // at unit scale: tau' = tau / 2^e and the variances as relative weights (r, q)
-    let tau_exp = exponent(max_of(tau));
+    let tau_exp = exponent(tau_max);
     let (r, q) = relative_noise(noise, tau_exp);
     // tau at unit scale as it is read, one multiplication by 2^-e (`scale_all`'s values),
     // without a scaled copy of the record's length; a copy only beyond that range
@@ -695,8 +697,7 @@ pub fn rates_and_designs_polynomial(
             ));
         }
     }
-    check_positive_slice("tau", tau)?;
-    let et = exponent(max_of(tau));
+    let et = exponent(check_positive_max("tau", tau)?);
     let ft = ldexp(1.0, -et);
     let maxima: Vec<f64> = ws.iter().map(Weights::max).collect();
     let fws: Vec<f64> = maxima.iter().map(|&m| ldexp(1.0, -exponent(m))).collect();
@@ -857,7 +858,7 @@ fn blue_unscaled(tau: &[f64], noise: &Noise) -> Result<(Vec<f64>, f64)> {
     if n == 0 {
         return Err(Error::invalid("n", "must be >= 1"));
     }
-    check_positive_slice("tau", tau)?;
+    let tau_max = check_positive_max("tau", tau)?;
     if noise.sigma_r2 == 0.0 && noise.sigma_q2 == 0.0 {
         return Err(Error::invalid(
             "noise",
@@ -865,7 +866,7 @@ fn blue_unscaled(tau: &[f64], noise: &Noise) -> Result<(Vec<f64>, f64)> {
         ));
     }
     // tau at unit scale and the variances as relative weights: exact for any unit
-    let tau_exp = exponent(max_of(tau));
+    let tau_exp = exponent(tau_max);
     let (r, q) = relative_noise(noise, tau_exp);
     // The pivots u_i = q + excess_i, excess_i = r tau_i + q excess_(i-1) / (q + excess_(i-1)),
     // i.e. u_i = r tau_i + 2 q - q^2 / u_(i-1), as ratios D_i / D_(i-1) of the leading minors
