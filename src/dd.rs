@@ -241,93 +241,71 @@ fn lane_samples(y: &[f64], q: usize, i: usize) -> [f64; LANES] {
 
 simd_dispatch! {
     /// `running_sums`' block totals `(s1, t, u)`, each block from zero.
-    fn block_totals(levels: usize, y: &[f64], q: usize) -> [Dd8; 3] = block_totals_generic
-}
-
-#[inline(always)]
-fn block_totals_generic(levels: usize, y: &[f64], q: usize) -> [Dd8; 3] {
-    #[inline(always)]
-    fn run<const L: usize>(y: &[f64], q: usize) -> [Dd8; 3] {
-        let (mut e1, mut e2, mut e3) = (Dd8::default(), Dd8::default(), Dd8::default());
-        for i in 0..q {
-            if L >= 3 {
-                e3.add(&e2);
+    fn block_totals(levels: usize, y: &[f64], q: usize) -> [Dd8; 3] {
+        #[inline(always)]
+        fn run<const L: usize>(y: &[f64], q: usize) -> [Dd8; 3] {
+            let (mut e1, mut e2, mut e3) = (Dd8::default(), Dd8::default(), Dd8::default());
+            for i in 0..q {
+                if L >= 3 {
+                    e3.add(&e2);
+                }
+                if L >= 2 {
+                    e2.add(&e1);
+                }
+                e1.add_f64(&lane_samples(y, q, i));
             }
-            if L >= 2 {
-                e2.add(&e1);
-            }
-            e1.add_f64(&lane_samples(y, q, i));
+            [e1, e2, e3]
         }
-        [e1, e2, e3]
-    }
-    match levels {
-        1 => run::<1>(y, q),
-        2 => run::<2>(y, q),
-        _ => run::<3>(y, q),
+        match levels {
+            1 => run::<1>(y, q),
+            2 => run::<2>(y, q),
+            _ => run::<3>(y, q),
+        }
     }
 }
 
 simd_dispatch! {
     /// `running_sums`' blocks from their starting states, with the pushes (into slices of
     /// the blocks' positions); the state past the last block.
-    fn block_pushes(
-        levels: usize,
-        y: &[f64],
-        q: usize,
-        starts: &[[Dd; 3]; LANES],
-        s1: &mut [Dd],
-        t: &mut [Dd],
-        u: &mut [Dd],
-    ) -> [Dd; 3] = block_pushes_generic
-}
-
-#[inline(always)]
-fn block_pushes_generic(
-    levels: usize,
-    y: &[f64],
-    q: usize,
-    starts: &[[Dd; 3]; LANES],
-    s1: &mut [Dd],
-    t: &mut [Dd],
-    u: &mut [Dd],
-) -> [Dd; 3] {
-    #[inline(always)]
-    fn run<const L: usize>(
-        y: &[f64],
-        q: usize,
-        starts: &[[Dd; 3]; LANES],
-        s1_out: &mut [Dd],
-        t_out: &mut [Dd],
-        u_out: &mut [Dd],
-    ) -> [Dd; 3] {
-        let level = |j: usize| Dd8::from(starts.map(|s| s[j]));
-        let (mut s1, mut t, mut u) = (level(0), level(1), level(2));
-        for i in 0..q {
-            for k in 0..LANES {
-                if L == 1 {
-                    s1_out[k * q + i] = s1.get(k);
-                } else {
-                    t_out[k * q + i] = t.get(k);
-                    if L >= 3 {
-                        u_out[k * q + i] = u.get(k);
+    fn block_pushes(levels: usize, y: &[f64], q: usize, starts: &[[Dd; 3]; LANES], s1: &mut [Dd], t: &mut [Dd], u: &mut [Dd]) -> [Dd; 3] {
+        #[inline(always)]
+        fn run<const L: usize>(
+            y: &[f64],
+            q: usize,
+            starts: &[[Dd; 3]; LANES],
+            s1_out: &mut [Dd],
+            t_out: &mut [Dd],
+            u_out: &mut [Dd],
+        ) -> [Dd; 3] {
+            let level = |j: usize| Dd8::from(starts.map(|s| s[j]));
+            let (mut s1, mut t, mut u) = (level(0), level(1), level(2));
+            for i in 0..q {
+                for k in 0..LANES {
+                    if L == 1 {
+                        s1_out[k * q + i] = s1.get(k);
+                    } else {
+                        t_out[k * q + i] = t.get(k);
+                        if L >= 3 {
+                            u_out[k * q + i] = u.get(k);
+                        }
                     }
                 }
+                if L >= 3 {
+                    u.add(&t);
+                }
+                if L >= 2 {
+                    t.add(&s1);
+                }
+                s1.add_f64(&lane_samples(y, q, i));
             }
-            if L >= 3 {
-                u.add(&t);
-            }
-            if L >= 2 {
-                t.add(&s1);
-            }
-            s1.add_f64(&lane_samples(y, q, i));
+            let last = LANES - 1;
+            [s1.get(last), t.get(last), u.get(last)]
         }
-        let last = LANES - 1;
-        [s1.get(last), t.get(last), u.get(last)]
-    }
-    match levels {
-        1 => run::<1>(y, q, starts, s1, t, u),
-        2 => run::<2>(y, q, starts, s1, t, u),
-        _ => run::<3>(y, q, starts, s1, t, u),
+        match levels {
+            1 => run::<1>(y, q, starts, s1, t, u),
+            2 => run::<2>(y, q, starts, s1, t, u),
+            _ => run::<3>(y, q, starts, s1, t, u),
+        }
     }
 }
 

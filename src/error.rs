@@ -135,23 +135,20 @@ pub fn check_positive_max(arg: &'static str, values: &[f64]) -> Result<f64> {
 simd_dispatch! {
     /// The largest value when every one is finite and > 0 (positive floats order as their
     /// bits: an integer max, and a count of passing values, which vectorise), else None.
-    fn positive_max(values: &[f64]) -> Option<f64> = positive_max_generic
-}
-
-#[inline(always)]
-fn positive_max_generic(values: &[f64]) -> Option<f64> {
-    let mut top = 0u64;
-    for block in values.chunks(512) {
-        let passing: usize = block
-            .iter()
-            .map(|&v| ((v.abs() < f64::INFINITY) & (v > 0.0)) as usize)
-            .sum();
-        if passing != block.len() {
-            return None;
+    fn positive_max(values: &[f64]) -> Option<f64> {
+        let mut top = 0u64;
+        for block in values.chunks(512) {
+            let passing: usize = block
+                .iter()
+                .map(|&v| ((v.abs() < f64::INFINITY) & (v > 0.0)) as usize)
+                .sum();
+            if passing != block.len() {
+                return None;
+            }
+            top = block.iter().fold(top, |m, v| m.max(v.to_bits()));
         }
-        top = block.iter().fold(top, |m, v| m.max(v.to_bits()));
+        Some(f64::from_bits(top))
     }
-    Some(f64::from_bits(top))
 }
 
 /// Fails unless `value` is finite and >= 0 (a variance).

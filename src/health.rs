@@ -9,15 +9,33 @@ use std::collections::BinaryHeap;
 use crate::error::{Error, Result};
 use crate::scale::{exponent, ldexp};
 
-/// Rows (0-based) whose interval exceeds `longest * 1.5` (a missed mark pass merges two) and
-/// rows whose interval differs from the one a period before by more than `tol` relatively.
-pub fn interval_scan(
-    tau: &[f64],
-    period: usize,
-    longest: f64,
-    tol: f64,
-) -> (Vec<usize>, Vec<usize>) {
-    interval_scan_dispatch(tau, period, longest, tol)
+simd_dispatch! {
+    /// Rows (0-based) whose interval exceeds `longest * 1.5` (a missed mark pass merges two) and
+    /// rows whose interval differs from the one a period before by more than `tol` relatively.
+    /// (on the CPU's vectors)
+    pub fn interval_scan(tau: &[f64], period: usize, longest: f64, tol: f64) -> (Vec<usize>, Vec<usize>) {
+        // divided: 1.5 x a huge interval overflows
+        let missed = |t: f64| t / 1.5 > longest;
+        let broken = |t: f64, prev: f64| (t - prev).abs() > tol * t.max(prev);
+        let mut missing = Vec::new();
+        let mut breaks = Vec::new();
+        let periodic = period > 1;
+        for start in (0..tau.len()).step_by(FLAG_BLOCK) {
+            let end = (start + FLAG_BLOCK).min(tau.len());
+            let misses: usize = tau[start..end].iter().map(|&t| missed(t) as usize).sum();
+            let from = start.max(if periodic { period } else { end });
+            let broke: usize = (from..end)
+                .map(|i| broken(tau[i], tau[i - period]) as usize)
+                .sum();
+            if misses > 0 {
+                missing.extend((start..end).filter(|&i| missed(tau[i])));
+            }
+            if broke > 0 {
+                breaks.extend((from..end).filter(|&i| broken(tau[i], tau[i - period])));
+            }
+        }
+        (missing, breaks)
+    }
 }
 
 /// Rows a block of the health scans takes: a block's flags are counted branch-free (on
@@ -25,67 +43,25 @@ pub fn interval_scan(
 const FLAG_BLOCK: usize = 512;
 
 simd_dispatch! {
-    /// `interval_scan` on the CPU's vectors.
-    fn interval_scan_dispatch(tau: &[f64], period: usize, longest: f64, tol: f64) -> (Vec<usize>, Vec<usize>) = interval_scan_generic
-}
-
-#[inline(always)]
-fn interval_scan_generic(
-    tau: &[f64],
-    period: usize,
-    longest: f64,
-    tol: f64,
-) -> (Vec<usize>, Vec<usize>) {
-    // divided: 1.5 x a huge interval overflows
-    let missed = |t: f64| t / 1.5 > longest;
-    let broken = |t: f64, prev: f64| (t - prev).abs() > tol * t.max(prev);
-    let mut missing = Vec::new();
-    let mut breaks = Vec::new();
-    let periodic = period > 1;
-    for start in (0..tau.len()).step_by(FLAG_BLOCK) {
-        let end = (start + FLAG_BLOCK).min(tau.len());
-        let misses: usize = tau[start..end].iter().map(|&t| missed(t) as usize).sum();
-        let from = start.max(if periodic { period } else { end });
-        let broke: usize = (from..end)
-            .map(|i| broken(tau[i], tau[i - period]) as usize)
-            .sum();
-        if misses > 0 {
-            missing.extend((start..end).filter(|&i| missed(tau[i])));
+    /// Rows (0-based) equal to the row before in both columns, with a non-zero `dtheta`.
+    /// (on the CPU's vectors)
+    pub fn repeated_rows(dtheta: &[f64], tau: &[f64]) -> Vec<usize> {
+        let n = dtheta.len().min(tau.len());
+        let repeated =
+            |i: usize| dtheta[i] == dtheta[i - 1] && tau[i] == tau[i - 1] && dtheta[i] != 0.0;
+        // (bitwise ands: no branch a row in the counts)
+        let flag = |i: usize| {
+            ((dtheta[i] == dtheta[i - 1]) & (tau[i] == tau[i - 1]) & (dtheta[i] != 0.0)) as usize
+        };
+        let mut rows = Vec::new();
+        for start in (1..n).step_by(FLAG_BLOCK) {
+            let end = (start + FLAG_BLOCK).min(n);
+            if (start..end).map(flag).sum::<usize>() > 0 {
+                rows.extend((start..end).filter(|&i| repeated(i)));
+            }
         }
-        if broke > 0 {
-            breaks.extend((from..end).filter(|&i| broken(tau[i], tau[i - period])));
-        }
+        rows
     }
-    (missing, breaks)
-}
-
-/// Rows (0-based) equal to the row before in both columns, with a non-zero `dtheta`.
-pub fn repeated_rows(dtheta: &[f64], tau: &[f64]) -> Vec<usize> {
-    repeated_rows_dispatch(dtheta, tau)
-}
-
-simd_dispatch! {
-    /// `repeated_rows` on the CPU's vectors.
-    fn repeated_rows_dispatch(dtheta: &[f64], tau: &[f64]) -> Vec<usize> = repeated_rows_generic
-}
-
-#[inline(always)]
-fn repeated_rows_generic(dtheta: &[f64], tau: &[f64]) -> Vec<usize> {
-    let n = dtheta.len().min(tau.len());
-    let repeated =
-        |i: usize| dtheta[i] == dtheta[i - 1] && tau[i] == tau[i - 1] && dtheta[i] != 0.0;
-    // (bitwise ands: no branch a row in the counts)
-    let flag = |i: usize| {
-        ((dtheta[i] == dtheta[i - 1]) & (tau[i] == tau[i - 1]) & (dtheta[i] != 0.0)) as usize
-    };
-    let mut rows = Vec::new();
-    for start in (1..n).step_by(FLAG_BLOCK) {
-        let end = (start + FLAG_BLOCK).min(n);
-        if (start..end).map(flag).sum::<usize>() > 0 {
-            rows.extend((start..end).filter(|&i| repeated(i)));
-        }
-    }
-    rows
 }
 
 /// What the spike test needs of a record: the rates at unit scale less their level,
@@ -253,34 +229,142 @@ fn every(values: &[f64], limit: usize) -> std::borrow::Cow<'_, [f64]> {
     }
 }
 
-/// The spike test's scan (see `health._spikes` for the test): the rates `dtheta / tau` at
-/// unit scale; less a moving mean over `window` samples (of the rates clipped at 4 central
-/// spreads from the median) when the record holds 4 windows, else less their mean; each
-/// interval time (classes of `tol` in log) scaled by its rates' central spread when the
-/// intervals differ by more than 25 %; then the `count` farthest from the median. Robust
-/// centres and spreads come from at most `sample` evenly spaced values.
-pub fn spike_scan(
-    dtheta: &[f64],
-    tau: &[f64],
-    window: usize,
-    tol: f64,
-    count: usize,
-    sample: usize,
-) -> Result<SpikeScan> {
-    spike_scan_dispatch(dtheta, tau, window, tol, count, sample)
-}
-
 simd_dispatch! {
-    /// `spike_scan` compiled for the CPU's vectors (no operation reassociated: the same
-    /// values).
-    fn spike_scan_dispatch(
-        dtheta: &[f64],
-        tau: &[f64],
-        window: usize,
-        tol: f64,
-        count: usize,
-        sample: usize,
-    ) -> Result<SpikeScan> = spike_scan_generic
+    /// The spike test's scan (see `health._spikes` for the test): the rates `dtheta / tau` at
+    /// unit scale; less a moving mean over `window` samples (of the rates clipped at 4 central
+    /// spreads from the median) when the record holds 4 windows, else less their mean; each
+    /// interval time (classes of `tol` in log) scaled by its rates' central spread when the
+    /// intervals differ by more than 25 %; then the `count` farthest from the median. Robust
+    /// centres and spreads come from at most `sample` evenly spaced values.
+    /// (compiled for the CPU's vectors, no operation reassociated: the same values)
+    pub fn spike_scan(dtheta: &[f64], tau: &[f64], window: usize, tol: f64, count: usize, sample: usize) -> Result<SpikeScan> {
+        let n = dtheta.len();
+        if tau.len() != n || n == 0 {
+            return Err(Error::invalid("tau", "needs one interval per dtheta"));
+        }
+        // the rates at unit scale, one division a sample, in the one array that becomes x (no
+        // others: at 1e7 samples every array costs its page faults)
+        let mut x: Vec<f64> = dtheta.iter().zip(tau).map(|(d, t)| d / t).collect();
+        // (block-wise, vectorised: a fold of f64::max is one chain of dependent compares)
+        let Some(top) = crate::scale::finite_max_abs(&x) else {
+            return Err(Error::invalid("dtheta", "rates beyond the float range"));
+        };
+        if top > 0.0 {
+            let unit = ldexp(1.0, -exponent(top));
+            x.iter_mut().for_each(|r| *r *= unit);
+        }
+        if n >= 4 * window {
+            let (mid, spread) = centre(&every(&x, sample));
+            // (the bounds once, compares in place of clamp's check of them)
+            let (lo, hi) = if spread > 0.0 {
+                (mid - 4.0 * spread, mid + 4.0 * spread)
+            } else {
+                (f64::NEG_INFINITY, f64::INFINITY)
+            };
+            let clip = |v: f64| {
+                if v < lo {
+                    lo
+                } else if v > hi {
+                    hi
+                } else {
+                    v
+                }
+            };
+            // x_i = rate_i less the mean of the clipped rates over [i - h, i + h], the window
+            // held inside the record at its ends: a running sum over a window sliding by one,
+            // its clipped rates kept in a ring (x is overwritten behind the window)
+            let h = window / 2;
+            let mut ring: Vec<f64> = x[..window].iter().map(|&v| clip(v)).collect();
+            let mut sum: f64 = ring.iter().sum();
+            // `slot` is `start mod window`, by steps (a division a sample cost more than the
+            // rest); a run's sums first, then its divisions, which vectorise (every x the sums
+            // read lies past the run)
+            let (mut start, mut slot) = (0usize, 0usize);
+            let mut sums = [0.0f64; SCAN_RUN];
+            let wf = window as f64;
+            for run in (0..n).step_by(SCAN_RUN) {
+                let end = (run + SCAN_RUN).min(n);
+                for (i, s) in (run..end).zip(sums.iter_mut()) {
+                    let want = i.saturating_sub(h).min(n - window);
+                    while start < want {
+                        let entering = clip(x[start + window]);
+                        sum += entering - ring[slot];
+                        ring[slot] = entering;
+                        start += 1;
+                        slot += 1;
+                        if slot == window {
+                            slot = 0;
+                        }
+                    }
+                    *s = sum;
+                }
+                for (v, s) in x[run..end].iter_mut().zip(&sums) {
+                    *v -= s / wf;
+                }
+            }
+        } else {
+            let mean = x.iter().sum::<f64>() / n as f64;
+            x.iter_mut().for_each(|v| *v -= mean);
+        }
+        let (t_min, t_max) = (crate::lanes::min_of(tau), crate::lanes::max_of(tau));
+        if t_max > 1.25 * t_min {
+            let class: Vec<i64> = tau.iter().map(|t| (t.ln() / tol).round() as i64).collect();
+            let mut kinds: Vec<i64> = class.clone();
+            kinds.sort_unstable();
+            kinds.dedup();
+            for k in kinds {
+                let members: Vec<usize> = (0..n).filter(|&i| class[i] == k).collect();
+                if members.len() < 50 {
+                    continue;
+                }
+                let values: Vec<f64> = members.iter().map(|&i| x[i]).collect();
+                let (_, spread) = centre(&every(&values, sample));
+                if spread > 0.0 {
+                    for &i in &members {
+                        x[i] /= spread;
+                    }
+                }
+            }
+        }
+        let median = median(&every(&x, sample));
+        // the totals in their own pass (in the same order: the same sums), so that the two
+        // running sums stay in registers instead of beside the heap's state in memory
+        let (mut total, mut squares) = (0.0, 0.0);
+        for &v in &x {
+            total += v;
+            squares += v * v;
+        }
+        // the `count` largest |x - median|: a min-heap of the best so far
+        let mut heap: BinaryHeap<Reverse<(u64, usize)>> = BinaryHeap::with_capacity(count + 1);
+        let key = |v: f64| (v - median).abs().to_bits(); // non-negative floats order as their bits
+        for (run, values) in x.chunks(SCAN_RUN).enumerate() {
+            // a full heap takes none of a run whose largest key does not pass its least
+            if heap.len() == count {
+                let top = values.iter().fold(0u64, |m, &v| m.max(key(v)));
+                if heap.peek().is_some_and(|Reverse((k, _))| top <= *k) {
+                    continue;
+                }
+            }
+            for (j, &v) in values.iter().enumerate() {
+                let (key, i) = (key(v), run * SCAN_RUN + j);
+                if heap.len() < count {
+                    heap.push(Reverse((key, i)));
+                } else if heap.peek().is_some_and(|Reverse((k, _))| key > *k) {
+                    heap.pop();
+                    heap.push(Reverse((key, i)));
+                }
+            }
+        }
+        let mut candidates: Vec<(usize, f64)> =
+            heap.into_iter().map(|Reverse((_, i))| (i, x[i])).collect();
+        candidates.sort_by(|a, b| (b.1 - median).abs().total_cmp(&(a.1 - median).abs()));
+        Ok(SpikeScan {
+            candidates,
+            total,
+            squares,
+            median,
+        })
+    }
 }
 
 /// Positions of `spike_scan`'s moving mean whose window sums are made before their
@@ -288,143 +372,6 @@ simd_dispatch! {
 /// search for the farthest values whose largest distance is compared with the kept ones
 /// before any is taken one by one.
 const SCAN_RUN: usize = 256;
-
-#[inline(always)]
-fn spike_scan_generic(
-    dtheta: &[f64],
-    tau: &[f64],
-    window: usize,
-    tol: f64,
-    count: usize,
-    sample: usize,
-) -> Result<SpikeScan> {
-    let n = dtheta.len();
-    if tau.len() != n || n == 0 {
-        return Err(Error::invalid("tau", "needs one interval per dtheta"));
-    }
-    // the rates at unit scale, one division a sample, in the one array that becomes x (no
-    // others: at 1e7 samples every array costs its page faults)
-    let mut x: Vec<f64> = dtheta.iter().zip(tau).map(|(d, t)| d / t).collect();
-    // (block-wise, vectorised: a fold of f64::max is one chain of dependent compares)
-    let Some(top) = crate::scale::finite_max_abs(&x) else {
-        return Err(Error::invalid("dtheta", "rates beyond the float range"));
-    };
-    if top > 0.0 {
-        let unit = ldexp(1.0, -exponent(top));
-        x.iter_mut().for_each(|r| *r *= unit);
-    }
-    if n >= 4 * window {
-        let (mid, spread) = centre(&every(&x, sample));
-        // (the bounds once, compares in place of clamp's check of them)
-        let (lo, hi) = if spread > 0.0 {
-            (mid - 4.0 * spread, mid + 4.0 * spread)
-        } else {
-            (f64::NEG_INFINITY, f64::INFINITY)
-        };
-        let clip = |v: f64| {
-            if v < lo {
-                lo
-            } else if v > hi {
-                hi
-            } else {
-                v
-            }
-        };
-        // x_i = rate_i less the mean of the clipped rates over [i - h, i + h], the window
-        // held inside the record at its ends: a running sum over a window sliding by one,
-        // its clipped rates kept in a ring (x is overwritten behind the window)
-        let h = window / 2;
-        let mut ring: Vec<f64> = x[..window].iter().map(|&v| clip(v)).collect();
-        let mut sum: f64 = ring.iter().sum();
-        // `slot` is `start mod window`, by steps (a division a sample cost more than the
-        // rest); a run's sums first, then its divisions, which vectorise (every x the sums
-        // read lies past the run)
-        let (mut start, mut slot) = (0usize, 0usize);
-        let mut sums = [0.0f64; SCAN_RUN];
-        let wf = window as f64;
-        for run in (0..n).step_by(SCAN_RUN) {
-            let end = (run + SCAN_RUN).min(n);
-            for (i, s) in (run..end).zip(sums.iter_mut()) {
-                let want = i.saturating_sub(h).min(n - window);
-                while start < want {
-                    let entering = clip(x[start + window]);
-                    sum += entering - ring[slot];
-                    ring[slot] = entering;
-                    start += 1;
-                    slot += 1;
-                    if slot == window {
-                        slot = 0;
-                    }
-                }
-                *s = sum;
-            }
-            for (v, s) in x[run..end].iter_mut().zip(&sums) {
-                *v -= s / wf;
-            }
-        }
-    } else {
-        let mean = x.iter().sum::<f64>() / n as f64;
-        x.iter_mut().for_each(|v| *v -= mean);
-    }
-    let (t_min, t_max) = (crate::lanes::min_of(tau), crate::lanes::max_of(tau));
-    if t_max > 1.25 * t_min {
-        let class: Vec<i64> = tau.iter().map(|t| (t.ln() / tol).round() as i64).collect();
-        let mut kinds: Vec<i64> = class.clone();
-        kinds.sort_unstable();
-        kinds.dedup();
-        for k in kinds {
-            let members: Vec<usize> = (0..n).filter(|&i| class[i] == k).collect();
-            if members.len() < 50 {
-                continue;
-            }
-            let values: Vec<f64> = members.iter().map(|&i| x[i]).collect();
-            let (_, spread) = centre(&every(&values, sample));
-            if spread > 0.0 {
-                for &i in &members {
-                    x[i] /= spread;
-                }
-            }
-        }
-    }
-    let median = median(&every(&x, sample));
-    // the totals in their own pass (in the same order: the same sums), so that the two
-    // running sums stay in registers instead of beside the heap's state in memory
-    let (mut total, mut squares) = (0.0, 0.0);
-    for &v in &x {
-        total += v;
-        squares += v * v;
-    }
-    // the `count` largest |x - median|: a min-heap of the best so far
-    let mut heap: BinaryHeap<Reverse<(u64, usize)>> = BinaryHeap::with_capacity(count + 1);
-    let key = |v: f64| (v - median).abs().to_bits(); // non-negative floats order as their bits
-    for (run, values) in x.chunks(SCAN_RUN).enumerate() {
-        // a full heap takes none of a run whose largest key does not pass its least
-        if heap.len() == count {
-            let top = values.iter().fold(0u64, |m, &v| m.max(key(v)));
-            if heap.peek().is_some_and(|Reverse((k, _))| top <= *k) {
-                continue;
-            }
-        }
-        for (j, &v) in values.iter().enumerate() {
-            let (key, i) = (key(v), run * SCAN_RUN + j);
-            if heap.len() < count {
-                heap.push(Reverse((key, i)));
-            } else if heap.peek().is_some_and(|Reverse((k, _))| key > *k) {
-                heap.pop();
-                heap.push(Reverse((key, i)));
-            }
-        }
-    }
-    let mut candidates: Vec<(usize, f64)> =
-        heap.into_iter().map(|Reverse((_, i))| (i, x[i])).collect();
-    candidates.sort_by(|a, b| (b.1 - median).abs().total_cmp(&(a.1 - median).abs()));
-    Ok(SpikeScan {
-        candidates,
-        total,
-        squares,
-        median,
-    })
-}
 
 #[cfg(test)]
 mod tests {

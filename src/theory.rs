@@ -165,97 +165,90 @@ pub fn optimal_m_exact(n: u64, period: u64) -> Result<u64> {
         .ok_or_else(|| Error::invalid("period", "no feasible m"))
 }
 
-/// The `m` that minimises the whole variance `b2 + (sigma_r2 sum w^2 tau + sigma_q2 2 s) /
-/// (sum w tau)^2` among the feasible `m` (ties to the smaller `m`). O(n).
-pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Result<u64> {
-    optimal_m_noise_dispatch(n, period, tau, noise)
-}
-
 simd_dispatch! {
-    /// `optimal_m_noise` on the CPU's vectors.
-    fn optimal_m_noise_dispatch(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Result<u64> = optimal_m_noise_generic
-}
-
-#[inline(always)]
-fn optimal_m_noise_generic(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Result<u64> {
-    if tau.len() as u64 != n {
-        return Err(Error::invalid(
-            "tau",
-            format!("has length {} but n is {n}", tau.len()),
-        ));
-    }
-    let tau_max = check_positive_max("tau", tau)?;
-    check_period(n, period)?;
-    if noise.sigma_r2 == 0.0 && noise.sigma_q2 == 0.0 {
-        // Every MA has the same variance b2: the tie goes to the smallest feasible m.
-        return feasible_m(n, period)?
-            .min()
-            .ok_or_else(|| Error::invalid("period", "no feasible m"));
-    }
-    // at unit scale: tau' = tau / 2^e and the variances as relative weights (r, q)
-    let tau_exp = exponent(tau_max);
-    let (r, q) = relative_noise(noise, tau_exp);
-    // tau at unit scale as it is read, one multiplication by 2^-e (`scale_all`'s values),
-    // without a scaled copy of the record's length; a copy only beyond that range
-    let (tau, unit) = if (-1000..=1000).contains(&tau_exp) {
-        (Cow::Borrowed(tau), ldexp(1.0, -tau_exp))
-    } else {
-        (scaled(tau, tau_exp), 1.0)
-    };
-    // m and n + 1 - m give the same weights (short side s, long side n + 1 - s), so every
-    // short side s is visited once, streaming: the sums over the first s and the last s - 1
-    // samples grow by one term each, and the flat middle is the rest. O(n), no arrays.
-    let len = tau.len();
-    let total: f64 = tau.iter().map(|&t| t * unit).sum();
-    let (mut f0, mut f1, mut f2) = (0.0f64, 0.0f64, 0.0f64); // sum_{i<=s} i^k tau_i
-    let (mut b0, mut b1, mut b2) = (0.0f64, 0.0f64, 0.0f64); // sum_{j<s} j^k tau_{n+1-j}
-    let mut best: Option<(u64, f64)> = None;
-    // m is feasible when period divides n + 1 - m: for m = s that is n + 1 - s, for
-    // m = n + 1 - s it is s, both kept mod period by steps (no integer division a step)
-    let (mut long_rest, mut short_rest) = (n % period, 0u64); // (n + 1 - s), s mod period
-    for s in 1..=len.div_ceil(2) {
-        let x = s as f64;
-        let t = tau[s - 1] * unit;
-        f0 += t;
-        f1 += x * t;
-        f2 += x * x * t;
-        if s >= 2 {
-            let (j, tb) = ((s - 1) as f64, tau[len + 1 - s] * unit);
-            b0 += tb;
-            b1 += j * tb;
-            b2 += j * j * tb;
+    /// The `m` that minimises the whole variance `b2 + (sigma_r2 sum w^2 tau + sigma_q2 2 s) /
+    /// (sum w tau)^2` among the feasible `m` (ties to the smaller `m`). O(n).
+    /// (on the CPU's vectors)
+    pub fn optimal_m_noise(n: u64, period: u64, tau: &[f64], noise: &Noise) -> Result<u64> {
+        if tau.len() as u64 != n {
+            return Err(Error::invalid(
+                "tau",
+                format!("has length {} but n is {n}", tau.len()),
+            ));
         }
-        short_rest = if short_rest + 1 == period {
-            0
+        let tau_max = check_positive_max("tau", tau)?;
+        check_period(n, period)?;
+        if noise.sigma_r2 == 0.0 && noise.sigma_q2 == 0.0 {
+            // Every MA has the same variance b2: the tie goes to the smallest feasible m.
+            return feasible_m(n, period)?
+                .min()
+                .ok_or_else(|| Error::invalid("period", "no feasible m"));
+        }
+        // at unit scale: tau' = tau / 2^e and the variances as relative weights (r, q)
+        let tau_exp = exponent(tau_max);
+        let (r, q) = relative_noise(noise, tau_exp);
+        // tau at unit scale as it is read, one multiplication by 2^-e (`scale_all`'s values),
+        // without a scaled copy of the record's length; a copy only beyond that range
+        let (tau, unit) = if (-1000..=1000).contains(&tau_exp) {
+            (Cow::Borrowed(tau), ldexp(1.0, -tau_exp))
         } else {
-            short_rest + 1
+            (scaled(tau, tau_exp), 1.0)
         };
-        let su = s as u64;
-        let feasible = [(su, long_rest == 0), (n + 1 - su, short_rest == 0)];
-        long_rest = if long_rest == 0 {
-            period - 1
-        } else {
-            long_rest - 1
-        };
-        if !feasible.iter().any(|&(_, f)| f) {
-            continue;
-        }
-        let flat = total - f0 - b0;
-        let w_tau = f1 + x * flat + b1;
-        let w2_tau = f2 + x * x * flat + b2;
-        let var = (r * w2_tau + q * 2.0 * x) / (w_tau * w_tau);
-        if !var.is_finite() {
-            return Err(too_wide_tau());
-        }
-        // the feasible m of this short side: m = s (window n + 1 - s) and m = n + 1 - s
-        for (m, ok) in feasible {
-            if ok && best.is_none_or(|(bm, v)| var < v || (var == v && m < bm)) {
-                best = Some((m, var));
+        // m and n + 1 - m give the same weights (short side s, long side n + 1 - s), so every
+        // short side s is visited once, streaming: the sums over the first s and the last s - 1
+        // samples grow by one term each, and the flat middle is the rest. O(n), no arrays.
+        let len = tau.len();
+        let total: f64 = tau.iter().map(|&t| t * unit).sum();
+        let (mut f0, mut f1, mut f2) = (0.0f64, 0.0f64, 0.0f64); // sum_{i<=s} i^k tau_i
+        let (mut b0, mut b1, mut b2) = (0.0f64, 0.0f64, 0.0f64); // sum_{j<s} j^k tau_{n+1-j}
+        let mut best: Option<(u64, f64)> = None;
+        // m is feasible when period divides n + 1 - m: for m = s that is n + 1 - s, for
+        // m = n + 1 - s it is s, both kept mod period by steps (no integer division a step)
+        let (mut long_rest, mut short_rest) = (n % period, 0u64); // (n + 1 - s), s mod period
+        for s in 1..=len.div_ceil(2) {
+            let x = s as f64;
+            let t = tau[s - 1] * unit;
+            f0 += t;
+            f1 += x * t;
+            f2 += x * x * t;
+            if s >= 2 {
+                let (j, tb) = ((s - 1) as f64, tau[len + 1 - s] * unit);
+                b0 += tb;
+                b1 += j * tb;
+                b2 += j * j * tb;
+            }
+            short_rest = if short_rest + 1 == period {
+                0
+            } else {
+                short_rest + 1
+            };
+            let su = s as u64;
+            let feasible = [(su, long_rest == 0), (n + 1 - su, short_rest == 0)];
+            long_rest = if long_rest == 0 {
+                period - 1
+            } else {
+                long_rest - 1
+            };
+            if !feasible.iter().any(|&(_, f)| f) {
+                continue;
+            }
+            let flat = total - f0 - b0;
+            let w_tau = f1 + x * flat + b1;
+            let w2_tau = f2 + x * x * flat + b2;
+            let var = (r * w2_tau + q * 2.0 * x) / (w_tau * w_tau);
+            if !var.is_finite() {
+                return Err(too_wide_tau());
+            }
+            // the feasible m of this short side: m = s (window n + 1 - s) and m = n + 1 - s
+            for (m, ok) in feasible {
+                if ok && best.is_none_or(|(bm, v)| var < v || (var == v && m < bm)) {
+                    best = Some((m, var));
+                }
             }
         }
+        best.map(|(m, _)| m)
+            .ok_or_else(|| Error::invalid("period", "no feasible m"))
     }
-    best.map(|(m, _)| m)
-        .ok_or_else(|| Error::invalid("period", "no feasible m"))
 }
 
 /// The exact variance of `sum w dtheta / sum w tau` under eq 1 (docs/theory.md, "Estimators"):
@@ -736,55 +729,38 @@ pub fn rates_and_designs(
 simd_dispatch! {
     /// Every chunk of four samples of every estimator `ws` (scales `fws`) into its `lanes`,
     /// by blocks of the record that stay in cache (1024 chunks: 32 KiB of dtheta and tau).
-    fn add_polynomial_chunks(
-        ws: &[Polynomial],
-        fws: &[f64],
-        lanes: &mut [Lanes],
-        tau: &[f64],
-        ft: f64,
-        dtheta: &[f64],
-    ) -> () = add_polynomial_chunks_generic
-}
-
-#[inline(always)]
-fn add_polynomial_chunks_generic(
-    ws: &[Polynomial],
-    fws: &[f64],
-    lanes: &mut [Lanes],
-    tau: &[f64],
-    ft: f64,
-    dtheta: &[f64],
-) {
-    const BLOCK: usize = 1024;
-    let n = tau.len();
-    let chunks = n / 4;
-    for start in (0..chunks).step_by(BLOCK) {
-        let block = start..(start + BLOCK).min(chunks);
-        for ((w, &fw), l) in ws.iter().zip(fws).zip(lanes.iter_mut()) {
-            let (d, b) = (Some(dtheta), block.clone());
-            // (the kind fixed for the block: no match a sample)
-            match *w {
-                Polynomial::Mean { n: len } => l.add_chunks(
-                    &Fixed {
-                        n: len,
-                        of: |_| 1.0,
-                    },
-                    tau,
-                    fw,
-                    ft,
-                    d,
-                    b,
-                    n,
-                ),
-                Polynomial::MovingAverage { n: len, m } => {
-                    let (n1, top) = ((len + 1) as f64, ma_top(len, m));
-                    let of = move |j| ma_weight_of(j, n1, top);
-                    l.add_chunks(&Fixed { n: len, of }, tau, fw, ft, d, b, n)
-                }
-                Polynomial::Parabolic { n: len } => {
-                    let n1 = (len + 1) as f64;
-                    let of = move |j| parabolic_weight_of(j, n1);
-                    l.add_chunks(&Fixed { n: len, of }, tau, fw, ft, d, b, n)
+    fn add_polynomial_chunks(ws: &[Polynomial], fws: &[f64], lanes: &mut [Lanes], tau: &[f64], ft: f64, dtheta: &[f64]) -> () {
+        const BLOCK: usize = 1024;
+        let n = tau.len();
+        let chunks = n / 4;
+        for start in (0..chunks).step_by(BLOCK) {
+            let block = start..(start + BLOCK).min(chunks);
+            for ((w, &fw), l) in ws.iter().zip(fws).zip(lanes.iter_mut()) {
+                let (d, b) = (Some(dtheta), block.clone());
+                // (the kind fixed for the block: no match a sample)
+                match *w {
+                    Polynomial::Mean { n: len } => l.add_chunks(
+                        &Fixed {
+                            n: len,
+                            of: |_| 1.0,
+                        },
+                        tau,
+                        fw,
+                        ft,
+                        d,
+                        b,
+                        n,
+                    ),
+                    Polynomial::MovingAverage { n: len, m } => {
+                        let (n1, top) = ((len + 1) as f64, ma_top(len, m));
+                        let of = move |j| ma_weight_of(j, n1, top);
+                        l.add_chunks(&Fixed { n: len, of }, tau, fw, ft, d, b, n)
+                    }
+                    Polynomial::Parabolic { n: len } => {
+                        let n1 = (len + 1) as f64;
+                        let of = move |j| parabolic_weight_of(j, n1);
+                        l.add_chunks(&Fixed { n: len, of }, tau, fw, ft, d, b, n)
+                    }
                 }
             }
         }
@@ -956,16 +932,9 @@ pub fn blue_rate_and_design(dtheta: &[f64], tau: &[f64], noise: &Noise) -> Resul
 simd_dispatch! {
     /// `rate_and_design_of` the BLUE's scaled weights (a division a weight) on the CPU's
     /// vectors; `tau` checked by `blue_unscaled`.
-    fn scaled_rate_and_design(dtheta: &[f64], tau: &[f64], scaled: &Scaled<'_>) -> Result<(f64, f64, f64)> = scaled_rate_and_design_generic
-}
-
-#[inline(always)]
-fn scaled_rate_and_design_generic(
-    dtheta: &[f64],
-    tau: &[f64],
-    scaled: &Scaled<'_>,
-) -> Result<(f64, f64, f64)> {
-    rate_and_design_of(dtheta, tau, scaled, || Cow::Owned(scaled.to_vec()))
+    fn scaled_rate_and_design(dtheta: &[f64], tau: &[f64], scaled: &Scaled<'_>) -> Result<(f64, f64, f64)> {
+        rate_and_design_of(dtheta, tau, scaled, || Cow::Owned(scaled.to_vec()))
+    }
 }
 
 /// Interval times whose spread (with the noise's ratio) exceeds what floats can resolve.
