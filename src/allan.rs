@@ -3,7 +3,7 @@
 //! of the mean-removed rate times tau0 (with a leading 0), and for each averaging factor m
 //! `sigma^2 = sum (x_{i+2m} - 2 x_{i+m} + x_i)^2 / (2 (m tau0)^2 (N - 2m))`, N = len(x).
 
-use crate::error::{check_finite, check_positive, Cancel, Error, Result};
+use crate::error::{check_positive, Cancel, Error, Result};
 
 /// numpy's pairwise sum (`np.add.reduce` of a contiguous float64 run, the order its rows
 /// and means are summed in): below 8 terms one running sum from -0, to 128 eight running
@@ -53,12 +53,7 @@ pub fn rate_series(dtheta: &[f64], tau: &[f64], period: usize) -> Result<(Vec<f6
             ),
         ));
     }
-    let top = crate::scale::finite_max_abs(dtheta);
-    let Some(top) = top else {
-        return Err(check_finite("dtheta", dtheta)
-            .err()
-            .unwrap_or(Error::invalid("dtheta", "contains NaN or inf")));
-    };
+    let top = crate::error::check_finite_max("dtheta", dtheta)?;
     crate::error::check_positive_slice("tau", tau)?;
     let shift = if top > 0.0 {
         let bits = usize::BITS - (period - 1).leading_zeros(); // ceil(log2 period)
@@ -186,8 +181,7 @@ fn rate_scale_and_sums(rate: &[f64]) -> Result<(i32, Option<RateSums>)> {
         blocks.iter().fold(0.0f64, |m, b| m.max(b.0))
     } else {
         // a NaN or infinity, or sums of finite values beyond f64 (which need a scale)
-        crate::error::check_finite_slice("y", rate)?;
-        crate::scale::finite_max_abs(rate).unwrap_or(f64::MAX)
+        crate::error::check_finite_max("y", rate)?
     };
     let shift = crate::scale::shift_for(max_abs);
     Ok((

@@ -7,7 +7,7 @@
 use rayon::prelude::*;
 
 use crate::dd::{int_pow, running_sums, Dd};
-use crate::error::{check_finite, check_positive_max, Cancel, Error, Result};
+use crate::error::{check_finite_max, check_positive_max, Cancel, Error, Result};
 use crate::estimate::check_m;
 use crate::scale::{ldexp, scaled, shift_for};
 use crate::theory::{blue_weights, design_sums, Noise};
@@ -485,11 +485,7 @@ fn check_inputs(dtheta: &[f64], tau: &[f64], n_values: &[usize]) -> Result<(f64,
             format!("has length {} but dtheta has {}", tau.len(), dtheta.len()),
         ));
     }
-    let Some(d_max) = crate::scale::finite_max_abs(dtheta) else {
-        return Err(check_finite("dtheta", dtheta)
-            .err()
-            .unwrap_or_else(|| Error::invalid("dtheta", "contains NaN or inf")));
-    };
+    let d_max = check_finite_max("dtheta", dtheta)?;
     let t_max = check_positive_max("tau", tau)?;
     if n_values.is_empty() {
         return Err(Error::invalid("n_values", "is empty"));

@@ -54,13 +54,16 @@ pub fn check_finite<'a>(
     }
 }
 
-/// `check_finite` of a slice: one vectorised pass, the bad value located only when there is
-/// one (the iterator's early-exit scan runs at a sample a cycle).
-pub fn check_finite_slice(arg: &'static str, values: &[f64]) -> Result<()> {
-    if all_finite_from(values, f64::NEG_INFINITY, false) {
-        Ok(())
-    } else {
-        check_finite(arg, values)
+/// `check_finite` of a slice and its largest `|value|` (`scale::finite_max_abs`) in one
+/// vectorised pass, the bad value located only when there is one.
+pub fn check_finite_max(arg: &'static str, values: &[f64]) -> Result<f64> {
+    match crate::scale::finite_max_abs(values) {
+        Some(top) => Ok(top),
+        None => {
+            check_finite(arg, values)?;
+            // (not reached: a value failed the pass)
+            Err(Error::invalid(arg, "contains NaN or inf"))
+        }
     }
 }
 
@@ -294,6 +297,23 @@ mod tests {
                         check_positive_slice("tau", &w).unwrap_err().to_string()
                     );
                 }
+            }
+        }
+    }
+
+    /// The fused finite check gives `finite_max_abs` and the error of `check_finite`.
+    #[test]
+    fn finite_max_is_the_check_and_the_largest_magnitude() {
+        let v: Vec<f64> = (0..1500).map(|i| ((i * 7919) % 97) as f64 - 48.5).collect();
+        assert_eq!(check_finite_max("x", &v).unwrap(), 48.5);
+        for at in [0, 511, 512, 1499] {
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let mut w = v.clone();
+                w[at] = bad;
+                assert_eq!(
+                    check_finite_max("x", &w).unwrap_err().to_string(),
+                    check_finite("x", &w).unwrap_err().to_string()
+                );
             }
         }
     }
