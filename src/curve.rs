@@ -268,18 +268,119 @@ fn weighted_from(
     u: impl Fn(usize) -> Dd,
 ) -> f64 {
     match method {
-        CurveMethod::Mean => (s1(o + n) - s1(o)).to_f64(),
-        CurveMethod::MovingAverage(_) => {
-            // sum of the m window sums s1[o+k+P-1] - s1[o+k-1], k = 1..m
-            let p = n + 1 - m;
-            ((t(o + n + 1) - t(o + p)) - (t(o + m) - t(o))).to_f64()
-        }
-        CurveMethod::Parabolic => {
-            // sum_{k=0}^{n} (2k - n) s1[o+k]
-            let nf = n as f64;
-            ((t(o + n + 1) + t(o)) * nf - (u(o + n + 1) - u(o + 1)) * 2.0).to_f64()
-        }
+        CurveMethod::Mean => mean_sum(mean_reads(s1, o, n)),
+        CurveMethod::MovingAverage(_) => ma_sum(ma_reads(t, o, n, m)),
+        CurveMethod::Parabolic => parabolic_sum(parabolic_reads(t, u, o, n), n),
         CurveMethod::Blue(_) => f64::NAN,
+    }
+}
+
+/// The mean's `sum y` over the segment after `o` samples: `s1[o + n] - s1[o]`.
+#[inline(always)]
+fn mean_reads(s1: impl Fn(usize) -> Dd, o: usize, n: usize) -> [Dd; 2] {
+    [s1(o + n), s1(o)]
+}
+
+#[inline(always)]
+fn mean_sum([end, start]: [Dd; 2]) -> f64 {
+    (end - start).to_f64()
+}
+
+/// The moving average's: the sum of the m window sums s1[o+k+P-1] - s1[o+k-1], k = 1..m,
+/// from `t` at `o + n + 1`, `o + P`, `o + m` and `o`.
+#[inline(always)]
+fn ma_reads(t: impl Fn(usize) -> Dd, o: usize, n: usize, m: usize) -> [Dd; 4] {
+    [t(o + n + 1), t(o + n + 1 - m), t(o + m), t(o)]
+}
+
+#[inline(always)]
+fn ma_sum([a, b, c, d]: [Dd; 4]) -> f64 {
+    ((a - b) - (c - d)).to_f64()
+}
+
+/// The parabolic's: sum_{k=0}^{n} (2k - n) s1[o+k], from `t` at `o + n + 1` and `o`, `u`
+/// at `o + n + 1` and `o + 1`.
+#[inline(always)]
+fn parabolic_reads(
+    t: impl Fn(usize) -> Dd,
+    u: impl Fn(usize) -> Dd,
+    o: usize,
+    n: usize,
+) -> [Dd; 4] {
+    [t(o + n + 1), t(o), u(o + n + 1), u(o + 1)]
+}
+
+#[inline(always)]
+fn parabolic_sum([t_end, t_start, u_end, u_start]: [Dd; 4], n: usize) -> f64 {
+    ((t_end + t_start) * n as f64 - (u_end - u_start) * 2.0).to_f64()
+}
+
+/// Segments taken side by side in `take_segments`.
+const TAKE_LANES: usize = 4;
+
+/// `TAKE_LANES` segments at a time: each lane's `K` running sums read (`load`, its checked
+/// reads) into arrays first, then `formula` lane by lane over them, a loop without
+/// branches that the compiler keeps in vector registers.
+#[inline(always)]
+fn take_lanes<const K: usize>(
+    o: usize,
+    n: usize,
+    count: usize,
+    out: &mut Vec<f64>,
+    load: impl Fn(usize) -> [Dd; K],
+    formula: impl Fn([Dd; K]) -> f64,
+) {
+    let whole = count / TAKE_LANES;
+    for g in 0..whole {
+        let at = o + g * TAKE_LANES * n;
+        let (mut hi, mut lo) = ([[0.0; TAKE_LANES]; K], [[0.0; TAKE_LANES]; K]);
+        for l in 0..TAKE_LANES {
+            let sums = load(at + l * n);
+            for k in 0..K {
+                (hi[k][l], lo[k][l]) = (sums[k].hi, sums[k].lo);
+            }
+        }
+        let mut v = [0.0; TAKE_LANES];
+        for (l, x) in v.iter_mut().enumerate() {
+            let mut sums = [Dd::default(); K];
+            for (k, s) in sums.iter_mut().enumerate() {
+                *s = Dd {
+                    hi: hi[k][l],
+                    lo: lo[k][l],
+                };
+            }
+            *x = formula(sums);
+        }
+        out.extend_from_slice(&v);
+    }
+    for k in whole * TAKE_LANES..count {
+        out.push(formula(load(o + k * n)));
+    }
+}
+
+simd_dispatch! {
+    /// `weighted_from` of the `count` segments `n` apart from offset `o` of the held running
+    /// sums, pushed onto `out`, `TAKE_LANES` side by side (`take_lanes`: the same numbers), so
+    /// that the double-double differences of neighbouring segments share the vector
+    /// registers instead of one latency chain each.
+    #[allow(clippy::too_many_arguments)] // the three levels of sums
+    fn take_segments(method: &CurveMethod, o: usize, n: usize, m: usize, count: usize, s1: &[Dd], t: &[Dd], u: &[Dd], out: &mut Vec<f64>) -> () {
+        let (s1, t, u) = (|p: usize| s1[p], |p: usize| t[p], |p: usize| u[p]);
+        match method {
+            CurveMethod::Mean => take_lanes(o, n, count, out, |a| mean_reads(s1, a, n), mean_sum),
+            CurveMethod::MovingAverage(_) => {
+                take_lanes(o, n, count, out, |a| ma_reads(t, a, n, m), ma_sum)
+            }
+            CurveMethod::Parabolic => take_lanes(
+                o,
+                n,
+                count,
+                out,
+                |a| parabolic_reads(t, u, a, n),
+                |x| parabolic_sum(x, n),
+            ),
+            CurveMethod::Blue(_) => out.extend(std::iter::repeat_n(f64::NAN, count)),
+        }
     }
 }
 
@@ -421,21 +522,25 @@ fn numerators_part(
         g = stop;
         for (idx, est) in out.iter_mut().enumerate() {
             let (n, m, last, (seg0, seg1)) = (n_values[idx], ms[idx], lasts[idx], ranges[idx]);
-            loop {
-                let seg = seg0 + est.len();
-                if seg >= seg1 || seg * n + last >= stop {
-                    break;
-                }
-                let o = seg * n - base;
-                est.push(weighted_from(
+            // the segments whose last read is summed: seg n + last < stop
+            let seg = seg0 + est.len();
+            let ready = if stop > last {
+                ((stop - 1 - last) / n + 1).min(seg1)
+            } else {
+                0
+            };
+            if ready > seg {
+                take_segments(
                     method,
-                    o,
+                    seg * n - base,
                     n,
                     m,
-                    |p| s1b[p],
-                    |p| tb[p],
-                    |p| ub[p],
-                ));
+                    ready - seg,
+                    &s1b,
+                    &tb,
+                    &ub,
+                    est,
+                );
             }
         }
     }
@@ -818,6 +923,37 @@ mod tests {
             .sum::<f64>()
             / k as f64;
         (sample_variance(&e), a, k as f64)
+    }
+
+    #[test]
+    fn segments_side_by_side_equal_the_segments_in_turn() {
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            Dd::from(1e6 + (state >> 11) as f64 / (1u64 << 53) as f64) + Dd::from(1e-12)
+        };
+        let sums: [Vec<Dd>; 3] = std::array::from_fn(|_| (0..400).map(|_| next()).collect());
+        let [s1, t, u] = &sums;
+        for method in [
+            CurveMethod::Mean,
+            CurveMethod::MovingAverage(vec![3]),
+            CurveMethod::Parabolic,
+        ] {
+            for (n, m, o) in [(7, 3, 0), (10, 1, 5), (10, 10, 2), (13, 6, 1)] {
+                for count in 0..=9 {
+                    let mut got = vec![-1.0];
+                    take_segments(&method, o, n, m, count, s1, t, u, &mut got);
+                    let want: Vec<f64> = std::iter::once(-1.0)
+                        .chain((0..count).map(|k| {
+                            weighted_from(&method, o + k * n, n, m, |p| s1[p], |p| t[p], |p| u[p])
+                        }))
+                        .collect();
+                    assert_eq!(got, want, "{method:?} n {n} m {m} count {count}");
+                }
+            }
+        }
     }
 
     #[test]
