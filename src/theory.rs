@@ -818,7 +818,7 @@ fn rate_from_pass<'a>(
 /// leading minors (below); at `sigma_r2 = 0` (parabolic weights) and `sigma_q2 = 0` (mean
 /// weights) it gives them to the last bit at 10^6 samples (`tests/test_theory.py`).
 pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
-    let (mut w, mean) = blue_unscaled(tau, noise)?;
+    let (mut w, mean, _) = blue_unscaled(tau, noise)?;
     for v in w.iter_mut() {
         *v /= mean;
     }
@@ -828,8 +828,11 @@ pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
     Ok(w)
 }
 
-/// `blue_weights` before they are scaled to mean 1: the weights and their mean.
-fn blue_unscaled(tau: &[f64], noise: &Noise) -> Result<(Vec<f64>, f64)> {
+/// `blue_weights` before they are scaled to mean 1: the weights, their mean and, when all
+/// are finite, their largest magnitude and least value.
+type Unscaled = (Vec<f64>, f64, Option<(f64, f64)>);
+
+fn blue_unscaled(tau: &[f64], noise: &Noise) -> Result<Unscaled> {
     let n = tau.len();
     if n == 0 {
         return Err(Error::invalid("n", "must be >= 1"));
@@ -869,11 +872,18 @@ fn blue_unscaled(tau: &[f64], noise: &Noise) -> Result<(Vec<f64>, f64)> {
         }
     }
     let mut w = y;
+    // the weights' extremes as they are made (beside the chain, not passes of their own)
+    let last = w[n - 1];
+    let (mut top, mut least, mut finite) = (last.abs(), last, last.is_finite());
     for i in (0..n - 1).rev() {
-        w[i] += q * inv_pivot[i] * w[i + 1];
+        let v = w[i] + q * inv_pivot[i] * w[i + 1];
+        w[i] = v;
+        top = top.max(v.abs());
+        least = least.min(v);
+        finite &= v.is_finite();
     }
     let mean = crate::estimate::lane_sum(&w) / n as f64;
-    Ok((w, mean))
+    Ok((w, mean, finite.then_some((top, least))))
 }
 
 /// Weights divided by their mean as they are read (each `w_i / mean` the value
@@ -915,14 +925,16 @@ impl Scaled<'_> {
 /// passes of its own.
 pub fn blue_rate_and_design(dtheta: &[f64], tau: &[f64], noise: &Noise) -> Result<(f64, f64, f64)> {
     check_lengths(dtheta, tau)?;
-    let (w, mean) = blue_unscaled(tau, noise)?;
+    let (w, mean, extremes) = blue_unscaled(tau, noise)?;
     // the scaled weights are all finite exactly when the largest is (they are > 0 when finite)
-    let max = match crate::scale::finite_max_abs(&w) {
-        Some(top) if mean.is_finite() && mean > 0.0 && (top / mean).is_finite() => top / mean,
+    let (max, least) = match extremes {
+        Some((top, least)) if mean.is_finite() && mean > 0.0 && (top / mean).is_finite() => {
+            (top / mean, least)
+        }
         _ => return Err(too_wide_tau()),
     };
     let scaled = Scaled { w: &w, mean, max };
-    if crate::lanes::min_of(&w) < 0.0 {
+    if least < 0.0 {
         // (not the BLUE of a valid noise: its weights are positive) the checked path
         return rate_and_design(dtheta, tau, &scaled.to_vec());
     }
