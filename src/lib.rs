@@ -57,6 +57,7 @@ macro_rules! simd_dispatch {
 }
 
 pub mod allan;
+pub mod blue_solve;
 pub mod bootstrap;
 pub mod csvread;
 pub mod curve;

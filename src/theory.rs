@@ -847,43 +847,11 @@ fn blue_unscaled(tau: &[f64], noise: &Noise) -> Result<Unscaled> {
     // tau at unit scale and the variances as relative weights: exact for any unit
     let tau_exp = exponent(tau_max);
     let (r, q) = relative_noise(noise, tau_exp);
-    // The pivots u_i = q + excess_i, excess_i = r tau_i + q excess_(i-1) / (q + excess_(i-1)),
-    // i.e. u_i = r tau_i + 2 q - q^2 / u_(i-1), as ratios D_i / D_(i-1) of the leading minors
-    // D_i = (r tau_i + 2 q) D_(i-1) - q^2 D_(i-2): no division in the recursion's latency
-    // chain (the pivots' own had two a sample); the minors rescaled by a power of two every
-    // 8 samples (pivots of 1e-30 stay inside the float range). y_i = (tau_i + q y_(i-1)) / u_i, then back, w_i = y_i + q w_(i+1) / u_i.
-    let (mut inv_pivot, mut y) = (vec![0.0; n], vec![0.0; n]);
-    let (mut minor, mut minor_prev, mut prev) = (1.0f64, 0.0f64, 0.0f64);
-    let q2 = q * q;
-    // tau taken at unit scale as it is read (no scaled copy: one array fewer to fault in)
-    for (i, ((&t, yi), inv_i)) in tau.iter().zip(&mut y).zip(&mut inv_pivot).enumerate() {
-        let t = ldexp(t, -tau_exp);
-        let next = (r * t + 2.0 * q) * minor - q2 * minor_prev;
-        let inv = minor / next;
-        prev = (t + q * prev) * inv;
-        *yi = prev;
-        *inv_i = inv;
-        minor_prev = minor;
-        minor = next;
-        if i % 8 == 7 {
-            let e = exponent(minor);
-            minor = ldexp(minor, -e);
-            minor_prev = ldexp(minor_prev, -e);
-        }
-    }
-    let mut w = y;
-    // the weights' extremes as they are made (beside the chain, not passes of their own)
-    let last = w[n - 1];
-    let (mut top, mut least, mut finite) = (last.abs(), last, last.is_finite());
-    for i in (0..n - 1).rev() {
-        let v = w[i] + q * inv_pivot[i] * w[i + 1];
-        w[i] = v;
-        top = top.max(v.abs());
-        least = least.min(v);
-        finite &= v.is_finite();
-    }
+    // the elimination and back substitution (in blocks side by side on long records: the
+    // same values)
+    let (w, extremes, _) = crate::blue_solve::solve(tau, tau_exp, r, q, true);
     let mean = crate::estimate::lane_sum(&w) / n as f64;
-    Ok((w, mean, finite.then_some((top, least))))
+    Ok((w, mean, extremes))
 }
 
 /// Weights divided by their mean as they are read (each `w_i / mean` the value
