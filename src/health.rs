@@ -244,9 +244,16 @@ simd_dispatch! {
         }
         // the rates at unit scale, one division a sample, in the one array that becomes x (no
         // others: at 1e7 samples every array costs its page faults)
-        let mut x: Vec<f64> = dtheta.iter().zip(tau).map(|(d, t)| d / t).collect();
-        // (block-wise, vectorised: a fold of f64::max is one chain of dependent compares)
-        let Some(top) = crate::scale::finite_max_abs(&x) else {
+        // (by blocks, each block's largest magnitude taken while it is in cache: no pass of
+        // its own over the record)
+        let mut x: Vec<f64> = Vec::with_capacity(n);
+        let mut top = Some(0.0f64);
+        for (d, t) in dtheta.chunks(SCAN_RUN).zip(tau.chunks(SCAN_RUN)) {
+            let at = x.len();
+            x.extend(d.iter().zip(t).map(|(d, t)| d / t));
+            top = top.zip(crate::scale::finite_max_abs(&x[at..])).map(|(a, b)| a.max(b));
+        }
+        let Some(top) = top else {
             return Err(Error::invalid("dtheta", "rates beyond the float range"));
         };
         if top > 0.0 {
@@ -306,7 +313,7 @@ simd_dispatch! {
             let mean = x.iter().sum::<f64>() / n as f64;
             x.iter_mut().for_each(|v| *v -= mean);
         }
-        let (t_min, t_max) = (crate::lanes::min_of(tau), crate::lanes::max_of(tau));
+        let (t_min, t_max) = crate::lanes::min_max_of(tau);
         if t_max > 1.25 * t_min {
             let class: Vec<i64> = tau.iter().map(|t| (t.ln() / tol).round() as i64).collect();
             let mut kinds: Vec<i64> = class.clone();

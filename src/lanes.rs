@@ -50,16 +50,42 @@ pub(crate) fn min_of(values: &[f64]) -> f64 {
     low.iter().fold(rest, |m, &v| m.min(v))
 }
 
+/// `(min_of, max_of)` in one pass.
+pub(crate) fn min_max_of(values: &[f64]) -> (f64, f64) {
+    let (mut low, mut top) = ([f64::INFINITY; 4], [0.0f64; 4]);
+    let chunks = values.chunks_exact(4);
+    let rest = chunks
+        .remainder()
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(l, t), &v| (l.min(v), t.max(v)));
+    for c in chunks {
+        for k in 0..4 {
+            low[k] = low[k].min(c[k]);
+            top[k] = top[k].max(c[k]);
+        }
+    }
+    (
+        low.iter().fold(rest.0, |m, &v| m.min(v)),
+        top.iter().fold(rest.1, |m, &v| m.max(v)),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
-    fn max_of_and_min_of_equal_the_folds() {
+    fn max_of_min_of_and_min_max_of_equal_the_folds() {
         for len in 0..23usize {
             let v: Vec<f64> = (0..len).map(|i| ((i * 7919) % 31) as f64 * 0.25).collect();
             let want = v.iter().fold(0.0, |m: f64, &x| m.max(x));
             assert_eq!(super::max_of(&v).to_bits(), want.to_bits(), "{len}");
             let low = v.iter().fold(f64::INFINITY, |m: f64, &x| m.min(x));
             assert_eq!(super::min_of(&v).to_bits(), low.to_bits(), "{len}");
+            let (l, t) = super::min_max_of(&v);
+            assert_eq!(
+                (l.to_bits(), t.to_bits()),
+                (low.to_bits(), want.to_bits()),
+                "{len}"
+            );
         }
     }
 }
