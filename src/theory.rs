@@ -403,6 +403,8 @@ impl Lanes {
         } = self;
         // the steps' chunks: of w[1..] against w[..n - 1], one fewer when 4 divides n
         let step_chunks = n.saturating_sub(1) / 4;
+        // (steps of 0 leave the sums as they are: a plateau's chunks skip them)
+        let flat = w.flat_chunks();
         for c in chunks {
             let base = 4 * c;
             let (w4, t4) = (w.four(base), &tau[base..base + 4]);
@@ -418,7 +420,7 @@ impl Lanes {
                     wt[k] += w4[k] * t4[k];
                 }
             }
-            if c < step_chunks {
+            if c < step_chunks && !flat.contains(&c) {
                 let h4 = w.four(base + 1);
                 for k in 0..4 {
                     let s = (h4[k] - w4[k]) * fw;
@@ -481,6 +483,12 @@ pub(crate) trait Weights {
     fn at(&self, i: usize) -> f64;
     /// `w[i..i + 4]`.
     fn four(&self, i: usize) -> [f64; 4];
+    /// Chunks `c` whose four steps `w[4c + k + 1] - w[4c + k]` are all 0 (a plateau), which
+    /// add nothing to the steps' sums (none by default).
+    #[inline(always)]
+    fn flat_chunks(&self) -> std::ops::Range<usize> {
+        0..0
+    }
     /// The largest weight.
     fn max(&self) -> f64;
 }
@@ -575,6 +583,18 @@ fn parabolic_weight_of(j: f64, n1: f64) -> f64 {
 struct Fixed<F: Fn(f64) -> f64> {
     n: usize,
     of: F,
+    /// `Weights::flat_chunks`.
+    flat: std::ops::Range<usize>,
+}
+
+/// The chunks on the plateau `top <= j <= n + 1 - top` (1-based) of `min(j, n + 1 - j, top)`:
+/// chunk `c`'s steps pair samples `4c + 1 ..= 4c + 5`.
+fn plateau_chunks(n: usize, top: usize) -> std::ops::Range<usize> {
+    let first = (top + 2) / 4;
+    match (n + 1).checked_sub(top + 5) {
+        Some(room) => first..(room / 4 + 1).max(first),
+        None => 0..0,
+    }
 }
 
 impl<F: Fn(f64) -> f64> Weights for Fixed<F> {
@@ -597,6 +617,10 @@ impl<F: Fn(f64) -> f64> Weights for Fixed<F> {
     }
     fn max(&self) -> f64 {
         self.at((self.n - 1) / 2).max(self.at(self.n / 2))
+    }
+    #[inline(always)]
+    fn flat_chunks(&self) -> std::ops::Range<usize> {
+        self.flat.clone()
     }
 }
 
@@ -743,6 +767,7 @@ simd_dispatch! {
                         &Fixed {
                             n: len,
                             of: |_| 1.0,
+                            flat: plateau_chunks(len, 1),
                         },
                         tau,
                         fw,
@@ -754,12 +779,13 @@ simd_dispatch! {
                     Polynomial::MovingAverage { n: len, m } => {
                         let (n1, top) = ((len + 1) as f64, ma_top(len, m));
                         let of = move |j| ma_weight_of(j, n1, top);
-                        l.add_chunks(&Fixed { n: len, of }, tau, fw, ft, d, b, n)
+                        let flat = plateau_chunks(len, top as usize);
+                        l.add_chunks(&Fixed { n: len, of, flat }, tau, fw, ft, d, b, n)
                     }
                     Polynomial::Parabolic { n: len } => {
                         let n1 = (len + 1) as f64;
                         let of = move |j| parabolic_weight_of(j, n1);
-                        l.add_chunks(&Fixed { n: len, of }, tau, fw, ft, d, b, n)
+                        l.add_chunks(&Fixed { n: len, of, flat: 0..0 }, tau, fw, ft, d, b, n)
                     }
                 }
             }
@@ -930,6 +956,32 @@ fn too_wide_tau() -> Error {
 mod tests {
     use super::*;
     use crate::estimate::{mean_weights, moving_average_weights, parabolic_weights};
+
+    /// The one pass of the polynomial estimates (the plateaus' chunks skipping their steps of
+    /// 0) gives the sums of each one's weight vector.
+    #[test]
+    fn polynomial_pass_equals_the_weight_vectors() {
+        for n in (1..=70usize).chain([257, 1003]) {
+            let tau: Vec<f64> = (0..n)
+                .map(|i| [2.9, 2.4, 2.9, 2.4][i % 4] / 3600.0)
+                .collect();
+            let d: Vec<f64> = tau
+                .iter()
+                .enumerate()
+                .map(|(i, t)| 7.1 * t + 1e-6 * ((i * 7919 % 13) as f64 - 6.0))
+                .collect();
+            let mut ws = vec![Polynomial::Mean { n }, Polynomial::Parabolic { n }];
+            ws.extend(
+                (1..=n)
+                    .step_by(n / 20 + 1)
+                    .map(|m| Polynomial::MovingAverage { n, m }),
+            );
+            let got = rates_and_designs_polynomial(&d, &tau, &ws).unwrap();
+            for (w, g) in ws.iter().zip(got) {
+                assert_eq!(g, rate_and_design(&d, &tau, &w.to_vec()).unwrap(), "{w:?}");
+            }
+        }
+    }
 
     /// The BLUE's sums with the weights scaled as they are read are those of its vector.
     #[test]
