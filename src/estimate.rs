@@ -182,6 +182,43 @@ pub fn lane_sum(a: &[f64]) -> f64 {
     combine(acc, chunks.remainder().iter().sum())
 }
 
+/// `(lane_sum(a), the least value)` in one pass (the sum's order is `lane_sum`'s).
+pub fn lane_sum_min(a: &[f64]) -> (f64, f64) {
+    let (mut acc, mut low) = ([0.0f64; LANES], [f64::INFINITY; LANES]);
+    let mut chunks = a.chunks_exact(LANES);
+    for c in &mut chunks {
+        for k in 0..LANES {
+            acc[k] += c[k];
+            low[k] = low[k].min(c[k]);
+        }
+    }
+    let rest = chunks.remainder();
+    let least = rest
+        .iter()
+        .fold(low.iter().fold(f64::INFINITY, |m, &v| m.min(v)), |m, &v| {
+            m.min(v)
+        });
+    (combine(acc, rest.iter().sum()), least)
+}
+
+/// `a` times `f` (a power of two), and the `lane_sum` of the products, in one pass.
+pub fn scaled_lane_sum(a: &[f64], f: f64) -> (Vec<f64>, f64) {
+    let mut out = Vec::with_capacity(a.len());
+    let mut acc = [0.0f64; LANES];
+    let mut chunks = a.chunks_exact(LANES);
+    for c in &mut chunks {
+        let mut v = [0.0; LANES];
+        for k in 0..LANES {
+            v[k] = c[k] * f;
+            acc[k] += v[k];
+        }
+        out.extend_from_slice(&v);
+    }
+    out.extend(chunks.remainder().iter().map(|&x| x * f));
+    let tail = out[a.len() - chunks.remainder().len()..].iter().sum();
+    (out, combine(acc, tail))
+}
+
 /// Rows per group of the batched kernel.
 const GROUP: usize = 8;
 /// How far ahead (in f64) the kernel prefetches each long row (measured best for rows of
@@ -476,6 +513,23 @@ fn tau_exponent(tau: Tau, r: usize) -> i32 {
 
 #[cfg(test)]
 mod tests {
+    /// The fused passes give `lane_sum`, `min_of` and `scale_all`'s values bit for bit.
+    #[test]
+    fn fused_sums_equal_the_passes() {
+        for len in 0..23usize {
+            let v: Vec<f64> = (0..len)
+                .map(|i| ((i * 7919) % 31) as f64 * 0.3 - 4.0)
+                .collect();
+            let (sum, least) = lane_sum_min(&v);
+            assert_eq!(sum.to_bits(), lane_sum(&v).to_bits(), "{len}");
+            assert_eq!(least.to_bits(), crate::lanes::min_of(&v).to_bits(), "{len}");
+            let (scaled, total) = scaled_lane_sum(&v, 0.125);
+            let want = crate::scale::scale_all(&v, -3);
+            assert_eq!(scaled, want, "{len}");
+            assert_eq!(total.to_bits(), lane_sum(&want).to_bits(), "{len}");
+        }
+    }
+
     use super::*;
     use ndarray::{array, Array2};
 

@@ -617,10 +617,20 @@ pub fn record_noise(
     // less the mean rate of the segments (the restricted likelihood does not change: `P tau
     // = 0`), so that `Q = d' P d` is not the small difference of two large sums (in a
     // record whose rate dwarfs its noise, their rounding made the profile jitter)
-    let mut d = scale_all(dtheta, -sa);
-    let (sum_d, sum_t) = segments.iter().fold((0.0, 0.0), |(sd, st), &(a, b)| {
-        (sd + lane_sum(&d[a..b]), st + lane_sum(&t[a..b]))
-    });
+    // (a whole record: its scaling and its sums in the passes that read it, tau's least
+    // value beside its sum; the same values as in passes of their own)
+    let whole_record = segments == [(0, dtheta.len())];
+    let (mut d, sum_d, sum_t, t_least) = if whole_record && (-1000..=1000).contains(&-sa) {
+        let (d, sum_d) = crate::estimate::scaled_lane_sum(dtheta, ldexp(1.0, -sa));
+        let (sum_t, least) = crate::estimate::lane_sum_min(&t);
+        (d, sum_d, sum_t, Some(least))
+    } else {
+        let d = scale_all(dtheta, -sa);
+        let (sum_d, sum_t) = segments.iter().fold((0.0, 0.0), |(sd, st), &(a, b)| {
+            (sd + lane_sum(&d[a..b]), st + lane_sum(&t[a..b]))
+        });
+        (d, sum_d, sum_t, None)
+    };
     let level = sum_d / sum_t;
     d.iter_mut()
         .zip(t.iter())
@@ -634,11 +644,12 @@ pub fn record_noise(
         .collect();
     let tbar = sum_t / n as f64;
     // (dividing by tbar > 0 keeps the order: the least ratio is the least value's)
-    let a_min = blocks
-        .iter()
-        .map(|b| crate::lanes::min_of(b.t))
-        .fold(f64::INFINITY, f64::min)
-        / tbar;
+    let a_min = t_least.unwrap_or_else(|| {
+        blocks
+            .iter()
+            .map(|b| crate::lanes::min_of(b.t))
+            .fold(f64::INFINITY, f64::min)
+    }) / tbar;
     // rho below 0 down to diagonal dominance, (1 + |rho|) a_min > 2 |rho|
     let lambda_max = (0.999 * a_min / (2.0 - a_min.min(1.999))).ln_1p();
     let fit = fit_subset(&blocks);
