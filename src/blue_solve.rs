@@ -191,7 +191,9 @@ type States = ([f64; LANES], [f64; LANES]);
 
 /// The forward elimination in the pivots' form of `LANES` lanes side by side, lane `k`
 /// over `tau[starts[k] + j]` for j in 0..count (by `unit`), from `state`; with `out`, each
-/// sample's `y` and inverse pivot written at its position.
+/// sample's `y` and inverse pivot written at its position. `vector`: in AVX registers
+/// where the CPU has them (the same values), else lane by lane in turn.
+#[allow(clippy::too_many_arguments)] // the lanes' places, their states and outputs
 fn forward_lanes(
     tau: &[f64],
     starts: [usize; LANES],
@@ -199,26 +201,14 @@ fn forward_lanes(
     unit: f64,
     coef: (f64, f64, f64),
     state: &mut States,
-    out: Option<(&mut [f64], &mut [f64])>,
+    mut out: Option<(&mut [f64], &mut [f64])>,
+    vector: bool,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2, checked just above.
+    if avx::wanted(vector) {
+        // SAFETY: `wanted` checked that the CPU supports AVX2.
         return unsafe { avx::forward(tau, starts, count, unit, coef, state, out) };
     }
-    forward_generic(tau, starts, count, unit, coef, state, out);
-}
-
-/// `forward_lanes` in turn, lane by lane.
-fn forward_generic(
-    tau: &[f64],
-    starts: [usize; LANES],
-    count: usize,
-    unit: f64,
-    coef: (f64, f64, f64),
-    state: &mut States,
-    mut out: Option<(&mut [f64], &mut [f64])>,
-) {
     for j in 0..count {
         for k in 0..LANES {
             let mut s = (state.0[k], state.1[k]);
@@ -233,7 +223,8 @@ fn forward_generic(
 
 /// The back substitution of `LANES` lanes side by side, lane `k` down from `tops[k] - 1`
 /// for `count` samples from the weight `above[k]` just past it, `w` over `y`; each lane's
-/// extremes into `ext`.
+/// extremes into `ext`. `vector` as for `forward_lanes`.
+#[allow(clippy::too_many_arguments)] // the lanes' places, their states and outputs
 fn back_lanes(
     y: &mut [f64],
     inv: &[f64],
@@ -242,31 +233,19 @@ fn back_lanes(
     q: f64,
     above: &mut [f64; LANES],
     ext: &mut [Extremes; LANES],
+    vector: bool,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2, checked just above.
+    if avx::wanted(vector) {
+        // SAFETY: `wanted` checked that the CPU supports AVX2.
         return unsafe { avx::back(y, inv, tops, count, q, above, ext) };
     }
-    back_generic(y, inv, tops, count, q, above, ext);
-}
-
-/// `back_lanes` in turn, lane by lane.
-fn back_generic(
-    y: &mut [f64],
-    inv: &[f64],
-    tops: [usize; LANES],
-    count: usize,
-    q: f64,
-    above: &mut [f64; LANES],
-    ext: &mut [Extremes; LANES],
-) {
     for j in 0..count {
-        for k in 0..LANES {
-            let i = tops[k] - 1 - j;
-            above[k] = back_step(y[i], inv[i], q, above[k]);
-            ext[k].add(above[k]);
-            y[i] = above[k];
+        for ((w, e), &top) in above.iter_mut().zip(ext.iter_mut()).zip(&tops) {
+            let i = top - 1 - j;
+            *w = back_step(y[i], inv[i], q, *w);
+            e.add(*w);
+            y[i] = *w;
         }
     }
 }
@@ -282,6 +261,11 @@ mod avx {
     /// Registers of four lanes (the arrays below are written for two).
     const REGS: usize = 2;
     const _: () = assert!(LANES == 4 * REGS);
+
+    /// Whether to take these kernels: asked for, and the CPU has AVX2.
+    pub(super) fn wanted(vector: bool) -> bool {
+        vector && std::arch::is_x86_feature_detected!("avx2")
+    }
 
     #[target_feature(enable = "avx2")]
     fn load(v: &[f64; LANES], h: usize) -> __m256d {
@@ -412,7 +396,7 @@ fn in_lanes(
     let blocks: [usize; LANES] = std::array::from_fn(|k| k * size);
     let mut state: States = ([0.0; LANES], [0.0; LANES]);
     let warm_starts = blocks.map(|b| b.max(size) - WARM);
-    forward_lanes(tau, warm_starts, WARM, unit, coef, &mut state, None);
+    forward_lanes(tau, warm_starts, WARM, unit, coef, &mut state, None, true);
     let warmed = state;
     (state.0[0], state.1[0]) = (0.0, 0.0);
     forward_lanes(
@@ -423,6 +407,7 @@ fn in_lanes(
         coef,
         &mut state,
         Some((&mut *y, &mut *inv)),
+        true,
     );
     if (1..LANES).any(|k| !same((warmed.0[k], warmed.1[k]), (state.0[k - 1], state.1[k - 1]))) {
         return None;
@@ -445,15 +430,8 @@ fn in_lanes(
     }
     let warmed_back = above;
     let mut ext = [Extremes::NONE; LANES];
-    back_lanes(
-        y,
-        inv,
-        blocks.map(|b| b + size),
-        size,
-        q,
-        &mut above,
-        &mut ext,
-    );
+    let tops = blocks.map(|b| b + size);
+    back_lanes(y, inv, tops, size, q, &mut above, &mut ext, true);
     // (lane k's weight at its block's start is what lane k - 1's warm-up had to meet)
     if (0..LANES - 1).any(|k| warmed_back[k].to_bits() != above[k + 1].to_bits()) {
         return None;
@@ -549,24 +527,12 @@ mod tests {
             let mut s1: States = (std::array::from_fn(|k| 0.1 * k as f64), [0.5; LANES]);
             let mut s2 = s1;
             let (mut y1, mut i1, mut y2, mut i2) = (w.clone(), w.clone(), w.clone(), w.clone());
-            forward_lanes(
-                &tau,
-                starts,
-                390,
-                0.25,
-                coef,
-                &mut s1,
-                Some((&mut y1, &mut i1)),
+            let (o1, o2) = (
+                Some((&mut y1[..], &mut i1[..])),
+                Some((&mut y2[..], &mut i2[..])),
             );
-            forward_generic(
-                &tau,
-                starts,
-                390,
-                0.25,
-                coef,
-                &mut s2,
-                Some((&mut y2, &mut i2)),
-            );
+            forward_lanes(&tau, starts, 390, 0.25, coef, &mut s1, o1, true);
+            forward_lanes(&tau, starts, 390, 0.25, coef, &mut s2, o2, false);
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(
                 (bits(&y1), bits(&i1)),
@@ -577,8 +543,8 @@ mod tests {
             let tops = starts.map(|s| s + 390);
             let (mut a1, mut a2) = ([1.5; LANES], [1.5; LANES]);
             let (mut e1, mut e2) = ([Extremes::NONE; LANES], [Extremes::NONE; LANES]);
-            back_lanes(&mut y1, &i1, tops, 390, q, &mut a1, &mut e1);
-            back_generic(&mut y2, &i2, tops, 390, q, &mut a2, &mut e2);
+            back_lanes(&mut y1, &i1, tops, 390, q, &mut a1, &mut e1, true);
+            back_lanes(&mut y2, &i2, tops, 390, q, &mut a2, &mut e2, false);
             assert_eq!(bits(&y1), bits(&y2), "r {r} q {q}");
             assert_eq!(bits(&a1), bits(&a2));
             for (x, z) in e1.iter().zip(&e2) {

@@ -957,19 +957,25 @@ mod tests {
     use super::*;
     use crate::estimate::{mean_weights, moving_average_weights, parabolic_weights};
 
+    /// A rate-table record of `n` intervals (hours) at 7.1 with a small patterned noise.
+    fn table_record(n: usize) -> (Vec<f64>, Vec<f64>) {
+        let tau: Vec<f64> = (0..n)
+            .map(|i| [2.9, 2.4, 2.9, 2.4][i % 4] / 3600.0)
+            .collect();
+        let d = tau
+            .iter()
+            .enumerate()
+            .map(|(i, t)| 7.1 * t + 1e-6 * ((i * 7919 % 13) as f64 - 6.0))
+            .collect();
+        (d, tau)
+    }
+
     /// The one pass of the polynomial estimates (the plateaus' chunks skipping their steps of
     /// 0) gives the sums of each one's weight vector.
     #[test]
     fn polynomial_pass_equals_the_weight_vectors() {
         for n in (1..=70usize).chain([257, 1003]) {
-            let tau: Vec<f64> = (0..n)
-                .map(|i| [2.9, 2.4, 2.9, 2.4][i % 4] / 3600.0)
-                .collect();
-            let d: Vec<f64> = tau
-                .iter()
-                .enumerate()
-                .map(|(i, t)| 7.1 * t + 1e-6 * ((i * 7919 % 13) as f64 - 6.0))
-                .collect();
+            let (d, tau) = table_record(n);
             let mut ws = vec![Polynomial::Mean { n }, Polynomial::Parabolic { n }];
             ws.extend(
                 (1..=n)
@@ -987,14 +993,7 @@ mod tests {
     #[test]
     fn blue_sums_are_those_of_the_weight_vector() {
         for n in [1usize, 2, 5, 8, 13, 1001] {
-            let tau: Vec<f64> = (0..n)
-                .map(|i| [2.9, 2.4, 2.9, 2.4][i % 4] / 3600.0)
-                .collect();
-            let d: Vec<f64> = tau
-                .iter()
-                .enumerate()
-                .map(|(i, t)| 7.1 * t + 1e-6 * ((i * 7919 % 13) as f64 - 6.0))
-                .collect();
+            let (d, tau) = table_record(n);
             for (r2, q2) in [(1.7e-8, 4.55e-10), (1.0, 0.0), (0.0, 1.0)] {
                 let noise = Noise::new(0.0, r2, q2).unwrap();
                 let w = blue_weights(&tau, &noise).unwrap();
