@@ -865,7 +865,8 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
     # worker threads before the health check, from the period its interval times
     # show: they are kept when the check finds the record clean with that period (the same
     # calls on the same rows: the same numbers), else dropped and made from the clean rows.
-    found = detect_period(t) if bool(np.all(t > 0)) else None
+    # (finite and > 0 in one vectorised pass: the check raises for an infinite one anyway)
+    found = detect_period(t) if _rbrlg.all_finite_from(t, 0.0, True) else None
     guess = _early_steps(steps, d, t, period, found, n_values, m_curve, noise)
     bar.stage("health check")
     health = _check_record(d, t, period=period, lines=lines, found=found)

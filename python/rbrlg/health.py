@@ -223,15 +223,17 @@ def _check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
             raise ValueError(f"lines must have one entry per row ({n}), got {line_of.size}")
     from . import _rbrlg
 
-    # (one vectorised pass each; the rows located only when one is bad)
-    for name, x in (("dtheta", d), ("tau", t)):
-        if _rbrlg.all_finite_from(x, -np.inf, False):
+    # (one vectorised pass each, tau's positive test first: when it passes, tau is finite
+    # too; the rows located only when one is bad)
+    tau_positive = _rbrlg.all_finite_from(t, 0.0, True)
+    for name, x, known in (("dtheta", d, False), ("tau", t, tau_positive)):
+        if known or _rbrlg.all_finite_from(x, -np.inf, False):
             continue
         bad = np.flatnonzero(~np.isfinite(x))
         where = f"row {bad[0] + 1}" + ("" if line_of is None else f" (file line {int(line_of[bad[0]])})")
         raise ValueError(f"{name}: {where} is {x[bad[0]]} (NaN or inf)")
     glitches: list[Glitch] = []
-    if not _rbrlg.all_finite_from(t, 0.0, True):
+    if not tau_positive:
         for i in np.flatnonzero(~(t > 0)):
             glitches.append(Glitch("non-positive tau", int(i) + 1, f"tau = {t[i]}"))
     if glitches:
