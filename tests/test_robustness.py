@@ -653,14 +653,21 @@ def test_ctrl_c_stops_a_loop_of_short_analyses():
 def test_ctrl_c_stops_a_long_analysis_and_every_step_on_its_workers():
     """A long record's steps run on worker threads too, where Ctrl-C is not seen: the
     interrupted analysis stops them (each watches its own flag), so within half a second
-    of the KeyboardInterrupt no step of it is still running."""
+    of the KeyboardInterrupt no step of it is still running, and every step still running
+    when the analysis gave up was told to stop (a step that had already ended needs no
+    stop: the health check's spike scan, say, ends before the interrupt on a quick run)."""
     script = textwrap.dedent("""
         import os, signal, threading, time, rbrlg
         from rbrlg import _threads
         rec = rbrlg.simulate_rate_table(1 << 23, seed=1)
-        made, init = [], _threads.Task.__init__
-        _threads.Task.__init__ = lambda self, *a, **k: (made.append(self), init(self, *a, **k))[1]
-        threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+        made, ended, init = [], {}, _threads.Task.__init__
+        def record(self, *a, **k):
+            made.append(self)
+            init(self, *a, **k)
+            if self._future is not None:
+                self._future.add_done_callback(lambda f, key=id(self): ended.setdefault(key, time.monotonic()))
+        _threads.Task.__init__ = record
+        threading.Timer(0.15, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
         t0 = time.monotonic()
         try:
             rbrlg.analyze(rec.dtheta, rec.tau)
@@ -670,17 +677,20 @@ def test_ctrl_c_stops_a_long_analysis_and_every_step_on_its_workers():
             tasks = [t for t in made if t._future is not None]  # the steps on workers
             while not all(t._future.done() for t in tasks):
                 time.sleep(0.002)
+            running = [t for t in tasks if ended[id(t)] >= caught]
             print("caught", round(caught - t0, 3), "stopped", round(time.monotonic() - caught, 3), len(tasks),
-                  sum(t._stop.is_set for t in tasks))
+                  len(running), sum(t._stop.is_set for t in running))
     """)
     p = subprocess.run([*PY, script], capture_output=True, text=True, timeout=120)
     words = p.stdout.split()
     assert words and words[0] == "caught", (p.stdout, p.stderr)
-    caught, stopped, tasks, flagged = float(words[1]), float(words[3]), int(words[4]), int(words[5])
-    assert caught < 1.3, f"the KeyboardInterrupt came {caught:.2f} s after the start (0.3 s)"
+    caught, stopped = float(words[1]), float(words[3])
+    tasks, running, flagged = int(words[4]), int(words[5]), int(words[6])
+    assert caught < 1.3, f"the KeyboardInterrupt came {caught:.2f} s after the start (0.15 s)"
     assert stopped < 0.5, f"its steps ran on for {stopped:.2f} s"
-    # the steps on workers (own noise, Allan, the moving-average curve, the spike scan)
-    assert tasks >= 3 and flagged == tasks, (tasks, flagged)
+    # the steps on workers (own noise, Allan, the moving-average curve, the spike scan), at
+    # least one of them still running when the analysis gave up, and each of those flagged
+    assert tasks >= 3 and running >= 1 and flagged == running, (tasks, running, flagged)
 
 
 def test_a_glitch_stops_the_steps_started_before_the_health_check(monkeypatch):

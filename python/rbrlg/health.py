@@ -249,8 +249,13 @@ def _check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
     if not glitches:
         # the spike scan (the longest step) beside the interval and duplicate tests
         scan = _threads.maybe_beside(n, _spike_scan, d, t, p)
-        glitches += _interval_glitches(t, found)
-        glitches += _duplicates(d, t)
+        try:
+            glitches += _interval_glitches(t, found)
+            glitches += _duplicates(d, t)
+        except BaseException:
+            # (interrupted, or failed, before the scan was waited for: it stops too)
+            scan.cancel()
+            raise
         glitches += _spikes(d, t, p, scan)
     if line_of is not None:
         glitches = [Glitch(g.kind, g.row, g.message, int(line_of[g.row - 1])) for g in glitches]
