@@ -16,8 +16,7 @@ use crate::scale::{exponent, ldexp};
 
 /// Blocks solved side by side (two vectors of four).
 const LANES: usize = 8;
-/// Samples a block's chain runs before its block (a multiple of 8: the minors' rescaling
-/// falls on the same samples as in turn).
+/// Samples a block's chains run before (the back substitution's: after) its block.
 const WARM: usize = 2048;
 /// Records shorter than this are solved in turn (blocks of at least `4 WARM`).
 pub const BLOCKED_MIN: usize = 4 * WARM * LANES;
@@ -116,7 +115,7 @@ pub fn solve(
     let kept = in_lanes.is_some();
     let extremes = in_lanes.unwrap_or_else(|| {
         let unit = |t: f64| ldexp(t, -tau_exp);
-        forward_in_turn(tau, unit, coef, 0..n, Forward::START, &mut y, &mut inv);
+        forward_in_turn(tau, unit, coef, &mut y, &mut inv);
         let mut e = Extremes::NONE;
         e.add(y[n - 1]);
         back_in_turn(q, 0..n - 1, y[n - 1], &mut y, &inv, &mut e);
@@ -126,27 +125,22 @@ pub fn solve(
     (y, extremes, kept)
 }
 
-/// The forward elimination over `range` from `state`, `y` and the inverse pivots written;
-/// the state after it.
+/// The forward elimination of the whole record in the minors' form, `y` and the inverse
+/// pivots written.
 fn forward_in_turn(
     tau: &[f64],
     unit: impl Fn(f64) -> f64,
     coef: (f64, f64, f64),
-    range: std::ops::Range<usize>,
-    mut state: Forward,
     y: &mut [f64],
     inv: &mut [f64],
-) -> Forward {
-    let (lo, hi) = (range.start, range.end);
-    for (i, ((&t, yi), ii)) in
-        (lo..hi).zip(tau[lo..hi].iter().zip(&mut y[lo..hi]).zip(&mut inv[lo..hi]))
-    {
+) {
+    let mut state = Forward::START;
+    for (i, ((&t, yi), ii)) in tau.iter().zip(y.iter_mut()).zip(inv.iter_mut()).enumerate() {
         (*yi, *ii) = state.step(unit(t), coef);
         if i % 8 == 7 {
             state.rescale();
         }
     }
-    state
 }
 
 /// The back substitution `w_i = y_i + q w_(i+1) / u_i` over `range` (downwards), `above`
@@ -390,7 +384,7 @@ fn in_lanes(
 ) -> Option<Extremes> {
     let n = tau.len();
     let q = coef.1;
-    let size = (n - 1) / LANES / 8 * 8;
+    let size = (n - 1) / LANES;
     // forward: lanes 1.. warmed over the WARM samples before their blocks (lane 0 on lane
     // 1's, discarded), then every lane over its block, lane 0 from the record's start
     let blocks: [usize; LANES] = std::array::from_fn(|k| k * size);

@@ -873,8 +873,8 @@ fn blue_unscaled(tau: &[f64], noise: &Noise) -> Result<Unscaled> {
     // tau at unit scale and the variances as relative weights: exact for any unit
     let tau_exp = exponent(tau_max);
     let (r, q) = relative_noise(noise, tau_exp);
-    // the elimination and back substitution (in blocks side by side on long records: the
-    // same values)
+    // the elimination and back substitution (`blue_solve`: in blocks side by side on long
+    // records, the pivots' form; else the minors', in turn)
     let (w, extremes, _) = crate::blue_solve::solve(tau, tau_exp, r, q, true);
     let mean = crate::estimate::lane_sum(&w) / n as f64;
     Ok((w, mean, extremes))
