@@ -694,8 +694,8 @@ def test_ctrl_c_stops_a_long_analysis_and_every_step_on_its_workers():
 
 
 def test_a_glitch_stops_the_steps_started_before_the_health_check(monkeypatch):
-    """The steps a clean record needs (all but its rates) start before its health check; a
-    record the check stops gives them up (their flags set), and a repaired one makes them from its clean
+    """The steps a clean record needs start before its health check; a record the check
+    stops gives them up (their flags set), and a repaired one makes them from its clean
     rows (the numbers of the analysis in turn: test above)."""
     from rbrlg import _threads
 
@@ -714,7 +714,7 @@ def test_a_glitch_stops_the_steps_started_before_the_health_check(monkeypatch):
     with pytest.raises(rbrlg.GlitchError):
         rbrlg.analyze(spiked, rec.tau)
     early = [t for t in tasks if t._future is not None and t._stop.is_set]
-    assert len(early) == 4, "own noise, Allan and the two curves, given up"
+    assert len(early) == 5, "own noise, the rates, Allan and the two curves, given up"
     tasks.clear()
     rbrlg.analyze(rec.dtheta, rec.tau)
     assert tasks and not any(t._stop.is_set for t in tasks), "a clean record keeps them"

@@ -801,24 +801,26 @@ def _ma_curve_m(ns: IntArray, m_curve: Any, period: int) -> tuple[int | list[int
 
 @dataclass(frozen=True)
 class _Early:
-    """The steps of :func:`analyze` started before the health check (all but the rates),
-    for a clean record of bias period ``period`` (the curves None where the record is too
-    short for them). Kept, they are the steps the analysis would start after the check: the
-    same rows, period, n and m."""
+    """The steps of :func:`analyze` started before the health check, for a clean record of
+    bias period ``period`` (the curves None where the record is too short for them). Kept,
+    they are the steps the analysis would start after the check: the same rows, period, n
+    and m. ``rates`` gives the static rates as a :func:`_threads.now` task (their warnings
+    and errors taken in their turn)."""
     period: int
     allan: _threads.Task[Any]
     own_noise: _threads.Task[RecordNoise] | None
     ma_curve: _threads.Task[Any] | None
     mean_curve: _threads.Task[Any] | None
+    rates: _threads.Task[_threads.Task[Any]]
 
     def cancel(self) -> None:
-        for task in (self.allan, self.own_noise, self.ma_curve, self.mean_curve):
+        for task in (self.allan, self.own_noise, self.ma_curve, self.mean_curve, self.rates):
             if task is not None:
                 task.cancel()
 
 
 def _early_steps(steps: _threads.Steps, d: FloatArray, t: FloatArray, period: Any, found: int | None, n_values: Any,
-                 m_curve: Any, noise: NoiseModel | None) -> _Early | None:
+                 m_curve: Any, noise: NoiseModel | None, coverage: float = 0.95) -> _Early | None:
     """Start the steps a clean record will need (:class:`_Early`) on worker threads, for
     records that run their steps side by side; None when the inputs are not yet known to
     be valid (their errors are then raised in turn) or the steps run in turn."""
@@ -830,12 +832,16 @@ def _early_steps(steps: _threads.Steps, d: FloatArray, t: FloatArray, period: An
         m_arg = None if ns is None else _ma_curve_m(ns, m_curve, p)[0]
     except (TypeError, ValueError):
         return None
+    # (the record's noise before the rates that wait for it: the pool takes its steps in order)
+    own_noise = None if noise is not None else steps.beside(d.size, record_noise, d, t, segments=None)
+    rates = steps.beside(d.size, _threads.now, static_rates, d, t, p, noise, coverage, None, own_noise=own_noise)
     return _Early(
         period=p,
         mean_curve=None if ns is None or m_arg is None else steps.beside(d.size, _curve_fits, d, t, ns, None),
         ma_curve=None if ns is None or m_arg is None else steps.beside(d.size, _curve_fits, d, t, ns, m_arg),
         allan=steps.beside(d.size, _allan, d, t, p),
-        own_noise=None if noise is not None else steps.beside(d.size, record_noise, d, t, segments=None),
+        own_noise=own_noise,
+        rates=rates,
     )
 
 
@@ -867,7 +873,7 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
     # calls on the same rows: the same numbers), else dropped and made from the clean rows.
     # (finite and > 0 in one vectorised pass: the check raises for an infinite one anyway)
     found = detect_period(t) if _rbrlg.all_finite_from(t, 0.0, True) else None
-    guess = _early_steps(steps, d, t, period, found, n_values, m_curve, noise)
+    guess = _early_steps(steps, d, t, period, found, n_values, m_curve, noise, coverage)
     bar.stage("health check")
     health = _check_record(d, t, period=period, lines=lines, found=found)
     period = _analysis_period(period, health.period)
@@ -906,12 +912,13 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
         return static_rates(d, t, period, noise, coverage, None if repaired is None else segments,
                             own_noise=own_noise)
 
-    # with every other step on a worker, this thread makes the rates while they run (their
-    # warnings and errors taken in their turn, below): 0.94-0.97x at 1.2e5 samples, timed
-    # alternately (0.99-1.01x at 12000 and 1.2e6)
-    if early is not None:
-        bar.stage("the record's own noise and the static rates")
-    rates_part = _threads.now(rates) if early is not None else _threads.in_turn(rates)
+    # the rates, started on a worker before the health check with the other steps (so that
+    # this thread's check and the rates share the cores with them): 0.98x at 12000 and 1.2e5
+    # samples, 0.89-1.01x at 1.2e6 and 0.78x at 1.2e7, timed alternately against the rates
+    # made on this thread after the check
+    rates_part: Callable[[], tuple[tuple[RateEstimate, ...], RecordNoise | None, NoiseModel | None, str | None,
+                                   list[str]]]
+    rates_part = (lambda: early.rates()()) if early is not None else _threads.in_turn(rates)
     ns = default_n_values(dl.size, period) if n_values is None else np.asarray(n_values)
     mean_curve = ma_curve = table1 = table2 = exact_mean = exact_ma = None
     m_used = None
@@ -939,8 +946,7 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
         if errors:
             table1 = table2 = exact_mean = exact_ma = None
             warnings.append(f"noise fit skipped: {min(errors, key=lambda e: e[0])[1]}")
-    if early is None:
-        bar.stage("the record's own noise and the static rates")
+    bar.stage("the record's own noise and the static rates")
     estimates, own, noise_used, source, notes = rates_part()
     warnings += notes
     bar.stage("Allan deviation")
