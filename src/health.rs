@@ -277,38 +277,7 @@ simd_dispatch! {
                     v
                 }
             };
-            // x_i = rate_i less the mean of the clipped rates over [i - h, i + h], the window
-            // held inside the record at its ends: a running sum over a window sliding by one,
-            // its clipped rates kept in a ring (x is overwritten behind the window)
-            let h = window / 2;
-            let mut ring: Vec<f64> = x[..window].iter().map(|&v| clip(v)).collect();
-            let mut sum: f64 = ring.iter().sum();
-            // `slot` is `start mod window`, by steps (a division a sample cost more than the
-            // rest); a run's sums first, then its divisions, which vectorise (every x the sums
-            // read lies past the run)
-            let (mut start, mut slot) = (0usize, 0usize);
-            let mut sums = [0.0f64; SCAN_RUN];
-            let wf = window as f64;
-            for run in (0..n).step_by(SCAN_RUN) {
-                let end = (run + SCAN_RUN).min(n);
-                for (i, s) in (run..end).zip(sums.iter_mut()) {
-                    let want = i.saturating_sub(h).min(n - window);
-                    while start < want {
-                        let entering = clip(x[start + window]);
-                        sum += entering - ring[slot];
-                        ring[slot] = entering;
-                        start += 1;
-                        slot += 1;
-                        if slot == window {
-                            slot = 0;
-                        }
-                    }
-                    *s = sum;
-                }
-                for (v, s) in x[run..end].iter_mut().zip(&sums) {
-                    *v -= s / wf;
-                }
-            }
+            less_moving_level(&mut x, window, clip);
         } else {
             let mean = x.iter().sum::<f64>() / n as f64;
             x.iter_mut().for_each(|v| *v -= mean);
@@ -374,6 +343,57 @@ simd_dispatch! {
     }
 }
 
+/// `x_i` less the mean of the clipped `x` over `[i - h, i + h]` (`window = 2 h + 1`), the
+/// window held inside the record at its ends (`x.len() >= window`): a running sum over a
+/// window sliding by one. The window's clipped values are kept in order in `buf` (its first
+/// `window`), each run's entering ones written after them, so that every step's difference
+/// `entering - leaving` is made off the sum's chain (they vectorise) and only the additions
+/// stay in turn; `x` is overwritten behind the window. The same operations in the same
+/// order as one step at a time (`tests::level_in_steps`).
+#[inline(always)]
+fn less_moving_level(x: &mut [f64], window: usize, clip: impl Fn(f64) -> f64) {
+    let n = x.len();
+    let h = window / 2;
+    let wf = window as f64;
+    let mut buf = vec![0.0f64; window + SCAN_RUN];
+    for (b, &v) in buf.iter_mut().zip(&x[..window]) {
+        *b = clip(v);
+    }
+    let mut sum: f64 = buf[..window].iter().sum();
+    let mut start = 0usize;
+    let mut sums = [0.0f64; SCAN_RUN];
+    let mut delta = [0.0f64; SCAN_RUN];
+    for run in (0..n).step_by(SCAN_RUN) {
+        let end = (run + SCAN_RUN).min(n);
+        // the run's steps: the window moves to start at min(i - h, n - window) by its last i
+        let steps = (end - 1).saturating_sub(h).min(n - window) - start;
+        // (every x they read lies past the run: not yet overwritten)
+        for (b, &v) in buf[window..window + steps]
+            .iter_mut()
+            .zip(&x[start + window..start + window + steps])
+        {
+            *b = clip(v);
+        }
+        for (k, dk) in delta[..steps].iter_mut().enumerate() {
+            *dk = buf[window + k] - buf[k];
+        }
+        let mut k = 0;
+        for (i, s) in (run..end).zip(sums.iter_mut()) {
+            let want = i.saturating_sub(h).min(n - window) - start;
+            while k < want {
+                sum += delta[k];
+                k += 1;
+            }
+            *s = sum;
+        }
+        start += steps;
+        buf.copy_within(steps..steps + window, 0);
+        for (v, s) in x[run..end].iter_mut().zip(&sums) {
+            *v -= s / wf;
+        }
+    }
+}
+
 /// Positions of `spike_scan`'s moving mean whose window sums are made before their
 /// divisions and subtractions (which then vectorise, off the sum's chain), and of its
 /// search for the farthest values whose largest distance is compared with the kept ones
@@ -431,6 +451,69 @@ mod tests {
                 "n = {n}, kind {kind}"
             );
             assert_eq!(median(&v).to_bits(), q(0.5).to_bits(), "n = {n}");
+        }
+    }
+
+    /// The moving level one step at a time (a ring of the window's clipped values), as
+    /// `spike_scan` made it before its runs.
+    fn level_in_steps(x: &mut [f64], window: usize, clip: impl Fn(f64) -> f64) {
+        let n = x.len();
+        let h = window / 2;
+        let mut ring: Vec<f64> = x[..window].iter().map(|&v| clip(v)).collect();
+        let mut sum: f64 = ring.iter().sum();
+        let (mut start, mut slot) = (0usize, 0usize);
+        let mut sums = vec![0.0; n];
+        for (i, s) in sums.iter_mut().enumerate() {
+            let want = i.saturating_sub(h).min(n - window);
+            while start < want {
+                let entering = clip(x[start + window]);
+                sum += entering - ring[slot];
+                ring[slot] = entering;
+                start += 1;
+                slot += 1;
+                if slot == window {
+                    slot = 0;
+                }
+            }
+            *s = sum;
+        }
+        for (v, s) in x.iter_mut().zip(&sums) {
+            *v -= s / window as f64;
+        }
+    }
+
+    /// The moving level by runs is the one made a step at a time, bit for bit: windows
+    /// shorter and longer than a run, records of one window up to several runs, clipped
+    /// values among them.
+    #[test]
+    fn moving_level_by_runs_equals_the_steps() {
+        let mut state = 11u64;
+        for window in [1usize, 3, 5, 201, 255, 257, 601] {
+            for n in [
+                window,
+                window + 1,
+                4 * window,
+                SCAN_RUN - 1,
+                SCAN_RUN,
+                3 * SCAN_RUN + 17,
+                5000,
+            ] {
+                if n < window {
+                    continue;
+                }
+                let x: Vec<f64> = (0..n)
+                    .map(|_| {
+                        state = state.wrapping_mul(6364136223846793005).wrapping_add(1);
+                        ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 3.0 + 0.1
+                    })
+                    .collect();
+                let clip = |v: f64| v.clamp(-1.2, 1.2);
+                let (mut a, mut b) = (x.clone(), x.clone());
+                less_moving_level(&mut a, window, clip);
+                level_in_steps(&mut b, window, clip);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&a), bits(&b), "window {window}, n {n}");
+            }
         }
     }
 
