@@ -256,12 +256,11 @@ simd_dispatch! {
         let Some(top) = top else {
             return Err(Error::invalid("dtheta", "rates beyond the float range"));
         };
-        if top > 0.0 {
-            let unit = ldexp(1.0, -exponent(top));
-            x.iter_mut().for_each(|r| *r *= unit);
-        }
+        let unit = if top > 0.0 { ldexp(1.0, -exponent(top)) } else { 1.0 };
         if n >= 4 * window {
-            let (mid, spread) = centre(&every(&x, sample));
+            // (the unit scale taken as the level reads the rates, exact: no pass of its own)
+            let scaled: Vec<f64> = every(&x, sample).iter().map(|v| v * unit).collect();
+            let (mid, spread) = centre(&scaled);
             // (the bounds once, compares in place of clamp's check of them)
             let (lo, hi) = if spread > 0.0 {
                 (mid - 4.0 * spread, mid + 4.0 * spread)
@@ -277,8 +276,9 @@ simd_dispatch! {
                     v
                 }
             };
-            less_moving_level(&mut x, window, clip);
+            less_moving_level(&mut x, window, unit, clip);
         } else {
+            x.iter_mut().for_each(|r| *r *= unit);
             let mean = x.iter().sum::<f64>() / n as f64;
             x.iter_mut().for_each(|v| *v -= mean);
         }
@@ -343,21 +343,22 @@ simd_dispatch! {
     }
 }
 
-/// `x_i` less the mean of the clipped `x` over `[i - h, i + h]` (`window = 2 h + 1`), the
-/// window held inside the record at its ends (`x.len() >= window`): a running sum over a
+/// `x_i` less the mean of the clipped `x` over `[i - h, i + h]` (`window = 2 h + 1`), every
+/// `x` by `unit` (a power of two) first, the window held inside the record at its ends
+/// (`x.len() >= window`): a running sum over a
 /// window sliding by one. The window's clipped values are kept in order in `buf` (its first
 /// `window`), each run's entering ones written after them, so that every step's difference
 /// `entering - leaving` is made off the sum's chain (they vectorise) and only the additions
 /// stay in turn; `x` is overwritten behind the window. The same operations in the same
 /// order as one step at a time (`tests::level_in_steps`).
 #[inline(always)]
-fn less_moving_level(x: &mut [f64], window: usize, clip: impl Fn(f64) -> f64) {
+fn less_moving_level(x: &mut [f64], window: usize, unit: f64, clip: impl Fn(f64) -> f64) {
     let n = x.len();
     let h = window / 2;
     let wf = window as f64;
     let mut buf = vec![0.0f64; window + SCAN_RUN];
     for (b, &v) in buf.iter_mut().zip(&x[..window]) {
-        *b = clip(v);
+        *b = clip(v * unit);
     }
     let mut sum: f64 = buf[..window].iter().sum();
     let mut start = 0usize;
@@ -372,7 +373,7 @@ fn less_moving_level(x: &mut [f64], window: usize, clip: impl Fn(f64) -> f64) {
             .iter_mut()
             .zip(&x[start + window..start + window + steps])
         {
-            *b = clip(v);
+            *b = clip(v * unit);
         }
         for (k, dk) in delta[..steps].iter_mut().enumerate() {
             *dk = buf[window + k] - buf[k];
@@ -389,7 +390,7 @@ fn less_moving_level(x: &mut [f64], window: usize, clip: impl Fn(f64) -> f64) {
         start += steps;
         buf.copy_within(steps..steps + window, 0);
         for (v, s) in x[run..end].iter_mut().zip(&sums) {
-            *v -= s / wf;
+            *v = *v * unit - s / wf;
         }
     }
 }
@@ -507,9 +508,10 @@ mod tests {
                         ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 3.0 + 0.1
                     })
                     .collect();
-                let clip = |v: f64| v.clamp(-1.2, 1.2);
-                let (mut a, mut b) = (x.clone(), x.clone());
-                less_moving_level(&mut a, window, clip);
+                let clip = |v: f64| v.clamp(-0.3, 0.3);
+                // (the unit scale applied first, as spike_scan did in a pass of its own)
+                let (mut a, mut b) = (x.clone(), crate::scale::scale_all(&x, -2));
+                less_moving_level(&mut a, window, 0.25, clip);
                 level_in_steps(&mut b, window, clip);
                 let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(&a), bits(&b), "window {window}, n {n}");
