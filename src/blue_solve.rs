@@ -93,6 +93,25 @@ impl Extremes {
     }
 }
 
+/// Where the forward elimination writes a value: a float, or one not yet written.
+trait Slot {
+    fn put(&mut self, v: f64);
+}
+
+impl Slot for f64 {
+    #[inline(always)]
+    fn put(&mut self, v: f64) {
+        *self = v;
+    }
+}
+
+impl Slot for std::mem::MaybeUninit<f64> {
+    #[inline(always)]
+    fn put(&mut self, v: f64) {
+        self.write(v);
+    }
+}
+
 /// The weights `w` of `Sigma w = tau` (`tau` by `2^-tau_exp` as it is read, `r`, `q` the
 /// unit-scale noise) and, when all are finite, their largest magnitude and least value.
 /// `blocked`: whether a long record may be cut in blocks; the last value tells whether it
@@ -106,16 +125,41 @@ pub fn solve(
 ) -> (Vec<f64>, Option<(f64, f64)>, bool) {
     let n = tau.len();
     let coef = (r, q, q * q);
-    let (mut y, mut inv) = (vec![0.0; n], vec![0.0; n]);
+    let unit = |t: f64| ldexp(t, -tau_exp);
+    // (no zeros written first: the forward pass writes every value, 16 bytes a sample)
+    let (mut y, mut inv) = (Vec::with_capacity(n), Vec::with_capacity(n));
     // (in blocks only where the scaling is one exact product, as `ldexp` makes it)
     let in_blocks = blocked && n >= BLOCKED_MIN && (-1000..=1000).contains(&tau_exp);
-    let in_lanes = in_blocks
-        .then(|| in_lanes(tau, ldexp(1.0, -tau_exp), coef, &mut y, &mut inv))
-        .flatten();
+    let f = ldexp(1.0, -tau_exp);
+    let met = in_blocks
+        && forward_blocks(
+            tau,
+            f,
+            coef,
+            y.spare_capacity_mut(),
+            inv.spare_capacity_mut(),
+        );
+    if !met {
+        forward_in_turn(
+            tau,
+            unit,
+            coef,
+            y.spare_capacity_mut(),
+            inv.spare_capacity_mut(),
+        );
+    }
+    // SAFETY: the forward elimination above wrote each of the first n values of both.
+    unsafe {
+        y.set_len(n);
+        inv.set_len(n);
+    }
+    let in_lanes = met.then(|| back_blocks(q, &mut y, &inv)).flatten();
     let kept = in_lanes.is_some();
     let extremes = in_lanes.unwrap_or_else(|| {
-        let unit = |t: f64| ldexp(t, -tau_exp);
-        forward_in_turn(tau, unit, coef, &mut y, &mut inv);
+        if met {
+            // the back substitution's blocks missed: the whole solve in turn (w was over y)
+            forward_in_turn(tau, unit, coef, &mut y, &mut inv);
+        }
         let mut e = Extremes::NONE;
         e.add(y[n - 1]);
         back_in_turn(q, 0..n - 1, y[n - 1], &mut y, &inv, &mut e);
@@ -127,16 +171,18 @@ pub fn solve(
 
 /// The forward elimination of the whole record in the minors' form, `y` and the inverse
 /// pivots written.
-fn forward_in_turn(
+fn forward_in_turn<S: Slot>(
     tau: &[f64],
     unit: impl Fn(f64) -> f64,
     coef: (f64, f64, f64),
-    y: &mut [f64],
-    inv: &mut [f64],
+    y: &mut [S],
+    inv: &mut [S],
 ) {
     let mut state = Forward::START;
     for (i, ((&t, yi), ii)) in tau.iter().zip(y.iter_mut()).zip(inv.iter_mut()).enumerate() {
-        (*yi, *ii) = state.step(unit(t), coef);
+        let (yv, iv) = state.step(unit(t), coef);
+        yi.put(yv);
+        ii.put(iv);
         if i % 8 == 7 {
             state.rescale();
         }
@@ -188,14 +234,14 @@ type States = ([f64; LANES], [f64; LANES]);
 /// sample's `y` and inverse pivot written at its position. `vector`: in AVX registers
 /// where the CPU has them (the same values), else lane by lane in turn.
 #[allow(clippy::too_many_arguments)] // the lanes' places, their states and outputs
-fn forward_lanes(
+fn forward_lanes<S: Slot>(
     tau: &[f64],
     starts: [usize; LANES],
     count: usize,
     unit: f64,
     coef: (f64, f64, f64),
     state: &mut States,
-    mut out: Option<(&mut [f64], &mut [f64])>,
+    mut out: Option<(&mut [S], &mut [S])>,
     vector: bool,
 ) {
     #[cfg(target_arch = "x86_64")]
@@ -209,7 +255,8 @@ fn forward_lanes(
             let (y, inv) = pivot_step(&mut s, tau[starts[k] + j] * unit, coef);
             (state.0[k], state.1[k]) = s;
             if let Some((ys, invs)) = out.as_mut() {
-                (ys[starts[k] + j], invs[starts[k] + j]) = (y, inv);
+                ys[starts[k] + j].put(y);
+                invs[starts[k] + j].put(inv);
             }
         }
     }
@@ -249,7 +296,7 @@ fn back_lanes(
 /// `back_step`).
 #[cfg(target_arch = "x86_64")]
 mod avx {
-    use super::{Extremes, States, LANES};
+    use super::{Extremes, Slot, States, LANES};
     use std::arch::x86_64::*;
 
     /// Registers of four lanes (the arrays below are written for two).
@@ -275,14 +322,14 @@ mod avx {
     }
 
     #[target_feature(enable = "avx2")]
-    pub(super) fn forward(
+    pub(super) fn forward<S: Slot>(
         tau: &[f64],
         starts: [usize; LANES],
         count: usize,
         unit: f64,
         (r, q, q2): (f64, f64, f64),
         state: &mut States,
-        mut out: Option<(&mut [f64], &mut [f64])>,
+        mut out: Option<(&mut [S], &mut [S])>,
     ) {
         let (rv, qv, q2v, two_q, one, unit_v) = (
             _mm256_set1_pd(r),
@@ -309,7 +356,8 @@ mod avx {
                     let (yv, iv) = (store(pv[h]), store(ip[h]));
                     for l in 0..4 {
                         let i = starts[4 * h + l] + j;
-                        (ys[i], invs[i]) = (yv[l], iv[l]);
+                        ys[i].put(yv[l]);
+                        invs[i].put(iv[l]);
                     }
                 }
             }
@@ -372,25 +420,25 @@ mod avx {
     }
 }
 
-/// The solve in the pivots' form, in `LANES` blocks of `size` samples (the rest in turn),
-/// side by side; None (nothing kept) where a block's warmed start is not to the bit the
-/// state the block before leaves (see the module docs). `w` over `y`.
-fn in_lanes(
+/// The forward elimination in the pivots' form, in `LANES` blocks of `(n - 1) / LANES`
+/// samples (the rest in turn), side by side, every `y` and inverse pivot written; false
+/// (not all written) where a block's warmed start is not to the bit the state the block
+/// before leaves (see the module docs).
+fn forward_blocks<S: Slot>(
     tau: &[f64],
     unit: f64,
     coef: (f64, f64, f64),
-    y: &mut [f64],
-    inv: &mut [f64],
-) -> Option<Extremes> {
+    y: &mut [S],
+    inv: &mut [S],
+) -> bool {
     let n = tau.len();
-    let q = coef.1;
     let size = (n - 1) / LANES;
-    // forward: lanes 1.. warmed over the WARM samples before their blocks (lane 0 on lane
-    // 1's, discarded), then every lane over its block, lane 0 from the record's start
+    // lanes 1.. warmed over the WARM samples before their blocks (lane 0 on lane 1's,
+    // discarded), then every lane over its block, lane 0 from the record's start
     let blocks: [usize; LANES] = std::array::from_fn(|k| k * size);
     let mut state: States = ([0.0; LANES], [0.0; LANES]);
     let warm_starts = blocks.map(|b| b.max(size) - WARM);
-    forward_lanes(tau, warm_starts, WARM, unit, coef, &mut state, None, true);
+    forward_lanes::<S>(tau, warm_starts, WARM, unit, coef, &mut state, None, true);
     let warmed = state;
     (state.0[0], state.1[0]) = (0.0, 0.0);
     forward_lanes(
@@ -404,14 +452,25 @@ fn in_lanes(
         true,
     );
     if (1..LANES).any(|k| !same((warmed.0[k], warmed.1[k]), (state.0[k - 1], state.1[k - 1]))) {
-        return None;
+        return false;
     }
     let mut end = (state.0[LANES - 1], state.1[LANES - 1]);
     for i in LANES * size..n {
-        (y[i], inv[i]) = pivot_step(&mut end, tau[i] * unit, coef);
+        let (yv, iv) = pivot_step(&mut end, tau[i] * unit, coef);
+        y[i].put(yv);
+        inv[i].put(iv);
     }
-    // back: the rest in turn from the last weight, then the blocks downwards, each but the
-    // last warmed over the WARM samples above it from w = y there
+    true
+}
+
+/// The back substitution after `forward_blocks`, in its blocks side by side (the rest in
+/// turn, from the last weight), each block but the last warmed over the WARM samples above
+/// it from w = y there; None where a warmed weight is not to the bit the one the block
+/// above leaves. `w` over `y`.
+fn back_blocks(q: f64, y: &mut [f64], inv: &[f64]) -> Option<Extremes> {
+    let n = y.len();
+    let size = (n - 1) / LANES;
+    let blocks: [usize; LANES] = std::array::from_fn(|k| k * size);
     let mut total = Extremes::NONE;
     total.add(y[n - 1]);
     back_in_turn(q, LANES * size..n - 1, y[n - 1], y, inv, &mut total);
