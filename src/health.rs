@@ -3,6 +3,7 @@
 //! the candidates of the spike test. The decisions (the test statistics, the messages) are
 //! made by the caller from what these return.
 
+use std::borrow::Cow;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
@@ -222,9 +223,9 @@ fn centre(sample: &[f64]) -> (f64, f64) {
 
 /// Every `step`-th value, `step = max(1, len / limit)` (so fewer than `2 limit` are taken),
 /// borrowed when that is every value.
-fn every(values: &[f64], limit: usize) -> std::borrow::Cow<'_, [f64]> {
+fn every(values: &[f64], limit: usize) -> Cow<'_, [f64]> {
     match (values.len() / limit).max(1) {
-        1 => std::borrow::Cow::Borrowed(values),
+        1 => Cow::Borrowed(values),
         step => values.iter().step_by(step).copied().collect(),
     }
 }
@@ -256,11 +257,18 @@ simd_dispatch! {
         let Some(top) = top else {
             return Err(Error::invalid("dtheta", "rates beyond the float range"));
         };
-        let unit = if top > 0.0 { ldexp(1.0, -exponent(top)) } else { 1.0 };
+        let mut unit = if top > 0.0 { ldexp(1.0, -exponent(top)) } else { 1.0 };
         if n >= 4 * window {
-            // (the unit scale taken as the level reads the rates, exact: no pass of its own)
-            let scaled: Vec<f64> = every(&x, sample).iter().map(|v| v * unit).collect();
-            let (mid, spread) = centre(&scaled);
+            // (a record longer than its sample: the unit scale taken as the level reads the
+            // rates, exact, not in a pass of its own; else the rates are their own sample)
+            let (mid, spread) = match every(&x, sample) {
+                Cow::Owned(sampled) => centre(&sampled.iter().map(|v| v * unit).collect::<Vec<_>>()),
+                Cow::Borrowed(_) => {
+                    x.iter_mut().for_each(|r| *r *= unit);
+                    unit = 1.0;
+                    centre(&x)
+                }
+            };
             // (the bounds once, compares in place of clamp's check of them)
             let (lo, hi) = if spread > 0.0 {
                 (mid - 4.0 * spread, mid + 4.0 * spread)
