@@ -676,6 +676,31 @@ fn grid_side(
     out
 }
 
+/// A pair's entries by offset, in a buffer each thread keeps across pairs: a slot holds
+/// an entry of this pair only when stamped with the pair's number, so that no pair clears
+/// or allocates one (the covariance of a curve of 31 points: 0.96-0.98x, measured).
+struct OffsetCache {
+    stamp: u64,
+    slots: Vec<(u64, f64, f64)>,
+}
+
+impl OffsetCache {
+    /// A new pair of `len` offsets: its stamp.
+    fn begin(&mut self, len: usize) -> u64 {
+        self.stamp += 1;
+        if self.slots.len() < len {
+            self.slots.resize(len, (0, 0.0, 0.0));
+        }
+        self.stamp
+    }
+}
+
+thread_local! {
+    static OFFSETS: std::cell::RefCell<OffsetCache> = const {
+        std::cell::RefCell::new(OffsetCache { stamp: 0, slots: Vec::new() })
+    };
+}
+
 /// `tr(M_k S M_l S')` of one pair of points.
 fn pair_trace(
     p: &Point,
@@ -729,34 +754,40 @@ fn pair_trace(
         let span = (kk * p.n).min(kl * q.n) as f64 * tbar;
         let slow_decay = |(_, a): (f64, f64)| a * span < GRID_MIN_DECAY;
         if !bias_rate.is_some_and(slow_decay) {
-            let mut by_offset: Vec<Option<(f64, f64)>> = vec![None; p.n + q.n + 1];
-            let mut at = |j: usize, jl: usize| {
-                *by_offset[j * p.n + p.n - jl * q.n].get_or_insert_with(|| entries.at(j, jl))
-            };
-            let rows = grid_side(
-                (p.n, kk),
-                (q.n, kl),
-                tbar,
-                bias_rate,
-                true,
-                &mut |j, lo, hi| {
-                    (lo..=hi).fold((0.0, 0.0), |(f, rs), jl| {
-                        let (s, fs) = at(j, jl);
-                        (f + fs, rs + s)
-                    })
-                },
-            );
-            let cols = grid_side(
-                (q.n, kl),
-                (p.n, kk),
-                tbar,
-                bias_rate,
-                false,
-                &mut |l, lo, hi| (0.0, (lo..=hi).map(|j| at(j, l).0).sum()),
-            );
-            let frob = rows.frob + bias_rate.map_or(0.0, |(b2, _)| b2 * b2 * rows.square);
-            return frob - rows.squares / klf - cols.squares / kkf
-                + rows.sum * rows.sum / (kkf * klf);
+            return OFFSETS.with_borrow_mut(|cache| {
+                let stamp = cache.begin(p.n + q.n + 1);
+                let mut at = |j: usize, jl: usize| {
+                    let slot = &mut cache.slots[j * p.n + p.n - jl * q.n];
+                    if slot.0 != stamp {
+                        let (s, fs) = entries.at(j, jl);
+                        *slot = (stamp, s, fs);
+                    }
+                    (slot.1, slot.2)
+                };
+                let rows = grid_side(
+                    (p.n, kk),
+                    (q.n, kl),
+                    tbar,
+                    bias_rate,
+                    true,
+                    &mut |j, lo, hi| {
+                        (lo..=hi).fold((0.0, 0.0), |(f, rs), jl| {
+                            let (s, fs) = at(j, jl);
+                            (f + fs, rs + s)
+                        })
+                    },
+                );
+                let cols = grid_side(
+                    (q.n, kl),
+                    (p.n, kk),
+                    tbar,
+                    bias_rate,
+                    false,
+                    &mut |l, lo, hi| (0.0, (lo..=hi).map(|j| at(j, l).0).sum()),
+                );
+                let frob = rows.frob + bias_rate.map_or(0.0, |(b2, _)| b2 * b2 * rows.square);
+                frob - rows.squares / klf - cols.squares / kkf + rows.sum * rows.sum / (kkf * klf)
+            });
         }
     }
     let mut rows = vec![0.0; kk];
