@@ -126,45 +126,39 @@ pub fn solve(
     let n = tau.len();
     let coef = (r, q, q * q);
     let unit = |t: f64| ldexp(t, -tau_exp);
-    // (no zeros written first: the forward pass writes every value, 16 bytes a sample)
-    let (mut y, mut inv) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    // y and the inverse pivots in one buffer, y first (16 bytes a sample), not zeroed first:
+    // the forward pass writes every value. (One block of 16 bytes a sample rather than two of
+    // 8: glibc then keeps a long record's freed blocks in its threads' heaps instead of
+    // returning them to the system at each call, since it trims a heap only when more than
+    // twice the largest block it has unmapped is free at its top; two blocks freed together
+    // were just that much, and every analysis of 1.2e6 samples faulted 12-22 MB in anew.)
+    let mut buf: Vec<f64> = Vec::with_capacity(2 * n);
     // (in blocks only where the scaling is one exact product, as `ldexp` makes it)
     let in_blocks = blocked && n >= BLOCKED_MIN && (-1000..=1000).contains(&tau_exp);
     let f = ldexp(1.0, -tau_exp);
-    let met = in_blocks
-        && forward_blocks(
-            tau,
-            f,
-            coef,
-            y.spare_capacity_mut(),
-            inv.spare_capacity_mut(),
-        );
+    let (y_out, inv_out) = buf.spare_capacity_mut()[..2 * n].split_at_mut(n);
+    let met = in_blocks && forward_blocks(tau, f, coef, y_out, inv_out);
     if !met {
-        forward_in_turn(
-            tau,
-            unit,
-            coef,
-            y.spare_capacity_mut(),
-            inv.spare_capacity_mut(),
-        );
+        forward_in_turn(tau, unit, coef, y_out, inv_out);
     }
-    // SAFETY: the forward elimination above wrote each of the first n values of both.
-    unsafe {
-        y.set_len(n);
-        inv.set_len(n);
-    }
-    let in_lanes = met.then(|| back_blocks(q, &mut y, &inv)).flatten();
+    // SAFETY: the forward elimination above wrote each of the 2n values.
+    unsafe { buf.set_len(2 * n) };
+    let (y, inv) = buf.split_at_mut(n);
+    let in_lanes = met.then(|| back_blocks(q, y, inv)).flatten();
     let kept = in_lanes.is_some();
     let extremes = in_lanes.unwrap_or_else(|| {
         if met {
             // the back substitution's blocks missed: the whole solve in turn (w was over y)
-            forward_in_turn(tau, unit, coef, &mut y, &mut inv);
+            forward_in_turn(tau, unit, coef, y, inv);
         }
         let mut e = Extremes::NONE;
         e.add(y[n - 1]);
-        back_in_turn(q, 0..n - 1, y[n - 1], &mut y, &inv, &mut e);
+        back_in_turn(q, 0..n - 1, y[n - 1], y, inv, &mut e);
         e
     });
+    // the weights: y's half (the buffer's other half stays allocated with it)
+    buf.truncate(n);
+    let y = buf;
     let extremes = extremes.finite.then_some((extremes.top, extremes.least));
     (y, extremes, kept)
 }

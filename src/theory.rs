@@ -851,6 +851,8 @@ pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
     if !w.iter().all(|v| v.is_finite()) {
         return Err(too_wide_tau());
     }
+    // (the solve's buffer held the inverse pivots too: the weights a caller keeps, alone)
+    w.shrink_to_fit();
     Ok(w)
 }
 
