@@ -414,6 +414,13 @@ mod avx {
     }
 }
 
+/// The blocks' size for a record of `n` samples, `(n - 1) / LANES`, and their starts (the
+/// samples past the last block are solved in turn).
+fn blocks_of(n: usize) -> (usize, [usize; LANES]) {
+    let size = (n - 1) / LANES;
+    (size, std::array::from_fn(|k| k * size))
+}
+
 /// The forward elimination in the pivots' form, in `LANES` blocks of `(n - 1) / LANES`
 /// samples (the rest in turn), side by side, every `y` and inverse pivot written; false
 /// (not all written) where a block's warmed start is not to the bit the state the block
@@ -426,10 +433,9 @@ fn forward_blocks<S: Slot>(
     inv: &mut [S],
 ) -> bool {
     let n = tau.len();
-    let size = (n - 1) / LANES;
+    let (size, blocks) = blocks_of(n);
     // lanes 1.. warmed over the WARM samples before their blocks (lane 0 on lane 1's,
     // discarded), then every lane over its block, lane 0 from the record's start
-    let blocks: [usize; LANES] = std::array::from_fn(|k| k * size);
     let mut state: States = ([0.0; LANES], [0.0; LANES]);
     let warm_starts = blocks.map(|b| b.max(size) - WARM);
     forward_lanes::<S>(tau, warm_starts, WARM, unit, coef, &mut state, None, true);
@@ -463,8 +469,7 @@ fn forward_blocks<S: Slot>(
 /// above leaves. `w` over `y`.
 fn back_blocks(q: f64, y: &mut [f64], inv: &[f64]) -> Option<Extremes> {
     let n = y.len();
-    let size = (n - 1) / LANES;
-    let blocks: [usize; LANES] = std::array::from_fn(|k| k * size);
+    let (size, blocks) = blocks_of(n);
     let mut total = Extremes::NONE;
     total.add(y[n - 1]);
     back_in_turn(q, LANES * size..n - 1, y[n - 1], y, inv, &mut total);

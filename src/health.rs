@@ -262,7 +262,10 @@ simd_dispatch! {
             // (a record longer than its sample: the unit scale taken as the level reads the
             // rates, exact, not in a pass of its own; else the rates are their own sample)
             let (mid, spread) = match every(&x, sample) {
-                Cow::Owned(sampled) => centre(&sampled.iter().map(|v| v * unit).collect::<Vec<_>>()),
+                Cow::Owned(mut sampled) => {
+                    sampled.iter_mut().for_each(|v| *v *= unit);
+                    centre(&sampled)
+                }
                 Cow::Borrowed(_) => {
                     x.iter_mut().for_each(|r| *r *= unit);
                     unit = 1.0;
@@ -353,11 +356,11 @@ simd_dispatch! {
 
 /// `x_i` less the mean of the clipped `x` over `[i - h, i + h]` (`window = 2 h + 1`), every
 /// `x` by `unit` (a power of two) first, the window held inside the record at its ends
-/// (`x.len() >= window`): a running sum over a
-/// window sliding by one. The window's clipped values are kept in order in `buf` (its first
-/// `window`), each run's entering ones written after them, so that every step's difference
-/// `entering - leaving` is made off the sum's chain (they vectorise) and only the additions
-/// stay in turn; `x` is overwritten behind the window. The same operations in the same
+/// (`x.len() >= window`): a running sum over a window sliding by one. The window's clipped
+/// values are kept in order in `buf` (its first `window`), each run's entering ones written
+/// after them, so that every step's difference `entering - leaving` is made off the sum's
+/// chain (they vectorise) and only the additions stay in turn; `x` is overwritten behind
+/// the window. The same operations in the same
 /// order as one step at a time (`tests::level_in_steps`).
 #[inline(always)]
 fn less_moving_level(x: &mut [f64], window: usize, unit: f64, clip: impl Fn(f64) -> f64) {
