@@ -737,3 +737,18 @@ def test_analyze_with_progress_gives_the_same_analysis_with_its_steps_side_by_si
     rec = rbrlg.simulate_rate_table(12000, seed=6)
     a = rbrlg.analyze(rec.dtheta, rec.tau, progress=True)
     assert a.to_dict() == rbrlg.analyze(rec.dtheta, rec.tau).to_dict()
+
+
+def test_the_callers_arrays_stay_writable():
+    """Results keep read-only views of what they were computed from, never the caller's own
+    arrays made read-only (which the caller's next edit would then refuse)."""
+    rec = rbrlg.simulate_rate_table(12000, seed=3)
+    d, tau = np.array(rec.dtheta, dtype=float), np.array(rec.tau, dtype=float)
+    curve = rbrlg.variance_curve(d, tau, [40, 80, 160])
+    assert not curve.tau.flags.writeable
+    rbrlg.analyze(d, tau)
+    spiked = d.copy()
+    spiked[5000] += 50 * np.std(d)
+    with pytest.raises(rbrlg.GlitchError):
+        rbrlg.analyze(spiked, tau)
+    assert d.flags.writeable and tau.flags.writeable and spiked.flags.writeable

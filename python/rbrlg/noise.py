@@ -37,9 +37,10 @@ _CURVE_METHODS = ("mean", "moving_average", "parabolic", "blue")
 
 
 def _readonly(a: Any) -> Any:
-    a = np.asarray(a)
-    a.setflags(write=False)
-    return a
+    """A read-only view of ``a`` (the caller's own array stays writable)."""
+    v = np.asarray(a).view()
+    v.setflags(write=False)
+    return v
 
 
 @dataclass(frozen=True, eq=False)

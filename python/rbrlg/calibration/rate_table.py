@@ -208,7 +208,8 @@ def scale_factor(records: Sequence[Any], table_rates: ArrayLike, *, period: int 
         asym = 1e6 * float(c2[0] - c2[1]) / k
         cov2 = np.linalg.pinv(split.T @ (w[:, None] * split)) * (chi2 / dof_r if scaled else 1.0)
         asym_u = 1e6 * math.sqrt(max(0.0, float(cov2[0, 0] + cov2[1, 1] - 2 * cov2[0, 1]))) / abs(k)
-    arrays = [np.ascontiguousarray(a, dtype=float) for a in (x, y, u, resid)]
+    # (read-only views: an array of the caller's own stays writable)
+    arrays = [np.ascontiguousarray(a, dtype=float).view() for a in (x, y, u, resid)]
     for a in arrays:
         a.setflags(write=False)
     covariance: FloatArray = np.array(cov, dtype=np.float64)
