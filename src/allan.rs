@@ -62,7 +62,21 @@ pub fn rate_series(dtheta: &[f64], tau: &[f64], period: usize) -> Result<(Vec<f6
         0
     };
     let used = k * period;
-    let time: Vec<f64> = tau[..used].chunks_exact(period).map(numpy_sum).collect();
+    // (a short period with no scaling, the common case: its times and rates in one pass)
+    let fused = match (shift, period) {
+        (0, 2) => Some(period_rates::<2>(&dtheta[..used], &tau[..used])),
+        (0, 3) => Some(period_rates::<3>(&dtheta[..used], &tau[..used])),
+        (0, 4) => Some(period_rates::<4>(&dtheta[..used], &tau[..used])),
+        (0, 6) => Some(period_rates::<6>(&dtheta[..used], &tau[..used])),
+        _ => None,
+    };
+    let (rate, time) = match fused {
+        Some((rate, time)) => (Some(rate), time),
+        None => (
+            None,
+            tau[..used].chunks_exact(period).map(numpy_sum).collect(),
+        ),
+    };
     let tau0 = numpy_sum(&time) / k as f64;
     if !tau0.is_finite() {
         return Err(Error::invalid(
@@ -81,28 +95,45 @@ pub fn rate_series(dtheta: &[f64], tau: &[f64], period: usize) -> Result<(Vec<f6
             ),
         ));
     }
-    let rate: Vec<f64> = dtheta[..used]
-        .chunks_exact(period)
-        .zip(&time)
-        .map(|(angle, &t)| {
-            if shift == 0 {
-                numpy_sum(angle) / t
-            } else {
-                let scaled: Vec<f64> = angle
-                    .iter()
-                    .map(|&v| crate::scale::ldexp(v, -shift))
-                    .collect();
-                crate::scale::ldexp(numpy_sum(&scaled) / t, shift)
-            }
-        })
-        .collect();
-    if rate.iter().any(|v| !v.is_finite()) {
+    let rate: Vec<f64> = rate.unwrap_or_else(|| {
+        dtheta[..used]
+            .chunks_exact(period)
+            .zip(&time)
+            .map(|(angle, &t)| {
+                if shift == 0 {
+                    numpy_sum(angle) / t
+                } else {
+                    let scaled: Vec<f64> = angle
+                        .iter()
+                        .map(|&v| crate::scale::ldexp(v, -shift))
+                        .collect();
+                    crate::scale::ldexp(numpy_sum(&scaled) / t, shift)
+                }
+            })
+            .collect()
+    });
+    if !crate::error::all_finite_from(&rate, f64::NEG_INFINITY, false) {
         return Err(Error::invalid(
             "dtheta",
             "the rate (dtheta / tau) leaves the float range; express dtheta and tau in other units",
         ));
     }
     Ok((rate, tau0))
+}
+
+/// `rate_series`'s rates and period times for a period of `P < 8` samples (numpy's sum of
+/// so few terms is one running sum from -0): the same numbers as its two passes, in one.
+fn period_rates<const P: usize>(dtheta: &[f64], tau: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let (angles, _) = dtheta.as_chunks::<P>();
+    let (times, _) = tau.as_chunks::<P>();
+    let mut rate = Vec::with_capacity(angles.len());
+    let mut time = Vec::with_capacity(angles.len());
+    for (a, t) in angles.iter().zip(times) {
+        let period_time = t.iter().fold(-0.0, |r, &v| r + v);
+        rate.push(a.iter().fold(-0.0, |r, &v| r + v) / period_time);
+        time.push(period_time);
+    }
+    (rate, time)
 }
 
 /// One deviation point: `(adev, number of terms)`.
@@ -735,6 +766,32 @@ fn block_sum(x0: &[f64], x1: &[f64], x2: &[f64]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn period_rates_are_the_two_pass_sums() {
+        let n = 4099;
+        let d: Vec<f64> = (0..n)
+            .map(|i| ((i * 7919) % 1009) as f64 * 1e-3 - 0.37)
+            .collect();
+        let t: Vec<f64> = (0..n).map(|i| 2.4 + 0.15 * (i % 2) as f64).collect();
+        let check = |p: usize, (rate, time): (Vec<f64>, Vec<f64>)| {
+            let used = (n / p) * p;
+            let want_time: Vec<f64> = t[..used].chunks_exact(p).map(numpy_sum).collect();
+            let want_rate: Vec<f64> = d[..used]
+                .chunks_exact(p)
+                .zip(&want_time)
+                .map(|(a, &w)| numpy_sum(a) / w)
+                .collect();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&time), bits(&want_time), "period {p}");
+            assert_eq!(bits(&rate), bits(&want_rate), "period {p}");
+        };
+        let cut = |p: usize| (n / p) * p;
+        check(2, period_rates::<2>(&d[..cut(2)], &t[..cut(2)]));
+        check(3, period_rates::<3>(&d[..cut(3)], &t[..cut(3)]));
+        check(4, period_rates::<4>(&d[..cut(4)], &t[..cut(4)]));
+        check(6, period_rates::<6>(&d[..cut(6)], &t[..cut(6)]));
+    }
 
     #[test]
     fn white_rate_noise_falls_as_one_over_sqrt_tau() {

@@ -67,11 +67,22 @@ pub fn check_finite_max(arg: &'static str, values: &[f64]) -> Result<f64> {
     }
 }
 
+/// Whether every value is finite and `>= min` (`> min` when `strict`): read from the facts
+/// of a registered slice (`checked`), else by a pass. The error paths then locate the bad
+/// value.
+pub fn all_finite_from(values: &[f64], min: f64, strict: bool) -> bool {
+    match crate::checked::known(values) {
+        Some(facts) if strict => facts.min > min,
+        Some(facts) => facts.min >= min,
+        None => all_finite_from_scan(values, min, strict),
+    }
+}
+
 simd_dispatch! {
-    /// Whether every value is finite and `>= min` (`> min` when `strict`); branch-free within
-    /// blocks so that it vectorises (the early-exit `position` scans run at a sample a cycle
-    /// and cost as much as the estimate itself). The error paths then locate the bad value.
-    pub fn all_finite_from(values: &[f64], min: f64, strict: bool) -> bool = all_finite_from_generic
+    /// `all_finite_from` by a pass, branch-free within blocks so that it vectorises (the
+    /// early-exit `position` scans run at a sample a cycle and cost as much as the estimate
+    /// itself).
+    fn all_finite_from_scan(values: &[f64], min: f64, strict: bool) -> bool = all_finite_from_generic
 }
 
 #[inline(always)]
@@ -135,10 +146,19 @@ pub fn check_positive_max(arg: &'static str, values: &[f64]) -> Result<f64> {
     }
 }
 
+/// The largest value when every one is finite and > 0, else None: read from the facts of a
+/// registered slice (`checked`), else by a pass.
+fn positive_max(values: &[f64]) -> Option<f64> {
+    match crate::checked::known(values) {
+        Some(facts) => (facts.min > 0.0).then_some(facts.max),
+        None => positive_max_scan(values),
+    }
+}
+
 simd_dispatch! {
-    /// The largest value when every one is finite and > 0 (positive floats order as their
-    /// bits: an integer max, and a count of passing values, which vectorise), else None.
-    fn positive_max(values: &[f64]) -> Option<f64> {
+    /// `positive_max` by a pass (positive floats order as their bits: an integer max, and a
+    /// count of passing values, which vectorise).
+    fn positive_max_scan(values: &[f64]) -> Option<f64> {
         let mut top = 0u64;
         for block in values.chunks(512) {
             let passing: usize = block

@@ -8,8 +8,9 @@
 //! deviations (`family`), the confidence of every deviation (`stability`, with the
 //! chi-square quantiles of `quantile`), power-of-two scale normalisation (`scale`), the
 //! kernels' fixed-order lane totals (`lanes`),
-//! caller-participating parallel loops (`par`), and the one error type with the size checks
-//! and the cancel flag (`error`). `python` (feature "python") is the only binding layer.
+//! caller-participating parallel loops (`par`), the one error type with the size checks
+//! and the cancel flag (`error`), and the record an analysis checked once, whose checks its
+//! kernels read (`checked`). `python` (feature "python") is the only binding layer.
 
 /// `fn $name(args) -> ret` that runs `$generic(args)` (or its own body, written in place of
 /// `= $generic`) compiled for AVX-512 or else AVX2 when the CPU has it: the same code on
@@ -59,6 +60,7 @@ macro_rules! simd_dispatch {
 pub mod allan;
 pub mod blue_solve;
 pub mod bootstrap;
+pub mod checked;
 pub mod csvread;
 pub mod curve;
 pub mod curve_cov;

@@ -106,6 +106,81 @@ impl Stop {
     }
 }
 
+/// Arrays registered as checked in full (`crate::checked`) while this object is open: it
+/// holds them, so that they stay alive at the registered addresses, and ends the
+/// registrations when closed or collected. An analysis opens one on its record, so that
+/// its kernels read the record's checks and scales instead of each scanning it again.
+#[pyclass(frozen, module = "rbrlg._rbrlg")]
+struct CheckedArrays {
+    ids: std::sync::Mutex<Vec<u64>>,
+    _held: Vec<Py<PyAny>>,
+}
+
+impl CheckedArrays {
+    fn end(&self) {
+        let mut ids = self.ids.lock().unwrap_or_else(|e| e.into_inner());
+        for id in ids.drain(..) {
+            crate::checked::unregister(id);
+        }
+    }
+}
+
+#[pymethods]
+impl CheckedArrays {
+    /// Registers each contiguous array of at least `checked::MIN_LEN` finite values.
+    #[new]
+    fn new(py: Python<'_>, arrays: Vec<PyReadonlyArray1<'_, f64>>) -> PyResult<Self> {
+        let mut ids = Vec::new();
+        let mut held = Vec::new();
+        for a in &arrays {
+            // (an array the kernels would copy is left to them)
+            if let (Ok(()), Ok(values)) = (check_layout(a, "arrays"), a.as_slice()) {
+                if let Some((id, _)) = detach_plain(py, || crate::checked::register(values))? {
+                    ids.push(id);
+                }
+            }
+            held.push(a.as_any().clone().unbind());
+        }
+        Ok(CheckedArrays {
+            ids: std::sync::Mutex::new(ids),
+            _held: held,
+        })
+    }
+
+    /// How many of the arrays are registered (0 once closed).
+    #[getter]
+    fn registered(&self) -> usize {
+        self.ids.lock().unwrap_or_else(|e| e.into_inner()).len()
+    }
+
+    /// Ends the registrations (idempotent).
+    fn close(&self) {
+        self.end();
+    }
+
+    fn __enter__(slf: Py<Self>) -> Py<Self> {
+        slf
+    }
+
+    #[pyo3(signature = (*_exc))]
+    fn __exit__(&self, _exc: &Bound<'_, pyo3::types::PyTuple>) -> bool {
+        self.end();
+        false
+    }
+}
+
+impl Drop for CheckedArrays {
+    fn drop(&mut self) {
+        self.end();
+    }
+}
+
+/// Registrations open in the process (`CheckedArrays`), for the tests.
+#[pyfunction]
+fn checked_count() -> usize {
+    crate::checked::count()
+}
+
 thread_local! {
     /// The flag this thread's interruptible work watches besides Ctrl-C (`watch`).
     static WATCHED: std::cell::RefCell<Option<std::sync::Arc<std::sync::atomic::AtomicBool>>> =
@@ -1272,6 +1347,8 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(record_noise, m)?)?;
     m.add_function(wrap_pyfunction!(bootstrap_fits, m)?)?;
     m.add_class::<Stop>()?;
+    m.add_class::<CheckedArrays>()?;
+    m.add_function(wrap_pyfunction!(checked_count, m)?)?;
     m.add_function(wrap_pyfunction!(watch, m)?)?;
     m.add("BLOCK_REPS", simulate::BLOCK_REPS)?;
     m.add("BLOCK_SAMPLES", crate::allan::BLOCK)?;

@@ -49,10 +49,19 @@ pub fn frexp(x: f64) -> (f64, i32) {
     (ldexp(x, -e), e)
 }
 
+/// The largest `|v|` of finite values, or `None` if any value is NaN or infinite: read
+/// from the facts of a registered slice (`checked`), else `finite_max_abs_scan`.
+pub fn finite_max_abs(values: &[f64]) -> Option<f64> {
+    match crate::checked::known(values) {
+        Some(facts) => Some(facts.max_abs()),
+        None => finite_max_abs_scan(values),
+    }
+}
+
 simd_dispatch! {
-    /// The largest `|v|` of finite values, or `None` if any value is NaN or infinite; written
-    /// as block-wise compares and counts, which LLVM vectorises (AVX2 where the CPU has it).
-    pub fn finite_max_abs(values: &[f64]) -> Option<f64> = finite_max_abs_generic
+    /// `finite_max_abs` by a pass over the values: block-wise compares and counts, which
+    /// LLVM vectorises (AVX2 where the CPU has it).
+    pub fn finite_max_abs_scan(values: &[f64]) -> Option<f64> = finite_max_abs_generic
 }
 
 #[inline(always)]

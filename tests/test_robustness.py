@@ -739,6 +739,84 @@ def test_analyze_with_progress_gives_the_same_analysis_with_its_steps_side_by_si
     assert a.to_dict() == rbrlg.analyze(rec.dtheta, rec.tau).to_dict()
 
 
+@pytest.mark.parametrize("case", range(9))
+def test_analyze_reading_the_records_checks_gives_the_analysis_that_scans(monkeypatch, case):
+    """analyze checks its record once (``_rbrlg.CheckedArrays``) and its kernels read those
+    checks and scales instead of scanning the record each: every number, glitch and warning
+    is that of the analysis whose kernels scan (clean, short, repaired, noise-free, given
+    noise, a zero interval), and no registration outlives the call."""
+    from rbrlg import _rbrlg
+
+    kwargs = _records_for_beside()[case]
+    checked = rbrlg.analyze(**kwargs)
+    assert _rbrlg.checked_count() == 0
+
+    class Unchecked:
+        def __init__(self, arrays):
+            pass
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(_rbrlg, "CheckedArrays", Unchecked)
+    scanned = rbrlg.analyze(**kwargs)
+    assert checked.to_dict() == scanned.to_dict()
+    assert checked.warnings == scanned.warnings
+    assert checked.health.glitches == scanned.health.glitches
+
+
+def test_a_records_checks_end_with_the_call_even_when_it_raises():
+    """An analysis that raises (a glitch, a bad argument) leaves no registration behind, so
+    an array changed afterwards is checked again: a NaN put in it later is found."""
+    from rbrlg import _rbrlg
+
+    rec = rbrlg.simulate_rate_table(12000, seed=3)
+    spiked = np.array(rec.dtheta, dtype=float)
+    spiked[5000] += 50 * np.std(spiked)
+    tau = np.array(rec.tau, dtype=float)
+    with pytest.raises(rbrlg.GlitchError):
+        rbrlg.analyze(spiked, tau)
+    with pytest.raises(ValueError):
+        rbrlg.analyze(spiked, tau, m_curve=0)
+    assert _rbrlg.checked_count() == 0
+    spiked[100] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        rbrlg.variance_curve(spiked, tau, [40, 80])
+    tau[7] = -1.0
+    with pytest.raises(ValueError, match="tau"):
+        rbrlg.mean_rate(rec.dtheta, tau)
+
+
+def test_checked_arrays_register_only_whole_finite_contiguous_arrays():
+    """Only a contiguous array of at least 4096 finite values is registered; a kernel given
+    it reads the same checks and scales it would find (the same numbers, the same errors
+    for non-positive interval times); closing ends the registrations, once."""
+    from rbrlg import _rbrlg
+
+    rng = np.random.default_rng(1)
+    d = rng.normal(size=8192) + 7.0
+    t = np.full(8192, 2.4e-3)
+    bad = d.copy()
+    bad[3] = np.inf
+    with _rbrlg.CheckedArrays([d, t, bad, d[:4095].copy(), d[::2].copy(), np.ascontiguousarray(d[::-1])]) as c:
+        assert c.registered == 4  # d, t, and the two long enough finite copies
+        assert _rbrlg.checked_count() == 4
+        inside = rbrlg.variance_curve(d, t, [40, 80, 160])
+        rate_inside = rbrlg.mean_rate(d, t)
+        negative = -t
+        with _rbrlg.CheckedArrays([negative]):
+            with pytest.raises(ValueError, match="tau"):
+                rbrlg.mean_rate(d, negative)
+    assert c.registered == 0 and _rbrlg.checked_count() == 0
+    c.close()
+    outside = rbrlg.variance_curve(d, t, [40, 80, 160])
+    assert np.array_equal(inside.variance, outside.variance)
+    assert rate_inside == rbrlg.mean_rate(d, t)
+    # a strided view is not registered (its kernels copy it)
+    with _rbrlg.CheckedArrays([d[::2]]) as c:
+        assert c.registered == 0
+
+
 def test_the_callers_arrays_stay_writable():
     """Results keep read-only views of what they were computed from, never the caller's own
     arrays made read-only (which the caller's next edit would then refuse)."""

@@ -867,6 +867,20 @@ def _analyze(dtheta: Any, tau: Any, period: int | None, n_values: Any, m_curve: 
     t = as_pattern(tau, d.size)
     if noise is not None and not isinstance(noise, NoiseModel):
         raise TypeError(f"noise must be a NoiseModel, got {type(noise).__name__}")
+    # the record's checks and scales in one pass over each array, which the kernels below
+    # read instead of each scanning the record again (registered until this call ends)
+    checked = _rbrlg.CheckedArrays([d, t])
+    try:
+        return _analyze_record(d, t, lines, loaded, period, n_values, m_curve, noise, truth, repair, coverage, bar,
+                               steps)
+    finally:
+        checked.close()
+
+
+def _analyze_record(d: FloatArray, t: FloatArray, lines: Any, loaded: tuple[str, ...], period: int | None,
+                    n_values: Any, m_curve: int, noise: NoiseModel | None, truth: NoiseModel | None, repair: bool,
+                    coverage: float, bar: Any, steps: _threads.Steps) -> Analysis:
+    """:func:`analyze` of a coerced record ``d``, ``t`` (``lines``: its file's line numbers)."""
     # A healthy record's Allan analysis, own noise and two curves with their fits start on
     # worker threads before the health check, from the period its interval times
     # show: they are kept when the check finds the record clean with that period (the same
