@@ -201,22 +201,17 @@ pub fn lane_sum_min(a: &[f64]) -> (f64, f64) {
     (combine(acc, rest.iter().sum()), least)
 }
 
-/// `a` times `f` (a power of two), and the `lane_sum` of the products, in one pass.
-pub fn scaled_lane_sum(a: &[f64], f: f64) -> (Vec<f64>, f64) {
-    let mut out = Vec::with_capacity(a.len());
+/// The `lane_sum` of `a` times `f` (a power of two), without storing the products.
+pub fn scaled_lane_sum(a: &[f64], f: f64) -> f64 {
     let mut acc = [0.0f64; LANES];
     let mut chunks = a.chunks_exact(LANES);
     for c in &mut chunks {
-        let mut v = [0.0; LANES];
         for k in 0..LANES {
-            v[k] = c[k] * f;
-            acc[k] += v[k];
+            acc[k] += c[k] * f;
         }
-        out.extend_from_slice(&v);
     }
-    out.extend(chunks.remainder().iter().map(|&x| x * f));
-    let tail = out[a.len() - chunks.remainder().len()..].iter().sum();
-    (out, combine(acc, tail))
+    let tail = chunks.remainder().iter().map(|&x| x * f).sum();
+    combine(acc, tail)
 }
 
 /// Rows per group of the batched kernel.
@@ -513,7 +508,7 @@ fn tau_exponent(tau: Tau, r: usize) -> i32 {
 
 #[cfg(test)]
 mod tests {
-    /// The fused passes give `lane_sum`, `min_of` and `scale_all`'s values bit for bit.
+    /// The fused passes give `lane_sum` and `min_of` (of `scale_all`'s values) bit for bit.
     #[test]
     fn fused_sums_equal_the_passes() {
         for len in 0..23usize {
@@ -523,9 +518,8 @@ mod tests {
             let (sum, least) = lane_sum_min(&v);
             assert_eq!(sum.to_bits(), lane_sum(&v).to_bits(), "{len}");
             assert_eq!(least.to_bits(), crate::lanes::min_of(&v).to_bits(), "{len}");
-            let (scaled, total) = scaled_lane_sum(&v, 0.125);
+            let total = scaled_lane_sum(&v, 0.125);
             let want = crate::scale::scale_all(&v, -3);
-            assert_eq!(scaled, want, "{len}");
             assert_eq!(total.to_bits(), lane_sum(&want).to_bits(), "{len}");
         }
     }

@@ -94,7 +94,19 @@ const LANES: usize = 8;
 /// throughput of eight divisions a sample (1.2e6 samples: 17 -> 4 ms); the numbers are
 /// those of any lane of `passes` at the same `rho` (the same operations in the same order).
 fn pass(blocks: &[Block<'_>], tbar: f64, rho: f64, cancel: &Cancel) -> Result<Option<Pass>> {
-    let [out] = lanes_pass(blocks, tbar, [rho], cancel)?;
+    pass_of(blocks, tbar, rho, cancel, |d, _| d)
+}
+
+/// `pass` over the increments `value(d, t)` of the blocks' samples (the record read as its
+/// level-subtracted values, without a copy of them).
+fn pass_of(
+    blocks: &[Block<'_>],
+    tbar: f64,
+    rho: f64,
+    cancel: &Cancel,
+    value: impl Fn(f64, f64) -> f64,
+) -> Result<Option<Pass>> {
+    let [out] = lanes_pass(blocks, tbar, [rho], cancel, value)?;
     Ok(out)
 }
 
@@ -111,7 +123,7 @@ fn passes_generic(
     rho: [f64; LANES],
     cancel: &Cancel,
 ) -> Result<[Option<Pass>; LANES]> {
-    lanes_pass(blocks, tbar, rho, cancel)
+    lanes_pass(blocks, tbar, rho, cancel, |d, _| d)
 }
 
 /// `L` passes side by side, one `rho` a lane.
@@ -121,6 +133,7 @@ fn lanes_pass<const L: usize>(
     tbar: f64,
     rho: [f64; L],
     cancel: &Cancel,
+    value: impl Fn(f64, f64) -> f64,
 ) -> Result<[Option<Pass>; L]> {
     let off = rho.map(|r| -0.5 * r);
     let off2 = off.map(|o| o * o);
@@ -141,6 +154,7 @@ fn lanes_pass<const L: usize>(
         let (mut minor, mut minor_prev) = ([1.0f64; L], [0.0f64; L]);
         for (d32, t32) in b.d.chunks(32).zip(b.t.chunks(32)) {
             for (&d, &t) in d32.iter().zip(t32) {
+                let d = value(d, t);
                 for k in 0..L {
                     let l = off[k] * inv_prev[k];
                     let next = (scale[k] * t + rho[k]) * minor[k] - off2[k] * minor_prev[k];
@@ -619,26 +633,36 @@ pub fn record_noise(
     // record whose rate dwarfs its noise, their rounding made the profile jitter)
     // (a whole record: its scaling and its sums in the passes that read it, tau's least
     // value beside its sum; the same values as in passes of their own)
+    // (a whole record at a scale in range is read as `x unit - level tau` where it is used:
+    // its sums in the passes that read it, tau's least value beside its sum, and no
+    // level-subtracted copy of its length; the same values as the copy's)
     let whole_record = segments == [(0, dtheta.len())];
-    let (mut d, sum_d, sum_t, t_least) = if whole_record && (-1000..=1000).contains(&-sa) {
-        let (d, sum_d) = crate::estimate::scaled_lane_sum(dtheta, ldexp(1.0, -sa));
+    let unit = ldexp(1.0, -sa);
+    let fused = whole_record && (-1000..=1000).contains(&-sa);
+    let (copy, sum_d, sum_t, t_least) = if fused {
+        let sum_d = crate::estimate::scaled_lane_sum(dtheta, unit);
         let (sum_t, least) = crate::estimate::lane_sum_min(&t);
-        (d, sum_d, sum_t, Some(least))
+        (None, sum_d, sum_t, Some(least))
     } else {
         let d = scale_all(dtheta, -sa);
         let (sum_d, sum_t) = segments.iter().fold((0.0, 0.0), |(sd, st), &(a, b)| {
             (sd + lane_sum(&d[a..b]), st + lane_sum(&t[a..b]))
         });
-        (d, sum_d, sum_t, None)
+        (Some(d), sum_d, sum_t, None)
     };
     let level = sum_d / sum_t;
-    d.iter_mut()
-        .zip(t.iter())
-        .for_each(|(v, &ts)| *v -= level * ts);
+    let level_value = |x: f64, ts: f64| x * unit - level * ts;
+    let copy = copy.map(|mut d| {
+        d.iter_mut()
+            .zip(t.iter())
+            .for_each(|(v, &ts)| *v -= level * ts);
+        d
+    });
+    let source: &[f64] = copy.as_deref().unwrap_or(dtheta);
     let blocks: Vec<Block<'_>> = segments
         .iter()
         .map(|&(a, b)| Block {
-            d: &d[a..b],
+            d: &source[a..b],
             t: &t[a..b],
         })
         .collect();
@@ -653,8 +677,34 @@ pub fn record_noise(
     // rho below 0 down to diagonal dominance, (1 + |rho|) a_min > 2 |rho|
     let lambda_max = (0.999 * a_min / (2.0 - a_min.min(1.999))).ln_1p();
     let fit = fit_subset(&blocks);
+    // (the fused record's subset made level-subtracted, as the copy's would be)
+    let fit_values: Vec<Vec<f64>> = if fused {
+        fit.iter()
+            .map(|b| {
+                b.d.iter()
+                    .zip(b.t)
+                    .map(|(&x, &ts)| level_value(x, ts))
+                    .collect()
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let fit: Vec<Block<'_>> = if fused {
+        fit.iter()
+            .zip(&fit_values)
+            .map(|(b, d)| Block { d, t: b.t })
+            .collect()
+    } else {
+        fit
+    };
     let rho = search(&fit, tbar, lambda_max, cancel)?;
-    let whole = pass(&blocks, tbar, rho, cancel)?.ok_or_else(|| {
+    let whole = if fused {
+        pass_of(&blocks, tbar, rho, cancel, level_value)?
+    } else {
+        pass(&blocks, tbar, rho, cancel)?
+    };
+    let whole = whole.ok_or_else(|| {
         Error::invalid("dtheta", "the fitted noise model is not positive definite")
     })?;
     let dof = n - 1;
