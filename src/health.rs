@@ -293,7 +293,11 @@ simd_dispatch! {
             let mean = x.iter().sum::<f64>() / n as f64;
             x.iter_mut().for_each(|v| *v -= mean);
         }
-        let (t_min, t_max) = crate::lanes::min_max_of(tau);
+        // (a registered record's extremes are known: `checked`)
+        let (t_min, t_max) = match crate::checked::known(tau) {
+            Some(facts) if facts.min > 0.0 => (facts.min, facts.max),
+            _ => crate::lanes::min_max_of(tau),
+        };
         if t_max > 1.25 * t_min {
             let class: Vec<i64> = tau.iter().map(|t| (t.ln() / tol).round() as i64).collect();
             let mut kinds: Vec<i64> = class.clone();
@@ -314,13 +318,22 @@ simd_dispatch! {
             }
         }
         let median = median(&every(&x, sample));
-        // the totals in their own pass (in the same order: the same sums), so that the two
-        // running sums stay in registers instead of beside the heap's state in memory
-        let (mut total, mut squares) = (0.0, 0.0);
-        for &v in &x {
-            total += v;
-            squares += v * v;
+        // the totals in their own pass, in four lanes (one running sum is a chain of
+        // additions a sample: 1.2e6 samples, about 2 ms), so that they stay in registers
+        // instead of beside the heap's state in memory
+        let (mut total4, mut squares4) = ([0.0f64; 4], [0.0f64; 4]);
+        let quads = x.chunks_exact(4);
+        let rest = quads.remainder();
+        for q in quads {
+            for k in 0..4 {
+                total4[k] += q[k];
+                squares4[k] += q[k] * q[k];
+            }
         }
+        let total = rest.iter().fold(crate::lanes::total4(total4), |a, &v| a + v);
+        let squares = rest
+            .iter()
+            .fold(crate::lanes::total4(squares4), |a, &v| a + v * v);
         // the `count` largest |x - median|: a min-heap of the best so far
         let mut heap: BinaryHeap<Reverse<(u64, usize)>> = BinaryHeap::with_capacity(count + 1);
         let key = |v: f64| (v - median).abs().to_bits(); // non-negative floats order as their bits

@@ -198,7 +198,9 @@ simd_dispatch! {
         // short side s is visited once, streaming: the sums over the first s and the last s - 1
         // samples grow by one term each, and the flat middle is the rest. O(n), no arrays.
         let len = tau.len();
-        let total: f64 = tau.iter().map(|&t| t * unit).sum();
+        // (in lanes: a running sum would be a chain of additions a sample, about 1.5 ms at
+        // 1.2e6 samples; `unit` is a power of two, so the scaled sum is the sum scaled)
+        let total = crate::estimate::lane_sum(&tau) * unit;
         let (mut f0, mut f1, mut f2) = (0.0f64, 0.0f64, 0.0f64); // sum_{i<=s} i^k tau_i
         let (mut b0, mut b1, mut b2) = (0.0f64, 0.0f64, 0.0f64); // sum_{j<s} j^k tau_{n+1-j}
         let mut best: Option<(u64, f64)> = None;
