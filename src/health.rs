@@ -159,39 +159,88 @@ fn keys_at_ranks(keys: &[i64], ranks: &[usize]) -> Vec<i64> {
     out
 }
 
-/// The 2 %, 50 % and 98 % quantiles (linear between order statistics) of a non-empty
-/// sample, numpy's default rule (`tails` false: the median alone, the others NaN).
-fn quantiles(sample: &[f64], tails: bool) -> (f64, f64, f64) {
+/// The quantiles of a non-empty sample at the probabilities `probs` (each in `[0, 1]`) by
+/// numpy's default rule (`np.quantile`'s "linear"): the virtual index `p (len - 1)`, then
+/// the two order statistics around it interpolated as numpy's `_lerp` does (from the upper
+/// one when the fraction is at least 1/2), so that the values are numpy's bit for bit.
+fn quantiles_at(sample: &[f64], probs: &[f64]) -> Vec<f64> {
     let keys: Vec<i64> = sample.iter().map(|&v| order_key(v)).collect();
     let last = keys.len() - 1;
-    let rank = |p: f64| {
-        let pos = p * last as f64;
-        (pos.floor() as usize, pos - pos.floor())
-    };
-    let wanted: Vec<(usize, f64)> = if tails {
-        vec![rank(0.02), rank(0.5), rank(0.98)]
-    } else {
-        vec![rank(0.5)]
-    };
+    let wanted: Vec<(usize, f64)> = probs
+        .iter()
+        .map(|&p| {
+            let pos = last as f64 * p;
+            let below = pos.floor();
+            ((below as usize).min(last), pos - below)
+        })
+        .collect();
     // each order statistic and the next (for the interpolation)
     let ranks: Vec<usize> = wanted
         .iter()
         .flat_map(|&(r, _)| [r, (r + 1).min(last)])
         .collect();
     let got = keys_at_ranks(&keys, &ranks);
-    let value = |i: usize| {
-        let (r, frac) = wanted[i];
-        let v = from_key(got[2 * i]);
-        if r == last {
-            return v;
-        }
-        v + frac * (from_key(got[2 * i + 1]) - v)
-    };
+    (0..wanted.len())
+        .map(|i| {
+            let (a, b) = (from_key(got[2 * i]), from_key(got[2 * i + 1]));
+            let (frac, diff) = (wanted[i].1, b - a);
+            if frac >= 0.5 {
+                b - diff * (1.0 - frac)
+            } else {
+                a + diff * frac
+            }
+        })
+        .collect()
+}
+
+/// The 2 %, 50 % and 98 % quantiles (`quantiles_at`) of a non-empty sample (`tails` false:
+/// the median alone, the others NaN).
+fn quantiles(sample: &[f64], tails: bool) -> (f64, f64, f64) {
     if tails {
-        (value(0), value(1), value(2))
+        let q = quantiles_at(sample, &[0.02, 0.5, 0.98]);
+        (q[0], q[1], q[2])
     } else {
-        (f64::NAN, value(0), f64::NAN)
+        (f64::NAN, quantiles_at(sample, &[0.5])[0], f64::NAN)
     }
+}
+
+/// The smallest period `p <= max_period` at which `tau[i + p]` equals `tau[i]` within `tol`
+/// (relatively to the larger) for at least 90 % of the pairs, read off the stretches
+/// `tau[s..s + chunk]` for `s` in `starts` (the pairs within each stretch), or None. With
+/// one stretch of the whole record, None also once the record is shorter than 2 periods.
+pub fn detect_period(
+    tau: &[f64],
+    starts: &[usize],
+    chunk: usize,
+    max_period: usize,
+    tol: f64,
+) -> Result<Option<usize>> {
+    if starts.iter().any(|&s| s.saturating_add(chunk) > tau.len()) || starts.is_empty() {
+        return Err(Error::invalid("starts", "each stretch must lie inside tau"));
+    }
+    let whole = starts == [0] && chunk == tau.len();
+    for p in 1..=max_period {
+        if whole && tau.len() < 2 * p {
+            return Ok(None);
+        }
+        let (mut agree, mut pairs) = (0usize, 0usize);
+        for &s in starts {
+            let t = &tau[s..s + chunk];
+            if t.len() > p {
+                // (NaN agrees with nothing, as numpy's comparisons)
+                agree += t[p..]
+                    .iter()
+                    .zip(t)
+                    .map(|(&a, &b)| usize::from((a - b).abs() <= tol * a.max(b)))
+                    .sum::<usize>();
+                pairs += t.len() - p;
+            }
+        }
+        if pairs > 0 && agree as f64 / pairs as f64 >= 0.9 {
+            return Ok(Some(p));
+        }
+    }
+    Ok(None)
 }
 
 /// The median alone (`quantiles` without its tails).
@@ -466,7 +515,12 @@ mod tests {
                 let pos = p * (n - 1) as f64;
                 let lo = pos.floor() as usize;
                 let hi = (lo + 1).min(n - 1);
-                sorted[lo] + (pos - pos.floor()) * (sorted[hi] - sorted[lo])
+                let (frac, diff) = (pos - pos.floor(), sorted[hi] - sorted[lo]);
+                if frac >= 0.5 {
+                    sorted[hi] - diff * (1.0 - frac)
+                } else {
+                    sorted[lo] + frac * diff
+                }
             };
             let (lo, mid, hi) = quantiles(&v, true);
             let bits = |x: f64| x.to_bits();

@@ -859,6 +859,22 @@ fn interval_scan(
     })
 }
 
+/// The bias period of interval times read off stretches (health check's `detect_period`).
+#[pyfunction]
+fn detect_period(
+    py: Python<'_>,
+    tau: PyReadonlyArray1<'_, f64>,
+    starts: Vec<usize>,
+    chunk: usize,
+    max_period: usize,
+    tol: f64,
+) -> PyResult<Option<usize>> {
+    let t = slice(&tau, "tau")?;
+    detach(py, || {
+        crate::health::detect_period(&t, &starts, chunk, max_period, tol)
+    })
+}
+
 /// Whether every value is finite and `>= min` (`> min` when `strict`): one vectorised pass
 /// (the health check's, before it locates a bad row).
 #[pyfunction]
@@ -1331,6 +1347,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(skew_white_fm_blocks, m)?)?;
     m.add_function(wrap_pyfunction!(standard_normals, m)?)?;
     m.add_function(wrap_pyfunction!(interval_scan, m)?)?;
+    m.add_function(wrap_pyfunction!(detect_period, m)?)?;
     m.add_function(wrap_pyfunction!(repeated_rows, m)?)?;
     m.add_function(wrap_pyfunction!(all_finite_from, m)?)?;
     m.add_function(wrap_pyfunction!(spike_scan, m)?)?;

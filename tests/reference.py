@@ -249,3 +249,25 @@ def point_correlation(taus, alphas, table):
             d = abs(math.log2(taus[i]) - math.log2(taus[j]))
             out[i, j] = out[j, i] = math.sqrt(corr(alphas[i], d) * corr(alphas[j], d))
     return out
+
+
+def detect_period(tau, max_period=16, tol=0.02, centre=1 << 16):
+    """The bias period as the health check read it in numpy (evenly spaced stretches of 4096
+    intervals in a record longer than ``centre``, else the whole record)."""
+    t = np.asarray(tau, dtype=float).ravel()
+    if t.size > centre:
+        chunk = 4096
+        starts = np.linspace(0, t.size - chunk, centre // chunk).astype(np.int64)
+        stretches = [t[a:a + chunk] for a in starts]
+        for p in range(1, max_period + 1):
+            agree = [np.abs(s[p:] - s[:-p]) <= tol * np.maximum(s[p:], s[:-p]) for s in stretches]
+            if float(np.mean(np.concatenate(agree))) >= 0.9:
+                return p
+        return None
+    for p in range(1, max_period + 1):
+        if t.size < 2 * p:
+            return None
+        same = np.abs(t[p:] - t[:-p]) <= tol * np.maximum(t[p:], t[:-p])
+        if same.mean() >= 0.9:
+            return p
+    return None

@@ -136,23 +136,15 @@ def detect_period(tau: TauLike, max_period: int = 16) -> int | None:
     period up to ``max_period`` repeats, or the record is too short to tell (< 2 periods).
     Read off evenly spaced stretches of at most 2^16 samples in all (every interval is
     still checked against its period by the broken-pattern test)."""
-    t = as_float_array(tau, "tau").ravel()
+    from . import _rbrlg
+
+    t = np.ascontiguousarray(as_float_array(tau, "tau").ravel())
     if t.size > _CENTRE_SAMPLES:
         chunk = 4096
-        starts = np.linspace(0, t.size - chunk, _CENTRE_SAMPLES // chunk).astype(np.int64)
-        stretches = [t[a:a + chunk] for a in starts]
-        for p in range(1, max_period + 1):
-            agree = [np.abs(s[p:] - s[:-p]) <= TAU_TOL * np.maximum(s[p:], s[:-p]) for s in stretches]
-            if float(np.mean(np.concatenate(agree))) >= 0.9:
-                return p
-        return None
-    for p in range(1, max_period + 1):
-        if t.size < 2 * p:
-            return None
-        same = np.abs(t[p:] - t[:-p]) <= TAU_TOL * np.maximum(t[p:], t[:-p])
-        if same.mean() >= 0.9:
-            return p
-    return None
+        starts = np.linspace(0, t.size - chunk, _CENTRE_SAMPLES // chunk).astype(np.int64).tolist()
+    else:
+        chunk, starts = t.size, [0]
+    return _rbrlg.detect_period(t, starts, chunk, max(0, int(max_period)), TAU_TOL)
 
 
 def check_record(dtheta: ArrayLike, tau: TauLike, *, period: int | None = None,
