@@ -181,16 +181,99 @@ fn quantiles_at(sample: &[f64], probs: &[f64]) -> Vec<f64> {
         .collect();
     let got = keys_at_ranks(&keys, &ranks);
     (0..wanted.len())
-        .map(|i| {
-            let (a, b) = (from_key(got[2 * i]), from_key(got[2 * i + 1]));
-            let (frac, diff) = (wanted[i].1, b - a);
-            if frac >= 0.5 {
-                b - diff * (1.0 - frac)
-            } else {
-                a + diff * frac
-            }
-        })
+        .map(|i| lerp(from_key(got[2 * i]), from_key(got[2 * i + 1]), wanted[i].1))
         .collect()
+}
+
+/// `np.quantile`'s values at `probs` of every `max(1, len / limit)`-th value when they take
+/// at most `DISTINCT` distinct values (the interval times of a periodic pattern), from their
+/// counts: the order statistics are those values, interpolated as `quantiles_at` does
+/// (numpy's values bit for bit; a zero's sign aside). None when there are more (or a NaN).
+pub fn few_value_quantiles(values: &[f64], probs: &[f64], limit: usize) -> Option<Vec<f64>> {
+    let step = (values.len() / limit.max(1)).max(1);
+    if values.is_empty() || probs.iter().any(|p| !(0.0..=1.0).contains(p)) {
+        return None;
+    }
+    // the distinct values among the first ones; a value beyond them leaves the counts short
+    let mut slots = [order_key(f64::NAN); DISTINCT];
+    let mut found = 0;
+    for &v in values.iter().step_by(step).take(1024) {
+        let key = order_key(v);
+        if v.is_nan() {
+            return None;
+        }
+        if !slots[..found].contains(&key) {
+            if found == DISTINCT {
+                return None;
+            }
+            slots[found] = key;
+            found += 1;
+        }
+    }
+    let counts = slot_counts(values, step, &slots);
+    let len = values.len().div_ceil(step);
+    // (the unused slots' sentinel is a NaN's key: only the found ones count)
+    if counts[..found].iter().sum::<u64>() != len as u64 {
+        return None;
+    }
+    let mut distinct: Vec<(i64, u64)> = slots[..found].iter().copied().zip(counts).collect();
+    distinct.sort_unstable();
+    // the value at sorted position r
+    let at = |r: usize| {
+        let mut below = 0;
+        for &(k, c) in &distinct {
+            below += c as usize;
+            if r < below {
+                return from_key(k);
+            }
+        }
+        from_key(distinct[distinct.len() - 1].0)
+    };
+    let top = len - 1;
+    Some(
+        probs
+            .iter()
+            .map(|&p| {
+                let pos = top as f64 * p;
+                let below = pos.floor();
+                let r = (below as usize).min(top);
+                lerp(at(r), at((r + 1).min(top)), pos - below)
+            })
+            .collect(),
+    )
+}
+
+/// Distinct values `few_value_quantiles` counts (one vector of keys).
+const DISTINCT: usize = 8;
+
+simd_dispatch! {
+    /// How many of every `step`-th value have each slot's order key (a compare of every
+    /// slot a value, without branches: one vector compare on AVX-512).
+    fn slot_counts(values: &[f64], step: usize, slots: &[i64; DISTINCT]) -> [u64; DISTINCT] {
+        let mut counts = [0u64; DISTINCT];
+        let mut count = |v: f64| {
+            let key = order_key(v);
+            for i in 0..DISTINCT {
+                counts[i] += u64::from(key == slots[i]);
+            }
+        };
+        if step == 1 {
+            values.iter().for_each(|&v| count(v));
+        } else {
+            values.iter().step_by(step).for_each(|&v| count(v));
+        }
+        counts
+    }
+}
+
+/// numpy's `_lerp(a, b, t)`: from the upper value when `t >= 1/2`.
+fn lerp(a: f64, b: f64, frac: f64) -> f64 {
+    let diff = b - a;
+    if frac >= 0.5 {
+        b - diff * (1.0 - frac)
+    } else {
+        a + diff * frac
+    }
 }
 
 /// The 2 %, 50 % and 98 % quantiles (`quantiles_at`) of a non-empty sample (`tails` false:

@@ -859,6 +859,19 @@ fn interval_scan(
     })
 }
 
+/// `np.quantile`'s values at `probs` of every `max(1, len / limit)`-th value when they
+/// take at most 8 distinct values, else None (health check).
+#[pyfunction]
+fn few_value_quantiles(
+    py: Python<'_>,
+    values: PyReadonlyArray1<'_, f64>,
+    probs: Vec<f64>,
+    limit: usize,
+) -> PyResult<Option<Vec<f64>>> {
+    let v = slice(&values, "values")?;
+    detach_plain(py, || crate::health::few_value_quantiles(&v, &probs, limit))
+}
+
 /// The bias period of interval times read off stretches (health check's `detect_period`).
 #[pyfunction]
 fn detect_period(
@@ -1348,6 +1361,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(standard_normals, m)?)?;
     m.add_function(wrap_pyfunction!(interval_scan, m)?)?;
     m.add_function(wrap_pyfunction!(detect_period, m)?)?;
+    m.add_function(wrap_pyfunction!(few_value_quantiles, m)?)?;
     m.add_function(wrap_pyfunction!(repeated_rows, m)?)?;
     m.add_function(wrap_pyfunction!(all_finite_from, m)?)?;
     m.add_function(wrap_pyfunction!(spike_scan, m)?)?;

@@ -3,6 +3,8 @@ every kind of record, and errors on bad input."""
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import reference
 import rbrlg
@@ -42,3 +44,58 @@ def test_detect_period_refuses_stretches_outside_tau():
         _rbrlg.detect_period(np.ones(10), [5], 8, 4, TAU_TOL)
     with pytest.raises(ValueError, match="stretch"):
         _rbrlg.detect_period(np.ones(10), [], 8, 4, TAU_TOL)
+
+
+_PROBS = [0.0, 0.02, 0.25, 0.5, 0.95, 0.98, 1.0, 1 / 3, 0.999]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.sampled_from([2.4, 2.55, 2.6, 1e-300, 7.0, 1e300, 3.3, 0.5]), min_size=1, max_size=3000),
+       st.integers(min_value=1, max_value=4000))
+def test_few_value_quantiles_are_numpys(values, limit):
+    """Any sample of at most 8 distinct values, thinned as the health check thins it:
+    np.quantile's values bit for bit (the upper order statistic's interpolation above a
+    fraction of 1/2 included)."""
+    x = np.array(values)
+    got = _rbrlg.few_value_quantiles(x, _PROBS, limit)
+    want = np.quantile(x[:: max(1, x.size // limit)], _PROBS)
+    assert got is not None
+    assert np.array(got).view(np.int64).tolist() == want.view(np.int64).tolist()
+
+
+def test_few_value_quantiles_give_up_beyond_eight_values():
+    """More than 8 distinct values, a value the first 1024 did not show, a NaN anywhere, an
+    empty sample or a probability outside [0, 1]: None (the caller then uses np.quantile)."""
+    pattern = np.resize([2.4, 2.55, 2.4, 2.6], 5000)
+    assert _rbrlg.few_value_quantiles(pattern, [0.5], 1 << 16) is not None
+    assert _rbrlg.few_value_quantiles(np.arange(9.0), [0.5], 1 << 16) is None
+    late = pattern.copy()
+    late[4000] = 3.0  # a value the first 1024 did not show (a merged interval): given up
+    assert _rbrlg.few_value_quantiles(late, [0.5], 1 << 16) is None
+    early = pattern.copy()
+    early[1000] = 3.0  # among the first 1024: counted
+    assert _rbrlg.few_value_quantiles(early, [0.5, 0.95], 1 << 16) == np.quantile(early, [0.5, 0.95]).tolist()
+    many = np.resize(np.arange(8.0), 5000)
+    many[4000] = 9.5  # a 9th value after the first 1024
+    assert _rbrlg.few_value_quantiles(many, [0.5], 1 << 16) is None
+    nan = pattern.copy()
+    nan[4000] = np.nan
+    assert _rbrlg.few_value_quantiles(nan, [0.5], 1 << 16) is None
+    assert _rbrlg.few_value_quantiles(np.array([]), [0.5], 1 << 16) is None
+    assert _rbrlg.few_value_quantiles(pattern, [1.5], 1 << 16) is None
+
+
+def test_interval_glitches_read_the_same_quantiles_either_way(monkeypatch):
+    """The health check of records with few and with many distinct intervals is the same
+    with the counts' quantiles as with np.quantile's."""
+    rng = np.random.default_rng(5)
+    for t in (np.resize([2.4, 2.55, 2.4, 2.55], 20_000), rng.uniform(2.3, 2.6, 20_000)):
+        t = t.copy()
+        t[500] = t[500] + t[501]  # a missed crossing (among the first 1024: counted)
+        d = 1e-3 * t + 1e-6 * rng.standard_normal(t.size)
+        fast = rbrlg.check_record(d, t)
+        monkeypatch.setattr(_rbrlg, "few_value_quantiles", lambda *a: None)
+        slow = rbrlg.check_record(d, t)
+        monkeypatch.undo()
+        assert [g.row for g in fast.glitches] == [g.row for g in slow.glitches] and fast.glitches
+        assert str(fast) == str(slow)

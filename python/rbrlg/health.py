@@ -261,8 +261,11 @@ def _interval_glitches(t: FloatArray, period: int | None) -> list[Glitch]:
     from . import _rbrlg
 
     out: list[Glitch] = []
-    sample = t[:: max(1, t.size // _CENTRE_SAMPLES)]
-    typical, longest = (float(v) for v in np.quantile(sample, [0.5, 0.95]))
+    # (a pattern's few distinct intervals: np.quantile's values from their counts, one pass)
+    quantiles = _rbrlg.few_value_quantiles(t, [0.5, 0.95], _CENTRE_SAMPLES)
+    if quantiles is None:
+        quantiles = np.quantile(t[:: max(1, t.size // _CENTRE_SAMPLES)], [0.5, 0.95]).tolist()
+    typical, longest = (float(v) for v in quantiles)
     missing, breaks = _rbrlg.interval_scan(np.ascontiguousarray(t), period or 1, longest, TAU_TOL)
     for r in missing:
         out.append(Glitch("missing crossing", int(r) + 1,
