@@ -15,9 +15,9 @@
 use crate::scale::{exponent, ldexp};
 
 /// Blocks solved side by side (two vectors of four).
-const LANES: usize = 8;
+pub(crate) const LANES: usize = 8;
 /// Samples a block's chains run before (the back substitution's: after) its block.
-const WARM: usize = 2048;
+pub(crate) const WARM: usize = 2048;
 /// Records shorter than this are solved in turn (blocks of at least `4 WARM`).
 pub const BLOCKED_MIN: usize = 4 * WARM * LANES;
 
@@ -416,7 +416,7 @@ mod avx {
 
 /// The blocks' size for a record of `n` samples, `(n - 1) / LANES`, and their starts (the
 /// samples past the last block are solved in turn).
-fn blocks_of(n: usize) -> (usize, [usize; LANES]) {
+pub(crate) fn blocks_of(n: usize) -> (usize, [usize; LANES]) {
     let size = (n - 1) / LANES;
     (size, std::array::from_fn(|k| k * size))
 }

@@ -89,25 +89,208 @@ const LANES: usize = 8;
 
 /// One forward pass of the LDL' factorisation of `V0(rho)` over every block (blocks are
 /// independent: a left-out row between them means they share no latch), or None where
-/// `V0` is not positive definite.
+/// `V0` is not positive definite, over the increments `x unit - level t` of the blocks'
+/// samples (the record read as its level-subtracted values, without a copy of them; `unit`
+/// a power of two; `(1, 0)`: as they are).
 /// One lane: bound by the latency of its recursions (about 8 cycles a sample), not by the
 /// throughput of eight divisions a sample (1.2e6 samples: 17 -> 4 ms); the numbers are
 /// those of any lane of `passes` at the same `rho` (the same operations in the same order).
-fn pass(blocks: &[Block<'_>], tbar: f64, rho: f64, cancel: &Cancel) -> Result<Option<Pass>> {
-    pass_of(blocks, tbar, rho, cancel, |d, _| d)
-}
-
-/// `pass` over the increments `value(d, t)` of the blocks' samples (the record read as its
-/// level-subtracted values, without a copy of them).
 fn pass_of(
     blocks: &[Block<'_>],
     tbar: f64,
     rho: f64,
     cancel: &Cancel,
-    value: impl Fn(f64, f64) -> f64,
+    (unit, level): (f64, f64),
 ) -> Result<Option<Pass>> {
-    let [out] = lanes_pass(blocks, tbar, [rho], cancel, value)?;
+    let [out] = lanes_pass(blocks, tbar, [rho], cancel, |x, t| x * unit - level * t)?;
     Ok(out)
+}
+
+/// `pass_of` of the blocks' samples as they are.
+#[cfg(test)]
+fn pass(blocks: &[Block<'_>], tbar: f64, rho: f64, cancel: &Cancel) -> Result<Option<Pass>> {
+    pass_of(blocks, tbar, rho, cancel, (1.0, 0.0))
+}
+
+/// The whole record's pass at the fitted `rho` over the increments `x unit - level t`: a
+/// record of one block of at least `BLOCKED_MIN` samples in blocks side by side in the
+/// pivots' form (`pass_in_blocks`), where their warmed starts meet; else `pass_of`.
+fn whole_pass(
+    blocks: &[Block<'_>],
+    tbar: f64,
+    rho: f64,
+    cancel: &Cancel,
+    value: (f64, f64),
+) -> Result<Option<Pass>> {
+    if let [block] = blocks {
+        if block.d.len() >= BLOCKED_MIN {
+            if let Some(pass) = pass_in_blocks(block, tbar, rho, cancel, value)? {
+                return Ok(pass);
+            }
+        }
+    }
+    pass_of(blocks, tbar, rho, cancel, value)
+}
+
+/// One lane of the pivots' form: the last inverse pivot, the two forward substitutions,
+/// their three sums, `ln 2` times the exponent taken out of `det` so far, and whether every
+/// pivot was > 0.
+#[derive(Clone, Copy)]
+struct PivotLanes {
+    inv: [f64; BLOCK_LANES],
+    zt: [f64; BLOCK_LANES],
+    zd: [f64; BLOCK_LANES],
+    ttv: [f64; BLOCK_LANES],
+    tdv: [f64; BLOCK_LANES],
+    ddv: [f64; BLOCK_LANES],
+    det: [f64; BLOCK_LANES],
+    log2_det: [f64; BLOCK_LANES],
+    ok: [f64; BLOCK_LANES],
+}
+
+impl PivotLanes {
+    /// Before a record's first sample (and a block's warm-up).
+    const START: PivotLanes = PivotLanes {
+        inv: [0.0; BLOCK_LANES],
+        zt: [0.0; BLOCK_LANES],
+        zd: [0.0; BLOCK_LANES],
+        ttv: [0.0; BLOCK_LANES],
+        tdv: [0.0; BLOCK_LANES],
+        ddv: [0.0; BLOCK_LANES],
+        det: [1.0; BLOCK_LANES],
+        log2_det: [0.0; BLOCK_LANES],
+        ok: [1.0; BLOCK_LANES],
+    };
+
+    /// Lane `k`'s chains (the state a warmed start must meet to the bit).
+    fn chains(&self, k: usize) -> [u64; 3] {
+        [self.inv[k], self.zt[k], self.zd[k]].map(f64::to_bits)
+    }
+}
+
+use crate::blue_solve::{blocks_of, LANES as BLOCK_LANES, WARM};
+
+/// Records whose whole pass may run in blocks (blocks of at least `4 WARM`).
+const BLOCKED_MIN: usize = crate::blue_solve::BLOCKED_MIN;
+
+simd_dispatch! {
+    /// `count` samples of each lane `k` from `starts[k]` in the pivots' form
+    /// `p_i = diag_i - off^2 / p_(i-1)`, `z_i = x_i - (off / p_(i-1)) z_(i-1)`, from
+    /// `state`; with `summed`, their sums, determinant and pivot test too (a warm-up runs
+    /// the chains alone). The pivot's division is in the chain, so the lanes side by side
+    /// are what makes it fast: one vector of them (1.2e6 samples: ~8 cycles a sample in
+    /// the minors' form in turn).
+    #[allow(clippy::too_many_arguments)] // the lanes' places, the form's constants and the value's
+    fn pivot_lanes(d: &[f64], t: &[f64], starts: [usize; BLOCK_LANES], count: usize, form: (f64, f64, f64, f64), value: (f64, f64), summed: bool, state: &mut PivotLanes) -> () {
+        let (scale, rho, off, off2) = form;
+        let (unit, level) = value;
+        let mut s = *state;
+        for j in 0..count {
+            let mut x = [0.0; BLOCK_LANES];
+            let mut ts = [0.0; BLOCK_LANES];
+            for k in 0..BLOCK_LANES {
+                ts[k] = t[starts[k] + j];
+                x[k] = d[starts[k] + j] * unit - level * ts[k];
+            }
+            for k in 0..BLOCK_LANES {
+                let l = off * s.inv[k];
+                let pivot = (scale * ts[k] + rho) - off2 * s.inv[k];
+                let inv = 1.0 / pivot;
+                s.zt[k] = ts[k] - l * s.zt[k];
+                s.zd[k] = x[k] - l * s.zd[k];
+                if summed {
+                    s.ok[k] = if pivot > 0.0 { s.ok[k] } else { 0.0 };
+                    s.ttv[k] += s.zt[k] * s.zt[k] * inv;
+                    s.tdv[k] += s.zt[k] * s.zd[k] * inv;
+                    s.ddv[k] += s.zd[k] * s.zd[k] * inv;
+                    s.det[k] *= pivot;
+                }
+                s.inv[k] = inv;
+            }
+            if summed && j % 32 == 31 {
+                for k in 0..BLOCK_LANES {
+                    let e = exponent(s.det[k]);
+                    s.log2_det[k] += e as f64;
+                    s.det[k] = ldexp(s.det[k], -e);
+                }
+            }
+        }
+        *state = s;
+    }
+}
+
+/// `whole_pass` of one block in `BLOCK_LANES` blocks side by side (`blocks_of`; the samples
+/// past the last in turn after it), each block's chains started `WARM` samples early from
+/// the record's start state: the pivots' chain contracts by `(off / p)^2` a sample and the
+/// substitutions' by `off / p`, so that a warmed start meets the state the block before
+/// leaves, to the bit, for any noise with some random walk; then every sample's terms are
+/// those of the pivots' form in turn, and the sums are taken block by block. None where a
+/// warmed start does not meet it (latch error alone, whose pivots converge only as
+/// `1 + 1 / i`): the pass is then made in turn.
+fn pass_in_blocks(
+    block: &Block<'_>,
+    tbar: f64,
+    rho: f64,
+    cancel: &Cancel,
+    value: (f64, f64),
+) -> Result<Option<Option<Pass>>> {
+    cancel.check()?;
+    let (d, t) = (block.d, block.t);
+    let n = d.len();
+    let off = -0.5 * rho;
+    let form = ((1.0 - rho) / tbar, rho, off, off * off);
+    let (size, starts) = blocks_of(n);
+    // lanes 1.. warmed over the WARM samples before their blocks (lane 0 on lane 1's,
+    // discarded), then every lane over its block, lane 0 from the record's start
+    let mut state = PivotLanes::START;
+    let warm_starts = starts.map(|b| b.max(size) - WARM);
+    pivot_lanes(d, t, warm_starts, WARM, form, value, false, &mut state);
+    let warmed = state;
+    let mut state = PivotLanes::START;
+    for k in 1..BLOCK_LANES {
+        (state.inv[k], state.zt[k], state.zd[k]) = (warmed.inv[k], warmed.zt[k], warmed.zd[k]);
+    }
+    cancel.check()?;
+    pivot_lanes(d, t, starts, size, form, value, true, &mut state);
+    if (1..BLOCK_LANES).any(|k| warmed.chains(k) != state.chains(k - 1)) {
+        return Ok(None);
+    }
+    // the samples past the last block, in turn after it: every lane over them, lane 0 from
+    // the last block's end (the others' values are not used)
+    let last = BLOCK_LANES - 1;
+    let mut tail = PivotLanes::START;
+    (tail.inv[0], tail.zt[0], tail.zd[0]) = (state.inv[last], state.zt[last], state.zd[last]);
+    let rest = n - BLOCK_LANES * size;
+    pivot_lanes(
+        d,
+        t,
+        [BLOCK_LANES * size; BLOCK_LANES],
+        rest,
+        form,
+        value,
+        true,
+        &mut tail,
+    );
+    let mut total = Pass {
+        log_det: 0.0,
+        ttv: 0.0,
+        tdv: 0.0,
+        ddv: 0.0,
+        n,
+    };
+    let lanes = (0..BLOCK_LANES)
+        .map(|k| (&state, k))
+        .chain((rest > 0).then_some((&tail, 0)));
+    for (s, k) in lanes {
+        if s.ok[k] != 1.0 {
+            return Ok(Some(None));
+        }
+        total.log_det += s.log2_det[k] * std::f64::consts::LN_2 + s.det[k].ln();
+        total.ttv += s.ttv[k];
+        total.tdv += s.tdv[k];
+        total.ddv += s.ddv[k];
+    }
+    Ok(Some(Some(total)))
 }
 
 simd_dispatch! {
@@ -699,11 +882,14 @@ pub fn record_noise(
         fit
     };
     let rho = search(&fit, tbar, lambda_max, cancel)?;
-    let whole = if fused {
-        pass_of(&blocks, tbar, rho, cancel, level_value)?
-    } else {
-        pass(&blocks, tbar, rho, cancel)?
-    };
+    // (the copy already less its level: read as it is)
+    let whole = whole_pass(
+        &blocks,
+        tbar,
+        rho,
+        cancel,
+        if fused { (unit, level) } else { (1.0, 0.0) },
+    )?;
     let whole = whole.ok_or_else(|| {
         Error::invalid("dtheta", "the fitted noise model is not positive definite")
     })?;
@@ -813,6 +999,107 @@ mod tests {
                     "rho {rho}: {a} vs {b}"
                 );
             }
+        }
+    }
+
+    /// A record of `n` increments of the paper's interval pattern: a rate, angle random walk
+    /// and latch error in the ratio `rho` (uniform stand-ins for normals: the pass is algebra).
+    fn record(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
+        let mut u = uniforms(seed);
+        let t: Vec<f64> = (0..n).map(|i| [2.4, 2.55, 2.4, 2.55][i % 4]).collect();
+        let latch: Vec<f64> = (0..=n).map(|_| u()).collect();
+        let d = (0..n)
+            .map(|i| 7.1 * t[i] + 0.3 * t[i].sqrt() * u() + 0.2 * (latch[i + 1] - latch[i]))
+            .collect();
+        (d, t)
+    }
+
+    /// The pivots' form in turn over the whole record, its sums taken in `blocks_of`'s
+    /// blocks (the last with the samples past it) and added in order: what `pass_in_blocks`
+    /// must give bit for bit when its warmed starts meet.
+    fn pivots_in_turn(d: &[f64], t: &[f64], tbar: f64, rho: f64, value: (f64, f64)) -> Pass {
+        let (off, scale) = (-0.5 * rho, (1.0 - rho) / tbar);
+        let (size, _) = blocks_of(d.len());
+        let (mut inv, mut zt, mut zd) = (0.0f64, 0.0f64, 0.0f64);
+        let mut sums = vec![[0.0f64; 3]; BLOCK_LANES + 1];
+        let mut log_det = 0.0;
+        for i in 0..d.len() {
+            let x = d[i] * value.0 - value.1 * t[i];
+            let l = off * inv;
+            let pivot = (scale * t[i] + rho) - off * off * inv;
+            inv = 1.0 / pivot;
+            zt = t[i] - l * zt;
+            zd = x - l * zd;
+            let s = &mut sums[(i / size).min(BLOCK_LANES)];
+            s[0] += zt * zt * inv;
+            s[1] += zt * zd * inv;
+            s[2] += zd * zd * inv;
+            log_det += pivot.ln();
+        }
+        let total = sums
+            .iter()
+            .fold([0.0; 3], |a, s| [a[0] + s[0], a[1] + s[1], a[2] + s[2]]);
+        Pass {
+            log_det,
+            ttv: total[0],
+            tdv: total[1],
+            ddv: total[2],
+            n: d.len(),
+        }
+    }
+
+    /// Long records in blocks side by side: the pivots' form in turn bit for bit (its sums
+    /// block by block), the minors' form in turn to rounding, at noises from nearly pure
+    /// random walk to mostly latch error, read as they are or less a level; pure latch
+    /// error (whose warmed starts cannot meet) left to the pass in turn.
+    #[test]
+    fn blocks_side_by_side_are_the_pivots_in_turn() {
+        for (n, seed) in [(BLOCKED_MIN, 1u64), (70_001, 2), (200_003, 3)] {
+            let (d, t) = record(n, seed);
+            let tbar = t.iter().sum::<f64>() / n as f64;
+            let block = Block { d: &d, t: &t };
+            for rho in [-0.3, 0.05, 0.5, 0.9] {
+                for value in [(1.0, 0.0), (0.25, 7.1 * 0.25)] {
+                    let got = pass_in_blocks(&block, tbar, rho, &Cancel::new(), value)
+                        .unwrap()
+                        .expect("the warmed starts meet")
+                        .expect("positive definite");
+                    let want = pivots_in_turn(&d, &t, tbar, rho, value);
+                    let bits = |p: &Pass| [p.ttv, p.tdv, p.ddv].map(f64::to_bits);
+                    assert_eq!(bits(&got), bits(&want), "n {n} rho {rho}");
+                    assert!(
+                        (got.log_det - want.log_det).abs() <= 1e-9 * want.log_det.abs().max(1.0)
+                    );
+                    let minors = pass_of(&[block], tbar, rho, &Cancel::new(), value)
+                        .unwrap()
+                        .unwrap();
+                    for (a, b) in [
+                        (got.ttv, minors.ttv),
+                        (got.tdv, minors.tdv),
+                        (got.ddv, minors.ddv),
+                    ] {
+                        assert!(
+                            (a - b).abs() <= 1e-11 * b.abs(),
+                            "n {n} rho {rho}: {a} vs {b}"
+                        );
+                    }
+                    let whole = whole_pass(&[block], tbar, rho, &Cancel::new(), value)
+                        .unwrap()
+                        .unwrap();
+                    assert_eq!(bits(&whole), bits(&got));
+                }
+            }
+            // latch error alone: the blocks do not meet, and the whole pass is made in turn
+            assert!(
+                pass_in_blocks(&block, tbar, 1.0, &Cancel::new(), (1.0, 0.0))
+                    .unwrap()
+                    .is_none()
+            );
+            let whole = whole_pass(&[block], tbar, 1.0, &Cancel::new(), (1.0, 0.0))
+                .unwrap()
+                .unwrap();
+            let turn = pass(&[block], tbar, 1.0, &Cancel::new()).unwrap().unwrap();
+            assert_eq!(whole.ddv.to_bits(), turn.ddv.to_bits());
         }
     }
 
