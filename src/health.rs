@@ -534,14 +534,23 @@ fn less_moving_level(x: &mut [f64], window: usize, unit: f64, clip: impl Fn(f64)
         for (k, dk) in delta[..steps].iter_mut().enumerate() {
             *dk = buf[window + k] - buf[k];
         }
-        let mut k = 0;
-        for (i, s) in (run..end).zip(sums.iter_mut()) {
-            let want = i.saturating_sub(h).min(n - window) - start;
-            while k < want {
-                sum += delta[k];
-                k += 1;
+        if run >= h && end - 1 - h <= n - window && run - h == start + 1 {
+            // (inside the record the window moves by one a sample: one addition each, in a
+            // loop without the bounds of the general one below, the same additions)
+            for (s, &dk) in sums.iter_mut().zip(&delta[..end - run]) {
+                sum += dk;
+                *s = sum;
             }
-            *s = sum;
+        } else {
+            let mut k = 0;
+            for (i, s) in (run..end).zip(sums.iter_mut()) {
+                let want = i.saturating_sub(h).min(n - window) - start;
+                while k < want {
+                    sum += delta[k];
+                    k += 1;
+                }
+                *s = sum;
+            }
         }
         start += steps;
         buf.copy_within(steps..steps + window, 0);
