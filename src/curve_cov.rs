@@ -73,8 +73,10 @@ impl Decay {
         for &t in mid {
             let b = (t / span).floor();
             let u = a * (t - b * span);
-            ep.push((-u).exp());
-            em.push(u.exp());
+            // (e^u as 1 / e^-u: a division, not a second exponential, within an ulp)
+            let e = (-u).exp();
+            ep.push(e);
+            em.push(1.0 / e);
             blk.push(b as i64);
         }
         let mut far = [0.0; 8];
