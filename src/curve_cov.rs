@@ -563,19 +563,20 @@ fn grid_side(
     // u_j = exp(-a (x_j - y_-1)) = u_lo mu^(j - lo), v_j = exp(-a (y_K - x_j)) = v_hi
     // mu^(hi - 1 - j), mu = exp(-a d), rho = exp(-a d_o)
     let period = n_o / gcd(n, n_o);
-    let ends = |rate: f64| {
+    // (`ratio` = expm1(-rate d_o), taken above)
+    let ends = |rate: f64, ratio: f64| {
         let x = |j: usize| ((2 * j + 1) * n) as i64;
         let u = (-rate * half * (x(lo) + n_o as i64) as f64).exp();
         let v = (-rate * half * (((2 * k_o + 1) * n_o) as i64 - x(hi - 1)) as f64).exp();
-        (u, v, 1.0 / -(-rate * d_o).exp_m1())
+        (u, v, 1.0 / -ratio)
     };
-    let terms = bias.map(|(b2, a)| {
+    let terms = bias.zip(ratios).map(|((b2, a), (r1, r2))| {
         let doubled = if square_wanted {
-            ends(2.0 * a)
+            ends(2.0 * a, r2)
         } else {
             (0.0, 0.0, 0.0)
         };
-        (b2, a, ends(a), doubled)
+        (b2, a, ends(a, r1), doubled)
     });
     // exp(-a m tbar / 2) for the gaps m of a regular middle, which are r0 + 2 g i (i =
     // 0..=n_o / g, g = gcd: x2 = (2 j + 1) n runs through r0 mod 2 g), and mu^m for m =
