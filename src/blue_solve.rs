@@ -12,7 +12,11 @@
 //! (latch error alone, whose pivots converge only as `1 + 1 / i`) the record is solved in
 //! turn. Either way the weights depend on the record alone.
 
+use crate::error::{Cancel, Result};
 use crate::scale::{exponent, ldexp};
+
+/// Samples between two polls of the cancel flag (an interrupted analysis stops within one).
+const POLL: usize = 1 << 16;
 
 /// Blocks solved side by side (two vectors of four).
 pub(crate) const LANES: usize = 8;
@@ -112,17 +116,22 @@ impl Slot for std::mem::MaybeUninit<f64> {
     }
 }
 
+/// `solve`'s weights, their largest magnitude and least value (None where one is not
+/// finite), and whether the blocks were kept.
+pub type Solved = (Vec<f64>, Option<(f64, f64)>, bool);
+
 /// The weights `w` of `Sigma w = tau` (`tau` by `2^-tau_exp` as it is read, `r`, `q` the
 /// unit-scale noise) and, when all are finite, their largest magnitude and least value.
 /// `blocked`: whether a long record may be cut in blocks; the last value tells whether it
-/// was.
+/// was. `cancel` is polled every `POLL` samples of each pass (then `Err(Interrupted)`).
 pub fn solve(
     tau: &[f64],
     tau_exp: i32,
     r: f64,
     q: f64,
     blocked: bool,
-) -> (Vec<f64>, Option<(f64, f64)>, bool) {
+    cancel: &Cancel,
+) -> Result<Solved> {
     let n = tau.len();
     let coef = (r, q, q * q);
     let unit = |t: f64| ldexp(t, -tau_exp);
@@ -137,30 +146,37 @@ pub fn solve(
     let in_blocks = blocked && n >= BLOCKED_MIN && (-1000..=1000).contains(&tau_exp);
     let f = ldexp(1.0, -tau_exp);
     let (y_out, inv_out) = buf.spare_capacity_mut()[..2 * n].split_at_mut(n);
-    let met = in_blocks && forward_blocks(tau, f, coef, y_out, inv_out);
+    let met = in_blocks && forward_blocks(tau, f, coef, y_out, inv_out, cancel)?;
     if !met {
-        forward_in_turn(tau, unit, coef, y_out, inv_out);
+        forward_in_turn(tau, unit, coef, y_out, inv_out, cancel)?;
     }
     // SAFETY: the forward elimination above wrote each of the 2n values.
     unsafe { buf.set_len(2 * n) };
     let (y, inv) = buf.split_at_mut(n);
-    let in_lanes = met.then(|| back_blocks(q, y, inv)).flatten();
+    let in_lanes = if met {
+        back_blocks(q, y, inv, cancel)?
+    } else {
+        None
+    };
     let kept = in_lanes.is_some();
-    let extremes = in_lanes.unwrap_or_else(|| {
-        if met {
-            // the back substitution's blocks missed: the whole solve in turn (w was over y)
-            forward_in_turn(tau, unit, coef, y, inv);
+    let extremes = match in_lanes {
+        Some(e) => e,
+        None => {
+            if met {
+                // the back substitution's blocks missed: the whole solve in turn (w was over y)
+                forward_in_turn(tau, unit, coef, y, inv, cancel)?;
+            }
+            let mut e = Extremes::NONE;
+            e.add(y[n - 1]);
+            back_in_turn(q, 0..n - 1, y[n - 1], y, inv, &mut e, cancel)?;
+            e
         }
-        let mut e = Extremes::NONE;
-        e.add(y[n - 1]);
-        back_in_turn(q, 0..n - 1, y[n - 1], y, inv, &mut e);
-        e
-    });
+    };
     // the weights: y's half (the buffer's other half stays allocated with it)
     buf.truncate(n);
     let y = buf;
     let extremes = extremes.finite.then_some((extremes.top, extremes.least));
-    (y, extremes, kept)
+    Ok((y, extremes, kept))
 }
 
 /// The forward elimination of the whole record in the minors' form, `y` and the inverse
@@ -171,9 +187,13 @@ fn forward_in_turn<S: Slot>(
     coef: (f64, f64, f64),
     y: &mut [S],
     inv: &mut [S],
-) {
+    cancel: &Cancel,
+) -> Result<()> {
     let mut state = Forward::START;
     for (i, ((&t, yi), ii)) in tau.iter().zip(y.iter_mut()).zip(inv.iter_mut()).enumerate() {
+        if i % POLL == 0 {
+            cancel.check()?;
+        }
         let (yv, iv) = state.step(unit(t), coef);
         yi.put(yv);
         ii.put(iv);
@@ -181,6 +201,7 @@ fn forward_in_turn<S: Slot>(
             state.rescale();
         }
     }
+    Ok(())
 }
 
 /// The back substitution `w_i = y_i + q w_(i+1) / u_i` over `range` (downwards), `above`
@@ -192,13 +213,18 @@ fn back_in_turn(
     y: &mut [f64],
     inv: &[f64],
     e: &mut Extremes,
-) {
+    cancel: &Cancel,
+) -> Result<()> {
     let (lo, hi) = (range.start, range.end);
-    for (w, &ii) in y[lo..hi].iter_mut().zip(&inv[lo..hi]).rev() {
+    for (j, (w, &ii)) in y[lo..hi].iter_mut().zip(&inv[lo..hi]).rev().enumerate() {
+        if j % POLL == 0 {
+            cancel.check()?;
+        }
         above = back_step(*w, ii, q, above);
         *w = above;
         e.add(above);
     }
+    Ok(())
 }
 
 /// One sample of the pivots' form from `(1 / u_(i-1), y_(i-1))`: its `y` and `1 / u_i`.
@@ -431,7 +457,8 @@ fn forward_blocks<S: Slot>(
     coef: (f64, f64, f64),
     y: &mut [S],
     inv: &mut [S],
-) -> bool {
+    cancel: &Cancel,
+) -> Result<bool> {
     let n = tau.len();
     let (size, blocks) = blocks_of(n);
     // lanes 1.. warmed over the WARM samples before their blocks (lane 0 on lane 1's,
@@ -441,18 +468,22 @@ fn forward_blocks<S: Slot>(
     forward_lanes::<S>(tau, warm_starts, WARM, unit, coef, &mut state, None, true);
     let warmed = state;
     (state.0[0], state.1[0]) = (0.0, 0.0);
-    forward_lanes(
-        tau,
-        blocks,
-        size,
-        unit,
-        coef,
-        &mut state,
-        Some((&mut *y, &mut *inv)),
-        true,
-    );
+    // (in pieces of POLL samples a lane, the cancel flag polled between them)
+    for done in (0..size).step_by(POLL) {
+        cancel.check()?;
+        forward_lanes(
+            tau,
+            blocks.map(|b| b + done),
+            POLL.min(size - done),
+            unit,
+            coef,
+            &mut state,
+            Some((&mut *y, &mut *inv)),
+            true,
+        );
+    }
     if (1..LANES).any(|k| !same((warmed.0[k], warmed.1[k]), (state.0[k - 1], state.1[k - 1]))) {
-        return false;
+        return Ok(false);
     }
     let mut end = (state.0[LANES - 1], state.1[LANES - 1]);
     for i in LANES * size..n {
@@ -460,19 +491,19 @@ fn forward_blocks<S: Slot>(
         y[i].put(yv);
         inv[i].put(iv);
     }
-    true
+    Ok(true)
 }
 
 /// The back substitution after `forward_blocks`, in its blocks side by side (the rest in
 /// turn, from the last weight), each block but the last warmed over the WARM samples above
 /// it from w = y there; None where a warmed weight is not to the bit the one the block
 /// above leaves. `w` over `y`.
-fn back_blocks(q: f64, y: &mut [f64], inv: &[f64]) -> Option<Extremes> {
+fn back_blocks(q: f64, y: &mut [f64], inv: &[f64], cancel: &Cancel) -> Result<Option<Extremes>> {
     let n = y.len();
     let (size, blocks) = blocks_of(n);
     let mut total = Extremes::NONE;
     total.add(y[n - 1]);
-    back_in_turn(q, LANES * size..n - 1, y[n - 1], y, inv, &mut total);
+    back_in_turn(q, LANES * size..n - 1, y[n - 1], y, inv, &mut total, cancel)?;
     let mut above = [y[LANES * size]; LANES];
     for (k, a) in above.iter_mut().enumerate().take(LANES - 1) {
         let top = (k + 1) * size + WARM;
@@ -482,13 +513,26 @@ fn back_blocks(q: f64, y: &mut [f64], inv: &[f64]) -> Option<Extremes> {
     }
     let warmed_back = above;
     let mut ext = [Extremes::NONE; LANES];
-    let tops = blocks.map(|b| b + size);
-    back_lanes(y, inv, tops, size, q, &mut above, &mut ext, true);
+    // (in pieces of POLL samples a lane, downwards, the cancel flag polled between them)
+    for done in (0..size).step_by(POLL) {
+        cancel.check()?;
+        let tops = blocks.map(|b| b + size - done);
+        back_lanes(
+            y,
+            inv,
+            tops,
+            POLL.min(size - done),
+            q,
+            &mut above,
+            &mut ext,
+            true,
+        );
+    }
     // (lane k's weight at its block's start is what lane k - 1's warm-up had to meet)
     if (0..LANES - 1).any(|k| warmed_back[k].to_bits() != above[k + 1].to_bits()) {
-        return None;
+        return Ok(None);
     }
-    Some(ext.iter().fold(total, |t, &e| t.join(e)))
+    Ok(Some(ext.iter().fold(total, |t, &e| t.join(e))))
 }
 
 #[cfg(test)]
@@ -517,7 +561,7 @@ mod tests {
         }
         let mut e = Extremes::NONE;
         e.add(y[n - 1]);
-        back_in_turn(q, 0..n - 1, y[n - 1], &mut y, &inv, &mut e);
+        back_in_turn(q, 0..n - 1, y[n - 1], &mut y, &inv, &mut e, &Cancel::new()).unwrap();
         (y, e.finite.then_some((e.top, e.least)))
     }
 
@@ -543,8 +587,8 @@ mod tests {
                 (1e-9, 1.0, false),
                 (0.0, 1.0, false),
             ] {
-                let turn = solve(&tau, 2, r, q, false);
-                let blocks = solve(&tau, 2, r, q, true);
+                let turn = solve(&tau, 2, r, q, false, &Cancel::new()).unwrap();
+                let blocks = solve(&tau, 2, r, q, true, &Cancel::new()).unwrap();
                 assert!(!turn.2);
                 assert_eq!(blocks.2, in_blocks && n >= BLOCKED_MIN, "n {n} r {r} q {q}");
                 let want = if blocks.2 {
@@ -555,7 +599,7 @@ mod tests {
                 assert_eq!(bits(&blocks.0), bits(&want.0), "n {n} r {r} q {q}");
                 assert_eq!(blocks.1, want.1, "n {n} r {r} q {q}");
                 // the two forms agree to rounding
-                let ref_turn = solve(&tau, 2, r, q, false).0;
+                let ref_turn = solve(&tau, 2, r, q, false, &Cancel::new()).unwrap().0;
                 let worst = blocks
                     .0
                     .iter()

@@ -232,7 +232,25 @@ where
         });
         let mut interrupt = None;
         loop {
-            match py.detach(|| recv(std::time::Duration::from_millis(50))) {
+            // (the step's stop flag read without the GIL every 10 ms, since a worker's GIL is
+            // slow to come back while the other steps' Python runs; the signals, which need
+            // it, every 50 ms)
+            let waited = py.detach(|| {
+                for _ in 0..5 {
+                    match recv(std::time::Duration::from_millis(10)) {
+                        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                            if !cancel.is_set() && stopped() {
+                                // the work stops at its next poll and sends Err(Interrupted)
+                                cancel.set();
+                                return Err(std::sync::mpsc::RecvTimeoutError::Timeout);
+                            }
+                        }
+                        other => return other,
+                    }
+                }
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout)
+            });
+            match waited {
                 Ok(result) => return interrupt.map_or_else(|| Ok(result?), Err),
                 Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
                     if interrupt.is_none() {
@@ -240,7 +258,7 @@ where
                         if let Err(e) = py.check_signals() {
                             cancel.set();
                             interrupt = Some(e);
-                        } else if stopped() {
+                        } else if cancel.is_set() || stopped() {
                             cancel.set();
                             interrupt = Some(PyKeyboardInterrupt::new_err(
                                 "stopped: the work it was part of was interrupted",
@@ -477,8 +495,8 @@ fn rates_and_designs(
         .iter()
         .map(|(method, m)| polynomial(method, d.len(), *m))
         .collect::<Result<Vec<_>, Error>>()?;
-    detach(py, || {
-        theory::rates_and_designs(&d, &tau, &ws, blue.as_ref())
+    interruptible(py, d.len(), |cancel| {
+        theory::rates_and_designs(&d, &tau, &ws, blue.as_ref(), cancel)
     })
 }
 

@@ -2,7 +2,7 @@
 //! number of windows, and the best linear unbiased estimator (docs/theory.md, "Estimators").
 
 use crate::error::{
-    check_positive, check_positive_max, check_positive_slice, check_variance, Error, Result,
+    check_positive, check_positive_max, check_positive_slice, check_variance, Cancel, Error, Result,
 };
 use crate::estimate::check_m;
 use crate::lanes::max_of;
@@ -701,6 +701,7 @@ pub fn rates_and_designs_polynomial(
     dtheta: &[f64],
     tau: &[f64],
     ws: &[Polynomial],
+    cancel: &Cancel,
 ) -> Result<Vec<(f64, f64, f64)>> {
     check_lengths(dtheta, tau)?;
     for w in ws {
@@ -722,7 +723,7 @@ pub fn rates_and_designs_polynomial(
     let fws: Vec<f64> = maxima.iter().map(|&m| ldexp(1.0, -exponent(m))).collect();
     let n = tau.len();
     let mut lanes = vec![Lanes::default(); ws.len()];
-    add_polynomial_chunks(ws, &fws, &mut lanes, tau, ft, dtheta);
+    add_polynomial_chunks(ws, &fws, &mut lanes, tau, ft, dtheta, cancel)?;
     ws.iter()
         .zip(fws.iter().zip(&maxima))
         .zip(&lanes)
@@ -738,16 +739,18 @@ pub type RateDesign = (f64, f64, f64);
 
 /// `rates_and_designs_polynomial` of `ws` and, with `blue`, `blue_rate_and_design` at that
 /// noise, side by side on two threads (each the same numbers as alone): `analyze`'s
-/// estimates, whose BLUE (a tridiagonal solve, sequential) takes as long as the rest.
+/// estimates, whose BLUE (a tridiagonal solve, sequential) takes as long as the rest;
+/// `cancel` polled by the polynomial pass and between the BLUE's steps.
 pub fn rates_and_designs(
     dtheta: &[f64],
     tau: &[f64],
     ws: &[Polynomial],
     blue: Option<&Noise>,
+    cancel: &Cancel,
 ) -> Result<(Vec<RateDesign>, Option<RateDesign>)> {
     let (polynomial, blue) = rayon::join(
-        || rates_and_designs_polynomial(dtheta, tau, ws),
-        || blue.map(|noise| blue_rate_and_design(dtheta, tau, noise)),
+        || rates_and_designs_polynomial(dtheta, tau, ws, cancel),
+        || blue.map(|noise| blue_rate_and_design(dtheta, tau, noise, cancel)),
     );
     Ok((polynomial?, blue.transpose()?))
 }
@@ -755,11 +758,13 @@ pub fn rates_and_designs(
 simd_dispatch! {
     /// Every chunk of four samples of every estimator `ws` (scales `fws`) into its `lanes`,
     /// by blocks of the record that stay in cache (1024 chunks: 32 KiB of dtheta and tau).
-    fn add_polynomial_chunks(ws: &[Polynomial], fws: &[f64], lanes: &mut [Lanes], tau: &[f64], ft: f64, dtheta: &[f64]) -> () {
+    fn add_polynomial_chunks(ws: &[Polynomial], fws: &[f64], lanes: &mut [Lanes], tau: &[f64], ft: f64, dtheta: &[f64], cancel: &Cancel) -> Result<()> {
         const BLOCK: usize = 1024;
         let n = tau.len();
         let chunks = n / 4;
         for start in (0..chunks).step_by(BLOCK) {
+            // (a poll every 4096 samples: an interrupted analysis stops here too)
+            cancel.check()?;
             let block = start..(start + BLOCK).min(chunks);
             for ((w, &fw), l) in ws.iter().zip(fws).zip(lanes.iter_mut()) {
                 let (d, b) = (Some(dtheta), block.clone());
@@ -792,6 +797,7 @@ simd_dispatch! {
                 }
             }
         }
+        Ok(())
     }
 }
 
@@ -846,7 +852,7 @@ fn rate_from_pass<'a>(
 /// leading minors (below); at `sigma_r2 = 0` (parabolic weights) and `sigma_q2 = 0` (mean
 /// weights) it gives them to the last bit at 10^6 samples (`tests/test_theory.py`).
 pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
-    let (mut w, mean, _) = blue_unscaled(tau, noise)?;
+    let (mut w, mean, _) = blue_unscaled(tau, noise, &Cancel::new())?;
     for v in w.iter_mut() {
         *v /= mean;
     }
@@ -862,7 +868,7 @@ pub fn blue_weights(tau: &[f64], noise: &Noise) -> Result<Vec<f64>> {
 /// are finite, their largest magnitude and least value.
 type Unscaled = (Vec<f64>, f64, Option<(f64, f64)>);
 
-fn blue_unscaled(tau: &[f64], noise: &Noise) -> Result<Unscaled> {
+fn blue_unscaled(tau: &[f64], noise: &Noise, cancel: &Cancel) -> Result<Unscaled> {
     let n = tau.len();
     if n == 0 {
         return Err(Error::invalid("n", "must be >= 1"));
@@ -879,7 +885,7 @@ fn blue_unscaled(tau: &[f64], noise: &Noise) -> Result<Unscaled> {
     let (r, q) = relative_noise(noise, tau_exp);
     // the elimination and back substitution (`blue_solve`: in blocks side by side on long
     // records, the pivots' form; else the minors', in turn)
-    let (w, extremes, _) = crate::blue_solve::solve(tau, tau_exp, r, q, true);
+    let (w, extremes, _) = crate::blue_solve::solve(tau, tau_exp, r, q, true, cancel)?;
     let mean = crate::estimate::lane_sum(&w) / n as f64;
     Ok((w, mean, extremes))
 }
@@ -921,9 +927,15 @@ impl Scaled<'_> {
 /// `rate_and_design` of the BLUE's weights at `noise` (`blue_weights(tau, noise)`, the same
 /// numbers), the weights scaled as they are read: no vector returned, scaled or checked in
 /// passes of its own.
-pub fn blue_rate_and_design(dtheta: &[f64], tau: &[f64], noise: &Noise) -> Result<(f64, f64, f64)> {
+pub fn blue_rate_and_design(
+    dtheta: &[f64],
+    tau: &[f64],
+    noise: &Noise,
+    cancel: &Cancel,
+) -> Result<(f64, f64, f64)> {
     check_lengths(dtheta, tau)?;
-    let (w, mean, extremes) = blue_unscaled(tau, noise)?;
+    let (w, mean, extremes) = blue_unscaled(tau, noise, cancel)?;
+    cancel.check()?;
     // the scaled weights are all finite exactly when the largest is (they are > 0 when finite)
     let (max, least) = match extremes {
         Some((top, least)) if mean.is_finite() && mean > 0.0 && (top / mean).is_finite() => {
@@ -986,7 +998,8 @@ mod tests {
                     .step_by(n / 20 + 1)
                     .map(|m| Polynomial::MovingAverage { n, m }),
             );
-            let got = rates_and_designs_polynomial(&d, &tau, &ws).unwrap();
+            let got =
+                rates_and_designs_polynomial(&d, &tau, &ws, &crate::error::Cancel::new()).unwrap();
             for (w, g) in ws.iter().zip(got) {
                 assert_eq!(g, rate_and_design(&d, &tau, &w.to_vec()).unwrap(), "{w:?}");
             }
@@ -1002,7 +1015,7 @@ mod tests {
                 let noise = Noise::new(0.0, r2, q2).unwrap();
                 let w = blue_weights(&tau, &noise).unwrap();
                 assert_eq!(
-                    blue_rate_and_design(&d, &tau, &noise).unwrap(),
+                    blue_rate_and_design(&d, &tau, &noise, &crate::error::Cancel::new()).unwrap(),
                     rate_and_design(&d, &tau, &w).unwrap(),
                     "n = {n}, noise ({r2}, {q2})"
                 );

@@ -133,6 +133,33 @@ def test_ctrl_c_reaches_python_from_inside_the_rust_loops(code):
     assert seconds < 1.0, f"took {seconds:.2f} s to stop"
 
 
+@pytest.mark.parametrize("methods, blue", [
+    ([("mean", None), ("moving_average", 13), ("parabolic", None)], None),  # the estimators' pass
+    ([], (0.0, 1.0, 0.5)),  # the BLUE's solve (in blocks: a long record)
+    ([], (0.0, 0.0, 1.0)),  # the BLUE's solve in turn (latch error alone)
+])
+def test_a_stopped_step_stops_the_static_rates_kernels(methods, blue):
+    """A step on a worker thread stops when its analysis is interrupted (its flag set): the
+    static rates' kernels poll it too, so that a long record's estimators and BLUE (100-150
+    ms at 8e6 samples) do not run on to their end. With the flag already set, they stop at
+    once instead of returning."""
+    from rbrlg import _rbrlg
+
+    d = np.random.default_rng(1).normal(size=1 << 22)
+    t = np.full(d.size, 1.0)
+    stop = _rbrlg.Stop()
+    stop.set()
+    _rbrlg.watch(stop)
+    try:
+        with pytest.raises(KeyboardInterrupt, match="stopped"):
+            _rbrlg.rates_and_designs(d, t, methods, blue)
+    finally:
+        _rbrlg.watch(None)
+    # (and unwatched, the same call answers)
+    sums, blue_sums = _rbrlg.rates_and_designs(d, t, methods, blue)
+    assert len(sums) == len(methods) and (blue_sums is None) == (blue is None)
+
+
 def test_analyze_of_an_endless_file_is_refused(tmp_path):
     p = cli("analyze", "/dev/zero", timeout=20)
     assert p.returncode == 1 and "not a regular file" in p.stderr
