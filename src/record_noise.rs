@@ -17,6 +17,7 @@
 //! degrees of freedom. Records longer than `FIT_SAMPLES` are profiled on evenly spaced
 //! chunks of them, and `s` is then taken from the whole record.
 
+use crate::blue_solve::{blocks_of, LANES as BLOCK_LANES, WARM};
 use crate::error::{Cancel, Error, Result};
 use crate::estimate::lane_sum;
 use crate::scale::{exponent, finite_max_abs, ldexp, scale_all, shift_for};
@@ -132,9 +133,9 @@ fn whole_pass(
     pass_of(blocks, tbar, rho, cancel, value)
 }
 
-/// One lane of the pivots' form: the last inverse pivot, the two forward substitutions,
-/// their three sums, `ln 2` times the exponent taken out of `det` so far, and whether every
-/// pivot was > 0.
+/// The lanes of the pivots' form: the last inverse pivot, the two forward substitutions,
+/// their three sums, the product of the pivots (`det`, by a power of two) with the binary
+/// exponents taken out of it so far, and whether every pivot was > 0 (1) or not (0).
 #[derive(Clone, Copy)]
 struct PivotLanes {
     inv: [f64; BLOCK_LANES],
@@ -168,8 +169,6 @@ impl PivotLanes {
     }
 }
 
-use crate::blue_solve::{blocks_of, LANES as BLOCK_LANES, WARM};
-
 /// Records whose whole pass may run in blocks (blocks of at least `4 WARM`).
 const BLOCKED_MIN: usize = crate::blue_solve::BLOCKED_MIN;
 
@@ -178,8 +177,8 @@ simd_dispatch! {
     /// `p_i = diag_i - off^2 / p_(i-1)`, `z_i = x_i - (off / p_(i-1)) z_(i-1)`, from
     /// `state`; with `summed`, their sums, determinant and pivot test too (a warm-up runs
     /// the chains alone). The pivot's division is in the chain, so the lanes side by side
-    /// are what makes it fast: one vector of them (1.2e6 samples: ~8 cycles a sample in
-    /// the minors' form in turn).
+    /// are what makes it fast, one vector of them (the minors' form in turn takes ~8
+    /// cycles a sample; `record_noise` at 1.2e6 samples 5.2 -> 3.3 ms).
     #[allow(clippy::too_many_arguments)] // the lanes' places, the form's constants and the value's
     fn pivot_lanes(d: &[f64], t: &[f64], starts: [usize; BLOCK_LANES], count: usize, form: (f64, f64, f64, f64), value: (f64, f64), summed: bool, state: &mut PivotLanes) -> () {
         let (scale, rho, off, off2) = form;
