@@ -166,14 +166,7 @@ fn keys_at_ranks(keys: &[i64], ranks: &[usize]) -> Vec<i64> {
 fn quantiles_at(sample: &[f64], probs: &[f64]) -> Vec<f64> {
     let keys: Vec<i64> = sample.iter().map(|&v| order_key(v)).collect();
     let last = keys.len() - 1;
-    let wanted: Vec<(usize, f64)> = probs
-        .iter()
-        .map(|&p| {
-            let pos = last as f64 * p;
-            let below = pos.floor();
-            ((below as usize).min(last), pos - below)
-        })
-        .collect();
+    let wanted: Vec<(usize, f64)> = probs.iter().map(|&p| virtual_rank(last, p)).collect();
     // each order statistic and the next (for the interpolation)
     let ranks: Vec<usize> = wanted
         .iter()
@@ -198,10 +191,10 @@ pub fn few_value_quantiles(values: &[f64], probs: &[f64], limit: usize) -> Optio
     let mut slots = [order_key(f64::NAN); DISTINCT];
     let mut found = 0;
     for &v in values.iter().step_by(step).take(1024) {
-        let key = order_key(v);
         if v.is_nan() {
             return None;
         }
+        let key = order_key(v);
         if !slots[..found].contains(&key) {
             if found == DISTINCT {
                 return None;
@@ -234,10 +227,8 @@ pub fn few_value_quantiles(values: &[f64], probs: &[f64], limit: usize) -> Optio
         probs
             .iter()
             .map(|&p| {
-                let pos = top as f64 * p;
-                let below = pos.floor();
-                let r = (below as usize).min(top);
-                lerp(at(r), at((r + 1).min(top)), pos - below)
+                let (r, frac) = virtual_rank(top, p);
+                lerp(at(r), at((r + 1).min(top)), frac)
             })
             .collect(),
     )
@@ -264,6 +255,14 @@ simd_dispatch! {
         }
         counts
     }
+}
+
+/// numpy's virtual index `p last` of a quantile (`last` the top sorted position): the order
+/// statistic below it and the fraction beyond.
+fn virtual_rank(last: usize, p: f64) -> (usize, f64) {
+    let pos = last as f64 * p;
+    let below = pos.floor();
+    ((below as usize).min(last), pos - below)
 }
 
 /// numpy's `_lerp(a, b, t)`: from the upper value when `t >= 1/2`.
