@@ -688,13 +688,17 @@ def test_ctrl_c_stops_a_long_analysis_and_every_step_on_its_workers():
         from rbrlg import _threads
         rec = rbrlg.simulate_rate_table(1 << 23, seed=1)
         made, ended, init = [], {}, _threads.Task.__init__
+        interrupt = threading.Timer(0.1, lambda: os.kill(os.getpid(), signal.SIGINT))
         def record(self, *a, **k):
             made.append(self)
             init(self, *a, **k)
             if self._future is not None:
                 self._future.add_done_callback(lambda f, key=id(self): ended.setdefault(key, time.monotonic()))
+                if not interrupt.is_alive() and not interrupt.finished.is_set():
+                    # (0.1 s after the first step went to a worker: a loaded machine's checks
+                    # of the record before it, 0.15 s in, were no analysis on workers yet)
+                    interrupt.start()
         _threads.Task.__init__ = record
-        threading.Timer(0.15, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
         t0 = time.monotonic()
         try:
             rbrlg.analyze(rec.dtheta, rec.tau)
@@ -713,7 +717,7 @@ def test_ctrl_c_stops_a_long_analysis_and_every_step_on_its_workers():
     assert words and words[0] == "caught", (p.stdout, p.stderr)
     caught, stopped = float(words[1]), float(words[3])
     tasks, running, flagged = int(words[4]), int(words[5]), int(words[6])
-    assert caught < 1.3, f"the KeyboardInterrupt came {caught:.2f} s after the start (0.15 s)"
+    assert caught < 1.3, f"the KeyboardInterrupt came {caught:.2f} s after the start (0.1 s after its first step)"
     assert stopped < 0.5, f"its steps ran on for {stopped:.2f} s"
     # the steps on workers (own noise, Allan, the moving-average curve, the spike scan), at
     # least one of them still running when the analysis gave up, and each of those flagged
