@@ -69,6 +69,7 @@ pub mod error;
 pub mod estimate;
 pub mod family;
 pub mod fit;
+pub mod fit_errors;
 pub mod gaps;
 pub mod health;
 mod lanes;

@@ -1266,6 +1266,106 @@ fn curve_covariance<'py>(
         .into_pyarray(py))
 }
 
+/// A fit in the data's units for Python: (coef, stderr, covariance or None).
+type FittedOut<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Option<Bound<'py, PyArray2<f64>>>,
+);
+
+fn fitted_out(py: Python<'_>, fit: crate::fit_errors::Fitted) -> PyResult<FittedOut<'_>> {
+    let p = fit.coef.len();
+    let cov = match fit.cov {
+        Some(c) => Some(
+            Array2::from_shape_vec((p, p), c)
+                .map_err(shape_error)?
+                .into_pyarray(py),
+        ),
+        None => None,
+    };
+    Ok((fit.coef.into_pyarray(py), fit.stderr.into_pyarray(py), cov))
+}
+
+/// The weighted non-negative fit of variances at unit scale, in the data's units, its
+/// covariance the sandwich of the points' covariance when given (docs/theory.md, "Errors of
+/// the noise fits"): (coef, stderr, cov or None).
+#[pyfunction]
+#[pyo3(signature = (design, variance, segments, extra_powers, points_cov=None, points_cov_unit=false))]
+fn unit_fit<'py>(
+    py: Python<'py>,
+    design: PyReadonlyArray2<'py, f64>,
+    variance: PyReadonlyArray1<'py, f64>,
+    segments: Option<PyReadonlyArray1<'py, f64>>,
+    extra_powers: (i32, i32, i32),
+    points_cov: Option<PyReadonlyArray2<'py, f64>>,
+    points_cov_unit: bool,
+) -> PyResult<FittedOut<'py>> {
+    use crate::fit_errors::{unit_fit, unit_solve, PointsCov};
+    let (x, _) = design_rows(&design, "design")?;
+    let v = slice(&variance, "variance")?;
+    let k = match &segments {
+        Some(k) => Some(slice(k, "segments")?),
+        None => None,
+    };
+    let c = match &points_cov {
+        Some(c) => {
+            check_layout(c, "points_cov")?;
+            Some(c.as_array().iter().copied().collect::<Vec<f64>>())
+        }
+        None => None,
+    };
+    let extra = [extra_powers.0, extra_powers.1, extra_powers.2];
+    let fit = detach(py, || {
+        let solved = unit_solve(&x, &v, k.as_deref())?;
+        let given = c.as_deref().map(|c| {
+            if points_cov_unit {
+                PointsCov::Unit(c)
+            } else {
+                PointsCov::Data(c)
+            }
+        });
+        unit_fit(&solved, k.as_deref(), &extra, given)
+    })?;
+    fitted_out(py, fit)
+}
+
+/// A curve's eq 5 and exact-design fits with their errors from the exact covariance of its
+/// points, computed once (docs/theory.md, "Errors of the noise fits"): two (coef, stderr,
+/// cov or None).
+#[pyfunction]
+#[allow(clippy::too_many_arguments)] // the curve's estimator and its points
+fn curve_fits<'py>(
+    py: Python<'py>,
+    tau: PyReadonlyArray1<'py, f64>,
+    n_values: Vec<usize>,
+    method: &str,
+    m: Option<Vec<usize>>,
+    blue_noise: Option<(f64, f64, f64)>,
+    points: [PyReadonlyArray1<'py, f64>; 5],
+    bias_time: f64,
+) -> PyResult<(FittedOut<'py>, FittedOut<'py>)> {
+    let method = curve_method(method, m, blue_noise)?;
+    let t = slice(&tau, "tau")?;
+    let names = ["T", "variance", "segments", "design_a", "design_b"];
+    let cols = points
+        .iter()
+        .zip(names)
+        .map(|(a, name)| slice(a, name))
+        .collect::<PyResult<Vec<_>>>()?;
+    let p = n_values.len();
+    let [table, exact] = interruptible(py, t.len().saturating_mul(p * p / 8 + 1), |cancel| {
+        let curve = crate::fit_errors::CurvePoints {
+            t: &cols[0],
+            variance: &cols[1],
+            segments: &cols[2],
+            design_a: &cols[3],
+            design_b: &cols[4],
+        };
+        crate::fit_errors::curve_fits(&t, &n_values, &method, &curve, bias_time, cancel)
+    })?;
+    Ok((fitted_out(py, table)?, fitted_out(py, exact)?))
+}
+
 /// A curve's estimator from its name, windows and BLUE noise.
 fn curve_method(
     method: &str,
@@ -1371,6 +1471,8 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate_rate_table, m)?)?;
     m.add_function(wrap_pyfunction!(variance_curve, m)?)?;
     m.add_function(wrap_pyfunction!(fit_variances, m)?)?;
+    m.add_function(wrap_pyfunction!(unit_fit, m)?)?;
+    m.add_function(wrap_pyfunction!(curve_fits, m)?)?;
     m.add_function(wrap_pyfunction!(nnls, m)?)?;
     m.add_function(wrap_pyfunction!(oadev, m)?)?;
     m.add_function(wrap_pyfunction!(edf_greenhall, m)?)?;

@@ -271,3 +271,50 @@ def detect_period(tau, max_period=16, tol=0.02, centre=1 << 16):
         if same.mean() >= 0.9:
             return p
     return None
+
+
+def unit_fit(design, v, segments, extra_powers, points_cov=None, points_cov_unit=False):
+    """The noise fits' unit-scale fit and its sandwich in numpy (as rbrlg computed them in
+    Python before the Rust ``unit_fit``): the columns and values divided by their powers of
+    two, ``fit_variances`` (the solve, tested on its own), then ``A^-1 X' W C W X A^-1`` by
+    ``numpy.linalg.pinv``, the free coefficients' block from their own columns.
+    Returns (coef, stderr, cov or None)."""
+    from rbrlg import _rbrlg
+
+    design = np.asarray(design, dtype=float)
+    v = np.asarray(v, dtype=float)
+    col_exp = np.frexp(np.abs(design).max(axis=0))[1]
+    v_exp = int(np.frexp(np.max(v))[1])
+    xs = np.ascontiguousarray(np.ldexp(design, -col_exp))
+    vs = np.ldexp(v, -v_exp)
+    coef, cov, _, _ = _rbrlg.fit_variances(xs, vs, segments)
+    if points_cov is not None:
+        c = np.asarray(points_cov) if points_cov_unit else np.ldexp(np.asarray(points_cov), -2 * v_exp)
+        model = xs @ np.maximum(coef, 0.0)
+        rel = np.ones_like(vs) if segments is None else np.sqrt(2.0 / (np.asarray(segments) - 1.0))
+        sigma = np.maximum(model, 1e-3 * vs) * rel
+
+        def on(cols):
+            xc = xs[:, cols]
+            xw = xc / sigma[:, None] ** 2
+            a_inv = np.linalg.pinv(xc.T @ xw)
+            out = a_inv @ (xw.T @ c @ xw) @ a_inv
+            return 0.5 * (out + out.T)
+
+        full = on(np.arange(xs.shape[1]))
+        free = np.flatnonzero(coef > 0)
+        if free.size in (0, xs.shape[1]):
+            cov = full
+        else:
+            cov = np.diag(np.diag(full))
+            cov[np.ix_(free, free)] = on(free)
+    powers = v_exp - col_exp + np.asarray(extra_powers)
+    unit = np.asarray(cov)
+    with np.errstate(over="ignore", under="ignore"):
+        stderr = np.ldexp(np.sqrt(np.maximum(np.diag(unit), 0.0)), powers)
+        coef = np.ldexp(np.maximum(coef, 0.0), powers)
+        cov = np.ldexp(unit, powers[:, None] + powers[None, :])
+    if not (np.all(np.isfinite(coef)) and np.all(np.isfinite(stderr))):
+        raise ValueError("variance: a fitted coefficient overflows the float range")
+    kept = np.all(np.isfinite(cov)) and not np.any((unit != 0) & (np.abs(cov) < np.finfo(float).tiny))
+    return coef, stderr, (cov if kept else None)

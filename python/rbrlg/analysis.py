@@ -757,21 +757,25 @@ def _curve_fits(d: FloatArray, t: FloatArray, ns: IntArray, m: int | list[int] |
     """One variance curve of :func:`analyze` (the mean's with ``m`` None, else the moving
     average's) and its two fits, eq 5 (Tables 1-2) and the exact design, both with the
     errors of the points' covariance, which is computed once (at the curve's unit scale, so
-    that records far from order one keep their errors), as is the exact design's solve.
+    that records far from order one keep their errors), all in one call.
     A fit's ValueError (e.g. a noise-free record: variances of 0) is returned with its step
     (0-3), the fits then None; the curve's own is raised."""
-    from .noise import _exact_solve, _fit_noise, _fit_variance_model, _physical, _unit_points_cov
+    from .noise import _curve_fits as fits_of, _fit_noise, _fit_variance_model, _physical, _unit_points_cov
 
     curve = variance_curve(d, t, ns) if m is None else variance_curve(d, t, ns, method="moving_average", m=m)
+    fitted = fits_of(curve)
+    if fitted is not None:
+        return curve, fitted[0], fitted[1], None
+    # (a fit failed: its steps in turn, for the error and its step)
     step = 0
     try:
-        solved = _exact_solve(curve)
+        physical = _physical(curve)
         step = 1
-        cov = _unit_points_cov(curve, _physical(curve, solved), curve.variance)
+        cov = _unit_points_cov(curve, physical, curve.variance)
         step = 2
         table = _fit_variance_model(curve, unit_cov=cov)
         step = 3
-        return curve, table, _fit_noise(curve, unit_cov=cov, solved=solved), None
+        return curve, table, _fit_noise(curve, unit_cov=cov), None
     except ValueError as e:
         # (ordered as the two curves' steps were taken in turn: the mean's before the other's)
         return curve, None, None, (2 * step + (m is not None), e)

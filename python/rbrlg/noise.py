@@ -248,28 +248,9 @@ def variance_curve(dtheta: ArrayLike, tau: TauLike, n_values: Iterable[int] | Ar
     )
 
 
-if TYPE_CHECKING:
-    #: One weighted non-negative solve at unit scale: (xs, vs, column exponents, value
-    #: exponent, coef, cov), the columns and values divided by their powers of two.
-    _Solved = tuple[FloatArray, FloatArray, npt.NDArray[np.intc], int, FloatArray, FloatArray]
-
-
-def _unit_solve(design: ArrayLike, v: FloatArray, segments: FloatArray | None) -> _Solved:
-    """The solve of :func:`_unit_fit`: every column and the values at unit scale (exact
-    powers of two), then ``fit_variances``."""
-    design = np.asarray(design, dtype=np.float64)
-    col_exp = np.frexp(np.abs(design).max(axis=0))[1]
-    v_exp = int(np.frexp(np.max(v))[1])
-    xs = np.ascontiguousarray(np.ldexp(design, -col_exp))
-    vs = np.ldexp(v, -v_exp)
-    coef, cov, _, _ = _rbrlg.fit_variances(xs, vs, segments)
-    return xs, vs, col_exp, v_exp, np.asarray(coef), np.asarray(cov)
-
-
 def _unit_fit(design: ArrayLike, v: FloatArray, segments: FloatArray | None = None,
               extra_powers: tuple[int, int, int] = (0, 0, 0), points_cov: FloatArray | None = None,
-              unit_points_cov: bool = False, solved: _Solved | None = None
-              ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+              unit_points_cov: bool = False) -> tuple[FloatArray, FloatArray, FloatArray | None]:
     """The weighted non-negative fit of ``v`` on ``design`` at unit scale: every column and
     the values divided by the power of two of their largest magnitude (exact), so the
     result is the same in any unit (docs/theory.md, "Scale"). ``extra_powers`` are binary
@@ -277,26 +258,14 @@ def _unit_fit(design: ArrayLike, v: FloatArray, segments: FloatArray | None = No
     covariance of the points) the coefficients' covariance is the sandwich of the weighted
     fit, ``A^-1 X' W C W X A^-1`` (``A = X' W X``, ``W`` the fit's final weights); else that of
     independent points (``unit_points_cov``: ``points_cov`` is already at the values' unit
-    scale, from :func:`_unit_points_cov`). ``solved``: the solve of these same points,
-    already done (:func:`_unit_solve`), so that a fit and its sandwich share one. Returns
-    (coef, stderr, cov), cov None where it leaves the float range, over or under (the
-    standard errors still do not)."""
-    xs, vs, col_exp, v_exp, coef, cov = _unit_solve(design, v, segments) if solved is None else solved
-    if points_cov is not None:
-        unit_cov = np.asarray(points_cov) if unit_points_cov else np.ldexp(np.asarray(points_cov), -2 * v_exp)
-        cov = _sandwich(xs, vs, segments, np.asarray(coef), unit_cov)
-    powers = v_exp - col_exp + np.asarray(extra_powers)
-    unit = np.asarray(cov)
-    with np.errstate(over="ignore", under="ignore"):
-        stderr = np.ldexp(np.sqrt(np.maximum(np.diag(unit), 0.0)), powers)
-        coef = np.ldexp(np.maximum(coef, 0.0), powers)
-        cov = np.ldexp(unit, powers[:, None] + powers[None, :])
-    if not (np.all(np.isfinite(coef)) and np.all(np.isfinite(stderr))):
-        raise ValueError("variance: a fitted coefficient overflows the float range")
-    # a covariance whose terms underflow to 0 (or below the normal range) would claim exact
-    # coefficients: None instead, the standard errors kept
-    kept = np.all(np.isfinite(cov)) and not np.any((unit != 0) & (np.abs(cov) < np.finfo(float).tiny))
-    return coef, stderr, (cov if kept else None)
+    scale, from :func:`_unit_points_cov`). Returns (coef, stderr, cov), cov None where it
+    leaves the float range, over or under (the standard errors still do not)."""
+    cov = None if points_cov is None else np.ascontiguousarray(points_cov, dtype=np.float64)
+    if cov is not None and cov.ndim != 2:
+        raise ValueError(f"points_cov must be a ({len(v)}, {len(v)}) matrix, got shape {cov.shape}")
+    coef, stderr, out = _rbrlg.unit_fit(np.ascontiguousarray(design, dtype=np.float64), v, segments, extra_powers,
+                                        cov, unit_points_cov)
+    return coef, stderr, out
 
 
 def _unit_points_cov(curve: VarianceCurve, noise: NoiseModel, v: FloatArray) -> FloatArray:
@@ -309,32 +278,23 @@ def _unit_points_cov(curve: VarianceCurve, noise: NoiseModel, v: FloatArray) -> 
     return points_covariance(curve, scaled)
 
 
-def _sandwich(x: FloatArray, v: FloatArray, segments: FloatArray | None, coef: FloatArray,
-              points_cov: FloatArray) -> FloatArray:
-    """``A^-1 X' W C W X A^-1`` at unit scale, ``W`` the weights the fit ended with: each
-    point's relative standard error ``sqrt(2 / (K - 1))`` times its fitted value (at least
-    1e-3 of its observed one), as ``fit_variances`` weighs them. The coefficients the fit
-    left free get the sandwich of the fit on their own columns (a coefficient held at its
-    bound 0 does not vary with the data there); one at its bound gets that of the full
-    design, for its upper limit."""
-    model = x @ np.maximum(coef, 0.0)
-    rel = np.ones_like(v) if segments is None else np.sqrt(2.0 / (np.asarray(segments) - 1.0))
-    sigma = np.maximum(model, 1e-3 * v) * rel
-
-    def on(cols: npt.NDArray[np.intp]) -> FloatArray:
-        xc = x[:, cols]
-        xw = xc / sigma[:, None] ** 2
-        a_inv = np.linalg.pinv(xc.T @ xw)
-        out: FloatArray = a_inv @ (xw.T @ points_cov @ xw) @ a_inv
-        return 0.5 * (out + out.T)
-
-    full = on(np.arange(x.shape[1]))
-    free = np.flatnonzero(coef > 0)
-    if free.size == 0 or free.size == x.shape[1]:
-        return full
-    cov = np.diag(np.diag(full))
-    cov[np.ix_(free, free)] = on(free)
-    return cov
+def _curve_fits(curve: VarianceCurve) -> tuple[NoiseModel, NoiseModel] | None:
+    """A curve's eq 5 and exact-design fits (:func:`fit_variance_model`, :func:`fit_noise`)
+    with their errors from the exact covariance of its points, computed once under the
+    physical noise, in one call; None where either fit fails (the fits in turn then say
+    why) or the curve's errors are not exact ones (no record, or too many points)."""
+    if curve.tau is None or not 3 <= len(curve) <= EXACT_MAX_POINTS:
+        return None
+    noise_args = None if curve.noise is None else _noise_args(curve.noise)
+    points = [np.ascontiguousarray(a, dtype=np.float64)
+              for a in (curve.T, curve.variance, curve.segments, curve.design_a, curve.design_b)]
+    try:
+        table, exact = _rbrlg.curve_fits(
+            np.ascontiguousarray(curve.tau), curve.n.tolist(), curve.method,
+            None if curve.m is None else curve.m.tolist(), noise_args, points, _BIAS_TIME)
+        return _with_upper(_noise_from_fit(*table), curve), _with_upper(_noise_from_fit(*exact), curve)
+    except ValueError:
+        return None
 
 
 def points_covariance(curve: VarianceCurve, noise: NoiseModel) -> FloatArray:
@@ -442,16 +402,10 @@ def _exact_points(curve: VarianceCurve) -> tuple[FloatArray, FloatArray, FloatAr
     return design, np.ascontiguousarray(curve.variance, dtype=float), np.asarray(curve.segments, dtype=np.float64)
 
 
-def _physical(curve: VarianceCurve, solved: _Solved | None = None) -> NoiseModel:
-    """The exact-design fit of a curve (its physical noise), without errors; ``solved`` its
-    solve when already done (:func:`_exact_solve`)."""
+def _physical(curve: VarianceCurve) -> NoiseModel:
+    """The exact-design fit of a curve (its physical noise), without errors."""
     design, v, seg = _exact_points(curve)
-    return _noise_from_fit(*_unit_fit(design, v, seg, solved=solved))
-
-
-def _exact_solve(curve: VarianceCurve) -> _Solved:
-    """The solve behind :func:`_physical`, to be shared with :func:`_fit_noise`."""
-    return _unit_solve(*_exact_points(curve))
+    return _noise_from_fit(*_unit_fit(design, v, seg))
 
 
 #: A curve determines b2 (the floor between its segments) only when its longest segment is
@@ -629,9 +583,8 @@ def fit_noise(curve: VarianceCurve, *, errors: Literal["exact", "bootstrap", "in
 
 def _fit_noise(curve: VarianceCurve, *, errors: Literal["exact", "bootstrap", "independent"] = "exact",
                reps: int = BOOTSTRAP_REPS, seed: int = 0, points_cov: ArrayLike | None = None,
-               unit_cov: FloatArray | None = None, solved: _Solved | None = None) -> NoiseModel:
-    """:func:`fit_noise` with the points' covariance optionally at unit scale (``unit_cov``)
-    and the exact design's solve optionally done already (``solved``, :func:`_exact_solve`)."""
+               unit_cov: FloatArray | None = None) -> NoiseModel:
+    """:func:`fit_noise` with the points' covariance optionally at unit scale (``unit_cov``)."""
     if not isinstance(curve, VarianceCurve):
         raise TypeError(f"curve must be a VarianceCurve, got {type(curve).__name__}")
     if len(curve) < 3:
@@ -640,14 +593,13 @@ def _fit_noise(curve: VarianceCurve, *, errors: Literal["exact", "bootstrap", "i
     if how == "exact" and len(curve) > EXACT_MAX_POINTS:
         how = "bootstrap"
     design, v, seg = _exact_points(curve)
-    solved = _unit_solve(design, v, seg) if solved is None else solved
-    fit = _noise_from_fit(*_unit_fit(design, v, seg, solved=solved))
+    fit = _noise_from_fit(*_unit_fit(design, v, seg))
     if how == "exact":
         if points_cov is None:
             unit = _unit_points_cov(curve, fit, v) if unit_cov is None else unit_cov
-            fitted = _unit_fit(design, v, seg, points_cov=unit, unit_points_cov=True, solved=solved)
+            fitted = _unit_fit(design, v, seg, points_cov=unit, unit_points_cov=True)
         else:
-            fitted = _unit_fit(design, v, seg, points_cov=as_float_array(points_cov, "points_cov"), solved=solved)
+            fitted = _unit_fit(design, v, seg, points_cov=as_float_array(points_cov, "points_cov"))
         return _with_upper(_noise_from_fit(*fitted), curve)
     return _bootstrap(curve, fit, "exact", reps, seed) if how == "bootstrap" else fit
 
