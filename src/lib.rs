@@ -58,6 +58,7 @@ macro_rules! simd_dispatch {
 }
 
 pub mod allan;
+pub mod allan_fit;
 pub mod blue_solve;
 pub mod bootstrap;
 pub mod checked;

@@ -1366,6 +1366,128 @@ fn curve_fits<'py>(
     Ok((fitted_out(py, table)?, fitted_out(py, exact)?))
 }
 
+/// The octave correlation table from Python: (alpha, correlations at 1..=5 octaves).
+fn octave_table(table: Vec<(i32, [f64; 5])>) -> crate::allan_fit::OctaveCorrelation {
+    let (alphas, rows) = table
+        .into_iter()
+        .map(|(a, c)| (a, [1.0, c[0], c[1], c[2], c[3], c[4]]))
+        .unzip();
+    crate::allan_fit::OctaveCorrelation { alphas, rows }
+}
+
+fn square_out(py: Python<'_>, values: Vec<f64>, p: usize) -> PyResult<Bound<'_, PyArray2<f64>>> {
+    Ok(Array2::from_shape_vec((p, p), values)
+        .map_err(shape_error)?
+        .into_pyarray(py))
+}
+
+/// The correlation matrix of Allan variances at `taus` of noise types `alphas`
+/// (docs/theory.md, "Allan variance").
+#[pyfunction]
+fn point_correlation<'py>(
+    py: Python<'py>,
+    taus: PyReadonlyArray1<'py, f64>,
+    alphas: Vec<i32>,
+    table: Vec<(i32, [f64; 5])>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let t = slice(&taus, "taus")?;
+    let corr = crate::allan_fit::point_correlation(&t, &alphas, &octave_table(table))?;
+    square_out(py, corr, t.len())
+}
+
+/// (coef, cov, chi2) of an Allan fit.
+type SquaresOut<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>, f64);
+
+/// The EDF- and model-weighted non-negative fit of Allan variances, its covariance the
+/// sandwich of the points' correlation when given: (coef, cov, chi2).
+#[pyfunction]
+#[pyo3(signature = (design, variance, edf=None, corr=None))]
+fn allan_squares<'py>(
+    py: Python<'py>,
+    design: PyReadonlyArray2<'py, f64>,
+    variance: PyReadonlyArray1<'py, f64>,
+    edf: Option<PyReadonlyArray1<'py, f64>>,
+    corr: Option<PyReadonlyArray2<'py, f64>>,
+) -> PyResult<SquaresOut<'py>> {
+    let (x, p) = design_rows(&design, "design")?;
+    let v = slice(&variance, "variance")?;
+    let k = match &edf {
+        Some(k) => Some(slice(k, "edf")?),
+        None => None,
+    };
+    let r = match &corr {
+        Some(c) => {
+            check_layout(c, "corr")?;
+            Some(c.as_array().iter().copied().collect::<Vec<f64>>())
+        }
+        None => None,
+    };
+    let (coef, cov, chi2) = detach(py, || {
+        crate::allan_fit::fit_squares(&x, &v, k.as_deref(), r.as_deref())
+    })?;
+    Ok((coef.into_pyarray(py), square_out(py, cov, p)?, chi2))
+}
+
+/// The output of `allan_fit`: the terms left (positions), whether the correlated term is,
+/// coef, cov, the first fit's (coef, stderr) of each term and of the last column.
+type AllanFitOut<'py> = (
+    Vec<usize>,
+    bool,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray2<f64>>,
+    Vec<(f64, f64)>,
+    (f64, f64),
+);
+
+/// The IEEE 952 fit of an Allan variance with its terms at their bound dropped
+/// (docs/theory.md, "Allan variance").
+#[pyfunction]
+#[allow(clippy::too_many_arguments)] // the fit's columns, points and their correlation
+fn allan_fit<'py>(
+    py: Python<'py>,
+    design: PyReadonlyArray2<'py, f64>,
+    variance: PyReadonlyArray1<'py, f64>,
+    edf: Option<PyReadonlyArray1<'py, f64>>,
+    taus: PyReadonlyArray1<'py, f64>,
+    alphas: Option<Vec<i32>>,
+    table: Vec<(i32, [f64; 5])>,
+    mixed: Option<(Vec<usize>, Vec<usize>)>,
+    term_alphas: Vec<i32>,
+    q_n: Option<(usize, usize)>,
+    markov: bool,
+) -> PyResult<AllanFitOut<'py>> {
+    let (x, _) = design_rows(&design, "design")?;
+    let v = slice(&variance, "variance")?;
+    let k = match &edf {
+        Some(k) => Some(slice(k, "edf")?),
+        None => None,
+    };
+    let t = slice(&taus, "taus")?;
+    let table = octave_table(table);
+    let problem = crate::allan_fit::AllanProblem {
+        design: &x,
+        v: &v,
+        edf: k.as_deref(),
+        taus: &t,
+        alphas: alphas.as_deref(),
+        table: &table,
+        mixed: mixed.as_ref().map(|(m, n)| (m.as_slice(), n.as_slice())),
+        term_alphas: &term_alphas,
+        q_n,
+        markov,
+    };
+    let fit = detach(py, || crate::allan_fit::allan_fit(&problem))?;
+    let p = fit.coef.len();
+    Ok((
+        fit.names,
+        fit.markov_on,
+        fit.coef.into_pyarray(py),
+        square_out(py, fit.cov, p)?,
+        fit.first,
+        fit.last_first,
+    ))
+}
+
 /// A curve's estimator from its name, windows and BLUE noise.
 fn curve_method(
     method: &str,
@@ -1473,6 +1595,9 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fit_variances, m)?)?;
     m.add_function(wrap_pyfunction!(unit_fit, m)?)?;
     m.add_function(wrap_pyfunction!(curve_fits, m)?)?;
+    m.add_function(wrap_pyfunction!(point_correlation, m)?)?;
+    m.add_function(wrap_pyfunction!(allan_squares, m)?)?;
+    m.add_function(wrap_pyfunction!(allan_fit, m)?)?;
     m.add_function(wrap_pyfunction!(nnls, m)?)?;
     m.add_function(wrap_pyfunction!(oadev, m)?)?;
     m.add_function(wrap_pyfunction!(edf_greenhall, m)?)?;

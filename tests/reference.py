@@ -318,3 +318,70 @@ def unit_fit(design, v, segments, extra_powers, points_cov=None, points_cov_unit
         raise ValueError("variance: a fitted coefficient overflows the float range")
     kept = np.all(np.isfinite(cov)) and not np.any((unit != 0) & (np.abs(cov) < np.finfo(float).tiny))
     return coef, stderr, (cov if kept else None)
+
+
+def allan_squares(design, v, edf, corr=None):
+    """The Allan fit's weighted non-negative solve and its correlation sandwich in numpy
+    (as rbrlg computed them in Python before the Rust ``allan_squares``): (coef, cov, chi2)."""
+    from rbrlg import _rbrlg
+
+    design = np.ascontiguousarray(design, dtype=float)
+    coef, cov, chi2, _ = _rbrlg.fit_variances(design, np.ascontiguousarray(v),
+                                               None if edf is None else np.ascontiguousarray(edf + 1.0))
+    coef = np.maximum(coef, 0.0)
+    if corr is not None and edf is not None:
+        with np.errstate(all="ignore"):
+            model = np.maximum(design @ coef, 1e-3 * v)
+            g = design / (model * np.sqrt(2.0 / edf))[:, None]
+            cov = cov @ (g.T @ corr @ g) @ cov
+        if not np.all(np.isfinite(cov)):
+            raise ValueError("adev: the covariance of the fit overflows the float range")
+    return coef, cov, chi2
+
+
+def allan_fit(design, v, edf, taus, alphas, table, mixed, term_alphas, q_n, markov):
+    """The Allan fit's loop in numpy (as rbrlg ran it in Python before the Rust
+    ``allan_fit``): the mixed white PM + white FM EDF and the dominant term's correlation
+    where Q and N make the model, then the terms at their bound dropped until none is left.
+    Returns (names kept, markov kept, coef, cov, first fit's (coef, se) per term, last column's)."""
+    from rbrlg import _rbrlg
+
+    terms = len(term_alphas)
+    k = None if edf is None else np.array(edf, dtype=float)
+    corr = None if alphas is None else point_correlation(taus, alphas, table)
+
+    def solve(names, markov_on):
+        cols = list(names) + ([terms] if markov_on else [])
+        return allan_squares(design[:, cols], v, k, corr)
+
+    names = list(range(terms))
+    coef, cov, _ = solve(names, markov)
+    if mixed is not None and k is not None and q_n is not None:
+        parts = [design[:, n] * c for n, c in zip(names, coef)]
+        total = sum(parts)
+        q, n = parts[q_n[0]], parts[q_n[1]]
+        for point in np.flatnonzero((q + n >= 0.9 * total) & (n > 0)):
+            m_i = int(mixed[0][point])
+            k[point] = _rbrlg.edf_white_pm_fm(m_i, int(mixed[1][point]) + 2 * m_i,
+                                              float(q[point] / n[point]) * m_i / 3.0)
+        dominant = [term_alphas[names[j]] for j in np.argmax(np.vstack(parts), axis=0)]
+        corr = point_correlation(taus, dominant, table)
+        coef, cov, _ = solve(names, markov)
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    first = [(float(c), float(s)) for c, s in zip(coef[:terms], se[:terms])]
+    last = (float(coef[-1]), float(se[-1]))
+    markov_on = markov
+    while True:
+        se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        bad = [i for i in range(len(coef)) if not (coef[i] > 0 and np.isfinite(se[i]))]
+        if not bad:
+            break
+        if markov_on and bad[0] == len(coef) - 1:
+            markov_on = False
+        else:
+            del names[bad[0]]
+        if not names and not markov_on:
+            coef, cov = np.zeros(0), np.zeros((0, 0))
+            break
+        coef, cov, _ = solve(names, markov_on)
+    return names, markov_on, coef, cov, first, last

@@ -832,22 +832,16 @@ _OCTAVE_CORRELATION = {
 }
 
 
+#: The table as the extension takes it: (alpha, correlations at 1..5 octaves).
+_CORRELATION_TABLE: list[tuple[int, tuple[float, ...]]] = list(_OCTAVE_CORRELATION.items())
+
+
 def _point_correlation(taus: FloatArray, alphas: IntArray) -> FloatArray:
     """The correlation matrix of the Allan variances at ``taus``: the geometric mean of the
-    two points' noise types' correlation at their distance in octaves."""
-    octaves = np.log2(taus)
-    delta = np.abs(octaves[:, None] - octaves[None, :])
-    by_type = np.empty(delta.shape)  # row i: the correlation for point i's noise type
-    for alpha in np.unique(alphas):
-        table = np.array((1.0,) + _OCTAVE_CORRELATION[int(alpha)])
-        rows = np.asarray(alphas) == alpha
-        d = delta[rows]
-        with np.errstate(over="ignore", under="ignore"):
-            far = table[5] * (table[5] / table[4]) ** (d - 5)
-        by_type[rows] = np.where(d <= 5, np.interp(d, np.arange(6), table), far)
-    corr: FloatArray = np.sqrt(by_type * by_type.T)
-    np.fill_diagonal(corr, 1.0)
-    return corr
+    two points' noise types' correlation at their distance in octaves (Rust)."""
+    out: FloatArray = _rbrlg.point_correlation(np.ascontiguousarray(taus, dtype=np.float64),
+                                               [int(a) for a in alphas], _CORRELATION_TABLE)
+    return out
 
 
 def _fit_squares(design: FloatArray, v: FloatArray, edf: FloatArray | None, corr: FloatArray | None = None
@@ -858,19 +852,9 @@ def _fit_squares(design: FloatArray, v: FloatArray, edf: FloatArray | None, corr
     correlation) the covariance is the sandwich ``A^-1 X' S^-1 R S^-1 X A^-1`` of the weighted
     fit (``A = X' S^-2 X``, ``S`` the points' standard errors), as the points of one series
     are not independent. Returns (coef, cov, chi2)."""
-    design = np.ascontiguousarray(design)
-    coef, cov, chi2, _ = _rbrlg.fit_variances(design, np.ascontiguousarray(v),
-                                               None if edf is None else np.ascontiguousarray(edf + 1.0))
-    coef = np.maximum(coef, 0.0)
-    if corr is not None and edf is not None:
-        with np.errstate(all="ignore"):
-            model = np.maximum(design @ coef, 1e-3 * v)
-            g = design / (model * np.sqrt(2.0 / edf))[:, None]
-            cov = cov @ (g.T @ corr @ g) @ cov
-        if not np.all(np.isfinite(cov)):
-            raise ValueError("adev: the covariance of the fit overflows the float range (points spanning too "
-                             "many decades)")
-    return coef, cov, chi2
+    return _rbrlg.allan_squares(np.ascontiguousarray(design), np.ascontiguousarray(v),
+                                None if edf is None else np.ascontiguousarray(edf, dtype=np.float64),
+                                None if corr is None else np.ascontiguousarray(corr))
 
 
 #: The power-law noise type of each IEEE 952 term's Allan variance (the ramp's, like rate
@@ -984,7 +968,6 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
     t, a, k = t[use], a[use], k[use]
     if mixed is not None:
         mixed = (mixed[0][use], mixed[1][use])
-    corr = None if alphas is None else _point_correlation(t, alphas[use])
     need = len(fitted) + (1 if markov else 0)
     if t.size < need:
         raise ValueError(f"adev: {t.size} point(s) with edf >= {min_edf:g} cannot determine {need} coefficients")
@@ -1000,56 +983,30 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
     if not (np.all(v > 0) and np.all(np.isfinite(full))):
         raise ValueError(f"adev and taus span too many decades (adev {a.min():.3g}..{a.max():.3g}, taus "
                          f"{t.min():.3g}..{t.max():.3g}) for their squares to fit the float range")
-
-    def solve(names: list[str], tc: float | None) -> tuple[FloatArray, FloatArray, float]:
-        cols = [columns[n](ts) for n in names] + ([] if tc is None else [_markov_column(ts, tc)])
-        return _fit_squares(np.column_stack(cols), v, None if relative else k, corr)
-
+    edf_arg = None if relative else np.ascontiguousarray(k)
+    alphas_used = None if alphas is None else [int(x) for x in alphas[use]]
     tc: float | None = None
     if markov:
+        corr = None if alphas_used is None else _point_correlation(t, np.asarray(alphas_used))
         grid = np.geomspace(ts.min() / 2, ts.max() * 2, 61)
-        tc = float(min(grid, key=lambda g: solve(list(fitted), float(g))[2]))
-    # the fit: terms at the bound (0, or an undefined error) are dropped and the rest refitted
-    # until none is left at it; a term kept but below twice its error (on the squared
-    # coefficient: a one-sided 2.3 % test for an absent term) stays in the fit, so that the
-    # others' values and errors allow for it, and is reported unresolved
-    names = list(fitted)
-    coef, cov, _ = solve(names, tc)
-    if mixed is not None and not relative and {"Q", "N"} <= set(names):
-        # where quantisation and angle random walk make the model, the points' EDF is that
-        # of their mixture (white PM + white FM), not of the one noise type identified
-        # (which calls the mixture flicker PM, of smaller EDF): then refit
-        # and the points' correlation is that of the noise type the fitted model says
-        # dominates each (the identification's type, from one series, may not be it)
-        parts = {n: columns[n](ts) * c for n, c in zip(names, coef)}
-        total = sum(parts.values())
-        qn = parts["Q"] + parts["N"]
-        mix = (qn >= 0.9 * total) & (parts["N"] > 0)
-        k = k.copy()
-        for point in map(int, np.flatnonzero(mix)):
-            m_i, terms_i = int(mixed[0][point]), int(mixed[1][point])
-            k[point] = edf_white_pm_fm(m_i, terms_i, float(parts["Q"][point] / parts["N"][point]) * m_i / 3.0)
-        stack = np.vstack([parts[n] for n in names])
-        dominant = np.array([_TERM_ALPHA[names[j]] for j in np.argmax(stack, axis=0)])
-        corr = _point_correlation(t, dominant)
-        coef, cov, _ = solve(names, tc)
-    first = dict(zip(names, zip(coef, np.sqrt(np.maximum(np.diag(cov), 0.0)))))
-    markov_first = (float(coef[-1]), math.sqrt(max(cov[-1, -1], 0.0)))
-    markov_on = markov
-    while True:
-        se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-        bad = [i for i in range(len(coef)) if not (coef[i] > 0 and np.isfinite(se[i]))]
-        if not bad:
-            break
-        worst = bad[0]
-        if markov_on and worst == len(coef) - 1:
-            markov_on = False
-        else:
-            del names[worst]
-        if not names and not markov_on:
-            coef, cov = np.zeros(0), np.zeros((0, 0))
-            break
-        coef, cov, _ = solve(names, tc if markov_on else None)
+        tc = float(min(grid, key=lambda g: _fit_squares(np.column_stack([full, _markov_column(ts, float(g))]), v,
+                                                          edf_arg, corr)[2]))
+    # the fit (Rust, docs/theory.md "Allan variance"): terms at the bound (0, or an undefined
+    # error) are dropped and the rest refitted until none is left at it; a term kept but
+    # below twice its error (on the squared coefficient: a one-sided 2.3 % test for an
+    # absent term) stays in the fit, so that the others' values and errors allow for it,
+    # and is reported unresolved. Where quantisation and angle random walk make the model,
+    # the points' EDF is that of their mixture (white PM + white FM), not of the one noise
+    # type identified (which calls the mixture flicker PM, of smaller EDF), and the points'
+    # correlation that of the term the fitted model says dominates each: then refitted.
+    design = full if tc is None else np.column_stack([full, _markov_column(ts, tc)])
+    q_n = (fitted.index("Q"), fitted.index("N")) if {"Q", "N"} <= set(fitted) else None
+    kept_at, markov_on, coef, cov, first_fit, markov_first = _rbrlg.allan_fit(
+        np.ascontiguousarray(design), np.ascontiguousarray(v), edf_arg, np.ascontiguousarray(t), alphas_used,
+        _CORRELATION_TABLE, None if mixed is None else ([int(x) for x in mixed[0]], [int(x) for x in mixed[1]]),
+        [_TERM_ALPHA[n] for n in fitted], q_n, markov)
+    names = [fitted[i] for i in kept_at]
+    first = dict(zip(fitted, first_fit))
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
     strong = [i for i in range(len(coef)) if 2 * se[i] < coef[i]]
     kept = names
