@@ -40,6 +40,9 @@ struct Point {
     /// segment, the moving average's middle; empty when none), over which the sample sums
     /// are `c` times sums of tau and the steps are 0 (`[f0 + 1, f1)`).
     plateaus: Vec<(usize, usize, f64)>,
+    /// The one value of weights shared by every segment and equal over all of it (the
+    /// mean's), if so.
+    boxed: Option<f64>,
     inv_w: Vec<f64>,
     /// Every segment has the same `inv_w` (shared weights over a tau whose exact period
     /// divides `n`: the same sums in the same order).
@@ -182,13 +185,18 @@ fn point(
                 .collect()
         })
         .collect();
-    let plateaus = weights.iter().map(|w| plateau(w)).collect();
+    let plateaus: Vec<(usize, usize, f64)> = weights.iter().map(|w| plateau(w)).collect();
+    let boxed = match plateaus.as_slice() {
+        [(0, f1, c)] if *f1 == n => Some(*c),
+        _ => None,
+    };
     Ok(Point {
         n,
         segments,
         weights,
         steps,
         plateaus,
+        boxed,
         inv_w,
         uniform,
         mid,
@@ -308,6 +316,21 @@ fn dot3(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
+/// `sum a_i b_i` as `dot3` sums (most latch sums are of a few steps: no dispatch, no
+/// prefetch).
+fn dot2(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
 /// One pair of points' entries `S_jl` (the white part, which couples only segments that
 /// share a sample or a latch), each sum cached by the segments' offset where it depends on
 /// nothing else.
@@ -332,17 +355,41 @@ impl Entries<'_> {
         let (c, d) = (jl * q.n, (jl + 1) * q.n);
         let offset = a + p.n - c; // (a - c) + n_p, in 0..=n_p + n_q
         let mut white = 0.0;
+        let (i0, i1) = (a.max(c), b.min(d));
+        if let (Some(cp), Some(cq)) = (p.boxed, q.boxed) {
+            // two boxes (the mean's): a sum of tau over the shared samples, and the steps
+            // (-c at a segment's first latch, +c at its last) meet only at shared ends
+            if i0 < i1 && noise.sigma_r2 > 0.0 {
+                white += noise.sigma_r2 * (cp * cq * (self.cum[i1] - self.cum[i0]));
+            }
+            if i0 <= i1 && noise.sigma_q2 > 0.0 {
+                let meet = |x: usize, y: usize| f64::from(u8::from(x == y));
+                let shared = (meet(a, c) + meet(b, d)) - (meet(a, d) + meet(b, c));
+                white += noise.sigma_q2 * (cp * cq * shared);
+            }
+        } else {
+            white = self.white(j, jl, offset);
+        }
+        self.with_bias(j, jl, white)
+    }
+
+    /// The white entry of segments that are not both boxes (by sums of their weights).
+    fn white(&mut self, j: usize, jl: usize, offset: usize) -> f64 {
+        let (p, q, noise) = (self.p, self.q, self.noise);
+        let (a, b) = (j * p.n, (j + 1) * p.n);
+        let (c, d) = (jl * q.n, (jl + 1) * q.n);
+        let mut white = 0.0;
         // angle random walk over the shared samples
         let (i0, i1) = (a.max(c), b.min(d));
         if i0 < i1 && noise.sigma_r2 > 0.0 {
             let (tau, cum) = (self.tau, self.cum);
             let sum = || {
                 let (wp, wq) = (p.w(j), q.w(jl));
+                let ((fp0, fp1, cp), (fq0, fq1, cq)) = (p.plateau(j), q.plateau(jl));
                 let part = |lo: usize, hi: usize| {
                     dot3(&wp[lo - a..hi - a], &wq[lo - c..hi - c], &tau[lo..hi])
                 };
                 // where both weights are on their plateaus: c_p c_q times a sum of tau
-                let ((fp0, fp1, cp), (fq0, fq1, cq)) = (p.plateau(j), q.plateau(jl));
                 let lo = i0.max(a + fp0).max(c + fq0);
                 let hi = i1.min(a + fp1).min(c + fq1);
                 let total = if lo == i0 && hi == i1 {
@@ -372,7 +419,7 @@ impl Entries<'_> {
                 let (sp, sq) = (p.steps(j), q.steps(jl));
                 let part = |lo: usize, hi: usize| {
                     if lo < hi {
-                        dot(&sp[lo - a..hi - a], &sq[lo - c..hi - c])
+                        dot2(&sp[lo - a..hi - a], &sq[lo - c..hi - c])
                     } else {
                         0.0
                     }
@@ -395,6 +442,12 @@ impl Entries<'_> {
                 None => sum(),
             };
         }
+        white
+    }
+
+    /// The entry `s` of a white entry and its share of `F` with the bias's cross term.
+    fn with_bias(&self, j: usize, jl: usize, white: f64) -> (f64, f64) {
+        let (p, q) = (self.p, self.q);
         let s = white * p.inv_w[j] * q.inv_w[jl];
         match (self.bias, &p.decay, &q.decay) {
             (Some(b2), Some([dp, _]), Some([dq, _])) => {
@@ -995,7 +1048,6 @@ fn unit_covariance(
 #[cfg(test)]
 mod tests {
     use super::*;
-
     /// `Cov(v_k, v_l) = 2 tr(A_k V A_l V)` by dense matrices.
     fn dense(
         tau: &[f64],
