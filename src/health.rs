@@ -768,3 +768,79 @@ mod tests {
         assert_eq!(repeated_rows(&d[..1], &t[..1]), Vec::<usize>::new());
     }
 }
+
+/// The outcome of the generalised ESD test (`esd_test`): the candidates removed in turn
+/// (their rows), each one's distance from the mean of the rest in standard deviations of
+/// the rest, and how many of the first removed are spikes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Esd {
+    pub removed: Vec<usize>,
+    pub ratios: Vec<f64>,
+    pub count: usize,
+}
+
+/// Rosner's generalised ESD test over `spike_scan`'s candidates (`x` at `rows`, the sum
+/// and the sum of squares of all `n` values): the point farthest from the mean of the rest
+/// (always the least or the greatest of them) is removed, up to `limits.len()` times, and
+/// the spikes are the points up to the last whose distance exceeds its limit `lambda_i`
+/// (docs/theory.md, "Health checks"). O(r) after one stable sort of the candidates.
+pub fn esd_test(
+    x: &[f64],
+    rows: &[usize],
+    total: f64,
+    squares: f64,
+    n: usize,
+    limits: &[f64],
+) -> Result<Esd> {
+    if rows.len() != x.len() {
+        return Err(Error::invalid("rows", "needs one row per candidate"));
+    }
+    // numpy's stable argsort: NaN last, equal values in their order
+    let mut order: Vec<usize> = (0..x.len()).collect();
+    order.sort_by(|&i, &j| match (x[i].is_nan(), x[j].is_nan()) {
+        (false, false) => x[i].partial_cmp(&x[j]).unwrap_or(std::cmp::Ordering::Equal),
+        (a, b) => a.cmp(&b),
+    });
+    let xs: Vec<f64> = order.iter().map(|&i| x[i]).collect();
+    let mut out = Esd {
+        removed: Vec::new(),
+        ratios: Vec::new(),
+        count: 0,
+    };
+    if xs.is_empty() {
+        return Ok(out);
+    }
+    let (mut lo, mut hi) = (0usize, xs.len() - 1);
+    let (mut total, mut squares, mut left) = (total, squares, n);
+    for (i, &limit) in limits.iter().enumerate().take(xs.len()) {
+        if left < 3 {
+            break;
+        }
+        let count = left as f64;
+        let mean = total / count;
+        let var = (squares - total * total / count) / (count - 1.0);
+        if var.is_nan() || var <= 0.0 {
+            break;
+        }
+        // (at most one pick a candidate: hi passes lo only after the last)
+        let pick = if (xs[hi] - mean).abs() >= (xs[lo] - mean).abs() {
+            let at = hi;
+            hi = hi.saturating_sub(1);
+            at
+        } else {
+            lo += 1;
+            lo - 1
+        };
+        let value = xs[pick];
+        let ratio = (value - mean).abs() / var.sqrt();
+        out.removed.push(rows[order[pick]]);
+        out.ratios.push(ratio);
+        if ratio > limit {
+            out.count = i + 1;
+        }
+        total -= value;
+        squares -= value * value;
+        left -= 1;
+    }
+    Ok(out)
+}

@@ -958,6 +958,21 @@ fn spike_scan<'py>(
     Ok(out)
 }
 
+/// Rosner's generalised ESD test over the spike scan's candidates: (rows removed in turn,
+/// their distances in standard deviations of the rest, how many are spikes).
+#[pyfunction]
+fn esd_test(
+    x: Vec<f64>,
+    rows: Vec<usize>,
+    total: f64,
+    squares: f64,
+    n: usize,
+    limits: Vec<f64>,
+) -> PyResult<(Vec<usize>, Vec<f64>, usize)> {
+    let esd = crate::health::esd_test(&x, &rows, total, squares, n, &limits)?;
+    Ok((esd.removed, esd.ratios, esd.count))
+}
+
 /// Numeric columns of a CSV (docs/theory.md, "Files"): a dict of columns (arrays) and lines
 /// (array or None), or of stop: (kind, line) where the fast path cannot read the file.
 #[pyfunction]
@@ -1595,6 +1610,7 @@ fn _rbrlg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fit_variances, m)?)?;
     m.add_function(wrap_pyfunction!(unit_fit, m)?)?;
     m.add_function(wrap_pyfunction!(curve_fits, m)?)?;
+    m.add_function(wrap_pyfunction!(esd_test, m)?)?;
     m.add_function(wrap_pyfunction!(point_correlation, m)?)?;
     m.add_function(wrap_pyfunction!(allan_squares, m)?)?;
     m.add_function(wrap_pyfunction!(allan_fit, m)?)?;

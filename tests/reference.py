@@ -385,3 +385,37 @@ def allan_fit(design, v, edf, taus, alphas, table, mixed, term_alphas, q_n, mark
             break
         coef, cov, _ = solve(names, markov_on)
     return names, markov_on, coef, cov, first, last
+
+
+def esd_test(x, rows, total, squares, n, limits):
+    """Rosner's generalised ESD test over the spike scan's candidates in Python (as the
+    health check ran it before the Rust ``esd_test``): (rows removed, ratios, count)."""
+    import math
+
+    xs_all = np.asarray(x, dtype=float)
+    order = np.argsort(xs_all, kind="stable")
+    rows = np.asarray(rows, dtype=np.int64)[order].tolist()
+    xs = xs_all[order].tolist()
+    lo, hi = 0, len(xs) - 1
+    left = n
+    removed, ratios, count = [], [], 0
+    for i in range(min(len(limits), len(xs))):
+        if left < 3:
+            break
+        mean = total / left
+        var = (squares - total * total / left) / (left - 1)
+        if not var > 0:
+            break
+        if abs(xs[hi] - mean) >= abs(xs[lo] - mean):
+            value, row, hi = xs[hi], rows[hi], hi - 1
+        else:
+            value, row, lo = xs[lo], rows[lo], lo + 1
+        ratio = abs(value - mean) / math.sqrt(var)
+        removed.append(int(row))
+        ratios.append(ratio)
+        if ratio > limits[i]:
+            count = i + 1
+        total -= value
+        squares -= value * value
+        left -= 1
+    return removed, ratios, count

@@ -99,3 +99,38 @@ def test_interval_glitches_read_the_same_quantiles_either_way(monkeypatch):
         monkeypatch.undo()
         assert [g.row for g in fast.glitches] == [g.row for g in slow.glitches] and fast.glitches
         assert str(fast) == str(slow)
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(3, 400), spikes=st.integers(0, 6),
+       ties=st.booleans(), limit_scale=st.sampled_from([0.5, 1.0, 3.0]))
+def test_esd_test_is_the_python_loop(seed, n, spikes, ties, limit_scale):
+    """Rosner's ESD test over a record's candidates (with spikes, tied values, few
+    values, limits that pass or stop it): the Python loop's removals, ratios and count,
+    to the bit."""
+    from rbrlg.health import SPIKE_ALPHA, _esd_limits
+
+    rng = np.random.default_rng(seed)
+    values = rng.normal(size=n)
+    if ties:
+        values = np.round(values, 1)
+    values[rng.integers(0, n, spikes)] += rng.choice([-1, 1], spikes) * 8
+    r = max(1, min(n // 10, 20))
+    pick = np.argsort(np.abs(values - np.median(values)))[::-1][: min(2 * r + 1, n)]
+    limits = (_esd_limits(n, r, SPIKE_ALPHA) * limit_scale).tolist() if n > 2 else [1.0]
+    args = (values[pick].tolist(), pick.tolist(), float(values.sum()), float((values**2).sum()), n, limits)
+    assert _rbrlg.esd_test(*args) == reference.esd_test(*args)
+
+
+def test_esd_test_finds_the_spikes_and_refuses_bad_input():
+    values = np.random.default_rng(3).normal(size=200)
+    values[[17, 90]] += [12, -15]
+    from rbrlg.health import SPIKE_ALPHA, _esd_limits
+
+    pick = np.argsort(np.abs(values))[::-1][:9]
+    removed, ratios, count = _rbrlg.esd_test(values[pick].tolist(), pick.tolist(), float(values.sum()),
+                                             float((values**2).sum()), 200, _esd_limits(200, 4, SPIKE_ALPHA).tolist())
+    assert count == 2 and sorted(removed[:2]) == [17, 90] and ratios[0] > ratios[2]
+    with pytest.raises(ValueError, match="rows"):
+        _rbrlg.esd_test([1.0, 2.0], [0], 3.0, 5.0, 2, [1.0])
+    assert _rbrlg.esd_test([], [], 0.0, 0.0, 10, [1.0]) == ([], [], 0)

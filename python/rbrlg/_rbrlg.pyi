@@ -11,7 +11,7 @@ __all__ = [
     "weighted_rates", "weights", "blue_weights", "check_noise", "ma_variance_ratios", "optimal_m_paper",
     "optimal_m_exact", "optimal_m_noise", "optimal_m_exact_many", "estimator_variance", "design_sums", "rate_and_design", "rates_and_designs", "rate_series", "noise_variance",
     "simulate_records", "monte_carlo_blocks", "merge_moments", "simulate_rate_table", "variance_curve",
-    "fit_variances", "unit_fit", "curve_fits", "point_correlation", "allan_squares", "allan_fit", "nnls", "oadev", "edf_greenhall", "edf_white_pm_fm", "skew_white_fm_blocks", "standard_normals", "interval_scan", "detect_period", "few_value_quantiles", "repeated_rows", "all_finite_from", "spike_scan", "read_csv_columns", "noise_ids", "deviation_confidence", "chi2_ppf",
+    "fit_variances", "unit_fit", "curve_fits", "esd_test", "point_correlation", "allan_squares", "allan_fit", "nnls", "oadev", "edf_greenhall", "edf_white_pm_fm", "skew_white_fm_blocks", "standard_normals", "interval_scan", "detect_period", "few_value_quantiles", "repeated_rows", "all_finite_from", "spike_scan", "read_csv_columns", "noise_ids", "deviation_confidence", "chi2_ppf",
     "chi2_sf", "f_sf", "gap_variances", "t_ppf", "t_ppf_many", "record_noise", "curve_covariance", "bootstrap_fits", "BLOCK_REPS", "BLOCK_SAMPLES", "__version__",
     "Stop", "watch", "CheckedArrays", "checked_count",
 ]
@@ -78,6 +78,8 @@ def allan_fit(design: npt.NDArray[np.float64], variance: _F, edf: _F | None, tau
               table: list[tuple[int, tuple[float, ...]]], mixed: tuple[list[int], list[int]] | None,
               term_alphas: list[int], q_n: tuple[int, int] | None, markov: bool
               ) -> tuple[list[int], bool, _F, npt.NDArray[np.float64], list[tuple[float, float]], tuple[float, float]]: ...
+def esd_test(x: list[float], rows: list[int], total: float, squares: float, n: int, limits: list[float]
+             ) -> tuple[list[int], list[float], int]: ...
 def nnls(
     design: npt.NDArray[np.float64], y: _F, sigma: _F, absolute_sigma: bool
 ) -> tuple[_F, npt.NDArray[np.float64], float, int]: ...

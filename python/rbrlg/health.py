@@ -395,35 +395,12 @@ def _spikes(d: FloatArray, t: FloatArray, period: int | None,
     r = _spike_count(n)
     limits = _esd_limits(n, r, SPIKE_ALPHA)
     # the point farthest from the mean of the rest is always the least or the greatest of
-    # the rest: the candidates in order, taken from either end (O(r) after one sort)
-    xs_all = np.asarray(scan["x"], dtype=float)
-    order = np.argsort(xs_all, kind="stable")
-    rows = np.asarray(scan["rows"], dtype=np.int64)[order].tolist()
-    xs = xs_all[order].tolist()
-    lo, hi = 0, len(xs) - 1
-    total, squares, left = float(cast(float, scan["total"])), float(cast(float, scan["squares"])), n
-    removed: list[int] = []
-    stats: list[tuple[float, float]] = []
-    count = 0
-    for i in range(min(r, len(xs))):
-        if left < 3:
-            break
-        mean = total / left
-        var = (squares - total * total / left) / (left - 1)
-        if not var > 0:
-            break
-        if abs(xs[hi] - mean) >= abs(xs[lo] - mean):
-            x, row, hi = xs[hi], rows[hi], hi - 1
-        else:
-            x, row, lo = xs[lo], rows[lo], lo + 1
-        ratio = abs(x - mean) / math.sqrt(var)
-        removed.append(int(row))
-        stats.append((ratio, float(limits[i])))
-        if ratio > limits[i]:
-            count = i + 1
-        total -= x
-        squares -= x * x
-        left -= 1
+    # the rest: the candidates in order, taken from either end (Rust, O(r) after one sort)
+    from . import _rbrlg
+
+    removed, ratios, count = _rbrlg.esd_test(scan["x"], scan["rows"], float(cast(float, scan["total"])),
+                                             float(cast(float, scan["squares"])), n, limits.tolist())
+    stats = list(zip(ratios, limits.tolist()))
     for j, (ratio, limit) in zip(removed[:count], stats[:count]):
         out.append(Glitch("spike", j + 1, f"rate dtheta/tau = {d[j] / t[j]:.6g} is {ratio:.3g} standard deviations "
                                           f"from the others (ESD test limit {limit:.3g}, false-alarm rate "
