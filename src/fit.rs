@@ -41,15 +41,15 @@ pub fn nnls(design: &[Vec<f64>], y: &[f64], sigma: &[f64], absolute_sigma: bool)
 /// A fit problem at unit scale: every design column and the values divided by the power of
 /// two of their largest magnitude (exact), so the solution is the same for any unit of the
 /// data (docs/theory.md, "Scale"); `restore` puts the scale back on the coefficients.
-struct UnitScale {
-    design: Vec<Vec<f64>>,
-    y: Vec<f64>,
-    col_exp: Vec<i32>,
-    y_exp: i32,
+pub(crate) struct UnitScale {
+    pub(crate) design: Vec<Vec<f64>>,
+    pub(crate) y: Vec<f64>,
+    pub(crate) col_exp: Vec<i32>,
+    pub(crate) y_exp: i32,
 }
 
 impl UnitScale {
-    fn of(design: &[Vec<f64>], y: &[f64]) -> Self {
+    pub(crate) fn of(design: &[Vec<f64>], y: &[f64]) -> Self {
         let p = design.first().map_or(0, Vec::len);
         let col_exp: Vec<i32> = (0..p)
             .map(|j| exponent(design.iter().fold(0.0, |m: f64, r| m.max(r[j].abs()))))

@@ -51,33 +51,13 @@ pub struct Solved {
 
 /// `fit_variances` of `v` on `design` (rows of `p` columns) at unit scale.
 pub fn unit_solve(design: &[Vec<f64>], v: &[f64], segments: Option<&[f64]>) -> Result<Solved> {
-    let p = design.first().map_or(0, Vec::len);
-    let col_exp: Vec<i32> = (0..p)
-        .map(|c| {
-            let column: Vec<f64> = design
-                .iter()
-                .map(|r| r.get(c).map_or(0.0, |x| x.abs()))
-                .collect();
-            exponent(max_of(&column))
-        })
-        .collect();
-    let v_exp = exponent(max_of(v));
-    let xs: Vec<Vec<f64>> = design
-        .iter()
-        .map(|r| {
-            r.iter()
-                .zip(&col_exp)
-                .map(|(&x, &e)| ldexp(x, -e))
-                .collect()
-        })
-        .collect();
-    let vs: Vec<f64> = v.iter().map(|&x| ldexp(x, -v_exp)).collect();
-    let fit = fit_variances(&xs, &vs, segments)?;
+    let unit = crate::fit::UnitScale::of(design, v);
+    let fit = fit_variances(&unit.design, &unit.y, segments)?;
     Ok(Solved {
-        xs,
-        vs,
-        col_exp,
-        v_exp,
+        xs: unit.design,
+        vs: unit.y,
+        col_exp: unit.col_exp,
+        v_exp: unit.y_exp,
         coef: fit.coef,
         cov: fit.cov,
     })

@@ -592,9 +592,7 @@ fn simulate_records<'py>(
     let data = interruptible(py, reps.saturating_mul(n), |cancel| {
         simulate::simulate(&model, reps, seed, cancel)
     })?;
-    Ok(Array2::from_shape_vec((reps, n), data)
-        .map_err(shape_error)?
-        .into_pyarray(py))
+    matrix_out(py, (reps, n), data)
 }
 
 /// `n` standard normals of one stream: the generator alone (the benchmark's limit).
@@ -674,9 +672,7 @@ fn merge_moments<'py>(
         let m = Moments::merge(&per_block);
         out.extend([m.count, m.mean, m.m2]);
     }
-    Ok(Array2::from_shape_vec((k, 3), out)
-        .map_err(shape_error)?
-        .into_pyarray(py))
+    matrix_out(py, (k, 3), out)
 }
 
 /// The rate-table instrument; returns a dict of arrays.
@@ -784,13 +780,8 @@ fn design_rows(
 }
 
 fn fit_out(py: Python<'_>, fit: crate::fit::Fit, p: usize) -> PyResult<FitOut<'_>> {
-    let cov = Array2::from_shape_vec((p, p), fit.cov).map_err(shape_error)?;
-    Ok((
-        fit.coef.into_pyarray(py),
-        cov.into_pyarray(py),
-        fit.chi2,
-        fit.dof,
-    ))
+    let cov = matrix_out(py, (p, p), fit.cov)?;
+    Ok((fit.coef.into_pyarray(py), cov, fit.chi2, fit.dof))
 }
 
 /// Non-negative, iteratively reweighted fit of sample variances: (coef, cov, chi2, dof).
@@ -804,10 +795,7 @@ fn fit_variances<'py>(
 ) -> PyResult<FitOut<'py>> {
     let (x, p) = design_rows(&design, "design")?;
     let v = slice(&variance, "variance")?;
-    let k = match &segments {
-        Some(k) => Some(slice(k, "segments")?),
-        None => None,
-    };
+    let k = optional_slice(&segments, "segments")?;
     let fit = detach(py, || crate::fit::fit_variances(&x, &v, k.as_deref()))?;
     fit_out(py, fit, p)
 }
@@ -860,6 +848,39 @@ fn slice<'a>(a: &'a PyReadonlyArray1<'_, f64>, arg: &'static str) -> PyResult<Co
         Ok(s) => Cow::Borrowed(s),
         Err(_) => Cow::Owned(a.as_array().to_vec()),
     })
+}
+
+/// A row-major matrix of `shape` for Python.
+fn matrix_out(
+    py: Python<'_>,
+    shape: (usize, usize),
+    values: Vec<f64>,
+) -> PyResult<Bound<'_, PyArray2<f64>>> {
+    Ok(Array2::from_shape_vec(shape, values)
+        .map_err(shape_error)?
+        .into_pyarray(py))
+}
+
+/// `slice` of an optional argument.
+fn optional_slice<'a>(
+    a: &'a Option<PyReadonlyArray1<'_, f64>>,
+    arg: &'static str,
+) -> PyResult<Option<Cow<'a, [f64]>>> {
+    a.as_ref().map(|a| slice(a, arg)).transpose()
+}
+
+/// An optional matrix argument's values, row-major.
+fn optional_matrix(
+    a: &Option<PyReadonlyArray2<'_, f64>>,
+    arg: &'static str,
+) -> PyResult<Option<Vec<f64>>> {
+    match a {
+        Some(c) => {
+            check_layout(c, arg)?;
+            Ok(Some(c.as_array().iter().copied().collect()))
+        }
+        None => Ok(None),
+    }
 }
 
 /// The health check's interval scan: (rows of missing crossings, rows of pattern breaks).
@@ -1146,9 +1167,7 @@ fn bootstrap_fits<'py>(
         crate::bootstrap::bootstrap_fits(&model, &n_values, &method, design, reps, seed, cancel)
     })?;
     let flat: Vec<f64> = fits.iter().flatten().copied().collect();
-    Ok(Array2::from_shape_vec((reps, 3), flat)
-        .map_err(shape_error)?
-        .into_pyarray(py))
+    matrix_out(py, (reps, 3), flat)
 }
 
 /// A deviation of the Allan family (`kind`: oadev, mdev, ohdev, totdev) at the averaging
@@ -1276,9 +1295,7 @@ fn curve_covariance<'py>(
     let cov = interruptible(py, t.len().saturating_mul(p * p / 8 + 1), |cancel| {
         crate::curve_cov::curve_covariance(&t, &n_values, &method, &noise, corr_time, cancel)
     })?;
-    Ok(Array2::from_shape_vec((p, p), cov)
-        .map_err(shape_error)?
-        .into_pyarray(py))
+    matrix_out(py, (p, p), cov)
 }
 
 /// A fit in the data's units for Python: (coef, stderr, covariance or None).
@@ -1290,14 +1307,7 @@ type FittedOut<'py> = (
 
 fn fitted_out(py: Python<'_>, fit: crate::fit_errors::Fitted) -> PyResult<FittedOut<'_>> {
     let p = fit.coef.len();
-    let cov = match fit.cov {
-        Some(c) => Some(
-            Array2::from_shape_vec((p, p), c)
-                .map_err(shape_error)?
-                .into_pyarray(py),
-        ),
-        None => None,
-    };
+    let cov = fit.cov.map(|c| matrix_out(py, (p, p), c)).transpose()?;
     Ok((fit.coef.into_pyarray(py), fit.stderr.into_pyarray(py), cov))
 }
 
@@ -1318,17 +1328,8 @@ fn unit_fit<'py>(
     use crate::fit_errors::{unit_fit, unit_solve, PointsCov};
     let (x, _) = design_rows(&design, "design")?;
     let v = slice(&variance, "variance")?;
-    let k = match &segments {
-        Some(k) => Some(slice(k, "segments")?),
-        None => None,
-    };
-    let c = match &points_cov {
-        Some(c) => {
-            check_layout(c, "points_cov")?;
-            Some(c.as_array().iter().copied().collect::<Vec<f64>>())
-        }
-        None => None,
-    };
+    let k = optional_slice(&segments, "segments")?;
+    let c = optional_matrix(&points_cov, "points_cov")?;
     let extra = [extra_powers.0, extra_powers.1, extra_powers.2];
     let fit = detach(py, || {
         let solved = unit_solve(&x, &v, k.as_deref())?;
@@ -1390,12 +1391,6 @@ fn octave_table(table: Vec<(i32, [f64; 5])>) -> crate::allan_fit::OctaveCorrelat
     crate::allan_fit::OctaveCorrelation { alphas, rows }
 }
 
-fn square_out(py: Python<'_>, values: Vec<f64>, p: usize) -> PyResult<Bound<'_, PyArray2<f64>>> {
-    Ok(Array2::from_shape_vec((p, p), values)
-        .map_err(shape_error)?
-        .into_pyarray(py))
-}
-
 /// The correlation matrix of Allan variances at `taus` of noise types `alphas`
 /// (docs/theory.md, "Allan variance").
 #[pyfunction]
@@ -1407,7 +1402,7 @@ fn point_correlation<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let t = slice(&taus, "taus")?;
     let corr = crate::allan_fit::point_correlation(&t, &alphas, &octave_table(table))?;
-    square_out(py, corr, t.len())
+    matrix_out(py, (t.len(), t.len()), corr)
 }
 
 /// (coef, cov, chi2) of an Allan fit.
@@ -1426,21 +1421,12 @@ fn allan_squares<'py>(
 ) -> PyResult<SquaresOut<'py>> {
     let (x, p) = design_rows(&design, "design")?;
     let v = slice(&variance, "variance")?;
-    let k = match &edf {
-        Some(k) => Some(slice(k, "edf")?),
-        None => None,
-    };
-    let r = match &corr {
-        Some(c) => {
-            check_layout(c, "corr")?;
-            Some(c.as_array().iter().copied().collect::<Vec<f64>>())
-        }
-        None => None,
-    };
+    let k = optional_slice(&edf, "edf")?;
+    let r = optional_matrix(&corr, "corr")?;
     let (coef, cov, chi2) = detach(py, || {
         crate::allan_fit::fit_squares(&x, &v, k.as_deref(), r.as_deref())
     })?;
-    Ok((coef.into_pyarray(py), square_out(py, cov, p)?, chi2))
+    Ok((coef.into_pyarray(py), matrix_out(py, (p, p), cov)?, chi2))
 }
 
 /// The output of `allan_fit`: the terms left (positions), whether the correlated term is,
@@ -1473,10 +1459,7 @@ fn allan_fit<'py>(
 ) -> PyResult<AllanFitOut<'py>> {
     let (x, _) = design_rows(&design, "design")?;
     let v = slice(&variance, "variance")?;
-    let k = match &edf {
-        Some(k) => Some(slice(k, "edf")?),
-        None => None,
-    };
+    let k = optional_slice(&edf, "edf")?;
     let t = slice(&taus, "taus")?;
     let table = octave_table(table);
     let problem = crate::allan_fit::AllanProblem {
@@ -1497,7 +1480,7 @@ fn allan_fit<'py>(
         fit.names,
         fit.markov_on,
         fit.coef.into_pyarray(py),
-        square_out(py, fit.cov, p)?,
+        matrix_out(py, (p, p), fit.cov)?,
         fit.first,
         fit.last_first,
     ))
@@ -1558,12 +1541,7 @@ fn record_noise<'py>(
     out.set_item("sigma_r2", fit.sigma_r2)?;
     out.set_item("sigma_q2", fit.sigma_q2)?;
     match fit.cov {
-        Some(c) => out.set_item(
-            "cov",
-            Array2::from_shape_vec((2, 2), c.to_vec())
-                .map_err(shape_error)?
-                .into_pyarray(py),
-        )?,
+        Some(c) => out.set_item("cov", matrix_out(py, (2, 2), c.to_vec())?)?,
         None => out.set_item("cov", py.None())?,
     }
     out.set_item("dof", fit.dof)?;
