@@ -9,16 +9,8 @@ use nalgebra::DMatrix;
 
 use crate::error::{Error, Result};
 use crate::fit::fit_variances;
+use crate::fit_errors::maximum;
 use crate::stability::edf_white_pm_fm;
-
-/// numpy's `maximum` (NaN wins).
-fn maximum(x: f64, floor: f64) -> f64 {
-    if x.is_nan() || x >= floor {
-        x
-    } else {
-        floor
-    }
-}
 
 /// The correlation of Allan variances of one series by noise type (alpha) at 0..=5 octaves
 /// apart (1 at 0), the last ratio continuing beyond 5 octaves.

@@ -17,23 +17,12 @@ use crate::scale::{exponent, ldexp};
 use crate::theory::Noise;
 
 /// numpy's `maximum`: NaN wins (`f64::max` would drop it, and so hide a failed fit).
-fn maximum(x: f64, floor: f64) -> f64 {
+pub(crate) fn maximum(x: f64, floor: f64) -> f64 {
     if x.is_nan() || x >= floor {
         x
     } else {
         floor
     }
-}
-
-/// The largest value as numpy's `max` takes it (NaN if any).
-fn max_of(values: &[f64]) -> f64 {
-    values.iter().fold(f64::NEG_INFINITY, |m, &v| {
-        if v.is_nan() || m.is_nan() {
-            f64::NAN
-        } else {
-            m.max(v)
-        }
-    })
 }
 
 /// One weighted non-negative solve at unit scale: the columns and the values divided by
@@ -249,13 +238,17 @@ pub fn curve_fits(
     let solved = unit_solve(&exact_design, points.variance, segments)?;
     let physical = unit_fit(&solved, segments, &[0, 0, 0], None)?;
     // the noise at the values' unit scale (the covariance is quadratic in it)
-    let e = exponent(max_of(points.variance));
-    let scaled: Vec<f64> = physical.coef.iter().map(|&c| ldexp(c, -e)).collect();
+    let scaled: Vec<f64> = physical
+        .coef
+        .iter()
+        .map(|&c| ldexp(c, -solved.v_exp))
+        .collect();
     let noise = Noise::new(scaled[0], scaled[1], scaled[2])?;
-    let corr_time = (noise.b2 > 0.0).then(|| bias_time * max_of(points.t));
+    let t_max = crate::lanes::max_of(points.t);
+    let corr_time = (noise.b2 > 0.0).then_some(bias_time * t_max);
     let cov = crate::curve_cov::curve_covariance(tau, n_values, method, &noise, corr_time, cancel)?;
     // eq 5 with T at unit scale (a power of two, exact), so that 1/T^2 cannot overflow
-    let et = exponent(max_of(points.t));
+    let et = exponent(t_max);
     let eq5_design: Vec<Vec<f64>> = points
         .t
         .iter()

@@ -127,7 +127,7 @@ def test_curve_fits_in_one_call_are_the_fits_in_turn(index):
     of the points computed once, give the public fits' coefficients, errors, covariance
     and upper limits."""
     curve = list(_curves())[index]
-    table, exact = noise._curve_fits(curve)
+    table, exact = noise._fits_in_one_call(curve)
     for fast, slow in ((table, rbrlg.fit_variance_model(curve)), (exact, rbrlg.fit_noise(curve))):
         got = (np.array([fast.b2, fast.sigma_r2, fast.sigma_q2]), np.array(fast.stderr), fast.covariance)
         want = (np.array([slow.b2, slow.sigma_r2, slow.sigma_q2]), np.array(slow.stderr), slow.covariance)
@@ -142,16 +142,16 @@ def test_curve_fits_leave_curves_without_exact_errors_to_the_fits_in_turn():
     """No record behind the curve, too few or too many points: None (the fits in turn
     then choose their errors), and a failed fit is None too."""
     curve = next(_curves())
-    assert noise._curve_fits(curve) is not None
+    assert noise._fits_in_one_call(curve) is not None
     import dataclasses
 
-    assert noise._curve_fits(dataclasses.replace(curve, tau=None)) is None
+    assert noise._fits_in_one_call(dataclasses.replace(curve, tau=None)) is None
     short = dataclasses.replace(curve, n=curve.n[:2], T=curve.T[:2], variance=curve.variance[:2],
                                 segments=curve.segments[:2], design_a=curve.design_a[:2],
                                 design_b=curve.design_b[:2])
-    assert noise._curve_fits(short) is None
+    assert noise._fits_in_one_call(short) is None
     ragged = dataclasses.replace(curve, variance=curve.variance[:-1])
-    assert noise._curve_fits(ragged) is None
+    assert noise._fits_in_one_call(ragged) is None
 
 
 def test_analysis_fits_equal_the_fits_in_turn(monkeypatch):
@@ -159,7 +159,7 @@ def test_analysis_fits_equal_the_fits_in_turn(monkeypatch):
     (the path a failed fit takes), to rounding."""
     rec = rbrlg.simulate_rate_table(12000, seed=4)
     fast = rbrlg.analyze(rec.dtheta, rec.tau)
-    monkeypatch.setattr(noise, "_curve_fits", lambda curve: None)
+    monkeypatch.setattr(noise, "_fits_in_one_call", lambda curve: None)
     slow = rbrlg.analyze(rec.dtheta, rec.tau)
     for name in ("table1", "table2", "exact_mean", "exact_ma"):
         a, b = getattr(fast, name), getattr(slow, name)

@@ -760,10 +760,10 @@ def _curve_fits(d: FloatArray, t: FloatArray, ns: IntArray, m: int | list[int] |
     that records far from order one keep their errors), all in one call.
     A fit's ValueError (e.g. a noise-free record: variances of 0) is returned with its step
     (0-3), the fits then None; the curve's own is raised."""
-    from .noise import _curve_fits as fits_of, _fit_noise, _fit_variance_model, _physical, _unit_points_cov
+    from .noise import _fit_noise, _fits_in_one_call, _fit_variance_model, _physical, _unit_points_cov
 
     curve = variance_curve(d, t, ns) if m is None else variance_curve(d, t, ns, method="moving_average", m=m)
-    fitted = fits_of(curve)
+    fitted = _fits_in_one_call(curve)
     if fitted is not None:
         return curve, fitted[0], fitted[1], None
     # (a fit failed: its steps in turn, for the error and its step)

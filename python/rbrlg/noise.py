@@ -263,9 +263,8 @@ def _unit_fit(design: ArrayLike, v: FloatArray, segments: FloatArray | None = No
     cov = None if points_cov is None else np.ascontiguousarray(points_cov, dtype=np.float64)
     if cov is not None and cov.ndim != 2:
         raise ValueError(f"points_cov must be a ({len(v)}, {len(v)}) matrix, got shape {cov.shape}")
-    coef, stderr, out = _rbrlg.unit_fit(np.ascontiguousarray(design, dtype=np.float64), v, segments, extra_powers,
-                                        cov, unit_points_cov)
-    return coef, stderr, out
+    return _rbrlg.unit_fit(np.ascontiguousarray(design, dtype=np.float64), v, segments, extra_powers, cov,
+                           unit_points_cov)
 
 
 def _unit_points_cov(curve: VarianceCurve, noise: NoiseModel, v: FloatArray) -> FloatArray:
@@ -278,7 +277,7 @@ def _unit_points_cov(curve: VarianceCurve, noise: NoiseModel, v: FloatArray) -> 
     return points_covariance(curve, scaled)
 
 
-def _curve_fits(curve: VarianceCurve) -> tuple[NoiseModel, NoiseModel] | None:
+def _fits_in_one_call(curve: VarianceCurve) -> tuple[NoiseModel, NoiseModel] | None:
     """A curve's eq 5 and exact-design fits (:func:`fit_variance_model`, :func:`fit_noise`)
     with their errors from the exact covariance of its points, computed once under the
     physical noise, in one call; None where either fit fails (the fits in turn then say
