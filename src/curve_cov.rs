@@ -21,6 +21,7 @@ use rayon::prelude::*;
 use crate::curve::CurveMethod;
 use crate::error::{check_positive, Cancel, Error, Result};
 use crate::estimate::{dot, ma_weight};
+use crate::lanes::{dot2, dot3};
 use crate::theory::{blue_weights, Noise};
 
 /// Reference length: the covariance is computed over at most this many samples, or 16 of
@@ -299,36 +300,6 @@ fn bias_sums(
         }
     }
     square
-}
-
-/// `sum a_i b_i c_i` with four running sums (the loop vectorises; the order differs from
-/// a plain sum by rounding only).
-fn dot3(a: &[f64], b: &[f64], c: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let (ca, cb, cc) = (a.chunks_exact(4), b.chunks_exact(4), c.chunks_exact(4));
-    let (ra, rb, rc) = (ca.remainder(), cb.remainder(), cc.remainder());
-    for ((x, y), z) in ca.zip(cb).zip(cc) {
-        for i in 0..4 {
-            acc[i] += x[i] * y[i] * z[i];
-        }
-    }
-    let tail: f64 = ra.iter().zip(rb).zip(rc).map(|((x, y), z)| x * y * z).sum();
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
-}
-
-/// `sum a_i b_i` as `dot3` sums (most latch sums are of a few steps: no dispatch, no
-/// prefetch).
-fn dot2(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for i in 0..4 {
-            acc[i] += x[i] * y[i];
-        }
-    }
-    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// One pair of points' entries `S_jl` (the white part, which couples only segments that

@@ -7,6 +7,7 @@
 //! interval.
 
 use crate::error::{Error, Result};
+use crate::lanes::dot3;
 
 /// Terms summed exactly before Greenhall's large-J approximations take over.
 const J_MAX: f64 = 100.0;
@@ -728,33 +729,26 @@ pub fn skew_white_fm_blocks(coeffs: &[f64], m: usize, n_phase: usize) -> Result<
             (m as f64 - t) * a[q] + t * a[q + 1]
         })
         .collect();
-    let rk = |k: i64| -> f64 {
-        let k = k.unsigned_abs() as usize;
-        if k < lags {
-            r[k]
-        } else {
-            0.0
-        }
-    };
     let tf = terms as f64;
-    let span_count = |s: i64| (tf - s as f64).max(0.0);
-    let l = lags as i64;
-    let mut k2 = 0.0;
-    for d in (1 - l)..l {
-        k2 += span_count(d.abs()) * rk(d).powi(2);
-    }
+    // the lags that meet a span below T (span_count > 0): 0..=top
+    let top = (lags - 1).min(terms - 1);
+    // (T - v) for v = 0..=top, the weight of a span v
+    let weight: Vec<f64> = (0..=top).map(|v| tf - v as f64).collect();
+    let k2 = r[0] * r[0] * tf + 2.0 * dot3(&r[1..=top], &r[1..=top], &weight[1..]);
+    // kappa_3's sum over (x, y) is even under (x, y) -> (-x, -y), so twice its x > 0 half
+    // plus x = 0; at x >= 0 the span of (0, x, x + y) is -y, x or x + y as y < -x,
+    // -x <= y < 0 or y >= 0, whose two outer pieces are one sum over v = |y| or x + y:
+    // r_x [2 sum_(v = x+1..=top) r_v r_(v-x) (T - v) + (T - x) (r_x r_0 + sum_(u=1..=x) r_u r_(x-u))]
     let mut k3 = 0.0;
-    for x in (1 - l)..l {
-        let rx = rk(x);
+    for x in 0..=top {
+        let rx = r[x];
         if rx == 0.0 {
             continue;
         }
-        let (lo, hi) = ((1 - l - x).max(1 - l), (l - x).min(l));
-        for y in lo..hi {
-            let z = x + y;
-            let span = 0.max(x).max(z) - 0.min(x).min(z);
-            k3 += rx * rk(y) * rk(z) * span_count(span);
-        }
+        let outer = dot3(&r[x + 1..=top], &r[1..=top - x], &weight[x + 1..]);
+        let inner: f64 = (1..=x).map(|u| r[u] * r[x - u]).sum();
+        let term = rx * (2.0 * outer + weight[x] * (rx * r[0] + inner));
+        k3 += if x == 0 { term } else { 2.0 * term };
     }
     let k1 = tf * r[0];
     let edf = 2.0 * k1 * k1 / (2.0 * k2);
