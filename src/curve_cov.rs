@@ -48,6 +48,9 @@ struct Point {
     /// Every segment has the same `inv_w` (shared weights over a tau whose exact period
     /// divides `n`: the same sums in the same order).
     uniform: bool,
+    /// Where `uniform` (every segment's weights over the same tau): the sums of its weights
+    /// off their plateau, for `Entries::white_ramps`.
+    ramps: Option<Ramps>,
     /// The middle time of each segment.
     mid: Vec<f64>,
     /// `exp(-a |mid - mid'|)` by products for the bias's two decay rates (`1 / corr_time`
@@ -125,6 +128,139 @@ impl Decay {
     }
 }
 
+/// `exp(-theta k)` for integers `k >= 0`, from two tables of 256 (`exp(-theta 256 h)` and
+/// `exp(-theta l)`, within 2 ulp): where every segment lasts `n tbar` its middle is `(j +
+/// 1/2) n tbar`, so that every exponent of the bias's sums over the grid is `a` times a whole
+/// number of half `tbar`s, `theta = a tbar / 2`. A few hundred exponentials a curve instead
+/// of ~40 a pair of points.
+struct Powers {
+    theta: f64,
+    low: Vec<f64>,
+    high: Vec<f64>,
+    /// `expm1(-theta k)` where `theta k < 1` (k < 4096).
+    small: Vec<f64>,
+}
+
+impl Powers {
+    /// The tables for `k` up to `k_max` (beyond it, `exp` itself).
+    fn new(theta: f64, k_max: usize) -> Powers {
+        let table = |count: usize, step: usize| {
+            let mut out = Vec::with_capacity(count);
+            for h in 0..count {
+                let x = theta * (h * step) as f64;
+                // (0 beyond the float range: no more exponentials)
+                out.push(if x > 746.0 { 0.0 } else { (-x).exp() });
+            }
+            out
+        };
+        // (k < 1 / theta, at most 4096)
+        let small_count = if theta > 0.0 {
+            ((1.0 / theta).ceil() as usize).min(4096)
+        } else {
+            0
+        };
+        let small = (0..small_count)
+            .map(|k| (-theta * k as f64).exp_m1())
+            .collect();
+        Powers {
+            theta,
+            low: table(256, 1),
+            high: table((k_max >> 8) + 1, 256),
+            small,
+        }
+    }
+
+    #[inline]
+    fn exp(&self, k: usize) -> f64 {
+        match self.high.get(k >> 8) {
+            Some(h) => h * self.low[k & 255],
+            None => (-self.theta * k as f64).exp(),
+        }
+    }
+
+    /// `expm1(-theta k)`: from the tables where `theta k >= 1` (`e - 1` loses nothing there),
+    /// below from its own.
+    #[inline]
+    fn exp_m1(&self, k: usize) -> f64 {
+        let x = self.theta * k as f64;
+        if x >= 1.0 {
+            self.exp(k) - 1.0
+        } else if let Some(&v) = self.small.get(k) {
+            v
+        } else {
+            (-x).exp_m1()
+        }
+    }
+
+    /// `(1 - e^(-theta k T)) / (1 - e^(-theta k))`, the sum of `e^(-theta k i)` over i =
+    /// 0..T, without the cancellation of small `theta k`.
+    fn geometric(&self, k: usize, count: usize) -> f64 {
+        self.exp_m1(k * count) / self.exp_m1(k)
+    }
+}
+
+/// The exponential tables of a record whose tau repeats every `period` (`cum` its prefix
+/// sums) for a bias of `corr_time`, for exponents up to `k_max` half `tbar`s.
+fn grid_powers(
+    cum: &[f64],
+    period: Option<usize>,
+    corr_time: Option<f64>,
+    k_max: usize,
+) -> Option<Powers> {
+    let (k, tc) = (period?, corr_time?);
+    let tbar = cum[k] / k as f64;
+    Some(Powers::new(0.5 * tbar / tc, k_max))
+}
+
+/// The weights `w` of a point's every segment (over the same tau, one period of which
+/// divides `n`) as their plateau value `c` less `t = c - w`, which is 0 on the plateau:
+/// `sum w_p w_q tau = c_p c_q sum tau - c_p sum t_q tau - c_q sum t_p tau + sum t_p t_q
+/// tau`, the first three from prefix sums and the last only where two runs of `t` meet (a
+/// segment's ends near the other's). So too the latch steps, 0 inside the plateau.
+#[derive(Clone)]
+struct Ramps {
+    t: Vec<f64>,
+    /// `sum tau[..i]` and `sum (t tau)[..i]` over the segment, i = 0..=n.
+    tau_sum: Vec<f64>,
+    t_sum: Vec<f64>,
+    /// The runs `[u0, u1)` of samples where `t` may be nonzero, and of latches where the
+    /// steps may be.
+    runs: [(usize, usize); 2],
+    latch_runs: [(usize, usize); 2],
+}
+
+impl Ramps {
+    fn new(w: &[f64], (f0, f1, c): (usize, usize, f64), tau: &[f64]) -> Ramps {
+        let n = w.len();
+        let t: Vec<f64> = w.iter().map(|&x| c - x).collect();
+        let prefix = |v: &mut dyn Iterator<Item = f64>| {
+            let mut out = Vec::with_capacity(n + 1);
+            let mut total = 0.0;
+            out.push(0.0);
+            for x in v {
+                total += x;
+                out.push(total);
+            }
+            out
+        };
+        let tau_sum = prefix(&mut tau[..n].iter().copied());
+        let t_sum = prefix(&mut t.iter().zip(tau).map(|(x, y)| x * y));
+        // no plateau (f1 = 0): t = -w everywhere, one run of samples and of latches
+        let (runs, latch_runs) = if f1 == 0 {
+            ([(0, 0), (0, n)], [(0, 0), (0, n + 1)])
+        } else {
+            ([(0, f0), (f1, n)], [(0, f0 + 1), (f1, n + 1)])
+        };
+        Ramps {
+            t,
+            tau_sum,
+            t_sum,
+            runs,
+            latch_runs,
+        }
+    }
+}
+
 impl Point {
     fn w(&self, j: usize) -> &[f64] {
         &self.weights[if self.weights.len() == 1 { 0 } else { j }]
@@ -191,6 +327,12 @@ fn point(
         [(0, f1, c)] if *f1 == n => Some(*c),
         _ => None,
     };
+    // (a box's entries are in closed form)
+    let ramps = if uniform && boxed.is_none() {
+        Some(Ramps::new(&weights[0], plateaus[0], tau))
+    } else {
+        None
+    };
     Ok(Point {
         n,
         segments,
@@ -200,6 +342,7 @@ fn point(
         boxed,
         inv_w,
         uniform,
+        ramps,
         mid,
         decay: None,
     })
@@ -313,6 +456,11 @@ struct Entries<'a> {
     cum: &'a [f64],
     noise: &'a Noise,
     bias: Option<f64>,
+    /// On the grid (every middle at `(j + 1/2) n tbar`): the bias's decay over half `tbar`s.
+    grid: Option<&'a Powers>,
+    /// Both points `uniform` over a tau whose period divides both lengths: their `Ramps`
+    /// hold.
+    aligned: bool,
     arw_at: Vec<f64>,
     latch_at: Vec<f64>,
 }
@@ -338,10 +486,56 @@ impl Entries<'_> {
                 let shared = (meet(a, c) + meet(b, d)) - (meet(a, d) + meet(b, c));
                 white += noise.sigma_q2 * (cp * cq * shared);
             }
+        } else if let (true, Some(rp), Some(rq)) = (self.aligned, &p.ramps, &q.ramps) {
+            white = self.white_ramps(j, jl, rp, rq);
         } else {
             white = self.white(j, jl, offset);
         }
         self.with_bias(j, jl, white)
+    }
+
+    /// The white entry of two aligned segments by their `Ramps` (the same sums as `white`'s,
+    /// the latches' to the bit: sums of whole numbers of the steps' products).
+    fn white_ramps(&self, j: usize, jl: usize, rp: &Ramps, rq: &Ramps) -> f64 {
+        let (p, q, noise) = (self.p, self.q, self.noise);
+        let (a, b) = (j * p.n, (j + 1) * p.n);
+        let (c, d) = (jl * q.n, (jl + 1) * q.n);
+        let mut white = 0.0;
+        let (i0, i1) = (a.max(c), b.min(d));
+        if i0 < i1 && noise.sigma_r2 > 0.0 {
+            let ((_, _, cp), (_, _, cq)) = (p.plateau(j), q.plateau(jl));
+            let shared_tau = rp.tau_sum[i1 - a] - rp.tau_sum[i0 - a];
+            let tp = rp.t_sum[i1 - a] - rp.t_sum[i0 - a];
+            let tq = rq.t_sum[i1 - c] - rq.t_sum[i0 - c];
+            let mut both = 0.0;
+            for (u0, u1) in rp.runs {
+                for (v0, v1) in rq.runs {
+                    let (lo, hi) = ((a + u0).max(c + v0), (a + u1).min(c + v1));
+                    if lo < hi {
+                        both += dot3(
+                            &rp.t[lo - a..hi - a],
+                            &rq.t[lo - c..hi - c],
+                            &self.tau[lo..hi],
+                        );
+                    }
+                }
+            }
+            white += noise.sigma_r2 * ((cp * cq * shared_tau - cp * tq) - cq * tp + both);
+        }
+        if i0 <= i1 && noise.sigma_q2 > 0.0 {
+            let (sp, sq) = (p.steps(j), q.steps(jl));
+            let mut sum = 0.0;
+            for (u0, u1) in rp.latch_runs {
+                for (v0, v1) in rq.latch_runs {
+                    let (lo, hi) = ((a + u0).max(c + v0), (a + u1).min(c + v1));
+                    if lo < hi {
+                        sum += dot2(&sp[lo - a..hi - a], &sq[lo - c..hi - c]);
+                    }
+                }
+            }
+            white += noise.sigma_q2 * sum;
+        }
+        white
     }
 
     /// The white entry of segments that are not both boxes (by sums of their weights).
@@ -420,6 +614,10 @@ impl Entries<'_> {
     fn with_bias(&self, j: usize, jl: usize, white: f64) -> (f64, f64) {
         let (p, q) = (self.p, self.q);
         let s = white * p.inv_w[j] * q.inv_w[jl];
+        if let (Some(b2), Some(pw)) = (self.bias, self.grid) {
+            let (x2, y2) = ((2 * j + 1) * p.n, (2 * jl + 1) * q.n);
+            return (s, s * s + 2.0 * s * (b2 * pw.exp(x2.abs_diff(y2))));
+        }
         match (self.bias, &p.decay, &q.decay) {
             (Some(b2), Some([dp, _]), Some([dq, _])) => {
                 let sb = b2 * dp.between(j, dq, jl, p.mid[j], q.mid[jl]);
@@ -474,12 +672,6 @@ fn gcd(mut a: usize, mut b: usize) -> usize {
     a
 }
 
-/// `(1 - e^(-z T)) / (1 - e^(-z))`, the sum of `e^(-z k)` over k = 0..T, without the
-/// cancellation of small `z`.
-fn geometric(z: f64, count: usize) -> f64 {
-    (-z * count as f64).exp_m1() / (-z).exp_m1()
-}
-
 /// A side's sums for `pair_trace`: of the row (or column) sums `v_j` of `S`, of their
 /// squares, of the white entries' share of `F` (rows only) and of
 /// `sum_l exp(-2 a |x_j - y_l|)` (the bias's own square, rows only).
@@ -503,13 +695,14 @@ const GRID_MIN_DECAY: f64 = 1.0;
 /// class `j mod n_o / gcd(n, n_o)`, so that the sums over the interior come from one
 /// segment a class and geometric series (docs/theory.md, "Errors of the noise fits"): O(n_o
 /// / gcd), not O(k). `white(j, lo, hi)`: `(share of F, white row sum)` of segment `j`, which
-/// touches the other's `lo..=hi`; `bias`: `(b2, a)` of the Gauss-Markov bias;
-/// `square_wanted`: whether to sum the bias's own square (the rows' side only; 0 if not).
+/// touches the other's `lo..=hi`; `bias`: `b2` of the Gauss-Markov bias and the powers of
+/// its decay over half a `tbar` (every exponent below is a whole number `e` of them: `e` at
+/// the rate `a`, `2 e` at `2 a`); `square_wanted`: whether to sum the bias's own square (the
+/// rows' side only; 0 if not).
 fn grid_side(
     (n, k): (usize, usize),
     (n_o, k_o): (usize, usize),
-    tbar: f64,
-    bias: Option<(f64, f64)>,
+    bias: Option<(f64, &Powers)>,
     square_wanted: bool,
     white: &mut impl FnMut(usize, usize, usize) -> (f64, f64),
 ) -> SideSums {
@@ -527,47 +720,44 @@ fn grid_side(
     while hi > lo && !regular(hi - 1) {
         hi -= 1;
     }
-    let (d, d_o) = (n as f64 * tbar, n_o as f64 * tbar);
-    // x_j - y_(c-1) and y_c - x_j, in tbar / 2, exact in integers
+    // x_j - y_(c-1) and y_c - x_j, in tbar / 2, exact in integers (each used only where its
+    // y exists, and then >= 0)
     let gaps = |j: usize| {
         let c = count(j) as i64;
         let x2 = ((2 * j + 1) * n) as i64;
         (x2 - (2 * c - 1) * n_o as i64, (2 * c + 1) * n_o as i64 - x2)
     };
-    let half = 0.5 * tbar;
-    // sum_l exp(-rate |x_j - y_l|) by the two finite geometric series (`geometric`, its
-    // denominator `ratio` = expm1(-rate d_o) taken once a rate)
-    let direct = |j: usize, rate: f64, ratio: f64| {
+    // sum_l exp(-s a |x_j - y_l|) by the two finite geometric series (their denominator
+    // `ratio` = expm1(-s a d_o), d_o = n_o tbar, taken once a rate), s = 1 or 2
+    let direct = |j: usize, s: usize, ratio: f64, pw: &Powers| {
         let (c, (left, right)) = (count(j), gaps(j));
-        let z = rate * d_o;
         let mut total = 0.0;
         if c > 0 {
-            total += (-rate * half * left as f64).exp() * ((-z * c as f64).exp_m1() / ratio);
+            total += pw.exp(s * left as usize) * (pw.exp_m1(s * 2 * n_o * c) / ratio);
         }
         if c < k_o {
-            total +=
-                (-rate * half * right as f64).exp() * ((-z * (k_o - c) as f64).exp_m1() / ratio);
+            total += pw.exp(s * right as usize) * (pw.exp_m1(s * 2 * n_o * (k_o - c)) / ratio);
         }
         total
     };
     // (the bias's own square, at twice the rate, only where it is wanted: the rows' side)
-    let ratios = bias.map(|(_, a)| {
+    let ratios = bias.map(|(_, pw)| {
         let doubled = if square_wanted {
-            (-(2.0 * a * d_o)).exp_m1()
+            pw.exp_m1(4 * n_o)
         } else {
             0.0
         };
-        ((-(a * d_o)).exp_m1(), doubled)
+        (pw.exp_m1(2 * n_o), doubled)
     });
     let mut out = SideSums::default();
     for j in (0..lo).chain(hi..k) {
         let (l0, l1, _, _) = touch_at(j, n, n_o, k_o);
         let (f, w) = white(j, l0, l1);
         let (v, square) = match (bias, ratios) {
-            (Some((b2, a)), Some((r1, r2))) => (
-                w + b2 * direct(j, a, r1),
+            (Some((b2, pw)), Some((r1, r2))) => (
+                w + b2 * direct(j, 1, r1, pw),
                 if square_wanted {
-                    direct(j, 2.0 * a, r2)
+                    direct(j, 2, r2, pw)
                 } else {
                     0.0
                 },
@@ -585,45 +775,27 @@ fn grid_side(
     }
     // the bias at a regular x_j: G(class) - (u_j + v_j) / (1 - rho), with
     // u_j = exp(-a (x_j - y_-1)) = u_lo mu^(j - lo), v_j = exp(-a (y_K - x_j)) = v_hi
-    // mu^(hi - 1 - j), mu = exp(-a d), rho = exp(-a d_o)
+    // mu^(hi - 1 - j), mu = exp(-a d), d = n tbar, rho = exp(-a d_o)
     let period = n_o / gcd(n, n_o);
-    // (`ratio` = expm1(-rate d_o), taken above)
-    let ends = |rate: f64, ratio: f64| {
-        let x = |j: usize| ((2 * j + 1) * n) as i64;
-        let u = (-rate * half * (x(lo) + n_o as i64) as f64).exp();
-        let v = (-rate * half * (((2 * k_o + 1) * n_o) as i64 - x(hi - 1)) as f64).exp();
+    // (`ratio` = expm1(-s a d_o), taken above)
+    let ends = |s: usize, ratio: f64, pw: &Powers| {
+        let x = |j: usize| (2 * j + 1) * n;
+        let u = pw.exp(s * (x(lo) + n_o));
+        let v = pw.exp(s * ((2 * k_o + 1) * n_o - x(hi - 1)));
         (u, v, 1.0 / -ratio)
     };
-    let terms = bias.zip(ratios).map(|((b2, a), (r1, r2))| {
+    let terms = bias.zip(ratios).map(|((b2, pw), (r1, r2))| {
         let doubled = if square_wanted {
-            ends(2.0 * a, r2)
+            ends(2, r2, pw)
         } else {
             (0.0, 0.0, 0.0)
         };
-        (b2, a, ends(a, r1), doubled)
+        (b2, pw, ends(1, r1, pw), doubled)
     });
-    // exp(-a m tbar / 2) for the gaps m of a regular middle, which are r0 + 2 g i (i =
-    // 0..=n_o / g, g = gcd: x2 = (2 j + 1) n runs through r0 mod 2 g), and mu^m for m =
-    // 0..period, by products: no exponential a class
+    // the gaps m of a regular middle are r0 + 2 g i (i = 0..=n_o / g, g = gcd: x2 = (2 j +
+    // 1) n runs through r0 mod 2 g)
     let g = n_o / period;
     let r0 = (n + n_o) % (2 * g);
-    let powers = |base: f64, count: usize| {
-        let mut out = Vec::with_capacity(count + 1);
-        let mut v = 1.0;
-        for _ in 0..=count {
-            out.push(v);
-            v *= base;
-        }
-        out
-    };
-    let tables = terms.map(|(_, a, _, _)| {
-        let steps = powers((-a * g as f64 * tbar).exp(), n_o / g);
-        let first = (-a * half * r0 as f64).exp();
-        (
-            steps.iter().map(|v| v * first).collect::<Vec<f64>>(),
-            powers((-a * d).exp(), period),
-        )
-    });
     let (mut class_sum, mut class_squares, mut edge_terms) = (0.0, 0.0, 0.0);
     let (mut ends_sum, mut square) = (0.0, 0.0);
     // the two class sizes' geometric series, each computed once
@@ -632,8 +804,8 @@ fn grid_side(
     let c = count(lo);
     let mut beyond = ((2 * lo + 1) * n + n_o) % (2 * n_o);
     // no division a class: a class's members are q or q + 1 (the first r classes), and
-    // the gaps' table indices (x_j - y_(c-1) - r0) / 2g and (y_c - x_j - r0) / 2g move by
-    // n / g a class and by n_o / g where c moves on
+    // the gaps' indices (x_j - y_(c-1) - r0) / 2g and (y_c - x_j - r0) / 2g move by n / g a
+    // class and by n_o / g where c moves on
     let (q, r) = ((hi - lo) / period, (hi - lo) % period);
     let lo_members = q + usize::from(r > 0);
     let (step, wrap) = ((n / g) as isize, (n_o / g) as isize);
@@ -660,13 +832,14 @@ fn grid_side(
         let members = q + usize::from(first - lo < r);
         let (f, w) = white(first, l0, l1);
         out.frob += members as f64 * f;
-        let (Some((b2, a, (u, v, inv), (_, _, inv2))), Some((gap, mu))) = (terms, &tables) else {
+        let Some((b2, pw, (u, v, inv), (_, _, inv2))) = terms else {
             class_sum += members as f64 * w;
             class_squares += members as f64 * w * w;
             continue;
         };
         // exp(-a (x_j - y_(c-1))) and exp(-a (y_c - x_j)) (the regular c < k_o)
-        let (el, er) = (gap[gap_left as usize], gap[gap_right as usize]);
+        let gap = |i: isize| pw.exp(r0 + 2 * g * i as usize);
+        let (el, er) = (gap(gap_left), gap(gap_right));
         // the class's row: its white sum and b2 G (the bias less its edge terms)
         let row = w + b2 * inv * (el + er);
         // the class's sums of u_j and v_j
@@ -675,13 +848,13 @@ fn grid_side(
         let series = match series_of[slot] {
             Some((m, value)) if m == members => value,
             _ => {
-                let value = geometric(a * d * period as f64, members);
+                let value = pw.geometric(2 * n * period, members);
                 series_of[slot] = Some((members, value));
                 value
             }
         };
-        let cu = u * mu[first - lo] * series;
-        let cv = v * mu[hi - 1 - last] * series;
+        let cu = u * pw.exp(2 * n * (first - lo)) * series;
+        let cv = v * pw.exp(2 * n * (hi - 1 - last)) * series;
         class_sum += members as f64 * row;
         class_squares += members as f64 * row * row;
         edge_terms += row * (cu + cv);
@@ -690,12 +863,11 @@ fn grid_side(
     }
     out.sum += class_sum;
     out.squares += class_squares;
-    if let Some((b2, a, (u, v, inv), (u2, v2, inv2))) = terms {
-        let z = a * d;
+    if let Some((b2, pw, (u, v, inv), (u2, v2, inv2))) = terms {
         // sum (u_j + v_j)^2: u_j v_j = u v mu^(regulars - 1) for every j
-        let doubled = geometric(2.0 * z, regulars);
+        let doubled = pw.geometric(4 * n, regulars);
         let squares_uv = (u * u + v * v) * doubled
-            + 2.0 * regulars as f64 * u * v * (-z * (regulars - 1) as f64).exp();
+            + 2.0 * regulars as f64 * u * v * pw.exp(2 * n * (regulars - 1));
         out.sum -= b2 * inv * ends_sum;
         out.squares += b2 * inv * (b2 * inv * squares_uv - 2.0 * edge_terms);
         out.square += square - inv2 * (u2 + v2) * doubled;
@@ -728,7 +900,9 @@ thread_local! {
     };
 }
 
-/// `tr(M_k S M_l S')` of one pair of points.
+/// `tr(M_k S M_l S')` of one pair of points (`powers`: `grid_powers` of the record, where
+/// there is a bias and tau repeats).
+#[allow(clippy::too_many_arguments)] // the pair, its record and its noise
 fn pair_trace(
     p: &Point,
     q: &Point,
@@ -737,6 +911,7 @@ fn pair_trace(
     period: Option<usize>,
     noise: &Noise,
     corr_time: Option<f64>,
+    powers: Option<&Powers>,
 ) -> f64 {
     let (kk, kl) = (p.segments, q.segments);
     // With weights shared by every segment, an entry's latch sum depends only on the offset
@@ -750,6 +925,21 @@ fn pair_trace(
     };
     // where whole entries are kept by offset (below), the sums' own caches are not needed
     let by_offset_path = shared && tau_aligned && p.uniform && q.uniform;
+    // Then every segment's estimator and middle repeat too, so that a whole entry (with the
+    // bias) depends on the offset alone, and an interior segment's row of entries only on
+    // where it starts in the other point's segments, `a mod n_q`: each such class is summed
+    // once; the columns likewise, by `c mod n_p` (unless the bias hardly decays over the
+    // record, or its powers are not given).
+    let on_grid = match (by_offset_path, period) {
+        (true, Some(k)) => match (bias, corr_time) {
+            (Some(_), Some(tc)) => {
+                let span = (kk * p.n).min(kl * q.n) as f64 * (cum[k] / k as f64);
+                powers.is_some() && span / tc >= GRID_MIN_DECAY
+            }
+            _ => true,
+        },
+        _ => false,
+    };
     let cache = |wanted: bool| {
         vec![
             f64::NAN;
@@ -767,55 +957,40 @@ fn pair_trace(
         cum,
         noise,
         bias,
+        grid: if on_grid { powers } else { None },
+        aligned: by_offset_path,
         arw_at: cache(shared && tau_aligned),
         latch_at: cache(shared),
     };
-    // Then every segment's estimator and middle repeat too, so that a whole entry (with the
-    // bias) depends on the offset alone, and an interior segment's row of entries only on
-    // where it starts in the other point's segments, `a mod n_q`: each such class is summed
-    // once; the columns likewise, by `c mod n_p`.
-    let bias_rate = bias.zip(corr_time.map(|tc| 1.0 / tc));
     let (kkf, klf) = (kk as f64, kl as f64);
-    if let (true, Some(k)) = (by_offset_path, period) {
-        let tbar = cum[k] / k as f64;
-        let span = (kk * p.n).min(kl * q.n) as f64 * tbar;
-        let slow_decay = |(_, a): (f64, f64)| a * span < GRID_MIN_DECAY;
-        if !bias_rate.is_some_and(slow_decay) {
-            return OFFSETS.with_borrow_mut(|cache| {
-                let stamp = cache.begin(p.n + q.n + 1);
-                let mut at = |j: usize, jl: usize| {
-                    let slot = &mut cache.slots[j * p.n + p.n - jl * q.n];
-                    if slot.0 != stamp {
-                        let (s, fs) = entries.at(j, jl);
-                        *slot = (stamp, s, fs);
-                    }
-                    (slot.1, slot.2)
-                };
-                let rows = grid_side(
-                    (p.n, kk),
-                    (q.n, kl),
-                    tbar,
-                    bias_rate,
-                    true,
-                    &mut |j, lo, hi| {
-                        (lo..=hi).fold((0.0, 0.0), |(f, rs), jl| {
-                            let (s, fs) = at(j, jl);
-                            (f + fs, rs + s)
-                        })
-                    },
-                );
-                let cols = grid_side(
-                    (q.n, kl),
-                    (p.n, kk),
-                    tbar,
-                    bias_rate,
-                    false,
-                    &mut |l, lo, hi| (0.0, (lo..=hi).map(|j| at(j, l).0).sum()),
-                );
-                let frob = rows.frob + bias_rate.map_or(0.0, |(b2, _)| b2 * b2 * rows.square);
-                frob - rows.squares / klf - cols.squares / kkf + rows.sum * rows.sum / (kkf * klf)
+    if on_grid {
+        let bias_powers = bias.zip(powers);
+        return OFFSETS.with_borrow_mut(|cache| {
+            let stamp = cache.begin(p.n + q.n + 1);
+            let mut at = |j: usize, jl: usize| {
+                let slot = &mut cache.slots[j * p.n + p.n - jl * q.n];
+                if slot.0 != stamp {
+                    let (s, fs) = entries.at(j, jl);
+                    *slot = (stamp, s, fs);
+                }
+                (slot.1, slot.2)
+            };
+            let rows = grid_side((p.n, kk), (q.n, kl), bias_powers, true, &mut |j, lo, hi| {
+                (lo..=hi).fold((0.0, 0.0), |(f, rs), jl| {
+                    let (s, fs) = at(j, jl);
+                    (f + fs, rs + s)
+                })
             });
-        }
+            let cols = grid_side(
+                (q.n, kl),
+                (p.n, kk),
+                bias_powers,
+                false,
+                &mut |l, lo, hi| (0.0, (lo..=hi).map(|j| at(j, l).0).sum()),
+            );
+            let frob = rows.frob + bias.map_or(0.0, |b2| b2 * b2 * rows.square);
+            frob - rows.squares / klf - cols.squares / kkf + rows.sum * rows.sum / (kkf * klf)
+        });
     }
     let mut rows = vec![0.0; kk];
     let mut cols = vec![0.0; kl];
@@ -974,19 +1149,27 @@ fn unit_covariance(
     let period = crate::curve::exact_period(tau_ref);
     // the points (and their bias factors, two exponentials a segment) spread over the threads
     let bias_time = corr_time.filter(|_| noise.b2 > 0.0);
-    let points: Vec<Point> = n_values
+    let mut points: Vec<Point> = n_values
         .par_iter()
         .zip(&ms)
-        .map(|(&n, &m)| {
-            let mut p = point(tau_ref, &cum, period, n, reference / n, method, m)?;
-            if let Some(tc) = bias_time {
-                let decay = Decay::new(&p.mid, 1.0 / tc, 100.0 * tc);
-                let doubled = decay.doubled();
-                p.decay = Some([decay, doubled]);
-            }
-            Ok(p)
-        })
+        .map(|(&n, &m)| point(tau_ref, &cum, period, n, reference / n, method, m))
         .collect::<Result<_>>()?;
+    // every exponent of a pair on the grid is a whole number of half tbars, the largest
+    // under 4 (reference + n) (the doubled rate's sums over every segment)
+    let n_max = n_values.iter().copied().max().unwrap_or(0);
+    let powers = grid_powers(&cum, period, bias_time, 4 * (reference + n_max) + 8);
+    // the middles' decay factors are for pairs off the grid only (two exponentials a segment)
+    let off_grid = |p: &Point| {
+        let span = (p.segments * p.n) as f64 * period.map_or(0.0, |k| cum[k] / k as f64);
+        !p.uniform || bias_time.is_some_and(|tc| span / tc < GRID_MIN_DECAY)
+    };
+    if let Some(tc) = bias_time.filter(|_| points.iter().any(off_grid)) {
+        points.par_iter_mut().for_each(|p| {
+            let decay = Decay::new(&p.mid, 1.0 / tc, 100.0 * tc);
+            let doubled = decay.doubled();
+            p.decay = Some([decay, doubled]);
+        });
+    }
     let count = points.len();
     let pairs: Vec<(usize, usize)> = (0..count)
         .flat_map(|k| (k..count).map(move |l| (k, l)))
@@ -996,7 +1179,14 @@ fn unit_covariance(
         .map(|&(k, l)| {
             cancel.check()?;
             Ok(pair_trace(
-                &points[k], &points[l], tau_ref, &cum, period, noise, corr_time,
+                &points[k],
+                &points[l],
+                tau_ref,
+                &cum,
+                period,
+                noise,
+                corr_time,
+                powers.as_ref(),
             ))
         })
         .collect::<Result<_>>()?;
@@ -1186,8 +1376,10 @@ mod tests {
                 }
                 for p in &points {
                     for q in &points {
-                        let fast = pair_trace(p, q, &tau, &cum, Some(2), &noise, tc);
-                        let slow = pair_trace(p, q, &tau, &cum, None, &noise, tc);
+                        let powers = grid_powers(&cum, Some(2), tc, 4 * (tau.len() + 200) + 8);
+                        let fast =
+                            pair_trace(p, q, &tau, &cum, Some(2), &noise, tc, powers.as_ref());
+                        let slow = pair_trace(p, q, &tau, &cum, None, &noise, tc, None);
                         assert!(
                             (fast - slow).abs() <= 1e-11 * slow.abs(),
                             "{method:?} {} {}: {fast} vs {slow}",
@@ -1200,7 +1392,8 @@ mod tests {
                             f.plateaus = vec![(0, 0, 0.0); p.plateaus.len()];
                             f
                         };
-                        let plain = pair_trace(&flat(p), &flat(q), &tau, &cum, None, &noise, tc);
+                        let plain =
+                            pair_trace(&flat(p), &flat(q), &tau, &cum, None, &noise, tc, None);
                         assert!(
                             (plain - slow).abs() <= 1e-11 * plain.abs(),
                             "{method:?} {} {}: {slow} vs {plain} without plateaus",
