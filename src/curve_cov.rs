@@ -16,8 +16,6 @@
 //! recursions in O(K). Records longer than `reference_samples` are computed on their first
 //! part, whose covariance grows with the record as `L / ((K_k - 1)(K_l - 1))`.
 
-use rayon::prelude::*;
-
 use crate::curve::CurveMethod;
 use crate::error::{check_positive, Cancel, Error, Result};
 use crate::estimate::{dot, ma_weight};
@@ -1149,11 +1147,13 @@ fn unit_covariance(
     let period = crate::curve::exact_period(tau_ref);
     // the points (and their bias factors, two exponentials a segment) spread over the threads
     let bias_time = corr_time.filter(|_| noise.b2 > 0.0);
-    let mut points: Vec<Point> = n_values
-        .par_iter()
-        .zip(&ms)
-        .map(|(&n, &m)| point(tau_ref, &cum, period, n, reference / n, method, m))
-        .collect::<Result<_>>()?;
+    // (`par::map`: the calling thread starts at once, the pool's join as they wake)
+    let mut points: Vec<Point> = crate::par::map(n_values.len(), |i| {
+        let n = n_values[i];
+        point(tau_ref, &cum, period, n, reference / n, method, ms[i])
+    })
+    .into_iter()
+    .collect::<Result<_>>()?;
     // every exponent of a pair on the grid is a whole number of half tbars, the largest
     // under 4 (reference + n) (the doubled rate's sums over every segment)
     let n_max = n_values.iter().copied().max().unwrap_or(0);
@@ -1164,32 +1164,35 @@ fn unit_covariance(
         !p.uniform || bias_time.is_some_and(|tc| span / tc < GRID_MIN_DECAY)
     };
     if let Some(tc) = bias_time.filter(|_| points.iter().any(off_grid)) {
-        points.par_iter_mut().for_each(|p| {
-            let decay = Decay::new(&p.mid, 1.0 / tc, 100.0 * tc);
+        let decays = crate::par::map(points.len(), |i| {
+            let decay = Decay::new(&points[i].mid, 1.0 / tc, 100.0 * tc);
             let doubled = decay.doubled();
-            p.decay = Some([decay, doubled]);
+            [decay, doubled]
         });
+        for (p, d) in points.iter_mut().zip(decays) {
+            p.decay = Some(d);
+        }
     }
     let count = points.len();
     let pairs: Vec<(usize, usize)> = (0..count)
         .flat_map(|k| (k..count).map(move |l| (k, l)))
         .collect();
-    let traces: Vec<f64> = pairs
-        .par_iter()
-        .map(|&(k, l)| {
-            cancel.check()?;
-            Ok(pair_trace(
-                &points[k],
-                &points[l],
-                tau_ref,
-                &cum,
-                period,
-                noise,
-                corr_time,
-                powers.as_ref(),
-            ))
-        })
-        .collect::<Result<_>>()?;
+    let traces: Vec<f64> = crate::par::map(pairs.len(), |i| {
+        let (k, l) = pairs[i];
+        cancel.check()?;
+        Ok(pair_trace(
+            &points[k],
+            &points[l],
+            tau_ref,
+            &cum,
+            period,
+            noise,
+            corr_time,
+            powers.as_ref(),
+        ))
+    })
+    .into_iter()
+    .collect::<Result<_>>()?;
     let mut cov = vec![0.0; count * count];
     for (&(k, l), &tr) in pairs.iter().zip(&traces) {
         let (kr, lr) = (points[k].segments as f64, points[l].segments as f64);
