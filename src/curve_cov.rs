@@ -710,14 +710,15 @@ fn grid_side(
         let c = count(j);
         touch_at(j, n, n_o, k_o).2 && c >= 1 && c < k_o
     };
-    let mut lo = 0;
-    while lo < k && !regular(lo) {
-        lo += 1;
-    }
-    let mut hi = k;
-    while hi > lo && !regular(hi - 1) {
-        hi -= 1;
-    }
+    // regular j (monotone conditions, so a range): j >= 1 (a > 0), (2 j + 1) n >= n_o (c >=
+    // 1), (j + 1) n < k_o n_o (every touched segment exists) and (2 j + 1) n + n_o < 2 k_o
+    // n_o (c < k_o)
+    let lo = 1usize.max(n_o.saturating_sub(n).div_ceil(2 * n)).min(k);
+    // the largest j + 1 of the last two, by their quotients
+    let last_touch = (k_o * n_o).saturating_sub(1) / n; // (j + 1) n <= k_o n_o - 1
+    let last_count = (2 * k_o * n_o).saturating_sub(n_o + n + 1) / (2 * n); // (2j+1) n + n_o <= 2 k_o n_o - 1
+    let hi = last_touch.min(last_count + 1).min(k).max(lo);
+    debug_assert!((lo..hi).all(regular) && (0..lo).chain(hi..k).all(|j| !regular(j)));
     // x_j - y_(c-1) and y_c - x_j, in tbar / 2, exact in integers (each used only where its
     // y exists, and then >= 0)
     let gaps = |j: usize| {
@@ -979,15 +980,21 @@ fn pair_trace(
                     (f + fs, rs + s)
                 })
             });
-            let cols = grid_side(
-                (q.n, kl),
-                (p.n, kk),
-                bias_powers,
-                false,
-                &mut |l, lo, hi| (0.0, (lo..=hi).map(|j| at(j, l).0).sum()),
-            );
+            // (a point with itself: S is symmetric, its columns are its rows)
+            let col_squares = if std::ptr::eq(p, q) {
+                rows.squares
+            } else {
+                grid_side(
+                    (q.n, kl),
+                    (p.n, kk),
+                    bias_powers,
+                    false,
+                    &mut |l, lo, hi| (0.0, (lo..=hi).map(|j| at(j, l).0).sum()),
+                )
+                .squares
+            };
             let frob = rows.frob + bias.map_or(0.0, |b2| b2 * b2 * rows.square);
-            frob - rows.squares / klf - cols.squares / kkf + rows.sum * rows.sum / (kkf * klf)
+            frob - rows.squares / klf - col_squares / kkf + rows.sum * rows.sum / (kkf * klf)
         });
     }
     let mut rows = vec![0.0; kk];
