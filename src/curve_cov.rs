@@ -1365,17 +1365,22 @@ mod tests {
             cum.push(cum[cum.len() - 1] + t);
         }
         let noise = Noise::new(0.7, 0.3, 1.9).unwrap();
-        let ns = [6usize, 10, 14, 40, 44, 62, 200];
-        for method in [
-            CurveMethod::Mean,
-            CurveMethod::MovingAverage(vec![3; ns.len()]),
+        let all_ns = [6usize, 10, 14, 40, 44, 62, 200];
+        // short and long ramps (m = 13: ends that meet inside each other's ramps), and no
+        // plateau (parabolic)
+        for (method, m) in [
+            (CurveMethod::Mean, 1),
+            (CurveMethod::MovingAverage(vec![3; all_ns.len()]), 3),
+            (CurveMethod::MovingAverage(vec![13; all_ns.len()]), 13),
+            (CurveMethod::Parabolic, 1),
         ] {
+            let ns: Vec<usize> = all_ns.iter().copied().filter(|&n| n >= m).collect();
             // no bias, a bias decaying within a segment, over many, over about the record
             // and over none (the last by classes, the others in closed form)
             for tc in [None, Some(3.0), Some(300.0), Some(5000.0), Some(1e5)] {
                 let mut points: Vec<Point> = ns
                     .iter()
-                    .map(|&n| point(&tau, &cum, Some(2), n, tau.len() / n, &method, 3).unwrap())
+                    .map(|&n| point(&tau, &cum, Some(2), n, tau.len() / n, &method, m).unwrap())
                     .collect();
                 if let Some(tc) = tc {
                     for p in &mut points {
@@ -1458,5 +1463,31 @@ mod tests {
             assert!((g - (-1.0f64).exp()).abs() < 1e-13, "{g}");
         }
         assert!((square - 2.0 * (-2.0f64).exp()).abs() < 1e-13, "{square}");
+    }
+
+    /// The tables' powers are the exponentials within a few ulp, inside the tables and
+    /// beyond them, and their `expm1` without cancellation on either side of 1.
+    #[test]
+    fn powers_equal_the_exponentials() {
+        for theta in [1e-4, 0.0137, 0.7] {
+            let powers = Powers::new(theta, 5000);
+            for k in (0..20_000usize)
+                .step_by(7)
+                .chain([255, 256, 257, 5000, 5120, 1 << 20])
+            {
+                let x = theta * k as f64;
+                let (e, m) = ((-x).exp(), (-x).exp_m1());
+                // (either side rounds theta k: an error of x ulp in the exponential)
+                let ulps = (4.0 + 2.0 * x) * f64::EPSILON;
+                assert!((powers.exp(k) - e).abs() <= ulps * e, "{theta} {k}");
+                assert!(
+                    (powers.exp_m1(k) - m).abs() <= ulps * m.abs(),
+                    "{theta} {k}"
+                );
+            }
+            let g = powers.geometric(3, 40);
+            let want: f64 = (0..40).map(|i| (-theta * (3 * i) as f64).exp()).sum();
+            assert!((g - want).abs() <= 1e-13 * want, "{theta}: {g} vs {want}");
+        }
     }
 }
