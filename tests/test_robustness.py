@@ -679,7 +679,7 @@ def test_ctrl_c_stops_a_loop_of_short_analyses():
 
 def test_ctrl_c_stops_a_long_analysis_and_every_step_on_its_workers():
     """A long record's steps run on worker threads too, where Ctrl-C is not seen: the
-    interrupted analysis stops them (each watches its own flag), so within half a second
+    interrupted analysis stops them (each watches its own flag), so within 0.75 s
     of the KeyboardInterrupt no step of it is still running, and every step still running
     when the analysis gave up was told to stop (a step that had already ended needs no
     stop: the health check's spike scan, say, ends before the interrupt on a quick run)."""
@@ -718,7 +718,9 @@ def test_ctrl_c_stops_a_long_analysis_and_every_step_on_its_workers():
     caught, stopped = float(words[1]), float(words[3])
     tasks, running, flagged = int(words[4]), int(words[5]), int(words[6])
     assert caught < 1.3, f"the KeyboardInterrupt came {caught:.2f} s after the start (0.1 s after its first step)"
-    assert stopped < 0.5, f"its steps ran on for {stopped:.2f} s"
+    # (measured: 0.04 s on an idle machine, 0.08-0.19 s with both cores busy elsewhere, once
+    # 0.56 s under this suite's own load on two workers)
+    assert stopped < 0.75, f"its steps ran on for {stopped:.2f} s"
     # the steps on workers (own noise, Allan, the moving-average curve, the spike scan), at
     # least one of them still running when the analysis gave up, and each of those flagged
     assert tasks >= 3 and running >= 1 and flagged == running, (tasks, running, flagged)
