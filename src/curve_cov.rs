@@ -464,12 +464,17 @@ struct Entries<'a> {
 }
 
 impl Entries<'_> {
+    /// The two segments' samples `[a, b)` (this point's `j`) and `[c, d)` (the other's `jl`).
+    fn spans(&self, j: usize, jl: usize) -> ((usize, usize), (usize, usize)) {
+        let (n_p, n_q) = (self.p.n, self.q.n);
+        ((j * n_p, (j + 1) * n_p), (jl * n_q, (jl + 1) * n_q))
+    }
+
     /// The white entry `s = S_w(j, jl)` and its share of `F`: `s^2 + 2 s S_b(j, jl)` (the
     /// bias's own square is summed in closed form).
     fn at(&mut self, j: usize, jl: usize) -> (f64, f64) {
         let (p, q, noise) = (self.p, self.q, self.noise);
-        let (a, b) = (j * p.n, (j + 1) * p.n);
-        let (c, d) = (jl * q.n, (jl + 1) * q.n);
+        let ((a, b), (c, d)) = self.spans(j, jl);
         let offset = a + p.n - c; // (a - c) + n_p, in 0..=n_p + n_q
         let mut white = 0.0;
         let (i0, i1) = (a.max(c), b.min(d));
@@ -496,8 +501,7 @@ impl Entries<'_> {
     /// the latches' to the bit: sums of whole numbers of the steps' products).
     fn white_ramps(&self, j: usize, jl: usize, rp: &Ramps, rq: &Ramps) -> f64 {
         let (p, q, noise) = (self.p, self.q, self.noise);
-        let (a, b) = (j * p.n, (j + 1) * p.n);
-        let (c, d) = (jl * q.n, (jl + 1) * q.n);
+        let ((a, b), (c, d)) = self.spans(j, jl);
         let mut white = 0.0;
         let (i0, i1) = (a.max(c), b.min(d));
         if i0 < i1 && noise.sigma_r2 > 0.0 {
@@ -539,8 +543,7 @@ impl Entries<'_> {
     /// The white entry of segments that are not both boxes (by sums of their weights).
     fn white(&mut self, j: usize, jl: usize, offset: usize) -> f64 {
         let (p, q, noise) = (self.p, self.q, self.noise);
-        let (a, b) = (j * p.n, (j + 1) * p.n);
-        let (c, d) = (jl * q.n, (jl + 1) * q.n);
+        let ((a, b), (c, d)) = self.spans(j, jl);
         let mut white = 0.0;
         // angle random walk over the shared samples
         let (i0, i1) = (a.max(c), b.min(d));
@@ -714,7 +717,7 @@ fn grid_side(
     // 1), (j + 1) n < k_o n_o (every touched segment exists) and (2 j + 1) n + n_o < 2 k_o
     // n_o (c < k_o)
     let lo = 1usize.max(n_o.saturating_sub(n).div_ceil(2 * n)).min(k);
-    // the largest j + 1 of the last two, by their quotients
+    // the last regular j + 1 under each of the two upper conditions, by a quotient each
     let last_touch = (k_o * n_o).saturating_sub(1) / n; // (j + 1) n <= k_o n_o - 1
     let last_count = (2 * k_o * n_o).saturating_sub(n_o + n + 1) / (2 * n); // (2j+1) n + n_o <= 2 k_o n_o - 1
     let hi = last_touch.min(last_count + 1).min(k).max(lo);
