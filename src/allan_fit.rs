@@ -8,7 +8,7 @@
 use nalgebra::DMatrix;
 
 use crate::error::{Error, Result};
-use crate::fit::fit_variances;
+use crate::fit::fit_variances_hinted;
 use crate::fit_errors::maximum;
 use crate::stability::edf_white_pm_fm;
 
@@ -91,8 +91,19 @@ pub fn fit_squares(
     edf: Option<&[f64]>,
     corr: Option<&[f64]>,
 ) -> Result<(Vec<f64>, Vec<f64>, f64)> {
+    fit_squares_hinted(design, v, edf, corr, None)
+}
+
+/// `fit_squares` with a support to try first (`fit_variances_hinted`: the same result).
+fn fit_squares_hinted(
+    design: &[Vec<f64>],
+    v: &[f64],
+    edf: Option<&[f64]>,
+    corr: Option<&[f64]>,
+    support: Option<&[bool]>,
+) -> Result<(Vec<f64>, Vec<f64>, f64)> {
     let segments: Option<Vec<f64>> = edf.map(|k| k.iter().map(|e| e + 1.0).collect());
-    let fit = fit_variances(design, v, segments.as_deref())?;
+    let fit = fit_variances_hinted(design, v, segments.as_deref(), support)?;
     let coef: Vec<f64> = fit.coef.iter().map(|&c| maximum(c, 0.0)).collect();
     let p = coef.len();
     let (Some(corr), Some(edf)) = (corr, edf) else {
@@ -179,21 +190,38 @@ pub fn allan_fit(problem: &AllanProblem<'_>) -> Result<AllanFit> {
         Some(a) => Some(point_correlation(pr.taus, a, pr.table)?),
         None => None,
     };
-    let solve = |names: &[usize], markov_on: bool, edf: Option<&[f64]>, corr: Option<&[f64]>| {
-        let cols: Vec<usize> = names
+    let columns = |names: &[usize], markov_on: bool| -> Vec<usize> {
+        names
             .iter()
             .copied()
             .chain(markov_on.then_some(terms))
-            .collect();
+            .collect()
+    };
+    // each refit tries the support of the fit before it first (its columns left free
+    // where it had them free; the same result, fewer solves)
+    let solve = |cols: &[usize],
+                 edf: Option<&[f64]>,
+                 corr: Option<&[f64]>,
+                 before: Option<(&[usize], &[f64])>| {
         let design: Vec<Vec<f64>> = pr
             .design
             .iter()
             .map(|row| cols.iter().map(|&c| row[c]).collect())
             .collect();
-        fit_squares(&design, pr.v, edf, corr)
+        let support: Option<Vec<bool>> = before.map(|(was, coef)| {
+            cols.iter()
+                .map(|c| {
+                    was.iter()
+                        .position(|w| w == c)
+                        .is_some_and(|i| coef[i] > 0.0)
+                })
+                .collect()
+        });
+        fit_squares_hinted(&design, pr.v, edf, corr, support.as_deref())
     };
     let mut names: Vec<usize> = (0..terms).collect();
-    let (mut coef, mut cov, _) = solve(&names, pr.markov, edf.as_deref(), corr.as_deref())?;
+    let mut cols = columns(&names, pr.markov);
+    let (mut coef, mut cov, _) = solve(&cols, edf.as_deref(), corr.as_deref(), None)?;
     if let (Some((mix_m, mix_terms)), Some(k_edf), Some((qi, ni))) =
         (pr.mixed, edf.as_mut(), pr.q_n)
     {
@@ -222,7 +250,7 @@ pub fn allan_fit(problem: &AllanProblem<'_>) -> Result<AllanFit> {
             dominant[point] = pr.term_alphas[names[best]];
         }
         corr = Some(point_correlation(pr.taus, &dominant, pr.table)?);
-        (coef, cov, _) = solve(&names, pr.markov, edf.as_deref(), corr.as_deref())?;
+        (coef, cov, _) = solve(&cols, edf.as_deref(), corr.as_deref(), Some((&cols, &coef)))?;
     }
     let p = coef.len();
     let se = standard_errors(&cov, p);
@@ -245,7 +273,9 @@ pub fn allan_fit(problem: &AllanProblem<'_>) -> Result<AllanFit> {
             cov.clear();
             break;
         }
-        (coef, cov, _) = solve(&names, markov_on, edf.as_deref(), corr.as_deref())?;
+        let next = columns(&names, markov_on);
+        (coef, cov, _) = solve(&next, edf.as_deref(), corr.as_deref(), Some((&cols, &coef)))?;
+        cols = next;
     }
     Ok(AllanFit {
         names,

@@ -22,6 +22,9 @@ use crate::estimate::{dot, ma_weight};
 use crate::lanes::{dot2, dot3};
 use crate::theory::{blue_weights, Noise};
 
+/// Pairs of points a parallel task takes (`unit_covariance`).
+const PAIRS_PER_TASK: usize = 8;
+
 /// Reference length: the covariance is computed over at most this many samples, or 16 of
 /// the longest segment if more (scaled to the record beyond).
 pub const REFERENCE_SAMPLES: usize = 1 << 15;
@@ -1187,22 +1190,27 @@ fn unit_covariance(
     let pairs: Vec<(usize, usize)> = (0..count)
         .flat_map(|k| (k..count).map(move |l| (k, l)))
         .collect();
-    let traces: Vec<f64> = crate::par::map(pairs.len(), |i| {
-        let (k, l) = pairs[i];
-        cancel.check()?;
-        Ok(pair_trace(
-            &points[k],
-            &points[l],
-            tau_ref,
-            &cum,
-            period,
-            noise,
-            corr_time,
-            powers.as_ref(),
-        ))
-    })
-    .into_iter()
-    .collect::<Result<_>>()?;
+    // (pairs a task: a pair takes ~1-2 us, and each task costs its shared counter's and
+    // lock's cache lines)
+    let mut traces = vec![0.0; pairs.len()];
+    crate::par::for_each_chunk(&mut traces, PAIRS_PER_TASK, |task, out| {
+        if cancel.is_set() {
+            return;
+        }
+        for (slot, &(k, l)) in out.iter_mut().zip(&pairs[task * PAIRS_PER_TASK..]) {
+            *slot = pair_trace(
+                &points[k],
+                &points[l],
+                tau_ref,
+                &cum,
+                period,
+                noise,
+                corr_time,
+                powers.as_ref(),
+            );
+        }
+    });
+    cancel.check()?;
     let mut cov = vec![0.0; count * count];
     for (&(k, l), &tr) in pairs.iter().zip(&traces) {
         let (kr, lr) = (points[k].segments as f64, points[l].segments as f64);

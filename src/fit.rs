@@ -121,6 +121,30 @@ fn check_shapes(design: &[Vec<f64>], y: &[f64], sigma: &[f64]) -> Result<()> {
     Ok(())
 }
 
+/// Below this smallest `|R_ii|` of the QR factors of a subset's unit-norm columns, the
+/// subset is solved by the SVD instead.
+const QR_MIN_PIVOT: f64 = 1e-6;
+
+/// The least-squares solution of `sub x = b` (`sub`'s columns at unit norm): by Householder
+/// QR where the columns are clearly independent (every `|R_ii| >= QR_MIN_PIVOT`, so that
+/// no singular value is near the SVD's cut), else by the SVD with singular values below
+/// 1e-13 taken as 0. The same solution either way where both apply (to rounding), the QR a
+/// few times cheaper on these small problems.
+fn least_squares(sub: DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> {
+    let cols = sub.ncols();
+    if sub.nrows() >= cols {
+        let qr = sub.clone().qr();
+        let r = qr.r();
+        if (0..cols).all(|i| r[(i, i)].abs() >= QR_MIN_PIVOT) {
+            let qtb = qr.q().transpose() * b;
+            if let Some(x) = r.solve_upper_triangular(&qtb) {
+                return Some(x);
+            }
+        }
+    }
+    sub.svd(true, true).solve(b, 1e-13).ok()
+}
+
 /// `nnls` on a problem already at unit scale.
 fn nnls_unit(
     design: &[Vec<f64>],
@@ -149,8 +173,8 @@ fn nnls_unit(
         let mut c = vec![0.0; p];
         let solved = free.is_empty() || {
             let sub = DMatrix::from_fn(rows, free.len(), |i, k| a[(i, free[k])] / norms[free[k]]);
-            match sub.svd(true, true).solve(&b, 1e-13) {
-                Ok(x) if x.iter().all(|v| v.is_finite() && *v > 0.0) => {
+            match least_squares(sub, &b) {
+                Some(x) if x.iter().all(|v| v.is_finite() && *v > 0.0) => {
                     for (k, &j) in free.iter().enumerate() {
                         c[j] = x[k] / norms[j];
                     }
@@ -181,7 +205,7 @@ fn nnls_unit(
         let mut c = vec![0.0; p];
         if !free.is_empty() {
             let sub = DMatrix::from_fn(rows, free.len(), |i, k| a[(i, free[k])] / norms[free[k]]);
-            let Ok(x) = sub.svd(true, true).solve(&b, 1e-13) else {
+            let Some(x) = least_squares(sub, &b) else {
                 continue;
             };
             if x.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
@@ -250,6 +274,18 @@ pub fn fit_variances(
     variance: &[f64],
     segments: Option<&[f64]>,
 ) -> Result<Fit> {
+    fit_variances_hinted(design, variance, segments, None)
+}
+
+/// `fit_variances` with a support (the free coefficients) to try first on its first step,
+/// e.g. that of a related fit: the same result (a wrong one fails the optimality check and
+/// every support is searched, as without one), fewer solves when it is right.
+pub fn fit_variances_hinted(
+    design: &[Vec<f64>],
+    variance: &[f64],
+    segments: Option<&[f64]>,
+    support: Option<&[bool]>,
+) -> Result<Fit> {
     check_positive("variance", variance)?;
     check_shapes(design, variance, variance)?;
     if let Some(k) = segments {
@@ -265,26 +301,28 @@ pub fn fit_variances(
         }
     }
     let unit = UnitScale::of(design, variance);
-    let fit = fit_variances_unit(&unit.design, &unit.y, segments)?;
+    let fit = fit_variances_unit(&unit.design, &unit.y, segments, support)?;
     unit.restore(fit)
 }
 
-/// `fit_variances` on a problem already at unit scale.
+/// `fit_variances_hinted` on a problem already at unit scale.
 fn fit_variances_unit(
     design: &[Vec<f64>],
     variance: &[f64],
     segments: Option<&[f64]>,
+    first_support: Option<&[bool]>,
 ) -> Result<Fit> {
     let rel = |i: usize| segments.map_or(1.0, |k| (2.0 / (k[i] - 1.0)).sqrt());
     let mut model: Vec<f64> = variance.to_vec();
-    let mut fit = None;
+    let mut fit: Option<Fit> = None;
     for _ in 0..50 {
         let sigma: Vec<f64> = (0..variance.len())
             .map(|i| model[i].max(1e-3 * variance[i]) * rel(i))
             .collect();
-        let support: Option<Vec<bool>> = fit
-            .as_ref()
-            .map(|f: &Fit| f.coef.iter().map(|&c| c > 0.0).collect());
+        let support: Option<Vec<bool>> = match &fit {
+            Some(f) => Some(f.coef.iter().map(|&c| c > 0.0).collect()),
+            None => first_support.map(<[bool]>::to_vec),
+        };
         let next = nnls_unit(
             design,
             variance,
@@ -322,6 +360,77 @@ pub fn eq5_design(t: &[f64]) -> Result<Vec<Vec<f64>>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The QR solve of clearly independent columns is the SVD's least-squares solution (to
+    /// rounding), and dependent columns go to the SVD (its minimum-norm solution).
+    #[test]
+    fn least_squares_by_qr_equals_the_svd() {
+        let mut state = 11u64;
+        let mut u = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for case in 0..100 {
+            let (rows, cols) = (4 + case % 20, 1 + case % 4);
+            let mut a = DMatrix::from_fn(rows, cols, |i, j| {
+                (1.0 + i as f64).powi(-(j as i32)) + 0.1 * u()
+            });
+            if case % 5 == 4 && cols >= 2 {
+                // a column the sum of two others (rank deficient): the SVD's
+                let c = a.column(0) + a.column(1);
+                a.set_column(cols - 1, &c);
+            }
+            for mut c in a.column_iter_mut() {
+                let norm = c.norm();
+                c /= norm;
+            }
+            let b = DVector::from_fn(rows, |_, _| u() - 0.5);
+            let got = least_squares(a.clone(), &b).unwrap();
+            let want = a.clone().svd(true, true).solve(&b, 1e-13).unwrap();
+            for (x, y) in got.iter().zip(want.iter()) {
+                assert!(
+                    (x - y).abs() <= 1e-9 * y.abs().max(1.0),
+                    "case {case}: {x} vs {y}"
+                );
+            }
+        }
+    }
+
+    /// `fit_variances_hinted` gives `fit_variances`' fit whatever the hint.
+    #[test]
+    fn a_hinted_fit_is_the_fit() {
+        let t: Vec<f64> = (0..20).map(|i| 1.0 + i as f64).collect();
+        let design = eq5_design(&t).unwrap();
+        for truth in [
+            [1.0, 2.0, 0.5],
+            [0.0, 2.0, 0.5],
+            [1.0, 0.0, 0.0],
+            [0.0, 0.0, 3.0],
+        ] {
+            let v: Vec<f64> = design
+                .iter()
+                .enumerate()
+                .map(|(i, r)| {
+                    let model: f64 = r.iter().zip(&truth).map(|(a, c)| a * c).sum();
+                    model * (1.0 + 0.05 * ((i * 7 % 5) as f64 - 2.0)) + 1e-6
+                })
+                .collect();
+            let k = vec![30.0; v.len()];
+            let plain = fit_variances(&design, &v, Some(&k)).unwrap();
+            for mask in 0u32..8 {
+                let hint: Vec<bool> = (0..3).map(|j| mask & (1 << j) != 0).collect();
+                let got = fit_variances_hinted(&design, &v, Some(&k), Some(&hint)).unwrap();
+                for (a, b) in got.coef.iter().zip(&plain.coef) {
+                    assert!(
+                        (a - b).abs() <= 1e-9 * b.abs().max(1e-12),
+                        "{truth:?} {hint:?}: {a} vs {b}"
+                    );
+                }
+            }
+        }
+    }
 
     /// A support tried first, right or wrong, gives the minimum the search over every
     /// support gives (a wrong one fails its optimality check and the search runs).

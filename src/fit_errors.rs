@@ -12,7 +12,7 @@ use nalgebra::DMatrix;
 
 use crate::curve::CurveMethod;
 use crate::error::{check_finite, Cancel, Error, Result};
-use crate::fit::fit_variances;
+use crate::fit::fit_variances_hinted;
 use crate::scale::{exponent, ldexp};
 use crate::theory::Noise;
 
@@ -40,8 +40,18 @@ pub struct Solved {
 
 /// `fit_variances` of `v` on `design` (rows of `p` columns) at unit scale.
 pub fn unit_solve(design: &[Vec<f64>], v: &[f64], segments: Option<&[f64]>) -> Result<Solved> {
+    unit_solve_hinted(design, v, segments, None)
+}
+
+/// `unit_solve` with a support to try first (`fit_variances_hinted`: the same result).
+fn unit_solve_hinted(
+    design: &[Vec<f64>],
+    v: &[f64],
+    segments: Option<&[f64]>,
+    support: Option<&[bool]>,
+) -> Result<Solved> {
     let unit = crate::fit::UnitScale::of(design, v);
-    let fit = fit_variances(&unit.design, &unit.y, segments)?;
+    let fit = fit_variances_hinted(&unit.design, &unit.y, segments, support)?;
     Ok(Solved {
         xs: unit.design,
         vs: unit.y,
@@ -260,8 +270,10 @@ pub fn curve_fits(
     if eq5_design.iter().flatten().any(|v| !v.is_finite()) {
         return Err(Error::invalid("T", "too wide a range for 1/T^2 in floats"));
     }
+    // (eq 5's columns are the exact design's terms in turn: its support tried first)
+    let support: Vec<bool> = solved.coef.iter().map(|&c| c > 0.0).collect();
     let table = unit_fit(
-        &unit_solve(&eq5_design, points.variance, segments)?,
+        &unit_solve_hinted(&eq5_design, points.variance, segments, Some(&support))?,
         segments,
         &[0, et, 2 * et],
         Some(PointsCov::Unit(&cov)),
