@@ -4,8 +4,6 @@
 //! evaluated in O(1) per segment from double-double prefix moments `sum h^k y_h`; the
 //! BLUE, whose weights are not, costs O(n) per segment.
 
-use rayon::prelude::*;
-
 use crate::dd::{int_pow, running_sums, Dd};
 use crate::error::{check_finite_max, check_positive_max, Cancel, Error, Result};
 use crate::estimate::check_m;
@@ -422,28 +420,27 @@ fn numerators(
     let segments: usize = n_values.iter().map(|&n| len / n).sum();
     if segments > len {
         let x = Cumsums::new(y, reach(method, 1).0, cancel)?;
-        let out = n_values
-            .par_iter()
-            .zip(ms)
-            .map(|(&n, &m)| {
-                if cancel.is_set() {
-                    // a placeholder: the whole result is discarded below
-                    return Vec::new();
-                }
-                (0..len / n)
-                    .map(|seg| x.weighted(method, seg * n, n, m))
-                    .collect()
-            })
-            .collect();
+        let out = crate::par::map(n_values.len(), |i| {
+            let (n, m) = (n_values[i], ms[i]);
+            if cancel.is_set() {
+                // a placeholder: the whole result is discarded below
+                return Vec::new();
+            }
+            (0..len / n)
+                .map(|seg| x.weighted(method, seg * n, n, m))
+                .collect()
+        });
         cancel.check()?;
         return Ok(out);
     }
     let part = PART.max(4 * n_values.iter().copied().max().unwrap_or(0));
     let starts: Vec<usize> = (0..len).step_by(part).collect();
-    let parts: Vec<Vec<Vec<f64>>> = starts
-        .par_iter()
-        .map(|&lo| numerators_part(y, method, n_values, ms, lo, lo + part, cancel))
-        .collect::<Result<_>>()?;
+    let parts: Vec<Vec<Vec<f64>>> = crate::par::map(starts.len(), |i| {
+        let lo = starts[i];
+        numerators_part(y, method, n_values, ms, lo, lo + part, cancel)
+    })
+    .into_iter()
+    .collect::<Result<_>>()?;
     Ok((0..n_values.len())
         .map(|idx| parts.iter().flat_map(|p| p[idx].iter().copied()).collect())
         .collect())
@@ -722,13 +719,12 @@ fn unit_variance_curve(
         }
     }
     if let CurveMethod::Blue(noise) = method {
-        return n_values
-            .par_iter()
-            .map(|&n| {
-                cancel.check()?;
-                blue_point(dtheta, tau, n, noise)
-            })
-            .collect();
+        return crate::par::map(n_values.len(), |i| {
+            cancel.check()?;
+            blue_point(dtheta, tau, n_values[i], noise)
+        })
+        .into_iter()
+        .collect();
     }
     let degree = match method {
         CurveMethod::Mean => 0,
@@ -756,88 +752,84 @@ fn unit_variance_curve(
         0 => None,
         _ => Some(Moments::new(tau, 2 * degree, cancel)?),
     };
-    let points = n_values
-        .par_iter()
-        .zip(&ms)
-        .zip(&numerators)
-        .map(|((&n, &m), numerator)| {
-            if cancel.is_set() {
-                // a placeholder: the whole result is discarded below
-                return CurvePoint::default();
-            }
-            let (w, steps) = pieces(method, n, m);
-            let w2: Vec<Piece> = w
-                .iter()
-                .map(|p| Piece {
-                    start: p.start,
-                    end: p.end,
-                    coef: square(&p.coef),
-                })
-                .collect();
-            let k = dtheta.len() / n;
-            // (sum w tau, sum w^2 tau, sum tau) of the segment at `offset`
-            let tau_sums = |offset: usize| {
-                let time = tau_cs.weighted(&CurveMethod::Mean, offset, n, 1);
-                let w_tau = tau_cs.weighted(method, offset, n, m);
-                let w2_tau = tau_moments
-                    .as_ref()
-                    .map_or(time, |t| t.weighted(offset, &w2, &tau_cs));
-                (w_tau, w2_tau, time)
-            };
-            // a segment's terms: (sum w tau, sum w^2 tau / (sum w tau)^2, steps / (sum w tau)^2,
-            // sum tau)
-            let terms = |offset: usize| {
-                let (w_tau, w2_tau, seg_time) = tau_sums(offset);
-                let square = w_tau * w_tau;
-                (w_tau, w2_tau / square, steps / square, seg_time)
-            };
-            // with a period, once per phase (only phases that start a whole segment are read)
-            let cache: Vec<(f64, f64, f64, f64)> = period.map_or_else(Vec::new, |p| {
-                (0..p)
-                    .map(|o| {
-                        if o + n <= dtheta.len() {
-                            terms(o)
-                        } else {
-                            (f64::NAN, f64::NAN, f64::NAN, f64::NAN)
-                        }
-                    })
-                    .collect()
-            });
-            // the phase `offset mod p` by steps, no division a segment
-            let (step, p) = period.map_or((0, 1), |p| (n % p, p));
-            let mut phase = 0;
-            let (mut time, mut a, mut b) = (0.0, 0.0, 0.0);
-            let estimates: Vec<f64> = numerator
-                .iter()
-                .enumerate()
-                .map(|(seg, &x)| {
-                    let (w_tau, a_term, b_term, seg_time) = if cache.is_empty() {
-                        terms(seg * n)
+    let points = crate::par::map(n_values.len(), |i| {
+        let (n, m, numerator) = (n_values[i], ms[i], &numerators[i]);
+        if cancel.is_set() {
+            // a placeholder: the whole result is discarded below
+            return CurvePoint::default();
+        }
+        let (w, steps) = pieces(method, n, m);
+        let w2: Vec<Piece> = w
+            .iter()
+            .map(|p| Piece {
+                start: p.start,
+                end: p.end,
+                coef: square(&p.coef),
+            })
+            .collect();
+        let k = dtheta.len() / n;
+        // (sum w tau, sum w^2 tau, sum tau) of the segment at `offset`
+        let tau_sums = |offset: usize| {
+            let time = tau_cs.weighted(&CurveMethod::Mean, offset, n, 1);
+            let w_tau = tau_cs.weighted(method, offset, n, m);
+            let w2_tau = tau_moments
+                .as_ref()
+                .map_or(time, |t| t.weighted(offset, &w2, &tau_cs));
+            (w_tau, w2_tau, time)
+        };
+        // a segment's terms: (sum w tau, sum w^2 tau / (sum w tau)^2, steps / (sum w tau)^2,
+        // sum tau)
+        let terms = |offset: usize| {
+            let (w_tau, w2_tau, seg_time) = tau_sums(offset);
+            let square = w_tau * w_tau;
+            (w_tau, w2_tau / square, steps / square, seg_time)
+        };
+        // with a period, once per phase (only phases that start a whole segment are read)
+        let cache: Vec<(f64, f64, f64, f64)> = period.map_or_else(Vec::new, |p| {
+            (0..p)
+                .map(|o| {
+                    if o + n <= dtheta.len() {
+                        terms(o)
                     } else {
-                        let t = cache[phase];
-                        phase += step;
-                        if phase >= p {
-                            phase -= p;
-                        }
-                        t
-                    };
-                    time += seg_time;
-                    a += a_term;
-                    b += b_term;
-                    x / w_tau
+                        (f64::NAN, f64::NAN, f64::NAN, f64::NAN)
+                    }
                 })
-                .collect();
-            let kf = k as f64;
-            CurvePoint {
-                n,
-                t: time / kf,
-                variance: sample_variance(&estimates),
-                segments: k,
-                design_a: a / kf,
-                design_b: b / kf,
-            }
-        })
-        .collect();
+                .collect()
+        });
+        // the phase `offset mod p` by steps, no division a segment
+        let (step, p) = period.map_or((0, 1), |p| (n % p, p));
+        let mut phase = 0;
+        let (mut time, mut a, mut b) = (0.0, 0.0, 0.0);
+        let estimates: Vec<f64> = numerator
+            .iter()
+            .enumerate()
+            .map(|(seg, &x)| {
+                let (w_tau, a_term, b_term, seg_time) = if cache.is_empty() {
+                    terms(seg * n)
+                } else {
+                    let t = cache[phase];
+                    phase += step;
+                    if phase >= p {
+                        phase -= p;
+                    }
+                    t
+                };
+                time += seg_time;
+                a += a_term;
+                b += b_term;
+                x / w_tau
+            })
+            .collect();
+        let kf = k as f64;
+        CurvePoint {
+            n,
+            t: time / kf,
+            variance: sample_variance(&estimates),
+            segments: k,
+            design_a: a / kf,
+            design_b: b / kf,
+        }
+    });
     cancel.check()?;
     Ok(points)
 }

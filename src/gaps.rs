@@ -4,8 +4,6 @@
 //! differences do not see a constant) and the cumulative count of missing samples; each
 //! averaging factor is then one pass over them (in parallel over the factors).
 
-use rayon::prelude::*;
-
 use crate::error::{Error, Result};
 
 /// The kinds of deviation with a gap form.
@@ -81,10 +79,9 @@ pub fn gap_variances(y: &[f64], kind: GapKind, ms: &[usize]) -> Result<Vec<(f64,
         s.push(acc);
         c.push(bad);
     }
-    Ok(ms
-        .par_iter()
-        .map(|&m| one_factor(&s, &c, kind, m))
-        .collect())
+    Ok(crate::par::map(ms.len(), |i| {
+        one_factor(&s, &c, kind, ms[i])
+    }))
 }
 
 fn one_factor(s: &[f64], c: &[u32], kind: GapKind, m: usize) -> (f64, usize) {

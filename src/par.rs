@@ -56,6 +56,41 @@ where
     out.into_iter().flatten().collect()
 }
 
+/// `(a(), b())`, in parallel as `for_each_chunk` (the calling thread starts on `a` at once,
+/// and takes `b` too when no pool thread has by then): `rayon::join` called from outside
+/// the pool parks the caller until a pool thread wakes.
+pub fn join<A, B, RA, RB>(a: A, b: B) -> (RA, RB)
+where
+    A: FnOnce() -> RA + Send,
+    B: FnOnce() -> RB + Send,
+    RA: Send,
+    RB: Send,
+{
+    fn take<F>(m: &std::sync::Mutex<Option<F>>) -> Option<F> {
+        m.lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+            .take()
+    }
+    let (a, b) = (
+        std::sync::Mutex::new(Some(a)),
+        std::sync::Mutex::new(Some(b)),
+    );
+    let mut out: [(Option<RA>, Option<RB>); 2] = [(None, None), (None, None)];
+    for_each_chunk(&mut out, 1, |task, slot| {
+        if task == 0 {
+            slot[0].0 = take(&a).map(|f| f());
+        } else {
+            slot[0].1 = take(&b).map(|f| f());
+        }
+    });
+    let [(ra, _), (_, rb)] = out;
+    // each task ran once (a panic in either would have reached the caller)
+    match (ra, rb) {
+        (Some(ra), Some(rb)) => (ra, rb),
+        _ => unreachable!("for_each_chunk runs every task"),
+    }
+}
+
 /// `f()` on a pool of one thread: the tests' check that results do not depend on the
 /// thread count.
 #[cfg(test)]
@@ -88,6 +123,16 @@ mod tests {
                 }
             });
             assert_eq!(out, (1..=len).collect::<Vec<_>>());
+        }
+        // both sides of a join, each once, on any number of threads
+        for threads in [1usize, 2, 4] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap_or_else(|e| panic!("a pool: {e}"));
+            let (a, b) = pool.install(|| join(|| (0..1000u64).sum::<u64>(), || vec![threads; 3]));
+            assert_eq!((a, b), (499_500, vec![threads; 3]));
+            assert_eq!(join(|| 1, || "two"), (1, "two"));
         }
         for count in [0usize, 1, 2, 100] {
             let squares = map(count, |i| i * i);

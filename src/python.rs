@@ -12,7 +12,6 @@ use numpy::{
 use pyo3::exceptions::{PyKeyboardInterrupt, PyMemoryError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use rayon::prelude::*;
 
 use crate::curve::{self, CurveMethod};
 use crate::error::{Cancel, Error};
@@ -1123,9 +1122,9 @@ fn noise_ids(
         None => Cow::Owned(view.to_vec()),
     };
     detach_plain(py, || {
-        afs.par_iter()
-            .map(|&af| crate::stability::noise_id(&values, af, phase, dmin, dmax))
-            .collect()
+        crate::par::map(afs.len(), |i| {
+            crate::stability::noise_id(&values, afs[i], phase, dmin, dmax)
+        })
     })
 }
 

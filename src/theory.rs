@@ -748,7 +748,7 @@ pub fn rates_and_designs(
     blue: Option<&Noise>,
     cancel: &Cancel,
 ) -> Result<(Vec<RateDesign>, Option<RateDesign>)> {
-    let (polynomial, blue) = rayon::join(
+    let (polynomial, blue) = crate::par::join(
         || rates_and_designs_polynomial(dtheta, tau, ws, cancel),
         || blue.map(|noise| blue_rate_and_design(dtheta, tau, noise, cancel)),
     );
