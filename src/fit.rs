@@ -4,7 +4,10 @@
 //! With at most a handful of coefficients the exact NNLS solution is found by trying every
 //! set of free coefficients: the optimum is the unconstrained least-squares solution on
 //! its own support (KKT), so the feasible subset solution of least residual is it. Each
-//! subset is solved by an SVD (nalgebra) of the column-scaled, row-weighted design.
+//! subset is solved by Householder QR of the column-scaled, row-weighted design, or by its
+//! SVD (nalgebra) where the columns are nearly dependent. A support known to be likely (the
+//! reweighted fit's previous step, a related fit's) is tried first and kept when it passes
+//! the KKT check, which makes the search unnecessary.
 
 use nalgebra::{DMatrix, DVector};
 
