@@ -364,17 +364,23 @@ pub fn eq5_design(t: &[f64]) -> Result<Vec<Vec<f64>>> {
 mod tests {
     use super::*;
 
-    /// The QR solve of clearly independent columns is the SVD's least-squares solution (to
-    /// rounding), and dependent columns go to the SVD (its minimum-norm solution).
-    #[test]
-    fn least_squares_by_qr_equals_the_svd() {
-        let mut state = 11u64;
-        let mut u = || {
+    /// Uniform numbers in [0, 1) from a seeded linear congruential stream (reproducible
+    /// test problems).
+    fn uniform(seed: u64) -> impl FnMut() -> f64 {
+        let mut state = seed;
+        move || {
             state = state
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
             (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        }
+    }
+
+    /// The QR solve of clearly independent columns is the SVD's least-squares solution (to
+    /// rounding), and dependent columns go to the SVD (its minimum-norm solution).
+    #[test]
+    fn least_squares_by_qr_equals_the_svd() {
+        let mut u = uniform(11);
         for case in 0..100 {
             let (rows, cols) = (4 + case % 20, 1 + case % 4);
             let mut a = DMatrix::from_fn(rows, cols, |i, j| {
@@ -439,13 +445,7 @@ mod tests {
     /// support gives (a wrong one fails its optimality check and the search runs).
     #[test]
     fn a_hinted_support_gives_the_full_search_minimum() {
-        let mut state = 3u64;
-        let mut u = || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut u = uniform(3);
         for case in 0..200 {
             let (rows, p) = (6 + case % 9, 1 + case % 5);
             let design: Vec<Vec<f64>> = (0..rows)
