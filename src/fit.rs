@@ -156,6 +156,75 @@ fn nnls_unit(
     absolute_sigma: bool,
     support: Option<&[bool]>,
 ) -> Result<Fit> {
+    nnls_solve(design, y, sigma, support)?.fit(absolute_sigma)
+}
+
+/// An NNLS solution with what its covariance is made from: the weighted design `a` and its
+/// column norms (a reweighted fit takes the covariance of its last step only).
+struct Solution {
+    coef: Vec<f64>,
+    chi2: f64,
+    a: DMatrix<f64>,
+    norms: Vec<f64>,
+}
+
+impl Solution {
+    /// The fit with the covariance of the weighted least squares on the full design at the
+    /// solution, scaled by `chi2 / dof` unless `absolute_sigma`.
+    fn fit(self, absolute_sigma: bool) -> Result<Fit> {
+        let Solution {
+            coef,
+            chi2,
+            a,
+            norms,
+        } = self;
+        let (rows, p) = a.shape();
+        let free = coef.iter().filter(|&&c| c > 0.0).count();
+        let dof = rows - free;
+        // covariance of the full design, in scaled columns then back
+        let scaled = DMatrix::from_fn(rows, p, |i, j| {
+            if norms[j] > 0.0 {
+                a[(i, j)] / norms[j]
+            } else {
+                0.0
+            }
+        });
+        let info = scaled.transpose() * &scaled;
+        let inv = info
+            .clone()
+            .try_inverse()
+            .or_else(|| info.pseudo_inverse(1e-13).ok())
+            .ok_or_else(|| Error::invalid("design", "singular design"))?;
+        let scale = if absolute_sigma || dof == 0 {
+            1.0
+        } else {
+            chi2 / dof as f64
+        };
+        let mut cov = vec![0.0; p * p];
+        for i in 0..p {
+            for j in 0..p {
+                if norms[i] > 0.0 && norms[j] > 0.0 {
+                    cov[i * p + j] = inv[(i, j)] / (norms[i] * norms[j]) * scale;
+                }
+            }
+        }
+        Ok(Fit {
+            coef,
+            cov,
+            chi2,
+            dof,
+        })
+    }
+}
+
+/// The exact NNLS solution at unit scale (`support`: one to try first), without its
+/// covariance.
+fn nnls_solve(
+    design: &[Vec<f64>],
+    y: &[f64],
+    sigma: &[f64],
+    support: Option<&[bool]>,
+) -> Result<Solution> {
     let (rows, p) = (design.len(), design.first().map_or(0, Vec::len));
     let a = DMatrix::from_fn(rows, p, |i, j| design[i][j] / sigma[i]);
     let b = DVector::from_fn(rows, |i, _| y[i] / sigma[i]);
@@ -230,40 +299,11 @@ fn nnls_unit(
     }
     let (coef, chi2) =
         best.ok_or_else(|| Error::invalid("variance", "no non-negative solution"))?;
-    let free = coef.iter().filter(|&&c| c > 0.0).count();
-    let dof = rows - free;
-    // covariance of the full design, in scaled columns then back
-    let scaled = DMatrix::from_fn(rows, p, |i, j| {
-        if norms[j] > 0.0 {
-            a[(i, j)] / norms[j]
-        } else {
-            0.0
-        }
-    });
-    let info = scaled.transpose() * &scaled;
-    let inv = info
-        .clone()
-        .try_inverse()
-        .or_else(|| info.pseudo_inverse(1e-13).ok())
-        .ok_or_else(|| Error::invalid("design", "singular design"))?;
-    let scale = if absolute_sigma || dof == 0 {
-        1.0
-    } else {
-        chi2 / dof as f64
-    };
-    let mut cov = vec![0.0; p * p];
-    for i in 0..p {
-        for j in 0..p {
-            if norms[i] > 0.0 && norms[j] > 0.0 {
-                cov[i * p + j] = inv[(i, j)] / (norms[i] * norms[j]) * scale;
-            }
-        }
-    }
-    Ok(Fit {
+    Ok(Solution {
         coef,
-        cov,
         chi2,
-        dof,
+        a,
+        norms,
     })
 }
 
@@ -317,7 +357,8 @@ fn fit_variances_unit(
 ) -> Result<Fit> {
     let rel = |i: usize| segments.map_or(1.0, |k| (2.0 / (k[i] - 1.0)).sqrt());
     let mut model: Vec<f64> = variance.to_vec();
-    let mut fit: Option<Fit> = None;
+    // (each step's covariance is not needed: the last step's is taken at the end)
+    let mut fit: Option<Solution> = None;
     for _ in 0..50 {
         let sigma: Vec<f64> = (0..variance.len())
             .map(|i| model[i].max(1e-3 * variance[i]) * rel(i))
@@ -326,18 +367,12 @@ fn fit_variances_unit(
             Some(f) => Some(f.coef.iter().map(|&c| c > 0.0).collect()),
             None => first_support.map(<[bool]>::to_vec),
         };
-        let next = nnls_unit(
-            design,
-            variance,
-            &sigma,
-            segments.is_some(),
-            support.as_deref(),
-        )?;
+        let next = nnls_solve(design, variance, &sigma, support.as_deref())?;
         let new_model: Vec<f64> = design
             .iter()
             .map(|row| row.iter().zip(&next.coef).map(|(x, c)| x * c).sum())
             .collect();
-        let converged = fit.as_ref().is_some_and(|f: &Fit| {
+        let converged = fit.as_ref().is_some_and(|f: &Solution| {
             f.coef
                 .iter()
                 .zip(&next.coef)
@@ -349,7 +384,8 @@ fn fit_variances_unit(
             break;
         }
     }
-    fit.ok_or_else(|| Error::invalid("variance", "fit failed"))
+    fit.ok_or_else(|| Error::invalid("variance", "fit failed"))?
+        .fit(segments.is_some())
 }
 
 /// Eq 5's design: columns `(1, 1/T, 2/T^2)` for `(b2, sigma_r2, sigma_q2)`.

@@ -248,20 +248,42 @@ pub fn chi2_ppf(p: f64, df: f64) -> Result<f64> {
 /// Regularised incomplete beta `I_x(a, b)` (continued fraction, modified Lentz; Numerical
 /// Recipes 6.4), for `a, b > 0` and `0 <= x <= 1`.
 pub fn beta_inc(a: f64, b: f64, x: f64) -> f64 {
+    beta_inc_pair(a, b, (x, x.ln()), (1.0 - x, (1.0 - x).ln()))
+}
+
+/// `beta_inc` with `x` and `y = 1 - x` given apart, each with its logarithm, for an `x` near
+/// 1 whose complement was computed without the cancellation of `1 - x`.
+fn beta_inc_pair(a: f64, b: f64, (x, ln_x): (f64, f64), (y, ln_y): (f64, f64)) -> f64 {
     if x <= 0.0 {
         return 0.0;
     }
-    if x >= 1.0 {
+    if y <= 0.0 {
         return 1.0;
     }
-    let front =
-        (ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln()).exp();
+    let front = (ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * ln_x + b * ln_y).exp();
     // the continued fraction converges fast for x < (a + 1) / (a + b + 2); else by symmetry
     if x < (a + 1.0) / (a + b + 2.0) {
         front * beta_fraction(a, b, x) / a
     } else {
-        1.0 - front * beta_fraction(b, a, 1.0 - x) / b
+        1.0 - front * beta_fraction(b, a, y) / b
     }
+}
+
+/// `P(T > t)` for `t >= 0`: `I_w(nu / 2, 1 / 2) / 2` with `w = nu / (nu + t^2)` and its
+/// complement both from `z = t^2 / nu` (`1 - w` taken by subtraction lost its digits where
+/// `t^2` is small against `nu`: the quantiles near the median were off by up to 1 %).
+fn t_tail(t: f64, nu: f64) -> f64 {
+    let z = t * t / nu;
+    if z == f64::INFINITY {
+        return 0.0;
+    }
+    let lz = z.ln_1p();
+    0.5 * beta_inc_pair(
+        0.5 * nu,
+        0.5,
+        (1.0 / (1.0 + z), -lz),
+        (z / (1.0 + z), z.ln() - lz),
+    )
 }
 
 fn beta_fraction(a: f64, b: f64, x: f64) -> f64 {
@@ -307,7 +329,7 @@ pub fn t_cdf(t: f64, nu: f64) -> f64 {
     if nu.is_infinite() {
         return 0.5 * erfc(-t / std::f64::consts::SQRT_2);
     }
-    let tail = 0.5 * beta_inc(0.5 * nu, 0.5, nu / (nu + t * t));
+    let tail = t_tail(t.abs(), nu);
     if t > 0.0 {
         1.0 - tail
     } else {
@@ -376,7 +398,7 @@ pub fn t_ppf(p: f64, nu: f64) -> Result<f64> {
     // (for p near 1 that left the Newton steps wandering in the rounding of t_cdf)
     let q = 1.0 - p;
     for _ in 0..400 {
-        let f = q - 0.5 * beta_inc(0.5 * nu, 0.5, nu / (nu + x * x));
+        let f = q - t_tail(x, nu);
         if f > 0.0 {
             hi = x;
         } else {
@@ -384,6 +406,21 @@ pub fn t_ppf(p: f64, nu: f64) -> Result<f64> {
         }
         let dens = (ln_norm - 0.5 * (nu + 1.0) * (x * x / nu).ln_1p()).exp();
         let mut next = x - f / dens;
+        // a small Newton step inside the bracket leaves an error of about
+        // |d ln(density)/dx| step^2 / 2 (= |(nu + 1) x / (nu + x^2)| step^2 / 2; the cubic
+        // term's is below 1e-15 |x| where the step is below 1e-5 |x|): within the
+        // tolerance, no further evaluation is needed (two instead of three from the
+        // expansion's start)
+        let step = next - x;
+        let curvature = (nu + 1.0) * x.abs() / (nu + x * x);
+        let tol = next.abs().max(1e-300);
+        if next > lo
+            && next < hi
+            && step.abs() <= 1e-5 * tol
+            && 0.5 * curvature * step * step <= 1e-15 * tol
+        {
+            return Ok(next);
+        }
         if !(next > lo && next < hi) {
             // outside the bracket: halve it, or while it has no upper end, double
             next = if hi.is_finite() {

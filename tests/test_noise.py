@@ -287,6 +287,11 @@ def test_chi2_and_t_quantiles_match_scipy():
             assert t_ppf(p, nu) == pytest.approx(stats.t.ppf(p, nu), rel=1e-9, abs=1e-12)
     for nu in (3, 5, 10, 30, 300):
         assert t_ppf(0.975, nu) == pytest.approx(stats.t.ppf(0.975, nu), rel=5e-3)
+    # near the median at many degrees of freedom (once off by up to 1 %: 1 - nu / (nu + t^2)
+    # by subtraction) and in the far tails the spike test uses
+    for nu in (3, 10, 300, 3000, 53278.7, 1e5):
+        for p in (0.5 + 1e-9, 0.5 + 5.67e-6, 0.5 + 1e-3, 0.6, 0.8415, 0.975, 1 - 1e-5, 1 - 1e-9):
+            assert t_ppf(p, nu) == pytest.approx(stats.t.ppf(p, nu), rel=1e-9), (p, nu)
     with pytest.raises(ValueError):
         chi2_ppf(1.0, 3)
     from rbrlg._stats import chi2_sf
