@@ -200,6 +200,36 @@ def test_noise_model():
         noise.variance(np.nan)
 
 
+def test_noise_model_coerces_what_is_not_a_float_and_owns_its_covariance():
+    # plain floats pass as they are; numpy scalars and ints become floats; bools are refused
+    m = rbrlg.NoiseModel(np.float64(1.0), 2, np.int64(3), stderr=[np.float64(0.1), 1, 0.3])
+    assert all(type(v) is float for v in (m.b2, m.sigma_r2, m.sigma_q2, *m.stderr))
+    assert type(m.stderr) is tuple
+    for bad in [(True, 1.0, 1.0), (1.0, 1.0, 1.0 + 0j)]:
+        with pytest.raises(TypeError):
+            rbrlg.NoiseModel(*bad)
+    with pytest.raises(TypeError, match="stderr"):
+        rbrlg.NoiseModel(1.0, 1.0, 1.0, stderr=(1.0, "a", 2.0))
+    with pytest.raises(ValueError, match="3 values"):
+        rbrlg.NoiseModel(1.0, 1.0, 1.0, stderr=(1.0, 2.0))
+    # a covariance the caller can still write is copied and made read-only; another model's
+    # (read-only, its own data) is shared, and a read-only view of a writable array copied
+    c = np.eye(3)
+    a = rbrlg.NoiseModel(1.0, 2.0, 3.0, covariance=c)
+    c[0, 0] = 5.0
+    assert a.covariance[0, 0] == 1.0 and not a.covariance.flags.writeable
+    b = rbrlg.NoiseModel(1.0, 2.0, 3.0, covariance=a.covariance)
+    assert b.covariance is a.covariance
+    view = np.eye(3)
+    ro = view[:]
+    ro.setflags(write=False)
+    v = rbrlg.NoiseModel(1.0, 2.0, 3.0, covariance=ro)
+    view[1, 1] = 7.0
+    assert v.covariance[1, 1] == 1.0
+    with pytest.raises(ValueError, match="shape"):
+        rbrlg.NoiseModel(1.0, 2.0, 3.0, covariance=np.eye(2))
+
+
 def simulate_numpy(rng, reps, tau, b2, sigma_r2, sigma_q2, omega0=0.0):
     """Eq 1 in numpy: a constant bias per record, ARW, and differenced latch errors."""
     tau = np.asarray(tau, float)

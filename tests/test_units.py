@@ -163,6 +163,20 @@ def test_a_unit_is_read_once_and_an_error_names_its_argument_every_time():
     assert not any(k[0] == "furlong/fortnight" for k in units._PARSED)
 
 
+def test_an_allan_fit_checks_its_units_dimension_every_time():
+    # a unit checked once for a rate (or a time) is not taken for the other afterwards
+    y = np.random.default_rng(3).normal(size=4096)
+    dev = rbrlg.allan_deviation(y, 1.0)
+    fit = rbrlg.allan_noise(dev, rate_unit="deg/h", time_unit="h")
+    assert (fit.rate_unit, fit.time_unit) == ("deg/h", "h")
+    for _ in range(2):
+        with pytest.raises(ValueError, match="rate_unit: 'h' is not a rate unit"):
+            rbrlg.allan_noise(dev, rate_unit="h", time_unit="h")
+        with pytest.raises(ValueError, match="time_unit: 'deg/h' is not a time unit"):
+            rbrlg.allan_noise(dev, rate_unit="deg/h", time_unit="deg/h")
+    assert rbrlg.allan_noise(dev, rate_unit="deg/h", time_unit="h").rate_unit == "deg/h"
+
+
 def test_pulses_without_a_scale_factor_are_refused_by_the_argument_that_names_them():
     for source, target, name in (("PULSE", "deg", "from_unit"), ("deg/s", "pulse/s", "to_unit")):
         with pytest.raises(ValueError, match=f"{name}: .*pulses, which need scale_factor"):

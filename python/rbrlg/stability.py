@@ -159,7 +159,8 @@ def named_taus(name: str, rate: float, length: int) -> FloatArray:
         return (1.0 / rate) * np.linspace(1.0, length, length)
     if name == "octave":
         maxn = np.floor(np.log2(length))
-        return (1.0 / rate) * np.logspace(0, int(maxn), int(maxn + 1), base=2.0)
+        # (powers of two, exact: numpy's logspace(0, maxn, maxn + 1, base=2) to the bit)
+        return (1.0 / rate) * np.ldexp(1.0, np.arange(int(maxn) + 1))
     if name == "decade":
         maxn = np.floor(np.log10(length))
         return np.array([c * (1.0 / rate) * pow(10.0, k) for k in range(int(maxn + 1)) for c in (1.0, 2.0, 4.0)])
@@ -299,9 +300,9 @@ def _deviation(kind: str, y: Any, tau0: float | None, taus: Taus, data_type: str
         if kind == "tdev":  # TDEV = tau MDEV / sqrt(3), in the unit of the phase
             dev = dev * (m * tau0) / math.sqrt(3.0)
         lo, hi = dev * conf["lo"], dev * conf["hi"]
-    if not np.all(np.isfinite(dev)):
+    if not np.isfinite(dev).all():
         raise ValueError(f"tau0: the deviation of these data overflows the float range at tau0 = {tau0:g}")
-    if not np.all(np.isfinite(hi)):
+    if not np.isfinite(hi).all():
         raise ValueError(f"{name}: the upper confidence bound of a deviation of {dev.max():.3g} exceeds the float "
                          "range; express the data in a larger unit")
     return Deviation(
@@ -814,9 +815,17 @@ _DIMENSION_TEXT = {"Q": "(rate·time)", "N": "(rate·√time)", "B": "(rate)", "
 
 
 def _ldexp(x: float, e: int) -> float:
-    """``x 2^e``, inf past the float range (checked by the caller) rather than an exception."""
-    with np.errstate(over="ignore", under="ignore"):
-        return float(np.ldexp(x, e))
+    """``x 2^e``, inf past the float range (checked by the caller) rather than an exception
+    (0 or a subnormal below it, as numpy's)."""
+    try:
+        return math.ldexp(x, e)
+    except OverflowError:
+        return math.copysign(math.inf, x)
+
+
+def _finite_positive(x: FloatArray) -> bool:
+    """Every value finite and > 0 (one pass, in Rust)."""
+    return bool(_rbrlg.all_finite_from(np.ascontiguousarray(x, dtype=np.float64), 0.0, True))
 
 
 #: Correlation of the Allan variances of one series at averaging times 1 to 5 octaves
@@ -957,11 +966,11 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
     if isinstance(terms, str) or not set(terms) <= set(_NAMES) or not terms:
         raise ValueError(f"terms must be a non-empty subset of {_NAMES}, got {terms!r}")
     fitted = tuple(n for n in _NAMES if n in terms)
-    if not (np.all(np.isfinite(t)) and np.all(t > 0)):
+    if not _finite_positive(t):
         raise ValueError("taus must be finite and > 0")
-    if not (np.all(np.isfinite(a)) and np.all(a > 0)):
+    if not _finite_positive(a):
         raise ValueError("adev must be finite and > 0")
-    if not relative and not (np.all(np.isfinite(k)) and np.all(k > 0)):
+    if not relative and not _finite_positive(k):
         raise ValueError("edf must be finite and > 0")
     min_edf = as_float(min_edf, "min_edf")
     use = k >= min_edf
@@ -980,11 +989,11 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
     with np.errstate(over="ignore", under="ignore", divide="ignore"):
         full = np.column_stack([f(ts) for f in columns.values()])
         v = as_**2
-    if not (np.all(v > 0) and np.all(np.isfinite(full))):
+    if not (_finite_positive(v) and np.isfinite(full).all()):
         raise ValueError(f"adev and taus span too many decades (adev {a.min():.3g}..{a.max():.3g}, taus "
                          f"{t.min():.3g}..{t.max():.3g}) for their squares to fit the float range")
     edf_arg = None if relative else np.ascontiguousarray(k)
-    alphas_used = None if alphas is None else [int(x) for x in alphas[use]]
+    alphas_used = None if alphas is None else [int(x) for x in alphas[use].tolist()]
     tc: float | None = None
     if markov:
         corr = None if alphas_used is None else _point_correlation(t, np.asarray(alphas_used))
@@ -1003,7 +1012,8 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
     q_n = (fitted.index("Q"), fitted.index("N")) if {"Q", "N"} <= set(fitted) else None
     kept_at, markov_on, coef, cov, first_fit, markov_first = _rbrlg.allan_fit(
         np.ascontiguousarray(design), np.ascontiguousarray(v), edf_arg, np.ascontiguousarray(t), alphas_used,
-        _CORRELATION_TABLE, None if mixed is None else ([int(x) for x in mixed[0]], [int(x) for x in mixed[1]]),
+        _CORRELATION_TABLE, None if mixed is None else ([int(x) for x in mixed[0].tolist()],
+                                                        [int(x) for x in mixed[1].tolist()]),
         [_TERM_ALPHA[n] for n in fitted], q_n, markov)
     names = [fitted[i] for i in kept_at]
     first = dict(zip(fitted, first_fit))
@@ -1050,7 +1060,7 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
     with np.errstate(over="ignore"):
         cov_out = np.ldexp(cov, np.add.outer(p, p).astype(int)) if len(p) else None
     if cov_out is not None:
-        cov_out = _readonly(cov_out) if np.all(np.isfinite(cov_out)) else None
+        cov_out = _readonly(cov_out) if np.isfinite(cov_out).all() else None
     return AllanNoise(
         values.get("Q"), values.get("N"), values.get("B"), values.get("K"), values.get("R"),
         stderr=tuple(errors.get(n) for n in _NAMES), upper=tuple(uppers.get(n) for n in _NAMES),
@@ -1060,12 +1070,20 @@ def allan_noise(deviation: Deviation | ArrayLike, adev: ArrayLike | None = None,
     )
 
 
+#: Unit arguments already found to have their dimension, by (unit, dimension).
+_UNITS_CHECKED: set[tuple[str, tuple[int, int]]] = set()
+
+
 def _unit_arg(unit: str | None, name: str, dim: tuple[int, int]) -> str | None:
     """A unit argument checked for its dimension (angle, time powers)."""
     if unit is None:
         return None
+    if isinstance(unit, str) and (unit, dim) in _UNITS_CHECKED:
+        return unit
     from .units import dimension
 
     if tuple(float(x) for x in dimension(unit, name)) != tuple(float(x) for x in dim):
         raise ValueError(f"{name}: {unit!r} is not a {'rate' if dim == (1, -1) else 'time'} unit")
+    if isinstance(unit, str):
+        _UNITS_CHECKED.add((unit, dim))
     return str(unit)

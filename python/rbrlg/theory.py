@@ -79,11 +79,15 @@ class NoiseModel:
     b2_note: str | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
-        for name in ("b2", "sigma_r2", "sigma_q2"):
-            object.__setattr__(self, name, as_float(getattr(self, name), name))
+        # (plain floats, as every fit gives them, need no conversion; Rust checks the values)
+        if not (type(self.b2) is float and type(self.sigma_r2) is float and type(self.sigma_q2) is float):
+            for name in ("b2", "sigma_r2", "sigma_q2"):
+                object.__setattr__(self, name, as_float(getattr(self, name), name))
         _rbrlg.check_noise(self.b2, self.sigma_r2, self.sigma_q2)
         if self.stderr is not None:
-            stderr = tuple(as_float(v, "stderr") for v in self.stderr)
+            stderr = self.stderr
+            if not (type(stderr) is tuple and all(type(v) is float for v in stderr)):
+                stderr = tuple(as_float(v, "stderr") for v in stderr)
             if len(stderr) != 3:
                 raise ValueError(f"stderr must hold 3 values (b2, sigma_r2, sigma_q2), got {len(stderr)}")
             object.__setattr__(self, "stderr", stderr)
@@ -92,8 +96,11 @@ class NoiseModel:
             if len(upper) != 3:
                 raise ValueError(f"upper must hold 3 values (b2, sigma_r2, sigma_q2), got {len(upper)}")
             object.__setattr__(self, "upper", upper)
-        if self.covariance is not None:
-            cov = np.array(self.covariance, dtype=np.float64)
+        cov = self.covariance
+        if cov is not None and not (type(cov) is np.ndarray and cov.dtype == np.float64 and cov.shape == (3, 3)
+                                    and cov.base is None and not cov.flags.writeable):
+            # (a read-only array of its own, as another model's, is kept; anything else copied)
+            cov = np.array(cov, dtype=np.float64)
             if cov.shape != (3, 3):
                 raise ValueError(f"covariance must have shape (3, 3), got {cov.shape}")
             cov.setflags(write=False)
@@ -714,10 +721,14 @@ def interval(var: float, gradient: Sequence[float], noise: NoiseModel | RecordNo
     if not var >= 0:
         raise ValueError(f"variance: {var} (the noise model gives no positive variance for these weights)")
     u = math.sqrt(var)
-    cov = _covariance3(noise)
     nu = math.inf
     g = np.asarray(gradient, dtype=float)
     se = getattr(noise, "stderr", None)
+    if isinstance(noise, RecordNoise):
+        # (b2 is not part of a record's noise: its 2 x 2 covariance, not the 3 x 3 with zeros)
+        cov, g = noise.covariance, g[1:]
+    else:
+        cov = _covariance3(noise)
     if noise.covariance is None and se is not None and var > 0:
         # the errors alone (a covariance beyond the float range is not kept): the products
         # g_i se_i, whose squares stay in range where se_i^2 would not
