@@ -448,8 +448,11 @@ def analyze_parts(q):
     print(f"{'samples':>10} {'analyze ms':>11} {'parts ms':>10} {'analyze/parts':>14} {'peak B/sample':>14}")
     for n in ((12_000, 120_000) if q else (12_000, 120_000, 1_200_000, 12_000_000)):
         d, t = _record(n)
-        repeat = 1 if q or n >= 10**7 else (3 if n >= 10**6 else 9)
-        (t_an, _, a), (t_pa, _, p) = measure_pair(lambda: rbrlg.analyze(d, t), lambda: _parts(d, t), repeat)
+        # (the short records alternate call by call, 25 each: their medians then hold within
+        # a few per cent from run to run, where 9 in 3 rounds read 2.7-3.7x at 12000)
+        repeat = 1 if q or n >= 10**7 else (3 if n >= 10**6 else 25)
+        (t_an, _, a), (t_pa, _, p) = measure_pair(lambda: rbrlg.analyze(d, t), lambda: _parts(d, t), repeat,
+                                                  rounds=repeat)
         # warm: the modules analyze loads on first use are not the record's memory
         m_an = fresh_peak(f"rbrlg.analyze(*run._record(12000)); d, t = run._record({n})", "rbrlg.analyze(d, t)")
         # the same numbers where both compute them
