@@ -57,6 +57,8 @@ struct Point {
     /// `exp(-a |mid - mid'|)` by products for the bias's two decay rates (`1 / corr_time`
     /// and twice it), when the bias is modelled.
     decay: Option<[Decay; 2]>,
+    /// The curve's `RampTables`, where this point's ramps are theirs.
+    ramp_tables: Option<std::sync::Arc<RampTables>>,
 }
 
 /// `exp(-a (x - y))` for `x >= y` as `ep(x) em(y) F(blk(x) - blk(y))`: time cut in blocks of
@@ -262,6 +264,144 @@ impl Ramps {
     }
 }
 
+/// The sums of products of two segments' ramp runs by the runs' relative offset, where
+/// the points of a curve share their runs (the moving average of one `m`: ramps of `m - 1`
+/// samples around a plateau of `m`, for every `n`): an entry's sums over the runs that meet
+/// are then read, not summed each time (the same dot products of the same values, so the
+/// same bits as `Entries::white_ramps`' sums; the moving-average curve's covariance at
+/// 12000 samples: see CHANGELOG).
+struct RampTables {
+    /// The sample runs' lengths (start, end) and the latch runs'.
+    runs: [usize; 2],
+    latch_runs: [usize; 2],
+    /// `arw[x][y][d + r_y - 1]`: `dot3` of run `x`'s `t`, run `y`'s and tau over their
+    /// overlap, run `y` starting `d` samples after run `x` (`-r_y < d < r_x`).
+    arw: [[Vec<f64>; 2]; 2],
+    /// The same of the latch runs' steps (`dot2`).
+    latch: [[Vec<f64>; 2]; 2],
+}
+
+impl RampTables {
+    /// The tables of `ramps` (with `steps`, its point's latch steps) over `tau`, whose exact
+    /// period `period` divides the point's length: a run's samples then meet the same tau
+    /// wherever its segment starts (every start a multiple of the period).
+    fn new(ramps: &Ramps, steps: &[f64], tau: &[f64], period: usize) -> Option<RampTables> {
+        let n = ramps.t.len();
+        let [(s0, s1), (e0, e1)] = ramps.runs;
+        let [(l0, l1), (m0, m1)] = ramps.latch_runs;
+        if s0 != 0 || e1 != n || s1 == 0 || e0 <= s1 || period == 0 {
+            return None;
+        }
+        let values = [&ramps.t[s0..s1], &ramps.t[e0..e1]];
+        let latches = [&steps[l0..l1], &steps[m0..m1]];
+        // where each sample run starts in tau's period
+        let phase = [0, e0 % period];
+        let runs = [s1 - s0, e1 - e0];
+        let latch_runs = [l1 - l0, m1 - m0];
+        if phase[1] + runs[1] > tau.len() || runs[0] > tau.len() {
+            return None;
+        }
+        let table =
+            |len: [usize; 2], x: usize, y: usize, sum: &dyn Fn(usize, usize, isize) -> f64| {
+                let (rx, ry) = (len[x] as isize, len[y] as isize);
+                (-ry + 1..rx)
+                    .map(|d| {
+                        let (k0, k1) = (d.max(0) as usize, (rx.min(d + ry)) as usize);
+                        sum(k0, k1, d)
+                    })
+                    .collect::<Vec<f64>>()
+            };
+        let grid = |len: [usize; 2], sum: &dyn Fn(usize, usize, usize, usize, isize) -> f64| {
+            [0, 1].map(|x| [0, 1].map(|y| table(len, x, y, &|k0, k1, d| sum(x, y, k0, k1, d))))
+        };
+        let arw = grid(runs, &|x, y, k0, k1, d| {
+            let (j0, j1) = ((k0 as isize - d) as usize, (k1 as isize - d) as usize);
+            dot3(
+                &values[x][k0..k1],
+                &values[y][j0..j1],
+                &tau[phase[x] + k0..phase[x] + k1],
+            )
+        });
+        let latch = grid(latch_runs, &|x, y, k0, k1, d| {
+            let (j0, j1) = ((k0 as isize - d) as usize, (k1 as isize - d) as usize);
+            dot2(&latches[x][k0..k1], &latches[y][j0..j1])
+        });
+        Some(RampTables {
+            runs,
+            latch_runs,
+            arw,
+            latch,
+        })
+    }
+
+    /// Whether a point's ramps (and latch steps) are those the tables were made of.
+    fn fits(&self, ramps: &Ramps, steps: &[f64], of: (&Ramps, &[f64])) -> bool {
+        let (base, base_steps) = of;
+        let runs = |r: &Ramps| r.runs.map(|(u0, u1)| u1 - u0);
+        let latch_runs = |r: &Ramps| r.latch_runs.map(|(u0, u1)| u1 - u0);
+        let same = |a: &[f64], b: &[f64]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+        };
+        runs(ramps) == self.runs
+            && latch_runs(ramps) == self.latch_runs
+            && ramps.runs[0].0 == 0
+            && ramps.runs[1].1 == ramps.t.len()
+            && (0..2).all(|x| {
+                let (u0, u1) = ramps.runs[x];
+                let (v0, v1) = base.runs[x];
+                let (l0, l1) = ramps.latch_runs[x];
+                let (m0, m1) = base.latch_runs[x];
+                same(&ramps.t[u0..u1], &base.t[v0..v1]) && same(&steps[l0..l1], &base_steps[m0..m1])
+            })
+    }
+
+    /// The sum of run `x` (starting at `at_x`) and run `y` (at `at_y`) of `table`.
+    #[inline]
+    fn meet(
+        table: &[[Vec<f64>; 2]; 2],
+        len: [usize; 2],
+        x: usize,
+        y: usize,
+        at_x: usize,
+        at_y: usize,
+    ) -> f64 {
+        let d = at_y as isize - at_x as isize;
+        let (rx, ry) = (len[x] as isize, len[y] as isize);
+        if d > -ry && d < rx {
+            table[x][y][(d + ry - 1) as usize]
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The `RampTables` of the longest point's ramps (over `tau` of exact period `period`), given
+/// to every point whose ramps are the same.
+fn share_ramp_tables(points: &mut [Point], tau: &[f64], period: usize) {
+    let Some(base) = points
+        .iter()
+        .filter(|p| p.ramps.is_some() && p.steps.len() == 1)
+        .max_by_key(|p| p.n)
+    else {
+        return;
+    };
+    let (Some(ramps), Some(steps)) = (base.ramps.clone(), base.steps.first().cloned()) else {
+        return;
+    };
+    let Some(tables) = RampTables::new(&ramps, &steps, tau, period).map(std::sync::Arc::new) else {
+        return;
+    };
+    for p in points.iter_mut() {
+        let fits = match (&p.ramps, p.steps.first()) {
+            (Some(r), Some(st)) if p.steps.len() == 1 => tables.fits(r, st, (&ramps, &steps)),
+            _ => false,
+        };
+        if fits {
+            p.ramp_tables = Some(std::sync::Arc::clone(&tables));
+        }
+    }
+}
+
 impl Point {
     fn w(&self, j: usize) -> &[f64] {
         &self.weights[if self.weights.len() == 1 { 0 } else { j }]
@@ -346,6 +486,7 @@ fn point(
         ramps,
         mid,
         decay: None,
+        ramp_tables: None,
     })
 }
 
@@ -500,6 +641,14 @@ impl Entries<'_> {
         self.with_bias(j, jl, white)
     }
 
+    /// The curve's `RampTables` where both points' ramps are theirs.
+    fn tables(&self) -> Option<&RampTables> {
+        match (&self.p.ramp_tables, &self.q.ramp_tables) {
+            (Some(a), Some(b)) if std::sync::Arc::ptr_eq(a, b) => Some(a),
+            _ => None,
+        }
+    }
+
     /// The white entry of two aligned segments by their `Ramps` (the same sums as `white`'s,
     /// the latches' to the bit: sums of whole numbers of the steps' products).
     fn white_ramps(&self, j: usize, jl: usize, rp: &Ramps, rq: &Ramps) -> f64 {
@@ -513,15 +662,23 @@ impl Entries<'_> {
             let tp = rp.t_sum[i1 - a] - rp.t_sum[i0 - a];
             let tq = rq.t_sum[i1 - c] - rq.t_sum[i0 - c];
             let mut both = 0.0;
-            for (u0, u1) in rp.runs {
-                for (v0, v1) in rq.runs {
-                    let (lo, hi) = ((a + u0).max(c + v0), (a + u1).min(c + v1));
-                    if lo < hi {
-                        both += dot3(
-                            &rp.t[lo - a..hi - a],
-                            &rq.t[lo - c..hi - c],
-                            &self.tau[lo..hi],
-                        );
+            if let Some(tables) = self.tables() {
+                for (x, (u0, _)) in rp.runs.iter().enumerate() {
+                    for (y, (v0, _)) in rq.runs.iter().enumerate() {
+                        both += RampTables::meet(&tables.arw, tables.runs, x, y, a + u0, c + v0);
+                    }
+                }
+            } else {
+                for (u0, u1) in rp.runs {
+                    for (v0, v1) in rq.runs {
+                        let (lo, hi) = ((a + u0).max(c + v0), (a + u1).min(c + v1));
+                        if lo < hi {
+                            both += dot3(
+                                &rp.t[lo - a..hi - a],
+                                &rq.t[lo - c..hi - c],
+                                &self.tau[lo..hi],
+                            );
+                        }
                     }
                 }
             }
@@ -530,6 +687,21 @@ impl Entries<'_> {
         if i0 <= i1 && noise.sigma_q2 > 0.0 {
             let (sp, sq) = (p.steps(j), q.steps(jl));
             let mut sum = 0.0;
+            if let Some(tables) = self.tables() {
+                for (x, (u0, _)) in rp.latch_runs.iter().enumerate() {
+                    for (y, (v0, _)) in rq.latch_runs.iter().enumerate() {
+                        sum += RampTables::meet(
+                            &tables.latch,
+                            tables.latch_runs,
+                            x,
+                            y,
+                            a + u0,
+                            c + v0,
+                        );
+                    }
+                }
+                return white + noise.sigma_q2 * sum;
+            }
             for (u0, u1) in rp.latch_runs {
                 for (v0, v1) in rq.latch_runs {
                     let (lo, hi) = ((a + u0).max(c + v0), (a + u1).min(c + v1));
@@ -1167,6 +1339,10 @@ fn unit_covariance(
     })
     .into_iter()
     .collect::<Result<_>>()?;
+    // the moving average's ramps, shared by its points, summed once for every pair
+    if let Some(k) = period {
+        share_ramp_tables(&mut points, tau_ref, k);
+    }
     // every exponent of a pair on the grid is a whole number of half tbars, the largest
     // under 4 (reference + n) (the doubled rate's sums over every segment)
     let n_max = n_values.iter().copied().max().unwrap_or(0);
@@ -1426,6 +1602,47 @@ mod tests {
                             p.n,
                             q.n
                         );
+                    }
+                }
+            }
+        }
+    }
+
+    /// A curve's shared ramp tables give each pair's trace to the bit of the sums over the
+    /// runs themselves; the points they fit are those of the longest point's ramps.
+    #[test]
+    fn ramp_tables_are_the_run_sums() {
+        let tau: Vec<f64> = (0..3001).map(|i| [2.4, 2.55, 2.4, 2.55][i % 4]).collect();
+        let mut cum = vec![0.0];
+        for t in &tau {
+            cum.push(cum[cum.len() - 1] + t);
+        }
+        let noise = Noise::new(0.7, 0.3, 1.9).unwrap();
+        for (m, ns, fitting) in [
+            (3usize, vec![6usize, 10, 14, 40, 44, 62, 200], 7usize),
+            // (n = 14 has a plateau of 2 between ramps of 1, not the others' 12 of 13)
+            (13, vec![14, 40, 44, 62, 200], 4),
+        ] {
+            let method = CurveMethod::MovingAverage(vec![m; ns.len()]);
+            for tc in [None, Some(300.0)] {
+                let mut points: Vec<Point> = ns
+                    .iter()
+                    .map(|&n| point(&tau, &cum, Some(2), n, tau.len() / n, &method, m).unwrap())
+                    .collect();
+                let plain = points.clone();
+                share_ramp_tables(&mut points, &tau, 2);
+                assert_eq!(
+                    points.iter().filter(|p| p.ramp_tables.is_some()).count(),
+                    fitting
+                );
+                let powers = grid_powers(&cum, Some(2), tc, 4 * (tau.len() + 200) + 8);
+                for (p, p0) in points.iter().zip(&plain) {
+                    for (q, q0) in points.iter().zip(&plain) {
+                        let with =
+                            pair_trace(p, q, &tau, &cum, Some(2), &noise, tc, powers.as_ref());
+                        let without =
+                            pair_trace(p0, q0, &tau, &cum, Some(2), &noise, tc, powers.as_ref());
+                        assert_eq!(with.to_bits(), without.to_bits(), "m {m}: {} {}", p.n, q.n);
                     }
                 }
             }
