@@ -224,6 +224,13 @@ where
             .as_ref()
             .is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed))
     };
+    if stopped() {
+        // (given up before it began: not started, rather than noticed at the first 10 ms
+        // poll, by which time a quick kernel has answered)
+        return Err(PyKeyboardInterrupt::new_err(
+            "stopped: the work it was part of was interrupted",
+        ));
+    }
     rayon::in_place_scope(|scope| {
         scope.spawn(move |_| {
             // the receiver outlives the scope, so send cannot fail
