@@ -268,8 +268,8 @@ impl Ramps {
 /// the points of a curve share their runs (the moving average of one `m`: ramps of `m - 1`
 /// samples around a plateau of `m`, for every `n`): an entry's sums over the runs that meet
 /// are then read, not summed each time (the same dot products of the same values, so the
-/// same bits as `Entries::white_ramps`' sums; the moving-average curve's covariance at
-/// 12000 samples: see CHANGELOG).
+/// same bits as `Entries::white_ramps`' sums; docs/theory.md, "Errors of the noise fits":
+/// the moving-average curve's covariance 0.84-0.87x).
 struct RampTables {
     /// The sample runs' lengths (start, end) and the latch runs'.
     runs: [usize; 2],
