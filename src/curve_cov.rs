@@ -1542,16 +1542,22 @@ mod tests {
         }
     }
 
-    /// Summing an aligned record's rows and columns by class (a long record, so that most
-    /// segments are interior), or in closed form, gives the entry by entry sums.
-    #[test]
-    fn classes_equal_entry_sums() {
+    /// The paper's interval pattern over 3001 samples (an exact period of 2), its prefix
+    /// sums and a noise with every term: the aligned tests' record.
+    fn aligned_record() -> (Vec<f64>, Vec<f64>, Noise) {
         let tau: Vec<f64> = (0..3001).map(|i| [2.4, 2.55, 2.4, 2.55][i % 4]).collect();
         let mut cum = vec![0.0];
         for t in &tau {
             cum.push(cum[cum.len() - 1] + t);
         }
-        let noise = Noise::new(0.7, 0.3, 1.9).unwrap();
+        (tau, cum, Noise::new(0.7, 0.3, 1.9).unwrap())
+    }
+
+    /// Summing an aligned record's rows and columns by class (a long record, so that most
+    /// segments are interior), or in closed form, gives the entry by entry sums.
+    #[test]
+    fn classes_equal_entry_sums() {
+        let (tau, cum, noise) = aligned_record();
         let all_ns = [6usize, 10, 14, 40, 44, 62, 200];
         // short and long ramps (m = 13: ends that meet inside each other's ramps), and no
         // plateau (parabolic)
@@ -1612,12 +1618,7 @@ mod tests {
     /// runs themselves; the points they fit are those of the longest point's ramps.
     #[test]
     fn ramp_tables_are_the_run_sums() {
-        let tau: Vec<f64> = (0..3001).map(|i| [2.4, 2.55, 2.4, 2.55][i % 4]).collect();
-        let mut cum = vec![0.0];
-        for t in &tau {
-            cum.push(cum[cum.len() - 1] + t);
-        }
-        let noise = Noise::new(0.7, 0.3, 1.9).unwrap();
+        let (tau, cum, noise) = aligned_record();
         for (m, ns, fitting) in [
             (3usize, vec![6usize, 10, 14, 40, 44, 62, 200], 7usize),
             // (n = 14 has a plateau of 2 between ramps of 1, not the others' 12 of 13)
