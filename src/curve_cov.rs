@@ -685,28 +685,22 @@ impl Entries<'_> {
             white += noise.sigma_r2 * ((cp * cq * shared_tau - cp * tq) - cq * tp + both);
         }
         if i0 <= i1 && noise.sigma_q2 > 0.0 {
-            let (sp, sq) = (p.steps(j), q.steps(jl));
             let mut sum = 0.0;
             if let Some(tables) = self.tables() {
                 for (x, (u0, _)) in rp.latch_runs.iter().enumerate() {
                     for (y, (v0, _)) in rq.latch_runs.iter().enumerate() {
-                        sum += RampTables::meet(
-                            &tables.latch,
-                            tables.latch_runs,
-                            x,
-                            y,
-                            a + u0,
-                            c + v0,
-                        );
+                        let at = (a + u0, c + v0);
+                        sum += RampTables::meet(&tables.latch, tables.latch_runs, x, y, at.0, at.1);
                     }
                 }
-                return white + noise.sigma_q2 * sum;
-            }
-            for (u0, u1) in rp.latch_runs {
-                for (v0, v1) in rq.latch_runs {
-                    let (lo, hi) = ((a + u0).max(c + v0), (a + u1).min(c + v1));
-                    if lo < hi {
-                        sum += dot2(&sp[lo - a..hi - a], &sq[lo - c..hi - c]);
+            } else {
+                let (sp, sq) = (p.steps(j), q.steps(jl));
+                for (u0, u1) in rp.latch_runs {
+                    for (v0, v1) in rq.latch_runs {
+                        let (lo, hi) = ((a + u0).max(c + v0), (a + u1).min(c + v1));
+                        if lo < hi {
+                            sum += dot2(&sp[lo - a..hi - a], &sq[lo - c..hi - c]);
+                        }
                     }
                 }
             }
