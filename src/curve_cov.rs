@@ -342,10 +342,9 @@ impl RampTables {
         let same = |a: &[f64], b: &[f64]| {
             a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
         };
+        // (a plateau's runs always start at 0 and end at n: `Ramps::new`)
         runs(ramps) == self.runs
             && latch_runs(ramps) == self.latch_runs
-            && ramps.runs[0].0 == 0
-            && ramps.runs[1].1 == ramps.t.len()
             && (0..2).all(|x| {
                 let (u0, u1) = ramps.runs[x];
                 let (v0, v1) = base.runs[x];
